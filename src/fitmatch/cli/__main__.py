@@ -1,0 +1,3 @@
+from fitmatch.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Shared multi-view maths: point normalisation, DLT, transfer errors."""

@@ -1,0 +1,76 @@
+"""The interface K-slack (and any LP-type outlier removal) needs from a problem.
+
+A problem with N data and d unknowns ``w`` describes each datum ``i`` by one or more
+linear rows sharing that datum's slack ``s_i``::
+
+    A[r] @ w - s[owner[r]] <= b[r]        for every row r
+
+so that datum i is fitted within the tolerance exactly when its rows hold with s_i = 0.
+The tolerance eps is already folded into ``b`` (and into A, for quasi-convex residuals
+such as the homography's (15)). Optional variable bounds ``lb <= w <= ub`` are part of
+the problem. Everything is in the problem's own (possibly normalised) coordinates; the
+problem converts the optimal ``w`` back to a user-facing model.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass(frozen=True)
+class ResidualRows:
+    """Linear rows ``A @ w - s[owner] <= b`` of all data of a problem.
+
+    Attributes
+    ----------
+    A : scipy.sparse.csr_matrix, shape (R, d)
+    b : ndarray, shape (R,)
+    owner : ndarray of int64, shape (R,)
+        The datum (0..N-1, in the caller's original order) each row belongs to.
+    """
+
+    A: sp.csr_matrix
+    b: np.ndarray
+    owner: np.ndarray
+
+    def __post_init__(self):
+        if self.A.shape[0] != self.b.shape[0] or self.b.shape[0] != self.owner.shape[0]:
+            raise ValueError(f"ResidualRows: A has {self.A.shape[0]} rows, b {self.b.shape[0]}, "
+                             f"owner {self.owner.shape[0]}")
+
+
+class LinearResidualProblem(ABC):
+    """A fitting problem whose per-datum feasibility is a set of linear rows.
+
+    Subclasses set ``n_data``, ``n_vars`` and ``eps`` and implement the abstract methods.
+    """
+
+    n_data: int
+    n_vars: int
+    eps: float
+
+    @abstractmethod
+    def rows(self) -> ResidualRows:
+        """All residual rows of all data (built once; callers select rows by owner)."""
+
+    def var_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds on ``w`` (default: free)."""
+        return np.full(self.n_vars, -np.inf), np.full(self.n_vars, np.inf)
+
+    @abstractmethod
+    def model_from_vector(self, w: np.ndarray) -> Any:
+        """The user-facing model (in the caller's units) for a solution vector ``w``."""
+
+    @abstractmethod
+    def residuals(self, model: Any) -> np.ndarray:
+        """Per-datum residual f_i(model), shape (N,), in the units of ``eps``.
+
+        Datum i is an inlier of ``model`` exactly when ``residuals(model)[i] <= eps``
+        (for problems with a sign condition such as cheirality, a violated condition
+        gives ``inf``).
+        """
