@@ -39,7 +39,7 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
             raise InputError(f"{name} must have shape {want}, got {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise InputError(f"{name} contains a non-finite value {arr[tuple(bad)]!r} at index {tuple(int(b) for b in bad)}")
+        raise InputError(f"{name} contains a non-finite value {float(arr[tuple(bad)])} at index {tuple(int(b) for b in bad)}")
     return arr
 
 
