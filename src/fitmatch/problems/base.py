@@ -66,6 +66,15 @@ class LinearResidualProblem(ABC):
     def model_from_vector(self, w: np.ndarray) -> Any:
         """The user-facing model (in the caller's units) for a solution vector ``w``."""
 
+    def dependent_removals(self, alive: np.ndarray) -> np.ndarray:
+        """Data that must leave together with removed ones.
+
+        Called by the algorithms after each removal with ``alive`` (bool, (N,), original
+        order); returns indices of alive data that cannot stay (e.g. SfM: the last
+        observation of a point left with fewer than 2). Default: none.
+        """
+        return np.zeros(0, dtype=np.int64)
+
     @abstractmethod
     def residuals(self, model: Any) -> np.ndarray:
         """Per-datum residual f_i(model), shape (N,), in the units of ``eps``.
