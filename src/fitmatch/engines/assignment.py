@@ -1,0 +1,935 @@
+"""Sparse linear assignment with an outlier model, solved exactly by successive shortest
+paths with node potentials, with flow recycling after local changes.
+
+The problem (Isack & Boykov, section 2.2): left features ``p < n_left``, right features
+``q < n_right``, candidate pairs ``(p, q)`` with cost ``D_pq >= 0``; every feature may instead
+go to the *outlier model* at cost ``T`` and the smaller side is padded with dummy features of
+cost ``T``.  Its optimum equals that of the dense ``n x n`` assignment (``n = max(n_left,
+n_right)``) whose entry ``(p, q)`` is ``min(D_pq, T)`` for a candidate pair and ``T`` otherwise,
+
+    balanced cost = sum of matched D_pq + T * (n - number matched).
+
+Because leaving a pair unmatched costs the constant ``T``, only candidates with ``D_pq < T``
+matter; others are dropped on input.
+
+Flow network (never built explicitly): one unit of supply at every left node ``p``; arcs
+``p -> q`` (cost ``D_pq``), a bypass ``p -> t`` (cost ``T``: p is an outlier) and ``q -> t``
+(cost 0) into the sink ``t`` of demand ``n_left``; unit capacities.  A min-cost flow of value
+``n_left`` costs ``balanced - T * (n - n_left)``.  The state is a *pseudo-flow* (nodes may
+carry excess or deficit) plus potentials ``pi`` with reduced costs
+``c(v, w) + pi(v) - pi(w) >= 0`` on every residual arc.  ``solve`` sends each excess to a
+deficit along a Dijkstra shortest path in reduced costs (section 3.1.1), which keeps the
+reduced costs non-negative; with no excess left the flow is optimal (reduced-cost optimality).
+
+Flow recycling (section 3.1.2, adapted to the sparse graph): changing left node ``p``'s arcs
+cancels the unit on ``p``'s out-arc (``p`` gets an excess, its old head a deficit); ``p`` then
+has no incoming residual arc, so setting ``pi(p) = max_w (pi(w) - c(p, w))`` over its new
+out-arcs restores feasibility.  Changing right node ``q``'s arcs cancels the unit entering
+``q`` while keeping ``q -> t`` saturated (``q`` gets a deficit); ``q`` then has no outgoing
+residual arc and ``pi(q) = min(pi(t), min_i pi(i) + c(i, q))`` restores feasibility.  A free
+right node whose new arcs would violate ``pi(i) + c(i, q) >= pi(t)`` is turned into a deficit
+the same way (an artificial unit on ``q -> t``).  ``solve`` then only re-augments from the few
+excess nodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fitmatch.errors import InputError
+from fitmatch.validation import positive_float, positive_int
+
+__all__ = ["SparseAssignment", "check_candidates"]
+
+_INF = np.inf
+
+
+# ----------------------------------------------------------------------------------------
+# numba kernels
+# ----------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _heap_push(heap, pos, size, dist, v):
+    """Insert v (or decrease its key) in the indexed binary min-heap keyed by dist."""
+    i = pos[v]
+    if i < 0:
+        i = size
+        heap[i] = v
+        pos[v] = i
+        size += 1
+    # sift up
+    while i > 0:
+        parent = (i - 1) >> 1
+        u = heap[parent]
+        if dist[u] <= dist[v]:
+            break
+        heap[i] = u
+        pos[u] = i
+        i = parent
+    heap[i] = v
+    pos[v] = i
+    return size
+
+
+@njit(cache=True)
+def _heap_pop(heap, pos, size, dist):
+    top = heap[0]
+    pos[top] = -1
+    size -= 1
+    if size > 0:
+        v = heap[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and dist[heap[child + 1]] < dist[heap[child]]:
+                child += 1
+            u = heap[child]
+            if dist[u] >= dist[v]:
+                break
+            heap[i] = u
+            pos[u] = i
+            i = child
+        heap[i] = v
+        pos[v] = i
+    return top, size
+
+
+@njit(cache=True)
+def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
+                 row_to, match_cost, col_from, col_sat, pi, t_bal,
+                 dist, pred, pred_cost, state, heap, pos, touched):
+    """One Dijkstra from ``source`` to the nearest deficit node, then augment.
+
+    Nodes: rows 0..nl-1, columns nl..nl+nr-1, sink t = nl+nr.  ``row_to[p]``: column of p's
+    unit (>= 0), -1 bypass to t, -2 no out-flow (excess).  ``col_from[q]``: row sending into q
+    or -1; ``col_sat[q]``: unit on q -> t.  ``t_bal[0]``: inflow of t minus n_left.
+    Returns (number of scanned nodes, target).
+    """
+    t = nl + nr
+    n_touched = 0
+    size = 0
+    dist[source] = 0.0
+    pred[source] = -1
+    state[source] = 1
+    touched[n_touched] = source
+    n_touched += 1
+    size = _heap_push(heap, pos, size, dist, source)
+    target = -1
+    while size > 0:
+        v, size = _heap_pop(heap, pos, size, dist)
+        state[v] = 2
+        dv = dist[v]
+        if v < nl:
+            p = v
+            cur = row_to[p]
+            s = r_start[p]
+            for k in range(s, s + r_len[p]):
+                q = r_col[k]
+                if q == cur:
+                    continue
+                w = nl + q
+                if state[w] == 2:
+                    continue
+                c = r_cost[k]
+                rc = c + pi[p] - pi[w]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[w] == 0:
+                    state[w] = 1
+                    touched[n_touched] = w
+                    n_touched += 1
+                    dist[w] = nd
+                    pred[w] = p
+                    pred_cost[w] = c
+                    size = _heap_push(heap, pos, size, dist, w)
+                elif nd < dist[w]:
+                    dist[w] = nd
+                    pred[w] = p
+                    pred_cost[w] = c
+                    size = _heap_push(heap, pos, size, dist, w)
+            if cur != -1 and state[t] != 2:
+                rc = T + pi[p] - pi[t]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[t] == 0:
+                    state[t] = 1
+                    touched[n_touched] = t
+                    n_touched += 1
+                    dist[t] = nd
+                    pred[t] = p
+                    size = _heap_push(heap, pos, size, dist, t)
+                elif nd < dist[t]:
+                    dist[t] = nd
+                    pred[t] = p
+                    size = _heap_push(heap, pos, size, dist, t)
+        elif v < t:
+            q = v - nl
+            if col_sat[q] and col_from[q] < 0:
+                target = v
+                break
+            p = col_from[q]
+            if p >= 0 and state[p] != 2:
+                rc = -match_cost[p] + pi[v] - pi[p]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[p] == 0:
+                    state[p] = 1
+                    touched[n_touched] = p
+                    n_touched += 1
+                    dist[p] = nd
+                    pred[p] = v
+                    size = _heap_push(heap, pos, size, dist, p)
+                elif nd < dist[p]:
+                    dist[p] = nd
+                    pred[p] = v
+                    size = _heap_push(heap, pos, size, dist, p)
+            if not col_sat[q] and state[t] != 2:
+                rc = pi[v] - pi[t]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[t] == 0:
+                    state[t] = 1
+                    touched[n_touched] = t
+                    n_touched += 1
+                    dist[t] = nd
+                    pred[t] = v
+                    size = _heap_push(heap, pos, size, dist, t)
+                elif nd < dist[t]:
+                    dist[t] = nd
+                    pred[t] = v
+                    size = _heap_push(heap, pos, size, dist, t)
+        else:
+            if t_bal[0] < 0:
+                target = v
+                break
+            # expand the sink: reverse arcs t -> q (saturated q -> t) and t -> p (bypass)
+            for q in range(nr):
+                if not col_sat[q]:
+                    continue
+                w = nl + q
+                if state[w] == 2:
+                    continue
+                rc = pi[t] - pi[w]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[w] == 0:
+                    state[w] = 1
+                    touched[n_touched] = w
+                    n_touched += 1
+                    dist[w] = nd
+                    pred[w] = t
+                    size = _heap_push(heap, pos, size, dist, w)
+                elif nd < dist[w]:
+                    dist[w] = nd
+                    pred[w] = t
+                    size = _heap_push(heap, pos, size, dist, w)
+            for p in range(nl):
+                if row_to[p] != -1 or state[p] == 2:
+                    continue
+                rc = -T + pi[t] - pi[p]
+                if rc < 0.0:
+                    rc = 0.0
+                nd = dv + rc
+                if state[p] == 0:
+                    state[p] = 1
+                    touched[n_touched] = p
+                    n_touched += 1
+                    dist[p] = nd
+                    pred[p] = t
+                    size = _heap_push(heap, pos, size, dist, p)
+                elif nd < dist[p]:
+                    dist[p] = nd
+                    pred[p] = t
+                    size = _heap_push(heap, pos, size, dist, p)
+
+    # empty the heap
+    for i in range(size):
+        pos[heap[i]] = -1
+    if target < 0:
+        for i in range(n_touched):
+            v = touched[i]
+            state[v] = 0
+            dist[v] = _INF
+        return n_touched, -1
+
+    # potentials: pi(v) += d(v) - D for every finalised node (constant shift of pi + min(d, D))
+    D = dist[target]
+    for i in range(n_touched):
+        v = touched[i]
+        if state[v] == 2:
+            pi[v] += dist[v] - D
+
+    # augment along the predecessor path, from the target back to the source
+    v = target
+    while v != source:
+        u = pred[v]
+        if u < nl:
+            if v < t:            # forward p -> q
+                q = v - nl
+                row_to[u] = q
+                match_cost[u] = pred_cost[v]
+                col_from[q] = u
+            else:                # forward bypass p -> t
+                row_to[u] = -1
+                match_cost[u] = T
+        elif u < t:
+            q = u - nl
+            if v < nl:           # reverse q -> p: cancel p -> q
+                if col_from[q] == v:
+                    col_from[q] = -1
+                if row_to[v] == q:
+                    row_to[v] = -2
+            else:                # forward q -> t
+                col_sat[q] = True
+        else:
+            if v < nl:           # reverse t -> p: cancel bypass of p
+                if row_to[v] == -1:
+                    row_to[v] = -2
+            else:                # reverse t -> q: cancel q -> t
+                col_sat[v - nl] = False
+        v = u
+    if source == t:
+        t_bal[0] -= 1
+    if target == t:
+        t_bal[0] += 1
+
+    for i in range(n_touched):
+        v = touched[i]
+        state[v] = 0
+        dist[v] = _INF
+    return n_touched, target
+
+
+@njit(cache=True)
+def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
+             row_to, match_cost, col_from, col_sat, pi, t_bal,
+             dist, pred, pred_cost, state, heap, pos, touched):
+    """Augment from every excess row in ``sources`` and then from t while t has excess.
+
+    Returns (augmentations, scanned nodes) or (-1, ...) if some excess found no deficit.
+    """
+    n_aug = 0
+    scanned = 0
+    for i in range(sources.shape[0]):
+        s = sources[i]
+        if row_to[s] != -2:
+            continue
+        k, tgt = _augment_one(s, nl, nr, T, r_start, r_len, r_col, r_cost,
+                              row_to, match_cost, col_from, col_sat, pi, t_bal,
+                              dist, pred, pred_cost, state, heap, pos, touched)
+        scanned += k
+        if tgt < 0:
+            return -1, scanned
+        n_aug += 1
+    t = nl + nr
+    while t_bal[0] > 0:
+        k, tgt = _augment_one(t, nl, nr, T, r_start, r_len, r_col, r_cost,
+                              row_to, match_cost, col_from, col_sat, pi, t_bal,
+                              dist, pred, pred_cost, state, heap, pos, touched)
+        scanned += k
+        if tgt < 0:
+            return -1, scanned
+        n_aug += 1
+    return n_aug, scanned
+
+
+@njit(cache=True)
+def _remove_from_region(start, length, arr, value):
+    """Swap-remove ``value`` from arr[start:start+length]; returns new length."""
+    for k in range(start, start + length):
+        if arr[k] == value:
+            last = start + length - 1
+            arr[k] = arr[last]
+            return length - 1, k, last
+    return length, -1, -1
+
+
+@njit(cache=True)
+def _set_row(p, cols, costs, r_start, r_len, r_cap, r_col, r_cost, r_top,
+             c_start, c_len, c_cap, c_row, c_top):
+    """Replace row p's candidate list (both the row and the column adjacency)."""
+    # remove p from the column lists of its old candidates
+    s = r_start[p]
+    for k in range(s, s + r_len[p]):
+        q = r_col[k]
+        cs = c_start[q]
+        for j in range(cs, cs + c_len[q]):
+            if c_row[j] == p:
+                c_row[j] = c_row[cs + c_len[q] - 1]
+                c_len[q] -= 1
+                break
+    m = cols.shape[0]
+    if m > r_cap[p]:
+        cap = 2 * m
+        r_start[p] = r_top[0]
+        r_cap[p] = cap
+        r_top[0] += cap
+    s = r_start[p]
+    for k in range(m):
+        r_col[s + k] = cols[k]
+        r_cost[s + k] = costs[k]
+    r_len[p] = m
+    for k in range(m):
+        q = cols[k]
+        if c_len[q] == c_cap[q]:
+            cap = 2 * c_cap[q] + 2
+            ns = c_top[0]
+            cs = c_start[q]
+            for j in range(c_len[q]):
+                c_row[ns + j] = c_row[cs + j]
+            c_start[q] = ns
+            c_cap[q] = cap
+            c_top[0] += cap
+        c_row[c_start[q] + c_len[q]] = p
+        c_len[q] += 1
+
+
+@njit(cache=True)
+def _set_col(q, rows, costs, r_start, r_len, r_cap, r_col, r_cost, r_top,
+             c_start, c_len, c_cap, c_row, c_top):
+    """Replace column q's candidate list (both adjacencies)."""
+    cs = c_start[q]
+    for j in range(cs, cs + c_len[q]):
+        p = c_row[j]
+        s = r_start[p]
+        for k in range(s, s + r_len[p]):
+            if r_col[k] == q:
+                last = s + r_len[p] - 1
+                r_col[k] = r_col[last]
+                r_cost[k] = r_cost[last]
+                r_len[p] -= 1
+                break
+    m = rows.shape[0]
+    if m > c_cap[q]:
+        cap = 2 * m
+        c_start[q] = c_top[0]
+        c_cap[q] = cap
+        c_top[0] += cap
+    cs = c_start[q]
+    for j in range(m):
+        c_row[cs + j] = rows[j]
+    c_len[q] = m
+    for j in range(m):
+        p = rows[j]
+        if r_len[p] == r_cap[p]:
+            cap = 2 * r_cap[p] + 2
+            ns = r_top[0]
+            s = r_start[p]
+            for k in range(r_len[p]):
+                r_col[ns + k] = r_col[s + k]
+                r_cost[ns + k] = r_cost[s + k]
+            r_start[p] = ns
+            r_cap[p] = cap
+            r_top[0] += cap
+        k = r_start[p] + r_len[p]
+        r_col[k] = q
+        r_cost[k] = costs[j]
+        r_len[p] += 1
+
+
+@njit(cache=True)
+def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
+                 r_start, r_len, r_cap, r_col, r_cost, r_top,
+                 c_start, c_len, c_cap, c_row, c_top,
+                 row_to, match_cost, col_from, col_sat, pi, t_bal):
+    """Replace the candidates of rows[i] by cols/costs[ptr[i]:ptr[i+1]], cancelling their
+    flow and repairing their potentials (left-side flow recycling)."""
+    t = nl + nr
+    for i in range(rows.shape[0]):
+        p = rows[i]
+        a = ptr[i]
+        b = ptr[i + 1]
+        if solved:
+            cur = row_to[p]
+            if cur >= 0:
+                col_from[cur] = -1      # q keeps its unit on q -> t: deficit at q
+            elif cur == -1:
+                t_bal[0] -= 1           # bypass cancelled: deficit at t
+            row_to[p] = -2              # excess at p
+        _set_row(p, cols[a:b], costs[a:b], r_start, r_len, r_cap, r_col, r_cost, r_top,
+                 c_start, c_len, c_cap, c_row, c_top)
+        if solved:
+            # p has no incoming residual arc: raise/lower pi(p) to the tightest feasible value
+            best = pi[t] - T
+            for k in range(a, b):
+                val = pi[nl + cols[k]] - costs[k]
+                if val > best:
+                    best = val
+            pi[p] = best
+
+
+@njit(cache=True)
+def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
+                 r_start, r_len, r_cap, r_col, r_cost, r_top,
+                 c_start, c_len, c_cap, c_row, c_top,
+                 row_to, match_cost, col_from, col_sat, pi, t_bal):
+    """Right-side flow recycling: replace the candidates of columns qs[i]."""
+    t = nl + nr
+    for i in range(qs.shape[0]):
+        q = qs[i]
+        a = ptr[i]
+        b = ptr[i + 1]
+        _set_col(q, rows[a:b], costs[a:b], r_start, r_len, r_cap, r_col, r_cost, r_top,
+                 c_start, c_len, c_cap, c_row, c_top)
+        if not solved:
+            continue
+        w = nl + q
+        low = _INF
+        for k in range(a, b):
+            val = pi[rows[k]] + costs[k]
+            if val < low:
+                low = val
+        p = col_from[q]
+        if p >= 0:
+            row_to[p] = -2              # excess at p
+            col_from[q] = -1            # deficit at q (q -> t stays saturated)
+        elif not col_sat[q]:
+            # free column: feasible iff pi(t) <= pi(q) <= low for some pi(q)
+            if low >= pi[t]:
+                pi[w] = pi[t]
+                continue
+            col_sat[q] = True           # artificial unit on q -> t: excess at t, deficit at q
+            t_bal[0] += 1
+        # q has no outgoing residual arc now
+        pi[w] = min(low, pi[t])
+
+
+@njit(cache=True)
+def _dual_violation(nl, nr, T, r_start, r_len, r_col, r_cost,
+                    row_to, match_cost, col_from, col_sat, pi):
+    """Most negative reduced cost over all residual arcs (0 when feasible)."""
+    t = nl + nr
+    worst = 0.0
+    for p in range(nl):
+        s = r_start[p]
+        for k in range(s, s + r_len[p]):
+            q = r_col[k]
+            w = nl + q
+            if row_to[p] == q:
+                rc = -r_cost[k] + pi[w] - pi[p]
+            else:
+                rc = r_cost[k] + pi[p] - pi[w]
+            if rc < worst:
+                worst = rc
+        if row_to[p] == -1:
+            rc = -T + pi[t] - pi[p]
+        else:
+            rc = T + pi[p] - pi[t]
+        if rc < worst:
+            worst = rc
+    for q in range(nr):
+        w = nl + q
+        if col_sat[q]:
+            rc = pi[t] - pi[w]
+        else:
+            rc = pi[w] - pi[t]
+        if rc < worst:
+            worst = rc
+    return worst
+
+
+# ----------------------------------------------------------------------------------------
+# input checks
+# ----------------------------------------------------------------------------------------
+
+def _as_index_array(value, name: str, upper: int) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim != 1:
+        raise InputError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if arr.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if arr.dtype.kind not in "iu":
+        if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
+            arr = arr.astype(np.int64)
+        else:
+            raise InputError(f"{name} must contain integers, got dtype {arr.dtype}")
+    arr = arr.astype(np.int64, copy=True)
+    bad = np.flatnonzero((arr < 0) | (arr >= upper))
+    if bad.size:
+        raise InputError(f"{name} has index {int(arr[bad[0]])} at position {int(bad[0])} "
+                         f"outside [0, {upper})")
+    return arr
+
+
+def _as_cost_array(value, name: str, length: int) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {value!r:.80}") from exc
+    if arr.ndim == 0 and length == 0:
+        arr = arr.reshape(0)
+    if arr.ndim != 1 or arr.shape[0] != length:
+        raise InputError(f"{name} must have shape ({length},), got {arr.shape}")
+    nan = np.flatnonzero(np.isnan(arr))
+    if nan.size:
+        raise InputError(f"{name} contains NaN at position {int(nan[0])}")
+    neg = np.flatnonzero(arr < 0)
+    if neg.size:
+        raise InputError(f"{name} must be >= 0, got {arr[neg[0]]} at position {int(neg[0])}")
+    return arr
+
+
+def check_candidates(n_left: int, n_right: int, left_idx, right_idx, cost,
+                     names=("left_idx", "right_idx", "cost")):
+    """Validate a candidate list and return ``(left_idx, right_idx, cost)`` as fresh arrays.
+
+    Raises :class:`~fitmatch.errors.InputError` for indices out of range, duplicate pairs,
+    negative or NaN costs, or mismatched lengths.  ``+inf`` costs are allowed (never matched).
+
+    Examples
+    --------
+    >>> check_candidates(2, 2, [0, 1], [1, 1], [0.5, 2.0])[2]
+    array([0.5, 2. ])
+    """
+    li = _as_index_array(left_idx, names[0], n_left)
+    ri = _as_index_array(right_idx, names[1], n_right)
+    if li.shape != ri.shape:
+        raise InputError(f"{names[0]} and {names[1]} must have the same length, "
+                         f"got {li.shape[0]} and {ri.shape[0]}")
+    c = _as_cost_array(cost, names[2], li.shape[0])
+    if li.size:
+        key = li * max(n_right, 1) + ri
+        order = np.argsort(key, kind="stable")
+        dup = np.flatnonzero(key[order][1:] == key[order][:-1])
+        if dup.size:
+            j = order[dup[0] + 1]
+            raise InputError(f"duplicate candidate pair ({int(li[j])}, {int(ri[j])}) "
+                             f"in {names[0]}/{names[1]} at position {int(j)}")
+    return li, ri, c
+
+
+# ----------------------------------------------------------------------------------------
+# public class
+# ----------------------------------------------------------------------------------------
+
+class SparseAssignment:
+    """Exact sparse assignment with outlier model and dummy features, with flow recycling.
+
+    Parameters
+    ----------
+    n_left, n_right : int
+        Numbers of left and right features (either may be 0).
+    left_idx, right_idx : array_like of int, shape (E,)
+        Candidate pairs ``(left_idx[k], right_idx[k])``; no pair may repeat.
+    cost : array_like of float, shape (E,)
+        ``D_pq >= 0`` of each candidate (``+inf`` allowed: never matched).  Pairs with
+        ``D_pq >= outlier_cost`` are dropped: they can never beat the outlier model.
+    outlier_cost : float
+        ``T > 0``: the cost of a feature going to the outlier model (and of a dummy feature).
+
+    Notes
+    -----
+    ``solve()`` returns the optimum of the paper's balanced problem,
+    ``sum of matched D_pq + T * (max(n_left, n_right) - number matched)``, equal to the optimal
+    ``linear_sum_assignment`` cost of the dense square matrix padded with dummies whose entries
+    are ``min(D_pq, T)`` for candidates and ``T`` elsewhere.  After ``update_left`` /
+    ``update_right`` the next ``solve()`` recycles the previous flow and potentials: only the
+    changed features' flow is cancelled and re-augmented.  All indices refer to the caller's
+    original numbering; inputs are copied.  The state (flow + potentials) satisfies
+    reduced-cost optimality after every ``solve()``; :meth:`dual_violation` measures it.
+
+    Examples
+    --------
+    >>> a = SparseAssignment(3, 2, [0, 0, 1, 2], [0, 1, 1, 1], [1.0, 2.0, 0.5, 3.0],
+    ...                      outlier_cost=4.0)
+    >>> a.solve()        # 0->0 (1.0) + 1->1 (0.5) + left 2 is an outlier (4.0)
+    5.5
+    >>> a.match_left.tolist()
+    [0, 1, -1]
+    >>> a.update_left(1, [], [])           # feature 1 loses its candidates
+    >>> a.solve()        # 0->0 (1.0) + 2->1 (3.0) + left 1 is an outlier (4.0)
+    8.0
+    >>> a.match_right.tolist()
+    [0, 2]
+    """
+
+    def __init__(self, n_left, n_right, left_idx, right_idx, cost, outlier_cost):
+        nl = positive_int(n_left, "n_left", minimum=0)
+        nr = positive_int(n_right, "n_right", minimum=0)
+        T = positive_float(outlier_cost, "outlier_cost")
+        li, ri, c = check_candidates(nl, nr, left_idx, right_idx, cost)
+        self.n_left, self.n_right, self.outlier_cost = nl, nr, T
+        keep = c < T
+        li, ri, c = li[keep], ri[keep], c[keep]
+        # row-major storage with per-row capacity (slack regions, relocated when they grow)
+        order = np.lexsort((ri, li))
+        li, ri, c = li[order], ri[order], c[order]
+        r_len = np.bincount(li, minlength=nl).astype(np.int64)
+        r_cap = r_len + 2
+        r_start = np.zeros(nl, dtype=np.int64)
+        if nl:
+            r_start[1:] = np.cumsum(r_cap)[:-1]
+        size = int(r_cap.sum())
+        self._r_col = np.zeros(max(size + size // 2, 16), dtype=np.int32)
+        self._r_cost = np.zeros(self._r_col.shape[0], dtype=np.float64)
+        if li.size:
+            slot = r_start[li] + (np.arange(li.size) - np.repeat(np.cumsum(r_len) - r_len, r_len))
+            self._r_col[slot] = ri
+            self._r_cost[slot] = c
+        self._r_start, self._r_len, self._r_cap = r_start, r_len, r_cap
+        self._r_top = np.array([size], dtype=np.int64)
+        # column-major adjacency (row ids only), for update_right
+        corder = np.argsort(ri, kind="stable")
+        c_len = np.bincount(ri, minlength=nr).astype(np.int64)
+        c_cap = c_len + 2
+        c_start = np.zeros(nr, dtype=np.int64)
+        if nr:
+            c_start[1:] = np.cumsum(c_cap)[:-1]
+        csize = int(c_cap.sum())
+        self._c_row = np.zeros(max(csize + csize // 2, 16), dtype=np.int32)
+        if li.size:
+            rs = ri[corder]
+            slot = c_start[rs] + (np.arange(rs.size) - np.repeat(np.cumsum(c_len) - c_len, c_len))
+            self._c_row[slot] = li[corder]
+        self._c_start, self._c_len, self._c_cap = c_start, c_len, c_cap
+        self._c_top = np.array([csize], dtype=np.int64)
+        # flow state, potentials and Dijkstra work arrays
+        N = nl + nr + 1
+        self._row_to = np.full(nl, -2, dtype=np.int64)
+        self._match_cost = np.zeros(nl, dtype=np.float64)
+        self._col_from = np.full(nr, -1, dtype=np.int64)
+        self._col_sat = np.zeros(nr, dtype=np.bool_)
+        self._pi = np.zeros(N, dtype=np.float64)
+        self._t_bal = np.array([-nl], dtype=np.int64)
+        self._dist = np.full(N, np.inf)
+        self._pred = np.full(N, -1, dtype=np.int64)
+        self._pred_cost = np.zeros(N, dtype=np.float64)
+        self._state = np.zeros(N, dtype=np.int8)
+        self._heap = np.zeros(N, dtype=np.int64)
+        self._pos = np.full(N, -1, dtype=np.int64)
+        self._touched = np.zeros(N, dtype=np.int64)
+        self._solved = False
+        self._cost = None
+        self.last_stats = {}
+
+    # -- properties -------------------------------------------------------------------
+    @property
+    def n_edges(self) -> int:
+        """Number of stored candidate edges (those with cost < outlier_cost)."""
+        return int(self._r_len.sum())
+
+    @property
+    def match_left(self) -> np.ndarray:
+        """int array (n_left,): matched right index, or -1 (outlier / matched to a dummy)."""
+        self._require_solved("match_left")
+        out = self._row_to.copy()
+        out[out < 0] = -1
+        return out
+
+    @property
+    def match_right(self) -> np.ndarray:
+        """int array (n_right,): matched left index, or -1."""
+        self._require_solved("match_right")
+        return self._col_from.copy()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the instance (edge storage, state and work arrays)."""
+        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))
+
+    def _require_solved(self, what):
+        if not self._solved or self._cost is None:
+            raise InputError(f"{what} is only available after solve()")
+
+    # -- updates ----------------------------------------------------------------------
+    def _ensure_row_space(self, extra: int):
+        need = int(self._r_top[0]) + extra
+        if need > self._r_col.shape[0]:
+            garbage = int(self._r_top[0] - self._r_cap.sum())
+            if garbage > self._r_cap.sum():
+                self._compact_rows()
+                need = int(self._r_top[0]) + extra
+            if need > self._r_col.shape[0]:
+                new = max(need, 2 * self._r_col.shape[0])
+                self._r_col = np.concatenate([self._r_col, np.zeros(new - self._r_col.shape[0], np.int32)])
+                self._r_cost = np.concatenate([self._r_cost, np.zeros(new - self._r_cost.shape[0])])
+
+    def _ensure_col_space(self, extra: int):
+        need = int(self._c_top[0]) + extra
+        if need > self._c_row.shape[0]:
+            garbage = int(self._c_top[0] - self._c_cap.sum())
+            if garbage > self._c_cap.sum():
+                self._compact_cols()
+                need = int(self._c_top[0]) + extra
+            if need > self._c_row.shape[0]:
+                new = max(need, 2 * self._c_row.shape[0])
+                self._c_row = np.concatenate([self._c_row, np.zeros(new - self._c_row.shape[0], np.int32)])
+
+    def _compact_rows(self):
+        cap = self._r_len + 2
+        start = np.zeros_like(self._r_start)
+        if cap.size:
+            start[1:] = np.cumsum(cap)[:-1]
+        col = np.zeros(max(int(cap.sum()) * 3 // 2, 16), np.int32)
+        cost = np.zeros(col.shape[0])
+        for p in range(self.n_left):
+            s, m = self._r_start[p], self._r_len[p]
+            col[start[p]:start[p] + m] = self._r_col[s:s + m]
+            cost[start[p]:start[p] + m] = self._r_cost[s:s + m]
+        self._r_col, self._r_cost, self._r_start, self._r_cap = col, cost, start, cap
+        self._r_top[0] = int(cap.sum())
+
+    def _compact_cols(self):
+        cap = self._c_len + 2
+        start = np.zeros_like(self._c_start)
+        if cap.size:
+            start[1:] = np.cumsum(cap)[:-1]
+        row = np.zeros(max(int(cap.sum()) * 3 // 2, 16), np.int32)
+        for q in range(self.n_right):
+            s, m = self._c_start[q], self._c_len[q]
+            row[start[q]:start[q] + m] = self._c_row[s:s + m]
+        self._c_row, self._c_start, self._c_cap = row, start, cap
+        self._c_top[0] = int(cap.sum())
+
+    def _state_args(self):
+        return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal)
+
+    def _store_args(self):
+        return (self._r_start, self._r_len, self._r_cap, self._r_col, self._r_cost, self._r_top,
+                self._c_start, self._c_len, self._c_cap, self._c_row, self._c_top)
+
+    def update_left(self, p, right_idx, cost) -> None:
+        """Replace left feature ``p``'s candidate pairs by ``(p, right_idx[k])`` with ``cost[k]``.
+
+        The next :meth:`solve` recycles the flow: only ``p``'s unit is re-routed.
+        """
+        p = self._check_feature(p, "p", self.n_left)
+        self.update_left_many([p], [0, len(np.atleast_1d(right_idx))], right_idx, cost)
+
+    def update_left_many(self, rows, ptr, right_idx, cost) -> None:
+        """Replace the candidates of several left features at once (CSR layout).
+
+        Row ``rows[i]`` gets ``right_idx[ptr[i]:ptr[i+1]]`` with ``cost[ptr[i]:ptr[i+1]]``.
+        Equivalent to calling :meth:`update_left` for each row, in order.
+        """
+        rows = _as_index_array(rows, "rows", self.n_left) if len(np.atleast_1d(rows)) else np.zeros(0, np.int64)
+        ptr, ri, c = self._check_csr(rows, ptr, right_idx, cost, self.n_right, "right_idx")
+        self._apply(_update_rows, rows, ptr, ri, c, by_row=True)
+
+    def update_right(self, q, left_idx, cost) -> None:
+        """Replace right feature ``q``'s candidate pairs by ``(left_idx[k], q)`` with ``cost[k]``."""
+        q = self._check_feature(q, "q", self.n_right)
+        self.update_right_many([q], [0, len(np.atleast_1d(left_idx))], left_idx, cost)
+
+    def update_right_many(self, cols, ptr, left_idx, cost) -> None:
+        """Replace the candidates of several right features at once (CSR layout)."""
+        cols = _as_index_array(cols, "cols", self.n_right) if len(np.atleast_1d(cols)) else np.zeros(0, np.int64)
+        ptr, li, c = self._check_csr(cols, ptr, left_idx, cost, self.n_left, "left_idx")
+        self._apply(_update_cols, cols, ptr, li, c, by_row=False)
+
+    def _check_feature(self, idx, name, upper):
+        if isinstance(idx, bool) or not isinstance(idx, (int, np.integer)):
+            raise InputError(f"{name} must be an integer feature index, got {idx!r}")
+        if not 0 <= int(idx) < upper:
+            raise InputError(f"{name}={int(idx)} is not a feature: must be in [0, {upper})")
+        return int(idx)
+
+    def _check_csr(self, owners, ptr, idx, cost, upper, name):
+        ptr = np.asarray(ptr, dtype=np.int64)
+        if ptr.shape != (owners.shape[0] + 1,) or ptr[0] != 0 or np.any(np.diff(ptr) < 0):
+            raise InputError(f"ptr must be non-decreasing of length {owners.shape[0] + 1} starting at 0")
+        ii = _as_index_array(np.atleast_1d(idx), name, upper)
+        if ii.shape[0] != ptr[-1]:
+            raise InputError(f"{name} must have length {int(ptr[-1])}, got {ii.shape[0]}")
+        c = _as_cost_array(np.atleast_1d(cost), "cost", ii.shape[0])
+        if len(np.unique(owners)) != owners.shape[0]:
+            raise InputError(f"features updated together must be distinct, got {owners.tolist()!r:.80}")
+        # duplicates within an owner, and drop costs >= T
+        owner_of = np.repeat(np.arange(owners.shape[0]), np.diff(ptr))
+        if ii.size:
+            key = owner_of * max(upper, 1) + ii
+            srt = np.sort(key)
+            d = np.flatnonzero(srt[1:] == srt[:-1])
+            if d.size:
+                k = int(srt[d[0]])
+                raise InputError(f"duplicate {name} {k % max(upper, 1)} for feature "
+                                 f"{int(owners[k // max(upper, 1)])}")
+        keep = c < self.outlier_cost
+        if not np.all(keep):
+            ii, c, owner_of = ii[keep], c[keep], owner_of[keep]
+            ptr = np.concatenate([[0], np.cumsum(np.bincount(owner_of, minlength=owners.shape[0]))])
+        return ptr.astype(np.int64), ii, c
+
+    def _apply(self, kernel, owners, ptr, idx, cost, by_row):
+        if owners.shape[0] == 0:
+            return
+        counts = np.diff(ptr)
+        # worst case of the region relocations the kernel may do (geometric growth)
+        other_cap = self._c_cap if by_row else self._r_cap
+        if idx.size:
+            uniq, k = np.unique(idx, return_counts=True)
+            other = int((4 * (other_cap[uniq] + k) + 4).sum())
+        else:
+            other = 0
+        if by_row:
+            self._ensure_row_space(int((2 * counts).sum()))
+            self._ensure_col_space(other)
+        else:
+            self._ensure_col_space(int((2 * counts).sum()))
+            self._ensure_row_space(other)
+        kernel(owners, ptr, idx.astype(np.int32), cost, self.n_left, self.n_right, self.outlier_cost,
+               self._solved, *self._store_args(), *self._state_args())
+        self._cost = None
+
+    # -- solving ----------------------------------------------------------------------
+    def solve(self, cold: bool = False) -> float:
+        """Solve (or re-solve after updates) and return the balanced optimal cost.
+
+        Parameters
+        ----------
+        cold : bool
+            Discard the previous flow and potentials and solve from scratch.
+        """
+        nl, nr, T = self.n_left, self.n_right, self.outlier_cost
+        if cold or not self._solved:
+            self._row_to[:] = -2
+            self._col_from[:] = -1
+            self._col_sat[:] = False
+            self._pi[:] = 0.0
+            self._t_bal[0] = -nl
+            self._solved = True
+        sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
+        n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                  self._r_cost, *self._state_args(), self._dist, self._pred,
+                                  self._pred_cost, self._state, self._heap, self._pos, self._touched)
+        if n_aug < 0:  # pragma: no cover - impossible: the bypass always reaches t
+            from fitmatch.errors import SolverError
+            raise SolverError("assignment: an excess found no deficit (internal error)")
+        # keep potentials small: a constant shift changes no reduced cost
+        self._pi -= self._pi[nl + nr]
+        matched = self._row_to >= 0
+        m = int(matched.sum())
+        self._cost = float(self._match_cost[matched].sum() + T * (max(nl, nr) - m))
+        self.last_stats = {"augmentations": int(n_aug), "scanned_nodes": int(scanned),
+                           "sources": int(sources.shape[0])}
+        return self._cost
+
+    def dual_violation(self) -> float:
+        """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
+
+        Examples
+        --------
+        >>> a = SparseAssignment(2, 2, [0, 1], [1, 0], [1.0, 1.0], outlier_cost=3.0)
+        >>> _ = a.solve(); a.dual_violation() <= 1e-12
+        True
+        """
+        self._require_solved("dual_violation")
+        return -float(_dual_violation(self.n_left, self.n_right, self.outlier_cost, self._r_start,
+                                      self._r_len, self._r_col, self._r_cost, self._row_to,
+                                      self._match_cost, self._col_from, self._col_sat, self._pi))
+
+    def candidates(self):
+        """Current candidate list as ``(left_idx, right_idx, cost)`` (stored edges only)."""
+        rows = np.repeat(np.arange(self.n_left), self._r_len)
+        idx = np.concatenate([np.arange(s, s + m) for s, m in zip(self._r_start, self._r_len)]) \
+            if self.n_left else np.zeros(0, np.int64)
+        idx = idx.astype(np.int64)
+        return rows, self._r_col[idx].astype(np.int64), self._r_cost[idx].copy()
