@@ -98,19 +98,168 @@ def _heap_pop(heap, pos, size, dist):
 
 
 @njit(cache=True)
+def _mh_sift_up(h, tpos, i, pi):
+    v = h[i]
+    while i > 0:
+        parent = (i - 1) >> 1
+        u = h[parent]
+        if pi[u] >= pi[v]:
+            break
+        h[i] = u
+        tpos[u] = i
+        i = parent
+    h[i] = v
+    tpos[v] = i
+
+
+@njit(cache=True)
+def _mh_sift_down(h, tpos, i, size, pi):
+    v = h[i]
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and pi[h[child + 1]] > pi[h[child]]:
+            child += 1
+        u = h[child]
+        if pi[u] <= pi[v]:
+            break
+        h[i] = u
+        tpos[u] = i
+        i = child
+    h[i] = v
+    tpos[v] = i
+
+
+@njit(cache=True)
+def _mh_insert(h, hsz, which, tpos, v, pi):
+    """Insert node v in max-heap h (keyed by pi) if absent."""
+    if tpos[v] >= 0:
+        return
+    i = hsz[which]
+    h[i] = v
+    tpos[v] = i
+    hsz[which] = i + 1
+    _mh_sift_up(h, tpos, i, pi)
+
+
+@njit(cache=True)
+def _mh_remove(h, hsz, which, tpos, v, pi):
+    i = tpos[v]
+    if i < 0:
+        return
+    last = hsz[which] - 1
+    hsz[which] = last
+    tpos[v] = -1
+    if i < last:
+        u = h[last]
+        h[i] = u
+        tpos[u] = i
+        _mh_sift_up(h, tpos, i, pi)
+        _mh_sift_down(h, tpos, tpos[u], last, pi)
+
+
+@njit(cache=True)
+def _mh_fix(h, hsz, which, tpos, v, pi):
+    i = tpos[v]
+    if i < 0:
+        return
+    _mh_sift_up(h, tpos, i, pi)
+    _mh_sift_down(h, tpos, tpos[v], hsz[which], pi)
+
+
+@njit(cache=True)
+def _aux_push(akey, aref, asz, key, ref):
+    i = asz
+    while i > 0:
+        parent = (i - 1) >> 1
+        if akey[parent] <= key:
+            break
+        akey[i] = akey[parent]
+        aref[i] = aref[parent]
+        i = parent
+    akey[i] = key
+    aref[i] = ref
+    return asz + 1
+
+
+@njit(cache=True)
+def _aux_pop(akey, aref, asz):
+    ref = aref[0]
+    asz -= 1
+    if asz > 0:
+        key = akey[asz]
+        r = aref[asz]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= asz:
+                break
+            if child + 1 < asz and akey[child + 1] < akey[child]:
+                child += 1
+            if akey[child] >= key:
+                break
+            akey[i] = akey[child]
+            aref[i] = aref[child]
+            i = child
+        akey[i] = key
+        aref[i] = r
+    return ref, asz
+
+
+@njit(cache=True)
+def _t_arc(ref, nl, T, pi, hc, hr, t):
+    """Head node and reduced cost of the sink arc encoded by ref = 2 * heap index + which."""
+    i = ref >> 1
+    if ref & 1:
+        w = hr[i]
+        rc = -T + pi[t] - pi[w]
+    else:
+        w = hc[i]
+        rc = pi[t] - pi[w]
+    if rc < 0.0:
+        rc = 0.0
+    return w, rc
+
+
+@njit(cache=True)
+def _relax(w, nd, u, c, dist, pred, pred_cost, state, heap, pos, size, touched, n_touched):
+    if state[w] == 0:
+        state[w] = 1
+        touched[n_touched] = w
+        n_touched += 1
+        dist[w] = nd
+        pred[w] = u
+        pred_cost[w] = c
+        size = _heap_push(heap, pos, size, dist, w)
+    elif state[w] == 1 and nd < dist[w]:
+        dist[w] = nd
+        pred[w] = u
+        pred_cost[w] = c
+        size = _heap_push(heap, pos, size, dist, w)
+    return size, n_touched
+
+
+@njit(cache=True)
 def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal,
-                 dist, pred, pred_cost, state, heap, pos, touched):
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                 dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
     """One Dijkstra from ``source`` to the nearest deficit node, then augment.
 
-    Nodes: rows 0..nl-1, columns nl..nl+nr-1, sink t = nl+nr.  ``row_to[p]``: column of p's
-    unit (>= 0), -1 bypass to t, -2 no out-flow (excess).  ``col_from[q]``: row sending into q
+    Nodes: rows 0..nl-1, columns nl..nl+nr-1, sink t = nl+nr, and a cursor node nl+nr+1
+    standing for the not yet relaxed out-arcs of t.  ``row_to[p]``: column of p's unit
+    (>= 0), -1 bypass to t, -2 no out-flow (excess).  ``col_from[q]``: row sending into q
     or -1; ``col_sat[q]``: unit on q -> t.  ``t_bal[0]``: inflow of t minus n_left.
+    The out-arcs of t (t -> q for saturated q, t -> p for bypass rows) have reduced costs
+    ordered by pi(q) and pi(p); the max-heaps ``hc`` / ``hr`` hold them so that t's arcs are
+    relaxed lazily in increasing reduced cost (the cursor), never all n at once.
     Returns (number of scanned nodes, target).
     """
     t = nl + nr
+    cur_node = t + 1
     n_touched = 0
     size = 0
+    asz = 0
     dist[source] = 0.0
     pred[source] = -1
     state[source] = 1
@@ -118,8 +267,36 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     n_touched += 1
     size = _heap_push(heap, pos, size, dist, source)
     target = -1
+    dt = 0.0
+    best_def = -1          # nearest deficit relaxed so far (ties resolved in its favour)
+    best_d = _INF
     while size > 0:
+        if best_def >= 0 and dist[heap[0]] >= best_d:
+            target = best_def
+            state[target] = 2
+            break
         v, size = _heap_pop(heap, pos, size, dist)
+        if v == cur_node:
+            # next out-arc of t in increasing reduced cost
+            ref, asz = _aux_pop(akey, aref, asz)
+            w, rc = _t_arc(ref, nl, T, pi, hc, hr, t)
+            size, n_touched = _relax(w, dt + rc, t, 0.0, dist, pred, pred_cost, state,
+                                     heap, pos, size, touched, n_touched)
+            if w >= nl and dist[w] < best_d and col_sat[w - nl] and col_from[w - nl] < 0:
+                best_def = w
+                best_d = dist[w]
+            i = ref >> 1
+            which = ref & 1
+            hs = hsz[which]
+            for ch in (2 * i + 1, 2 * i + 2):
+                if ch < hs:
+                    cref = 2 * ch + which
+                    _, crc = _t_arc(cref, nl, T, pi, hc, hr, t)
+                    asz = _aux_push(akey, aref, asz, dt + crc, cref)
+            if asz > 0:
+                dist[cur_node] = akey[0]
+                size = _heap_push(heap, pos, size, dist, cur_node)
+            continue
         state[v] = 2
         dv = dist[v]
         if v < nl:
@@ -137,36 +314,20 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                 rc = c + pi[p] - pi[w]
                 if rc < 0.0:
                     rc = 0.0
-                nd = dv + rc
-                if state[w] == 0:
-                    state[w] = 1
-                    touched[n_touched] = w
-                    n_touched += 1
-                    dist[w] = nd
-                    pred[w] = p
-                    pred_cost[w] = c
-                    size = _heap_push(heap, pos, size, dist, w)
-                elif nd < dist[w]:
-                    dist[w] = nd
-                    pred[w] = p
-                    pred_cost[w] = c
-                    size = _heap_push(heap, pos, size, dist, w)
+                size, n_touched = _relax(w, dv + rc, p, c, dist, pred, pred_cost, state,
+                                         heap, pos, size, touched, n_touched)
+                if dist[w] < best_d and col_sat[q] and col_from[q] < 0:
+                    best_def = w
+                    best_d = dist[w]
             if cur != -1 and state[t] != 2:
                 rc = T + pi[p] - pi[t]
                 if rc < 0.0:
                     rc = 0.0
-                nd = dv + rc
-                if state[t] == 0:
-                    state[t] = 1
-                    touched[n_touched] = t
-                    n_touched += 1
-                    dist[t] = nd
-                    pred[t] = p
-                    size = _heap_push(heap, pos, size, dist, t)
-                elif nd < dist[t]:
-                    dist[t] = nd
-                    pred[t] = p
-                    size = _heap_push(heap, pos, size, dist, t)
+                size, n_touched = _relax(t, dv + rc, p, T, dist, pred, pred_cost, state,
+                                         heap, pos, size, touched, n_touched)
+                if t_bal[0] < 0 and dist[t] < best_d:
+                    best_def = t
+                    best_d = dist[t]
         elif v < t:
             q = v - nl
             if col_sat[q] and col_from[q] < 0:
@@ -177,82 +338,39 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                 rc = -match_cost[p] + pi[v] - pi[p]
                 if rc < 0.0:
                     rc = 0.0
-                nd = dv + rc
-                if state[p] == 0:
-                    state[p] = 1
-                    touched[n_touched] = p
-                    n_touched += 1
-                    dist[p] = nd
-                    pred[p] = v
-                    size = _heap_push(heap, pos, size, dist, p)
-                elif nd < dist[p]:
-                    dist[p] = nd
-                    pred[p] = v
-                    size = _heap_push(heap, pos, size, dist, p)
+                size, n_touched = _relax(p, dv + rc, v, 0.0, dist, pred, pred_cost, state,
+                                         heap, pos, size, touched, n_touched)
             if not col_sat[q] and state[t] != 2:
                 rc = pi[v] - pi[t]
                 if rc < 0.0:
                     rc = 0.0
-                nd = dv + rc
-                if state[t] == 0:
-                    state[t] = 1
-                    touched[n_touched] = t
-                    n_touched += 1
-                    dist[t] = nd
-                    pred[t] = v
-                    size = _heap_push(heap, pos, size, dist, t)
-                elif nd < dist[t]:
-                    dist[t] = nd
-                    pred[t] = v
-                    size = _heap_push(heap, pos, size, dist, t)
+                size, n_touched = _relax(t, dv + rc, v, 0.0, dist, pred, pred_cost, state,
+                                         heap, pos, size, touched, n_touched)
+                if t_bal[0] < 0 and dist[t] < best_d:
+                    best_def = t
+                    best_d = dist[t]
         else:
             if t_bal[0] < 0:
                 target = v
                 break
-            # expand the sink: reverse arcs t -> q (saturated q -> t) and t -> p (bypass)
-            for q in range(nr):
-                if not col_sat[q]:
-                    continue
-                w = nl + q
-                if state[w] == 2:
-                    continue
-                rc = pi[t] - pi[w]
-                if rc < 0.0:
-                    rc = 0.0
-                nd = dv + rc
-                if state[w] == 0:
-                    state[w] = 1
-                    touched[n_touched] = w
-                    n_touched += 1
-                    dist[w] = nd
-                    pred[w] = t
-                    size = _heap_push(heap, pos, size, dist, w)
-                elif nd < dist[w]:
-                    dist[w] = nd
-                    pred[w] = t
-                    size = _heap_push(heap, pos, size, dist, w)
-            for p in range(nl):
-                if row_to[p] != -1 or state[p] == 2:
-                    continue
-                rc = -T + pi[t] - pi[p]
-                if rc < 0.0:
-                    rc = 0.0
-                nd = dv + rc
-                if state[p] == 0:
-                    state[p] = 1
-                    touched[n_touched] = p
-                    n_touched += 1
-                    dist[p] = nd
-                    pred[p] = t
-                    size = _heap_push(heap, pos, size, dist, p)
-                elif nd < dist[p]:
-                    dist[p] = nd
-                    pred[p] = t
-                    size = _heap_push(heap, pos, size, dist, p)
+            dt = dv
+            for which in range(2):
+                if hsz[which] > 0:
+                    _, rc = _t_arc(which, nl, T, pi, hc, hr, t)
+                    asz = _aux_push(akey, aref, asz, dt + rc, which)
+            if asz > 0:
+                state[cur_node] = 1
+                dist[cur_node] = akey[0]
+                size = _heap_push(heap, pos, size, dist, cur_node)
 
+    if target < 0 and best_def >= 0:
+        target = best_def
+        state[target] = 2
     # empty the heap
     for i in range(size):
         pos[heap[i]] = -1
+    state[cur_node] = 0
+    dist[cur_node] = _INF
     if target < 0:
         for i in range(n_touched):
             v = touched[i]
@@ -266,6 +384,13 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
         v = touched[i]
         if state[v] == 2:
             pi[v] += dist[v] - D
+    for i in range(n_touched):
+        v = touched[i]
+        if state[v] == 2 and v != t and tpos[v] >= 0:
+            if v < nl:
+                _mh_fix(hr, hsz, 1, tpos, v, pi)
+            else:
+                _mh_fix(hc, hsz, 0, tpos, v, pi)
 
     # augment along the predecessor path, from the target back to the source
     v = target
@@ -280,6 +405,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
             else:                # forward bypass p -> t
                 row_to[u] = -1
                 match_cost[u] = T
+                _mh_insert(hr, hsz, 1, tpos, u, pi)
         elif u < t:
             q = u - nl
             if v < nl:           # reverse q -> p: cancel p -> q
@@ -289,12 +415,15 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                     row_to[v] = -2
             else:                # forward q -> t
                 col_sat[q] = True
+                _mh_insert(hc, hsz, 0, tpos, u, pi)
         else:
             if v < nl:           # reverse t -> p: cancel bypass of p
                 if row_to[v] == -1:
                     row_to[v] = -2
+                _mh_remove(hr, hsz, 1, tpos, v, pi)
             else:                # reverse t -> q: cancel q -> t
                 col_sat[v - nl] = False
+                _mh_remove(hc, hsz, 0, tpos, v, pi)
         v = u
     if source == t:
         t_bal[0] -= 1
@@ -310,8 +439,8 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
 
 @njit(cache=True)
 def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
-             row_to, match_cost, col_from, col_sat, pi, t_bal,
-             dist, pred, pred_cost, state, heap, pos, touched):
+             row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+             dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
     """Augment from every excess row in ``sources`` and then from t while t has excess.
 
     Returns (augmentations, scanned nodes) or (-1, ...) if some excess found no deficit.
@@ -323,8 +452,8 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
         if row_to[s] != -2:
             continue
         k, tgt = _augment_one(s, nl, nr, T, r_start, r_len, r_col, r_cost,
-                              row_to, match_cost, col_from, col_sat, pi, t_bal,
-                              dist, pred, pred_cost, state, heap, pos, touched)
+                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
         scanned += k
         if tgt < 0:
             return -1, scanned
@@ -332,24 +461,13 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
     t = nl + nr
     while t_bal[0] > 0:
         k, tgt = _augment_one(t, nl, nr, T, r_start, r_len, r_col, r_cost,
-                              row_to, match_cost, col_from, col_sat, pi, t_bal,
-                              dist, pred, pred_cost, state, heap, pos, touched)
+                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
         scanned += k
         if tgt < 0:
             return -1, scanned
         n_aug += 1
     return n_aug, scanned
-
-
-@njit(cache=True)
-def _remove_from_region(start, length, arr, value):
-    """Swap-remove ``value`` from arr[start:start+length]; returns new length."""
-    for k in range(start, start + length):
-        if arr[k] == value:
-            last = start + length - 1
-            arr[k] = arr[last]
-            return length - 1, k, last
-    return length, -1, -1
 
 
 @njit(cache=True)
@@ -436,42 +554,95 @@ def _set_col(q, rows, costs, r_start, r_len, r_cap, r_col, r_cost, r_top,
 
 
 @njit(cache=True)
+def _in_bound(q, nl, nr, pi, r_start, r_len, r_col, r_cost, c_start, c_len, c_row, skip):
+    """min(pi(t), min over rows i != skip with arc i -> q of pi(i) + c(i, q))."""
+    t = nl + nr
+    low = pi[t]
+    cs = c_start[q]
+    for j in range(cs, cs + c_len[q]):
+        i = c_row[j]
+        if i == skip:
+            continue
+        s = r_start[i]
+        for k in range(s, s + r_len[i]):
+            if r_col[k] == q:
+                val = pi[i] + r_cost[k]
+                if val < low:
+                    low = val
+                break
+    return low
+
+
+@njit(cache=True)
 def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
                  r_start, r_len, r_cap, r_col, r_cost, r_top,
                  c_start, c_len, c_cap, c_row, c_top,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal):
-    """Replace the candidates of rows[i] by cols/costs[ptr[i]:ptr[i+1]], cancelling their
-    flow and repairing their potentials (left-side flow recycling)."""
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos):
+    """Replace the candidates of rows[i] by cols/costs[ptr[i]:ptr[i+1]] and restore
+    reduced-cost optimality of the pseudo-flow (left-side flow recycling).
+
+    If p's current unit can stay (its arc still exists and some pi(p) makes every residual
+    arc at p non-negative) only pi(p) moves.  Otherwise the unit is cancelled: p becomes an
+    excess with no incoming residual arc, so pi(p) = max_w pi(w) - c(p, w) is feasible; its
+    old head (column q, or t for the bypass) becomes a deficit, and a deficit column has no
+    outgoing residual arc, so its potential is raised to the largest feasible value.
+    """
     t = nl + nr
     for i in range(rows.shape[0]):
         p = rows[i]
         a = ptr[i]
         b = ptr[i + 1]
-        if solved:
-            cur = row_to[p]
-            if cur >= 0:
-                col_from[cur] = -1      # q keeps its unit on q -> t: deficit at q
-            elif cur == -1:
-                t_bal[0] -= 1           # bypass cancelled: deficit at t
-            row_to[p] = -2              # excess at p
         _set_row(p, cols[a:b], costs[a:b], r_start, r_len, r_cap, r_col, r_cost, r_top,
                  c_start, c_len, c_cap, c_row, c_top)
-        if solved:
-            # p has no incoming residual arc: raise/lower pi(p) to the tightest feasible value
-            best = pi[t] - T
-            for k in range(a, b):
-                val = pi[nl + cols[k]] - costs[k]
-                if val > best:
-                    best = val
-            pi[p] = best
+        if not solved:
+            continue
+        cur = row_to[p]
+        # tightest lower bound on pi(p) from the forward arcs other than the flow arc
+        best = -_INF if cur == -1 else pi[t] - T
+        c_cur = -1.0
+        for k in range(a, b):
+            if cols[k] == cur:
+                c_cur = costs[k]
+                continue
+            val = pi[nl + cols[k]] - costs[k]
+            if val > best:
+                best = val
+        if cur == -1:
+            ub = pi[t] - T                  # reverse arc t -> p
+            if best <= ub:
+                pi[p] = ub
+                _mh_fix(hr, hsz, 1, tpos, p, pi)
+                continue
+            t_bal[0] -= 1                   # bypass cancelled: deficit at t
+            _mh_remove(hr, hsz, 1, tpos, p, pi)
+        elif cur >= 0:
+            if c_cur >= 0.0 and best <= pi[nl + cur] - c_cur:
+                pi[p] = pi[nl + cur] - c_cur   # reverse arc q -> p stays tight
+                match_cost[p] = c_cur
+                continue
+            col_from[cur] = -1              # q keeps its unit on q -> t: deficit at q
+        row_to[p] = -2                      # excess at p, no incoming residual arc
+        best = pi[t] - T
+        for k in range(a, b):
+            val = pi[nl + cols[k]] - costs[k]
+            if val > best:
+                best = val
+        pi[p] = best
+        if cur >= 0:
+            w = nl + cur
+            pi[w] = _in_bound(cur, nl, nr, pi, r_start, r_len, r_col, r_cost,
+                              c_start, c_len, c_row, -1)
+            _mh_fix(hc, hsz, 0, tpos, w, pi)
 
 
 @njit(cache=True)
 def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
                  r_start, r_len, r_cap, r_col, r_cost, r_top,
                  c_start, c_len, c_cap, c_row, c_top,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal):
-    """Right-side flow recycling: replace the candidates of columns qs[i]."""
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos):
+    """Right-side flow recycling: replace the candidates of columns qs[i] (see _update_rows;
+    a changed column keeps its unit if feasible, else becomes a deficit whose potential is
+    set to the largest feasible value, its old row an excess)."""
     t = nl + nr
     for i in range(qs.shape[0]):
         q = qs[i]
@@ -482,24 +653,40 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
         if not solved:
             continue
         w = nl + q
-        low = _INF
+        p = col_from[q]
+        low = pi[t]
+        c_cur = -1.0
         for k in range(a, b):
+            if rows[k] == p:
+                c_cur = costs[k]
+                continue
             val = pi[rows[k]] + costs[k]
             if val < low:
                 low = val
-        p = col_from[q]
         if p >= 0:
-            row_to[p] = -2              # excess at p
-            col_from[q] = -1            # deficit at q (q -> t stays saturated)
+            if c_cur >= 0.0 and pi[p] + c_cur <= low:
+                pi[w] = pi[p] + c_cur           # keep the unit p -> q -> t
+                match_cost[p] = c_cur
+                _mh_fix(hc, hsz, 0, tpos, w, pi)
+                continue
+            row_to[p] = -2                      # excess at p
+            col_from[q] = -1                    # deficit at q (q -> t stays saturated)
+            if c_cur >= 0.0 and pi[p] + c_cur < low:
+                low = pi[p] + c_cur
+            pi[w] = low
+            _mh_fix(hc, hsz, 0, tpos, w, pi)
         elif not col_sat[q]:
-            # free column: feasible iff pi(t) <= pi(q) <= low for some pi(q)
+            # free column: feasible iff pi(t) <= pi(q) <= min_i pi(i) + c(i, q)
             if low >= pi[t]:
                 pi[w] = pi[t]
                 continue
             col_sat[q] = True           # artificial unit on q -> t: excess at t, deficit at q
             t_bal[0] += 1
-        # q has no outgoing residual arc now
-        pi[w] = min(low, pi[t])
+            pi[w] = low
+            _mh_insert(hc, hsz, 0, tpos, w, pi)
+        else:                           # already a deficit: only in-arcs
+            pi[w] = low
+            _mh_fix(hc, hsz, 0, tpos, w, pi)
 
 
 @njit(cache=True)
@@ -692,7 +879,7 @@ class SparseAssignment:
         self._c_start, self._c_len, self._c_cap = c_start, c_len, c_cap
         self._c_top = np.array([csize], dtype=np.int64)
         # flow state, potentials and Dijkstra work arrays
-        N = nl + nr + 1
+        N = nl + nr + 2          # rows, columns, sink t, cursor over t's arcs
         self._row_to = np.full(nl, -2, dtype=np.int64)
         self._match_cost = np.zeros(nl, dtype=np.float64)
         self._col_from = np.full(nr, -1, dtype=np.int64)
@@ -706,6 +893,13 @@ class SparseAssignment:
         self._heap = np.zeros(N, dtype=np.int64)
         self._pos = np.full(N, -1, dtype=np.int64)
         self._touched = np.zeros(N, dtype=np.int64)
+        # max-heaps (by potential) of the sink's residual out-arcs: saturated columns, bypass rows
+        self._hc = np.zeros(nr, dtype=np.int64)
+        self._hr = np.zeros(nl, dtype=np.int64)
+        self._hsz = np.zeros(2, dtype=np.int64)
+        self._tpos = np.full(N, -1, dtype=np.int64)
+        self._akey = np.zeros(N + 2, dtype=np.float64)
+        self._aref = np.zeros(N + 2, dtype=np.int64)
         self._solved = False
         self._cost = None
         self.last_stats = {}
@@ -790,7 +984,8 @@ class SparseAssignment:
         self._c_top[0] = int(cap.sum())
 
     def _state_args(self):
-        return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal)
+        return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal,
+                self._hc, self._hr, self._hsz, self._tpos)
 
     def _store_args(self):
         return (self._r_start, self._r_len, self._r_cap, self._r_col, self._r_cost, self._r_top,
@@ -895,11 +1090,14 @@ class SparseAssignment:
             self._col_sat[:] = False
             self._pi[:] = 0.0
             self._t_bal[0] = -nl
+            self._hsz[:] = 0
+            self._tpos[:] = -1
             self._solved = True
         sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
         n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
                                   self._r_cost, *self._state_args(), self._dist, self._pred,
-                                  self._pred_cost, self._state, self._heap, self._pos, self._touched)
+                                  self._pred_cost, self._state, self._heap, self._pos, self._touched,
+                                  self._akey, self._aref)
         if n_aug < 0:  # pragma: no cover - impossible: the bypass always reaches t
             from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
