@@ -169,6 +169,7 @@ def test_recycling_sequences_match_cold_solves():
                 _random_update(rng, a, pairs, nl, nr, T)
             cost = a.solve()
             assert a.dual_violation() <= 1e-9
+            a._check_invariants()
             assert cost == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (trial, step)
             n_checks += 1
         cold = SparseAssignment(nl, nr, *map(np.array, zip(*pairs.keys())) if pairs else ([], []),

@@ -384,13 +384,11 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
         v = touched[i]
         if state[v] == 2:
             pi[v] += dist[v] - D
-    for i in range(n_touched):
-        v = touched[i]
-        if state[v] == 2 and v != t and tpos[v] >= 0:
-            if v < nl:
-                _mh_fix(hr, hsz, 1, tpos, v, pi)
-            else:
-                _mh_fix(hc, hsz, 0, tpos, v, pi)
+            if v != t and tpos[v] >= 0:     # one key change at a time keeps the heap valid
+                if v < nl:
+                    _mh_fix(hr, hsz, 1, tpos, v, pi)
+                else:
+                    _mh_fix(hc, hsz, 0, tpos, v, pi)
 
     # augment along the predecessor path, from the target back to the source
     v = target
@@ -1123,6 +1121,21 @@ class SparseAssignment:
         return -float(_dual_violation(self.n_left, self.n_right, self.outlier_cost, self._r_start,
                                       self._r_len, self._r_col, self._r_cost, self._row_to,
                                       self._match_cost, self._col_from, self._col_sat, self._pi))
+
+    def _check_invariants(self) -> None:
+        """Assert the internal bookkeeping (for tests): the sink's arc heaps hold exactly the
+        saturated columns / bypass rows and satisfy the max-heap property on potentials."""
+        nl = self.n_left
+        for which, h, members in ((0, self._hc, nl + np.flatnonzero(self._col_sat)),
+                                  (1, self._hr, np.flatnonzero(self._row_to == -1))):
+            size = int(self._hsz[which])
+            assert sorted(h[:size].tolist()) == sorted(members.tolist())
+            assert np.all(self._tpos[h[:size]] == np.arange(size))
+            keys = self._pi[h[:size]]
+            assert np.all(keys[(np.arange(1, size) - 1) // 2] >= keys[1:size])
+        matched = self._row_to >= 0
+        assert np.all(self._col_from[self._row_to[matched]] == np.flatnonzero(matched))
+        assert np.all(self._col_sat[self._row_to[matched]])
 
     def candidates(self):
         """Current candidate list as ``(left_idx, right_idx, cost)`` (stored edges only)."""
