@@ -167,7 +167,8 @@ def test_recycling_sequences_match_cold_solves():
         for step in range(50):
             for _ in range(int(rng.integers(1, 4))):   # 1-3 updates between solves
                 _random_update(rng, a, pairs, nl, nr, T)
-            cost = a.solve()
+            cost = a.solve(fallback=False)          # pure recycling, never a cold restart
+            assert not a.last_stats["cold"]
             assert a.dual_violation() <= 1e-9
             a._check_invariants()
             assert cost == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (trial, step)
@@ -194,11 +195,13 @@ def test_recycling_larger_instance_matches_cold():
             for key in [k for k in pairs if k[0] == p]:
                 del pairs[key]
             pairs.update({(int(p), int(q)): float(v) for q, v in zip(qs, cs)})
-        got = a.solve()
+        got = a.solve(fallback=bool(step % 2))
+        assert a.last_stats["cold"] == a.last_stats["fallback"]
+        a._check_invariants()
         keys = np.array(list(pairs.keys()))
         cold = SparseAssignment(nl, nr, keys[:, 0], keys[:, 1], list(pairs.values()), outlier_cost=T)
         assert got == pytest.approx(cold.solve(), abs=1e-8)
-        assert a.last_stats["sources"] <= len(rows)
+        assert a.last_stats["sources"] <= len(rows) or a.last_stats["fallback"]
 
 
 def test_update_many_equals_sequential_updates():

@@ -242,7 +242,7 @@ def _relax(w, nd, u, c, dist, pred, pred_cost, state, heap, pos, size, touched, 
 
 @njit(cache=True)
 def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
                  dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
     """One Dijkstra from ``source`` to the nearest deficit node, then augment.
 
@@ -354,6 +354,24 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                 target = v
                 break
             dt = dv
+            # deficit columns first (few; stale entries dropped): ties resolve towards them
+            j = 0
+            while j < dcnt[0]:
+                q = dlist[j]
+                if not (col_sat[q] and col_from[q] < 0):
+                    dcnt[0] -= 1
+                    dlist[j] = dlist[dcnt[0]]
+                    continue
+                w = nl + q
+                rc = pi[t] - pi[w]
+                if rc < 0.0:
+                    rc = 0.0
+                size, n_touched = _relax(w, dt + rc, t, 0.0, dist, pred, pred_cost, state,
+                                         heap, pos, size, touched, n_touched)
+                if dist[w] < best_d:
+                    best_def = w
+                    best_d = dist[w]
+                j += 1
             for which in range(2):
                 if hsz[which] > 0:
                     _, rc = _t_arc(which, nl, T, pi, hc, hr, t)
@@ -436,12 +454,49 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
 
 
 @njit(cache=True)
+def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos):
+    """Row reduction + greedy: pi(p) = -min(T, min_q c(p, q)), pi(q) = pi(t) = 0 is dual
+    feasible (every reduced cost >= 0); each row whose cheapest arc is tight to a free column
+    takes it, rows without candidates take the (tight) bypass.  The rest stay excess."""
+    t = nl + nr
+    pi[t] = 0.0
+    for q in range(nr):
+        pi[nl + q] = 0.0
+    for p in range(nl):
+        best = T
+        arg = -1
+        s = r_start[p]
+        for k in range(s, s + r_len[p]):
+            if r_cost[k] < best:
+                best = r_cost[k]
+                arg = k
+        pi[p] = -best
+        if arg < 0:
+            row_to[p] = -1
+            match_cost[p] = T
+            t_bal[0] += 1
+            _mh_insert(hr, hsz, 1, tpos, p, pi)
+            continue
+        q = r_col[arg]
+        if col_from[q] < 0 and not col_sat[q]:
+            row_to[p] = q
+            match_cost[p] = best
+            col_from[q] = p
+            col_sat[q] = True
+            t_bal[0] += 1
+            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+
+
+@njit(cache=True)
 def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
-             row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-             dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
+             row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
+             dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget):
     """Augment from every excess row in ``sources`` and then from t while t has excess.
 
-    Returns (augmentations, scanned nodes) or (-1, ...) if some excess found no deficit.
+    Returns (augmentations, scanned nodes); augmentations is -1 if some excess found no
+    deficit, -2 if more than ``budget`` nodes were scanned (the state is then a valid
+    pseudo-flow with optimal reduced costs, only not yet balanced).
     """
     n_aug = 0
     scanned = 0
@@ -450,22 +505,42 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
         if row_to[s] != -2:
             continue
         k, tgt = _augment_one(s, nl, nr, T, r_start, r_len, r_col, r_cost,
-                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
                               dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
         scanned += k
         if tgt < 0:
             return -1, scanned
         n_aug += 1
+        if scanned > budget:
+            return -2, scanned
     t = nl + nr
     while t_bal[0] > 0:
         k, tgt = _augment_one(t, nl, nr, T, r_start, r_len, r_col, r_cost,
-                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
                               dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
         scanned += k
         if tgt < 0:
             return -1, scanned
         n_aug += 1
+        if scanned > budget:
+            return -2, scanned
     return n_aug, scanned
+
+
+@njit(cache=True)
+def _dpush(dlist, dcnt, q, col_sat, col_from):
+    """Record column q as a deficit; compacts (drops stale / repeated entries) when full."""
+    if dcnt[0] == dlist.shape[0]:
+        live = np.unique(dlist[:dcnt[0]])
+        m = 0
+        for j in range(live.shape[0]):
+            c = live[j]
+            if col_sat[c] and col_from[c] < 0 and c != q:
+                dlist[m] = c
+                m += 1
+        dcnt[0] = m
+    dlist[dcnt[0]] = q
+    dcnt[0] += 1
 
 
 @njit(cache=True)
@@ -575,7 +650,7 @@ def _in_bound(q, nl, nr, pi, r_start, r_len, r_col, r_cost, c_start, c_len, c_ro
 def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
                  r_start, r_len, r_cap, r_col, r_cost, r_top,
                  c_start, c_len, c_cap, c_row, c_top,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos):
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt):
     """Replace the candidates of rows[i] by cols/costs[ptr[i]:ptr[i+1]] and restore
     reduced-cost optimality of the pseudo-flow (left-side flow recycling).
 
@@ -628,16 +703,26 @@ def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
         pi[p] = best
         if cur >= 0:
             w = nl + cur
-            pi[w] = _in_bound(cur, nl, nr, pi, r_start, r_len, r_col, r_cost,
-                              c_start, c_len, c_row, -1)
-            _mh_fix(hc, hsz, 0, tpos, w, pi)
+            low = _in_bound(cur, nl, nr, pi, r_start, r_len, r_col, r_cost,
+                            c_start, c_len, c_row, -1)
+            if low >= pi[t]:
+                # nobody would take q at price 0: free it (q -> t emptied) and move the
+                # deficit to t, which every excess reaches cheaply (bypass / free columns)
+                col_sat[cur] = False
+                _mh_remove(hc, hsz, 0, tpos, w, pi)
+                pi[w] = pi[t]
+                t_bal[0] -= 1
+            else:
+                _dpush(dlist, dcnt, cur, col_sat, col_from)
+                pi[w] = low
+                _mh_fix(hc, hsz, 0, tpos, w, pi)
 
 
 @njit(cache=True)
 def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
                  r_start, r_len, r_cap, r_col, r_cost, r_top,
                  c_start, c_len, c_cap, c_row, c_top,
-                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos):
+                 row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt):
     """Right-side flow recycling: replace the candidates of columns qs[i] (see _update_rows;
     a changed column keeps its unit if feasible, else becomes a deficit whose potential is
     set to the largest feasible value, its old row an excess)."""
@@ -668,11 +753,18 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
                 _mh_fix(hc, hsz, 0, tpos, w, pi)
                 continue
             row_to[p] = -2                      # excess at p
-            col_from[q] = -1                    # deficit at q (q -> t stays saturated)
+            col_from[q] = -1
             if c_cur >= 0.0 and pi[p] + c_cur < low:
                 low = pi[p] + c_cur
-            pi[w] = low
-            _mh_fix(hc, hsz, 0, tpos, w, pi)
+            if low >= pi[t]:                    # free q, deficit at t
+                col_sat[q] = False
+                _mh_remove(hc, hsz, 0, tpos, w, pi)
+                pi[w] = pi[t]
+                t_bal[0] -= 1
+            else:                               # deficit at q (q -> t stays saturated)
+                _dpush(dlist, dcnt, q, col_sat, col_from)
+                pi[w] = low
+                _mh_fix(hc, hsz, 0, tpos, w, pi)
         elif not col_sat[q]:
             # free column: feasible iff pi(t) <= pi(q) <= min_i pi(i) + c(i, q)
             if low >= pi[t]:
@@ -680,6 +772,7 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
                 continue
             col_sat[q] = True           # artificial unit on q -> t: excess at t, deficit at q
             t_bal[0] += 1
+            _dpush(dlist, dcnt, q, col_sat, col_from)
             pi[w] = low
             _mh_insert(hc, hsz, 0, tpos, w, pi)
         else:                           # already a deficit: only in-arcs
@@ -719,6 +812,47 @@ def _dual_violation(nl, nr, T, r_start, r_len, r_col, r_cost,
         if rc < worst:
             worst = rc
     return worst
+
+
+@njit(cache=True)
+def _validate_csr(ptr, idx, cost, upper, T):
+    """Check a CSR update (range, NaN, negative, duplicates per owner) and keep cost < T.
+
+    Returns (code, position, new_ptr, kept_idx, kept_cost); code 0 ok, 1 index out of range,
+    2 NaN cost, 3 negative cost, 4 duplicate index within an owner.
+    """
+    n = ptr.shape[0] - 1
+    m = idx.shape[0]
+    new_ptr = np.zeros(n + 1, dtype=np.int64)
+    out_i = np.empty(m, dtype=np.int32)
+    out_c = np.empty(m, dtype=np.float64)
+    k = 0
+    for i in range(n):
+        a = ptr[i]
+        b = ptr[i + 1]
+        for j in range(a, b):
+            v = idx[j]
+            if v < 0 or v >= upper:
+                return 1, j, new_ptr, out_i, out_c
+            c = cost[j]
+            if c != c:
+                return 2, j, new_ptr, out_i, out_c
+            if c < 0.0:
+                return 3, j, new_ptr, out_i, out_c
+        if b - a > 1:
+            seg = np.sort(idx[a:b])
+            for j in range(1, b - a):
+                if seg[j] == seg[j - 1]:
+                    for jj in range(a, b):
+                        if idx[jj] == seg[j]:
+                            return 4, jj, new_ptr, out_i, out_c
+        for j in range(a, b):
+            if cost[j] < T:
+                out_i[k] = idx[j]
+                out_c[k] = cost[j]
+                k += 1
+        new_ptr[i + 1] = k
+    return 0, -1, new_ptr, out_i[:k], out_c[:k]
 
 
 # ----------------------------------------------------------------------------------------
@@ -896,9 +1030,12 @@ class SparseAssignment:
         self._hr = np.zeros(nl, dtype=np.int64)
         self._hsz = np.zeros(2, dtype=np.int64)
         self._tpos = np.full(N, -1, dtype=np.int64)
+        self._dlist = np.zeros(nr, dtype=np.int64)   # columns made deficits by updates
+        self._dcnt = np.zeros(1, dtype=np.int64)
         self._akey = np.zeros(N + 2, dtype=np.float64)
         self._aref = np.zeros(N + 2, dtype=np.int64)
         self._solved = False
+        self._cold_scanned = None
         self._cost = None
         self.last_stats = {}
 
@@ -983,7 +1120,7 @@ class SparseAssignment:
 
     def _state_args(self):
         return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal,
-                self._hc, self._hr, self._hsz, self._tpos)
+                self._hc, self._hr, self._hsz, self._tpos, self._dlist, self._dcnt)
 
     def _store_args(self):
         return (self._r_start, self._r_len, self._r_cap, self._r_col, self._r_cost, self._r_top,
@@ -995,7 +1132,9 @@ class SparseAssignment:
         The next :meth:`solve` recycles the flow: only ``p``'s unit is re-routed.
         """
         p = self._check_feature(p, "p", self.n_left)
-        self.update_left_many([p], [0, len(np.atleast_1d(right_idx))], right_idx, cost)
+        idx = np.atleast_1d(np.asarray(right_idx))
+        self._update(_update_rows, np.array([p], np.int64), np.array([0, idx.shape[0]], np.int64),
+                     idx, cost, self.n_right, "right_idx", by_row=True)
 
     def update_left_many(self, rows, ptr, right_idx, cost) -> None:
         """Replace the candidates of several left features at once (CSR layout).
@@ -1003,20 +1142,28 @@ class SparseAssignment:
         Row ``rows[i]`` gets ``right_idx[ptr[i]:ptr[i+1]]`` with ``cost[ptr[i]:ptr[i+1]]``.
         Equivalent to calling :meth:`update_left` for each row, in order.
         """
-        rows = _as_index_array(rows, "rows", self.n_left) if len(np.atleast_1d(rows)) else np.zeros(0, np.int64)
-        ptr, ri, c = self._check_csr(rows, ptr, right_idx, cost, self.n_right, "right_idx")
-        self._apply(_update_rows, rows, ptr, ri, c, by_row=True)
+        rows = self._owners(rows, "rows", self.n_left)
+        self._update(_update_rows, rows, ptr, right_idx, cost, self.n_right, "right_idx", by_row=True)
 
     def update_right(self, q, left_idx, cost) -> None:
         """Replace right feature ``q``'s candidate pairs by ``(left_idx[k], q)`` with ``cost[k]``."""
         q = self._check_feature(q, "q", self.n_right)
-        self.update_right_many([q], [0, len(np.atleast_1d(left_idx))], left_idx, cost)
+        idx = np.atleast_1d(np.asarray(left_idx))
+        self._update(_update_cols, np.array([q], np.int64), np.array([0, idx.shape[0]], np.int64),
+                     idx, cost, self.n_left, "left_idx", by_row=False)
 
     def update_right_many(self, cols, ptr, left_idx, cost) -> None:
         """Replace the candidates of several right features at once (CSR layout)."""
-        cols = _as_index_array(cols, "cols", self.n_right) if len(np.atleast_1d(cols)) else np.zeros(0, np.int64)
-        ptr, li, c = self._check_csr(cols, ptr, left_idx, cost, self.n_left, "left_idx")
-        self._apply(_update_cols, cols, ptr, li, c, by_row=False)
+        cols = self._owners(cols, "cols", self.n_right)
+        self._update(_update_cols, cols, ptr, left_idx, cost, self.n_left, "left_idx", by_row=False)
+
+    def _owners(self, owners, name, upper):
+        owners = np.atleast_1d(np.asarray(owners))
+        owners = _as_index_array(owners, name, upper) if owners.size else np.zeros(0, np.int64)
+        if np.unique(owners).shape[0] != owners.shape[0]:
+            raise InputError(f"{name}: features updated together must be distinct, "
+                             f"got {owners.tolist()!r:.80}")
+        return owners
 
     def _check_feature(self, idx, name, upper):
         if isinstance(idx, bool) or not isinstance(idx, (int, np.integer)):
@@ -1025,87 +1172,110 @@ class SparseAssignment:
             raise InputError(f"{name}={int(idx)} is not a feature: must be in [0, {upper})")
         return int(idx)
 
-    def _check_csr(self, owners, ptr, idx, cost, upper, name):
-        ptr = np.asarray(ptr, dtype=np.int64)
-        if ptr.shape != (owners.shape[0] + 1,) or ptr[0] != 0 or np.any(np.diff(ptr) < 0):
-            raise InputError(f"ptr must be non-decreasing of length {owners.shape[0] + 1} starting at 0")
-        ii = _as_index_array(np.atleast_1d(idx), name, upper)
-        if ii.shape[0] != ptr[-1]:
-            raise InputError(f"{name} must have length {int(ptr[-1])}, got {ii.shape[0]}")
-        c = _as_cost_array(np.atleast_1d(cost), "cost", ii.shape[0])
-        if len(np.unique(owners)) != owners.shape[0]:
-            raise InputError(f"features updated together must be distinct, got {owners.tolist()!r:.80}")
-        # duplicates within an owner, and drop costs >= T
-        owner_of = np.repeat(np.arange(owners.shape[0]), np.diff(ptr))
-        if ii.size:
-            key = owner_of * max(upper, 1) + ii
-            srt = np.sort(key)
-            d = np.flatnonzero(srt[1:] == srt[:-1])
-            if d.size:
-                k = int(srt[d[0]])
-                raise InputError(f"duplicate {name} {k % max(upper, 1)} for feature "
-                                 f"{int(owners[k // max(upper, 1)])}")
-        keep = c < self.outlier_cost
-        if not np.all(keep):
-            ii, c, owner_of = ii[keep], c[keep], owner_of[keep]
-            ptr = np.concatenate([[0], np.cumsum(np.bincount(owner_of, minlength=owners.shape[0]))])
-        return ptr.astype(np.int64), ii, c
-
-    def _apply(self, kernel, owners, ptr, idx, cost, by_row):
+    def _update(self, kernel, owners, ptr, idx, cost, upper, name, by_row):
+        ptr = np.asarray(ptr)
+        if ptr.dtype.kind not in "iu" or ptr.shape != (owners.shape[0] + 1,) or ptr[0] != 0 \
+                or np.any(ptr[1:] < ptr[:-1]):
+            raise InputError(f"ptr must be non-decreasing integers of length {owners.shape[0] + 1} "
+                             f"starting at 0, got {ptr!r:.80}")
+        ptr = ptr.astype(np.int64)
+        idx = np.atleast_1d(np.asarray(idx))
+        if idx.dtype.kind not in "iu" or idx.ndim != 1:
+            idx = _as_index_array(idx, name, upper) if idx.size else np.zeros(0, np.int64)
+        if idx.shape[0] != ptr[-1]:
+            raise InputError(f"{name} must have length {int(ptr[-1])}, got {idx.shape[0]}")
+        try:
+            c = np.atleast_1d(np.asarray(cost, dtype=np.float64))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"cost must be numeric, got {cost!r:.80}") from exc
+        if c.shape != idx.shape:
+            raise InputError(f"cost must have shape {idx.shape}, got {c.shape}")
+        idx = idx.astype(np.int64)
+        code, j, new_ptr, kept_i, kept_c = _validate_csr(ptr, idx, c, upper, self.outlier_cost)
+        if code:
+            owner = int(owners[np.searchsorted(ptr, j, side="right") - 1])
+            if code == 1:
+                raise InputError(f"{name} has index {int(idx[j])} at position {j} outside [0, {upper})")
+            if code == 2:
+                raise InputError(f"cost contains NaN at position {j}")
+            if code == 3:
+                raise InputError(f"cost must be >= 0, got {c[j]} at position {j}")
+            raise InputError(f"duplicate {name} {int(idx[j])} for feature {owner}")
+        ptr, idx, c = new_ptr, kept_i, kept_c
         if owners.shape[0] == 0:
             return
-        counts = np.diff(ptr)
         # worst case of the region relocations the kernel may do (geometric growth)
         other_cap = self._c_cap if by_row else self._r_cap
-        if idx.size:
-            uniq, k = np.unique(idx, return_counts=True)
-            other = int((4 * (other_cap[uniq] + k) + 4).sum())
-        else:
-            other = 0
+        other = int((4 * other_cap[idx] + 8).sum()) if idx.size else 0
+        own = 2 * int(ptr[-1])
         if by_row:
-            self._ensure_row_space(int((2 * counts).sum()))
+            self._ensure_row_space(own)
             self._ensure_col_space(other)
         else:
-            self._ensure_col_space(int((2 * counts).sum()))
+            self._ensure_col_space(own)
             self._ensure_row_space(other)
-        kernel(owners, ptr, idx.astype(np.int32), cost, self.n_left, self.n_right, self.outlier_cost,
+        kernel(owners, ptr, idx, c, self.n_left, self.n_right, self.outlier_cost,
                self._solved, *self._store_args(), *self._state_args())
         self._cost = None
 
     # -- solving ----------------------------------------------------------------------
-    def solve(self, cold: bool = False) -> float:
+    def solve(self, cold: bool = False, fallback: bool = True) -> float:
         """Solve (or re-solve after updates) and return the balanced optimal cost.
 
         Parameters
         ----------
         cold : bool
             Discard the previous flow and potentials and solve from scratch.
+        fallback : bool
+            When recycling, give up and solve cold once the shortest-path searches have
+            scanned more nodes than the last cold solve did (plus ``n_left + n_right``):
+            recycling many changed features can cost more than starting over.  Both routes
+            are exact; ``last_stats['fallback']`` tells which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
-        if cold or not self._solved:
-            self._row_to[:] = -2
-            self._col_from[:] = -1
-            self._col_sat[:] = False
-            self._pi[:] = 0.0
-            self._t_bal[0] = -nl
-            self._hsz[:] = 0
-            self._tpos[:] = -1
-            self._solved = True
-        sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
-        n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
-                                  self._r_cost, *self._state_args(), self._dist, self._pred,
-                                  self._pred_cost, self._state, self._heap, self._pos, self._touched,
-                                  self._akey, self._aref)
+        was_cold = cold or not self._solved
+        budget = np.iinfo(np.int64).max
+        if not was_cold and fallback and getattr(self, "_cold_scanned", None) is not None:
+            budget = self._cold_scanned + nl + nr
+        total = 0
+        did_fallback = False
+        while True:
+            if was_cold:
+                self._row_to[:] = -2
+                self._col_from[:] = -1
+                self._col_sat[:] = False
+                self._pi[:] = 0.0
+                self._t_bal[0] = -nl
+                self._hsz[:] = 0
+                self._tpos[:] = -1
+                self._dcnt[0] = 0
+                _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                             *self._state_args()[:10])
+                self._solved = True
+                budget = np.iinfo(np.int64).max
+            sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
+            n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                      self._r_cost, *self._state_args(), self._dist, self._pred,
+                                      self._pred_cost, self._state, self._heap, self._pos,
+                                      self._touched, self._akey, self._aref, budget)
+            total += scanned
+            if n_aug == -2:
+                was_cold = did_fallback = True
+                continue
+            break
         if n_aug < 0:  # pragma: no cover - impossible: the bypass always reaches t
             from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
+        if was_cold:
+            self._cold_scanned = int(scanned)
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
         matched = self._row_to >= 0
         m = int(matched.sum())
         self._cost = float(self._match_cost[matched].sum() + T * (max(nl, nr) - m))
-        self.last_stats = {"augmentations": int(n_aug), "scanned_nodes": int(scanned),
-                           "sources": int(sources.shape[0])}
+        self.last_stats = {"augmentations": int(n_aug), "scanned_nodes": int(total),
+                           "sources": int(sources.shape[0]), "cold": bool(was_cold),
+                           "fallback": did_fallback}
         return self._cost
 
     def dual_violation(self) -> float:

@@ -1,0 +1,196 @@
+"""Sparse assignment engine: cold solve vs scipy, recycled updates vs cold, memory per edge.
+
+    PYTHONPATH=src python benchmarks/assignment_engine.py [--quick]
+
+Instances (n features a side):
+* ``geometric``: left points uniform in a square of side 1000 px * sqrt(n / 5000) (the density
+  of 5000 SIFT points in a 1000 x 1000 image), 70% have a right partner at N(0, 2 px), the
+  other right points are uniform; candidates = the 20 nearest right points of each left point
+  (geometric gating), D = distance in px, T = 15 px.
+* ``random``: 20 uniformly random candidates per left feature, D ~ U(0, 1), T = 0.3 (an
+  expander-like graph, the hard case for recycling).
+* ``dense``: all n^2 pairs, D ~ U(0, 1), T = 0.5.
+
+scipy is given the *equivalent* problems: ``min_weight_full_bipartite_matching`` (LAPJVsp) on
+the sparse 2n x 2n mirror construction (rows L + R', columns R + L'; p-q at D, p-p' and
+q'-q at T/2, q'-p' mirror at 0, all shifted by +1 so that zero costs stay explicit) and
+``linear_sum_assignment`` on the dense square matrix with dummies and T entries.
+Recycled: after replacing the candidate lists of m left features (geometric: the left point
+moves by N(0, 2 px), new distances to the same 20 gated points; random: 20 new random
+candidates), time of the ``update_left`` (m = 1) or ``update_left_many`` call + ``solve()``,
+median over repetitions; the ratio
+is cold time / recycled time in the same run.  All costs agree to 1e-6 (asserted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
+from scipy.spatial import cKDTree
+
+from fitmatch.engines.assignment import SparseAssignment
+
+K = 20
+
+
+def geometric(n, rng):
+    side = 1000.0 * np.sqrt(n / 5000.0)          # SIFT-like density: 5000 points per 1000^2 px
+    xl = rng.uniform(0, side, (n, 2))
+    xr = xl + rng.normal(0, 2.0, (n, 2))
+    out = rng.random(n) < 0.3
+    xr[out] = rng.uniform(0, side, (int(out.sum()), 2))
+    tree = cKDTree(xr)
+    d, j = tree.query(xl, K)
+    return dict(li=np.repeat(np.arange(n), K), ri=j.ravel(), c=d.ravel(), T=15.0, xl=xl, xr=xr, gate=j)
+
+
+def random_graph(n, rng):
+    li = np.repeat(np.arange(n), K)
+    ri = rng.integers(0, n, n * K)
+    key = np.unique(li * n + ri)
+    li, ri = key // n, key % n
+    return dict(li=li, ri=ri, c=rng.uniform(0, 1, li.size), T=0.3)
+
+
+def dense(n, rng):
+    li, ri = np.divmod(np.arange(n * n), n)
+    return dict(li=li, ri=ri, c=rng.uniform(0, 1, n * n), T=0.5)
+
+
+def timeit(fn, reps):
+    best = []
+    out = None
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = fn()
+        best.append(time.perf_counter() - t0)
+    return float(np.median(best)), out
+
+
+def scipy_sparse(n, li, ri, c, T):
+    keep = c < T
+    l2, r2, c2 = li[keep], ri[keep], c[keep]
+    ar = np.arange(n)
+    rows = np.concatenate([l2, n + r2, ar, n + ar])
+    cols = np.concatenate([r2, n + l2, n + ar, ar])
+    vals = np.concatenate([c2 + 1.0, np.ones(l2.size), np.full(2 * n, T / 2 + 1.0)])
+    A = csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+
+    def run():
+        r, cc = min_weight_full_bipartite_matching(A)
+        return float(np.asarray(A[r, cc]).sum()) - 2 * n - T * n + T * n
+    return run
+
+
+def scipy_dense(n, li, ri, c, T):
+    M = np.full((n, n), T)
+    M[li, ri] = np.minimum(c, T)
+
+    def run():
+        r, cc = linear_sum_assignment(M)
+        return float(M[r, cc].sum())
+    return run
+
+
+def recycled(a, inst, m, rng, reps, kind):
+    n = a.n_left
+    times = []
+    for _ in range(reps):
+        rows = rng.choice(n, m, replace=False)
+        if kind == "geometric":
+            new = []
+            for p in rows:
+                xp = inst["xl"][p] + rng.normal(0, 2.0, 2)
+                q = inst["gate"][p]
+                new.append((q, np.linalg.norm(inst["xr"][q] - xp, axis=1)))
+        else:
+            new = [(rng.choice(n, K, replace=False), rng.uniform(0, 1, K)) for _ in rows]
+        ptr = np.concatenate([[0], np.cumsum([len(q) for q, _ in new])])
+        cols = np.concatenate([q for q, _ in new])
+        costs = np.concatenate([cq for _, cq in new])
+        t0 = time.perf_counter()
+        if m == 1:
+            a.update_left(int(rows[0]), cols, costs)
+        else:
+            a.update_left_many(rows, ptr, cols, costs)
+        a.solve()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="n = 500, 1000 only; fewer repetitions")
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
+                                                  "assignment_engine.json"))
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    sizes = [500, 1000] if args.quick else [500, 1000, 2000, 5000]
+    dense_sizes = [500] if args.quick else [500, 1000, 2000]
+    reps = 3 if args.quick else 5
+    t0 = time.perf_counter()
+    SparseAssignment(2, 2, [0, 1], [1, 0], [0.1, 0.2], outlier_cost=1.0).solve()
+    compile_s = time.perf_counter() - t0
+    rows = []
+    plan = [("geometric", n) for n in sizes] + [("random", n) for n in sizes] + \
+           [("dense", n) for n in dense_sizes]
+    for kind, n in plan:
+        inst = {"geometric": geometric, "random": random_graph, "dense": dense}[kind](n, rng)
+        li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]
+        t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
+        a.solve()
+        t_cold, cost = timeit(lambda: a.solve(cold=True), reps)
+        row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build, cold_s=t_cold,
+                   cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
+                   edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)
+                   / max(a.n_edges, 1))
+        t_sp, c_sp = timeit(scipy_sparse(n, li, ri, c, T), 1 if n >= 2000 else reps)
+        assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
+        row.update(scipy_sparse_s=t_sp, ratio_vs_scipy_sparse=t_cold / t_sp)
+        if n <= 2000:
+            t_lsa, c_lsa = timeit(scipy_dense(n, li, ri, c, T), 1)
+            assert abs(c_lsa - cost) < 1e-6 * max(1, cost)
+            row.update(scipy_lsa_s=t_lsa, ratio_vs_lsa=t_cold / t_lsa)
+        if kind != "dense":
+            for m in (1, 10, 100):
+                t_rec = recycled(a, inst, m, rng, 20 if m == 1 else reps * 2, kind)
+                row[f"recycled_{m}_s"] = t_rec
+                row[f"speedup_{m}"] = t_cold / t_rec
+            final = a.solve()
+            cl, cr, cc = a.candidates()
+            check = SparseAssignment(n, n, cl, cr, cc, outlier_cost=T).solve()
+            assert abs(final - check) < 1e-6 * max(1, check)
+        rows.append(row)
+        print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()}),
+              file=sys.stderr)
+
+    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
+           f"{'LSA ms':>8} {'x LSA':>6} {'rec1 ms':>8} {'x1':>6} {'rec10':>7} {'x10':>6} "
+           f"{'rec100':>7} {'x100':>6} {'B/edge':>6}")
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        def f(k, scale=1e3, w=8, d=2):
+            return f"{r[k] * scale:{w}.{d}f}" if k in r else " " * (w - 1) + "-"
+        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
+              f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('scipy_lsa_s')} {f('ratio_vs_lsa', 1, 6)} "
+              f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('recycled_10_s', 1e3, 7)} "
+              f"{f('speedup_10', 1, 6, 0)} {f('recycled_100_s', 1e3, 7)} {f('speedup_100', 1, 6, 1)} "
+              f"{r['bytes_per_edge']:6.1f}")
+    print(f"(x sp / x LSA: our cold time / scipy's, lower is better; x1..x100: cold / recycled; "
+          f"first call incl. numba compile/cache load {compile_s:.2f} s)")
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as fh:
+        json.dump(dict(quick=args.quick, first_call_s=compile_s, rows=rows), fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
