@@ -9,7 +9,7 @@ Instances (n features a side):
   (geometric gating), D = distance in px, T = 15 px.
 * ``random``: 20 uniformly random candidates per left feature, D ~ U(0, 1), T = 0.3 (an
   expander-like graph, the hard case for recycling).
-* ``dense``: all n^2 pairs, D ~ U(0, 1), T = 0.5.
+* ``dense``: all n^2 pairs, D ~ U(0, 1), T = 0.5 (n = 500, 1000).
 
 scipy is given the *equivalent* problems: ``min_weight_full_bipartite_matching`` (LAPJVsp) on
 the sparse 2n x 2n mirror construction (rows L + R', columns R + L'; p-q at D, p-p' and
@@ -134,7 +134,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     sizes = [500, 1000] if args.quick else [500, 1000, 2000, 5000]
-    dense_sizes = [500] if args.quick else [500, 1000, 2000]
+    dense_sizes = [500] if args.quick else [500, 1000]
     reps = 3 if args.quick else 5
     t0 = time.perf_counter()
     SparseAssignment(2, 2, [0, 1], [1, 0], [0.1, 0.2], outlier_cost=1.0).solve()
@@ -147,7 +147,7 @@ def main(argv=None):
         li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]
         t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
         a.solve()
-        t_cold, cost = timeit(lambda: a.solve(cold=True), reps)
+        t_cold, cost = timeit(lambda: a.solve(cold=True), 1 if kind == "dense" and n > 500 else reps)
         row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build, cold_s=t_cold,
                    cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
                    edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)

@@ -3,11 +3,11 @@
     PYTHONPATH=src python benchmarks/assignment_lsgap.py [--quick]
 
 Instance: n features a side (SIFT-like density as in assignment_engine.py), 5 planted
-homography-like models (each a random affine map) covering 5 image regions, plus decoy models
-(random affine maps near one of the planted ones); every model proposes, for every left feature
-in its region (region = the whole image for decoys with probability 1/2, else a random 1/5
-window), the 20 right points nearest to its prediction with D = distance (px), T = 15 px,
-beta = 50.  ``moves/s`` = GAP instances solved by ``ls_gap`` / wall time, capped by
+homography-like models (random affine maps) on 5 vertical bands of the image, 30% outliers,
+plus decoy models (small perturbations of a planted one) each proposing in a random band of
+1/5 of the image; a model proposes, for every left feature in its band, those of the 20 right
+points nearest to its prediction that are within T = 15 px and share the feature's descriptor
+class (8 classes: the appearance test Q), with D = distance in px; beta = 50.  ``moves/s`` = GAP instances solved by ``ls_gap`` / wall time, capped by
 ``max_evaluations``; ``cold moves/s`` = the same subsets solved from scratch with ``gap``.
 """
 
@@ -41,6 +41,10 @@ def instance(n, n_models, rng):
         xr[sel] = xl[sel] @ A.T + b + rng.normal(0, 2.0, (int(sel.sum()), 2))
     out = rng.random(n) < 0.3
     xr[out] = rng.uniform(0, side, (int(out.sum()), 2))
+    # appearance: 8 descriptor classes, partners share theirs; Q(p, q) = inf across classes
+    cls_l = rng.integers(0, 8, n)
+    cls_r = cls_l.copy()
+    cls_r[out] = rng.integers(0, 8, int(out.sum()))
     tree = cKDTree(xr)
     models = list(truth)
     while len(models) < n_models:
@@ -50,14 +54,12 @@ def instance(n, n_models, rng):
     for h, (A, b) in enumerate(models):
         if h < 5:
             rows = np.flatnonzero(region == h)
-        elif rng.random() < 0.5:
-            rows = np.arange(n)
-        else:
+        else:                         # decoy: proposes in a random window of 1/5 of the image
             x0 = rng.uniform(0, 0.8 * side)
             rows = np.flatnonzero((xl[:, 0] >= x0) & (xl[:, 0] < x0 + side / 5))
         pred = xl[rows] @ A.T + b
         d, j = tree.query(pred, K_NN)
-        keep = d < 15.0
+        keep = (d < 15.0) & (cls_r[j] == cls_l[rows][:, None])
         li.append(np.repeat(rows, K_NN)[keep.ravel()])
         ri.append(j.ravel()[keep.ravel()])
         hi.append(np.full(int(keep.sum()), h))
@@ -73,7 +75,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rng = np.random.default_rng(1)
     n = 1000 if args.quick else 5000
-    cap = 300 if args.quick else 2000
+    cap = 300 if args.quick else 1000
     beta = 50.0
     rows = []
     gap(2, 2, [0], [1], [0], [0.1], 1.0)  # compile / load cache

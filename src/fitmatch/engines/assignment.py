@@ -1227,16 +1227,22 @@ class SparseAssignment:
         cold : bool
             Discard the previous flow and potentials and solve from scratch.
         fallback : bool
-            When recycling, give up and solve cold once the shortest-path searches have
-            scanned more nodes than the last cold solve did (plus ``n_left + n_right``):
-            recycling many changed features can cost more than starting over.  Both routes
-            are exact; ``last_stats['fallback']`` tells which one ran.
+            When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
+            are pending, or once the shortest-path searches have scanned more nodes than the
+            last cold solve did (plus ``n_left + n_right``): recycling many changed features
+            can cost more than starting over.  Both routes are exact;
+            ``last_stats['cold']`` / ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
         was_cold = cold or not self._solved
+        first = not self._solved
         budget = np.iinfo(np.int64).max
-        if not was_cold and fallback and getattr(self, "_cold_scanned", None) is not None:
-            budget = self._cold_scanned + nl + nr
+        if not was_cold and fallback:
+            if getattr(self, "_cold_scanned", None) is not None:
+                budget = self._cold_scanned + nl + nr
+            pending = int((self._row_to == -2).sum()) + max(int(self._t_bal[0]), 0)
+            if pending > max(32, nl // 4):
+                was_cold = True       # a quarter of the rows changed: starting over is cheaper
         total = 0
         did_fallback = False
         while True:
@@ -1262,6 +1268,7 @@ class SparseAssignment:
             if n_aug == -2:
                 was_cold = did_fallback = True
                 continue
+            did_fallback = did_fallback or (was_cold and not (cold or first))
             break
         if n_aug < 0:  # pragma: no cover - impossible: the bypass always reaches t
             from fitmatch.errors import SolverError
