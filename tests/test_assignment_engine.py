@@ -163,6 +163,7 @@ def test_recycling_sequences_match_cold_solves():
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0, 0.6))
         pairs = as_pairs(li, ri, c)
         a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a.eager = bool(trial % 2)      # re-augment inside each update, or all at solve()
         a.solve()
         for step in range(50):
             for _ in range(int(rng.integers(1, 4))):   # 1-3 updates between solves
@@ -187,6 +188,7 @@ def test_recycling_larger_instance_matches_cold():
     a.solve()
     pairs = as_pairs(li, ri, c)
     for step in range(40):
+        a.eager = step % 4 < 2
         rows = rng.choice(nl, size=int(rng.integers(1, 30)), replace=False)
         for p in rows:
             qs = rng.choice(nr, size=int(rng.integers(0, 25)), replace=False)

@@ -781,6 +781,58 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
 
 
 @njit(cache=True)
+def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
+                   r_start, r_len, r_cap, r_col, r_cost, r_top,
+                   c_start, c_len, c_cap, c_row, c_top,
+                   row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
+                   dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget):
+    """Apply updates one feature at a time, re-augmenting after each: every change then
+    leaves one excess and one deficit, which are usually close (its own old partner),
+    instead of many excesses competing for far deficits.  Stops re-augmenting once more than
+    ``budget`` nodes were scanned.  Returns (augmentations, scanned, owners processed)."""
+    one = np.zeros(2, dtype=np.int64)
+    src = np.zeros(1, dtype=np.int64)
+    own = np.zeros(1, dtype=np.int64)
+    n_aug = 0
+    scanned = 0
+    big = np.iinfo(np.int64).max
+    for i in range(owners.shape[0]):
+        a = ptr[i]
+        b = ptr[i + 1]
+        one[1] = b - a
+        own[0] = owners[i]
+        if by_row:
+            src[0] = owners[i]
+            _update_rows(own, one, idx[a:b], costs[a:b], nl, nr, T, True,
+                         r_start, r_len, r_cap, r_col, r_cost, r_top,
+                         c_start, c_len, c_cap, c_row, c_top,
+                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                         dlist, dcnt)
+        else:
+            src[0] = col_from[owners[i]]
+            _update_cols(own, one, idx[a:b], costs[a:b], nl, nr, T, True,
+                         r_start, r_len, r_cap, r_col, r_cost, r_top,
+                         c_start, c_len, c_cap, c_row, c_top,
+                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                         dlist, dcnt)
+        if src[0] < 0:
+            srcs = src[:0]
+        else:
+            srcs = src
+        k, sc = _run_ssp(srcs, nl, nr, T, r_start, r_len, r_col, r_cost,
+                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                         dlist, dcnt, dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
+                         big)
+        if k < 0:
+            return k, scanned, i + 1
+        n_aug += k
+        scanned += sc
+        if scanned > budget:
+            return n_aug, scanned, i + 1
+    return n_aug, scanned, owners.shape[0]
+
+
+@njit(cache=True)
 def _dual_violation(nl, nr, T, r_start, r_len, r_col, r_cost,
                     row_to, match_cost, col_from, col_sat, pi):
     """Most negative reduced cost over all residual arcs (0 when feasible)."""
@@ -952,7 +1004,10 @@ class SparseAssignment:
     are ``min(D_pq, T)`` for candidates and ``T`` elsewhere.  After ``update_left`` /
     ``update_right`` the next ``solve()`` recycles the previous flow and potentials: only the
     changed features' flow is cancelled and re-augmented.  All indices refer to the caller's
-    original numbering; inputs are copied.  The state (flow + potentials) satisfies
+    original numbering; inputs are copied.  With ``eager = True`` (default) an update on a
+    solved instance re-augments at once, feature by feature (each change then pairs its own
+    excess and deficit, which are usually close); with ``eager = False`` all changed features
+    are re-augmented together by the next ``solve()``.  The state (flow + potentials) satisfies
     reduced-cost optimality after every ``solve()``; :meth:`dual_violation` measures it.
 
     Examples
@@ -1036,6 +1091,9 @@ class SparseAssignment:
         self._aref = np.zeros(N + 2, dtype=np.int64)
         self._solved = False
         self._cold_scanned = None
+        self.eager = True
+        self._eager_stats = [0, 0]
+        self._force_cold = False
         self._cost = None
         self.last_stats = {}
 
@@ -1214,8 +1272,27 @@ class SparseAssignment:
         else:
             self._ensure_col_space(own)
             self._ensure_row_space(other)
-        kernel(owners, ptr, idx, c, self.n_left, self.n_right, self.outlier_cost,
-               self._solved, *self._store_args(), *self._state_args())
+        done = 0
+        if self._solved and self.eager and not self._force_cold:
+            budget = np.iinfo(np.int64).max
+            if self._cold_scanned is not None:
+                budget = self._cold_scanned + self.n_left + self.n_right - self._eager_stats[1]
+            k, sc, done = _eager_updates(by_row, owners, ptr, idx, c, self.n_left, self.n_right,
+                                         self.outlier_cost, *self._store_args(), *self._state_args(),
+                                         self._dist, self._pred, self._pred_cost, self._state,
+                                         self._heap, self._pos, self._touched, self._akey,
+                                         self._aref, budget)
+            if k < 0:  # pragma: no cover - impossible: the bypass always reaches t
+                from fitmatch.errors import SolverError
+                raise SolverError("assignment: an excess found no deficit (internal error)")
+            self._eager_stats[0] += k
+            self._eager_stats[1] += sc
+            if sc > budget:
+                self._force_cold = True     # repairing costs more than a cold solve
+        if done < owners.shape[0]:
+            rest = ptr[done:] - ptr[done]
+            kernel(owners[done:], rest, idx[ptr[done]:], c[ptr[done]:], self.n_left, self.n_right,
+                   self.outlier_cost, self._solved, *self._store_args(), *self._state_args())
         self._cost = None
 
     # -- solving ----------------------------------------------------------------------
@@ -1241,7 +1318,7 @@ class SparseAssignment:
             if getattr(self, "_cold_scanned", None) is not None:
                 budget = self._cold_scanned + nl + nr
             pending = int((self._row_to == -2).sum()) + max(int(self._t_bal[0]), 0)
-            if pending > max(32, nl // 4):
+            if self._force_cold or pending > max(32, nl // 4):
                 was_cold = True       # a quarter of the rows changed: starting over is cheaper
         total = 0
         did_fallback = False
@@ -1280,7 +1357,12 @@ class SparseAssignment:
         matched = self._row_to >= 0
         m = int(matched.sum())
         self._cost = float(self._match_cost[matched].sum() + T * (max(nl, nr) - m))
-        self.last_stats = {"augmentations": int(n_aug), "scanned_nodes": int(total),
+        ea, es = self._eager_stats
+        self._eager_stats = [0, 0]
+        self._force_cold = False
+        if was_cold:
+            ea = es = 0
+        self.last_stats = {"augmentations": int(n_aug) + ea, "scanned_nodes": int(total) + es,
                            "sources": int(sources.shape[0]), "cold": bool(was_cold),
                            "fallback": did_fallback}
         return self._cost
