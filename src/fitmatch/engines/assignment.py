@@ -1094,6 +1094,7 @@ class SparseAssignment:
         self.eager = True
         self._eager_stats = [0, 0]
         self._force_cold = False
+        self._avg_rec = None
         self._cost = None
         self.last_stats = {}
 
@@ -1273,6 +1274,10 @@ class SparseAssignment:
             self._ensure_col_space(own)
             self._ensure_row_space(other)
         done = 0
+        if self._solved and self.eager and not self._force_cold and self._cold_scanned is not None \
+                and self._avg_rec is not None \
+                and owners.shape[0] * self._avg_rec > self._cold_scanned + self.n_left + self.n_right:
+            self._force_cold = True         # predicted repair work exceeds a cold solve
         if self._solved and self.eager and not self._force_cold:
             budget = np.iinfo(np.int64).max
             if self._cold_scanned is not None:
@@ -1287,6 +1292,9 @@ class SparseAssignment:
                 raise SolverError("assignment: an excess found no deficit (internal error)")
             self._eager_stats[0] += k
             self._eager_stats[1] += sc
+            if done:                        # running mean of the scan per repaired feature
+                per = sc / done
+                self._avg_rec = per if self._avg_rec is None else 0.8 * self._avg_rec + 0.2 * per
             if sc > budget:
                 self._force_cold = True     # repairing costs more than a cold solve
         if done < owners.shape[0]:
