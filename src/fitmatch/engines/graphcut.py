@@ -1,0 +1,451 @@
+"""α-expansion with label costs and Potts terms over a permissively licensed max-flow.
+
+The energy of a labelling ``f`` of N sites with L labels is
+
+.. math::
+
+    E(f) = \\sum_p D_p(f_p) + \\sum_{(p,q) \\in \\mathcal{N}} w_{pq} [f_p \\ne f_q]
+           + \\sum_{l} h_l \\, \\delta_l(f),   \\qquad \\delta_l(f) = [\\exists p: f_p = l]
+
+(data, smooth and label parts; energies (6) and (9) of Isack & Boykov with ``w = λ``,
+``h = β``). An outlier label is simply a column of ``data_cost`` with a constant value and
+``label_cost`` 0; the engine knows nothing of models.
+
+An expansion move on label α lets every site keep its label (``x_p = 0``) or switch to α
+(``x_p = 1``). Its binary energy is built following Delong, Osokin, Isack & Boykov,
+"Fast approximate energy minimization with label costs" (IJCV 2012):
+
+* Potts term (Kolmogorov–Zabih): ``E00 = w[f_p≠f_q]``, ``E01 = w[f_p≠α]``,
+  ``E10 = w[α≠f_q]``, ``E11 = 0``; submodular because Potts is a metric.
+* label cost of a used label ``l ≠ α``: an auxiliary node ``y_l`` (1 = "l disappears"),
+  ``h_l (1 - y_l) + Σ_{p: f_p = l} h_l y_l (1 - x_p)`` — ``h_l`` is paid unless *all* sites
+  of ``l`` switch to α (minimising over ``y_l`` gives exactly ``h_l [∃p∈P_l: x_p=0]``).
+* label cost of α when α is unused: an auxiliary node ``z`` (1 = "α appears"),
+  ``h_α z + Σ_p h_α (1 - z) x_p`` (exactly ``h_α [∃p: x_p = 1]``).
+
+All pairwise terms are submodular, so the optimal move is a minimum s-t cut, solved by
+:func:`min_cut` with ``scipy.sparse.csgraph.maximum_flow`` (BSD) or OR-tools'
+``SimpleMaxFlow`` (Apache-2.0). Both need integer capacities: every move is scaled to a
+fixed integer budget and rounded, and the move is then re-evaluated in floating point;
+a move is accepted only when its float energy is lower, and the engine asserts that the
+float energy of the cut never exceeds the current energy by more than the rounding bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fitmatch.errors import InputError, SolverError
+
+BACKENDS = ("ortools", "scipy")
+
+# integer budget (sum of all rounded capacities of one cut problem) per backend
+_CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**30)}
+
+
+# --------------------------------------------------------------------------------------
+# min cut
+# --------------------------------------------------------------------------------------
+def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.ndarray,
+            source_caps: np.ndarray, sink_caps: np.ndarray, backend: str = "ortools"):
+    """Minimum s-t cut of a graph with float capacities (rounded to integers internally).
+
+    Parameters
+    ----------
+    n_nodes : int
+        Number of non-terminal nodes ``0..n_nodes-1``.
+    tails, heads : ndarray of int, shape (M,)
+        Directed arcs ``tails[k] -> heads[k]`` between non-terminal nodes.
+    capacities : ndarray of float, shape (M,)
+        Arc capacities, ``>= 0``; an arc is cut when its tail is on the source side and
+        its head on the sink side.
+    source_caps, sink_caps : ndarray of float, shape (n_nodes,)
+        Capacities of ``s -> node`` (cut when the node is on the sink side) and
+        ``node -> t`` (cut when the node is on the source side), ``>= 0``.
+    backend : {"ortools", "scipy"}
+
+    Returns
+    -------
+    sink_side : ndarray of bool, shape (n_nodes,)
+        True for nodes on the sink side of a minimum cut (for the rounded capacities).
+    cut_value : float
+        Float value (unrounded capacities) of the returned cut.
+    tolerance : float
+        Bound on ``cut_value - true minimum``: the rounding error of all capacities.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> side, value, _ = min_cut(2, np.array([0]), np.array([1]), np.array([1.0]),
+    ...                          np.array([3.0, 0.0]), np.array([0.0, 2.0]))
+    >>> side.tolist(), round(value, 6)
+    ([False, True], 1.0)
+    """
+    if backend not in BACKENDS:
+        raise InputError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    tails = np.asarray(tails, dtype=np.int64)
+    heads = np.asarray(heads, dtype=np.int64)
+    capacities = np.asarray(capacities, dtype=np.float64)
+    source_caps = np.asarray(source_caps, dtype=np.float64)
+    sink_caps = np.asarray(sink_caps, dtype=np.float64)
+    s, t = n_nodes, n_nodes + 1
+    nodes = np.arange(n_nodes, dtype=np.int64)
+    ms, mt = source_caps > 0, sink_caps > 0
+    ma = capacities > 0
+    all_t = np.concatenate([np.full(int(ms.sum()), s, np.int64), nodes[mt], tails[ma]])
+    all_h = np.concatenate([nodes[ms], np.full(int(mt.sum()), t, np.int64), heads[ma]])
+    all_c = np.concatenate([source_caps[ms], sink_caps[mt], capacities[ma]])
+    total = float(all_c.sum())
+    scale = _CAP_BUDGET[backend] / total if total > 0 else 1.0
+    icap = np.rint(all_c * scale).astype(np.int64)
+    tolerance = 0.5 * len(all_c) / scale if total > 0 else 0.0
+    if backend == "ortools":
+        source_side = _reach_ortools(n_nodes + 2, all_t, all_h, icap, s, t)
+    else:
+        source_side = _reach_scipy(n_nodes + 2, all_t, all_h, icap, s, t)
+    sink_side = ~source_side[:n_nodes]
+    # float value of this cut
+    side_full = np.concatenate([sink_side, [False, True]])
+    cut = (~side_full[all_t]) & side_full[all_h]
+    return sink_side, float(all_c[cut].sum()), tolerance
+
+
+def _reach_ortools(n, tails, heads, icap, s, t):
+    from ortools.graph.python import max_flow
+
+    smf = max_flow.SimpleMaxFlow()
+    source_side = np.zeros(n, dtype=bool)
+    if len(tails) == 0:
+        source_side[s] = True
+        return source_side
+    smf.add_arcs_with_capacity(tails, heads, icap)
+    # OR-tools sizes its graph by the largest node index seen: make sure s and t exist
+    smf.add_arc_with_capacity(t, s, 0)
+    status = smf.solve(s, t)
+    if status != smf.OPTIMAL:
+        raise SolverError(f"OR-tools max-flow returned status {status}")
+    idx = np.asarray(smf.get_source_side_min_cut(), dtype=np.int64)
+    source_side[idx] = True
+    return source_side
+
+
+def _reach_scipy(n, tails, heads, icap, s, t):
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+
+    source_side = np.zeros(n, dtype=bool)
+    if len(tails) == 0:
+        source_side[s] = True
+        return source_side
+    C = sp.csr_array((icap.astype(np.int32), (tails, heads)), shape=(n, n))
+    C.sum_duplicates()
+    res = maximum_flow(C, s, t, method="dinic")
+    F = res.flow
+    R = (C - F).tocsr()  # residual: cap - flow (reverse arcs get +flow)
+    R.data[R.data < 0] = 0  # cannot happen for a valid flow; guard
+    R.eliminate_zeros()
+    order = breadth_first_order(R, s, directed=True, return_predecessors=False)
+    source_side[order] = True
+    return source_side
+
+
+# --------------------------------------------------------------------------------------
+# energy
+# --------------------------------------------------------------------------------------
+def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
+                 edge_weights: np.ndarray, labels: np.ndarray) -> tuple[float, float, float]:
+    """(data, smooth, label) parts of the energy of ``labels`` (see the module docstring).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[0.0, 1.0], [1.0, 0.0]])
+    >>> energy_parts(D, np.array([5.0, 7.0]), np.array([[0, 1]]), np.array([2.0]), np.array([0, 1]))
+    (0.0, 2.0, 12.0)
+    """
+    labels = np.asarray(labels)
+    data = float(data_cost[np.arange(len(labels)), labels].sum())
+    if len(edges):
+        smooth = float(edge_weights[labels[edges[:, 0]] != labels[edges[:, 1]]].sum())
+    else:
+        smooth = 0.0
+    used = np.zeros(data_cost.shape[1], dtype=bool)
+    used[labels] = True
+    return data, smooth, float(label_cost[used].sum())
+
+
+# --------------------------------------------------------------------------------------
+# one expansion move
+# --------------------------------------------------------------------------------------
+def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
+                   edge_weights: np.ndarray, labels: np.ndarray, alpha: int,
+                   backend: str = "ortools"):
+    """The optimal α-expansion of ``labels`` (for the rounded capacities).
+
+    Inputs are taken as validated (use :func:`alpha_expansion` for checked entry).
+
+    Returns
+    -------
+    new_labels : ndarray of int64, shape (N,)
+    cut_value : float
+        Float energy of the binary move problem at the returned cut (``>=`` the energy of
+        ``new_labels``; equal unless an auxiliary node is not at its optimum).
+    tolerance : float
+        Rounding bound of the cut (see :func:`min_cut`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[0.0, 3.0], [0.0, 3.0], [3.0, 0.0]])
+    >>> new, value, _ = expansion_move(D, np.array([1.0, 1.0]), np.zeros((0, 2), int),
+    ...                                np.zeros(0), np.array([0, 0, 0]), alpha=1)
+    >>> new.tolist(), round(value, 6)
+    ([0, 0, 1], 2.0)
+    """
+    N, L = data_cost.shape
+    f = labels
+    idx = np.arange(N)
+    u0 = data_cost[idx, f].astype(np.float64, copy=True)
+    u1 = data_cost[:, alpha].astype(np.float64, copy=True)
+    const = 0.0
+    tails_l, heads_l, caps_l = [], [], []
+    if len(edges):
+        p, q = edges[:, 0], edges[:, 1]
+        fp, fq = f[p], f[q]
+        A = edge_weights * (fp != fq)
+        B = edge_weights * (fp != alpha)
+        C = edge_weights * (fq != alpha)
+        const += float(A.sum())
+        # E = A + (C - A) x_p + (0 - C) x_q + (B + C - A) (1 - x_p) x_q
+        u1 += np.bincount(p, weights=C - A, minlength=N) - np.bincount(q, weights=C, minlength=N)
+        pc = B + C - A
+        keep = pc > 0
+        tails_l.append(p[keep])
+        heads_l.append(q[keep])
+        caps_l.append(pc[keep])
+    used = np.zeros(L, dtype=bool)
+    used[f] = True
+    aux_u0, aux_u1 = [], []
+    n_nodes = N
+    # label cost of used labels other than alpha: y_l = 1 means l disappears
+    for lab in np.flatnonzero(used & (label_cost > 0)):
+        if lab == alpha:
+            continue
+        h = float(label_cost[lab])
+        y = n_nodes
+        n_nodes += 1
+        aux_u0.append(h)
+        aux_u1.append(0.0)
+        members = np.flatnonzero(f == lab)
+        tails_l.append(members)
+        heads_l.append(np.full(len(members), y, np.int64))
+        caps_l.append(np.full(len(members), h))
+    if used[alpha]:
+        const += float(label_cost[alpha])
+    elif label_cost[alpha] > 0:
+        h = float(label_cost[alpha])
+        z = n_nodes
+        n_nodes += 1
+        aux_u0.append(0.0)
+        aux_u1.append(h)
+        cand = np.flatnonzero(u1 < np.inf)
+        tails_l.append(np.full(len(cand), z, np.int64))
+        heads_l.append(cand)
+        caps_l.append(np.full(len(cand), h))
+    U0 = np.concatenate([u0, np.asarray(aux_u0, dtype=np.float64)])
+    U1 = np.concatenate([u1, np.asarray(aux_u1, dtype=np.float64)])
+    m = np.minimum(U0, U1)
+    const += float(m.sum())
+    src_caps = U1 - m  # paid when on the sink side (x = 1)
+    snk_caps = U0 - m  # paid when on the source side (x = 0)
+    tails = np.concatenate(tails_l) if tails_l else np.zeros(0, np.int64)
+    heads = np.concatenate(heads_l) if heads_l else np.zeros(0, np.int64)
+    caps = np.concatenate(caps_l) if caps_l else np.zeros(0)
+    sink_side, cut_value, tol = min_cut(n_nodes, tails, heads, caps, src_caps, snk_caps, backend)
+    new = f.copy()
+    new[sink_side[:N]] = alpha
+    return new, const + cut_value, tol
+
+
+# --------------------------------------------------------------------------------------
+# alpha-expansion
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ExpansionResult:
+    """Result of :func:`alpha_expansion`.
+
+    Attributes
+    ----------
+    labels : ndarray of int64, shape (N,)
+        Column of ``data_cost`` chosen for each site.
+    energy : float
+        ``data + smooth + label``.
+    data, smooth, label : float
+        The three energy parts.
+    n_sweeps : int
+        Sweeps over the labels performed (the last one made no move, unless
+        ``max_sweeps`` stopped the loop).
+    n_moves : int
+        Accepted (energy-decreasing) expansion moves.
+    trace : ndarray, shape (n_moves + 1, 3)
+        (data, smooth, label) after the initial labelling and after each accepted move.
+    converged : bool
+        True when the last sweep made no move.
+    """
+
+    labels: np.ndarray
+    energy: float
+    data: float
+    smooth: float
+    label: float
+    n_sweeps: int
+    n_moves: int
+    trace: np.ndarray = field(repr=False)
+    converged: bool = True
+
+
+def _check_problem(data_cost, label_cost, edges, edge_weights):
+    D = np.array(data_cost, dtype=np.float64, copy=True)
+    if D.ndim != 2 or D.shape[0] < 1 or D.shape[1] < 1:
+        raise InputError(f"data_cost must be a non-empty (N, L) array, got shape {D.shape}")
+    if not np.all(np.isfinite(D)):
+        raise InputError("data_cost must be finite")
+    N, L = D.shape
+    h = np.array(label_cost, dtype=np.float64, copy=True).reshape(-1) if np.ndim(label_cost) else \
+        np.full(L, float(label_cost))
+    if h.shape != (L,):
+        raise InputError(f"label_cost must be a scalar or have shape ({L},), got {h.shape}")
+    if not np.all(np.isfinite(h)) or np.any(h < 0):
+        raise InputError(f"label_cost must be finite and >= 0, got min {h.min()!r}")
+    if edges is None:
+        e = np.zeros((0, 2), dtype=np.int64)
+    else:
+        e = np.array(edges, copy=True)
+        if e.size == 0:
+            e = np.zeros((0, 2), dtype=np.int64)
+        if e.ndim != 2 or e.shape[1] != 2:
+            raise InputError(f"edges must have shape (E, 2), got {e.shape}")
+        if not np.issubdtype(e.dtype, np.integer):
+            raise InputError(f"edges must be integer site indices, got dtype {e.dtype}")
+        e = e.astype(np.int64)
+        if len(e) and (e.min() < 0 or e.max() >= N):
+            raise InputError(f"edges index sites 0..{N - 1}, got range {e.min()}..{e.max()}")
+        if np.any(e[:, 0] == e[:, 1]):
+            raise InputError("edges must not contain self-loops")
+    if edge_weights is None:
+        w = np.ones(len(e))
+    elif np.ndim(edge_weights) == 0:
+        w = np.full(len(e), float(edge_weights))
+    else:
+        w = np.array(edge_weights, dtype=np.float64, copy=True).reshape(-1)
+    if w.shape != (len(e),):
+        raise InputError(f"edge_weights must be a scalar or have shape ({len(e)},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise InputError("edge_weights must be finite and >= 0")
+    return D, h, e, w
+
+
+def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
+                    max_sweeps: int = 20, *, backend: str = "ortools", label_order=None,
+                    check: bool = True) -> ExpansionResult:
+    """Minimise data + Potts + label-cost energy by α-expansion (Delong et al.'s moves).
+
+    Parameters
+    ----------
+    data_cost : array_like, shape (N, L)
+        ``D[p, l]``, finite; an outlier label is an ordinary column (constant value,
+        ``label_cost`` 0).
+    label_cost : float or array_like, shape (L,)
+        ``h_l >= 0`` paid once when label l is used by at least one site.
+    edges : array_like of int, shape (E, 2), optional
+        Neighbour pairs (each unordered pair once; no self-loops). None: no smoothness.
+    edge_weights : float or array_like, shape (E,), optional
+        Potts weights ``w_pq >= 0`` (default 1 per edge).
+    init_labels : array_like of int, shape (N,), optional
+        Starting labelling; default: every site on the label with the smallest total
+        ``data_cost`` column sum plus label cost.
+    max_sweeps : int
+        Maximum number of sweeps over all labels (each label expanded once per sweep).
+    backend : {"ortools", "scipy"}
+        Max-flow used for each move (identical results up to ties).
+    label_order : array_like of int, optional
+        Order in which labels are expanded within a sweep (default ``0..L-1``); may be a
+        subset, then only those labels are expanded.
+    check : bool
+        Validate and copy the inputs (False skips it for callers that already did).
+
+    Returns
+    -------
+    ExpansionResult
+
+    Notes
+    -----
+    Each accepted move strictly lowers the float energy; the engine raises
+    :class:`~fitmatch.errors.SolverError` if a min cut ever returned a move whose float
+    energy exceeds the current one by more than the rounding bound (a max-flow bug).
+
+    Examples
+    --------
+    Three sites on a chain, two labels plus an outlier column of constant cost 1.5:
+
+    >>> import numpy as np
+    >>> D = np.array([[0.0, 5.0, 1.5], [0.2, 5.0, 1.5], [5.0, 0.0, 1.5]])
+    >>> res = alpha_expansion(D, [1.0, 1.0, 0.0], edges=[[0, 1], [1, 2]], edge_weights=0.5)
+    >>> res.labels.tolist(), round(res.energy, 6)
+    ([0, 0, 1], 2.7)
+    """
+    if check:
+        D, h, e, w = _check_problem(data_cost, label_cost, edges, edge_weights)
+    else:
+        D, h, e, w = data_cost, label_cost, edges, edge_weights
+    N, L = D.shape
+    if isinstance(max_sweeps, bool) or not isinstance(max_sweeps, (int, np.integer)) or max_sweeps < 1:
+        raise InputError(f"max_sweeps must be an integer >= 1, got {max_sweeps!r}")
+    if init_labels is None:
+        f = np.full(N, int(np.argmin(D.sum(axis=0) + h)), dtype=np.int64)
+    else:
+        f = np.array(init_labels, copy=True)
+        if f.shape != (N,) or not np.issubdtype(f.dtype, np.integer):
+            raise InputError(f"init_labels must be an integer array of shape ({N},), got "
+                             f"{f.shape} {f.dtype}")
+        f = f.astype(np.int64)
+        if f.min() < 0 or f.max() >= L:
+            raise InputError(f"init_labels must lie in 0..{L - 1}, got range {f.min()}..{f.max()}")
+    if label_order is None:
+        order = np.arange(L)
+    else:
+        order = np.asarray(label_order, dtype=np.int64).reshape(-1)
+        if len(order) and (order.min() < 0 or order.max() >= L):
+            raise InputError(f"label_order must lie in 0..{L - 1}")
+    parts = energy_parts(D, h, e, w, f)
+    E = sum(parts)
+    trace = [parts]
+    n_moves = 0
+    sweeps = 0
+    converged = False
+    for sweeps in range(1, max_sweeps + 1):
+        moved = False
+        for alpha in order:
+            new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
+            new_parts = energy_parts(D, h, e, w, new)
+            E_new = sum(new_parts)
+            slack = 2 * tol + 1e-9 * max(1.0, abs(E))
+            if E_new > cut_value + slack:
+                raise SolverError(f"expansion on label {alpha}: labelling energy {E_new} exceeds "
+                                  f"its cut value {cut_value}")
+            if cut_value > E + slack:
+                raise SolverError(f"expansion on label {alpha}: min cut {cut_value} exceeds the "
+                                  f"current energy {E} (max-flow failure)")
+            if E_new < E - 1e-12 * max(1.0, abs(E)):
+                f, E, parts = new, E_new, new_parts
+                trace.append(parts)
+                n_moves += 1
+                moved = True
+        if not moved:
+            converged = True
+            break
+    return ExpansionResult(labels=f, energy=float(E), data=parts[0], smooth=parts[1], label=parts[2],
+                           n_sweeps=sweeps, n_moves=n_moves, trace=np.asarray(trace, dtype=np.float64),
+                           converged=converged)

@@ -1,0 +1,295 @@
+"""Several homographies explaining one set of matches: the pieces PEARL and EFM need.
+
+* :func:`transfer_cost_matrix` — the data term ``D_p(θ_h)`` of energies (6)/(9) of
+  Isack & Boykov: the symmetric transfer error of eq. (2) without Q,
+  ``||H p - q|| + ||H^-1 q - p||`` in pixels, for every match and every model.
+* :func:`delaunay_edges` — the neighbour graph N (Delaunay triangulation of the left points).
+* :func:`sample_homographies` — random minimal-sample proposals (4 matches -> DLT),
+  uniform or spatially local (graph neighbours), degenerate samples rejected.
+* :func:`refit_homography` — Levenberg–Marquardt on the symmetric transfer error.
+
+Conventions are OpenCV's: ``H`` maps points of image 1 (``src``) to image 2 (``dst``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from fitmatch.errors import InputError
+from fitmatch.geometry.homography import (apply_homography, dlt_homography, is_degenerate_sample,
+                                          normalize_scale, normalizing_transform,
+                                          symmetric_transfer_error)
+
+
+def transfer_cost_matrix(models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
+    """Symmetric transfer errors ``min(STE, cap)`` of every match under every model.
+
+    Parameters
+    ----------
+    models : sequence of (3, 3) arrays, length K
+    src, dst : ndarray, shape (N, 2)
+    cap : float
+        Values above ``cap`` (and non-finite ones, e.g. a singular model) become ``cap``.
+
+    Returns
+    -------
+    ndarray, shape (N, K)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> src = np.array([[0., 0.], [10., 0.]])
+    >>> transfer_cost_matrix([np.eye(3)], src, src + [3., 4.], cap=100.).ravel().tolist()
+    [10.0, 10.0]
+    """
+    N = len(src)
+    K = len(models)
+    out = np.empty((N, K))
+    if K == 0:
+        return out
+    Hs = np.asarray(models, dtype=np.float64).reshape(K, 3, 3)
+    with np.errstate(all="ignore"):
+        det = np.linalg.det(Hs)
+        ok = np.isfinite(det) & (np.abs(det) > 1e-300)
+        Hinv = np.zeros_like(Hs)
+        Hinv[ok] = np.linalg.inv(Hs[ok])
+        s1 = np.c_[src, np.ones(N)]
+        s2 = np.c_[dst, np.ones(N)]
+        for lo in range(0, K, 256):
+            hi = min(K, lo + 256)
+            fw = np.einsum("kij,nj->kni", Hs[lo:hi], s1)
+            bw = np.einsum("kij,nj->kni", Hinv[lo:hi], s2)
+            e1 = np.hypot(fw[..., 0] / fw[..., 2] - dst[None, :, 0], fw[..., 1] / fw[..., 2] - dst[None, :, 1])
+            e2 = np.hypot(bw[..., 0] / bw[..., 2] - src[None, :, 0], bw[..., 1] / bw[..., 2] - src[None, :, 1])
+            e = e1 + e2
+            e[~ok[lo:hi]] = np.inf
+            e[~np.isfinite(e)] = np.inf
+            out[:, lo:hi] = np.minimum(e, cap).T
+    return out
+
+
+def delaunay_edges(points: np.ndarray) -> np.ndarray:
+    """Unique undirected edges ``(i < j)`` of the Delaunay triangulation of (N, 2) points.
+
+    Duplicate points are joined to their first copy; fewer than 3 points (or all
+    collinear) fall back to a chain in x-order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> delaunay_edges(np.array([[0., 0.], [1., 0.], [0., 1.]])).tolist()
+    [[0, 1], [0, 2], [1, 2]]
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    pts = np.asarray(points, dtype=np.float64)
+    N = len(pts)
+    if N < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    uniq, first, inverse = np.unique(pts, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    edges = []
+    try:
+        if len(uniq) < 3:
+            raise QhullError("too few points")
+        tri = Delaunay(uniq)
+        s = tri.simplices
+        e = np.vstack([s[:, [0, 1]], s[:, [1, 2]], s[:, [0, 2]]])
+        edges.append(first[e])
+    except QhullError:
+        order = first[np.argsort(uniq[:, 0], kind="stable")]
+        if len(order) > 1:
+            edges.append(np.c_[order[:-1], order[1:]])
+    dup = np.flatnonzero(first[inverse] != np.arange(N))
+    if len(dup):
+        edges.append(np.c_[first[inverse[dup]], dup])
+    if not edges:
+        return np.zeros((0, 2), dtype=np.int64)
+    e = np.sort(np.vstack(edges), axis=1)
+    e = np.unique(e, axis=0)
+    return e[e[:, 0] != e[:, 1]].astype(np.int64)
+
+
+def _neighbour_lists(n: int, edges: np.ndarray, hops: int) -> list[np.ndarray]:
+    """Sites within ``hops`` graph steps of each site (the site itself excluded)."""
+    import scipy.sparse as sp
+
+    if len(edges) == 0:
+        return [np.zeros(0, dtype=np.int64) for _ in range(n)]
+    A = sp.csr_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
+                                                 np.r_[edges[:, 1], edges[:, 0]])), shape=(n, n))
+    R = A.copy()
+    P = A.copy()
+    for _ in range(hops - 1):
+        P = P @ A
+        R = R + P
+    R = R.tocsr()
+    R.setdiag(0)
+    R.eliminate_zeros()
+    return [R.indices[R.indptr[i]:R.indptr[i + 1]].astype(np.int64) for i in range(n)]
+
+
+def _well_conditioned(pts: np.ndarray, rel: float) -> bool:
+    """No 3 of the 4 points (nearly) collinear: every triangle area >= rel * spread^2."""
+    spread = np.ptp(pts, axis=0).max()
+    if spread <= 0:
+        return False
+    for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        a, b, c = pts[i], pts[j], pts[k]
+        area = 0.5 * abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        if area < rel * spread * spread:
+            return False
+    return True
+
+
+def minimal_sample_homography(src4: np.ndarray, dst4: np.ndarray, min_area: float = 1e-3):
+    """DLT homography from 4 matches, or None for a degenerate sample.
+
+    Rejected: 3 collinear points in either image (triangle area below ``min_area`` times
+    the squared extent), an orientation-flipping sample (the homogeneous scale of
+    ``H p`` changes sign across the 4 points, i.e. the plane would pass behind a camera),
+    or a numerically singular result.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sq = np.array([[0., 0.], [1., 0.], [0., 1.], [1., 1.]])
+    >>> (minimal_sample_homography(sq, sq + 2).round(6) + 0.0).tolist()
+    [[1.0, 0.0, 2.0], [0.0, 1.0, 2.0], [0.0, 0.0, 1.0]]
+    >>> minimal_sample_homography(sq * [1, 0], sq) is None
+    True
+    """
+    if not (_well_conditioned(src4, min_area) and _well_conditioned(dst4, min_area)):
+        return None
+    if is_degenerate_sample(src4) or is_degenerate_sample(dst4):
+        return None
+    try:
+        H = dlt_homography(src4, dst4)
+    except (InputError, np.linalg.LinAlgError):
+        return None
+    if not np.all(np.isfinite(H)):
+        return None
+    w = np.c_[src4, np.ones(4)] @ H[2]
+    if not (np.all(w > 0) or np.all(w < 0)):
+        return None
+    sv = np.linalg.svd(H, compute_uv=False)
+    if sv[-1] <= 1e-8 * sv[0]:
+        return None
+    return H
+
+
+def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
+                        edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
+                        max_tries_factor: int = 20) -> list[np.ndarray]:
+    """Up to ``n`` homography proposals from random minimal samples (4 matches -> DLT).
+
+    Parameters
+    ----------
+    src, dst : ndarray, shape (N, 2)
+    n : int
+        Number of proposals wanted.
+    rng : numpy Generator
+    edges : ndarray (E, 2), optional
+        Neighbour graph for local sampling.
+    local : bool
+        True: a random match plus 3 matches within ``hops`` graph steps of it (a
+        NAPSAC-like spatially local sample); sites with fewer than 3 such neighbours fall
+        back to uniform sampling. False: 4 matches uniformly at random.
+    hops : int
+    max_tries_factor : int
+        At most ``n * max_tries_factor`` samples are drawn (degenerate ones rejected), so
+        fewer than ``n`` proposals may come back on degenerate data.
+
+    Returns
+    -------
+    list of (3, 3) ndarrays
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> src = rng.uniform(0, 100, (20, 2))
+    >>> Hs = sample_homographies(src, src + 5, 3, rng, local=False)
+    >>> len(Hs), bool(np.allclose(Hs[0], [[1, 0, 5], [0, 1, 5], [0, 0, 1]]))
+    (3, True)
+    """
+    N = len(src)
+    out: list[np.ndarray] = []
+    if N < 4:
+        return out
+    nbrs = _neighbour_lists(N, edges, hops) if (local and edges is not None and len(edges)) else None
+    tries = 0
+    while len(out) < n and tries < n * max_tries_factor:
+        tries += 1
+        if nbrs is not None:
+            i = int(rng.integers(N))
+            cand = nbrs[i]
+            if len(cand) >= 3:
+                idx = np.r_[i, rng.choice(cand, 3, replace=False)]
+            else:
+                idx = rng.choice(N, 4, replace=False)
+        else:
+            idx = rng.choice(N, 4, replace=False)
+        H = minimal_sample_homography(src[idx], dst[idx])
+        if H is not None:
+            out.append(H)
+    return out
+
+
+def refit_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 50) -> np.ndarray:
+    """Levenberg–Marquardt refinement of ``H`` on the symmetric transfer error.
+
+    Minimises ``Σ_p ||H p - q||² + ||H^-1 q - p||²`` (pixel residuals of both images)
+    over 8 parameters of ``H`` in Hartley-normalised coordinates, starting from ``H``
+    (``scipy.optimize.least_squares(method="lm")``). With fewer than 4 matches, or if the
+    optimiser fails, ``H`` is returned unchanged. The caller decides whether to keep the
+    result (PEARL keeps it only when its data energy does not increase).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> src = rng.uniform(0, 100, (30, 2))
+    >>> Htrue = np.array([[1.1, 0.02, 3.], [0.01, 0.95, -2.], [1e-4, 2e-4, 1.]])
+    >>> dst = apply_homography(Htrue, src) + rng.normal(0, 0.1, (30, 2))
+    >>> H = refit_homography(np.array([[1., 0, 0], [0, 1, 0], [0, 0, 1]]), src, dst)
+    >>> bool(np.median(symmetric_transfer_error(H, src, dst)) < 0.5)
+    True
+    """
+    if len(src) < 4:
+        return H
+    T1, T2 = normalizing_transform(src), normalizing_transform(dst)
+    T2inv = np.linalg.inv(T2)
+    Hn = T2 @ H @ np.linalg.inv(T1)
+    if abs(Hn[2, 2]) < 1e-6 * np.abs(Hn).max():
+        return H
+    Hn = Hn / Hn[2, 2]
+    x0 = Hn.ravel()[:8]
+
+    def model(x):
+        return T2inv @ np.r_[x, 1.0].reshape(3, 3) @ T1
+
+    def resid(x):
+        M = model(x)
+        try:
+            Mi = np.linalg.inv(M)
+        except np.linalg.LinAlgError:
+            return np.full(4 * len(src), 1e6)
+        r1 = apply_homography(M, src) - dst
+        r2 = apply_homography(Mi, dst) - src
+        r = np.concatenate([r1.ravel(), r2.ravel()])
+        r[~np.isfinite(r)] = 1e6
+        return r
+
+    try:
+        sol = least_squares(resid, x0, method="lm", max_nfev=max_nfev * 9)
+    except (ValueError, np.linalg.LinAlgError):
+        return H
+    if not np.all(np.isfinite(sol.x)):
+        return H
+    return normalize_scale(model(sol.x))
+
+
+__all__ = ["transfer_cost_matrix", "delaunay_edges", "sample_homographies", "minimal_sample_homography",
+           "refit_homography", "symmetric_transfer_error"]

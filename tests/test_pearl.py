@@ -1,0 +1,122 @@
+"""PEARL on synthetic multi-plane scenes with planted outliers, determinism, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fitmatch import pearl
+from fitmatch.errors import InputError
+from fitmatch.evaluation.misclassification import misclassification
+from fitmatch.geometry.homography import apply_homography
+
+
+def planted_scene(seed, n_planes=3, per_plane=60, n_out=60, noise=0.5):
+    """Planes occupy separate vertical strips of a 900x600 image; gross outliers anywhere."""
+    rng = np.random.default_rng(seed)
+    src, dst, lab = [], [], []
+    Hs = []
+    for k in range(n_planes):
+        x0 = 900.0 * k / n_planes
+        pts = np.c_[rng.uniform(x0 + 20, x0 + 900.0 / n_planes - 20, per_plane), rng.uniform(20, 580, per_plane)]
+        H = np.array([[1.0 + 0.1 * rng.standard_normal(), 0.1 * rng.standard_normal(), rng.uniform(-60, 60)],
+                      [0.1 * rng.standard_normal(), 1.0 + 0.1 * rng.standard_normal(), rng.uniform(-60, 60)],
+                      [2e-4 * rng.standard_normal(), 2e-4 * rng.standard_normal(), 1.0]])
+        Hs.append(H)
+        src.append(pts)
+        dst.append(apply_homography(H, pts) + rng.normal(0, noise, pts.shape))
+        lab.append(np.full(per_plane, k + 1))
+    src.append(np.c_[rng.uniform(0, 900, n_out), rng.uniform(0, 600, n_out)])
+    dst.append(np.c_[rng.uniform(0, 900, n_out), rng.uniform(0, 600, n_out)])
+    lab.append(np.zeros(n_out, dtype=int))
+    perm = rng.permutation(n_planes * per_plane + n_out)
+    return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab)[perm], Hs
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_recovers_planted_planes(seed):
+    src, dst, truth, _ = planted_scene(seed)
+    res = pearl(src, dst, threshold=6.0, label_cost=60.0, smoothness=0.5, n_proposals=150, seed=seed)
+    assert len(res.models) == 3
+    # 240 points, 3 planes of 60 + 60 gross outliers: a few outliers may fall within T of a plane
+    # by chance and plane points with noise 0.5 px are essentially never beyond T = 6
+    assert misclassification(res.labels, truth) <= 0.03
+    assert res.labels.dtype == np.int64 and res.labels.min() >= -1 and res.labels.max() == 2
+    tot = res.energy_trace.sum(axis=1)
+    assert np.all(np.diff(tot) <= 1e-9 * tot[0])
+    assert res.energy == pytest.approx(tot[-1])
+    assert res.steps[0] == "init" and set(res.steps[1:]) <= {"expand", "refit"}
+
+
+def test_energy_is_the_documented_energy():
+    from fitmatch.problems.multi_homography import transfer_cost_matrix
+
+    src, dst, _, _ = planted_scene(5, n_planes=2)
+    T, beta, lam = 6.0, 50.0, 0.7
+    res = pearl(src, dst, threshold=T, label_cost=beta, smoothness=lam, n_proposals=80, seed=3)
+    D = transfer_cost_matrix(res.models, src, dst, cap=10 * T)
+    d = np.where(res.labels >= 0, D[np.arange(len(src)), np.maximum(res.labels, 0)], T).sum()
+    e = res.edges
+    s = lam * np.sum(res.labels[e[:, 0]] != res.labels[e[:, 1]])
+    assert res.energy == pytest.approx(d + s + beta * len(res.models))
+
+
+def test_label_cost_and_no_smoothness_variants():
+    src, dst, truth, _ = planted_scene(4, n_planes=2, per_plane=50, n_out=40)
+    r0 = pearl(src, dst, threshold=6.0, label_cost=60.0, smoothness=0.0, n_proposals=100, seed=0)
+    assert len(r0.models) == 2 and r0.smooth == 0.0
+    assert misclassification(r0.labels, truth) <= 0.05
+    # without label cost, nothing stops extra models: never fewer models, energy not higher
+    r1 = pearl(src, dst, threshold=6.0, label_cost=0.0, smoothness=0.0, n_proposals=100, seed=0)
+    assert len(r1.models) >= 2 and r1.label == 0.0
+
+
+def test_deterministic_per_seed_and_inputs_untouched():
+    src, dst, _, _ = planted_scene(8, n_planes=2, per_plane=40, n_out=20)
+    s0, d0 = src.copy(), dst.copy()
+    a = pearl(src, dst, n_proposals=60, seed=11)
+    b = pearl(src, dst, n_proposals=60, seed=11)
+    assert np.array_equal(a.labels, b.labels)
+    assert all(np.array_equal(x, y) for x, y in zip(a.models, b.models))
+    assert np.array_equal(a.energy_trace, b.energy_trace)
+    assert np.array_equal(src, s0) and np.array_equal(dst, d0)
+
+
+def test_initial_models_and_neighbors():
+    src, dst, truth, Hs = planted_scene(9, n_planes=2, per_plane=40, n_out=20)
+    # with the true models given and only 1 random proposal, both planes are found
+    res = pearl(src, dst, threshold=6.0, label_cost=60.0, smoothness=0.0, n_proposals=1, seed=0,
+                initial_models=Hs)
+    assert len(res.models) == 2
+    assert misclassification(res.labels, truth) <= 0.05
+    chain = np.c_[np.arange(len(src) - 1), np.arange(1, len(src))]
+    res = pearl(src, dst, n_proposals=50, seed=0, neighbors=chain)
+    assert np.array_equal(res.edges, chain)
+
+
+def test_bad_input():
+    src, dst, _, _ = planted_scene(0, n_planes=1, per_plane=10, n_out=0)
+    with pytest.raises(InputError, match="at least 4"):
+        pearl(src[:3], dst[:3])
+    bad = src.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(InputError, match="src"):
+        pearl(bad, dst)
+    with pytest.raises(InputError, match="same length"):
+        pearl(src, dst[:-1])
+    with pytest.raises(InputError, match="shape"):
+        pearl(src[:, :1], dst)
+    with pytest.raises(InputError, match="threshold"):
+        pearl(src, dst, threshold=0.0)
+    with pytest.raises(InputError, match="threshold"):
+        pearl(src, dst, threshold=-1.0)
+    with pytest.raises(InputError, match="label_cost"):
+        pearl(src, dst, label_cost=-1.0)
+    with pytest.raises(InputError, match="smoothness"):
+        pearl(src, dst, smoothness=-0.5)
+    with pytest.raises(InputError, match="n_proposals"):
+        pearl(src, dst, n_proposals=-3)
+    with pytest.raises(InputError, match="initial_models"):
+        pearl(src, dst, initial_models=[np.eye(2)])
+    with pytest.raises(InputError, match="neighbors"):
+        pearl(src, dst, neighbors=[[0, 99]])
