@@ -179,3 +179,32 @@ def test_converged_energy_not_worse_than_gco():
         assert res.energy <= e_gco + 1e-6 * max(1.0, abs(e_gco))
         ours_better_or_equal += 1
     assert ours_better_or_equal == 15
+
+
+def test_pruning_is_exact():
+    rng = np.random.default_rng(99)
+    for _ in range(20):
+        N, L = int(rng.integers(5, 40)), int(rng.integers(3, 12))
+        D, h, e, w = random_instance(rng, N, L, p_edge=min(1.0, 5.0 / N))
+        init = rng.integers(0, L, N)
+        a = alpha_expansion(D, h * 2, e, w, init_labels=init, prune=True)
+        b = alpha_expansion(D, h * 2, e, w, init_labels=init, prune=False)
+        assert np.array_equal(a.labels, b.labels)
+        assert np.array_equal(a.trace, b.trace)
+
+
+def test_gain_bound_is_a_lower_bound():
+    from fitmatch.engines.graphcut import _cut_weight, move_gain_bound
+
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        N, L = int(rng.integers(2, 8)), int(rng.integers(3, 5))
+        D, h, e, w = random_instance(rng, N, L)
+        f = rng.integers(0, L - 1, N)  # label L-1 unused
+        E0 = sum(energy_parts(D, h, e, w, f))
+        bound = move_gain_bound(D, h, f, L - 1, _cut_weight(N, e, w, f))
+        # every non-empty switched set changes the energy by at least the bound
+        for x in itertools.product([False, True], repeat=N):
+            if any(x):
+                g = np.where(np.array(x), L - 1, f)
+                assert sum(energy_parts(D, h, e, w, g)) - E0 >= bound - 1e-9

@@ -347,9 +347,48 @@ def _check_problem(data_cost, label_cost, edges, edge_weights):
     return D, h, e, w
 
 
+def _cut_weight(N, e, w, f):
+    """Per site: total weight of its incident edges whose ends have different labels."""
+    if len(e) == 0:
+        return np.zeros(N)
+    cw = w * (f[e[:, 0]] != f[e[:, 1]])
+    return np.bincount(e[:, 0], weights=cw, minlength=N) + np.bincount(e[:, 1], weights=cw, minlength=N)
+
+
+def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=None) -> float:
+    """Lower bound on ``E(move) - E(labels)`` over all expansion moves of an *unused* label α.
+
+    With ``g_p = D[p, α] - D[p, f_p] - c_p / 2`` (``c_p``: weight of p's currently cut
+    edges; a Potts edge can only get cheaper when both its ends switch, by at most its
+    weight, split half to each end) and ``P_l`` the sites of label l, any non-empty switched set S
+    changes the energy by at least
+
+    ``h_α + Σ_l [ Σ_{p∈P_l} min(0, g_p) + min(0, Σ_{p∈P_l} max(0, g_p) - h_l) ]``
+
+    (label l's cost ``h_l`` is saved only when all of ``P_l`` switches). When the bound is
+    ``>= 0`` no move on α can lower the energy, and :func:`alpha_expansion` skips the cut.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[1.0, 0.0], [1.0, 0.5]])
+    >>> move_gain_bound(D, np.array([0.0, 2.0]), np.array([0, 0]), 1, np.zeros(2))
+    0.5
+    """
+    N, L = data_cost.shape
+    idx = np.arange(N)
+    d_now = data_cost[idx, labels] if data_now is None else data_now
+    g = data_cost[:, alpha] - d_now - 0.5 * cut_weight
+    neg = np.bincount(labels, weights=np.minimum(g, 0.0), minlength=L)
+    pos = np.bincount(labels, weights=np.maximum(g, 0.0), minlength=L)
+    present = np.bincount(labels, minlength=L) > 0
+    elim = np.minimum(0.0, pos - label_cost) * present
+    return float(label_cost[alpha] + neg.sum() + elim.sum())
+
+
 def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
                     max_sweeps: int = 20, *, backend: str = "ortools", label_order=None,
-                    check: bool = True) -> ExpansionResult:
+                    check: bool = True, prune: bool = True) -> ExpansionResult:
     """Minimise data + Potts + label-cost energy by α-expansion (Delong et al.'s moves).
 
     Parameters
@@ -375,6 +414,9 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         subset, then only those labels are expanded.
     check : bool
         Validate and copy the inputs (False skips it for callers that already did).
+    prune : bool
+        Skip the cut for an unused label whose :func:`move_gain_bound` shows that no move
+        can lower the energy (exact: the result is the same as without pruning).
 
     Returns
     -------
@@ -425,9 +467,16 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     n_moves = 0
     sweeps = 0
     converged = False
+    idx = np.arange(N)
+    cutw = _cut_weight(N, e, w, f) if prune else None
+    d_now = D[idx, f]
+    used = np.zeros(L, dtype=bool)
+    used[f] = True
     for sweeps in range(1, max_sweeps + 1):
         moved = False
         for alpha in order:
+            if prune and not used[alpha] and move_gain_bound(D, h, f, alpha, cutw, d_now) >= 0:
+                continue
             new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
             new_parts = energy_parts(D, h, e, w, new)
             E_new = sum(new_parts)
@@ -440,6 +489,11 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                                   f"current energy {E} (max-flow failure)")
             if E_new < E - 1e-12 * max(1.0, abs(E)):
                 f, E, parts = new, E_new, new_parts
+                if prune:
+                    cutw = _cut_weight(N, e, w, f)
+                    d_now = D[idx, f]
+                    used[:] = False
+                    used[f] = True
                 trace.append(parts)
                 n_moves += 1
                 moved = True

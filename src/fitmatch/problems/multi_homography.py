@@ -179,6 +179,60 @@ def minimal_sample_homography(src4: np.ndarray, dst4: np.ndarray, min_area: floa
     return H
 
 
+def _batched_minimal_dlt(a: np.ndarray, b: np.ndarray, min_area: float = 1e-3):
+    """DLT homographies of K 4-point samples at once, shape (K, 4, 2) each.
+
+    Returns (H (K, 3, 3) scaled so H[2, 2] = 1 where possible, ok (K,) bool) with the same
+    rejection rules as :func:`minimal_sample_homography`.
+    """
+    K = len(a)
+
+    def tri_ok(p):
+        spread = np.ptp(p, axis=1).max(axis=1)
+        ok = spread > 0
+        for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+            u, v = p[:, j] - p[:, i], p[:, k] - p[:, i]
+            area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+            ok &= area >= min_area * spread * spread
+        return ok
+
+    ok = tri_ok(a) & tri_ok(b)
+
+    def norm(p):
+        c = p.mean(axis=1, keepdims=True)
+        d = np.sqrt(((p - c) ** 2).sum(axis=2)).mean(axis=1)
+        s = np.where(d > 0, np.sqrt(2.0) / np.where(d > 0, d, 1.0), 1.0)
+        T = np.zeros((K, 3, 3))
+        T[:, 0, 0] = T[:, 1, 1] = s
+        T[:, 0, 2] = -s * c[:, 0, 0]
+        T[:, 1, 2] = -s * c[:, 0, 1]
+        T[:, 2, 2] = 1.0
+        return (p - c) * s[:, None, None], T
+
+    an, T1 = norm(a)
+    bn, T2 = norm(b)
+    M = np.zeros((K, 8, 9))
+    x, y, u, v = an[..., 0], an[..., 1], bn[..., 0], bn[..., 1]
+    M[:, 0::2, 0], M[:, 0::2, 1], M[:, 0::2, 2] = -x, -y, -1
+    M[:, 0::2, 6], M[:, 0::2, 7], M[:, 0::2, 8] = u * x, u * y, u
+    M[:, 1::2, 3], M[:, 1::2, 4], M[:, 1::2, 5] = -x, -y, -1
+    M[:, 1::2, 6], M[:, 1::2, 7], M[:, 1::2, 8] = v * x, v * y, v
+    _, sv, vt = np.linalg.svd(M, full_matrices=True)
+    ok &= sv[:, -1] > 1e-10 * sv[:, 0]  # rank 8: a unique solution
+    Hn = vt[:, -1].reshape(K, 3, 3)
+    H = np.linalg.solve(T2, Hn @ T1)
+    with np.errstate(all="ignore"):
+        h33 = H[:, 2, 2]
+        big = np.abs(H).reshape(K, -1).max(axis=1)
+        scale = np.where(np.abs(h33) > 1e-12 * big, h33, np.linalg.norm(H.reshape(K, -1), axis=1))
+        H = H / scale[:, None, None]
+        w = a[..., 0] * H[:, 2, 0, None] + a[..., 1] * H[:, 2, 1, None] + H[:, 2, 2, None]
+        ok &= np.all(w > 0, axis=1) | np.all(w < 0, axis=1)
+        svH = np.linalg.svd(H, compute_uv=False)
+        ok &= np.all(np.isfinite(H).reshape(K, -1), axis=1) & (svH[:, -1] > 1e-8 * svH[:, 0])
+    return H, ok
+
+
 def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
                         edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
                         max_tries_factor: int = 20) -> list[np.ndarray]:
@@ -193,13 +247,14 @@ def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random
     edges : ndarray (E, 2), optional
         Neighbour graph for local sampling.
     local : bool
-        True: a random match plus 3 matches within ``hops`` graph steps of it (a
+        True: a random match plus 3 distinct matches within ``hops`` graph steps of it (a
         NAPSAC-like spatially local sample); sites with fewer than 3 such neighbours fall
-        back to uniform sampling. False: 4 matches uniformly at random.
+        back to uniform sampling. False: 4 distinct matches uniformly at random.
     hops : int
     max_tries_factor : int
-        At most ``n * max_tries_factor`` samples are drawn (degenerate ones rejected), so
-        fewer than ``n`` proposals may come back on degenerate data.
+        At most ``n * max_tries_factor`` samples are drawn (degenerate ones rejected, see
+        :func:`minimal_sample_homography`), so fewer than ``n`` proposals may come back on
+        degenerate data.
 
     Returns
     -------
@@ -216,24 +271,28 @@ def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random
     """
     N = len(src)
     out: list[np.ndarray] = []
-    if N < 4:
+    if N < 4 or n <= 0:
         return out
     nbrs = _neighbour_lists(N, edges, hops) if (local and edges is not None and len(edges)) else None
     tries = 0
     while len(out) < n and tries < n * max_tries_factor:
-        tries += 1
-        if nbrs is not None:
-            i = int(rng.integers(N))
-            cand = nbrs[i]
-            if len(cand) >= 3:
-                idx = np.r_[i, rng.choice(cand, 3, replace=False)]
-            else:
-                idx = rng.choice(N, 4, replace=False)
-        else:
-            idx = rng.choice(N, 4, replace=False)
-        H = minimal_sample_homography(src[idx], dst[idx])
-        if H is not None:
-            out.append(H)
+        K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
+        tries += K
+        idx = np.empty((K, 4), dtype=np.int64)
+        for r in range(K):
+            if nbrs is not None:
+                i = int(rng.integers(N))
+                cand = nbrs[i]
+                if len(cand) >= 3:
+                    idx[r, 0] = i
+                    idx[r, 1:] = rng.choice(cand, 3, replace=False)
+                    continue
+            idx[r] = rng.choice(N, 4, replace=False)
+        H, ok = _batched_minimal_dlt(src[idx], dst[idx])
+        for r in np.flatnonzero(ok):
+            if len(out) == n:
+                break
+            out.append(H[r])
     return out
 
 
@@ -270,20 +329,52 @@ def refit_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: 
     def model(x):
         return T2inv @ np.r_[x, 1.0].reshape(3, 3) @ T1
 
-    def resid(x):
+    s1 = np.c_[src, np.ones(len(src))]
+    d1 = np.c_[dst, np.ones(len(dst))]
+    a = s1 @ T1.T  # normalised src, homogeneous
+
+    def dehom_jac(u):
+        J = np.zeros((len(u), 2, 3))
+        J[:, 0, 0] = J[:, 1, 1] = 1.0 / u[:, 2]
+        J[:, 0, 2] = -u[:, 0] / u[:, 2] ** 2
+        J[:, 1, 2] = -u[:, 1] / u[:, 2] ** 2
+        return J
+
+    def parts(x):
         M = model(x)
+        Mi = np.linalg.inv(M)
+        u = s1 @ M.T
+        v = d1 @ Mi.T
+        return M, Mi, u, v
+
+    def resid(x):
         try:
-            Mi = np.linalg.inv(M)
+            _, _, u, v = parts(x)
         except np.linalg.LinAlgError:
             return np.full(4 * len(src), 1e6)
-        r1 = apply_homography(M, src) - dst
-        r2 = apply_homography(Mi, dst) - src
-        r = np.concatenate([r1.ravel(), r2.ravel()])
+        with np.errstate(all="ignore"):
+            r = np.concatenate([(u[:, :2] / u[:, 2:] - dst).ravel(), (v[:, :2] / v[:, 2:] - src).ravel()])
         r[~np.isfinite(r)] = 1e6
         return r
 
+    def jac(x):
+        # d(H)/d(Hn_ij) = T2inv E_ij T1; d(H^-1) = -H^-1 dH H^-1
+        try:
+            _, Mi, u, v = parts(x)
+        except np.linalg.LinAlgError:
+            return np.zeros((4 * len(src), 8))
+        with np.errstate(all="ignore"):
+            G1 = dehom_jac(u) @ T2inv  # (N, 2, 3)
+            b = v @ T1.T
+            G2 = dehom_jac(v) @ (-Mi @ T2inv)
+            J1 = (G1[:, :, :, None] * a[:, None, None, :]).reshape(len(src), 2, 9)[:, :, :8]
+            J2 = (G2[:, :, :, None] * b[:, None, None, :]).reshape(len(src), 2, 9)[:, :, :8]
+            J = np.concatenate([J1.reshape(-1, 8), J2.reshape(-1, 8)])
+        J[~np.isfinite(J)] = 0.0
+        return J
+
     try:
-        sol = least_squares(resid, x0, method="lm", max_nfev=max_nfev * 9)
+        sol = least_squares(resid, x0, jac=jac, method="lm", max_nfev=max_nfev)
     except (ValueError, np.linalg.LinAlgError):
         return H
     if not np.all(np.isfinite(sol.x)):
