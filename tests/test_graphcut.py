@@ -29,7 +29,7 @@ def brute_force_move(D, h, e, w, f, alpha):
     return best
 
 
-@pytest.mark.parametrize("backend", ["ortools", "scipy"])
+@pytest.mark.parametrize("backend", ["numba", "ortools", "scipy"])
 def test_expansion_move_equals_best_binary_move(backend):
     rng = np.random.default_rng(123)
     checked = 0
@@ -70,7 +70,7 @@ def test_alpha_label_cost_blocks_small_gain():
     assert new.tolist() == [1, 1]
 
 
-@pytest.mark.parametrize("backend", ["ortools", "scipy"])
+@pytest.mark.parametrize("backend", ["numba", "ortools", "scipy"])
 def test_energy_monotone_and_local_optimum(backend):
     rng = np.random.default_rng(7)
     for _ in range(10):
@@ -93,7 +93,9 @@ def test_backends_agree_on_energy():
         init = np.zeros(40, dtype=np.int64)
         a = alpha_expansion(D, h, e, w, init_labels=init, backend="ortools")
         b = alpha_expansion(D, h, e, w, init_labels=init, backend="scipy")
+        c = alpha_expansion(D, h, e, w, init_labels=init, backend="numba")
         assert a.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-7)
+        assert c.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-7)
 
 
 def test_min_cut_matches_brute_force():
@@ -111,7 +113,7 @@ def test_min_cut_matches_brute_force():
             v = sc[side].sum() + tc[~side].sum() + caps[(~side[tails]) & side[heads]].sum() if len(arcs) else \
                 sc[side].sum() + tc[~side].sum()
             best = min(best, v)
-        for backend in ("ortools", "scipy"):
+        for backend in ("numba", "ortools", "scipy"):
             _, value, tol = min_cut(n, tails, heads, caps, sc, tc, backend)
             assert value == pytest.approx(best, abs=1e-7 + 2 * tol)
 
@@ -208,3 +210,33 @@ def test_gain_bound_is_a_lower_bound():
             if any(x):
                 g = np.where(np.array(x), L - 1, f)
                 assert sum(energy_parts(D, h, e, w, g)) - E0 >= bound - 1e-9
+
+
+def test_numba_maxflow_value_matches_scipy_and_ortools():
+    import scipy.sparse as sp
+    from ortools.graph.python import max_flow
+    from scipy.sparse.csgraph import maximum_flow
+
+    from fitmatch.engines.maxflow import dinic_source_side
+
+    rng = np.random.default_rng(17)
+    for trial in range(25):
+        n = int(rng.integers(3, 60))
+        m = int(rng.integers(1, 5 * n))
+        tails, heads = rng.integers(0, n, m), rng.integers(0, n, m)
+        keep = tails != heads
+        tails, heads = tails[keep], heads[keep]
+        caps = rng.integers(0, 1000, len(tails))
+        s, t = 0, n - 1
+        flow, side = dinic_source_side(n, tails, heads, caps, s, t)
+        C = sp.csr_array((caps.astype(np.int32), (tails, heads)), shape=(n, n))
+        C.sum_duplicates()
+        assert flow == maximum_flow(C, s, t).flow_value
+        smf = max_flow.SimpleMaxFlow()
+        smf.add_arcs_with_capacity(tails, heads, caps)
+        smf.add_arc_with_capacity(t, s, 0)
+        smf.solve(s, t)
+        assert flow == smf.optimal_flow()
+        # the returned side is a cut of exactly that value
+        assert side[s] and not side[t]
+        assert caps[side[tails] & ~side[heads]].sum() == flow

@@ -120,3 +120,18 @@ def test_bad_input():
         pearl(src, dst, initial_models=[np.eye(2)])
     with pytest.raises(InputError, match="neighbors"):
         pearl(src, dst, neighbors=[[0, 99]])
+
+
+def test_transfer_cost_matrix_matches_geometry_helper():
+    from fitmatch.geometry.homography import symmetric_transfer_error
+    from fitmatch.problems.multi_homography import transfer_cost_matrix
+
+    rng = np.random.default_rng(0)
+    src, dst = rng.uniform(0, 500, (50, 2)), rng.uniform(0, 500, (50, 2))
+    Hs = [np.eye(3) + rng.normal(0, 0.05, (3, 3)) * [[1, 1, 100], [1, 1, 100], [1e-3, 1e-3, 0]] for _ in range(7)]
+    Hs.append(np.zeros((3, 3)))  # singular: capped everywhere
+    D = transfer_cost_matrix(Hs, src, dst, cap=1e9)
+    for k in range(7):
+        np.testing.assert_allclose(D[:, k], np.minimum(symmetric_transfer_error(Hs[k], src, dst), 1e9), rtol=1e-10)
+    assert np.all(D[:, 7] == 1e9)
+    assert np.all(transfer_cost_matrix(Hs, src, dst, cap=30.0) <= 30.0)

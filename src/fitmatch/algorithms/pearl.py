@@ -32,8 +32,8 @@ import numpy as np
 
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
-from fitmatch.problems.multi_homography import (delaunay_edges, refit_homography, sample_homographies,
-                                                transfer_cost_matrix)
+from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refine, refit_homography,
+                                                sample_homographies, transfer_cost_matrix)
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
 
 # Defaults (pixels), chosen on the AdelaideRMF homography scenes (see docs/pearl.md).
@@ -122,8 +122,9 @@ def _check_neighbors(neighbors, n: int) -> np.ndarray:
 def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DEFAULT_LABEL_COST,
           smoothness: float = DEFAULT_SMOOTHNESS, n_proposals: int = DEFAULT_N_PROPOSALS, seed=0,
           initial_models=None, max_iterations: int = 10, neighbors=None, *, local_sampling: bool = True,
-          hops: int = 3, cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6,
-          backend: str = "ortools") -> PearlResult:
+          hops: int = 3, refine_proposals: int = 2, cap_factor: float = 10.0, max_sweeps: int = 10,
+          tol: float = 1e-6,
+          backend: str = "numba") -> PearlResult:
     """Fit several homographies to matches by PEARL on energy (9) (energy (6) if λ = 0).
 
     Parameters
@@ -153,13 +154,17 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         (default) rather than uniformly.
     hops : int
         Neighbourhood size for local sampling (graph steps). Default 3.
+    refine_proposals : int
+        Polish each random proposal by this many rounds of DLT on its matches with
+        symmetric transfer error below T (:func:`~fitmatch.problems.multi_homography.inlier_dlt_refine`)
+        before the first expansion; 0 keeps the raw minimal-sample models. Default 2.
     cap_factor : float
         Model data costs are capped at ``cap_factor * T`` (keeps max-flow capacities bounded).
     max_sweeps : int
         Maximum α-expansion sweeps per expand step.
     tol : float
         Stop when an iteration lowers the energy by less than ``tol * max(1, |E|)``.
-    backend : {"ortools", "scipy"}
+    backend : {"numba", "ortools", "scipy"}
         Max-flow used by the engine.
 
     Returns
@@ -209,7 +214,11 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     w = np.full(len(edges), lam)
 
     t0 = time.perf_counter()
-    models = models0 + sample_homographies(src, dst, n_prop, rng, edges=edges, local=local_sampling, hops=hops)
+    proposals = sample_homographies(src, dst, n_prop, rng, edges=edges, local=local_sampling, hops=hops)
+    rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
+    if rounds:
+        proposals = inlier_dlt_refine(proposals, src, dst, T, iterations=rounds)
+    models = models0 + proposals
     n_generated = len(models) - len(models0)
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")

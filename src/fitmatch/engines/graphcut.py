@@ -39,17 +39,17 @@ import numpy as np
 
 from fitmatch.errors import InputError, SolverError
 
-BACKENDS = ("ortools", "scipy")
+BACKENDS = ("numba", "ortools", "scipy")
 
 # integer budget (sum of all rounded capacities of one cut problem) per backend
-_CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**30)}
+_CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**52), "numba": float(2**52)}
 
 
 # --------------------------------------------------------------------------------------
 # min cut
 # --------------------------------------------------------------------------------------
 def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.ndarray,
-            source_caps: np.ndarray, sink_caps: np.ndarray, backend: str = "ortools"):
+            source_caps: np.ndarray, sink_caps: np.ndarray, backend: str = "numba"):
     """Minimum s-t cut of a graph with float capacities (rounded to integers internally).
 
     Parameters
@@ -64,7 +64,9 @@ def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.n
     source_caps, sink_caps : ndarray of float, shape (n_nodes,)
         Capacities of ``s -> node`` (cut when the node is on the sink side) and
         ``node -> t`` (cut when the node is on the source side), ``>= 0``.
-    backend : {"ortools", "scipy"}
+    backend : {"numba", "ortools", "scipy"}
+        Max-flow: our compiled Dinic (:mod:`fitmatch.engines.maxflow`, default, fastest
+        here), OR-tools ``SimpleMaxFlow`` or ``scipy.sparse.csgraph.maximum_flow``.
 
     Returns
     -------
@@ -101,7 +103,11 @@ def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.n
     scale = _CAP_BUDGET[backend] / total if total > 0 else 1.0
     icap = np.rint(all_c * scale).astype(np.int64)
     tolerance = 0.5 * len(all_c) / scale if total > 0 else 0.0
-    if backend == "ortools":
+    if backend == "numba":
+        from fitmatch.engines.maxflow import dinic_source_side
+
+        source_side = dinic_source_side(n_nodes + 2, all_t, all_h, icap, s, t)[1]
+    elif backend == "ortools":
         source_side = _reach_ortools(n_nodes + 2, all_t, all_h, icap, s, t)
     else:
         source_side = _reach_scipy(n_nodes + 2, all_t, all_h, icap, s, t)
@@ -181,7 +187,7 @@ def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarra
 # --------------------------------------------------------------------------------------
 def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
                    edge_weights: np.ndarray, labels: np.ndarray, alpha: int,
-                   backend: str = "ortools"):
+                   backend: str = "numba"):
     """The optimal α-expansion of ``labels`` (for the rounded capacities).
 
     Inputs are taken as validated (use :func:`alpha_expansion` for checked entry).
@@ -387,7 +393,7 @@ def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=N
 
 
 def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
-                    max_sweeps: int = 20, *, backend: str = "ortools", label_order=None,
+                    max_sweeps: int = 20, *, backend: str = "numba", label_order=None,
                     check: bool = True, prune: bool = True) -> ExpansionResult:
     """Minimise data + Potts + label-cost energy by α-expansion (Delong et al.'s moves).
 
@@ -407,7 +413,9 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         ``data_cost`` column sum plus label cost.
     max_sweeps : int
         Maximum number of sweeps over all labels (each label expanded once per sweep).
-    backend : {"ortools", "scipy"}
+    backend : {"numba", "ortools", "scipy"}
+        Max-flow: our compiled Dinic (:mod:`fitmatch.engines.maxflow`, default, fastest
+        here), OR-tools ``SimpleMaxFlow`` or ``scipy.sparse.csgraph.maximum_flow``.
         Max-flow used for each move (identical results up to ties).
     label_order : array_like of int, optional
         Order in which labels are expanded within a sweep (default ``0..L-1``); may be a

@@ -14,6 +14,7 @@ Conventions are OpenCV's: ``H`` maps points of image 1 (``src``) to image 2 (``d
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import least_squares
 
 from fitmatch.errors import InputError
@@ -45,27 +46,46 @@ def transfer_cost_matrix(models, src: np.ndarray, dst: np.ndarray, cap: float = 
     """
     N = len(src)
     K = len(models)
-    out = np.empty((N, K))
     if K == 0:
-        return out
-    Hs = np.asarray(models, dtype=np.float64).reshape(K, 3, 3)
+        return np.empty((N, 0))
+    Hs = np.ascontiguousarray(np.asarray(models, dtype=np.float64).reshape(K, 3, 3))
+    Hinv = np.zeros_like(Hs)
     with np.errstate(all="ignore"):
         det = np.linalg.det(Hs)
         ok = np.isfinite(det) & (np.abs(det) > 1e-300)
-        Hinv = np.zeros_like(Hs)
-        Hinv[ok] = np.linalg.inv(Hs[ok])
-        s1 = np.c_[src, np.ones(N)]
-        s2 = np.c_[dst, np.ones(N)]
-        for lo in range(0, K, 256):
-            hi = min(K, lo + 256)
-            fw = np.einsum("kij,nj->kni", Hs[lo:hi], s1)
-            bw = np.einsum("kij,nj->kni", Hinv[lo:hi], s2)
-            e1 = np.hypot(fw[..., 0] / fw[..., 2] - dst[None, :, 0], fw[..., 1] / fw[..., 2] - dst[None, :, 1])
-            e2 = np.hypot(bw[..., 0] / bw[..., 2] - src[None, :, 0], bw[..., 1] / bw[..., 2] - src[None, :, 1])
-            e = e1 + e2
-            e[~ok[lo:hi]] = np.inf
-            e[~np.isfinite(e)] = np.inf
-            out[:, lo:hi] = np.minimum(e, cap).T
+        if ok.any():
+            Hinv[ok] = np.linalg.inv(Hs[ok])
+    return _ste_kernel(Hs, Hinv, ok, np.ascontiguousarray(src, dtype=np.float64),
+                       np.ascontiguousarray(dst, dtype=np.float64), float(cap))
+
+
+@njit(cache=True)
+def _ste_kernel(Hs, Hinv, ok, src, dst, cap):
+    N, K = src.shape[0], Hs.shape[0]
+    out = np.empty((N, K))
+    for k in range(K):
+        if not ok[k]:
+            for n in range(N):
+                out[n, k] = cap
+            continue
+        H = Hs[k]
+        G = Hinv[k]
+        for n in range(N):
+            x, y = src[n, 0], src[n, 1]
+            u, v = dst[n, 0], dst[n, 1]
+            w1 = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+            w2 = G[2, 0] * u + G[2, 1] * v + G[2, 2]
+            if w1 == 0.0 or w2 == 0.0:
+                out[n, k] = cap
+                continue
+            ex = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w1 - u
+            ey = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w1 - v
+            fx = (G[0, 0] * u + G[0, 1] * v + G[0, 2]) / w2 - x
+            fy = (G[1, 0] * u + G[1, 1] * v + G[1, 2]) / w2 - y
+            e = np.sqrt(ex * ex + ey * ey) + np.sqrt(fx * fx + fy * fy)
+            if not (e < cap):  # also catches NaN / inf
+                e = cap
+            out[n, k] = e
     return out
 
 
@@ -296,6 +316,67 @@ def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random
     return out
 
 
+def inlier_dlt_refine(models, src: np.ndarray, dst: np.ndarray, threshold: float,
+                      iterations: int = 2, min_inliers: int = 5) -> list[np.ndarray]:
+    """Re-fit every model by (normalised, algebraic) DLT on the matches whose symmetric
+    transfer error is below ``threshold``, ``iterations`` times (LO-RANSAC-like polishing of
+    minimal-sample proposals). A model with fewer than ``min_inliers`` inliers, or whose
+    refit has fewer inliers than before, is kept unchanged.
+
+    All models are refitted at once: each match contributes a fixed 9x9 block
+    ``a_p^T a_p`` of the DLT normal matrix, so the normal matrices of all models are one
+    matrix product (inlier indicators times blocks) and one batched eigen-decomposition.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> src = rng.uniform(0, 100, (50, 2))
+    >>> dst = src + [5.0, -3.0] + rng.normal(0, 0.3, (50, 2))
+    >>> rough = np.array([[1.0, 0.0, 5.5], [0.0, 1.0, -2.5], [0.0, 0.0, 1.0]])
+    >>> H = inlier_dlt_refine([rough], src, dst, threshold=4.0)[0]
+    >>> bool(abs(H[0, 2] - 5.0) < 0.3 and abs(H[1, 2] + 3.0) < 0.3)
+    True
+    """
+    K = len(models)
+    if K == 0:
+        return []
+    T1, T2 = normalizing_transform(src), normalizing_transform(dst)
+    a = src @ T1[:2, :2].T + T1[:2, 2]
+    b = dst @ T2[:2, :2].T + T2[:2, 2]
+    N = len(a)
+    r1 = np.zeros((N, 9))
+    r2 = np.zeros((N, 9))
+    x, y, u, v = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    r1[:, 0], r1[:, 1], r1[:, 2], r1[:, 6], r1[:, 7], r1[:, 8] = -x, -y, -1, u * x, u * y, u
+    r2[:, 3], r2[:, 4], r2[:, 5], r2[:, 6], r2[:, 7], r2[:, 8] = -x, -y, -1, v * x, v * y, v
+    blocks = (r1[:, :, None] * r1[:, None, :] + r2[:, :, None] * r2[:, None, :]).reshape(N, 81)
+    T2inv = np.linalg.inv(T2)
+    cur = np.asarray(models, dtype=np.float64).reshape(K, 3, 3).copy()
+    err = transfer_cost_matrix(cur, src, dst)
+    n_in = (err < threshold).sum(axis=0)
+    for _ in range(iterations):
+        W = (err < threshold).astype(np.float64)  # (N, K)
+        todo = n_in >= min_inliers
+        if not todo.any():
+            break
+        Mn = (W[:, todo].T @ blocks).reshape(-1, 9, 9)
+        _, vecs = np.linalg.eigh(Mn)
+        Hn = vecs[:, :, 0].reshape(-1, 3, 3)
+        Hc = T2inv[None] @ Hn @ T1[None]
+        h33 = Hc[:, 2, 2]
+        ok = np.abs(h33) > 1e-12 * np.abs(Hc).reshape(len(Hc), -1).max(axis=1)
+        Hc[ok] /= h33[ok, None, None]
+        new_err = transfer_cost_matrix(Hc, src, dst)
+        new_n = (new_err < threshold).sum(axis=0)
+        better = ok & (new_n >= n_in[todo])
+        idx = np.flatnonzero(todo)[better]
+        cur[idx] = Hc[better]
+        err[:, idx] = new_err[:, better]
+        n_in[idx] = new_n[better]
+    return [cur[k] for k in range(K)]
+
+
 def refit_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 50) -> np.ndarray:
     """Levenberg–Marquardt refinement of ``H`` on the symmetric transfer error.
 
@@ -382,5 +463,5 @@ def refit_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: 
     return normalize_scale(model(sol.x))
 
 
-__all__ = ["transfer_cost_matrix", "delaunay_edges", "sample_homographies", "minimal_sample_homography",
+__all__ = ["transfer_cost_matrix", "inlier_dlt_refine", "delaunay_edges", "sample_homographies", "minimal_sample_homography",
            "refit_homography", "symmetric_transfer_error"]

@@ -1,0 +1,65 @@
+"""``fitmatch fit``: multi-model fitting of pre-matched points."""
+
+from __future__ import annotations
+
+import click
+
+from fitmatch.cli.common import read_matches, write_json
+
+
+@click.group()
+def fit():
+    """Fit several models to matches (PEARL: propose, expand, re-estimate labels)."""
+
+
+@fit.command("homographies")
+@click.argument("matches", type=click.Path(dir_okay=False))
+@click.option("--threshold", type=float, default=None, show_default="pearl default",
+              help="T: outlier cost in symmetric-transfer-error pixels.")
+@click.option("--label-cost", type=float, default=None, show_default="pearl default",
+              help="beta: cost per model used.")
+@click.option("--smoothness", type=float, default=None, show_default="pearl default",
+              help="lambda: Potts weight per Delaunay edge.")
+@click.option("--proposals", "n_proposals", type=int, default=None, show_default="pearl default",
+              help="Number of random minimal-sample proposals.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--json", "json_out", type=str, default=None, is_flag=False, flag_value="-",
+              help="Write the result as JSON to this file ('-' or no value: stdout).")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+              help="Write a PNG of the matches coloured by model.")
+def homographies(matches, threshold, label_cost, smoothness, n_proposals, seed, json_out, plot):
+    """Fit homographies to MATCHES (columns x1 y1 x2 y2 ...; .txt/.csv or .npz) with PEARL.
+
+    Example: fitmatch fit homographies matches.txt --threshold 15 --label-cost 150 --json out.json
+    """
+    from fitmatch.algorithms import pearl as P
+    from fitmatch.errors import InputError
+
+    src, dst = read_matches(matches)
+    kw = dict(threshold=P.DEFAULT_THRESHOLD if threshold is None else threshold,
+              label_cost=P.DEFAULT_LABEL_COST if label_cost is None else label_cost,
+              smoothness=P.DEFAULT_SMOOTHNESS if smoothness is None else smoothness,
+              n_proposals=P.DEFAULT_N_PROPOSALS if n_proposals is None else n_proposals, seed=seed)
+    try:
+        res = P.pearl(src, dst, **kw)
+    except InputError as exc:
+        raise click.UsageError(str(exc)) from exc
+    counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
+    if json_out is None:
+        click.echo(f"{len(src)} matches -> {len(res.models)} homographies, "
+                   f"{int((res.labels < 0).sum())} outliers; energy {res.energy:.3f} "
+                   f"(data {res.data:.3f}, smooth {res.smooth:.3f}, label {res.label:.3f}), "
+                   f"{res.n_iterations} iterations")
+        for k, (H, c) in enumerate(zip(res.models, counts)):
+            click.echo(f"  model {k}: {c} matches, H = {[[round(v, 6) for v in row] for row in H.tolist()]}")
+    else:
+        write_json({"parameters": kw, "n_matches": len(src), "models": res.models, "labels": res.labels,
+                    "inliers_per_model": counts, "energy": res.energy,
+                    "energy_parts": {"data": res.data, "smooth": res.smooth, "label": res.label},
+                    "energy_trace": res.energy_trace, "steps": res.steps, "times": res.times,
+                    "n_iterations": res.n_iterations}, json_out)
+    if plot:
+        from fitmatch.plotting.multimodel import plot_labels
+
+        plot_labels(src, dst, res.labels, plot, title=f"{len(res.models)} homographies")
+        click.echo(f"wrote {plot}", err=True)
