@@ -135,3 +135,52 @@ def test_transfer_cost_matrix_matches_geometry_helper():
         np.testing.assert_allclose(D[:, k], np.minimum(symmetric_transfer_error(Hs[k], src, dst), 1e9), rtol=1e-10)
     assert np.all(D[:, 7] == 1e9)
     assert np.all(transfer_cost_matrix(Hs, src, dst, cap=30.0) <= 30.0)
+
+
+def test_misclassification_equals_brute_force_matching():
+    import itertools
+
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        n = int(rng.integers(1, 30))
+        pred = rng.integers(-1, 3, n)
+        truth = rng.integers(0, 4, n)
+        pu, tu = np.unique(pred), np.unique(truth)
+        best = 0
+        # every one-to-one matching of predicted labels to truth labels (some may stay unmatched)
+        small, big = (pu, tu) if len(pu) <= len(tu) else (tu, pu)
+        for perm in itertools.permutations(list(big) + [None] * len(small), len(small)):
+            pairs = [(a, b) for a, b in zip(small, perm) if b is not None]
+            if len(pu) <= len(tu):
+                agree = sum(np.sum((pred == a) & (truth == b)) for a, b in pairs)
+            else:
+                agree = sum(np.sum((truth == a) & (pred == b)) for a, b in pairs)
+            best = max(best, agree)
+        assert misclassification(pred, truth) == pytest.approx(1 - best / n)
+    with pytest.raises(InputError):
+        misclassification([0, 1], [0])
+    with pytest.raises(InputError):
+        misclassification([0.5, 1.0], [0, 1])
+
+
+def test_cli_fit_homographies(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from fitmatch.cli import main
+
+    src, dst, truth, _ = planted_scene(3, n_planes=2, per_plane=40, n_out=20)
+    f = tmp_path / "m.txt"
+    np.savetxt(f, np.c_[src, dst])
+    out = tmp_path / "r.json"
+    png = tmp_path / "r.png"
+    r = CliRunner().invoke(main, ["fit", "homographies", str(f), "--threshold", "6", "--label-cost", "60",
+                                  "--smoothness", "0.5", "--proposals", "60", "--json", str(out), "--plot", str(png)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert len(data["models"]) == 2 and len(data["labels"]) == len(src)
+    assert misclassification(np.array(data["labels"]), truth) <= 0.05
+    assert png.stat().st_size > 1000
+    r = CliRunner().invoke(main, ["fit", "homographies", str(f), "--threshold", "0"])
+    assert r.exit_code != 0 and "threshold" in r.output

@@ -37,9 +37,9 @@ from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refin
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
 
 # Defaults (pixels), chosen on the AdelaideRMF homography scenes (see docs/pearl.md).
-DEFAULT_THRESHOLD = 6.0
-DEFAULT_LABEL_COST = 60.0
-DEFAULT_SMOOTHNESS = 2.0
+DEFAULT_THRESHOLD = 20.0
+DEFAULT_LABEL_COST = 200.0
+DEFAULT_SMOOTHNESS = 1.0
 DEFAULT_N_PROPOSALS = 500
 
 
@@ -122,7 +122,7 @@ def _check_neighbors(neighbors, n: int) -> np.ndarray:
 def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DEFAULT_LABEL_COST,
           smoothness: float = DEFAULT_SMOOTHNESS, n_proposals: int = DEFAULT_N_PROPOSALS, seed=0,
           initial_models=None, max_iterations: int = 10, neighbors=None, *, local_sampling: bool = True,
-          hops: int = 3, refine_proposals: int = 2, cap_factor: float = 10.0, max_sweeps: int = 10,
+          hops: int = 3, refine_proposals: int = 2, n_refresh: int = 0, cap_factor: float = 10.0, max_sweeps: int = 10,
           tol: float = 1e-6,
           backend: str = "numba") -> PearlResult:
     """Fit several homographies to matches by PEARL on energy (9) (energy (6) if λ = 0).
@@ -133,12 +133,14 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         Matched points in image 1 and image 2 (pixels), N >= 4, finite.
     threshold : float
         T > 0: data cost of the outlier label, in symmetric-transfer-error pixels
-        (``||Hp - q|| + ||H^-1 q - p||``; about twice a one-way error). Default 6.
+        (``||Hp - q|| + ||H^-1 q - p||``; about twice a one-way error). Default 20 (the
+        AdelaideRMF ground-truth planes have inlier symmetric errors up to 10-20 px; its
+        outliers are gross mismatches).
     label_cost : float
-        β >= 0 paid per model used. Default 60 (a model must explain at least β/T = 10
-        matches' worth of outlier cost).
+        β >= 0 paid per model used. Default 200 (a model must save at least β = 10 T
+        of outlier cost, i.e. explain 10+ matches well).
     smoothness : float
-        λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 2.
+        λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1.
     n_proposals : int
         Random minimal-sample proposals drawn initially. Default 500.
     seed : int, Generator or None
@@ -158,6 +160,10 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         Polish each random proposal by this many rounds of DLT on its matches with
         symmetric transfer error below T (:func:`~fitmatch.problems.multi_homography.inlier_dlt_refine`)
         before the first expansion; 0 keeps the raw minimal-sample models. Default 2.
+    n_refresh : int
+        Fresh proposals (sampled and polished like the initial ones) added to the label set
+        at every iteration after the first. Default 0 (plain PEARL: later iterations only
+        re-assign matches among the surviving models).
     cap_factor : float
         Model data costs are capped at ``cap_factor * T`` (keeps max-flow capacities bounded).
     max_sweeps : int
@@ -236,8 +242,19 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     trace, steps, times = [parts], ["init"], [time.perf_counter() - t0]
     E = sum(parts)
     it = 0
+    n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
     for it in range(1, max_it + 1):
         E_start = E
+        if it > 1 and n_ref:
+            fresh = sample_homographies(src, dst, n_ref, rng, edges=edges, local=local_sampling, hops=hops)
+            if rounds:
+                fresh = inlier_dlt_refine(fresh, src, dst, T, iterations=rounds)
+            if fresh:
+                n_generated += len(fresh)
+                outlier_before = labels == len(models)
+                models = models + fresh
+                labels = np.where(outlier_before, len(models), labels)
+                D, h = costs(models)
         order = rng.permutation(len(models) + 1)
         res = alpha_expansion(D, h, edges, w, init_labels=labels, max_sweeps=max_sweeps, backend=backend,
                               label_order=order, check=False)
