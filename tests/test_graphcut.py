@@ -240,3 +240,16 @@ def test_numba_maxflow_value_matches_scipy_and_ortools():
         # the returned side is a cut of exactly that value
         assert side[s] and not side[t]
         assert caps[side[tails] & ~side[heads]].sum() == flow
+
+
+def test_vectorised_bounds_equal_scalar_bound():
+    from fitmatch.engines.graphcut import _cut_weight, _gain_bounds, move_gain_bound
+
+    rng = np.random.default_rng(8)
+    D, h, e, w = random_instance(rng, 50, 12, p_edge=0.1)
+    f = rng.integers(0, 6, 50)
+    c = _cut_weight(50, e, w, f)
+    d_now = D[np.arange(50), f]
+    alphas = np.arange(6, 12)
+    vec = _gain_bounds(D, h, f, alphas, c, d_now)
+    np.testing.assert_allclose(vec, [move_gain_bound(D, h, f, a, c) for a in alphas], rtol=1e-12, atol=1e-12)

@@ -392,6 +392,17 @@ def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=N
     return float(label_cost[alpha] + neg.sum() + elim.sum())
 
 
+def _gain_bounds(D, h, f, alphas, cut_weight, d_now):
+    """:func:`move_gain_bound` for several (unused) labels at once, shape (len(alphas),)."""
+    G = D[:, alphas] - (d_now + 0.5 * cut_weight)[:, None]
+    out = h[alphas] + np.minimum(G, 0.0).sum(axis=0)
+    np.maximum(G, 0.0, out=G)
+    for lab in np.unique(f):
+        if h[lab] > 0:
+            out += np.minimum(0.0, G[f == lab].sum(axis=0) - h[lab])
+    return out
+
+
 def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
                     max_sweeps: int = 20, *, backend: str = "numba", label_order=None,
                     check: bool = True, prune: bool = True) -> ExpansionResult:
@@ -480,11 +491,19 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     d_now = D[idx, f]
     used = np.zeros(L, dtype=bool)
     used[f] = True
+    bound = np.zeros(L)
     for sweeps in range(1, max_sweeps + 1):
         moved = False
-        for alpha in order:
-            if prune and not used[alpha] and move_gain_bound(D, h, f, alpha, cutw, d_now) >= 0:
-                continue
+        stale = True
+        for i, alpha in enumerate(order):
+            if prune and not used[alpha]:
+                if stale:  # bounds of the labels still to visit in this sweep, for the current f
+                    rest = order[i:]
+                    rest = rest[~used[rest]]
+                    bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now)
+                    stale = False
+                if bound[alpha] >= 0:
+                    continue
             new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
             new_parts = energy_parts(D, h, e, w, new)
             E_new = sum(new_parts)
@@ -498,6 +517,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
             if E_new < E - 1e-12 * max(1.0, abs(E)):
                 f, E, parts = new, E_new, new_parts
                 if prune:
+                    stale = True
                     cutw = _cut_weight(N, e, w, f)
                     d_now = D[idx, f]
                     used[:] = False
