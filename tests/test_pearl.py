@@ -120,6 +120,10 @@ def test_bad_input():
         pearl(src, dst, initial_models=[np.eye(2)])
     with pytest.raises(InputError, match="neighbors"):
         pearl(src, dst, neighbors=[[0, 99]])
+    with pytest.raises(InputError, match="seed"):
+        pearl(src, dst, seed=-5)
+    with pytest.raises(InputError, match="n_proposals is 0"):
+        pearl(src, dst, n_proposals=0)
 
 
 def test_transfer_cost_matrix_matches_geometry_helper():
@@ -184,3 +188,13 @@ def test_cli_fit_homographies(tmp_path):
     assert png.stat().st_size > 1000
     r = CliRunner().invoke(main, ["fit", "homographies", str(f), "--threshold", "0"])
     assert r.exit_code != 0 and "threshold" in r.output
+
+
+def test_adelaide_smoke(data_dir):
+    """One AdelaideRMF scene with the documented defaults (full evaluation: benchmarks/adelaide_pearl.py)."""
+    from fitmatch.datasets.image_pairs import adelaide
+
+    pair = adelaide("nese")
+    res = pearl(pair.matches[:, :2], pair.matches[:, 2:], seed=0)
+    assert len(res.models) == 2  # two planes in the ground truth
+    assert misclassification(res.labels, pair.labels) < 0.05

@@ -215,7 +215,13 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     models0 = _check_models(initial_models)
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    if isinstance(seed, np.random.Generator):
+        rng = seed
+    else:
+        try:
+            rng = np.random.default_rng(seed)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"seed must be None, a non-negative integer or a numpy Generator, got {seed!r}") from exc
     edges = delaunay_edges(src) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
 
@@ -260,6 +266,9 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
                               label_order=order, check=False)
         labels = res.labels
         parts = (res.data, res.smooth, res.label)
+        if res.energy > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - the engine guarantees this
+            raise AssertionError(f"PEARL expansion raised the energy from {E} to {res.energy}")
+        E = res.energy
         trace.append(parts), steps.append("expand"), times.append(time.perf_counter() - t0)
         # keep used models, re-estimate them
         used = np.unique(labels[labels < len(models)])
@@ -279,8 +288,8 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         D, h = costs(models)
         parts = energy_parts(D, h, edges, w, labels)
         E_new = sum(parts)
-        if E_new > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - guarded by construction
-            raise AssertionError(f"PEARL energy increased from {E} to {E_new}")
+        if E_new > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - refits are kept only if not worse
+            raise AssertionError(f"PEARL re-estimation raised the energy from {E} to {E_new}")
         E = E_new
         trace.append(parts), steps.append("refit"), times.append(time.perf_counter() - t0)
         if E_start - E <= tol * max(1.0, abs(E)):
