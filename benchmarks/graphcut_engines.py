@@ -1,8 +1,8 @@
 """scipy.sparse.csgraph.maximum_flow vs OR-tools SimpleMaxFlow vs our numba Dinic inside α-expansion.
 
-Same instances for both backends: the first PEARL expansion problem of AdelaideRMF scenes
-(proposals + outlier column, Delaunay Potts edges, label costs) and random sparse
-instances. Reports seconds per full α-expansion (best of repeats, numba compiled beforehand),
+Same instances for all backends: the first PEARL expansion problem of AdelaideRMF scenes
+(500 raw minimal-sample proposals, not polished, + outlier column, Delaunay Potts edges,
+label costs, PEARL's default T, β, λ; all-outlier start) and random sparse instances. Reports seconds per full α-expansion (best of repeats, numba compiled beforehand),
 per max-flow call, the ratios scipy / OR-tools and OR-tools / numba, and whether the
 converged energies agree.
 

@@ -150,16 +150,12 @@ def test_misclassification_equals_brute_force_matching():
         pred = rng.integers(-1, 3, n)
         truth = rng.integers(0, 4, n)
         pu, tu = np.unique(pred), np.unique(truth)
-        best = 0
-        # every one-to-one matching of predicted labels to truth labels (some may stay unmatched)
-        small, big = (pu, tu) if len(pu) <= len(tu) else (tu, pu)
-        for perm in itertools.permutations(list(big) + [None] * len(small), len(small)):
-            pairs = [(a, b) for a, b in zip(small, perm) if b is not None]
-            if len(pu) <= len(tu):
-                agree = sum(np.sum((pred == a) & (truth == b)) for a, b in pairs)
-            else:
-                agree = sum(np.sum((truth == a) & (pred == b)) for a, b in pairs)
-            best = max(best, agree)
+        C = [[int(np.sum((pred == a) & (truth == b))) for b in tu] for a in pu]
+        if len(pu) > len(tu):  # enumerate injections of the smaller side into the larger
+            C = [list(col) for col in zip(*C)]
+        rows, cols = len(C), len(C[0])
+        best = max(sum(C[i][j] for i, j in zip(range(rows), perm))
+                   for perm in itertools.permutations(range(cols), rows))
         assert misclassification(pred, truth) == pytest.approx(1 - best / n)
     with pytest.raises(InputError):
         misclassification([0, 1], [0])

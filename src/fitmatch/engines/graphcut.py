@@ -24,9 +24,10 @@ An expansion move on label α lets every site keep its label (``x_p = 0``) or sw
   ``h_α z + Σ_p h_α (1 - z) x_p`` (exactly ``h_α [∃p: x_p = 1]``).
 
 All pairwise terms are submodular, so the optimal move is a minimum s-t cut, solved by
-:func:`min_cut` with ``scipy.sparse.csgraph.maximum_flow`` (BSD) or OR-tools'
-``SimpleMaxFlow`` (Apache-2.0). Both need integer capacities: every move is scaled to a
-fixed integer budget and rounded, and the move is then re-evaluated in floating point;
+:func:`min_cut` with our numba Dinic (:mod:`fitmatch.engines.maxflow`, the default: fastest
+in ``benchmarks/graphcut_engines.py``), ``scipy.sparse.csgraph.maximum_flow`` (BSD) or
+OR-tools' ``SimpleMaxFlow`` (Apache-2.0). All need integer capacities: every move is scaled
+to a fixed integer budget and rounded, and the move is then re-evaluated in floating point;
 a move is accepted only when its float energy is lower, and the engine asserts that the
 float energy of the cut never exceeds the current energy by more than the rounding bound.
 """
