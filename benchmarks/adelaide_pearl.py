@@ -88,7 +88,7 @@ def figures(per, tag):
         paths.append(plot_labels(pair.matches[:, :2], pair.matches[:, 2:], lab,
                                  RESULTS / f"adelaide_{name}_labels.png", pair.image_a, pair.image_b,
                                  title=f"{name}: {nm} models (GT {v['gt_models']}), "
-                                       f"misclassification {v['errors'][0]:.2f}% (seed 0, {tag})", dpi=60))
+                                       f"misclassification {v['errors'][0]:.2f}% (seed 0, {tag})", dpi=50))
     import matplotlib
 
     matplotlib.use("Agg")
