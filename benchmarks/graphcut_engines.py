@@ -110,9 +110,10 @@ def main():
                   " ".join(f"{row['ms_per_cut_' + b]:14.3f}" for b in B) +
                   f" {row['ratio_scipy_over_ortools']:8.2f} {row['ratio_ortools_over_numba']:8.2f} {str(same):>6s}",
                   flush=True)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"quick": args.quick, "repeats": reps, "rows": rows}, indent=2) + "\n")
-    print(f"wrote {OUT}")
+    out = OUT.with_name("graphcut_engines_quick.json") if args.quick else OUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"quick": args.quick, "repeats": reps, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":
