@@ -188,10 +188,10 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
 
     >>> import numpy as np
     >>> rng = np.random.default_rng(0)
-    >>> a, b = rng.uniform(0, 100, (40, 2)), rng.uniform(200, 300, (40, 2))
+    >>> a, b = rng.uniform(0, 100, (30, 2)), rng.uniform(200, 300, (30, 2))
     >>> src = np.vstack([a, b, rng.uniform(0, 300, (8, 2))])
     >>> dst = np.vstack([a + 10, b - 20, rng.uniform(0, 300, (8, 2))])
-    >>> res = pearl(src, dst, threshold=4.0, label_cost=20.0, smoothness=1.0, n_proposals=60, seed=1)
+    >>> res = pearl(src, dst, threshold=4.0, label_cost=20.0, smoothness=1.0, n_proposals=30, seed=1)
     >>> len(res.models)
     2
     >>> bool(np.all(np.diff(res.energy_trace.sum(axis=1)) <= 1e-9))

@@ -7,13 +7,14 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
-    import matplotlib
+def _figure(figsize):
+    """A matplotlib Figure with an Agg canvas (no pyplot: no global state, fast import)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_labels(src, dst, labels, out, image_a=None, image_b=None, title: str | None = None,
@@ -37,13 +38,16 @@ def plot_labels(src, dst, labels, out, image_a=None, image_b=None, title: str | 
     >>> p.exists()
     True
     """
-    plt = _plt()
+    import matplotlib
+    from matplotlib.image import imread
+
     src, dst, labels = np.asarray(src), np.asarray(dst), np.asarray(labels)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
-    cmap = plt.get_cmap("tab10")
+    fig = _figure((11, 4.4))
+    axes = fig.subplots(1, 2)
+    cmap = matplotlib.colormaps["tab10"]
     for ax, pts, img in ((axes[0], src, image_a), (axes[1], dst, image_b)):
         if img is not None:
-            arr = plt.imread(str(img)) if isinstance(img, (str, Path)) else img
+            arr = imread(str(img)) if isinstance(img, (str, Path)) else img
             ax.imshow(arr)
         else:
             ax.invert_yaxis()
@@ -62,7 +66,6 @@ def plot_labels(src, dst, labels, out, image_a=None, image_b=None, title: str | 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=dpi)
-    plt.close(fig)
     return out
 
 
@@ -82,8 +85,8 @@ def plot_energy(curves, out, title: str | None = None) -> Path:
     >>> p.exists()
     True
     """
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = _figure((5.5, 3.6))
+    ax = fig.subplots()
     for name, t, e in curves:
         ax.plot(np.asarray(t), np.asarray(e), marker=".", label=name, lw=1)
     ax.set_xlabel("seconds")
@@ -96,5 +99,4 @@ def plot_energy(curves, out, title: str | None = None) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)
-    plt.close(fig)
     return out
