@@ -194,3 +194,11 @@ def test_adelaide_smoke(data_dir):
     res = pearl(pair.matches[:, :2], pair.matches[:, 2:], seed=0)
     assert len(res.models) == 2  # two planes in the ground truth
     assert misclassification(res.labels, pair.labels) < 0.05
+
+
+def test_cli_help_defaults_are_pearls():
+    from fitmatch.algorithms import pearl as P
+    from fitmatch.cli.fit import HELP_DEFAULTS
+
+    assert HELP_DEFAULTS == {"threshold": P.DEFAULT_THRESHOLD, "label_cost": P.DEFAULT_LABEL_COST,
+                             "smoothness": P.DEFAULT_SMOOTHNESS, "n_proposals": P.DEFAULT_N_PROPOSALS}

@@ -6,6 +6,9 @@ import click
 
 from fitmatch.cli.common import read_matches, write_json
 
+# shown in --help without importing the algorithm (kept equal to pearl's defaults by a test)
+HELP_DEFAULTS = {"threshold": 20.0, "label_cost": 200.0, "smoothness": 1.0, "n_proposals": 500}
+
 
 @click.group()
 def fit():
@@ -14,13 +17,13 @@ def fit():
 
 @fit.command("homographies")
 @click.argument("matches", type=click.Path(dir_okay=False))
-@click.option("--threshold", type=float, default=None, show_default="pearl default",
+@click.option("--threshold", type=float, default=None, show_default=str(HELP_DEFAULTS["threshold"]),
               help="T: outlier cost in symmetric-transfer-error pixels.")
-@click.option("--label-cost", type=float, default=None, show_default="pearl default",
+@click.option("--label-cost", type=float, default=None, show_default=str(HELP_DEFAULTS["label_cost"]),
               help="beta: cost per model used.")
-@click.option("--smoothness", type=float, default=None, show_default="pearl default",
+@click.option("--smoothness", type=float, default=None, show_default=str(HELP_DEFAULTS["smoothness"]),
               help="lambda: Potts weight per Delaunay edge.")
-@click.option("--proposals", "n_proposals", type=int, default=None, show_default="pearl default",
+@click.option("--proposals", "n_proposals", type=int, default=None, show_default=str(HELP_DEFAULTS["n_proposals"]),
               help="Number of random minimal-sample proposals.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--json", "json_out", type=str, default=None, is_flag=False, flag_value="-",
@@ -30,7 +33,7 @@ def fit():
 def homographies(matches, threshold, label_cost, smoothness, n_proposals, seed, json_out, plot):
     """Fit homographies to MATCHES (columns x1 y1 x2 y2 ...; .txt/.csv or .npz) with PEARL.
 
-    Example: fitmatch fit homographies matches.txt --threshold 15 --label-cost 150 --json out.json
+    Example: fitmatch fit homographies matches.txt --threshold 20 --label-cost 200 --json out.json
     """
     from fitmatch.algorithms import pearl as P
     from fitmatch.errors import InputError
