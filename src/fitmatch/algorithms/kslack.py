@@ -1,0 +1,266 @@
+"""K-slack outlier removal (Algorithm 1 of Yu, Eriksson, Chin, Suter, CVPR 2011).
+
+Each round solves the LP (10) on the data left, forms the potential outlier set (6)
+``O = {i : s_i >= s^K > 0}`` (``s^K`` the K-th largest positive slack; slacks within a
+relative ``tie_rtol`` of ``s^K`` count as ties and all go into O; with fewer than K
+positive slacks O is all of them), removes O plus whatever the problem says must leave
+with it (:meth:`~fitmatch.problems.base.LinearResidualProblem.dependent_removals`), and
+repeats until every slack is zero within ``tol`` (the optimum of (10) is then zero).
+``k=1`` is the 1-slack method (2)/(8), ``k=N`` (or ``"all"``) the L1 method (3).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from fitmatch.engines.lp import KSlackLP
+from fitmatch.errors import InputError, SolverError
+from fitmatch.problems.base import LinearResidualProblem
+from fitmatch.validation import positive_float
+
+
+@dataclass(frozen=True)
+class KSlackRound:
+    """One LP of Algorithm 1.
+
+    Attributes
+    ----------
+    index : int
+    n_data : int
+        Data in this LP.
+    k : int
+        K used (the run's K capped at ``n_data``).
+    objective : float
+        Optimal value of (10) reported by the solver.
+    potential_outliers : ndarray of int64
+        O of (6), original indices (empty in the last round).
+    removed : ndarray of int64
+        Everything removed after this LP: O and the dependent removals (original indices).
+    dependent : ndarray of int64
+        The part of ``removed`` that ``problem.dependent_removals`` asked for.
+    seconds, iterations, backend, warm
+        Solver wall time, iterations, backend name, whether it started from a kept basis.
+    update_seconds : float
+        Time to delete rows/columns from the live model (or rebuild it) before the solve.
+    """
+
+    index: int
+    n_data: int
+    k: int
+    objective: float
+    potential_outliers: np.ndarray
+    removed: np.ndarray
+    dependent: np.ndarray
+    seconds: float
+    iterations: int
+    backend: str
+    warm: bool
+    update_seconds: float
+
+
+@dataclass(frozen=True)
+class KSlackResult:
+    """Outcome of :func:`kslack`.
+
+    Attributes
+    ----------
+    inliers : ndarray of bool, shape (N,)
+        Data kept, over the caller's original data.
+    model : object
+        ``problem.model_from_vector`` of the last LP's solution.
+    w : ndarray
+        The last LP's solution vector (the problem's own coordinates).
+    rounds : list of KSlackRound
+    n_lps : int
+    k : int
+        The K of the run (before capping at the data left).
+    max_inlier_residual : float
+        ``max(problem.residuals(model)[inliers])``, checked to be <= eps.
+    seconds : float
+        Wall time of the whole run.
+    """
+
+    inliers: np.ndarray
+    model: Any
+    w: np.ndarray
+    rounds: list = field(default_factory=list)
+    n_lps: int = 0
+    k: int = 1
+    max_inlier_residual: float = 0.0
+    seconds: float = 0.0
+
+    @property
+    def removed(self) -> np.ndarray:
+        """Original indices of the removed data, ascending."""
+        return np.flatnonzero(~self.inliers)
+
+    @property
+    def solver_seconds(self) -> float:
+        return float(sum(r.seconds for r in self.rounds))
+
+
+def resolve_k(k, n: int) -> int:
+    """The integer K for ``k`` (int >= 1, fraction in (0, 1] of n rounded up, or "all").
+
+    Examples
+    --------
+    >>> resolve_k(0.1, 38), resolve_k(5, 38), resolve_k("all", 38), resolve_k(1.0, 38)
+    (4, 5, 38, 38)
+    """
+    if isinstance(k, str):
+        if k.strip().lower() == "all":
+            return n
+        raise InputError(f"k must be an int >= 1, a fraction in (0, 1] or 'all', got {k!r}")
+    if isinstance(k, bool) or not isinstance(k, numbers.Real):
+        raise InputError(f"k must be an int >= 1, a fraction in (0, 1] or 'all', got {k!r}")
+    if isinstance(k, numbers.Integral):
+        if not 1 <= int(k) <= n:
+            raise InputError(f"k must lie in 1..{n} (the number of data), got {k!r}")
+        return int(k)
+    kf = float(k)
+    if not (math.isfinite(kf) and 0.0 < kf <= 1.0):
+        raise InputError(f"a fractional k must lie in (0, 1], got {k!r}")
+    return max(1, min(n, math.ceil(kf * n - 1e-9)))
+
+
+def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float) -> np.ndarray:
+    """Positions in ``slack`` forming O of (6).
+
+    ``O = {i : s_i >= s^K (1 - tie_rtol), s_i > tol}`` with ``s^K`` the K-th largest slack
+    above ``tol``; all slacks above ``tol`` when there are fewer than K.
+
+    Examples
+    --------
+    >>> potential_outlier_set(np.array([0., 3., 1., 2., 2.]), 2, 1e-9, 1e-6).tolist()
+    [1, 3, 4]
+    >>> potential_outlier_set(np.array([0., 3., 0.]), 2, 1e-9, 1e-6).tolist()
+    [1]
+    """
+    pos = np.flatnonzero(slack > tol)
+    if len(pos) <= k:
+        return pos
+    sk = np.partition(slack[pos], len(pos) - k)[len(pos) - k]
+    return pos[slack[pos] >= sk * (1.0 - tie_rtol)]
+
+
+def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
+           tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
+           max_rounds: int | None = None, threads: int = 1,
+           progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
+    """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
+
+    Parameters
+    ----------
+    problem : LinearResidualProblem
+        E.g. :class:`fitmatch.LineFit` or :class:`fitmatch.Homography`.
+    k : int, float or "all"
+        K >= 1 (an int up to N), a fraction in (0, 1] of the initial N (rounded up), or
+        "all" (= N, the L1 method). Fixed for the run, capped at the data left.
+    backend : {"auto", "highs-simplex", "highs-ipm", "clarabel"}
+        LP solver (see :mod:`fitmatch.engines.lp`).
+    tol : float
+        A slack counts as positive above ``tol`` (the LP's own units); the run stops when
+        no slack is positive.
+    tie_rtol : float
+        Slacks >= ``s^K (1 - tie_rtol)`` tie with ``s^K`` and join O.
+    warm : bool
+        Re-solve from the kept basis (HiGHS) after each removal.
+    verify : {"raise", "warn", "off"}
+        Check at the end that the model fits every inlier: residual <= eps (1 + verify_rtol).
+    max_rounds : int, optional
+        Stop (with SolverError) after this many LPs; default N + 1.
+    threads : int
+    progress : callable, optional
+        Called as ``progress(round_record, alive)`` after every LP (alive: bool (N,)).
+
+    Returns
+    -------
+    KSlackResult
+
+    Raises
+    ------
+    InputError
+        Bad ``k``, ``tol``, ``backend`` or ``verify``.
+    SolverError
+        The LP solver failed, or the final model does not fit its inliers within eps.
+
+    Examples
+    --------
+    >>> import numpy as np, fitmatch
+    >>> x = np.linspace(0, 1, 10); y = 2 * x + 1; y[3] += 5
+    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=1)
+    >>> np.flatnonzero(~res.inliers).tolist(), np.round(res.model, 6).tolist()
+    ([3], [2.0, 1.0])
+    """
+    if not isinstance(problem, LinearResidualProblem):
+        raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
+    n = int(problem.n_data)
+    kk = resolve_k(k, n)
+    tol = positive_float(tol, "tol")
+    tie_rtol = positive_float(tie_rtol, "tie_rtol", allow_zero=True)
+    verify_rtol = positive_float(verify_rtol, "verify_rtol", allow_zero=True)
+    if verify not in ("raise", "warn", "off"):
+        raise InputError(f"verify must be 'raise', 'warn' or 'off', got {verify!r}")
+    if max_rounds is None:
+        max_rounds = n + 1
+    t_start = time.perf_counter()
+    rows = problem.rows()
+    lb, ub = problem.var_bounds()
+    lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
+                  threads=threads)
+    alive = np.ones(n, dtype=bool)
+    rounds: list[KSlackRound] = []
+    while True:
+        if len(rounds) >= max_rounds:
+            raise SolverError(f"kslack did not terminate within max_rounds={max_rounds} LPs")
+        k_eff = min(kk, int(alive.sum()))
+        if k_eff != lp.k:
+            lp.set_k(k_eff)
+        sol = lp.solve()
+        opos = potential_outlier_set(sol.slack, k_eff, tol, tie_rtol)
+        O = sol.data[opos]
+        dependent = np.zeros(0, dtype=np.int64)
+        if len(O):
+            alive[O] = False
+            while True:
+                extra = np.asarray(problem.dependent_removals(alive.copy()), dtype=np.int64)
+                extra = extra[alive[extra]] if len(extra) else extra
+                if len(extra) == 0:
+                    break
+                alive[extra] = False
+                dependent = np.r_[dependent, extra]
+        removed = np.sort(np.r_[O, dependent]).astype(np.int64)
+        rec = KSlackRound(index=len(rounds), n_data=len(sol.data), k=k_eff, objective=sol.objective,
+                          potential_outliers=O.astype(np.int64), removed=removed,
+                          dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
+                          backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds)
+        rounds.append(rec)
+        if progress is not None:
+            progress(rec, alive.copy())
+        if len(O) == 0:
+            break
+        if not alive.any():
+            raise SolverError("kslack removed every datum; no model fits any subset within eps "
+                              "(check eps and the data)")
+        lp.remove(removed)
+    model = problem.model_from_vector(sol.w)
+    res = np.asarray(problem.residuals(model), dtype=np.float64)
+    worst = float(res[alive].max()) if alive.any() else 0.0
+    limit = problem.eps * (1.0 + verify_rtol)
+    if verify != "off" and not worst <= limit:
+        bad = np.flatnonzero(alive & ~(res <= limit))
+        msg = (f"kslack: the final model does not fit {len(bad)} returned inlier(s) within eps={problem.eps} "
+               f"(worst residual {worst:.6g}, e.g. datum {int(bad[0])}); the LP solution is inaccurate")
+        if verify == "raise":
+            raise SolverError(msg)
+        import warnings
+
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    return KSlackResult(inliers=alive, model=model, w=sol.w.copy(), rounds=rounds, n_lps=len(rounds), k=kk,
+                        max_inlier_residual=worst, seconds=time.perf_counter() - t_start)

@@ -1,0 +1,426 @@
+"""The K-slack linear program (10), built sparse, with a live model for warm re-solves.
+
+For data ``i = 0..N-1`` with linear rows ``A[r] @ w - s[owner[r]] <= b[r]`` the engine
+solves::
+
+    minimise    K * alpha + sum_i beta_i
+    subject to  A[r] @ w - s[owner[r]] <= b[r]          (every residual row r)
+                s_i - alpha - beta_i   <= 0              (every datum i)
+                s >= 0, beta >= 0, alpha >= 0, lb <= w <= ub
+
+over the data still *alive*. This is eq. (10) of Yu et al. with one change that does not
+alter the optimum: ``alpha >= 0`` instead of free. For ``K <= N`` and ``s >= 0``,
+``K alpha + sum (s_i - alpha)_+`` does not increase as a negative ``alpha`` grows to 0,
+so some optimal ``alpha`` is >= 0; the bound removes the zero-cost ray of ``alpha`` that
+``K = N`` would otherwise have and keeps the LP bounded when ``K`` exceeds the data left.
+
+The engine knows nothing of what the rows mean. It keeps one HiGHS model alive: after
+:meth:`KSlackLP.remove` it deletes the removed data's rows and columns
+(``deleteRows``/``deleteCols``) and the next :meth:`KSlackLP.solve` starts from the kept
+basis. The previous optimum stays primal feasible after a deletion (the removed slacks
+appear nowhere else), so warm rounds use the primal simplex.
+
+Backends (``backend=``):
+
+``"highs-simplex"``  HiGHS dual simplex cold, primal simplex warm from the kept basis.
+``"highs-ipm"``      HiGHS interior point (no crossover) on the same live model.
+``"clarabel"``       Clarabel interior point on the conic form ``Gx + z = h, z >= 0`` built
+                     directly from the same sparse rows (cold every round).
+``"auto"``           a choice per LP size: see :func:`choose_backend`.
+
+Slacks are reported *tight*: ``s_i = max(0, max_r A[r] w - b[r])`` recomputed from the
+returned ``w``. This is an optimal choice of ``s`` for that ``w`` and makes the potential
+outlier set a function of ``w`` alone (the LP's own ``s`` may sit anywhere in
+``[tight, alpha]`` for data outside the K largest).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from fitmatch.errors import InputError, SolverError
+
+BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
+
+# "auto": simplex (with warm re-solves) below this many LP rows, interior point above.
+# Chosen from benchmarks/kslack_warm_vs_cold.py (see docs/kslack.md).
+AUTO_IPM_MIN_ROWS = 400_000
+
+
+def choose_backend(n_rows: int) -> str:
+    """The backend ``"auto"`` picks for an LP with ``n_rows`` residual rows.
+
+    Examples
+    --------
+    >>> choose_backend(1000)
+    'highs-simplex'
+    """
+    return "highs-simplex" if n_rows < AUTO_IPM_MIN_ROWS else "highs-ipm"
+
+
+@dataclass(frozen=True)
+class LPSolution:
+    """One solve of (10) on the data alive at that time.
+
+    Attributes
+    ----------
+    data : ndarray of int64, shape (n,)
+        Original indices of the data in this LP (ascending).
+    slack : ndarray, shape (n,)
+        Tight slacks ``max(0, max_r A[r] w - b[r])`` of those data.
+    w : ndarray, shape (d,)
+    alpha : float
+    objective : float
+        The solver's optimal value of ``K alpha + sum beta``.
+    k : int
+        The K of this LP.
+    backend : str
+    warm : bool
+        True when the solve started from a kept basis.
+    seconds : float
+        Wall time of the solver call (model updates excluded; see ``update_seconds``).
+    update_seconds : float
+        Time spent deleting rows/columns (or rebuilding) before this solve.
+    iterations : int
+        Simplex or interior-point iterations.
+    """
+
+    data: np.ndarray
+    slack: np.ndarray
+    w: np.ndarray
+    alpha: float
+    objective: float
+    k: int
+    backend: str
+    warm: bool
+    seconds: float
+    update_seconds: float
+    iterations: int
+
+    @property
+    def topk_objective(self) -> float:
+        """Sum of the K largest tight slacks: the value of (10) at ``w``."""
+        kk = min(self.k, len(self.slack))
+        if kk == 0:
+            return 0.0
+        return float(np.sort(self.slack)[::-1][:kk].sum())
+
+
+class KSlackLP:
+    """Problem (10) over a set of data, with removal and warm re-solve.
+
+    Parameters
+    ----------
+    A : sparse matrix, shape (R, d)
+    b : ndarray, shape (R,)
+    owner : ndarray of int, shape (R,)
+        Datum (0..n_data-1) of each row; every datum needs at least one row.
+    n_data : int
+    k : int
+        K of (10), >= 1. May exceed the data left (then (10) is the L1 problem).
+    lb, ub : ndarray, shape (d,), optional
+        Bounds on ``w`` (default free).
+    backend : {"auto", "highs-simplex", "highs-ipm", "clarabel"}
+    warm : bool
+        Re-solve from the kept basis after removals (HiGHS backends). With False every
+        solve rebuilds the model from scratch (a cold solve, for comparison).
+    threads : int
+        Solver threads (1 keeps runs reproducible on a shared machine).
+
+    Examples
+    --------
+    Three data on the line y = x (eps = 0.1) and one far off; K = 1:
+
+    >>> import numpy as np, scipy.sparse as sp
+    >>> x = np.array([0., 1., 2., 3.]); y = np.array([0., 1., 2., 9.])
+    >>> X = np.c_[x, np.ones(4)]
+    >>> A = sp.csr_matrix(np.r_[X, -X]); b = np.r_[y + .1, -y + .1]
+    >>> lp = KSlackLP(A, b, np.r_[np.arange(4), np.arange(4)], 4, k=1)
+    >>> sol = lp.solve()
+    >>> round(sol.objective, 6) > 0
+    True
+    >>> lp.remove([int(np.argmax(sol.slack))])
+    >>> round(lp.solve().objective, 9)
+    0.0
+    """
+
+    def __init__(self, A, b, owner, n_data: int, k: int, lb=None, ub=None, backend: str = "auto",
+                 warm: bool = True, threads: int = 1):
+        A = sp.csr_matrix(A, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64).ravel()
+        owner = np.asarray(owner).ravel()
+        R, d = A.shape
+        if b.shape[0] != R or owner.shape[0] != R:
+            raise InputError(f"A has {R} rows but b has {b.shape[0]} and owner {owner.shape[0]}")
+        if not np.all(np.isfinite(A.data)) or not np.all(np.isfinite(b)):
+            raise InputError("A and b must be finite")
+        if n_data < 1:
+            raise InputError(f"n_data must be >= 1, got {n_data}")
+        if R and (owner.min() < 0 or owner.max() >= n_data):
+            raise InputError(f"owner must lie in 0..{n_data - 1}, got range {owner.min()}..{owner.max()}")
+        counts = np.bincount(owner.astype(np.int64), minlength=n_data)
+        if np.any(counts == 0):
+            raise InputError(f"every datum needs a row; datum {int(np.argmin(counts))} has none")
+        if backend != "auto" and backend not in BACKENDS:
+            raise InputError(f"backend must be 'auto' or one of {BACKENDS}, got {backend!r}")
+        self.k = self._check_k(k)
+        order = np.argsort(owner, kind="stable")
+        self._A = A[order]                      # rows grouped by datum, data ascending
+        self._b = b[order]
+        self._owner = owner[order].astype(np.int64)
+        self._row_start = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        self._counts = counts.astype(np.int64)
+        self.n_data = int(n_data)
+        self.n_vars = int(d)
+        self.lb = np.full(d, -np.inf) if lb is None else np.asarray(lb, float).copy()
+        self.ub = np.full(d, np.inf) if ub is None else np.asarray(ub, float).copy()
+        if self.lb.shape != (d,) or self.ub.shape != (d,) or np.any(self.lb > self.ub):
+            raise InputError(f"lb and ub must have shape ({d},) with lb <= ub")
+        self.backend = backend
+        self.warm = bool(warm)
+        self.threads = int(threads)
+        self.alive = np.ones(n_data, dtype=bool)
+        self._h = None            # live HiGHS model, data order = np.flatnonzero(self.alive)
+        self._model_data = None   # data in the live model
+        self._has_basis = False
+        self._pending_update = 0.0
+        self.n_solves = 0
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _check_k(k) -> int:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) < 1:
+            raise InputError(f"k must be an integer >= 1, got {k!r}")
+        return int(k)
+
+    def set_k(self, k: int) -> None:
+        """Change K (the model's cost of alpha)."""
+        self.k = self._check_k(k)
+        if self._h is not None:
+            self._h.changeColCost(self.n_vars + 2 * len(self._model_data), float(self.k))
+
+    @property
+    def n_alive(self) -> int:
+        return int(self.alive.sum())
+
+    def rows_of(self, data: np.ndarray) -> np.ndarray:
+        """Indices (into the grouped row arrays) of all rows of ``data``."""
+        data = np.asarray(data, dtype=np.int64)
+        if len(data) == 0:
+            return np.zeros(0, dtype=np.int64)
+        starts = self._row_start[data]
+        cnt = self._counts[data]
+        rep = np.repeat(starts - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
+        return rep + np.arange(cnt.sum(), dtype=np.int64)
+
+    def submatrix(self, data: np.ndarray):
+        """``(A, b, local_owner)`` of the rows of ``data`` (local owner = position in data)."""
+        rows = self.rows_of(data)
+        local = np.repeat(np.arange(len(data), dtype=np.int64), self._counts[np.asarray(data, np.int64)])
+        return self._A[rows], self._b[rows], local
+
+    def tight_slacks(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
+        """``max(0, max_r A[r] w - b[r])`` per datum of ``data``."""
+        data = np.asarray(data, dtype=np.int64)
+        A, b, _ = self.submatrix(data)
+        g = A @ w - b
+        starts = np.r_[0, np.cumsum(self._counts[data])[:-1]]
+        return np.maximum(np.maximum.reduceat(g, starts), 0.0) if len(data) else np.zeros(0)
+
+    def _lp_arrays(self, data: np.ndarray):
+        """Column-wise sparse (10) over ``data``: returns (M csc, row_upper, col_lb, col_ub, cost)."""
+        n = len(data)
+        d = self.n_vars
+        A, b, local = self.submatrix(data)
+        R = A.shape[0]
+        # residual rows: [A | -E | 0 | 0]; link rows: [0 | I | -I | -1]
+        E = sp.csr_matrix((-np.ones(R), (np.arange(R), local)), shape=(R, n))
+        top = sp.hstack([A, E, sp.csr_matrix((R, n + 1))], format="csr")
+        I = sp.identity(n, format="csr")
+        link = sp.hstack([sp.csr_matrix((n, d)), I, -I, -np.ones((n, 1))], format="csr")
+        M = sp.vstack([top, link], format="csc")
+        row_ub = np.r_[b, np.zeros(n)]
+        col_lb = np.r_[self.lb, np.zeros(2 * n + 1)]
+        col_ub = np.r_[self.ub, np.full(2 * n + 1, np.inf)]
+        cost = np.r_[np.zeros(d + n), np.ones(n), float(self.k)]
+        return M, row_ub, col_lb, col_ub, cost
+
+    # ------------------------------------------------------------------ HiGHS
+    def _new_highs(self):
+        import highspy
+
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("threads", self.threads)
+        h.setOptionValue("random_seed", 0)
+        return h
+
+    def _build_highs(self, data: np.ndarray):
+        import highspy
+
+        M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
+        M.sort_indices()
+        lp = highspy.HighsLp()
+        lp.num_col_ = M.shape[1]
+        lp.num_row_ = M.shape[0]
+        lp.col_cost_ = cost
+        inf = highspy.kHighsInf
+        lp.col_lower_ = np.where(np.isfinite(col_lb), col_lb, -inf)
+        lp.col_upper_ = np.where(np.isfinite(col_ub), col_ub, inf)
+        lp.row_lower_ = np.full(M.shape[0], -inf)
+        lp.row_upper_ = row_ub
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = M.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = M.indices.astype(np.int32)
+        lp.a_matrix_.value_ = M.data
+        h = self._new_highs()
+        h.passModel(lp)
+        self._h = h
+        self._model_data = np.asarray(data, dtype=np.int64).copy()
+        self._has_basis = False
+
+    def _delete_from_highs(self, removed: np.ndarray) -> None:
+        data = self._model_data
+        n = len(data)
+        d = self.n_vars
+        pos = np.searchsorted(data, removed)
+        keep = np.ones(n, dtype=bool)
+        keep[pos] = False
+        # residual row offsets in the live model
+        cnt = self._counts[data]
+        off = np.r_[0, np.cumsum(cnt)[:-1]]
+        R = int(cnt.sum())
+        res_rows = (np.repeat(off[pos] - np.r_[0, np.cumsum(cnt[pos])[:-1]], cnt[pos])
+                    + np.arange(cnt[pos].sum()))
+        rows = np.r_[res_rows, R + pos].astype(np.int32)
+        cols = np.r_[d + pos, d + n + pos].astype(np.int32)
+        self._h.deleteRows(len(rows), np.sort(rows))
+        self._h.deleteCols(len(cols), np.sort(cols))
+        self._model_data = data[keep]
+
+    def _solve_highs(self, method: str):
+        import highspy
+
+        data = np.flatnonzero(self.alive)
+        t0 = time.perf_counter()
+        rebuilt = False
+        if self._h is None or not self.warm:
+            self._build_highs(data)
+            rebuilt = True
+        elif len(self._model_data) != len(data):
+            removed = np.setdiff1d(self._model_data, data, assume_unique=True)
+            self._delete_from_highs(removed)
+        update = time.perf_counter() - t0 + self._pending_update
+        self._pending_update = 0.0
+        h = self._h
+        warm = (not rebuilt) and self._has_basis and method == "simplex"
+        if method == "simplex":
+            h.setOptionValue("solver", "simplex")
+            # primal simplex keeps the (still primal feasible) previous vertex
+            h.setOptionValue("simplex_strategy", 4 if warm else 1)
+        else:
+            h.setOptionValue("solver", "ipm")
+            h.setOptionValue("run_crossover", "off")
+            if self._has_basis:
+                h.clearSolver()
+        t1 = time.perf_counter()
+        h.run()
+        seconds = time.perf_counter() - t1
+        status = h.getModelStatus()
+        if status != highspy.HighsModelStatus.kOptimal:
+            raise SolverError(f"HiGHS ({method}) did not solve the K-slack LP: status "
+                              f"{h.modelStatusToString(status)!r} (n_data={len(data)}, k={self.k})")
+        info = h.getInfo()
+        iters = int(info.simplex_iteration_count if method == "simplex" else info.ipm_iteration_count)
+        col = np.asarray(h.getSolution().col_value)
+        self._has_basis = method == "simplex"
+        w = col[: self.n_vars].copy()
+        alpha = float(col[-1])
+        obj = float(info.objective_function_value)
+        return data, w, alpha, obj, seconds, update, iters, warm
+
+    # ------------------------------------------------------------------ Clarabel
+    def _solve_clarabel(self):
+        import clarabel
+
+        data = np.flatnonzero(self.alive)
+        t0 = time.perf_counter()
+        M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
+        nv = M.shape[1]
+        # G x + z = h, z in R_+ : rows of (10), then -x <= -lb, x <= ub for finite bounds
+        blocks, rhs = [M], [row_ub]
+        fl = np.flatnonzero(np.isfinite(col_lb))
+        fu = np.flatnonzero(np.isfinite(col_ub))
+        if len(fl):
+            blocks.append(sp.csc_matrix((-np.ones(len(fl)), (np.arange(len(fl)), fl)), shape=(len(fl), nv)))
+            rhs.append(-col_lb[fl])
+        if len(fu):
+            blocks.append(sp.csc_matrix((np.ones(len(fu)), (np.arange(len(fu)), fu)), shape=(len(fu), nv)))
+            rhs.append(col_ub[fu])
+        G = sp.vstack(blocks, format="csc")
+        G.sort_indices()
+        h = np.concatenate(rhs)
+        P = sp.csc_matrix((nv, nv))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_threads = self.threads
+        settings.tol_gap_abs = 1e-10
+        settings.tol_gap_rel = 1e-10
+        settings.tol_feas = 1e-10
+        solver = clarabel.DefaultSolver(P, cost, G, h, [clarabel.NonnegativeConeT(G.shape[0])], settings)
+        update = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        sol = solver.solve()
+        seconds = time.perf_counter() - t1
+        status = str(sol.status)
+        if status not in ("Solved", "AlmostSolved", "SolverStatus.Solved", "SolverStatus.AlmostSolved"):
+            raise SolverError(f"Clarabel did not solve the K-slack LP: status {status!r} "
+                              f"(n_data={len(data)}, k={self.k})")
+        x = np.asarray(sol.x)
+        return data, x[: self.n_vars].copy(), float(x[-1]), float(sol.obj_val), seconds, update, \
+            int(sol.iterations), False
+
+    # ------------------------------------------------------------------ public
+    def backend_for_next_solve(self) -> str:
+        if self.backend != "auto":
+            return self.backend
+        if self._h is not None and self._has_basis and self.warm:
+            return "highs-simplex"          # warm re-solve from the kept basis
+        return choose_backend(int(self._counts[self.alive].sum()))
+
+    def solve(self) -> LPSolution:
+        """Solve (10) over the alive data.
+
+        Raises
+        ------
+        SolverError
+            The solver reports anything but optimal.
+        """
+        if self.n_alive == 0:
+            raise InputError("no data left to solve the K-slack LP on")
+        backend = self.backend_for_next_solve()
+        if backend == "clarabel":
+            out = self._solve_clarabel()
+        else:
+            out = self._solve_highs("simplex" if backend == "highs-simplex" else "ipm")
+        data, w, alpha, obj, seconds, update, iters, warm = out
+        self.n_solves += 1
+        slack = self.tight_slacks(w, data)
+        return LPSolution(data=data, slack=slack, w=w, alpha=alpha, objective=obj, k=self.k,
+                          backend=backend, warm=warm, seconds=seconds, update_seconds=update,
+                          iterations=iters)
+
+    def remove(self, data) -> None:
+        """Remove data (original indices) from the LP; the live model is updated lazily."""
+        data = np.unique(np.asarray(data, dtype=np.int64))
+        if len(data) == 0:
+            return
+        if data.min() < 0 or data.max() >= self.n_data:
+            raise InputError(f"data to remove must lie in 0..{self.n_data - 1}")
+        if not np.all(self.alive[data]):
+            raise InputError(f"datum {int(data[~self.alive[data]][0])} was already removed")
+        self.alive[data] = False

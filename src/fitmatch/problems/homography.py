@@ -1,0 +1,118 @@
+"""Homography under the max-abs transfer error (13) with cheirality, as LP rows (15)-(16).
+
+``H`` maps ``src`` (image 1) to ``dst`` (image 2) in pixels, OpenCV's convention. The LP
+works in Hartley-normalised coordinates ``u = T1 [x, y, 1]``, ``u' = T2 [x', y', 1]`` with
+``h33 = 1`` there (8 unknowns). Both transforms are an isotropic scale plus a translation,
+so the max-abs error in normalised ``dst`` coordinates is exactly ``s2`` times the error
+in pixels: the tolerance becomes ``eps * s2`` and the LP is the pixel problem, exactly.
+Per datum, with ``h_j`` the rows of the normalised H and ``(p, q)`` the normalised dst::
+
+    +-(h_1 - p h_3)^T u - eps' h_3^T u <= s_i      (15, x)
+    +-(h_2 - q h_3)^T u - eps' h_3^T u <= s_i      (15, y)
+    -h_3^T u <= s_i                                (16, cheirality)
+
+Fixing ``h33 = 1`` in normalised coordinates puts the centroid of ``src`` in front
+(``h_3^T u > 0`` there); cheirality asks every inlier to lie on the same side of the
+vanishing line as that centroid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from fitmatch.errors import InputError
+from fitmatch.geometry.homography import apply_homography, is_degenerate_sample, normalizing_transform
+from fitmatch.problems.base import LinearResidualProblem, ResidualRows
+from fitmatch.validation import as_points, positive_float, same_length
+
+
+class Homography(LinearResidualProblem):
+    """K-slack homography problem: eqs. (13)-(16), five LP rows per correspondence.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (N, 2)
+        Pixel coordinates in image 1 and image 2; ``dst ~ H src``.
+    eps : float
+        Tolerance on ``max(|x' - x|, |y' - y|)`` in pixels of image 2, > 0.
+
+    Raises
+    ------
+    InputError
+        Non-finite values, wrong shapes, mismatched lengths, fewer than 4 data, all
+        ``src`` or all ``dst`` points collinear or coincident, or ``eps <= 0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> src = np.array([[0., 0.], [100., 0.], [0., 100.], [100., 100.], [50., 20.]])
+    >>> prob = Homography(src, src + [5., -3.], eps=1.0)
+    >>> prob.n_data, prob.n_vars
+    (5, 8)
+    >>> H = np.array([[1., 0., 5.], [0., 1., -3.], [0., 0., 1.]])
+    >>> bool(np.allclose(prob.residuals(H), 0))
+    True
+    """
+
+    def __init__(self, src, dst, eps: float):
+        src = as_points(src, "src")
+        dst = as_points(dst, "dst")
+        same_length(src, dst, "src", "dst")
+        self.eps = positive_float(eps, "eps")
+        if len(src) < 4:
+            raise InputError(f"too few data: a homography needs at least 4 correspondences, got {len(src)}")
+        if is_degenerate_sample(src):
+            raise InputError("src is degenerate: all points collinear or coincident, H is not determined")
+        if is_degenerate_sample(dst):
+            raise InputError("dst is degenerate: all points collinear or coincident, H is not determined")
+        self.src = src
+        self.dst = dst
+        self.n_data = len(src)
+        self.n_vars = 8
+        self.T1 = normalizing_transform(src)
+        self.T2 = normalizing_transform(dst)
+        self.src_n = src * self.T1[0, 0] + self.T1[:2, 2]
+        self.dst_n = dst * self.T2[0, 0] + self.T2[:2, 2]
+        self.eps_n = self.eps * self.T2[0, 0]
+        self._centroid = np.r_[src.mean(axis=0), 1.0]
+
+    def rows(self) -> ResidualRows:
+        n = self.n_data
+        x, y = self.src_n[:, 0], self.src_n[:, 1]
+        p, q = self.dst_n[:, 0], self.dst_n[:, 1]
+        e = self.eps_n
+        z = np.zeros(n)
+        one = np.ones(n)
+        # columns: h11 h12 h13 h21 h22 h23 h31 h32 ; h33 = 1 moves to the right-hand side
+        blocks = [
+            (np.c_[x, y, one, z, z, z, -(p + e) * x, -(p + e) * y], p + e),
+            (np.c_[-x, -y, -one, z, z, z, (p - e) * x, (p - e) * y], -(p - e)),
+            (np.c_[z, z, z, x, y, one, -(q + e) * x, -(q + e) * y], q + e),
+            (np.c_[z, z, z, -x, -y, -one, (q - e) * x, (q - e) * y], -(q - e)),
+            (np.c_[z, z, z, z, z, z, -x, -y], one),
+        ]
+        A = np.stack([blk for blk, _ in blocks], axis=1).reshape(5 * n, 8)
+        b = np.stack([rhs for _, rhs in blocks], axis=1).reshape(5 * n)
+        owner = np.repeat(np.arange(n, dtype=np.int64), 5)
+        return ResidualRows(A=sp.csr_matrix(A), b=b, owner=owner)
+
+    def model_from_vector(self, w: np.ndarray) -> np.ndarray:
+        """The pixel homography ``T2^-1 Hn T1`` scaled to ``H[2, 2] == 1``."""
+        Hn = np.r_[np.asarray(w, dtype=np.float64), 1.0].reshape(3, 3)
+        H = np.linalg.solve(self.T2, Hn @ self.T1)
+        if H[2, 2] == 0:
+            raise InputError("the homography sends the origin of image 1 to infinity; H[2,2] cannot be 1")
+        return H / H[2, 2]
+
+    def residuals(self, model) -> np.ndarray:
+        """Max-abs transfer error (13) in pixels; ``inf`` where cheirality fails (the point is
+        not on the same side of H's vanishing line as the centroid of ``src``)."""
+        H = np.asarray(model, dtype=np.float64)
+        if H.shape != (3, 3) or not np.all(np.isfinite(H)):
+            raise InputError(f"model must be a finite 3x3 matrix, got shape {H.shape}")
+        depth = np.c_[self.src, np.ones(self.n_data)] @ H[2]
+        ref = self._centroid @ H[2]
+        r = np.abs(apply_homography(H, self.src) - self.dst).max(axis=1)
+        r[~(depth * np.sign(ref) > 0)] = np.inf
+        return r
