@@ -151,7 +151,7 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
 
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
-           max_rounds: int | None = None, threads: int = 1,
+           max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
            progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
     """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
 
@@ -176,6 +176,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     max_rounds : int, optional
         Stop (with SolverError) after this many LPs; default N + 1.
     threads : int
+        Solver threads.
+    solver_options : dict, optional
+        Passed to the LP engine (HiGHS option names, or Clarabel settings).
     progress : callable, optional
         Called as ``progress(round_record, alive)`` after every LP (alive: bool (N,)).
 
@@ -213,7 +216,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     rows = problem.rows()
     lb, ub = problem.var_bounds()
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                  threads=threads)
+                  threads=threads, solver_options=solver_options)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     while True:

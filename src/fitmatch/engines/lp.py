@@ -48,18 +48,22 @@ BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
 
 # "auto": simplex (with warm re-solves) below this many LP rows, interior point above.
 # Chosen from benchmarks/kslack_warm_vs_cold.py (see docs/kslack.md).
-AUTO_IPM_MIN_ROWS = 400_000
+AUTO_SIMPLEX_MAX_ROWS = 4_000
 
 
 def choose_backend(n_rows: int) -> str:
-    """The backend ``"auto"`` picks for an LP with ``n_rows`` residual rows.
+    """The backend ``"auto"`` picks for a cold solve of an LP with ``n_rows`` residual rows.
+
+    Measured (benchmarks/kslack_warm_vs_cold.py, docs/kslack.md): HiGHS simplex wins on
+    small LPs, Clarabel's interior point on everything larger (5-8x faster than the
+    simplex at 25 000 rows; the HiGHS IPM was slowest there).
 
     Examples
     --------
-    >>> choose_backend(1000)
-    'highs-simplex'
+    >>> choose_backend(1000), choose_backend(100_000)
+    ('highs-simplex', 'clarabel')
     """
-    return "highs-simplex" if n_rows < AUTO_IPM_MIN_ROWS else "highs-ipm"
+    return "highs-simplex" if n_rows <= AUTO_SIMPLEX_MAX_ROWS else "clarabel"
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,9 @@ class KSlackLP:
         solve rebuilds the model from scratch (a cold solve, for comparison).
     threads : int
         Solver threads (1 keeps runs reproducible on a shared machine).
+    solver_options : dict, optional
+        Extra HiGHS options (name -> value), e.g. ``{"time_limit": 10.0}``, or Clarabel
+        settings attributes for the Clarabel backend.
 
     Examples
     --------
@@ -149,7 +156,7 @@ class KSlackLP:
     """
 
     def __init__(self, A, b, owner, n_data: int, k: int, lb=None, ub=None, backend: str = "auto",
-                 warm: bool = True, threads: int = 1):
+                 warm: bool = True, threads: int = 1, solver_options: dict | None = None):
         A = sp.csr_matrix(A, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64).ravel()
         owner = np.asarray(owner).ravel()
@@ -183,6 +190,7 @@ class KSlackLP:
         self.backend = backend
         self.warm = bool(warm)
         self.threads = int(threads)
+        self.solver_options = dict(solver_options or {})
         self.alive = np.ones(n_data, dtype=bool)
         self._h = None            # live HiGHS model, data order = np.flatnonzero(self.alive)
         self._model_data = None   # data in the live model
@@ -257,6 +265,8 @@ class KSlackLP:
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", self.threads)
         h.setOptionValue("random_seed", 0)
+        for name, value in self.solver_options.items():
+            h.setOptionValue(name, value)
         return h
 
     def _build_highs(self, data: np.ndarray):
@@ -371,6 +381,9 @@ class KSlackLP:
         settings.tol_gap_abs = 1e-10
         settings.tol_gap_rel = 1e-10
         settings.tol_feas = 1e-10
+        for name, value in self.solver_options.items():
+            if hasattr(settings, name):
+                setattr(settings, name, value)
         solver = clarabel.DefaultSolver(P, cost, G, h, [clarabel.NonnegativeConeT(G.shape[0])], settings)
         update = time.perf_counter() - t0
         t1 = time.perf_counter()
