@@ -48,6 +48,8 @@ class KSlackRound:
         Solver wall time, iterations, backend name, whether it started from a kept basis.
     update_seconds : float
         Time to delete rows/columns from the live model (or rebuild it) before the solve.
+    w : ndarray or None
+        This LP's solution vector (only with ``kslack(..., keep_w=True)``).
     """
 
     index: int
@@ -62,6 +64,7 @@ class KSlackRound:
     backend: str
     warm: bool
     update_seconds: float
+    w: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,7 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
            max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
+           keep_w: bool = False,
            progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
     """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
 
@@ -179,6 +183,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         Solver threads.
     solver_options : dict, optional
         Passed to the LP engine (HiGHS option names, or Clarabel settings).
+    keep_w : bool
+        Store every round's solution vector in ``rounds[i].w``.
     progress : callable, optional
         Called as ``progress(round_record, alive)`` after every LP (alive: bool (N,)).
 
@@ -196,10 +202,10 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     Examples
     --------
     >>> import numpy as np, fitmatch
-    >>> x = np.linspace(0, 1, 10); y = 2 * x + 1; y[3] += 5
-    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=1)
-    >>> np.flatnonzero(~res.inliers).tolist(), np.round(res.model, 6).tolist()
-    ([3], [2.0, 1.0])
+    >>> x = np.linspace(0, 1, 10); y = 2 * x + 1 + 0.005 * (-1) ** np.arange(10); y[3] += 5
+    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=0.2)
+    >>> np.flatnonzero(~res.inliers).tolist(), res.n_lps, bool(res.max_inlier_residual <= 0.01)
+    ([3], 2, True)
     """
     if not isinstance(problem, LinearResidualProblem):
         raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
@@ -242,7 +248,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         rec = KSlackRound(index=len(rounds), n_data=len(sol.data), k=k_eff, objective=sol.objective,
                           potential_outliers=O.astype(np.int64), removed=removed,
                           dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
-                          backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds)
+                          backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds,
+                          w=sol.w.copy() if keep_w else None)
         rounds.append(rec)
         if progress is not None:
             progress(rec, alive.copy())

@@ -261,7 +261,7 @@ class KSlackLP:
     def _new_highs(self):
         import highspy
 
-        h = highspy.Highs()
+        h = highspy._core._Highs()   # the core class: same API, no banner on stdout
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", self.threads)
         h.setOptionValue("random_seed", 0)
