@@ -141,3 +141,32 @@ def test_solver_failure_raises():
     lp = KSlackLP(rows.A, rows.b, rows.owner, 100, k=10, backend="clarabel", solver_options={"max_iter": 1})
     with pytest.raises(SolverError, match="Clarabel"):
         lp.solve()
+
+
+@pytest.mark.parametrize("be", ["highs-simplex", "clarabel"])
+def test_working_set_is_exact(be):
+    src, dst, _ = homography_data(400, 0.2, 2.0, 3)
+    rows = fitmatch.Homography(src, dst, 2.0).rows()
+    full = _run(KSlackLP(rows.A, rows.b, rows.owner, 400, k=40, backend=be), 40)
+    ws = _run(KSlackLP(rows.A, rows.b, rows.owner, 400, k=40, backend=be, working_set=True), 40)
+    assert len(full) == len(ws) >= 2
+    assert any(s.n_active < len(s.data) for s in ws) and any(s.n_inner > 1 for s in ws)
+    for a, c in zip(full, ws):
+        assert c.objective == pytest.approx(a.objective, rel=1e-6, abs=1e-7)
+        assert c.topk_objective == pytest.approx(a.objective, rel=1e-6, abs=1e-7)
+        assert np.array_equal(a.data, c.data)
+
+
+def test_live_model_add_delete_matches_rebuild():
+    """Adding and deleting data in the live HiGHS model gives the LP a fresh build gives."""
+    x, y, _ = line_data(80, 0.3, 0.05, 4)
+    rows = fitmatch.LineFit(x, y, 0.05).rows()
+    lp = KSlackLP(rows.A, rows.b, rows.owner, 80, k=8, backend="highs-simplex")
+    rng = np.random.default_rng(0)
+    sets = [np.sort(rng.choice(80, m, replace=False)) for m in (30, 50, 20, 70, 80)]
+    for data in sets:
+        w, alpha, obj, *_ = lp._solve_highs(data, "simplex")
+        fresh = KSlackLP(rows.A, rows.b, rows.owner, 80, k=8, backend="highs-simplex")
+        w2, a2, obj2, *_ = fresh._solve_highs(data, "simplex")
+        assert obj == pytest.approx(obj2, rel=1e-9, abs=1e-10)
+        assert lp._h.getNumRow() == 3 * len(data) and lp._h.getNumCol() == 2 + 2 * len(data) + 1

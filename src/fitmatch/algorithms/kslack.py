@@ -155,7 +155,7 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
            max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
-           keep_w: bool = False,
+           keep_w: bool = False, working_set="auto", seed: int = 0,
            progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
     """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
 
@@ -183,6 +183,12 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         Solver threads.
     solver_options : dict, optional
         Passed to the LP engine (HiGHS option names, or Clarabel settings).
+    working_set : bool or "auto"
+        Solve every LP on a working set grown until it is exact (see
+        :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
+        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md).
+    seed : int
+        Seed of the initial working set.
     keep_w : bool
         Store every round's solution vector in ``rounds[i].w``.
     progress : callable, optional
@@ -219,10 +225,15 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     if max_rounds is None:
         max_rounds = n + 1
     t_start = time.perf_counter()
+    if working_set == "auto":
+        working_set = n >= 1000 and 4 * kk <= n
+    elif not isinstance(working_set, (bool, np.bool_)):
+        raise InputError(f"working_set must be True, False or 'auto', got {working_set!r}")
     rows = problem.rows()
     lb, ub = problem.var_bounds()
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                  threads=threads, solver_options=solver_options)
+                  threads=threads, solver_options=solver_options,
+                  working_set=working_set, seed=seed)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     while True:

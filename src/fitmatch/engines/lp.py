@@ -90,7 +90,11 @@ class LPSolution:
     update_seconds : float
         Time spent deleting rows/columns (or rebuilding) before this solve.
     iterations : int
-        Simplex or interior-point iterations.
+        Simplex or interior-point iterations (summed over working-set passes).
+    n_inner : int
+        LPs solved for this solve (1 without the working set).
+    n_active : int
+        Data in the last LP (the working set's size; all alive data without it).
     """
 
     data: np.ndarray
@@ -104,6 +108,8 @@ class LPSolution:
     seconds: float
     update_seconds: float
     iterations: int
+    n_inner: int = 1
+    n_active: int = 0
 
     @property
     def topk_objective(self) -> float:
@@ -136,7 +142,14 @@ class KSlackLP:
         Solver threads (1 keeps runs reproducible on a shared machine).
     solver_options : dict, optional
         Extra HiGHS options (name -> value), e.g. ``{"time_limit": 10.0}``, or Clarabel
-        settings attributes for the Clarabel backend.
+        settings attributes for the Clarabel backend. ``"warm_strategy"``: HiGHS
+        ``simplex_strategy`` of warm re-solves (default 1, dual).
+    working_set : bool
+        Solve each LP on a working set of data, adding the data whose rows the current
+        solution violates beyond ``alpha`` until there are none (exact: the final solution
+        is optimal for all alive data). The working set carries over between rounds.
+    seed : int
+        Seed of the initial working set.
 
     Examples
     --------
@@ -156,7 +169,8 @@ class KSlackLP:
     """
 
     def __init__(self, A, b, owner, n_data: int, k: int, lb=None, ub=None, backend: str = "auto",
-                 warm: bool = True, threads: int = 1, solver_options: dict | None = None):
+                 warm: bool = True, threads: int = 1, solver_options: dict | None = None,
+                 working_set: bool = False, seed: int = 0):
         A = sp.csr_matrix(A, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64).ravel()
         owner = np.asarray(owner).ravel()
@@ -192,10 +206,13 @@ class KSlackLP:
         self.threads = int(threads)
         self.solver_options = dict(solver_options or {})
         self.alive = np.ones(n_data, dtype=bool)
-        self._h = None            # live HiGHS model, data order = np.flatnonzero(self.alive)
+        self.working_set = bool(working_set)
+        self.ws_tol = 1e-9
+        self.seed = int(seed)
+        self._active = None       # working set (original indices), when used
+        self._h = None            # live HiGHS model
         self._model_data = None   # data in the live model
         self._has_basis = False
-        self._pending_update = 0.0
         self.n_solves = 0
 
     # ------------------------------------------------------------------ helpers
@@ -209,7 +226,7 @@ class KSlackLP:
         """Change K (the model's cost of alpha)."""
         self.k = self._check_k(k)
         if self._h is not None:
-            self._h.changeColCost(self.n_vars + 2 * len(self._model_data), float(self.k))
+            self._h.changeColCost(int(self._alpha_col), float(self.k))
 
     @property
     def n_alive(self) -> int:
@@ -266,12 +283,17 @@ class KSlackLP:
         h.setOptionValue("threads", self.threads)
         h.setOptionValue("random_seed", 0)
         for name, value in self.solver_options.items():
-            h.setOptionValue(name, value)
+            if name != "warm_strategy":
+                h.setOptionValue(name, value)
         return h
 
+    # The live model holds the data self._model_data (any order). Index maps (size n_data,
+    # -1 when absent) give each datum's s column, beta column, first residual row (its rows
+    # are contiguous) and link row; they are shifted after every deletion.
     def _build_highs(self, data: np.ndarray):
         import highspy
 
+        data = np.asarray(data, dtype=np.int64)
         M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
         M.sort_indices()
         lp = highspy.HighsLp()
@@ -290,48 +312,98 @@ class KSlackLP:
         h = self._new_highs()
         h.passModel(lp)
         self._h = h
-        self._model_data = np.asarray(data, dtype=np.int64).copy()
+        n, d = len(data), self.n_vars
+        self._model_data = data.copy()
+        self._s_col = np.full(self.n_data, -1, dtype=np.int64)
+        self._b_col = np.full(self.n_data, -1, dtype=np.int64)
+        self._row0 = np.full(self.n_data, -1, dtype=np.int64)
+        self._link = np.full(self.n_data, -1, dtype=np.int64)
+        self._s_col[data] = d + np.arange(n)
+        self._b_col[data] = d + n + np.arange(n)
+        cnt = self._counts[data]
+        R = int(cnt.sum())
+        self._row0[data] = np.r_[0, np.cumsum(cnt)[:-1]]
+        self._link[data] = R + np.arange(n)
+        self._alpha_col = d + 2 * n
+        self._ncol, self._nrow = M.shape[1], M.shape[0]
         self._has_basis = False
 
     def _delete_from_highs(self, removed: np.ndarray) -> None:
-        data = self._model_data
-        n = len(data)
-        d = self.n_vars
-        pos = np.searchsorted(data, removed)
-        keep = np.ones(n, dtype=bool)
-        keep[pos] = False
-        # residual row offsets in the live model
-        cnt = self._counts[data]
-        off = np.r_[0, np.cumsum(cnt)[:-1]]
-        R = int(cnt.sum())
-        res_rows = (np.repeat(off[pos] - np.r_[0, np.cumsum(cnt[pos])[:-1]], cnt[pos])
-                    + np.arange(cnt[pos].sum()))
-        rows = np.r_[res_rows, R + pos].astype(np.int32)
-        cols = np.r_[d + pos, d + n + pos].astype(np.int32)
-        self._h.deleteRows(len(rows), np.sort(rows))
-        self._h.deleteCols(len(cols), np.sort(cols))
-        self._model_data = data[keep]
+        removed = np.asarray(removed, dtype=np.int64)
+        cnt = self._counts[removed]
+        res_rows = np.repeat(self._row0[removed] - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(cnt.sum())
+        rows = np.sort(np.r_[res_rows, self._link[removed]])
+        cols = np.sort(np.r_[self._s_col[removed], self._b_col[removed]])
+        self._h.deleteRows(len(rows), rows.astype(np.int32))
+        self._h.deleteCols(len(cols), cols.astype(np.int32))
+        for arr in (self._s_col, self._b_col, self._row0, self._link):
+            arr[removed] = -1
+        keep = self._model_data[~np.isin(self._model_data, removed)]
+        for arr, dele in ((self._s_col, cols), (self._b_col, cols), (self._row0, rows), (self._link, rows)):
+            arr[keep] -= np.searchsorted(dele, arr[keep])
+        self._alpha_col -= int(np.searchsorted(cols, self._alpha_col))
+        self._ncol -= len(cols)
+        self._nrow -= len(rows)
+        self._model_data = keep
 
-    def _solve_highs(self, method: str):
+    def _add_to_highs(self, added: np.ndarray) -> None:
         import highspy
 
-        data = np.flatnonzero(self.alive)
+        added = np.asarray(added, dtype=np.int64)
+        n, d = len(added), self.n_vars
+        inf = highspy.kHighsInf
+        c0, r0 = self._ncol, self._nrow
+        cost = np.r_[np.zeros(n), np.ones(n)]
+        self._h.addCols(2 * n, cost, np.zeros(2 * n), np.full(2 * n, inf), 0,
+                        np.zeros(2 * n, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0))
+        self._s_col[added] = c0 + np.arange(n)
+        self._b_col[added] = c0 + n + np.arange(n)
+        self._ncol += 2 * n
+        A, b, local = self.submatrix(added)
+        R = A.shape[0]
+        nc = self._ncol
+        Aw = sp.csr_matrix((A.data, A.indices, A.indptr), shape=(R, nc))
+        E = sp.csr_matrix((-np.ones(R), (np.arange(R), self._s_col[added][local])), shape=(R, nc))
+        link = sp.csr_matrix((np.r_[np.ones(n), -np.ones(n), -np.ones(n)],
+                              (np.r_[np.arange(n), np.arange(n), np.arange(n)],
+                               np.r_[self._s_col[added], self._b_col[added], np.full(n, self._alpha_col)])),
+                             shape=(n, nc))
+        M = sp.vstack([Aw + E, link], format="csr")
+        M.sort_indices()
+        ub = np.r_[b, np.zeros(n)]
+        self._h.addRows(M.shape[0], np.full(M.shape[0], -inf), ub, M.nnz, M.indptr[:-1].astype(np.int32),
+                        M.indices.astype(np.int32), M.data)
+        cnt = self._counts[added]
+        self._row0[added] = r0 + np.r_[0, np.cumsum(cnt)[:-1]]
+        self._link[added] = r0 + R + np.arange(n)
+        self._nrow += M.shape[0]
+        self._model_data = np.r_[self._model_data, added]
+
+    def _solve_highs(self, data: np.ndarray, method: str):
+        import highspy
+
         t0 = time.perf_counter()
         rebuilt = False
         if self._h is None or not self.warm:
             self._build_highs(data)
             rebuilt = True
-        elif len(self._model_data) != len(data):
-            removed = np.setdiff1d(self._model_data, data, assume_unique=True)
-            self._delete_from_highs(removed)
-        update = time.perf_counter() - t0 + self._pending_update
-        self._pending_update = 0.0
+        else:
+            in_model = np.zeros(self.n_data, dtype=bool)
+            in_model[self._model_data] = True
+            want = np.zeros(self.n_data, dtype=bool)
+            want[data] = True
+            removed = np.flatnonzero(in_model & ~want)
+            added = np.flatnonzero(want & ~in_model)
+            if len(removed):
+                self._delete_from_highs(removed)
+            if len(added):
+                self._add_to_highs(added)
+        update = time.perf_counter() - t0
         h = self._h
         warm = (not rebuilt) and self._has_basis and method == "simplex"
         if method == "simplex":
             h.setOptionValue("solver", "simplex")
-            # primal simplex keeps the (still primal feasible) previous vertex
-            h.setOptionValue("simplex_strategy", 4 if warm else 1)
+            h.setOptionValue("simplex_strategy", int(self.solver_options.get("warm_strategy", 1)) if warm else 1)
         else:
             h.setOptionValue("solver", "ipm")
             h.setOptionValue("run_crossover", "off")
@@ -349,15 +421,14 @@ class KSlackLP:
         col = np.asarray(h.getSolution().col_value)
         self._has_basis = method == "simplex"
         w = col[: self.n_vars].copy()
-        alpha = float(col[-1])
+        alpha = float(col[self._alpha_col])
         obj = float(info.objective_function_value)
-        return data, w, alpha, obj, seconds, update, iters, warm
+        return w, alpha, obj, seconds, update, iters, warm
 
     # ------------------------------------------------------------------ Clarabel
-    def _solve_clarabel(self):
+    def _solve_clarabel(self, data: np.ndarray):
         import clarabel
 
-        data = np.flatnonzero(self.alive)
         t0 = time.perf_counter()
         M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
         nv = M.shape[1]
@@ -373,7 +444,7 @@ class KSlackLP:
             rhs.append(col_ub[fu])
         G = sp.vstack(blocks, format="csc")
         G.sort_indices()
-        h = np.concatenate(rhs)
+        hvec = np.concatenate(rhs)
         P = sp.csc_matrix((nv, nv))
         settings = clarabel.DefaultSettings()
         settings.verbose = False
@@ -384,7 +455,7 @@ class KSlackLP:
         for name, value in self.solver_options.items():
             if hasattr(settings, name):
                 setattr(settings, name, value)
-        solver = clarabel.DefaultSolver(P, cost, G, h, [clarabel.NonnegativeConeT(G.shape[0])], settings)
+        solver = clarabel.DefaultSolver(P, cost, G, hvec, [clarabel.NonnegativeConeT(G.shape[0])], settings)
         update = time.perf_counter() - t0
         t1 = time.perf_counter()
         sol = solver.solve()
@@ -394,8 +465,7 @@ class KSlackLP:
             raise SolverError(f"Clarabel did not solve the K-slack LP: status {status!r} "
                               f"(n_data={len(data)}, k={self.k})")
         x = np.asarray(sol.x)
-        return data, x[: self.n_vars].copy(), float(x[-1]), float(sol.obj_val), seconds, update, \
-            int(sol.iterations), False
+        return x[: self.n_vars].copy(), float(x[-1]), float(sol.obj_val), seconds, update, int(sol.iterations), False
 
     # ------------------------------------------------------------------ public
     def backend_for_next_solve(self) -> str:
@@ -403,10 +473,21 @@ class KSlackLP:
             return self.backend
         if self._h is not None and self._has_basis and self.warm:
             return "highs-simplex"          # warm re-solve from the kept basis
-        return choose_backend(int(self._counts[self.alive].sum()))
+        n_rows = int(self._counts[self.alive].sum())
+        if self.working_set:
+            n_rows = min(n_rows, int(self._counts[self.alive].mean() * self._ws_initial_size()))
+        return choose_backend(n_rows)
+
+    def _ws_initial_size(self) -> int:
+        return min(self.n_alive, max(2 * self.k, 4 * self.n_vars, 200))
+
+    def _solve_on(self, data: np.ndarray, backend: str):
+        if backend == "clarabel":
+            return self._solve_clarabel(data)
+        return self._solve_highs(data, "simplex" if backend == "highs-simplex" else "ipm")
 
     def solve(self) -> LPSolution:
-        """Solve (10) over the alive data.
+        """Solve (10) over the alive data (exactly, also with the working set).
 
         Raises
         ------
@@ -416,16 +497,48 @@ class KSlackLP:
         if self.n_alive == 0:
             raise InputError("no data left to solve the K-slack LP on")
         backend = self.backend_for_next_solve()
-        if backend == "clarabel":
-            out = self._solve_clarabel()
+        data = np.flatnonzero(self.alive)
+        if not self.working_set:
+            w, alpha, obj, seconds, update, iters, warm = self._solve_on(data, backend)
+            n_inner, n_active = 1, len(data)
         else:
-            out = self._solve_highs("simplex" if backend == "highs-simplex" else "ipm")
-        data, w, alpha, obj, seconds, update, iters, warm = out
+            # Working set W: (10) on W is a relaxation of (10) on all data; its optimum is
+            # optimal for all data when no datum j outside W has A_j w - b_j > alpha (then
+            # s_j = max(0, .) <= alpha, beta_j = 0 extends it at the same cost).
+            if self._active is None:
+                rng = np.random.default_rng(self.seed)
+                self._active = np.sort(rng.choice(data, self._ws_initial_size(), replace=False))
+            else:
+                self._active = self._active[self.alive[self._active]]
+            seconds = update = 0.0
+            iters = n_inner = 0
+            warm = None
+            while True:
+                w, alpha, obj, sec, upd, it, wm = self._solve_on(self._active, backend)
+                warm = wm if warm is None else warm
+                seconds += sec
+                update += upd
+                iters += it
+                n_inner += 1
+                rest = np.setdiff1d(data, self._active, assume_unique=True)
+                if len(rest) == 0:
+                    break
+                g = self.tight_slacks(w, rest)
+                viol = np.flatnonzero(g > max(alpha, 0.0) + self.ws_tol * max(1.0, alpha))
+                if len(viol) == 0:
+                    break
+                cap = max(self.k, 500)
+                if len(viol) > cap:
+                    viol = viol[np.argsort(-g[viol], kind="stable")[:cap]]
+                self._active = np.sort(np.r_[self._active, rest[viol]])
+                if self.backend == "auto" and backend != "highs-simplex" and self._h is None:
+                    backend = choose_backend(int(self._counts[self._active].sum()))
+            n_active = len(self._active)
         self.n_solves += 1
         slack = self.tight_slacks(w, data)
         return LPSolution(data=data, slack=slack, w=w, alpha=alpha, objective=obj, k=self.k,
-                          backend=backend, warm=warm, seconds=seconds, update_seconds=update,
-                          iterations=iters)
+                          backend=backend, warm=bool(warm), seconds=seconds, update_seconds=update,
+                          iterations=iters, n_inner=n_inner, n_active=n_active)
 
     def remove(self, data) -> None:
         """Remove data (original indices) from the LP; the live model is updated lazily."""
