@@ -48,7 +48,7 @@ BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
 
 # "auto": simplex (with warm re-solves) below this many LP rows, interior point above.
 # Chosen from benchmarks/kslack_warm_vs_cold.py (see docs/kslack.md).
-AUTO_SIMPLEX_MAX_ROWS = 4_000
+AUTO_SIMPLEX_MAX_ROWS = 1_500
 
 
 def choose_backend(n_rows: int) -> str:
