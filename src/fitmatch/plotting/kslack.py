@@ -92,7 +92,7 @@ def k_sweep(records, path, title=""):
     plt.close(fig)
 
 
-def mosaic(img_a, img_b, H, path, title="", max_side=700):
+def mosaic(img_a, img_b, H, path, title="", max_side=600):
     """Fig. 6: image A warped by H into B's frame, blended with B on a common canvas."""
     import cv2
 
@@ -123,7 +123,7 @@ def mosaic(img_a, img_b, H, path, title="", max_side=700):
     out[ma & ~mb] = wa_img[ma & ~mb]
     out[mb & ~ma] = wb_img[mb & ~ma]
     out[both] = (0.5 * wa_img[both] + 0.5 * wb_img[both]).astype(np.uint8)
-    fig, ax = plt.subplots(figsize=(7, 7 * out.shape[0] / out.shape[1]))
+    fig, ax = plt.subplots(figsize=(6, 6 * out.shape[0] / out.shape[1]))
     ax.imshow(out[..., ::-1])
     ax.set_axis_off()
     ax.set_title(title, fontsize=9)
