@@ -213,3 +213,18 @@ def test_reproducible():
     a = fitmatch.kslack(fitmatch.Homography(src, dst, 2.0), k=0.1)
     b = fitmatch.kslack(fitmatch.Homography(src, dst, 2.0), k=0.1)
     assert np.array_equal(a.inliers, b.inliers) and np.array_equal(a.model, b.model)
+
+
+def test_realdata_graf_cmp_matches(data_dir):
+    """Smoke test on real data: the CMP graf tentative matches (243, shipped, no SIFT run)."""
+    from fitmatch.datasets.image_pairs import cmp_homogr
+    from fitmatch.geometry.homography import transfer_error
+
+    pair = cmp_homogr("graf")
+    m = pair.matches
+    prob = fitmatch.Homography(m[:, :2], m[:, 2:], 2.0)
+    res = fitmatch.kslack(prob, k=0.15)
+    assert res.max_inlier_residual <= 2.0 * (1 + 1e-4)
+    assert 0 < (~res.inliers).sum() < 0.5 * len(m)
+    err = transfer_error(res.model, pair.gt_points[:, :2], pair.gt_points[:, 2:])
+    assert err.mean() < 3.0 and err.max() < 8.0   # hand-checked points; measured 1.90 / 4.15 px
