@@ -228,3 +228,17 @@ def test_realdata_graf_cmp_matches(data_dir):
     assert 0 < (~res.inliers).sum() < 0.5 * len(m)
     err = transfer_error(res.model, pair.gt_points[:, :2], pair.gt_points[:, 2:])
     assert err.mean() < 3.0 and err.max() < 8.0   # hand-checked points; measured 1.90 / 4.15 px
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_theorem_a1_with_working_set(seed):
+    x, y, out = line_data(600, 0.25, 0.05, 50 + seed)
+    prob = fitmatch.LineFit(x, y, 0.05)
+    res = fitmatch.kslack(prob, k=0.05, working_set=True, backend="clarabel")
+    ref = fitmatch.kslack(prob, k=0.05, working_set=False, backend="clarabel")
+    assert res.rounds[0].objective == pytest.approx(ref.rounds[0].objective, rel=1e-6)
+    for r in res.rounds:
+        if len(r.potential_outliers) >= r.k:
+            assert min_max_slack(prob, r.potential_outliers) > 1e-7
+    assert np.all(prob.residuals(res.model)[res.inliers] <= 0.05 * (1 + 1e-4))
+    assert ((~res.inliers) & out).sum() == out.sum()

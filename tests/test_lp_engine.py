@@ -170,3 +170,13 @@ def test_live_model_add_delete_matches_rebuild():
         w2, a2, obj2, *_ = fresh._solve_highs(data, "simplex")
         assert obj == pytest.approx(obj2, rel=1e-9, abs=1e-10)
         assert lp._h.getNumRow() == 3 * len(data) and lp._h.getNumCol() == 2 + 2 * len(data) + 1
+
+
+@pytest.mark.parametrize("be", BACKENDS)
+def test_variables_without_rows(be):
+    """A variable in no row (an SfM point whose observations all left) stays solvable."""
+    A = sp.csr_matrix(np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0]]))
+    lp = KSlackLP(A, np.array([1.0, -3.0, 1.0, 1.0]), np.array([0, 1, 2, 2]), 3, k=3, backend=be)
+    sol = lp.solve()
+    assert sol.objective == pytest.approx(2.0, abs=1e-7)
+    assert np.all(np.isfinite(sol.w))
