@@ -59,6 +59,8 @@ def main():
         for be, ws in configs:
             if be == "highs-simplex" and n > a.simplex_max:
                 continue
+            if be == "clarabel" and not ws and n > a.ipm_max:
+                continue   # Clarabel has no warm start: this is a second cold solve, minutes at 50 000
             r, O = round2(rows, n, k, be, ws)
             removed = O if removed is None else removed
             res[(be, ws)] = (r, O)

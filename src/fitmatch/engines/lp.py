@@ -449,9 +449,9 @@ class KSlackLP:
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.max_threads = self.threads
-        settings.tol_gap_abs = 1e-10
-        settings.tol_gap_rel = 1e-10
-        settings.tol_feas = 1e-10
+        settings.tol_gap_abs = 1e-9
+        settings.tol_gap_rel = 1e-9
+        settings.tol_feas = 1e-9
         for name, value in self.solver_options.items():
             if hasattr(settings, name):
                 setattr(settings, name, value)
@@ -527,9 +527,18 @@ class KSlackLP:
                 viol = np.flatnonzero(g > max(alpha, 0.0) + self.ws_tol * max(1.0, alpha))
                 if len(viol) == 0:
                     break
-                cap = max(self.k, 500)
+                cap = max(2 * self.k, 500)
                 if len(viol) > cap:
                     viol = viol[np.argsort(-g[viol], kind="stable")[:cap]]
+                else:
+                    # also bring in the largest non-violating slacks: each pass costs a full
+                    # solve, and they are the likeliest violators of the next pass
+                    extra = min(len(rest) - len(viol), max(64, self.k // 4))
+                    if extra > 0:
+                        g2 = g.copy()
+                        g2[viol] = -np.inf
+                        near = np.argpartition(-g2, extra - 1)[:extra]
+                        viol = np.r_[viol, near[g2[near] > 0]]
                 self._active = np.sort(np.r_[self._active, rest[viol]])
                 if self.backend == "auto" and backend != "highs-simplex" and self._h is None:
                     backend = choose_backend(int(self._counts[self._active].sum()))
