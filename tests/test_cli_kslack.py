@@ -46,3 +46,25 @@ def test_demo_runs(tmp_path):
     for name in ("line_k_panels.png", "homography_k10.png", "homography_kN.png"):
         assert (tmp_path / name).stat().st_size > 1000
     assert "K=5" in r.output
+
+
+def test_sfm_subcommand_registered_lazily(monkeypatch):
+    import importlib.machinery
+    import sys
+    import types
+
+    import click
+
+    mod = types.ModuleType("fitmatch.cli.kslack_sfm")
+    mod.__spec__ = importlib.machinery.ModuleSpec("fitmatch.cli.kslack_sfm", None)
+
+    @click.command()
+    def sfm():
+        click.echo("sfm ran")
+
+    mod.sfm = sfm
+    monkeypatch.setitem(sys.modules, "fitmatch.cli.kslack_sfm", mod)
+    r = CliRunner().invoke(main, ["kslack", "--help"])
+    assert "sfm" in r.output
+    r = CliRunner().invoke(main, ["kslack", "sfm"])
+    assert r.exit_code == 0 and "sfm ran" in r.output

@@ -17,12 +17,14 @@ so some optimal ``alpha`` is >= 0; the bound removes the zero-cost ray of ``alph
 The engine knows nothing of what the rows mean. It keeps one HiGHS model alive: after
 :meth:`KSlackLP.remove` it deletes the removed data's rows and columns
 (``deleteRows``/``deleteCols``) and the next :meth:`KSlackLP.solve` starts from the kept
-basis. The previous optimum stays primal feasible after a deletion (the removed slacks
-appear nowhere else), so warm rounds use the primal simplex.
+basis (dual simplex by default; ``solver_options={"warm_strategy": 4}`` for the primal
+simplex, for which the previous optimum stays feasible after a deletion — measured no
+better). With ``working_set=True`` each LP is solved on a growing subset of the data
+(added with ``addCols``/``addRows``) until it is provably optimal for all of them.
 
 Backends (``backend=``):
 
-``"highs-simplex"``  HiGHS dual simplex cold, primal simplex warm from the kept basis.
+``"highs-simplex"``  HiGHS dual simplex, cold or warm from the kept basis.
 ``"highs-ipm"``      HiGHS interior point (no crossover) on the same live model.
 ``"clarabel"``       Clarabel interior point on the conic form ``Gx + z = h, z >= 0`` built
                      directly from the same sparse rows (cold every round).
