@@ -21,9 +21,18 @@ def synthetic(n: int, outlier_frac: float = 0.2, seed: int = 0):
 
 
 def timed(fn, *a, **kw):
+    """``(result, wall seconds)``."""
     t = time.perf_counter()
     out = fn(*a, **kw)
     return out, time.perf_counter() - t
+
+
+def timed_cpu(fn, *a, **kw):
+    """``(result, wall seconds, CPU seconds of this process)``. All solvers run with one
+    thread, so CPU time is the cost without the waiting a shared machine adds."""
+    c, t = time.process_time(), time.perf_counter()
+    out = fn(*a, **kw)
+    return out, time.perf_counter() - t, time.process_time() - c
 
 
 def save(name: str, payload: dict) -> Path:

@@ -1,5 +1,6 @@
 """How K-slack time grows with N (synthetic homography, 20% outliers, K = 10%, eps = 2 px,
-backend="auto", working set on): a table and the fitted exponent of time ~ N^p.
+backend="auto", working set on): a table and the fitted exponent of time ~ N^p
+(CPU seconds of this process; wall seconds recorded too).
 
     PYTHONPATH=src python benchmarks/kslack_scaling.py [--quick] [--sizes 1000,3000,...]
 """
@@ -12,7 +13,7 @@ import numpy as np
 
 import fitmatch
 
-from _kslack_common import save, synthetic, table, timed
+from _kslack_common import save, synthetic, table, timed_cpu
 
 
 def main():
@@ -28,9 +29,9 @@ def main():
     for n in sizes:
         src, dst, truth, _ = synthetic(n)
         prob = fitmatch.Homography(src, dst, 2.0)
-        res, t = timed(fitmatch.kslack, prob, k=0.1)
+        res, wall, t = timed_cpu(fitmatch.kslack, prob, k=0.1)
         rem = ~res.inliers
-        out.append(dict(N=n, seconds=t, solver_seconds=res.solver_seconds, n_lps=res.n_lps,
+        out.append(dict(N=n, seconds=t, wall=wall, solver_seconds=res.solver_seconds, n_lps=res.n_lps,
                         lp_rows=5 * n + n, backends=sorted({r.backend for r in res.rounds}),
                         recall=float((rem & truth).sum() / truth.sum()),
                         precision=float((rem & truth).sum() / max(rem.sum(), 1))))

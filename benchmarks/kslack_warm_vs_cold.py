@@ -4,7 +4,8 @@ homography, 20% outliers, K = 10%, eps = 2 px).
 For each N: solve round 1, remove its potential outlier set O, then time round 2
 (a) warm: the same engine re-solving (deleted rows/cols, kept basis; with the working set
 also the kept working set), and (b) cold: a fresh engine building and solving the same
-reduced LP. Times include model update/build. Ratio goal <= 0.2.
+reduced LP. Times are CPU seconds of this process (one solver thread; robust to the
+waiting on a shared machine) and include model update/build. Ratio goal <= 0.2.
 
     PYTHONPATH=src python benchmarks/kslack_warm_vs_cold.py [--quick] [--sizes 5000,50000]
 """
@@ -20,23 +21,23 @@ import fitmatch
 from fitmatch.algorithms.kslack import potential_outlier_set
 from fitmatch.engines.lp import KSlackLP
 
-from _kslack_common import save, synthetic, table, timed
+from _kslack_common import save, synthetic, table, timed_cpu
 
 
 def round2(rows, n, k, backend, working_set):
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=k, backend=backend, working_set=working_set)
-    s1, t1 = timed(lp.solve)
+    s1, _, t1 = timed_cpu(lp.solve)
     O = s1.data[potential_outlier_set(s1.slack, k, 1e-7, 1e-6)]
     lp.remove(O)
-    s2, t2 = timed(lp.solve)
-    return dict(t_round1=t1, t_round2_warm=t2, objective2=s2.objective, warm=s2.warm, n_inner=s2.n_inner,
+    s2, w2, t2 = timed_cpu(lp.solve)
+    return dict(t_round1=t1, t_round2_warm=t2, wall_round2_warm=w2, objective2=s2.objective, warm=s2.warm, n_inner=s2.n_inner,
                 n_active=s2.n_active, iterations=s2.iterations), O
 
 
 def cold(rows, n, k, backend, removed):
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=k, backend=backend)
     lp.remove(removed)
-    s, t = timed(lp.solve)
+    s, wall, t = timed_cpu(lp.solve)
     return t, s.objective
 
 
