@@ -123,7 +123,7 @@ def mosaic(img_a, img_b, H, path, title="", max_side=600):
     out[ma & ~mb] = wa_img[ma & ~mb]
     out[mb & ~ma] = wb_img[mb & ~ma]
     out[both] = (0.5 * wa_img[both] + 0.5 * wb_img[both]).astype(np.uint8)
-    fig, ax = plt.subplots(figsize=(6, 6 * out.shape[0] / out.shape[1]))
+    fig, ax = plt.subplots(figsize=(5, 5 * out.shape[0] / out.shape[1]))
     ax.imshow(out[..., ::-1])
     ax.set_axis_off()
     ax.set_title(title, fontsize=9)
