@@ -1,0 +1,650 @@
+"""A robust homography estimator: pre-filter, K-slack refinement, restoration.
+
+:func:`find_homography` is OpenCV-shaped (``H`` maps ``src`` to ``dst``, pixels) and runs
+three stages, each also callable on its own:
+
+1. :func:`prefilter` -- a crude consensus step (OpenCV's USAC) at a *loose* threshold,
+   ``prefilter_factor * eps``, that only removes gross outliers. Section 2.3 of the
+   K-slack paper: K-slack is best used after such a filter, because fed with heavily
+   contaminated data it can remove the wrong matches.
+2. :func:`kslack_stage` -- K-slack (:func:`fitmatch.kslack` on
+   :class:`fitmatch.Homography`) on the survivors, ``K`` a fraction of them.
+3. :func:`restore` -- re-admit every original match within ``eps`` of a model and fit
+   again on that set (the L-infinity optimal model by bisection on the 1-slack LP,
+   :func:`linf_homography`, and/or a least-squares polish of the symmetric transfer error,
+   :func:`lsq_homography`), repeated until the inlier set is stable.
+
+Inlier test everywhere: the K-slack residual (13) of the paper,
+``max(|x' - x|, |y' - y|)`` of ``H src`` against ``dst`` in pixels of image 2, with the
+cheirality condition ``h3 . [x, y, 1] > 0``; a match is an inlier when it is ``<= eps``.
+
+Examples
+--------
+>>> import numpy as np
+>>> import fitmatch
+>>> from fitmatch.algorithms.robust_homography import synthetic_pair
+>>> src, dst, H_true, is_in = synthetic_pair(200, outlier_fraction=0.4, seed=1)
+>>> H, mask, info = fitmatch.find_homography(src, dst, eps=2.0)
+>>> H.shape, mask.dtype.name, bool(mask[is_in].mean() > 0.9), bool(mask[~is_in].mean() < 0.05)
+((3, 3), 'bool', True, True)
+>>> bool(info.max_residual <= 2.0)
+True
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from fitmatch.errors import InputError
+from fitmatch.geometry.homography import (
+    apply_homography,
+    dlt_homography,
+    is_degenerate_sample,
+    normalize_scale,
+    normalizing_transform,
+)
+from fitmatch.validation import as_float_array, as_points, positive_float, positive_int, same_length
+
+#: Defaults of :func:`find_homography`, set by ``benchmarks/robust_homography.py --sweep``.
+DEFAULT_K = 0.1
+DEFAULT_PREFILTER_FACTOR = 5.0
+DEFAULT_REFINE = "lsq"
+PREFILTER_METHODS = ("magsac", "accurate", "default")
+REFINE_METHODS = ("lsq", "linf", "linf+lsq", "none")
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class StageInfo:
+    """What one stage did.
+
+    Attributes
+    ----------
+    name : str
+        ``"prefilter"``, ``"kslack"`` or ``"restore"``.
+    n_in, n_out : int
+        Matches the stage received and kept.
+    seconds : float
+    n_lps : int
+        LPs solved in the stage.
+    note : str
+        Why the stage was skipped or fell back, if it was ("" otherwise).
+    """
+
+    name: str
+    n_in: int
+    n_out: int
+    seconds: float
+    n_lps: int = 0
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class RobustHomographyInfo:
+    """The third return value of :func:`find_homography`.
+
+    Attributes
+    ----------
+    stages : tuple of StageInfo
+        Prefilter, K-slack, restoration, in order.
+    n_lps : int
+        LPs solved in all stages.
+    n_inliers : int
+    max_residual : float
+        Largest K-slack residual (max-abs transfer error, px) over the returned inliers;
+        ``<= eps`` by construction.
+    rms_residual : float
+        RMS one-way transfer error ``||H src - dst||`` (px) over the returned inliers.
+    seconds : float
+        Total wall time.
+    params : dict
+        The parameters used (eps, k, prefilter_factor, refine, ...).
+    """
+
+    stages: tuple
+    n_lps: int
+    n_inliers: int
+    max_residual: float
+    rms_residual: float
+    seconds: float
+    params: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """Plain-Python dict (JSON-ready)."""
+        d = asdict(self)
+        d["stages"] = [asdict(s) for s in self.stages]
+        return d
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """Result of one stage called on its own.
+
+    Attributes
+    ----------
+    H : ndarray (3, 3) or None
+        The stage's model (``H[2, 2] == 1``), None if it could not produce one.
+    mask : ndarray of bool, shape (N,)
+        Matches the stage keeps, over the caller's original data.
+    info : StageInfo
+    """
+
+    H: np.ndarray | None
+    mask: np.ndarray
+    info: StageInfo
+
+
+# --------------------------------------------------------------------------- helpers
+def homography_residuals(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The K-slack residual (13) ``max(|x'-x|, |y'-y|)`` (px), ``inf`` where cheirality fails.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> H = np.array([[1., 0, 1], [0, 1, 0], [0, 0, 1]])
+    >>> homography_residuals(H, np.array([[0., 0], [1, 1]]), np.array([[1., 0.5], [2, 1]]))
+    array([0.5, 0. ])
+    """
+    w = src @ H[2, :2] + H[2, 2]
+    r = np.abs(apply_homography(H, src) - dst).max(axis=1)
+    r[~(w > 0)] = np.inf
+    return r
+
+
+def _check_pairs(src, dst, eps):
+    src = as_points(src, "src")
+    dst = as_points(dst, "dst")
+    same_length(src, dst, "src", "dst")
+    eps = positive_float(eps, "eps")
+    if len(src) < 4:
+        raise InputError(f"src/dst need at least 4 correspondences for a homography, got {len(src)}")
+    if is_degenerate_sample(src):
+        raise InputError("src points are degenerate (all collinear or coincident): no homography is determined")
+    if is_degenerate_sample(dst):
+        raise InputError("dst points are degenerate (all collinear or coincident): no homography is determined")
+    return src, dst, eps
+
+
+def _check_mask(mask, n, name="mask"):
+    if mask is None:
+        return np.ones(n, bool)
+    m = np.asarray(mask)
+    if m.dtype != bool or m.shape != (n,):
+        raise InputError(f"{name} must be a bool array of shape ({n},), got dtype {m.dtype} shape {m.shape}")
+    return m.copy()
+
+
+def _check_H(H, name="H"):
+    H = as_float_array(H, name, shape=(3, 3))
+    if not np.linalg.cond(H) < 1e15:
+        raise InputError(f"{name} is singular (condition number {np.linalg.cond(H):.3g})")
+    return normalize_scale(H)
+
+
+def _choice(value, name, allowed):
+    if value not in allowed:
+        raise InputError(f"{name} must be one of {allowed}, got {value!r}")
+    return value
+
+
+def _rms(H, src, dst):
+    if len(src) == 0:
+        return float("nan")
+    d = np.linalg.norm(apply_homography(H, src) - dst, axis=1)
+    return float(np.sqrt(np.mean(d ** 2)))
+
+
+# --------------------------------------------------------------------------- stage 1
+def _usac_params(method: str, threshold: float, seed: int, max_iters: int, confidence: float):
+    import cv2
+
+    p = cv2.UsacParams()
+    p.threshold = float(threshold)
+    p.randomGeneratorState = int(seed) % (2 ** 31)
+    p.maxIterations = int(max_iters)
+    p.confidence = float(confidence)
+    p.sampler = cv2.SAMPLING_UNIFORM
+    p.isParallel = False
+    if method == "magsac":          # as cv2.USAC_MAGSAC
+        p.score = cv2.SCORE_METHOD_MAGSAC
+        p.loMethod = cv2.LOCAL_OPTIM_SIGMA
+        p.loIterations = 10
+        p.loSampleSize = 50
+        p.final_polisher = cv2.MAGSAC
+        p.final_polisher_iterations = 10
+    elif method == "accurate":      # as cv2.USAC_ACCURATE (GC-RANSAC local optimisation)
+        p.score = cv2.SCORE_METHOD_MSAC
+        p.loMethod = cv2.LOCAL_OPTIM_GC
+        p.loIterations = 10
+        p.loSampleSize = 20
+        p.final_polisher = cv2.LSQ_POLISHER
+        p.final_polisher_iterations = 3
+    else:                           # as cv2.USAC_DEFAULT
+        p.score = cv2.SCORE_METHOD_MSAC
+        p.loMethod = cv2.LOCAL_OPTIM_INNER_AND_ITER_LO
+        p.loIterations = 10
+        p.loSampleSize = 14
+        p.final_polisher = cv2.LSQ_POLISHER
+        p.final_polisher_iterations = 3
+    return p
+
+
+def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_FACTOR, method: str = "magsac",
+              seed: int = 0, max_iters: int = 10000, confidence: float = 0.999) -> StageResult:
+    """Stage 1: remove gross outliers with OpenCV's USAC at the loose threshold ``factor * eps``.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (N, 2)
+        Matched pixel positions in image 1 and image 2.
+    eps : float, default 2.0
+        The final inlier tolerance (px); the filter keeps matches within ``factor * eps``.
+    factor : float, default 5.0
+        Looseness of the filter (benchmark sweep in ``benchmarks/robust_homography.py``).
+    method : {"magsac", "accurate", "default"}, default "magsac"
+        USAC configuration (as ``cv2.USAC_MAGSAC`` / ``USAC_ACCURATE`` / ``USAC_DEFAULT``).
+    seed : int, default 0
+        USAC's random generator state: same seed, same result.
+    max_iters : int, default 10000
+    confidence : float, default 0.999
+
+    Returns
+    -------
+    StageResult
+        ``mask``: matches whose K-slack residual under USAC's model is ``<= factor * eps``
+        (our own test, not OpenCV's mask); all True with ``H = None`` when USAC finds no model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.robust_homography import prefilter, synthetic_pair
+    >>> src, dst, H, is_in = synthetic_pair(150, outlier_fraction=0.5, seed=0)
+    >>> r = prefilter(src, dst, eps=2.0)
+    >>> bool(r.mask[is_in].all()), int(r.mask[~is_in].sum()) < 10
+    (True, True)
+    """
+    import cv2
+
+    src, dst, eps = _check_pairs(src, dst, eps)
+    factor = positive_float(factor, "factor")
+    _choice(method, "method", PREFILTER_METHODS)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InputError(f"seed must be an integer, got {seed!r}")
+    max_iters = positive_int(max_iters, "max_iters")
+    if not 0 < confidence < 1:
+        raise InputError(f"confidence must be in (0, 1), got {confidence!r}")
+    thr = factor * eps
+    t0 = time.perf_counter()
+    params = _usac_params(method, thr, int(seed), max_iters, confidence)
+    H, _ = cv2.findHomography(src.reshape(-1, 1, 2), dst.reshape(-1, 1, 2), params)
+    note = ""
+    if H is None or not np.all(np.isfinite(H)) or not np.linalg.cond(H) < 1e15:
+        H, mask, note = None, np.ones(len(src), bool), "USAC found no model; all matches kept"
+    else:
+        H = normalize_scale(H)
+        mask = homography_residuals(H, src, dst) <= thr
+    info = StageInfo("prefilter", len(src), int(mask.sum()), time.perf_counter() - t0, 0, note)
+    return StageResult(H, mask, info)
+
+
+# --------------------------------------------------------------------------- stage 2
+def kslack_stage(src, dst, eps: float = 2.0, *, k=DEFAULT_K, mask=None) -> StageResult:
+    """Stage 2: K-slack (Algorithm 1) on the matches selected by ``mask``.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (N, 2)
+    eps : float, default 2.0
+    k : float in (0, 1], int >= 1 or "all", default 0.1
+        As for :func:`fitmatch.kslack`; a fraction refers to the number of selected matches.
+    mask : bool array (N,), optional
+        Matches to run on (default all), e.g. ``prefilter(...).mask``.
+
+    Returns
+    -------
+    StageResult
+        ``mask`` over the caller's N matches (False outside the input mask), ``H`` the
+        model of the last LP: every kept match is within eps of it.
+
+    Examples
+    --------
+    >>> from fitmatch.algorithms.robust_homography import kslack_stage, synthetic_pair
+    >>> src, dst, H, is_in = synthetic_pair(60, outlier_fraction=0.1, seed=2)
+    >>> r = kslack_stage(src, dst, eps=2.0, k=0.1)
+    >>> bool(r.mask[is_in].mean() > 0.8), r.info.n_lps >= 1
+    (True, True)
+    """
+    import fitmatch
+
+    src, dst, eps = _check_pairs(src, dst, eps)
+    sel = _check_mask(mask, len(src))
+    idx = np.flatnonzero(sel)
+    t0 = time.perf_counter()
+    res = fitmatch.kslack(fitmatch.Homography(src[idx], dst[idx], eps), k=k)
+    out = np.zeros(len(src), bool)
+    out[idx[np.asarray(res.inliers, bool)]] = True
+    info = StageInfo("kslack", len(idx), int(out.sum()), time.perf_counter() - t0, int(res.n_lps))
+    return StageResult(normalize_scale(np.asarray(res.model, float)), out, info)
+
+
+# --------------------------------------------------------------------------- stage 3
+def _one_slack_objective(src, dst, t):
+    """Optimal value and model of the 1-slack LP (K = 1) with tolerance ``t`` on all data.
+
+    Objective 0 <=> some H fits every datum within t (quasi-convex feasibility).
+    """
+    from fitmatch.algorithms.kslack import solve_kslack_lp  # engine entry point (issue 2)
+    import fitmatch
+
+    return solve_kslack_lp(fitmatch.Homography(src, dst, t), k=1)
+
+
+def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
+    """The L-infinity optimal homography: minimise the largest K-slack residual (13).
+
+    Bisection on the tolerance t (the residual is quasi-convex; Kahl & Hartley): t is
+    achievable exactly when the 1-slack LP with tolerance t has optimum 0.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (n, 2), n >= 4
+    H0 : ndarray (3, 3), optional
+        A starting model; its largest residual is the initial upper bound.
+    tol : float, default 1e-3
+        Stop when the bracket is narrower than ``tol`` px.
+    max_lps : int, default 40
+
+    Returns
+    -------
+    H : ndarray (3, 3)
+        Model whose largest residual is within ``tol`` of the optimum.
+    t : float
+        Its largest residual (px).
+    n_lps : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.robust_homography import linf_homography, homography_residuals
+    >>> rng = np.random.default_rng(0)
+    >>> src = rng.uniform(0, 500, (30, 2)); dst = src + [10, -5] + rng.uniform(-1, 1, (30, 2))
+    >>> H, t, n = linf_homography(src, dst)
+    >>> bool(t <= 1.0 + 1e-9), bool(abs(homography_residuals(H, src, dst).max() - t) < 1e-6)
+    (True, True)
+    """
+    src, dst, _ = _check_pairs(src, dst, 1.0)
+    tol = positive_float(tol, "tol")
+    if H0 is None:
+        H0 = dlt_homography(src, dst)
+    H0 = _check_H(H0, "H0")
+    best_H, hi = H0, float(homography_residuals(H0, src, dst).max())
+    lo, n_lps = 0.0, 0
+    if not np.isfinite(hi):
+        raise InputError("H0 violates cheirality on some matches: give a starting model that fits them")
+    while hi - lo > tol and n_lps < max_lps:
+        t = 0.5 * (lo + hi)
+        obj, H = _one_slack_objective(src, dst, t)
+        n_lps += 1
+        if obj <= 1e-9 and H is not None:
+            r = float(homography_residuals(H, src, dst).max())
+            if r < hi:
+                best_H, hi = H, r
+            hi = min(hi, max(t, r))
+        else:
+            lo = t
+    return best_H, float(homography_residuals(best_H, src, dst).max()), n_lps
+
+
+def lsq_homography(src, dst, H0=None, *, max_nfev: int = 200) -> np.ndarray:
+    """Least-squares polish of H on the symmetric transfer error.
+
+    Minimises ``sum_i ||H p_i - q_i||^2 + ||H^-1 q_i - p_i||^2`` (px^2) over the 8 free
+    entries of H (in Hartley-normalised coordinates, ``Hn[2, 2] = 1``) with
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt), from ``H0`` (default: DLT).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.robust_homography import lsq_homography
+    >>> rng = np.random.default_rng(0)
+    >>> H = np.array([[1.1, 0.05, 3], [-0.02, 0.95, -4], [1e-4, 2e-4, 1]])
+    >>> src = rng.uniform(0, 400, (50, 2))
+    >>> dst = src @ H[:2, :2].T + H[:2, 2]; dst /= (src @ H[2, :2] + 1)[:, None]
+    >>> bool(np.allclose(lsq_homography(src, dst), H, atol=1e-6))
+    True
+    """
+    from scipy.optimize import least_squares
+
+    src, dst, _ = _check_pairs(src, dst, 1.0)
+    H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0")
+    T1, T2 = normalizing_transform(src), normalizing_transform(dst)
+    T1i, T2i = np.linalg.inv(T1), np.linalg.inv(T2)
+    Hn0 = T2 @ H0 @ T1i
+    if abs(Hn0[2, 2]) < 1e-8 * np.abs(Hn0).max():
+        return H0
+    Hn0 = Hn0 / Hn0[2, 2]
+
+    def to_H(x):
+        return T2i @ np.append(x, 1.0).reshape(3, 3) @ T1
+
+    def fun(x):
+        H = to_H(x)
+        try:
+            Hi = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            return np.full(4 * len(src), 1e6)
+        r = np.concatenate([(apply_homography(H, src) - dst).ravel(), (apply_homography(Hi, dst) - src).ravel()])
+        r[~np.isfinite(r)] = 1e6
+        return r
+
+    sol = least_squares(fun, Hn0.ravel()[:8], method="lm", max_nfev=max_nfev * 9)
+    H = normalize_scale(to_H(sol.x))
+    return H if np.all(np.isfinite(H)) else H0
+
+
+def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = 1) -> StageResult:
+    """Stage 3: re-admit every match within ``eps`` of ``H``, fit on that set, report its inliers.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (N, 2)
+        All original matches.
+    H : ndarray (3, 3)
+        A model, e.g. from :func:`kslack_stage`.
+    eps : float, default 2.0
+    refine : {"lsq", "linf", "linf+lsq", "none"}, default "lsq"
+        The final fit on the re-admitted set: least-squares polish of the symmetric transfer
+        error (:func:`lsq_homography`), the L-infinity optimal model by the 1-slack LP
+        (:func:`linf_homography`), the first then the second, or no refit (``H`` kept).
+    rounds : int, default 1
+        Re-admit + fit rounds (each re-admits within eps of the previous fit); stops
+        earlier when the re-admitted set repeats.
+
+    Returns
+    -------
+    StageResult
+        ``H`` the final fit, ``mask`` the matches within eps of it (so every reported
+        inlier fits the returned H; with ``"linf"`` every re-admitted match stays in).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.robust_homography import restore, synthetic_pair
+    >>> src, dst, H_true, is_in = synthetic_pair(100, outlier_fraction=0.3, seed=3)
+    >>> r = restore(src, dst, H_true + 1e-6, eps=2.0, refine="lsq")
+    >>> bool(r.mask[is_in].mean() > 0.95), int(r.mask[~is_in].sum()) <= 2
+    (True, True)
+    """
+    src, dst, eps = _check_pairs(src, dst, eps)
+    H = _check_H(H)
+    _choice(refine, "refine", REFINE_METHODS)
+    rounds = positive_int(rounds, "rounds")
+    t0 = time.perf_counter()
+    mask = homography_residuals(H, src, dst) <= eps
+    n_lps, note = 0, ""
+    seen = set()
+    for _ in range(rounds if refine != "none" else 0):
+        if mask.sum() < 4 or is_degenerate_sample(src[mask]) or is_degenerate_sample(dst[mask]):
+            note = f"only {int(mask.sum())} (or degenerate) matches within eps: no refit"
+            break
+        seen.add(mask.tobytes())
+        if "linf" in refine:
+            H, _, n = linf_homography(src[mask], dst[mask], H)
+            n_lps += n
+        if "lsq" in refine:
+            H = lsq_homography(src[mask], dst[mask], H)
+        mask = homography_residuals(H, src, dst) <= eps
+        if mask.tobytes() in seen:
+            break
+    info = StageInfo("restore", len(src), int(mask.sum()), time.perf_counter() - t0, n_lps, note)
+    return StageResult(H, mask, info)
+
+
+# --------------------------------------------------------------------------- all stages
+def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
+                    prefilter_method: str = "magsac", refine: str = DEFAULT_REFINE, seed: int = 0,
+                    restore_rounds: int = 1):
+    """Robust homography from putative matches: USAC pre-filter, K-slack, restoration.
+
+    Parameters
+    ----------
+    src, dst : array_like, shape (N, 2)
+        Matched pixel positions in image 1 and image 2 (N >= 4); not modified.
+    eps : float, default 2.0
+        Inlier tolerance (px) on the K-slack residual ``max(|dx|, |dy|)`` in image 2.
+    k : float in (0, 1], int or "all", default 0.1
+        K of the K-slack stage, as a fraction of the matches that survive the pre-filter.
+    prefilter_factor : float, default 5.0
+        The pre-filter keeps matches within ``prefilter_factor * eps`` of USAC's model.
+    prefilter_method : {"magsac", "accurate", "default"}, default "magsac"
+    refine : {"lsq", "linf", "linf+lsq", "none"}, default "lsq"
+        The final fit on the restored inliers (see :func:`restore`).
+    seed : int, default 0
+        Seeds the pre-filter's sampler; the result is a deterministic function of the
+        inputs and the seed.
+    restore_rounds : int, default 1
+        Re-admit + fit rounds of the restoration (see :func:`restore`).
+
+    Returns
+    -------
+    H : ndarray (3, 3)
+        Maps src to dst, ``H[2, 2] == 1``.
+    mask : ndarray of bool, shape (N,)
+        Inliers: matches whose residual under ``H`` is ``<= eps`` (original order).
+    info : RobustHomographyInfo
+        Per-stage counts, seconds and LPs, final max and RMS residual.
+
+    Raises
+    ------
+    InputError
+        Malformed src/dst (shape, non-finite, fewer than 4, collinear), bad eps or options.
+
+    Examples
+    --------
+    >>> import fitmatch
+    >>> from fitmatch.algorithms.robust_homography import synthetic_pair
+    >>> src, dst, H_true, is_in = synthetic_pair(120, outlier_fraction=0.6, seed=4)
+    >>> H, mask, info = fitmatch.find_homography(src, dst)
+    >>> [s.name for s in info.stages]
+    ['prefilter', 'kslack', 'restore']
+    >>> bool((mask == is_in).mean() > 0.95)
+    True
+    """
+    t0 = time.perf_counter()
+    src, dst, eps = _check_pairs(src, dst, eps)
+    _choice(refine, "refine", REFINE_METHODS)
+    stages = []
+
+    s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
+    stages.append(s1.info)
+
+    survivors = s1.mask
+    H2, note = None, ""
+    if survivors.sum() >= 4 and not is_degenerate_sample(src[survivors]) and not is_degenerate_sample(dst[survivors]):
+        try:
+            s2 = kslack_stage(src, dst, eps, k=k, mask=survivors)
+            stages.append(s2.info)
+            if s2.mask.sum() >= 4:
+                H2 = s2.H
+            else:
+                note = f"K-slack kept {int(s2.mask.sum())} matches"
+        except InputError as exc:  # survivors degenerate for the LP problem
+            note = f"K-slack not run: {exc}"
+            stages.append(StageInfo("kslack", int(survivors.sum()), 0, 0.0, 0, note))
+    else:
+        note = f"{int(survivors.sum())} (or degenerate) survivors: K-slack not run"
+        stages.append(StageInfo("kslack", int(survivors.sum()), 0, 0.0, 0, note))
+
+    if H2 is None:
+        if s1.H is None:
+            raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
+        H2 = s1.H
+    s3 = restore(src, dst, H2, eps, refine=refine, rounds=restore_rounds)
+    info3 = s3.info
+    if note:
+        info3 = StageInfo(info3.name, info3.n_in, info3.n_out, info3.seconds, info3.n_lps,
+                          (info3.note + "; " if info3.note else "") + f"started from the pre-filter model ({note})")
+    stages.append(info3)
+
+    H, mask = s3.H, s3.mask
+    res = homography_residuals(H, src, dst)
+    info = RobustHomographyInfo(
+        stages=tuple(stages),
+        n_lps=int(sum(s.n_lps for s in stages)),
+        n_inliers=int(mask.sum()),
+        max_residual=float(res[mask].max()) if mask.any() else float("nan"),
+        rms_residual=_rms(H, src[mask], dst[mask]),
+        seconds=time.perf_counter() - t0,
+        params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
+                "refine": refine, "seed": seed, "restore_rounds": restore_rounds},
+    )
+    return H, mask, info
+
+
+# --------------------------------------------------------------------------- test data
+def synthetic_pair(n: int = 200, outlier_fraction: float = 0.3, noise: float = 0.5, seed: int = 0,
+                   size: float = 640.0):
+    """A planted two-view homography problem (for tests, examples and benchmarks).
+
+    Inliers: ``dst = H src + N(0, noise^2)`` clipped to ``+-3 noise`` per coordinate (so
+    every inlier is within 1.5 px of H for the default noise); outliers: uniform in the
+    image and at least 20 px from where H sends their src.
+
+    Returns
+    -------
+    src, dst : ndarray (n, 2)
+    H : ndarray (3, 3)
+    is_inlier : ndarray of bool (n,)
+
+    Examples
+    --------
+    >>> src, dst, H, is_in = synthetic_pair(50, 0.2, seed=0)
+    >>> src.shape, int((~is_in).sum())
+    ((50, 2), 10)
+    """
+    rng = np.random.default_rng(seed)
+    n = positive_int(n, "n", minimum=4)
+    if not 0 <= outlier_fraction < 1:
+        raise InputError(f"outlier_fraction must be in [0, 1), got {outlier_fraction!r}")
+    a = rng.uniform(-0.25, 0.25)
+    c, s = np.cos(a), np.sin(a)
+    sc = rng.uniform(0.8, 1.2)
+    H = np.array([[sc * c, -sc * s, rng.uniform(-40, 40)], [sc * s, sc * c, rng.uniform(-40, 40)],
+                  [rng.uniform(-3e-4, 3e-4), rng.uniform(-3e-4, 3e-4), 1.0]])
+    src = rng.uniform(0, size, (n, 2))
+    dst = apply_homography(H, src) + np.clip(rng.normal(0, noise, (n, 2)), -3 * noise, 3 * noise)
+    n_out = int(round(outlier_fraction * n))
+    out = rng.choice(n, n_out, replace=False)
+    is_in = np.ones(n, bool)
+    is_in[out] = False
+    Hs = apply_homography(H, src[out])
+    cand = rng.uniform(0, size, (n_out, 2))
+    bad = np.linalg.norm(cand - Hs, axis=1) < 20
+    while bad.any():
+        cand[bad] = rng.uniform(0, size, (int(bad.sum()), 2))
+        bad = np.linalg.norm(cand - Hs, axis=1) < 20
+    dst[out] = cand
+    return src, dst, H, is_in

@@ -1,0 +1,121 @@
+"""Figures for two-view homographies: inlier matches and the mosaic.
+
+Examples
+--------
+>>> import numpy as np
+>>> from fitmatch.plotting.homography import mosaic
+>>> img = np.zeros((40, 60), np.uint8); img[10:30, 20:40] = 255
+>>> m = mosaic(img, img, np.eye(3))
+>>> m.shape[:2], m.dtype.name
+((40, 60), 'uint8')
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fitmatch.geometry.homography import apply_homography
+
+
+def _rgb(img) -> np.ndarray:
+    import cv2
+
+    from fitmatch.features import load_gray
+
+    if isinstance(img, (str, Path)):
+        arr = cv2.imread(str(img), cv2.IMREAD_COLOR)
+        if arr is None:
+            return np.dstack([load_gray(img)] * 3)
+        return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
+    arr = np.asarray(img)
+    if arr.ndim == 2:
+        return np.dstack([arr] * 3).astype(np.uint8)
+    return arr[..., :3].astype(np.uint8)
+
+
+def mosaic(img_a, img_b, H: np.ndarray, max_side: int = 4000) -> np.ndarray:
+    """Image A warped by H into image B's frame, on a canvas holding both; the overlap is
+    the average of the two. RGB uint8.
+
+    Parameters
+    ----------
+    img_a, img_b : path or ndarray
+    H : ndarray (3, 3)
+        Maps A -> B.
+    max_side : int, default 4000
+        The canvas is clipped to this size (a wild H cannot allocate a huge image).
+    """
+    import cv2
+
+    a, b = _rgb(img_a), _rgb(img_b)
+    ha, wa = a.shape[:2]
+    hb, wb = b.shape[:2]
+    corners = apply_homography(H, np.array([[0, 0], [wa, 0], [wa, ha], [0, ha]], float))
+    pts = np.vstack([corners[np.isfinite(corners).all(axis=1)], [[0, 0], [wb, hb]]])
+    lo = np.floor(np.maximum(pts.min(axis=0), [-max_side, -max_side]))
+    hi = np.ceil(np.minimum(pts.max(axis=0), [wb + max_side, hb + max_side]))
+    T = np.array([[1, 0, -lo[0]], [0, 1, -lo[1]], [0, 0, 1]], float)
+    size = (int(min(hi[0] - lo[0], max_side)), int(min(hi[1] - lo[1], max_side)))
+    wa_img = cv2.warpPerspective(a, T @ H, size)
+    wa_mask = cv2.warpPerspective(np.ones((ha, wa), np.uint8), T @ H, size) > 0
+    wb_img = cv2.warpPerspective(b, T, size)
+    wb_mask = cv2.warpPerspective(np.ones((hb, wb), np.uint8), T, size) > 0
+    out = np.zeros((size[1], size[0], 3), np.float64)
+    both = wa_mask & wb_mask
+    out[wa_mask] = wa_img[wa_mask]
+    out[wb_mask] = wb_img[wb_mask]
+    out[both] = 0.5 * wa_img[both].astype(float) + 0.5 * wb_img[both]
+    return out.astype(np.uint8)
+
+
+def plot_matches(ax, src, dst, mask, img_a=None, img_b=None, max_outliers: int = 300):
+    """Images side by side (A left, B right) with inlier matches (green) and outliers (red)."""
+    src, dst, mask = np.asarray(src, float), np.asarray(dst, float), np.asarray(mask, bool)
+    if img_a is not None and img_b is not None:
+        a, b = _rgb(img_a), _rgb(img_b)
+    else:  # no images: blank canvases covering the points
+        ext_a = np.ceil(src.max(axis=0) + 10).astype(int) if len(src) else np.array([100, 100])
+        ext_b = np.ceil(dst.max(axis=0) + 10).astype(int) if len(dst) else np.array([100, 100])
+        a = np.full((ext_a[1], ext_a[0], 3), 255, np.uint8)
+        b = np.full((ext_b[1], ext_b[0], 3), 255, np.uint8)
+    h = max(a.shape[0], b.shape[0])
+    canvas = np.full((h, a.shape[1] + b.shape[1], 3), 255, np.uint8)
+    canvas[: a.shape[0], : a.shape[1]] = a
+    canvas[: b.shape[0], a.shape[1]:] = b
+    ax.imshow(canvas)
+    off = a.shape[1]
+    out_idx = np.flatnonzero(~mask)[:max_outliers]
+    for i in out_idx:
+        ax.plot([src[i, 0], dst[i, 0] + off], [src[i, 1], dst[i, 1]], "-", color="red", lw=0.3, alpha=0.5)
+    for i in np.flatnonzero(mask):
+        ax.plot([src[i, 0], dst[i, 0] + off], [src[i, 1], dst[i, 1]], "-", color="lime", lw=0.5, alpha=0.8)
+    ax.set_title(f"{int(mask.sum())} inliers (green) / {len(mask)} matches"
+                 + (f", {len(out_idx)} of {int((~mask).sum())} outliers (red)" if (~mask).any() else ""))
+    ax.set_axis_off()
+    return ax
+
+
+def plot_homography(path, src, dst, mask, H, img_a=None, img_b=None, title: str = "") -> Path:
+    """Write a PNG: inlier matches, and the mosaic when both images are given."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    have_images = img_a is not None and img_b is not None
+    fig, axes = plt.subplots(1, 2 if have_images else 1, figsize=(16 if have_images else 9, 6), squeeze=False)
+    plot_matches(axes[0, 0], src, dst, mask, img_a, img_b)
+    if have_images:
+        axes[0, 1].imshow(mosaic(img_a, img_b, H))
+        axes[0, 1].set_title("mosaic: image 1 warped by H onto image 2")
+        axes[0, 1].set_axis_off()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
