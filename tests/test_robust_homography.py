@@ -67,8 +67,10 @@ def test_indices_refer_to_original_order():
     perm = np.random.default_rng(0).permutation(len(src))
     H, mask, _ = fitmatch.find_homography(src, dst)
     Hp, maskp, _ = fitmatch.find_homography(src[perm], dst[perm])
-    assert np.allclose(Hp, H, atol=1e-3 * np.abs(H).max())
+    # USAC samples differently after a permutation, so H may move by sampling noise only
+    assert grid_error(Hp, H) < 0.3
     assert (maskp == mask[perm]).mean() > 0.98
+    assert np.array_equal(mask, rh.homography_residuals(H, src, dst) <= EPS)
 
 
 # --------------------------------------------------------------------------- stages alone

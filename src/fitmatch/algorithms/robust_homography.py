@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from fitmatch.errors import InputError
+from fitmatch.errors import InputError, SolverError
 from fitmatch.geometry.homography import (
     apply_homography,
     dlt_homography,
@@ -139,7 +139,10 @@ class StageResult:
 
 # --------------------------------------------------------------------------- helpers
 def homography_residuals(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """The K-slack residual (13) ``max(|x'-x|, |y'-y|)`` (px), ``inf`` where cheirality fails.
+    """The K-slack residual (13) ``max(|x'-x|, |y'-y|)`` (px) of :class:`fitmatch.Homography`.
+
+    ``inf`` where cheirality fails: the point is not on the same side of H's vanishing
+    line as the centroid of ``src`` (the problem's own convention).
 
     Examples
     --------
@@ -148,9 +151,10 @@ def homography_residuals(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.
     >>> homography_residuals(H, np.array([[0., 0], [1, 1]]), np.array([[1., 0.5], [2, 1]]))
     array([0.5, 0. ])
     """
-    w = src @ H[2, :2] + H[2, 2]
+    depth = src @ H[2, :2] + H[2, 2]
+    ref = src.mean(axis=0) @ H[2, :2] + H[2, 2]
     r = np.abs(apply_homography(H, src) - dst).max(axis=1)
-    r[~(w > 0)] = np.inf
+    r[~(depth * np.sign(ref) > 0)] = np.inf
     return r
 
 
@@ -322,6 +326,8 @@ def kslack_stage(src, dst, eps: float = 2.0, *, k=DEFAULT_K, mask=None) -> Stage
     src, dst, eps = _check_pairs(src, dst, eps)
     sel = _check_mask(mask, len(src))
     idx = np.flatnonzero(sel)
+    if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > len(idx) >= 1:
+        k = len(idx)  # an absolute K larger than the survivors: all of them (L1)
     t0 = time.perf_counter()
     res = fitmatch.kslack(fitmatch.Homography(src[idx], dst[idx], eps), k=k)
     out = np.zeros(len(src), bool)
@@ -331,15 +337,23 @@ def kslack_stage(src, dst, eps: float = 2.0, *, k=DEFAULT_K, mask=None) -> Stage
 
 
 # --------------------------------------------------------------------------- stage 3
-def _one_slack_objective(src, dst, t):
-    """Optimal value and model of the 1-slack LP (K = 1) with tolerance ``t`` on all data.
+def _one_slack_lp(src, dst, t):
+    """One 1-slack LP (problem (10) with K = 1) of :class:`fitmatch.Homography` at tolerance t.
 
-    Objective 0 <=> some H fits every datum within t (quasi-convex feasibility).
+    Returns ``(objective, H)``; objective 0 <=> some H fits every datum within t.
     """
-    from fitmatch.algorithms.kslack import solve_kslack_lp  # engine entry point (issue 2)
-    import fitmatch
+    from fitmatch.engines.lp import KSlackLP
+    from fitmatch.problems.homography import Homography
 
-    return solve_kslack_lp(fitmatch.Homography(src, dst, t), k=1)
+    prob = Homography(src, dst, t)
+    rows = prob.rows()
+    lb, ub = prob.var_bounds()
+    sol = KSlackLP(rows.A, rows.b, rows.owner, prob.n_data, k=1, lb=lb, ub=ub, threads=1).solve()
+    try:
+        H = prob.model_from_vector(sol.w)
+    except InputError:
+        H = None
+    return float(sol.objective), H
 
 
 def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
@@ -386,13 +400,14 @@ def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
         raise InputError("H0 violates cheirality on some matches: give a starting model that fits them")
     while hi - lo > tol and n_lps < max_lps:
         t = 0.5 * (lo + hi)
-        obj, H = _one_slack_objective(src, dst, t)
+        obj, H = _one_slack_lp(src, dst, t)
         n_lps += 1
-        if obj <= 1e-9 and H is not None:
+        if obj <= 1e-9 and H is not None:        # feasible at t
             r = float(homography_residuals(H, src, dst).max())
-            if r < hi:
+            if r < hi:                            # the LP's model may already beat t
                 best_H, hi = H, r
-            hi = min(hi, max(t, r))
+            else:
+                hi = t
         else:
             lo = t
     return best_H, float(homography_residuals(best_H, src, dst).max()), n_lps
@@ -556,6 +571,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     t0 = time.perf_counter()
     src, dst, eps = _check_pairs(src, dst, eps)
     _choice(refine, "refine", REFINE_METHODS)
+    from fitmatch.algorithms.kslack import resolve_k
+
+    resolve_k(k, len(src))  # validate k now (a fraction refers to the pre-filter's survivors)
     stages = []
 
     s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
@@ -571,8 +589,8 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
                 H2 = s2.H
             else:
                 note = f"K-slack kept {int(s2.mask.sum())} matches"
-        except InputError as exc:  # survivors degenerate for the LP problem
-            note = f"K-slack not run: {exc}"
+        except SolverError as exc:  # the LP solver failed, or K-slack removed everything
+            note = f"K-slack failed: {exc}"
             stages.append(StageInfo("kslack", int(survivors.sum()), 0, 0.0, 0, note))
     else:
         note = f"{int(survivors.sum())} (or degenerate) survivors: K-slack not run"
