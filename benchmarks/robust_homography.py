@@ -27,7 +27,11 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
+# every method single-threaded: the machine is shared, and BLAS/OpenCV threads only add noise
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
 
 FAIL_PX = 10.0
 EPS = 2.0
@@ -213,6 +217,9 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/robust_homography[_quick].json)")
     args = ap.parse_args(argv)
 
+    import cv2
+
+    cv2.setNumThreads(1)
     data = pairs(args.quick)
     methods = available_methods(args.methods)
     print(f"{len(data)} pairs, eps = {EPS} px, methods: {', '.join(methods)}")
@@ -237,8 +244,11 @@ def sweep(data):
     out = {}
     grids = {
         "k": [{"k": k} for k in (1, 0.02, 0.05, 0.1, 0.2, 0.4)],
-        "prefilter_factor": [{"prefilter_factor": f} for f in (2.0, 3.0, 5.0, 8.0, 15.0)],
-        "refine": [{"refine": r} for r in ("none", "linf", "lsq")],
+        "prefilter_factor": [{"prefilter_factor": f} for f in (1.0, 2.0, 3.0, 5.0, 8.0, 15.0)],
+        "prefilter_method": [{"prefilter_method": m} for m in ("magsac", "accurate", "default")],
+        "refine": [{"refine": r} for r in ("none", "linf", "lsq", "linf+lsq", "robust-lsq")],
+        "cauchy_scale": [{"cauchy_scale": c} for c in (0.125, 0.25, 0.375, 0.5)],
+        "restore_rounds": [{"restore_rounds": r} for r in (1, 2, 3)],
     }
     for gname, grid in grids.items():
         out[gname] = []

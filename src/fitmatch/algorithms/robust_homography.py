@@ -51,9 +51,11 @@ from fitmatch.validation import as_float_array, as_points, positive_float, posit
 #: Defaults of :func:`find_homography`, set by ``benchmarks/robust_homography.py --sweep``.
 DEFAULT_K = 0.1
 DEFAULT_PREFILTER_FACTOR = 5.0
-DEFAULT_REFINE = "lsq"
+DEFAULT_REFINE = "robust-lsq"
+#: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps (benchmark sweep).
+DEFAULT_CAUCHY_SCALE = 0.25
 PREFILTER_METHODS = ("magsac", "accurate", "default")
-REFINE_METHODS = ("lsq", "linf", "linf+lsq", "none")
+REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
 
 
 # --------------------------------------------------------------------------- results
@@ -413,12 +415,18 @@ def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
     return best_H, float(homography_residuals(best_H, src, dst).max()), n_lps
 
 
-def lsq_homography(src, dst, H0=None, *, max_nfev: int = 200) -> np.ndarray:
+def lsq_homography(src, dst, H0=None, *, loss: str = "linear", f_scale: float = 1.0,
+                   max_nfev: int = 200) -> np.ndarray:
     """Least-squares polish of H on the symmetric transfer error.
 
     Minimises ``sum_i ||H p_i - q_i||^2 + ||H^-1 q_i - p_i||^2`` (px^2) over the 8 free
     entries of H (in Hartley-normalised coordinates, ``Hn[2, 2] = 1``) with
     ``scipy.optimize.least_squares`` (Levenberg-Marquardt), from ``H0`` (default: DLT).
+    With ``loss="cauchy"`` (or ``"huber"``, ``"soft_l1"``) each residual coordinate r
+    counts as ``f_scale^2 log(1 + (r / f_scale)^2)`` (or scipy's form of that loss),
+    minimised by scipy's trust-region reflective solver. This cost is not convex: the
+    start ``H0`` matters (a K-slack model is a better start than the plain LS fit on the
+    Graffiti pairs; see docs/find_homography.md).
 
     Examples
     --------
@@ -434,6 +442,8 @@ def lsq_homography(src, dst, H0=None, *, max_nfev: int = 200) -> np.ndarray:
     from scipy.optimize import least_squares
 
     src, dst, _ = _check_pairs(src, dst, 1.0)
+    _choice(loss, "loss", ("linear", "cauchy", "huber", "soft_l1"))
+    f_scale = positive_float(f_scale, "f_scale")
     H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0")
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
     T1i, T2i = np.linalg.inv(T1), np.linalg.inv(T2)
@@ -455,12 +465,19 @@ def lsq_homography(src, dst, H0=None, *, max_nfev: int = 200) -> np.ndarray:
         r[~np.isfinite(r)] = 1e6
         return r
 
-    sol = least_squares(fun, Hn0.ravel()[:8], method="lm", max_nfev=max_nfev * 9)
-    H = normalize_scale(to_H(sol.x))
+    x = Hn0.ravel()[:8]
+    if loss == "linear":
+        sol = least_squares(fun, x, method="lm", max_nfev=max_nfev * 9)
+        x = sol.x
+    else:
+        sol = least_squares(fun, x, method="trf", loss=loss, f_scale=f_scale, max_nfev=max_nfev)
+        x = sol.x
+    H = normalize_scale(to_H(x))
     return H if np.all(np.isfinite(H)) else H0
 
 
-def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = 1) -> StageResult:
+def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = 1,
+            cauchy_scale: float = DEFAULT_CAUCHY_SCALE) -> StageResult:
     """Stage 3: re-admit every match within ``eps`` of ``H``, fit on that set, report its inliers.
 
     Parameters
@@ -470,13 +487,17 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     H : ndarray (3, 3)
         A model, e.g. from :func:`kslack_stage`.
     eps : float, default 2.0
-    refine : {"lsq", "linf", "linf+lsq", "none"}, default "lsq"
-        The final fit on the re-admitted set: least-squares polish of the symmetric transfer
-        error (:func:`lsq_homography`), the L-infinity optimal model by the 1-slack LP
-        (:func:`linf_homography`), the first then the second, or no refit (``H`` kept).
+    refine : {"robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "robust-lsq"
+        The final fit on the re-admitted set: ``"lsq"`` least-squares polish of the
+        symmetric transfer error (:func:`lsq_homography`); ``"robust-lsq"`` the same with a
+        Cauchy loss of scale ``cauchy_scale * eps`` (matches near the tolerance count less);
+        ``"linf"`` the L-infinity optimal model by the 1-slack LP (:func:`linf_homography`);
+        ``"linf+lsq"`` the first then the polish; ``"none"`` no refit (``H`` kept).
     rounds : int, default 1
         Re-admit + fit rounds (each re-admits within eps of the previous fit); stops
         earlier when the re-admitted set repeats.
+    cauchy_scale : float, default 0.25
+        Scale of the Cauchy loss of ``"robust-lsq"``, as a fraction of eps.
 
     Returns
     -------
@@ -497,6 +518,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     H = _check_H(H)
     _choice(refine, "refine", REFINE_METHODS)
     rounds = positive_int(rounds, "rounds")
+    cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
     t0 = time.perf_counter()
     mask = homography_residuals(H, src, dst) <= eps
     n_lps, note = 0, ""
@@ -509,7 +531,9 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
         if "linf" in refine:
             H, _, n = linf_homography(src[mask], dst[mask], H)
             n_lps += n
-        if "lsq" in refine:
+        if refine == "robust-lsq":
+            H = lsq_homography(src[mask], dst[mask], H, loss="cauchy", f_scale=cauchy_scale * eps)
+        elif "lsq" in refine:
             H = lsq_homography(src[mask], dst[mask], H)
         mask = homography_residuals(H, src, dst) <= eps
         if mask.tobytes() in seen:
@@ -520,7 +544,8 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
 
 # --------------------------------------------------------------------------- all stages
 def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
-                    prefilter_method: str = "magsac", refine: str = DEFAULT_REFINE, seed: int = 0,
+                    prefilter_method: str = "magsac", refine: str = DEFAULT_REFINE,
+                    cauchy_scale: float = DEFAULT_CAUCHY_SCALE, seed: int = 0,
                     restore_rounds: int = 1):
     """Robust homography from putative matches: USAC pre-filter, K-slack, restoration.
 
@@ -535,8 +560,10 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     prefilter_factor : float, default 5.0
         The pre-filter keeps matches within ``prefilter_factor * eps`` of USAC's model.
     prefilter_method : {"magsac", "accurate", "default"}, default "magsac"
-    refine : {"lsq", "linf", "linf+lsq", "none"}, default "lsq"
+    refine : {"robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "robust-lsq"
         The final fit on the restored inliers (see :func:`restore`).
+    cauchy_scale : float, default 0.25
+        Cauchy scale of ``"robust-lsq"`` as a fraction of eps.
     seed : int, default 0
         Seeds the pre-filter's sampler; the result is a deterministic function of the
         inputs and the seed.
@@ -600,7 +627,8 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         if s1.H is None:
             raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
         H2 = s1.H
-    s3 = restore(src, dst, H2, eps, refine=refine, rounds=restore_rounds)
+    s3 = restore(src, dst, H2, eps, refine=refine, rounds=restore_rounds,
+                 cauchy_scale=cauchy_scale)
     info3 = s3.info
     if note:
         info3 = StageInfo(info3.name, info3.n_in, info3.n_out, info3.seconds, info3.n_lps,
@@ -617,7 +645,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         rms_residual=_rms(H, src[mask], dst[mask]),
         seconds=time.perf_counter() - t0,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
-                "refine": refine, "seed": seed, "restore_rounds": restore_rounds},
+                "refine": refine, "cauchy_scale": cauchy_scale, "seed": seed, "restore_rounds": restore_rounds},
     )
     return H, mask, info
 
