@@ -17,6 +17,7 @@ Run::
     PYTHONPATH=src python benchmarks/robust_homography.py          # all methods, all pairs
     PYTHONPATH=src python benchmarks/robust_homography.py --quick  # 3 pairs
     PYTHONPATH=src python benchmarks/robust_homography.py --sweep  # also the parameter sweeps
+    PYTHONPATH=src python benchmarks/robust_homography.py --shipped-matches  # CMP's own matches
 """
 
 from __future__ import annotations
@@ -149,10 +150,13 @@ def available_methods(only=None):
 
 
 # --------------------------------------------------------------------------- run
-def run_methods(methods: dict, data, verbose=True):
+def run_methods(methods: dict, data, verbose=True, shipped=False):
     rows = []
     for name, pair, kind in data:
-        src, dst = cached_matches(name, pair)
+        if shipped:  # the CMP dataset's own tentative correspondences instead of our SIFT
+            src, dst = pair.matches[:, :2].copy(), pair.matches[:, 2:].copy()
+        else:
+            src, dst = cached_matches(name, pair)
         err = make_error_fn(pair, kind)
         for mname, fn in methods.items():
             t0 = time.perf_counter()
@@ -178,13 +182,28 @@ def run_methods(methods: dict, data, verbose=True):
     return rows
 
 
-def summarize(rows):
+def summarize(rows, reference: str = "MAGSAC"):
+    """Per method: median error, failures, median time; and against ``reference`` (MAGSAC):
+    median/mean error on the pairs the reference solves, pairs won/lost there, and pairs
+    the reference solves but the method fails."""
+    by = {(r["pair"], r["method"]): r for r in rows}
+    ref_ok = [p for (p, m), r in by.items() if m == reference and not r["failed"]]
     out = {}
     for m in dict.fromkeys(r["method"] for r in rows):
         rs = [r for r in rows if r["method"] == m]
         errs = np.array([r["error_px"] for r in rs])
-        out[m] = {"median_error_px": float(np.median(errs)), "failures": int(sum(r["failed"] for r in rs)),
-                  "median_seconds": float(np.median([r["seconds"] for r in rs])), "n_pairs": len(rs)}
+        s = {"median_error_px": float(np.median(errs)), "failures": int(sum(r["failed"] for r in rs)),
+             "median_seconds": float(np.median([r["seconds"] for r in rs])), "n_pairs": len(rs)}
+        mine = [by[(p, m)] for p in ref_ok if (p, m) in by]
+        if mine:
+            e = np.array([r["error_px"] for r in mine])
+            ref = np.array([by[(r["pair"], reference)]["error_px"] for r in mine])
+            s.update({f"median_error_on_{reference}_solved_px": float(np.median(e)),
+                      f"mean_error_on_{reference}_solved_px": float(np.mean(e)),
+                      f"better_than_{reference}": [r["pair"] for r, a, b in zip(mine, e, ref) if a < b],
+                      f"worse_than_{reference}": [r["pair"] for r, a, b in zip(mine, e, ref) if a > b],
+                      f"fails_where_{reference}_succeeds": [r["pair"] for r in mine if r["failed"]]})
+        out[m] = s
     return out
 
 
@@ -206,6 +225,13 @@ def table(rows, summary) -> str:
     for m, s in summary.items():
         lines.append(f"{m:16s} median error {s['median_error_px']:.3f} px, failures (>10 px) "
                      f"{s['failures']}/{s['n_pairs']}, median time {s['median_seconds']:.3f} s")
+    for m, s in summary.items():
+        if "median_error_on_MAGSAC_solved_px" in s and m != "MAGSAC":
+            lines.append(f"{m:16s} on the {len(s['better_than_MAGSAC']) + len(s['worse_than_MAGSAC'])} pairs MAGSAC "
+                         f"solves: median {s['median_error_on_MAGSAC_solved_px']:.3f} px, mean "
+                         f"{s['mean_error_on_MAGSAC_solved_px']:.3f} px; better on {len(s['better_than_MAGSAC'])}, "
+                         f"worse on {s['worse_than_MAGSAC']}; fails where MAGSAC succeeds: "
+                         f"{s['fails_where_MAGSAC_succeeds']}")
     return "\n".join(lines)
 
 
@@ -214,6 +240,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 pairs only")
     ap.add_argument("--methods", nargs="*", default=None, help="subset of method names")
     ap.add_argument("--sweep", action="store_true", help="also sweep the find_homography parameters")
+    ap.add_argument("--shipped-matches", action="store_true",
+                    help="CMP pairs only, on the dataset's own tentative matches (a hold-out check of the defaults)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/robust_homography[_quick].json)")
     args = ap.parse_args(argv)
 
@@ -221,22 +249,29 @@ def main(argv=None):
 
     cv2.setNumThreads(1)
     data = pairs(args.quick)
+    if args.shipped_matches:
+        data = [d for d in data if d[2] == "cmp"]
     methods = available_methods(args.methods)
     print(f"{len(data)} pairs, eps = {EPS} px, methods: {', '.join(methods)}")
-    rows = run_methods(methods, data)
+    rows = run_methods(methods, data, shipped=args.shipped_matches)
     summary = summarize(rows)
     print()
     print(table(rows, summary))
     result = {"eps_px": EPS, "fail_px": FAIL_PX, "ratio": 0.8, "quick": args.quick,
+              "matches": "CMP shipped tentative" if args.shipped_matches else "OpenCV SIFT, ratio 0.8",
               "error_definition": {"cmp": "mean ||H a - b|| on gt_points (CMP flag 1)",
                                    "graf": "mean ||H p - H_gt p|| on a 20x20 grid of image 1 inside image 2 under H_gt"},
               "rows": rows, "summary": summary}
-    if args.sweep:
-        result["sweep"] = sweep(data)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = Path(args.out) if args.out else RESULTS / ("robust_homography_quick.json" if args.quick else "robust_homography.json")
+    stem = "robust_homography" + ("_shipped" if args.shipped_matches else "") + ("_quick" if args.quick else "")
+    out = Path(args.out) if args.out else RESULTS / f"{stem}.json"
     out.write_text(json.dumps(result, indent=1, default=float) + "\n")
     print(f"wrote {out}")
+    if args.sweep:
+        sw = {"eps_px": EPS, "pairs": [d[0] for d in data], "sweep": sweep(data)}
+        sout = out.with_name(out.stem + "_sweep.json")
+        sout.write_text(json.dumps(sw, indent=1, default=float) + "\n")
+        print(f"wrote {sout}")
 
 
 def sweep(data):
@@ -249,13 +284,14 @@ def sweep(data):
         "refine": [{"refine": r} for r in ("none", "linf", "lsq", "linf+lsq", "robust-lsq")],
         "cauchy_scale": [{"cauchy_scale": c} for c in (0.125, 0.25, 0.375, 0.5)],
         "restore_rounds": [{"restore_rounds": r} for r in (1, 2, 3)],
+        "fallback_ratio": [{"fallback_ratio": r} for r in (0.0, 0.5, 0.9)],
     }
     for gname, grid in grids.items():
         out[gname] = []
         for kw in grid:
             print(f"sweep {kw}")
             rows = run_methods({f"find_homography{kw}": m_find(**kw)}, data, verbose=False)
-            s = next(iter(summarize(rows).values()))
+            s = next(iter(summarize(rows, reference="").values()))
             s["params"] = kw
             s["errors"] = {r["pair"]: r["error_px"] for r in rows}
             print(f"   median {s['median_error_px']:.3f} px  failures {s['failures']}  median {s['median_seconds']:.3f} s")

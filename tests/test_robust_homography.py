@@ -35,7 +35,8 @@ def test_planted_homography_recovered(frac):
     assert not mask[~is_in].any()
     assert mask[is_in].mean() > 0.95
     assert info.n_inliers == mask.sum()
-    assert [s.name for s in info.stages] == ["prefilter", "kslack", "restore"]
+    assert [s.name for s in info.stages] == ["prefilter", "kslack", "restore", "check"]
+    assert info.path == "kslack"
     assert info.stages[1].n_lps >= 1 and info.n_lps == sum(s.n_lps for s in info.stages)
 
 
@@ -245,3 +246,42 @@ def test_cli_matches_file_json_and_plot(tmp_path):
     np.savetxt(bad, np.hstack([src, dst])[:3])
     res = CliRunner().invoke(main, ["homography", "--matches", str(bad)])
     assert res.exit_code != 0 and "at least 4" in res.output
+
+
+def test_robust_lsq_lowers_the_cauchy_cost_and_resists_a_contaminant():
+    src, dst, H_true, _ = rh.synthetic_pair(80, outlier_fraction=0.0, noise=0.3, seed=13)
+    dst = dst.copy()
+    dst[:4] += [1.9, -1.9]  # four matches pushed to the edge of eps in one direction
+    c = 0.5
+
+    def cauchy_cost(H):
+        r = np.concatenate([(apply_homography(H, src) - dst).ravel(),
+                            (apply_homography(np.linalg.inv(H), dst) - src).ravel()])
+        return np.sum(c * c * np.log1p((r / c) ** 2))
+
+    H_ls = rh.lsq_homography(src, dst)
+    H_c = rh.lsq_homography(src, dst, H_ls, loss="cauchy", f_scale=c)
+    assert cauchy_cost(H_c) <= cauchy_cost(H_ls)
+    assert grid_error(H_c, H_true) < grid_error(H_ls, H_true)
+    with pytest.raises(InputError, match="loss"):
+        rh.lsq_homography(src, dst, loss="l1")
+
+
+def test_consensus_check_returns_prefilter_path_when_kslack_removed_the_wrong_data(monkeypatch):
+    src, dst, H_true, is_in = rh.synthetic_pair(150, outlier_fraction=0.4, seed=14)
+    real = rh.kslack_stage
+
+    def wrong_kslack(src_, dst_, eps, *, k, mask):
+        r = real(src_, dst_, eps, k=k, mask=mask)
+        Hbad = H_true.copy()
+        Hbad[0, 2] += 30.0  # a model 30 px off: only junk (if anything) is within eps of it
+        return rh.StageResult(Hbad, r.mask, r.info)
+
+    monkeypatch.setattr(rh, "kslack_stage", wrong_kslack)
+    H, mask, info = rh.find_homography(src, dst)
+    assert info.path == "prefilter" and "returned" in info.stages[-1].note
+    assert grid_error(H, H_true) < 1.0 and not mask[~is_in].any()
+    H0, mask0, info0 = rh.find_homography(src, dst, fallback_ratio=0)
+    assert info0.path == "kslack" and grid_error(H0, H_true) > 10
+    with pytest.raises(InputError, match="fallback_ratio"):
+        rh.find_homography(src, dst, fallback_ratio=1.5)

@@ -54,6 +54,8 @@ DEFAULT_PREFILTER_FACTOR = 5.0
 DEFAULT_REFINE = "robust-lsq"
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps (benchmark sweep).
 DEFAULT_CAUCHY_SCALE = 0.25
+#: find_homography's consensus check (see its ``fallback_ratio``).
+DEFAULT_FALLBACK_RATIO = 0.5
 PREFILTER_METHODS = ("magsac", "accurate", "default")
 REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
 
@@ -91,7 +93,8 @@ class RobustHomographyInfo:
     Attributes
     ----------
     stages : tuple of StageInfo
-        Prefilter, K-slack, restoration, in order.
+        ``prefilter``, ``kslack``, ``restore`` and, with ``fallback_ratio > 0``, ``check``
+        (the restoration from the pre-filter's model), in order.
     n_lps : int
         LPs solved in all stages.
     n_inliers : int
@@ -102,6 +105,10 @@ class RobustHomographyInfo:
         RMS one-way transfer error ``||H src - dst||`` (px) over the returned inliers.
     seconds : float
         Total wall time.
+    path : str
+        ``"kslack"``: H comes from restoring the K-slack model; ``"prefilter"``: from
+        restoring the pre-filter's model (K-slack could not run, or the consensus check
+        of ``fallback_ratio`` chose it).
     params : dict
         The parameters used (eps, k, prefilter_factor, refine, ...).
     """
@@ -112,6 +119,7 @@ class RobustHomographyInfo:
     max_residual: float
     rms_residual: float
     seconds: float
+    path: str = "kslack"
     params: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -546,7 +554,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
 def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
                     prefilter_method: str = "magsac", refine: str = DEFAULT_REFINE,
                     cauchy_scale: float = DEFAULT_CAUCHY_SCALE, seed: int = 0,
-                    restore_rounds: int = 1):
+                    restore_rounds: int = 1, fallback_ratio: float = DEFAULT_FALLBACK_RATIO):
     """Robust homography from putative matches: USAC pre-filter, K-slack, restoration.
 
     Parameters
@@ -569,6 +577,11 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         inputs and the seed.
     restore_rounds : int, default 1
         Re-admit + fit rounds of the restoration (see :func:`restore`).
+    fallback_ratio : float in [0, 1], default 0.5
+        Consensus check against K-slack removing the wrong data (its paper, sec. 2.3): the
+        restoration is also run from the pre-filter's model, and that result is returned
+        instead when the K-slack path ends with fewer than ``fallback_ratio`` times its
+        inliers (``info.path`` says which). 0 disables the check.
 
     Returns
     -------
@@ -590,14 +603,17 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     >>> from fitmatch.algorithms.robust_homography import synthetic_pair
     >>> src, dst, H_true, is_in = synthetic_pair(120, outlier_fraction=0.6, seed=4)
     >>> H, mask, info = fitmatch.find_homography(src, dst)
-    >>> [s.name for s in info.stages]
-    ['prefilter', 'kslack', 'restore']
+    >>> [s.name for s in info.stages], info.path
+    (['prefilter', 'kslack', 'restore', 'check'], 'kslack')
     >>> bool((mask == is_in).mean() > 0.95)
     True
     """
     t0 = time.perf_counter()
     src, dst, eps = _check_pairs(src, dst, eps)
     _choice(refine, "refine", REFINE_METHODS)
+    fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
+    if fallback_ratio > 1:
+        raise InputError(f"fallback_ratio must be in [0, 1], got {fallback_ratio!r}")
     from fitmatch.algorithms.kslack import resolve_k
 
     resolve_k(k, len(src))  # validate k now (a fraction refers to the pre-filter's survivors)
@@ -635,7 +651,16 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
                           (info3.note + "; " if info3.note else "") + f"started from the pre-filter model ({note})")
     stages.append(info3)
 
-    H, mask = s3.H, s3.mask
+    H, mask, path = s3.H, s3.mask, ("prefilter" if note else "kslack")
+    if fallback_ratio > 0 and s1.H is not None and not note:
+        s4 = restore(src, dst, s1.H, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale)
+        take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
+        stages.append(StageInfo("check", s4.info.n_in, s4.info.n_out, s4.info.seconds, s4.info.n_lps,
+                                (f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x {int(s4.mask.sum())} "
+                                 "inliers of the restoration from the pre-filter model: that one is returned")
+                                if take else ""))
+        if take:
+            H, mask, path = s4.H, s4.mask, "prefilter"
     res = homography_residuals(H, src, dst)
     info = RobustHomographyInfo(
         stages=tuple(stages),
@@ -644,8 +669,10 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         max_residual=float(res[mask].max()) if mask.any() else float("nan"),
         rms_residual=_rms(H, src[mask], dst[mask]),
         seconds=time.perf_counter() - t0,
+        path=path,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
-                "refine": refine, "cauchy_scale": cauchy_scale, "seed": seed, "restore_rounds": restore_rounds},
+                "refine": refine, "cauchy_scale": cauchy_scale, "seed": seed, "restore_rounds": restore_rounds,
+                "fallback_ratio": fallback_ratio},
     )
     return H, mask, info
 
