@@ -134,6 +134,20 @@ def m_find(eps: float = EPS, **kw):
     return run
 
 
+def m_no_kslack(eps: float = EPS):
+    """Ablation: find_homography's stages 1 and 3 only (pre-filter -> restoration)."""
+    from fitmatch.algorithms import robust_homography as rh
+
+    def run(src, dst):
+        p = rh.prefilter(src, dst, eps)
+        if p.H is None:
+            return None, np.zeros(len(src), bool), {}
+        r = rh.restore(src, dst, p.H, eps)
+        return r.H, r.mask, {}
+
+    return run
+
+
 def available_methods(only=None):
     meths = {"MAGSAC": m_cv2("USAC_MAGSAC"), "ACCURATE": m_cv2("USAC_ACCURATE")}
     try:
@@ -142,6 +156,7 @@ def available_methods(only=None):
         fitmatch.kslack  # noqa: B018  (raises AttributeError/ImportError until issue 2 lands)
         meths["kslack_alone"] = m_kslack(0.1)
         meths["find_homography"] = m_find()
+        meths["no_kslack"] = m_no_kslack()
     except (ImportError, AttributeError) as exc:
         print(f"[skip] fitmatch.kslack not available ({exc}); only OpenCV baselines run")
     if only:

@@ -279,7 +279,7 @@ def test_consensus_check_returns_prefilter_path_when_kslack_removed_the_wrong_da
 
     monkeypatch.setattr(rh, "kslack_stage", wrong_kslack)
     H, mask, info = rh.find_homography(src, dst)
-    assert info.path == "prefilter" and "returned" in info.stages[-1].note
+    assert info.path == "usac" and "returned" in info.stages[-1].note
     assert grid_error(H, H_true) < 1.0 and not mask[~is_in].any()
     H0, mask0, info0 = rh.find_homography(src, dst, fallback_ratio=0)
     assert info0.path == "kslack" and grid_error(H0, H_true) > 10

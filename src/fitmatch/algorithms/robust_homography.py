@@ -94,7 +94,7 @@ class RobustHomographyInfo:
     ----------
     stages : tuple of StageInfo
         ``prefilter``, ``kslack``, ``restore`` and, with ``fallback_ratio > 0``, ``check``
-        (the restoration from the pre-filter's model), in order.
+        (USAC at eps and the restoration from its model), in order.
     n_lps : int
         LPs solved in all stages.
     n_inliers : int
@@ -107,8 +107,8 @@ class RobustHomographyInfo:
         Total wall time.
     path : str
         ``"kslack"``: H comes from restoring the K-slack model; ``"prefilter"``: from
-        restoring the pre-filter's model (K-slack could not run, or the consensus check
-        of ``fallback_ratio`` chose it).
+        restoring the pre-filter's model (K-slack could not run); ``"usac"``: from
+        restoring USAC's model at eps (the consensus check of ``fallback_ratio`` chose it).
     params : dict
         The parameters used (eps, k, prefilter_factor, refine, ...).
     """
@@ -579,9 +579,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         Re-admit + fit rounds of the restoration (see :func:`restore`).
     fallback_ratio : float in [0, 1], default 0.5
         Consensus check against K-slack removing the wrong data (its paper, sec. 2.3): the
-        restoration is also run from the pre-filter's model, and that result is returned
-        instead when the K-slack path ends with fewer than ``fallback_ratio`` times its
-        inliers (``info.path`` says which). 0 disables the check.
+        restoration is also run from USAC's model at the tight threshold ``eps``, and that
+        result is returned instead when the K-slack path ends with fewer than
+        ``fallback_ratio`` times its inliers (``info.path`` says which). 0 disables it.
 
     Returns
     -------
@@ -652,15 +652,20 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     stages.append(info3)
 
     H, mask, path = s3.H, s3.mask, ("prefilter" if note else "kslack")
-    if fallback_ratio > 0 and s1.H is not None and not note:
-        s4 = restore(src, dst, s1.H, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale)
-        take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
-        stages.append(StageInfo("check", s4.info.n_in, s4.info.n_out, s4.info.seconds, s4.info.n_lps,
-                                (f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x {int(s4.mask.sum())} "
-                                 "inliers of the restoration from the pre-filter model: that one is returned")
-                                if take else ""))
-        if take:
-            H, mask, path = s4.H, s4.mask, "prefilter"
+    if fallback_ratio > 0 and not note:
+        # the alternative: USAC at the tight threshold eps itself, then the same restoration
+        t4 = time.perf_counter()
+        s0 = prefilter(src, dst, eps, factor=1.0, method=prefilter_method, seed=seed)
+        H0 = s0.H if s0.H is not None else s1.H
+        if H0 is not None:
+            s4 = restore(src, dst, H0, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale)
+            take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
+            stages.append(StageInfo("check", len(src), s4.info.n_out, time.perf_counter() - t4, s4.info.n_lps,
+                                    (f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x "
+                                     f"{int(s4.mask.sum())} inliers of the restoration from USAC at eps: that one "
+                                     "is returned") if take else ""))
+            if take:
+                H, mask, path = s4.H, s4.mask, "usac"
     res = homography_residuals(H, src, dst)
     info = RobustHomographyInfo(
         stages=tuple(stages),
