@@ -9,14 +9,17 @@ three stages, each also callable on its own:
    contaminated data it can remove the wrong matches.
 2. :func:`kslack_stage` -- K-slack (:func:`fitmatch.kslack` on
    :class:`fitmatch.Homography`) on the survivors, ``K`` a fraction of them.
-3. :func:`restore` -- re-admit every original match within ``eps`` of a model and fit
-   again on that set (the L-infinity optimal model by bisection on the 1-slack LP,
-   :func:`linf_homography`, and/or a least-squares polish of the symmetric transfer error,
-   :func:`lsq_homography`), repeated until the inlier set is stable.
+3. :func:`restore` -- re-admit every original match within ``eps`` of the stage-2 model
+   and fit again on that set: a (Cauchy-weighted, by default) least-squares polish of the
+   symmetric transfer error (:func:`lsq_homography`) and/or the L-infinity optimal model
+   by bisection on the 1-slack LP (:func:`linf_homography`).
+4. A consensus check: the same restoration from USAC's model at ``eps``; returned instead
+   when the K-slack path ends with far fewer inliers (``fallback_ratio``).
 
 Inlier test everywhere: the K-slack residual (13) of the paper,
-``max(|x' - x|, |y' - y|)`` of ``H src`` against ``dst`` in pixels of image 2, with the
-cheirality condition ``h3 . [x, y, 1] > 0``; a match is an inlier when it is ``<= eps``.
+``max(|x' - x|, |y' - y|)`` of ``H src`` against ``dst`` in pixels of image 2, with
+cheirality (same side of H's vanishing line as the centroid of ``src``), exactly
+:meth:`fitmatch.Homography.residuals`; a match is an inlier when it is ``<= eps``.
 
 Examples
 --------
@@ -581,14 +584,17 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         Consensus check against K-slack removing the wrong data (its paper, sec. 2.3): the
         restoration is also run from USAC's model at the tight threshold ``eps``, and that
         result is returned instead when the K-slack path ends with fewer than
-        ``fallback_ratio`` times its inliers (``info.path`` says which). 0 disables it.
+        ``fallback_ratio`` times its inliers (``info.path`` says which). When K-slack
+        could not run, whichever of the two restorations has more inliers is returned.
+        0 disables the check.
 
     Returns
     -------
     H : ndarray (3, 3)
         Maps src to dst, ``H[2, 2] == 1``.
     mask : ndarray of bool, shape (N,)
-        Inliers: matches whose residual under ``H`` is ``<= eps`` (original order).
+        Inliers: matches whose residual under ``H`` is ``<= eps`` (original order). May
+        hold fewer than 4 (even 0) matches when nothing fits: check ``info.n_inliers``.
     info : RobustHomographyInfo
         Per-stage counts, seconds and LPs, final max and RMS residual.
 
@@ -652,18 +658,21 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     stages.append(info3)
 
     H, mask, path = s3.H, s3.mask, ("prefilter" if note else "kslack")
-    if fallback_ratio > 0 and not note:
+    if fallback_ratio > 0:
         # the alternative: USAC at the tight threshold eps itself, then the same restoration
         t4 = time.perf_counter()
         s0 = prefilter(src, dst, eps, factor=1.0, method=prefilter_method, seed=seed)
         H0 = s0.H if s0.H is not None else s1.H
         if H0 is not None:
             s4 = restore(src, dst, H0, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale)
-            take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
+            if note:  # no K-slack result to prefer: the larger consensus wins
+                take = s4.mask.sum() > s3.mask.sum()
+                why = f"{int(s4.mask.sum())} > {int(s3.mask.sum())} inliers of the loose pre-filter's model"
+            else:
+                take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
+                why = f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x {int(s4.mask.sum())}"
             stages.append(StageInfo("check", len(src), s4.info.n_out, time.perf_counter() - t4, s4.info.n_lps,
-                                    (f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x "
-                                     f"{int(s4.mask.sum())} inliers of the restoration from USAC at eps: that one "
-                                     "is returned") if take else ""))
+                                    f"{why}: the restoration from USAC at eps is returned" if take else ""))
             if take:
                 H, mask, path = s4.H, s4.mask, "usac"
     res = homography_residuals(H, src, dst)
