@@ -299,7 +299,7 @@ def sweep(data):
         "refine": [{"refine": r} for r in ("none", "linf", "lsq", "linf+lsq", "robust-lsq")],
         "cauchy_scale": [{"cauchy_scale": c} for c in (0.125, 0.25, 0.375, 0.5)],
         "restore_rounds": [{"restore_rounds": r} for r in (1, 2, 3)],
-        "fallback_ratio": [{"fallback_ratio": r} for r in (0.0, 0.5, 0.9)],
+        "fallback_ratio": [{"fallback_ratio": r} for r in (0.0, 0.5, 0.8, 0.95)],
     }
     for gname, grid in grids.items():
         out[gname] = []

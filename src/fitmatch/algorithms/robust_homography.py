@@ -58,7 +58,7 @@ DEFAULT_REFINE = "robust-lsq"
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps (benchmark sweep).
 DEFAULT_CAUCHY_SCALE = 0.25
 #: find_homography's consensus check (see its ``fallback_ratio``).
-DEFAULT_FALLBACK_RATIO = 0.5
+DEFAULT_FALLBACK_RATIO = 0.8
 PREFILTER_METHODS = ("magsac", "accurate", "default")
 REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
 
@@ -580,7 +580,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         inputs and the seed.
     restore_rounds : int, default 1
         Re-admit + fit rounds of the restoration (see :func:`restore`).
-    fallback_ratio : float in [0, 1], default 0.5
+    fallback_ratio : float in [0, 1], default 0.8
         Consensus check against K-slack removing the wrong data (its paper, sec. 2.3): the
         restoration is also run from USAC's model at the tight threshold ``eps``, and that
         result is returned instead when the K-slack path ends with fewer than
