@@ -56,7 +56,7 @@ DEFAULT_K = 0.1
 DEFAULT_PREFILTER_FACTOR = 5.0
 DEFAULT_REFINE = "robust-lsq"
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps (benchmark sweep).
-DEFAULT_CAUCHY_SCALE = 0.25
+DEFAULT_CAUCHY_SCALE = 0.125
 #: find_homography's consensus check (see its ``fallback_ratio``).
 DEFAULT_FALLBACK_RATIO = 0.8
 PREFILTER_METHODS = ("magsac", "accurate", "default")
@@ -507,7 +507,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     rounds : int, default 1
         Re-admit + fit rounds (each re-admits within eps of the previous fit); stops
         earlier when the re-admitted set repeats.
-    cauchy_scale : float, default 0.25
+    cauchy_scale : float, default 0.125
         Scale of the Cauchy loss of ``"robust-lsq"``, as a fraction of eps.
 
     Returns
@@ -573,7 +573,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     prefilter_method : {"magsac", "accurate", "default"}, default "magsac"
     refine : {"robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "robust-lsq"
         The final fit on the restored inliers (see :func:`restore`).
-    cauchy_scale : float, default 0.25
+    cauchy_scale : float, default 0.125
         Cauchy scale of ``"robust-lsq"`` as a fraction of eps.
     seed : int, default 0
         Seeds the pre-filter's sampler; the result is a deterministic function of the
