@@ -47,7 +47,7 @@ def main(argv=None):
               f"within 2 px of the reference: {gt.sum()}, of them ours {int((m & gt).sum())}, MAGSAC {int((mm & gt).sum())}")
         for label, sel, loss in (("LS on MAGSAC's inliers", mm, "linear"), ("Cauchy-LS on MAGSAC's inliers", mm, "cauchy"),
                                  ("LS on ours", m, "linear")):
-            Hx = R.lsq_homography(src[sel], dst[sel], H, loss=loss, f_scale=0.25 * 2.0)
+            Hx = R.lsq_homography(src[sel], dst[sel], H, loss=loss, f_scale=R.DEFAULT_CAUCHY_SCALE * 2.0)
             print(f"    {label:32s} {err(Hx):.3f} px")
 
 
