@@ -274,3 +274,53 @@ def test_bad_updates():
     assert a.solve() == pytest.approx(0.7 + 1.0)
     with pytest.raises(InputError, match="only available after solve"):
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
+
+
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense"])
+def test_cold_start_paths_equal_scipy(mode):
+    """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
+    row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
+    dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
+    from the resulting state stays exact."""
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3}[mode])
+    for trial in range(60):
+        nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
+        li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
+        if trial % 3 == 0:
+            c = np.round(c * 2) / 2                     # many exact ties
+        pairs = as_pairs(li, ri, c)
+        a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a._cold_start = mode
+        a._arr_pops = int(rng.integers(0, 6))           # ARR cut off anywhere
+        got = a.solve()
+        assert got == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (mode, trial)
+        assert got == pytest.approx(sparse_mirror(nl, nr, pairs, T), abs=1e-8)
+        assert a.dual_violation() <= 1e-9
+        a._check_invariants()
+        for _ in range(5):
+            _random_update(rng, a, pairs, nl, nr, T)
+            cost = a.solve(fallback=False)
+            a._check_invariants()
+            assert cost == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8)
+
+
+def test_dense_path_chosen_automatically_and_exact():
+    """A dense instance (mean degree >= 64) takes the heap-free path by default; same
+    optimum as scipy's linear_sum_assignment on the padded matrix."""
+    rng = np.random.default_rng(5)
+    n, m = 90, 110
+    li, ri = np.divmod(np.arange(n * m), m)
+    c = rng.uniform(0, 1, n * m)
+    a = SparseAssignment(n, m, li, ri, c, outlier_cost=0.6)
+    assert a._use_dense() and a._use_arr()
+    M = np.full((m, m), 0.6)
+    M[li, ri] = np.minimum(c, 0.6)
+    r, cc = linear_sum_assignment(M)
+    assert a.solve() == pytest.approx(M[r, cc].sum(), abs=1e-9)
+    assert a.dual_violation() <= 1e-12
+    a._check_invariants()
+    new = rng.uniform(0, 1, m)
+    a.update_left(3, np.arange(m), new)
+    M[3, :m] = np.minimum(new, 0.6)
+    r, cc = linear_sum_assignment(M)
+    assert a.solve() == pytest.approx(M[r, cc].sum(), abs=1e-9)

@@ -43,6 +43,10 @@ from fitmatch.validation import positive_float, positive_int
 __all__ = ["SparseAssignment", "check_candidates"]
 
 _INF = np.inf
+# cold solves start with augmenting row reduction when the mean degree reaches this
+_ARR_MIN_DEGREE = 0
+# ... and the shortest-path phase uses the heap-free column Dijkstra from this mean degree
+_DENSE_MIN_DEGREE = 64
 
 
 # ----------------------------------------------------------------------------------------
@@ -486,6 +490,258 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
             col_sat[q] = True
             t_bal[0] += 1
             _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+
+
+@njit(cache=True)
+def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
+              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, max_pops):
+    """Jonker-Volgenant augmenting row reduction as a dual-feasible warm start.
+
+    Columns start at price v(q) = pi(q) = 0 = pi(t).  A free row i scans its arcs (and the
+    bypass, value T) for the smallest and second smallest reduced cost u1 <= u2 of
+    c(i, q) - v(q); it takes the best column j1, lowering v(j1) by u2 - u1 so that
+    u(i) = u2 = c(i, j1) - v(j1) is the minimum over all its options (pi(i) = -u(i)), and
+    the row that held j1 becomes free again (processed at once if the price dropped, else
+    in the next pass; two passes, at most ``max_pops`` row scans).  Invariants (hence the
+    same reduced-cost optimality as ``_greedy_init``): prices only decrease, so every
+    matched row stays tight on its column and non-negative elsewhere; matched columns have
+    v <= 0 = pi(t), free columns v = 0; u(i) <= T.  Rows still free at the end get
+    pi(i) = -min(T, min_q c(i, q) - v(q)) and are the excesses of the shortest-path phase.
+    Returns the number of row scans.
+    """
+    t = nl + nr
+    pi[t] = 0.0
+    for q in range(nr):
+        pi[nl + q] = 0.0
+    cur = np.empty(nl, dtype=np.int64)
+    nxt = np.empty(nl, dtype=np.int64)
+    for p in range(nl):
+        cur[p] = p
+    ncur = nl
+    pops = 0
+    for _pass in range(2):
+        k = 0
+        nnext = 0
+        while k < ncur:
+            i = cur[k]
+            k += 1
+            if pops >= max_pops:
+                nxt[nnext] = i
+                nnext += 1
+                continue
+            pops += 1
+            u1 = T
+            j1 = -1
+            c1 = T
+            u2 = _INF
+            j2 = -2
+            c2 = T
+            s = r_start[i]
+            for kk in range(s, s + r_len[i]):
+                q = r_col[kk]
+                c = r_cost[kk]
+                h = c - pi[nl + q]
+                if h < u2:
+                    if h >= u1:
+                        u2 = h
+                        j2 = q
+                        c2 = c
+                    else:
+                        u2 = u1
+                        j2 = j1
+                        c2 = c1
+                        u1 = h
+                        j1 = q
+                        c1 = c
+            if j1 == -1:                       # bypass is (one of) the cheapest: outlier
+                row_to[i] = -1
+                match_cost[i] = T
+                pi[i] = -T
+                continue
+            i0 = col_from[j1]
+            if u1 < u2:
+                pi[nl + j1] -= u2 - u1
+            elif i0 >= 0:                      # tie with a taken column: take the second
+                j1 = j2
+                c1 = c2
+                if j1 == -1:
+                    row_to[i] = -1
+                    match_cost[i] = T
+                    pi[i] = -T
+                    continue
+                i0 = col_from[j1]
+            row_to[i] = j1
+            match_cost[i] = c1
+            col_from[j1] = i
+            col_sat[j1] = True
+            pi[i] = pi[nl + j1] - c1
+            if i0 >= 0:
+                row_to[i0] = -2
+                if u1 < u2:
+                    k -= 1
+                    cur[k] = i0
+                else:
+                    nxt[nnext] = i0
+                    nnext += 1
+        tmp = cur
+        cur = nxt
+        nxt = tmp
+        ncur = nnext
+    # finish: feasible potentials of the free rows, balance of t, the sink's arc heaps
+    for p in range(nl):
+        if row_to[p] == -2:
+            best = T
+            s = r_start[p]
+            for kk in range(s, s + r_len[p]):
+                h = r_cost[kk] - pi[nl + r_col[kk]]
+                if h < best:
+                    best = h
+            pi[p] = -best
+        else:
+            t_bal[0] += 1
+            if row_to[p] == -1:
+                _mh_insert(hr, hsz, 1, tpos, p, pi)
+    for q in range(nr):
+        if col_sat[q]:
+            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+    return pops
+
+
+@njit(cache=True)
+def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
+               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+               dist, pred, pred_cost, state, todo, settled):
+    """Cold shortest-path phase for dense graphs, run after ``_arr_init``.
+
+    The only deficit is the sink t and t has no excess, so t's out-arcs are never used and
+    each search is a Dijkstra over the columns alone (Jonker-Volgenant style): the reached
+    unsettled columns are a plain list ``todo`` scanned for its minimum -- no heap, O(1) per
+    arc relaxation, which wins when rows have many arcs.  A matched row has a single in-arc
+    (from its column), so it is scanned as soon as that column is settled; t is reached
+    through a free column (arc q -> t) or a row's bypass.  Potentials
+    pi(v) += min(d(v), D) - D with D = d(t), exactly as in ``_augment_one``; the sink's arc
+    heaps are rebuilt at the end.  Returns (augmentations, scanned nodes).
+    """
+    t = nl + nr
+    n_aug = 0
+    scanned = 0
+    for s in range(nl):
+        if row_to[s] != -2:
+            continue
+        nsettled = 0
+        ntodo = 0
+        best_t = _INF          # tentative d(t)
+        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
+        i = s
+        di = 0.0
+        dist[s] = 0.0
+        settled[0] = s
+        nsettled = 1
+        while True:
+            if i >= 0:                         # scan row i at its final distance di
+                b = di + T + pi[i] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = i
+                cur = row_to[i]
+                base = di + pi[i]
+                st = r_start[i]
+                for k in range(st, st + r_len[i]):
+                    q = r_col[k]
+                    if q == cur:
+                        continue
+                    w = nl + q
+                    sw = state[w]
+                    if sw == 2:
+                        continue
+                    nd = base + r_cost[k] - pi[w]
+                    if nd < di:
+                        nd = di                # rounding: reduced costs are >= 0
+                    if sw == 0:
+                        state[w] = 1
+                        todo[ntodo] = w
+                        ntodo += 1
+                        dist[w] = nd
+                        pred[w] = i
+                        pred_cost[w] = r_cost[k]
+                    elif nd < dist[w]:
+                        dist[w] = nd
+                        pred[w] = i
+                        pred_cost[w] = r_cost[k]
+            jmin = -1
+            dmin = _INF
+            for j in range(ntodo):
+                dw = dist[todo[j]]
+                if dw < dmin:
+                    dmin = dw
+                    jmin = j
+            if jmin < 0 or dmin >= best_t:
+                break
+            w = todo[jmin]
+            ntodo -= 1
+            todo[jmin] = todo[ntodo]
+            state[w] = 2
+            settled[nsettled] = w
+            nsettled += 1
+            q = w - nl
+            p = col_from[q]
+            if p < 0:                          # free column: its only out-arc is q -> t
+                b = dmin + pi[w] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = -(q + 2)
+                i = -1
+            else:                              # reverse arc q -> p of p's unit
+                i = p
+                di = dmin - match_cost[p] + pi[w] - pi[p]
+                if di < dmin:
+                    di = dmin
+                dist[p] = di
+                settled[nsettled] = p
+                nsettled += 1
+        D = best_t
+        scanned += nsettled
+        for j in range(nsettled):
+            v = settled[j]
+            if dist[v] < D:
+                pi[v] += dist[v] - D
+            state[v] = 0
+            dist[v] = _INF
+        for j in range(ntodo):
+            w = todo[j]
+            state[w] = 0
+            dist[w] = _INF
+        # augment from t back to s: each column on the path passes to the row that reached it
+        if t_via >= 0:
+            q = row_to[t_via]
+            row_to[t_via] = -1
+            match_cost[t_via] = T
+        else:
+            q = -t_via - 2
+            col_sat[q] = True
+        while q >= 0:
+            p = pred[nl + q]
+            old = row_to[p]
+            row_to[p] = q
+            match_cost[p] = pred_cost[nl + q]
+            col_from[q] = p
+            q = old
+        t_bal[0] += 1
+        n_aug += 1
+    # rebuild the max-heaps of the sink's residual out-arcs
+    for j in range(hsz[0]):
+        tpos[hc[j]] = -1
+    for j in range(hsz[1]):
+        tpos[hr[j]] = -1
+    hsz[0] = 0
+    hsz[1] = 0
+    for q in range(nr):
+        if col_sat[q]:
+            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+    for p in range(nl):
+        if row_to[p] == -1:
+            _mh_insert(hr, hsz, 1, tpos, p, pi)
+    return n_aug, scanned
 
 
 @njit(cache=True)
@@ -1094,6 +1350,8 @@ class SparseAssignment:
         self.eager = True
         self._eager_stats = [0, 0]
         self._force_cold = False
+        self._arr_pops = 4
+        self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" (tests, benchmarks)
         self._avg_rec = None
         self._cost = None
         self.last_stats = {}
@@ -1340,8 +1598,18 @@ class SparseAssignment:
                 self._hsz[:] = 0
                 self._tpos[:] = -1
                 self._dcnt[0] = 0
-                _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
-                             *self._state_args()[:10])
+                pops = 0
+                if self._use_arr():
+                    pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                     self._r_cost, *self._state_args()[:10], (2 * self._arr_pops if self._use_dense() else self._arr_pops) * nl + 64)
+                    if self._use_dense():
+                        pops += _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                           self._r_cost, *self._state_args()[:10], self._dist,
+                                           self._pred, self._pred_cost, self._state,
+                                           self._heap, self._touched)[1]
+                else:
+                    _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                 self._r_cost, *self._state_args()[:10])
                 self._solved = True
                 budget = np.iinfo(np.int64).max
             sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
@@ -1359,7 +1627,7 @@ class SparseAssignment:
             from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
-            self._cold_scanned = int(scanned)
+            self._cold_scanned = int(scanned) + int(pops)   # row scans of the warm start count
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
         matched = self._row_to >= 0
@@ -1374,6 +1642,20 @@ class SparseAssignment:
                            "sources": int(sources.shape[0]), "cold": bool(was_cold),
                            "fallback": did_fallback}
         return self._cost
+
+    def _use_arr(self) -> bool:
+        """Cold start by augmenting row reduction (dense-ish graphs) or plain greedy."""
+        mode = self._cold_start
+        if mode == "auto":
+            return self.n_edges >= _ARR_MIN_DEGREE * max(self.n_left, 1)
+        return mode in ("arr", "dense")
+
+    def _use_dense(self) -> bool:
+        """Heap-free column Dijkstra for the cold phase when rows have many arcs."""
+        mode = self._cold_start
+        if mode == "auto":
+            return self.n_edges >= _DENSE_MIN_DEGREE * max(self.n_left, 1)
+        return mode == "dense"
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
