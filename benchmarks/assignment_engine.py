@@ -148,10 +148,17 @@ def main(argv=None):
         t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
         a.solve()
         t_cold, cost = timeit(lambda: a.solve(cold=True), 1 if kind == "dense" and n > 500 else reps)
+        # the previous cold start (row-reduction greedy + heap Dijkstra), same instance, same run
+        a._cold_start = "greedy"
+        t_greedy, c_greedy = timeit(lambda: a.solve(cold=True), 1 if kind == "dense" else reps)
+        a._cold_start = "auto"
+        assert abs(c_greedy - cost) < 1e-9 * max(1, cost)
+        a.solve(cold=True)
         row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build, cold_s=t_cold,
                    cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
                    edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)
-                   / max(a.n_edges, 1))
+                   / max(a.n_edges, 1), cold_greedy_s=t_greedy,
+                   cold_path="dense" if a._use_dense() else "arr")
         t_sp, c_sp = timeit(scipy_sparse(n, li, ri, c, T), 1 if n >= 2000 else reps)
         assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
         row.update(scipy_sparse_s=t_sp, ratio_vs_scipy_sparse=t_cold / t_sp)
@@ -172,7 +179,7 @@ def main(argv=None):
         print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()}),
               file=sys.stderr)
 
-    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
+    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'old ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
            f"{'LSA ms':>8} {'x LSA':>6} {'rec1 ms':>8} {'x1':>6} {'rec10':>7} {'x10':>6} "
            f"{'rec100':>7} {'x100':>6} {'B/edge':>6}")
     print(hdr)
@@ -180,12 +187,13 @@ def main(argv=None):
     for r in rows:
         def f(k, scale=1e3, w=8, d=2):
             return f"{r[k] * scale:{w}.{d}f}" if k in r else " " * (w - 1) + "-"
-        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
+        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_greedy_s')} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
               f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('scipy_lsa_s')} {f('ratio_vs_lsa', 1, 6)} "
               f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('recycled_10_s', 1e3, 7)} "
               f"{f('speedup_10', 1, 6, 0)} {f('recycled_100_s', 1e3, 7)} {f('speedup_100', 1, 6, 1)} "
               f"{r['bytes_per_edge']:6.1f}")
-    print(f"(x sp / x LSA: our cold time / scipy's, lower is better; x1..x100: cold / recycled; "
+    print(f"(old ms: previous cold start, greedy + heap Dijkstra; cold ms: current default; "
+          f"x sp / x LSA: our cold time / scipy's, lower is better; x1..x100: cold / recycled; "
           f"first call incl. numba compile/cache load {compile_s:.2f} s)")
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:

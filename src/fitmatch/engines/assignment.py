@@ -43,6 +43,8 @@ from fitmatch.validation import positive_float, positive_int
 __all__ = ["SparseAssignment", "check_candidates"]
 
 _INF = np.inf
+_ZERO = np.int64(0)   # heap selectors passed as typed ints, not literals (fewer compilations)
+_ONE = np.int64(1)
 # cold solves start with augmenting row reduction when the mean degree reaches this
 _ARR_MIN_DEGREE = 0
 # ... and the shortest-path phase uses the heap-free column Dijkstra from this mean degree
@@ -261,9 +263,9 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     """
     t = nl + nr
     cur_node = t + 1
-    n_touched = 0
-    size = 0
-    asz = 0
+    n_touched = np.int64(0)       # typed int64 (not a literal 0): one compiled helper each
+    size = np.int64(0)
+    asz = np.int64(0)
     dist[source] = 0.0
     pred[source] = -1
     state[source] = 1
@@ -408,9 +410,9 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
             pi[v] += dist[v] - D
             if v != t and tpos[v] >= 0:     # one key change at a time keeps the heap valid
                 if v < nl:
-                    _mh_fix(hr, hsz, 1, tpos, v, pi)
+                    _mh_fix(hr, hsz, _ONE, tpos, v, pi)
                 else:
-                    _mh_fix(hc, hsz, 0, tpos, v, pi)
+                    _mh_fix(hc, hsz, _ZERO, tpos, v, pi)
 
     # augment along the predecessor path, from the target back to the source
     v = target
@@ -425,7 +427,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
             else:                # forward bypass p -> t
                 row_to[u] = -1
                 match_cost[u] = T
-                _mh_insert(hr, hsz, 1, tpos, u, pi)
+                _mh_insert(hr, hsz, _ONE, tpos, u, pi)
         elif u < t:
             q = u - nl
             if v < nl:           # reverse q -> p: cancel p -> q
@@ -435,15 +437,15 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                     row_to[v] = -2
             else:                # forward q -> t
                 col_sat[q] = True
-                _mh_insert(hc, hsz, 0, tpos, u, pi)
+                _mh_insert(hc, hsz, _ZERO, tpos, u, pi)
         else:
             if v < nl:           # reverse t -> p: cancel bypass of p
                 if row_to[v] == -1:
                     row_to[v] = -2
-                _mh_remove(hr, hsz, 1, tpos, v, pi)
+                _mh_remove(hr, hsz, _ONE, tpos, v, pi)
             else:                # reverse t -> q: cancel q -> t
                 col_sat[v - nl] = False
-                _mh_remove(hc, hsz, 0, tpos, v, pi)
+                _mh_remove(hc, hsz, _ZERO, tpos, v, pi)
         v = u
     if source == t:
         t_bal[0] -= 1
@@ -480,7 +482,7 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
             row_to[p] = -1
             match_cost[p] = T
             t_bal[0] += 1
-            _mh_insert(hr, hsz, 1, tpos, p, pi)
+            _mh_insert(hr, hsz, _ONE, tpos, p, pi)
             continue
         q = r_col[arg]
         if col_from[q] < 0 and not col_sat[q]:
@@ -489,7 +491,7 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
             col_from[q] = p
             col_sat[q] = True
             t_bal[0] += 1
-            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+            _mh_insert(hc, hsz, _ZERO, tpos, nl + q, pi)
 
 
 @njit(cache=True)
@@ -600,10 +602,10 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
         else:
             t_bal[0] += 1
             if row_to[p] == -1:
-                _mh_insert(hr, hsz, 1, tpos, p, pi)
+                _mh_insert(hr, hsz, _ONE, tpos, p, pi)
     for q in range(nr):
         if col_sat[q]:
-            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+            _mh_insert(hc, hsz, _ZERO, tpos, nl + q, pi)
     return pops
 
 
@@ -737,10 +739,10 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     hsz[1] = 0
     for q in range(nr):
         if col_sat[q]:
-            _mh_insert(hc, hsz, 0, tpos, nl + q, pi)
+            _mh_insert(hc, hsz, _ZERO, tpos, nl + q, pi)
     for p in range(nl):
         if row_to[p] == -1:
-            _mh_insert(hr, hsz, 1, tpos, p, pi)
+            _mh_insert(hr, hsz, _ONE, tpos, p, pi)
     return n_aug, scanned
 
 
@@ -940,10 +942,10 @@ def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
             ub = pi[t] - T                  # reverse arc t -> p
             if best <= ub:
                 pi[p] = ub
-                _mh_fix(hr, hsz, 1, tpos, p, pi)
+                _mh_fix(hr, hsz, _ONE, tpos, p, pi)
                 continue
             t_bal[0] -= 1                   # bypass cancelled: deficit at t
-            _mh_remove(hr, hsz, 1, tpos, p, pi)
+            _mh_remove(hr, hsz, _ONE, tpos, p, pi)
         elif cur >= 0:
             if c_cur >= 0.0 and best <= pi[nl + cur] - c_cur:
                 pi[p] = pi[nl + cur] - c_cur   # reverse arc q -> p stays tight
@@ -965,13 +967,13 @@ def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
                 # nobody would take q at price 0: free it (q -> t emptied) and move the
                 # deficit to t, which every excess reaches cheaply (bypass / free columns)
                 col_sat[cur] = False
-                _mh_remove(hc, hsz, 0, tpos, w, pi)
+                _mh_remove(hc, hsz, _ZERO, tpos, w, pi)
                 pi[w] = pi[t]
                 t_bal[0] -= 1
             else:
                 _dpush(dlist, dcnt, cur, col_sat, col_from)
                 pi[w] = low
-                _mh_fix(hc, hsz, 0, tpos, w, pi)
+                _mh_fix(hc, hsz, _ZERO, tpos, w, pi)
 
 
 @njit(cache=True)
@@ -1006,7 +1008,7 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
             if c_cur >= 0.0 and pi[p] + c_cur <= low:
                 pi[w] = pi[p] + c_cur           # keep the unit p -> q -> t
                 match_cost[p] = c_cur
-                _mh_fix(hc, hsz, 0, tpos, w, pi)
+                _mh_fix(hc, hsz, _ZERO, tpos, w, pi)
                 continue
             row_to[p] = -2                      # excess at p
             col_from[q] = -1
@@ -1014,13 +1016,13 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
                 low = pi[p] + c_cur
             if low >= pi[t]:                    # free q, deficit at t
                 col_sat[q] = False
-                _mh_remove(hc, hsz, 0, tpos, w, pi)
+                _mh_remove(hc, hsz, _ZERO, tpos, w, pi)
                 pi[w] = pi[t]
                 t_bal[0] -= 1
             else:                               # deficit at q (q -> t stays saturated)
                 _dpush(dlist, dcnt, q, col_sat, col_from)
                 pi[w] = low
-                _mh_fix(hc, hsz, 0, tpos, w, pi)
+                _mh_fix(hc, hsz, _ZERO, tpos, w, pi)
         elif not col_sat[q]:
             # free column: feasible iff pi(t) <= pi(q) <= min_i pi(i) + c(i, q)
             if low >= pi[t]:
@@ -1030,10 +1032,10 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
             t_bal[0] += 1
             _dpush(dlist, dcnt, q, col_sat, col_from)
             pi[w] = low
-            _mh_insert(hc, hsz, 0, tpos, w, pi)
+            _mh_insert(hc, hsz, _ZERO, tpos, w, pi)
         else:                           # already a deficit: only in-arcs
             pi[w] = low
-            _mh_fix(hc, hsz, 0, tpos, w, pi)
+            _mh_fix(hc, hsz, _ZERO, tpos, w, pi)
 
 
 @njit(cache=True)
@@ -1052,6 +1054,7 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
     n_aug = 0
     scanned = 0
     big = np.iinfo(np.int64).max
+    solved = owners.shape[0] >= 0     # a typed bool (a literal True would compile again)
     for i in range(owners.shape[0]):
         a = ptr[i]
         b = ptr[i + 1]
@@ -1059,14 +1062,14 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
         own[0] = owners[i]
         if by_row:
             src[0] = owners[i]
-            _update_rows(own, one, idx[a:b], costs[a:b], nl, nr, T, True,
+            _update_rows(own, one, idx[a:b], costs[a:b], nl, nr, T, solved,
                          r_start, r_len, r_cap, r_col, r_cost, r_top,
                          c_start, c_len, c_cap, c_row, c_top,
                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
                          dlist, dcnt)
         else:
             src[0] = col_from[owners[i]]
-            _update_cols(own, one, idx[a:b], costs[a:b], nl, nr, T, True,
+            _update_cols(own, one, idx[a:b], costs[a:b], nl, nr, T, solved,
                          r_start, r_len, r_cap, r_col, r_cost, r_top,
                          c_start, c_len, c_cap, c_row, c_top,
                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
