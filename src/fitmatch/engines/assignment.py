@@ -1537,12 +1537,12 @@ class SparseAssignment:
         done = 0
         if self._solved and self.eager and not self._force_cold and self._cold_scanned is not None \
                 and self._avg_rec is not None \
-                and owners.shape[0] * self._avg_rec > self._cold_scanned + self.n_left + self.n_right:
+                and owners.shape[0] * self._avg_rec > self._repair_budget():
             self._force_cold = True         # predicted repair work exceeds a cold solve
         if self._solved and self.eager and not self._force_cold:
             budget = np.iinfo(np.int64).max
             if self._cold_scanned is not None:
-                budget = self._cold_scanned + self.n_left + self.n_right - self._eager_stats[1]
+                budget = self._repair_budget() - self._eager_stats[1]
             k, sc, done = _eager_updates(by_row, owners, ptr, idx, c, self.n_left, self.n_right,
                                          self.outlier_cost, *self._store_args(), *self._state_args(),
                                          self._dist, self._pred, self._pred_cost, self._state,
@@ -1575,7 +1575,8 @@ class SparseAssignment:
         fallback : bool
             When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
             are pending, or once the shortest-path searches have scanned more nodes than the
-            last cold solve did (plus ``n_left + n_right``): recycling many changed features
+            last cold solve's work (its scanned nodes + a quarter of its warm-start row
+            scans, plus ``(n_left + n_right) / 4``): recycling many changed features
             can cost more than starting over.  Both routes are exact;
             ``last_stats['cold']`` / ``['fallback']`` tell which one ran.
         """
@@ -1585,7 +1586,7 @@ class SparseAssignment:
         budget = np.iinfo(np.int64).max
         if not was_cold and fallback:
             if getattr(self, "_cold_scanned", None) is not None:
-                budget = self._cold_scanned + nl + nr
+                budget = self._repair_budget()
             pending = int((self._row_to == -2).sum()) + max(int(self._t_bal[0]), 0)
             if self._force_cold or pending > max(32, nl // 4):
                 was_cold = True       # a quarter of the rows changed: starting over is cheaper
@@ -1630,7 +1631,8 @@ class SparseAssignment:
             from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
-            self._cold_scanned = int(scanned) + int(pops)   # row scans of the warm start count
+            # a warm-start row scan is a plain loop, ~1/4 of a heap Dijkstra node scan
+            self._cold_scanned = int(scanned) + int(pops) // 4
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
         matched = self._row_to >= 0
@@ -1645,6 +1647,11 @@ class SparseAssignment:
                            "sources": int(sources.shape[0]), "cold": bool(was_cold),
                            "fallback": did_fallback}
         return self._cost
+
+    def _repair_budget(self) -> int:
+        """Scanned nodes after which recycling is deemed dearer than a cold solve: the
+        last cold solve's work (in scanned-node units) plus (n_left + n_right) / 4."""
+        return self._cold_scanned + (self.n_left + self.n_right) // 4
 
     def _use_arr(self) -> bool:
         """Cold start by augmenting row reduction (dense-ish graphs) or plain greedy."""
