@@ -1,0 +1,616 @@
+"""Energy-based joint fitting & matching, EFM1 / EFM2 (Isack & Boykov 2014, sections 2-3).
+
+Energies, for left features ``F_l`` (image 1), right features ``F_r`` (image 2), a labelling ``f``
+of the left features (a model index, or the outlier model φ), models ``θ`` (homographies 1 -> 2)
+and a one-to-one matching ``M``, with dummy features and the outlier model of cost ``T``:
+
+    E1 = sum_p ρ_p + T·max(0, |F_r| - |F_l|) + β·#{models used by f}                     (3)
+    E2 = E1 + λ·sum_{(p, p') in N} [f_p != f_p']                                         (5)
+
+where ``ρ_p = min(D_{p M(p)}(θ_{f_p}), T)`` when ``p`` is matched and labelled with a model, and
+``T`` otherwise (unmatched: matched to a dummy or through φ); ``D`` is eq. (2) with the
+appearance penalty Q; ``N`` is the Delaunay triangulation of all left features. This is exactly
+the balanced cost "matched D + T·(max(|F_l|, |F_r|) - #matched)" of the assignment engine plus
+the regularisers.
+
+Algorithms (block coordinate descent; every step's energy is recorded in ``energy_trace``):
+
+* ``"efm1"``: initial matching by second-best-ratio SIFT matching, then alternate PEARL for
+  ``(f, θ)`` with ``M`` fixed (energy (6)) and LS-GAP for ``(M, f)`` with ``θ`` fixed (energy
+  (7)-(8)) until E1 stops decreasing.
+* ``"efm2"``: EFM1, then ``efm2_iterations`` rounds (the paper suggests one) of PEARL with the
+  Potts term (energy (9)) and LC-GAP for ``M`` with ``f, θ`` fixed (energy (10)), on E2.
+* ``"ef"``: the baseline: PEARL (with the Potts term) on the SBR matches only.
+* ``"noinit"``: no initial matching: proposals from random minimal samples of all
+  appearance-compatible matches, H-GAP to select models and matching, Levenberg-Marquardt
+  refits of the models, alternating until E1 stops decreasing.
+
+A block step whose result would raise the energy (PEARL is a randomised local method and its
+labelling of the unmatched features is fixed to φ) is rejected and the previous state kept, so
+the energy trace never increases; this is asserted.
+
+Examples
+--------
+>>> import numpy as np
+>>> from fitmatch.algorithms.efm import efm, synthetic_pair
+>>> f1, f2, H, gt = synthetic_pair(n=120, seed=0)
+>>> res = efm(f1, f2, threshold=2.0, seed=0, variant="efm1", n_proposals=50)
+>>> len(res.models), len(res.matches) >= 100
+(1, True)
+>>> e = [s["energy"] for s in res.energy_trace]
+>>> all(b <= a + 1e-9 for a, b in zip(e, e[1:]))
+True
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
+from fitmatch.errors import InputError
+from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.geometry.homography import dlt_homography, is_degenerate_sample
+from fitmatch.geometry.ste_refine import refine_homography_ste
+from fitmatch.validation import positive_float, positive_int
+
+VARIANTS = ("efm1", "efm2", "ef", "noinit")
+MIN_FEATURES = 8
+
+
+@dataclass(frozen=True)
+class EFMResult:
+    """Result of :func:`efm`.
+
+    Attributes
+    ----------
+    models : list of ndarray (3, 3)
+        Homographies image 1 -> image 2 (only models with at least one match).
+    matches : ndarray (k, 2) int64
+        ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
+    labels : ndarray (k,) int64
+        Model of each match (index into ``models``).
+    energy : float
+        Final energy (E2 for ``efm2`` / ``ef``, E1 otherwise).
+    energy_trace : list of dict
+        After every step: ``step`` (name), ``energy``, ``data``, ``smooth``, ``label``,
+        ``n_matches``, ``n_models``, ``accepted``, ``seconds`` (since the start).
+    variant : str
+    initial_matches : ndarray (m, 2) int64
+        The SBR matching the run started from (empty for ``noinit``).
+    timings : dict
+        Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
+        refits), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
+        ``proposals`` (``noinit``).
+    """
+
+    models: list
+    matches: np.ndarray
+    labels: np.ndarray
+    energy: float
+    energy_trace: list
+    variant: str
+    initial_matches: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# state and energy
+# --------------------------------------------------------------------------------------------
+@dataclass
+class _State:
+    match_left: np.ndarray   # (n1,) right index or -1
+    label_left: np.ndarray   # (n1,) model index or -1 (φ)
+    models: list
+
+
+class _Problem:
+    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
+        self.xy1, self.xy2 = f1.xy, f2.xy
+        self.d1, self.d2 = f1.descriptors, f2.descriptors
+        self.n1, self.n2 = len(f1), len(f2)
+        self.T, self.beta, self.lam = T, beta, lam
+        self.max_candidates = max_candidates
+        self.tree2 = cKDTree(self.xy2)
+        self._edges = None
+
+    @property
+    def edges(self) -> np.ndarray:
+        """Delaunay edges (m, 2) of all left features (the neighbour graph N)."""
+        if self._edges is None:
+            self._edges = delaunay_edges(self.xy1)
+        return self._edges
+
+    def rho(self, s: _State) -> np.ndarray:
+        c = np.full(self.n1, self.T)
+        sel = np.flatnonzero((s.label_left >= 0) & (s.match_left >= 0))
+        for h in np.unique(s.label_left[sel]):
+            idx = sel[s.label_left[sel] == h]
+            d = pair_costs(s.models[h], self.xy1, self.xy2, self.d1, self.d2, idx, s.match_left[idx])
+            c[idx] = np.minimum(d, self.T)
+        return c
+
+    def energy(self, s: _State, smooth: bool) -> dict:
+        data = float(self.rho(s).sum() + self.T * max(0, self.n2 - self.n1))
+        lab = float(self.beta * len(np.unique(s.label_left[s.label_left >= 0])))
+        sm = 0.0
+        if smooth and self.lam > 0:
+            e = self.edges
+            sm = float(self.lam * np.count_nonzero(s.label_left[e[:, 0]] != s.label_left[e[:, 1]]))
+        return {"energy": data + sm + lab, "data": data, "smooth": sm, "label": lab}
+
+    def candidates(self, models):
+        return all_model_candidates(models, self.xy1, self.xy2, self.d1, self.d2, self.T,
+                                    max_per_left=self.max_candidates, tree2=self.tree2)
+
+
+def delaunay_edges(xy: np.ndarray) -> np.ndarray:
+    """Unique undirected edges ``(a, b)``, ``a < b``, of the Delaunay triangulation of ``xy``.
+
+    Fewer than 3 points (or all collinear) give the path through the points in x order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> delaunay_edges(np.array([[0., 0.], [1., 0.], [0., 1.]])).tolist()
+    [[0, 1], [0, 2], [1, 2]]
+    """
+    n = len(xy)
+    if n < 2:
+        return np.zeros((0, 2), np.int64)
+    try:
+        tri = Delaunay(xy)
+        s = tri.simplices
+        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [0, 2]]])
+    except Exception:  # collinear / too few points
+        o = np.argsort(xy[:, 0], kind="stable")
+        e = np.stack([o[:-1], o[1:]], axis=1)
+    e = np.sort(e, axis=1).astype(np.int64)
+    return np.unique(e, axis=0)
+
+
+def _compact(s: _State) -> _State:
+    """Drop models no feature is labelled with; renumber labels."""
+    used = np.unique(s.label_left[s.label_left >= 0])
+    remap = np.full(len(s.models) + 1, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    lab = np.where(s.label_left >= 0, remap[np.maximum(s.label_left, 0)], -1)
+    return _State(s.match_left.copy(), lab, [s.models[u] for u in used])
+
+
+def _clean(s: _State, P: _Problem) -> _State:
+    """Unmatched features (and matches no cheaper than T) go to φ in E1 (never raises E1)."""
+    rho = P.rho(s)
+    lab = s.label_left.copy()
+    ml = s.match_left.copy()
+    bad = (ml < 0) | (rho >= P.T)
+    lab[bad] = -1
+    return _compact(_State(ml, lab, s.models))
+
+
+# --------------------------------------------------------------------------------------------
+# adapters to the engines (PEARL: fitmatch.algorithms.pearl; GAP family: fitmatch.assignment)
+# --------------------------------------------------------------------------------------------
+def _pearl_step(P: _Problem, s: _State, smooth: bool, n_proposals: int, seed: int, pearl_kwargs) -> _State:
+    from fitmatch.algorithms.pearl import pearl
+
+    sites = np.flatnonzero(s.match_left >= 0)
+    if len(sites) < 4:
+        return s
+    ok = appearance_ok(P.d1[sites], P.d2[s.match_left[sites]])
+    sites = sites[ok]
+    if len(sites) < 4:
+        return s
+    src, dst = P.xy1[sites], P.xy2[s.match_left[sites]]
+    nb = None
+    lam = P.lam if smooth else 0.0
+    if lam > 0:  # the edges of N between two sites, renumbered to site order
+        pos = np.full(P.n1, -1, np.int64)
+        pos[sites] = np.arange(len(sites))
+        e = P.edges
+        both = (pos[e[:, 0]] >= 0) & (pos[e[:, 1]] >= 0)
+        nb = pos[e[both]]
+    kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
+              initial_models=[np.asarray(H) for H in s.models] or None)
+    if nb is not None:
+        kw["neighbors"] = nb
+    kw.update(pearl_kwargs or {})
+    res = pearl(src, dst, **kw)
+    lab = np.full(P.n1, -1, np.int64)
+    lab[sites] = np.asarray(res.labels, np.int64)
+    return _compact(_State(s.match_left.copy(), lab, [np.asarray(H, float) for H in res.models]))
+
+
+def _gap_layout(per_model):
+    return [(np.asarray(l, np.int64), np.asarray(r, np.int64), np.asarray(c, np.float64)) for l, r, c in per_model]
+
+
+def _ls_gap_step(P: _Problem, s: _State, per_model) -> _State:
+    from fitmatch.assignment import ls_gap
+
+    init = sorted(set(np.unique(s.label_left[s.label_left >= 0]).tolist()))
+    _, ml, fl = ls_gap(P.n1, P.n2, _gap_layout(per_model), P.T, P.beta, init=init)
+    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), s.models))
+
+
+def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:
+    from fitmatch.assignment import lc_gap
+
+    _, ml = lc_gap(P.n1, P.n2, _gap_layout(per_model), s.label_left, P.T)
+    return _State(np.asarray(ml, np.int64), s.label_left.copy(), s.models)
+
+
+def _h_gap_step(P: _Problem, proposals, per_model) -> _State:
+    from fitmatch.assignment import h_gap
+
+    _, ml, fl = h_gap(P.n1, P.n2, _gap_layout(per_model), P.T, P.beta)
+    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), list(proposals)))
+
+
+def _gap_fixed_labels(P: _Problem, s: _State, per_model) -> _State:
+    """GAP (β = 0) restricted to the current label set (used after LM refits in ``noinit``)."""
+    from fitmatch.assignment import gap
+
+    labels = sorted(set(np.unique(s.label_left[s.label_left >= 0]).tolist()))
+    _, ml, fl = gap(P.n1, P.n2, _gap_layout(per_model), P.T, labels_subset=labels)
+    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), s.models))
+
+
+# --------------------------------------------------------------------------------------------
+# proposals for the variant without an initial matching
+# --------------------------------------------------------------------------------------------
+def random_match_proposals(f1: Features, f2: Features, n_proposals: int, seed: int = 0, k_appearance: int = 3,
+                           neighbourhood: int = 12) -> list:
+    """Homographies from random minimal samples of all possible matches (no SIFT pre-matching).
+
+    "All possible matches" are bounded by a documented candidate limit: each left feature may
+    pair with its ``k_appearance`` nearest right descriptors that pass the Q gate (not the
+    ratio test). A sample takes a random left feature, 3 more among its ``neighbourhood``
+    nearest left features, and a random allowed partner for each; degenerate samples are
+    skipped.
+
+    Examples
+    --------
+    >>> from fitmatch.algorithms.efm import synthetic_pair
+    >>> f1, f2, H, _ = synthetic_pair(n=60, seed=1)
+    >>> len(random_match_proposals(f1, f2, 20, seed=0)) > 0
+    True
+    """
+    rng = np.random.default_rng(seed)
+    d1, d2 = f1.descriptors.astype(np.float32), f2.descriptors.astype(np.float32)
+    k = min(k_appearance, len(f2))
+    tree_d = cKDTree(d2)
+    _, nn = tree_d.query(d1, k=k)
+    nn = np.asarray(nn).reshape(len(f1), k)
+    ok = np.stack([appearance_ok(d1, d2[nn[:, j]]) for j in range(k)], axis=1)
+    usable = np.flatnonzero(ok.any(axis=1))
+    if len(usable) < 4:
+        return []
+    tree1 = cKDTree(f1.xy[usable])
+    kk = min(neighbourhood, len(usable))
+    props = []
+    tries = 0
+    while len(props) < n_proposals and tries < 20 * n_proposals:
+        tries += 1
+        a = rng.integers(len(usable))
+        _, nb = tree1.query(f1.xy[usable[a]], k=kk)
+        nb = np.atleast_1d(nb)
+        pick = np.r_[a, rng.choice(nb[nb != a], size=3, replace=False)] if len(nb) > 3 else None
+        if pick is None:
+            break
+        ps = usable[pick]
+        qs = np.array([nn[p][rng.choice(np.flatnonzero(ok[p]))] for p in ps])
+        src, dst = f1.xy[ps], f2.xy[qs]
+        if is_degenerate_sample(src, 1e-3) or is_degenerate_sample(dst, 1e-3):
+            continue
+        try:
+            props.append(dlt_homography(src, dst))
+        except InputError:
+            continue
+    return props
+
+
+# --------------------------------------------------------------------------------------------
+# the public entry point
+# --------------------------------------------------------------------------------------------
+def _check_features(f, name):
+    if not isinstance(f, Features):
+        raise InputError(f"{name} must be fitmatch.Features (from fitmatch.detect), got {type(f).__name__}")
+    if len(f) < MIN_FEATURES:
+        raise InputError(f"{name} has {len(f)} features; at least {MIN_FEATURES} are needed")
+    if f.xy.ndim != 2 or f.xy.shape[1] != 2 or len(f.descriptors) != len(f.xy):
+        raise InputError(f"{name}: xy must be (n, 2) with one descriptor per point, got {f.xy.shape} "
+                         f"and {f.descriptors.shape}")
+    if not np.all(np.isfinite(f.xy)) or not np.all(np.isfinite(f.descriptors)):
+        raise InputError(f"{name} contains non-finite positions or descriptors")
+
+
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 50.0, smoothness: float = 0.5,
+        seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
+        max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
+        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+    """Joint fitting & matching of homographies between two sets of features.
+
+    Parameters
+    ----------
+    f1, f2 : Features
+        Features of image 1 (left) and image 2 (right), e.g. :func:`fitmatch.detect`. Bound the
+        work on large images at detection: ``fitmatch.detect(img, max_features=8000)`` keeps the
+        strongest 8000 (see docs/efm.md for the measured effect).
+    threshold : float, default 2.0
+        ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
+        error ``||Hp - q|| + ||H^-1 q - p||``.
+    label_cost : float, default 50.0
+        ``β``, the cost of each model used (in the units of D, pixels).
+    smoothness : float, default 0.5
+        ``λ``, the Potts weight on the Delaunay graph of the left features (E2; ``efm2``, ``ef``).
+        Unmatched left features carry the outlier label φ, so a match pays λ per neighbour of
+        another label: keep λ small against T.
+    seed : int, default 0
+        Seeds every random choice; equal seeds give equal results.
+    variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
+    sbr : float, default 0.8
+        Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
+    n_proposals : int, default 300
+        Random proposals per PEARL run (and for ``noinit``).
+    max_iterations : int, default 10
+        Outer iterations of EFM1 (and of ``noinit``).
+    efm2_iterations : int, default 1
+        Outer iterations of EFM2 after EFM1 (the paper suggests one).
+    tol : float, default 1e-6
+        Relative decrease below which an outer loop stops.
+    max_candidates : int, default 0
+        At most this many candidate right features per left feature and model (0: all pairs
+        with ``D < T``). A candidate limit for very large images.
+    pearl_kwargs : dict, optional
+        Extra keyword arguments for :func:`fitmatch.pearl`.
+    progress : callable, optional
+        Called as ``progress(step_dict)`` after every step.
+
+    Returns
+    -------
+    EFMResult
+
+    Raises
+    ------
+    InputError
+        Non-Features input, fewer than 8 features in an image, descriptor sizes that differ,
+        ``threshold <= 0``, an unknown variant, or too few initial matches for PEARL.
+    """
+    _check_features(f1, "f1")
+    _check_features(f2, "f2")
+    if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
+        raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
+                         f"{f2.descriptors.shape[1]}")
+    T = positive_float(threshold, "threshold")
+    beta = positive_float(label_cost, "label_cost", allow_zero=True)
+    lam = positive_float(smoothness, "smoothness", allow_zero=True)
+    if variant not in VARIANTS:
+        raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
+        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+    n_proposals = positive_int(n_proposals, "n_proposals")
+    max_iterations = positive_int(max_iterations, "max_iterations")
+    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
+    max_candidates = positive_int(max_candidates, "max_candidates", minimum=0)
+    seed = int(seed)
+
+    P = _Problem(f1, f2, T, beta, lam, max_candidates)
+    timings = {"initial_matching": 0.0, "pearl": 0.0, "candidates": 0.0, "assignment": 0.0,
+               "refits": 0.0, "proposals": 0.0}
+    trace: list[dict] = []
+    t0 = time.perf_counter()
+
+    def record(step, s, smooth, accepted=True):
+        e = P.energy(s, smooth)
+        e.update(step=step, accepted=accepted, n_models=len(s.models),
+                 n_matches=int(np.count_nonzero((s.label_left >= 0) & (s.match_left >= 0) & (P.rho(s) < T))),
+                 seconds=time.perf_counter() - t0)
+        trace.append(e)
+        if progress is not None:
+            progress(e)
+        return e["energy"]
+
+    def try_step(step, cur, new, cur_e, smooth):
+        new_e = P.energy(new, smooth)["energy"]
+        if new_e <= cur_e + 1e-9 * max(1.0, abs(cur_e)):
+            return new, record(step, new, smooth, True)
+        record(step + " (rejected)", cur, smooth, False)
+        return cur, cur_e
+
+    init = np.zeros((0, 2), np.int64)
+    empty = _State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
+    rng_seed = np.random.SeedSequence(seed)
+    seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
+
+    if variant in ("efm1", "efm2", "ef"):
+        ta = time.perf_counter()
+        init = match_ratio(f1, f2, sbr)
+        timings["initial_matching"] += time.perf_counter() - ta
+        if len(init) < 4:
+            raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
+                             "(raise sbr, or use variant='noinit')")
+        ml = np.full(P.n1, -1, np.int64)
+        ml[init[:, 0]] = init[:, 1]
+        cur = _State(ml, np.full(P.n1, -1, np.int64), [])
+        smooth = variant == "ef"
+        if smooth:  # EF: energy (9) on the SBR matches, N = Delaunay of their left points
+            P._edges = np.sort(init[:, 0][delaunay_edges(f1.xy[init[:, 0]])], axis=1)
+        cur_e = record("initial matching", cur, smooth)
+        ta = time.perf_counter()
+        new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
+        if not smooth:
+            new = _clean(new, P)
+        timings["pearl"] += time.perf_counter() - ta
+        if smooth:  # EF is PEARL's result on the fixed matching, by definition
+            cur = new
+            cur_e = record("pearl", cur, smooth)
+        else:
+            cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
+        if variant in ("efm1", "efm2"):
+            for it in range(max_iterations):
+                start_e = cur_e
+                ta = time.perf_counter()
+                per_model = P.candidates(cur.models)
+                timings["candidates"] += time.perf_counter() - ta
+                ta = time.perf_counter()
+                new = _ls_gap_step(P, cur, per_model)
+                timings["assignment"] += time.perf_counter() - ta
+                cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
+                ta = time.perf_counter()
+                new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
+                timings["pearl"] += time.perf_counter() - ta
+                cur, cur_e = try_step("pearl", cur, new, cur_e, False)
+                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                    break
+        if variant == "efm2":
+            cur_e = record("E2 of EFM1 result", cur, True)
+            for it in range(efm2_iterations):
+                start_e = cur_e
+                ta = time.perf_counter()
+                new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
+                timings["pearl"] += time.perf_counter() - ta
+                cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
+                ta = time.perf_counter()
+                per_model = P.candidates(cur.models)
+                timings["candidates"] += time.perf_counter() - ta
+                ta = time.perf_counter()
+                new = _lc_gap_step(P, cur, per_model)
+                timings["assignment"] += time.perf_counter() - ta
+                cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
+                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                    break
+    else:  # noinit
+        ta = time.perf_counter()
+        props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
+        timings["proposals"] += time.perf_counter() - ta
+        cur = empty
+        cur_e = record("empty", cur, False)
+        if not props:
+            raise InputError("no non-degenerate proposal could be sampled from the possible matches")
+        ta = time.perf_counter()
+        per_model = P.candidates(props)
+        timings["candidates"] += time.perf_counter() - ta
+        ta = time.perf_counter()
+        new = _h_gap_step(P, props, per_model)
+        timings["assignment"] += time.perf_counter() - ta
+        cur, cur_e = try_step("h-gap", cur, new, cur_e, False)
+        for it in range(max_iterations):
+            start_e = cur_e
+            ta = time.perf_counter()
+            models = []
+            for h, H in enumerate(cur.models):
+                idx = np.flatnonzero((cur.label_left == h) & (cur.match_left >= 0))
+                models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[cur.match_left[idx]]))
+            timings["refits"] += time.perf_counter() - ta
+            new = _State(cur.match_left.copy(), cur.label_left.copy(), models)
+            cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
+            ta = time.perf_counter()
+            per_model = P.candidates(cur.models)
+            timings["candidates"] += time.perf_counter() - ta
+            ta = time.perf_counter()
+            new = _gap_fixed_labels(P, cur, per_model)
+            timings["assignment"] += time.perf_counter() - ta
+            cur, cur_e = try_step("gap", cur, new, cur_e, False)
+            if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                break
+
+    energies = [s["energy"] for s in trace if s["step"] != "E2 of EFM1 result"]
+    # the E1 -> E2 switch adds the (non-negative) smoothness term once; within each energy the
+    # trace must never increase
+    if variant != "ef":
+        _assert_monotone(trace)
+    final = cur
+    rho = P.rho(final)
+    good = np.flatnonzero((final.label_left >= 0) & (final.match_left >= 0) & (rho < T))
+    final_lab = final.label_left[good]
+    used = np.unique(final_lab)
+    remap = {int(u): i for i, u in enumerate(used)}
+    matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
+        np.zeros((0, 2), np.int64)
+    labels = np.array([remap[int(x)] for x in final_lab], np.int64)
+    del energies
+    return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
+                     energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
+                     initial_matches=init, timings=timings)
+
+
+def _assert_monotone(trace):
+    seg = []
+    for s in trace:
+        if s["step"] == "E2 of EFM1 result":
+            seg = []
+        seg.append(s["energy"])
+        if len(seg) > 1:
+            assert seg[-1] <= seg[-2] + 1e-9 * max(1.0, abs(seg[-2])), \
+                f"energy increased at step {s['step']!r}: {seg[-2]} -> {seg[-1]}"
+
+
+# --------------------------------------------------------------------------------------------
+# a synthetic pair for tests and examples
+# --------------------------------------------------------------------------------------------
+def synthetic_pair(n: int = 200, seed: int = 0, n_outliers_left: int = 20, n_outliers_right: int = 30,
+                   noise: float = 0.3, occluded: int = 10, H: np.ndarray | None = None, size: float = 600.0,
+                   dim: int = 32, descriptor_noise: float = 0.25, repeated: int = 0):
+    """Two feature sets related by a known homography, with planted outliers and occlusions.
+
+    ``n`` left inliers are mapped by ``H`` (plus Gaussian noise ``noise`` px per coordinate);
+    ``occluded`` of them lose their right partner; ``n_outliers_left/right`` random extra
+    features have random descriptors. Descriptors of true pairs are a shared random unit vector
+    perturbed by ``descriptor_noise``; ``repeated`` inliers share one descriptor (repetitive
+    texture, defeating the ratio test).
+
+    Returns
+    -------
+    f1, f2 : Features
+    H : ndarray (3, 3)
+    gt : ndarray (k, 2) int64
+        The true matches (indices into f1, f2).
+
+    Examples
+    --------
+    >>> f1, f2, H, gt = synthetic_pair(n=50, seed=0)
+    >>> len(f1), len(f2), len(gt)
+    (70, 70, 40)
+    """
+    rng = np.random.default_rng(seed)
+    if H is None:
+        H = np.array([[0.9, 0.08, 30.0], [-0.05, 1.05, 10.0], [1e-4, -5e-5, 1.0]])
+    from fitmatch.geometry.homography import apply_homography
+
+    p = rng.uniform(0, size, (n, 2))
+    q = apply_homography(H, p) + rng.normal(0, noise, (n, 2))
+    base = rng.normal(size=(n, dim))
+    if repeated:
+        base[:repeated] = base[0]
+    base /= np.linalg.norm(base, axis=1, keepdims=True)
+
+    def jitter(b):
+        x = b + rng.normal(0, descriptor_noise / np.sqrt(dim), b.shape)
+        return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+    d1, d2 = jitter(base), jitter(base)
+    keep = np.ones(n, bool)
+    keep[rng.choice(n, occluded, replace=False)] = False
+    o1 = rng.uniform(0, size, (n_outliers_left, 2))
+    o2 = rng.uniform(0, size, (n_outliers_right, 2))
+    od1 = rng.normal(size=(n_outliers_left, dim))
+    od2 = rng.normal(size=(n_outliers_right, dim))
+    od1 /= np.linalg.norm(od1, axis=1, keepdims=True)
+    od2 /= np.linalg.norm(od2, axis=1, keepdims=True)
+    xy1 = np.vstack([p, o1])
+    de1 = np.vstack([d1, od1])
+    xy2 = np.vstack([q[keep], o2])
+    de2 = np.vstack([d2[keep], od2])
+    perm1, perm2 = rng.permutation(len(xy1)), rng.permutation(len(xy2))
+    inv1, inv2 = np.argsort(perm1), np.argsort(perm2)
+    right_of = np.full(n, -1)
+    right_of[np.flatnonzero(keep)] = np.arange(keep.sum())
+    gt = np.array([[inv1[i], inv2[right_of[i]]] for i in range(n) if keep[i]], np.int64)
+    gt = gt[np.argsort(gt[:, 0])]
+    f1 = Features(xy1[perm1], de1[perm1].astype(np.float32), (int(size), int(size)))
+    f2 = Features(xy2[perm2], de2[perm2].astype(np.float32), (int(size), int(size)))
+    return f1, f2, H, gt
