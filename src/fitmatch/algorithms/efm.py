@@ -9,9 +9,13 @@ and a one-to-one matching ``M``, with dummy features and the outlier model of co
 
 where ``ρ_p = min(D_{p M(p)}(θ_{f_p}), T)`` when ``p`` is matched and labelled with a model, and
 ``T`` otherwise (unmatched: matched to a dummy or through φ); ``D`` is eq. (2) with the
-appearance penalty Q; ``N`` is the Delaunay triangulation of all left features. This is exactly
-the balanced cost "matched D + T·(max(|F_l|, |F_r|) - #matched)" of the assignment engine plus
-the regularisers.
+appearance penalty Q. ``N = N(M)`` is the Delaunay triangulation of the left features that are in
+the matching M (matched through a model or through φ) -- the graph PEARL uses on a fixed
+matching, so that energy (9) is E2 for fixed M. (A graph over *all* left features, with φ for
+the unmatched ones, makes every match pay λ per unmatched neighbour -- most neighbours on real
+images -- and leaves no λ that both keeps true matches and removes split models.) The data and
+label terms are exactly the balanced cost "matched D + T·(max(|F_l|, |F_r|) - #matched)" of the
+assignment engine plus β per model.
 
 Algorithms (block coordinate descent; every step's energy is recorded in ``energy_trace``):
 
@@ -115,14 +119,18 @@ class _Problem:
         self.T, self.beta, self.lam = T, beta, lam
         self.max_candidates = max_candidates
         self.tree2 = cKDTree(self.xy2)
-        self._edges = None
+        self._edge_cache: dict = {}
 
-    @property
-    def edges(self) -> np.ndarray:
-        """Delaunay edges (m, 2) of all left features (the neighbour graph N)."""
-        if self._edges is None:
-            self._edges = delaunay_edges(self.xy1)
-        return self._edges
+    def edges(self, s: _State) -> np.ndarray:
+        """The neighbour graph N(M): Delaunay edges (m, 2) between the left features of M."""
+        matched = np.flatnonzero(s.match_left >= 0)
+        key = matched.tobytes()
+        if key not in self._edge_cache:
+            if len(self._edge_cache) > 8:
+                self._edge_cache.clear()
+            self._edge_cache[key] = matched[delaunay_edges(self.xy1[matched])] if len(matched) else \
+                np.zeros((0, 2), np.int64)
+        return self._edge_cache[key]
 
     def rho(self, s: _State) -> np.ndarray:
         c = np.full(self.n1, self.T)
@@ -138,7 +146,7 @@ class _Problem:
         lab = float(self.beta * len(np.unique(s.label_left[s.label_left >= 0])))
         sm = 0.0
         if smooth and self.lam > 0:
-            e = self.edges
+            e = self.edges(s)
             sm = float(self.lam * np.count_nonzero(s.label_left[e[:, 0]] != s.label_left[e[:, 1]]))
         return {"energy": data + sm + lab, "data": data, "smooth": sm, "label": lab}
 
@@ -200,19 +208,11 @@ def _pearl_step(P: _Problem, s: _State, smooth: bool, n_proposals: int, seed: in
     sites = np.flatnonzero(s.match_left >= 0)
     if len(sites) < 4:
         return s
-    ok = appearance_ok(P.d1[sites], P.d2[s.match_left[sites]])
-    sites = sites[ok]
-    if len(sites) < 4:
-        return s
     src, dst = P.xy1[sites], P.xy2[s.match_left[sites]]
     nb = None
     lam = P.lam if smooth else 0.0
     if lam > 0:  # the edges of N between two sites, renumbered to site order
-        pos = np.full(P.n1, -1, np.int64)
-        pos[sites] = np.arange(len(sites))
-        e = P.edges
-        both = (pos[e[:, 0]] >= 0) & (pos[e[:, 1]] >= 0)
-        nb = pos[e[both]]
+        nb = delaunay_edges(src)
     kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
               initial_models=[np.asarray(H) for H in s.models] or None)
     if nb is not None:
@@ -224,39 +224,58 @@ def _pearl_step(P: _Problem, s: _State, smooth: bool, n_proposals: int, seed: in
     return _compact(_State(s.match_left.copy(), lab, [np.asarray(H, float) for H in res.models]))
 
 
-def _gap_layout(per_model):
-    return [(np.asarray(l, np.int64), np.asarray(r, np.int64), np.asarray(c, np.float64)) for l, r, c in per_model]
+def _triplets(per_model):
+    """Per-model ``(left_idx, right_idx, cost)`` lists -> the assignment engine's COO triplets."""
+    if not per_model:
+        z = np.zeros(0, np.int64)
+        return z, z, z, np.zeros(0)
+    li = np.concatenate([np.asarray(t[0], np.int64) for t in per_model])
+    ri = np.concatenate([np.asarray(t[1], np.int64) for t in per_model])
+    mi = np.concatenate([np.full(len(t[0]), h, np.int64) for h, t in enumerate(per_model)])
+    c = np.concatenate([np.asarray(t[2], np.float64) for t in per_model])
+    return li, ri, mi, c
 
 
-def _ls_gap_step(P: _Problem, s: _State, per_model) -> _State:
+def _from_gap(res, models) -> _State:
+    ml = np.asarray(res.match_left, np.int64)
+    fl = np.asarray(res.match_model, np.int64)
+    return _compact(_State(ml, np.where(ml >= 0, fl, -1), list(models)))
+
+
+def _ls_gap_step(P: _Problem, s: _State, per_model, seed=None) -> _State:
     from fitmatch.assignment import ls_gap
 
-    init = sorted(set(np.unique(s.label_left[s.label_left >= 0]).tolist()))
-    _, ml, fl = ls_gap(P.n1, P.n2, _gap_layout(per_model), P.T, P.beta, init=init)
-    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), s.models))
+    init = np.unique(s.label_left[s.label_left >= 0])
+    li, ri, mi, c = _triplets(per_model)
+    res = ls_gap(P.n1, P.n2, li, ri, mi, c, P.T, P.beta, n_models=len(per_model), initial=init, seed=seed)
+    return _from_gap(res, s.models)
 
 
 def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:
     from fitmatch.assignment import lc_gap
 
-    _, ml = lc_gap(P.n1, P.n2, _gap_layout(per_model), s.label_left, P.T)
-    return _State(np.asarray(ml, np.int64), s.label_left.copy(), s.models)
+    li, ri, mi, c = _triplets(per_model)
+    res = lc_gap(P.n1, P.n2, li, ri, mi, c, P.T, s.label_left, n_models=max(1, len(per_model)))
+    # labels are fixed: a feature whose model finds no partner keeps its label (dummy, cost T)
+    return _State(np.asarray(res.match_left, np.int64), s.label_left.copy(), s.models)
 
 
 def _h_gap_step(P: _Problem, proposals, per_model) -> _State:
     from fitmatch.assignment import h_gap
 
-    _, ml, fl = h_gap(P.n1, P.n2, _gap_layout(per_model), P.T, P.beta)
-    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), list(proposals)))
+    li, ri, mi, c = _triplets(per_model)
+    res = h_gap(P.n1, P.n2, li, ri, mi, c, P.T, P.beta, n_models=len(per_model))
+    return _from_gap(res, proposals)
 
 
 def _gap_fixed_labels(P: _Problem, s: _State, per_model) -> _State:
     """GAP (β = 0) restricted to the current label set (used after LM refits in ``noinit``)."""
     from fitmatch.assignment import gap
 
-    labels = sorted(set(np.unique(s.label_left[s.label_left >= 0]).tolist()))
-    _, ml, fl = gap(P.n1, P.n2, _gap_layout(per_model), P.T, labels_subset=labels)
-    return _compact(_State(np.asarray(ml, np.int64), np.asarray(fl, np.int64), s.models))
+    labels = np.unique(s.label_left[s.label_left >= 0])
+    li, ri, mi, c = _triplets(per_model)
+    res = gap(P.n1, P.n2, li, ri, mi, c, P.T, n_models=len(per_model), models=labels)
+    return _from_gap(res, s.models)
 
 
 # --------------------------------------------------------------------------------------------
@@ -328,7 +347,7 @@ def _check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 50.0, smoothness: float = 0.5,
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 20.0, smoothness: float = 2.0,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
@@ -343,12 +362,11 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
     threshold : float, default 2.0
         ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
         error ``||Hp - q|| + ||H^-1 q - p||``.
-    label_cost : float, default 50.0
+    label_cost : float, default 20.0
         ``β``, the cost of each model used (in the units of D, pixels).
-    smoothness : float, default 0.5
-        ``λ``, the Potts weight on the Delaunay graph of the left features (E2; ``efm2``, ``ef``).
-        Unmatched left features carry the outlier label φ, so a match pays λ per neighbour of
-        another label: keep λ small against T.
+    smoothness : float, default 2.0
+        ``λ``, the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
+        ``efm2``, ``ef``).
     seed : int, default 0
         Seeds every random choice; equal seeds give equal results.
     variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
@@ -429,6 +447,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
     if variant in ("efm1", "efm2", "ef"):
         ta = time.perf_counter()
         init = match_ratio(f1, f2, sbr)
+        # a pair with Q = inf can only go to the outlier model: not part of M
+        init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
         timings["initial_matching"] += time.perf_counter() - ta
         if len(init) < 4:
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
@@ -437,8 +457,6 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
         ml[init[:, 0]] = init[:, 1]
         cur = _State(ml, np.full(P.n1, -1, np.int64), [])
         smooth = variant == "ef"
-        if smooth:  # EF: energy (9) on the SBR matches, N = Delaunay of their left points
-            P._edges = np.sort(init[:, 0][delaunay_edges(f1.xy[init[:, 0]])], axis=1)
         cur_e = record("initial matching", cur, smooth)
         ta = time.perf_counter()
         new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)

@@ -1,0 +1,136 @@
+"""Table 1 of Isack & Boykov: Oxford Graffiti img1 -> img2..img6, EFM vs EF (SBR 0.6/0.7/0.8) vs
+OpenCV USAC_MAGSAC on the SBR matches, against the section-4 ground truth started from H1toNp.
+
+    PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick]
+
+Prints the table and writes benchmarks/results/efm_table1.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fitmatch.algorithms.efm import efm
+from fitmatch.datasets.image_pairs import oxford_graf
+from fitmatch.evaluation.ground_truth import ground_truth
+from fitmatch.evaluation.roc import gq_per_model, roc_attributes, summarize
+from fitmatch.features import detect, match_ratio
+
+PAPER = {  # Table 1, single-model blocks: (GQ median, mean, var, TP, FP, TPR, FPR)
+    "small": {"EFM": (1.0048, 1.0074, 4.0e-6, 824, 18.08, 0.98, 2.3e-6),
+              "EF SBR=0.6": (1.0386, 1.0475, 1.0e-3, 602, 31.66, 0.72, 4.1e-6),
+              "EF SBR=0.7": (1.0415, 1.0519, 1.3e-3, 652, 41.14, 0.78, 5.2e-6),
+              "EF SBR=0.8": (1.0460, 1.0521, 8.0e-4, 691, 51.60, 0.82, 6.6e-6)},
+    "medium": {"EFM": (1.0183, 1.0194, 1.0e-6, 501, 26.96, 0.97, 3.1e-6),
+               "EF SBR=0.6": (1.1742, 1.3031, 1.71e-1, 94, 19.18, 0.18, 2.2e-6),
+               "EF SBR=0.7": (1.1989, 1.3012, 8.64e-2, 171, 33.22, 0.33, 3.8e-6),
+               "EF SBR=0.8": (1.0806, 1.2594, 1.09, 256, 49.20, 0.49, 5.6e-6)},
+    "large": {"EFM": (1.0523, 1.0698, 2.0e-3, 300, 15.72, 0.96, 1.7e-6),
+              "EF SBR=0.6": (2.6412, 2.6413, 1.3e-6, 9, 2, 0.03, 2.2e-7),
+              "EF SBR=0.7": (1.8993, 2.2440, 1.22, 19, 5.48, 0.06, 5.9e-7),
+              "EF SBR=0.8": (2.4915, 3.8799, 9.31, 36, 13.04, 0.12, 1.4e-6)},
+}
+
+
+def magsac(f1, f2, sbr, T, seed):
+    import cv2
+
+    m = match_ratio(f1, f2, sbr)
+    if len(m) < 4:
+        return [], np.zeros((0, 2), np.int64)
+    cv2.setRNGSeed(int(seed))
+    H, mask = cv2.findHomography(f1.xy[m[:, 0]], f2.xy[m[:, 1]], cv2.USAC_MAGSAC, T)
+    if H is None:
+        return [], np.zeros((0, 2), np.int64)
+    return [H], m[mask.ravel().astype(bool)]
+
+
+def evaluate(models, matches, gt, f1, f2):
+    roc = roc_attributes(matches, gt.matches, len(f1), len(f2))
+    g = gq_per_model(models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
+    return {"GQ": float(g[0]), "TP": roc.TP, "FP": roc.FP, "TPR": roc.TPR, "FPR": roc.FPR, "P": roc.P, "N": roc.N}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--pairs", type=int, nargs="*", default=[2, 3, 4, 5, 6])
+    ap.add_argument("--threshold", type=float, default=2.0)
+    ap.add_argument("--gt-restarts", type=int, default=5)
+    ap.add_argument("--variant", default="efm2")
+    ap.add_argument("--max-features", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
+    ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.runs, args.pairs = 3, [2, 4]
+    T = args.threshold
+    out = {"command": " ".join(sys.argv), "threshold": T, "runs": args.runs, "variant": args.variant, "pairs": {}}
+    for n in args.pairs:
+        pair = oxford_graf(n)
+        t = time.perf_counter()
+        f1, f2 = detect(pair.image_a, args.max_features), detect(pair.image_b, args.max_features)
+        t_feat = time.perf_counter() - t
+        t = time.perf_counter()
+        gt = ground_truth(f1, f2, [pair.H], threshold=T, n_restarts=args.gt_restarts, seed=0)
+        t_gt = time.perf_counter() - t
+        rec = {"n_features": [len(f1), len(f2)], "P": len(gt.matches), "gt_objective": gt.objective,
+               "gt_restart_objectives": gt.restart_objectives, "seconds_features": t_feat, "seconds_gt": t_gt,
+               "methods": {}}
+        print(f"graf 1->{n}: |F_l|={len(f1)} |F_r|={len(f2)} P={len(gt.matches)} (GT {t_gt:.1f}s)", flush=True)
+        if len(gt.matches) < 4:
+            print("  ground truth has fewer than 4 matches; skipped", flush=True)
+            out["pairs"][str(n)] = rec
+            continue
+        GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
+        rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
+        methods = {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant)}
+        for r in (0.6, 0.7, 0.8):
+            methods[f"EF SBR={r}"] = (lambda r: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=r))(r)
+        for r in (0.6, 0.7, 0.8):
+            methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
+        for name, fn in methods.items():
+            runs, secs, timings = [], [], []
+            for s in range(args.runs):
+                t = time.perf_counter()
+                try:
+                    res = fn(s)
+                except Exception as exc:  # recorded, not hidden: a failed run counts as GQ = inf, no matches
+                    runs.append({"GQ": float("inf"), "TP": 0, "FP": 0, "TPR": 0.0, "FPR": 0.0, "error": str(exc)})
+                    secs.append(time.perf_counter() - t)
+                    continue
+                secs.append(time.perf_counter() - t)
+                if isinstance(res, tuple):
+                    models, matches = res
+                else:
+                    models, matches = res.models, res.matches
+                    timings.append(res.timings)
+                runs.append(evaluate(models, matches, gt, f1, f2))
+            gqs = [r["GQ"] for r in runs]
+            row = {**{f"GQ_{k}": v for k, v in summarize(gqs).items()},
+                   "TP": float(np.mean([r["TP"] for r in runs])), "FP": float(np.mean([r["FP"] for r in runs])),
+                   "TPR": float(np.mean([r["TPR"] for r in runs])), "FPR": float(np.mean([r["FPR"] for r in runs])),
+                   "seconds_mean": float(np.mean(secs)), "n_runs": len(runs),
+                   "n_errors": sum("error" in r for r in runs)}
+            if timings:
+                row["timings_mean"] = {k: float(np.mean([t[k] for t in timings])) for k in timings[0]}
+            rec["methods"][name] = row
+            print(f"  {name:16s} GQ med {row['GQ_median']:.4f} mean {row['GQ_mean']:.4f} var {row['GQ_variance']:.2e} "
+                  f"TP {row['TP']:.1f} FP {row['FP']:.2f} TPR {row['TPR']:.3f} FPR {row['FPR']:.2e} "
+                  f"{row['seconds_mean']:.2f}s/run", flush=True)
+        out["pairs"][str(n)] = rec
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(out, indent=1, default=float))
+    out["paper"] = PAPER
+    Path(args.out).write_text(json.dumps(out, indent=1, default=float))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
