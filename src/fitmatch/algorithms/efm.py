@@ -38,7 +38,7 @@ Examples
 >>> import numpy as np
 >>> from fitmatch.algorithms.efm import efm, synthetic_pair
 >>> f1, f2, H, gt = synthetic_pair(n=120, seed=0)
->>> res = efm(f1, f2, threshold=2.0, seed=0, variant="efm1", n_proposals=50)
+>>> res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm1", n_proposals=50)
 >>> len(res.models), len(res.matches) >= 100
 (1, True)
 >>> e = [s["energy"] for s in res.energy_trace]
@@ -347,7 +347,7 @@ def _check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 20.0, smoothness: float = 2.0,
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 100.0, smoothness: float = 0.5,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
@@ -362,9 +362,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
     threshold : float, default 2.0
         ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
         error ``||Hp - q|| + ||H^-1 q - p||``.
-    label_cost : float, default 20.0
-        ``β``, the cost of each model used (in the units of D, pixels).
-    smoothness : float, default 2.0
+    label_cost : float, default 100.0
+        ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if
+        it saves more than β against sending its matches to the outlier model, i.e. roughly
+        ``2 β / T`` matches (100 at T = 2). Lower values let E1 split one plane into several
+        near-identical models that pick up near-miss false matches (measured in docs/efm.md);
+        lower it for scenes with small planes.
+    smoothness : float, default 0.5
         ``λ``, the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
         ``efm2``, ``ef``).
     seed : int, default 0

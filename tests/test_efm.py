@@ -1,0 +1,134 @@
+"""EFM1 / EFM2 / EF / noinit on synthetic pairs with a known homography."""
+
+import numpy as np
+import pytest
+
+from fitmatch.algorithms.efm import _Problem, _State, _triplets, efm, synthetic_pair
+from fitmatch.errors import InputError
+from fitmatch.evaluation.ground_truth import ground_truth
+from fitmatch.evaluation.roc import gq_per_model, roc_attributes
+from fitmatch.features import Features
+
+
+@pytest.fixture(scope="module")
+def easy():
+    # repeated texture: 40 inliers share a descriptor, so the ratio test drops them
+    return synthetic_pair(n=250, seed=0, repeated=40, noise=0.25)
+
+
+def _monotone(trace):
+    seg = []
+    for s in trace:
+        if s["step"] == "E2 of EFM1 result":
+            seg = []
+        seg.append(s["energy"])
+    return all(b <= a + 1e-9 * max(1, abs(a)) for a, b in zip(seg, seg[1:]))
+
+
+@pytest.mark.parametrize("variant", ["efm1", "efm2"])
+def test_efm_recovers_ground_truth(easy, variant):
+    f1, f2, H, planted = easy
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant=variant, n_proposals=100)
+    gt = ground_truth(f1, f2, [H], threshold=2.0, n_restarts=2)
+    roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
+    assert roc.TPR >= 0.97 and roc.FP <= 3
+    assert len(res.models) == 1 and np.all(res.labels == 0)
+    assert gq_per_model(res.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)[0] < 1.02
+    assert _monotone(res.energy_trace)
+    # EFM finds the repeated-texture matches the SBR matching misses
+    assert len(res.matches) > len(res.initial_matches)
+
+
+def test_energy_bookkeeping_matches_the_assignment_engine(easy):
+    """E1 computed by efm equals energy (7) as the GAP engine reports it for the same models."""
+    from fitmatch.assignment import ls_gap
+
+    f1, f2, H, _ = easy
+    P = _Problem(f1, f2, 2.0, 40.0, 0.5, 0)
+    models = [H, H @ np.array([[1, 0, 3.0], [0, 1, 0], [0, 0, 1]])]
+    li, ri, mi, c = _triplets(P.candidates(models))
+    r = ls_gap(P.n1, P.n2, li, ri, mi, c, 2.0, 40.0, n_models=2)
+    s = _State(np.asarray(r.match_left), np.where(r.match_left >= 0, r.match_model, -1), models)
+    assert P.energy(s, smooth=False)["energy"] == pytest.approx(r.energy, rel=1e-9)
+
+
+def test_ef_and_noinit(easy):
+    f1, f2, H, planted = easy
+    ef = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="ef", n_proposals=100)
+    full = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm2", n_proposals=100)
+    assert len(ef.matches) <= len(ef.initial_matches)  # EF only keeps SBR matches
+    assert len(full.matches) > len(ef.matches)
+    ni = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="noinit", n_proposals=150)
+    roc = roc_attributes(ni.matches, planted, len(f1), len(f2))
+    assert roc.TPR > 0.9 and _monotone(ni.energy_trace)
+    assert len(ni.initial_matches) == 0
+
+
+def test_two_planes_efm2():
+    Ha = np.array([[1.0, 0.0, 10.0], [0.0, 1.0, 5.0], [0.0, 0.0, 1.0]])
+    Hb = np.array([[0.9, 0.1, 300.0], [0.0, 1.1, -20.0], [0.0, 0.0, 1.0]])
+    fa, fb, _, ga = synthetic_pair(n=150, seed=5, H=Ha, size=300, n_outliers_left=10, n_outliers_right=10)
+    fc, fd, _, gb = synthetic_pair(n=150, seed=6, H=Hb, size=300, n_outliers_left=10, n_outliers_right=10)
+    sh = np.array([[1, 0, 400.0], [0, 1, 0], [0, 0, 1]])
+    from fitmatch.geometry.homography import apply_homography
+
+    f1 = Features(np.vstack([fa.xy, apply_homography(sh, fc.xy)]), np.vstack([fa.descriptors, fc.descriptors]))
+    f2 = Features(np.vstack([fb.xy, fd.xy]), np.vstack([fb.descriptors, fd.descriptors]))
+    planted = np.vstack([ga, gb + [len(fa), len(fb)]])
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=1, variant="efm2", n_proposals=200)
+    roc = roc_attributes(res.matches, planted, len(f1), len(f2))
+    assert len(res.models) == 2 and roc.TPR >= 0.95 and roc.FP <= 5
+    # labels split along the planes
+    lab_a = res.labels[res.matches[:, 0] < len(fa)]
+    lab_b = res.labels[res.matches[:, 0] >= len(fa)]
+    assert len(np.unique(lab_a)) == 1 and len(np.unique(lab_b)) == 1 and lab_a[0] != lab_b[0]
+
+
+def test_reproducible_and_inputs_untouched(easy):
+    f1, f2, _, _ = easy
+    xy, d = f1.xy.copy(), f1.descriptors.copy()
+    a = efm(f1, f2, label_cost=40.0, seed=3, variant="efm1", n_proposals=60)
+    b = efm(f1, f2, label_cost=40.0, seed=3, variant="efm1", n_proposals=60)
+    assert np.array_equal(a.matches, b.matches) and a.energy == b.energy
+    assert np.array_equal(f1.xy, xy) and np.array_equal(f1.descriptors, d)
+
+
+def test_bad_input(easy):
+    f1, f2, _, _ = easy
+    with pytest.raises(InputError, match="threshold"):
+        efm(f1, f2, threshold=0.0)
+    with pytest.raises(InputError, match="threshold"):
+        efm(f1, f2, threshold=-1.0)
+    with pytest.raises(InputError, match="descriptor sizes"):
+        efm(f1, Features(f2.xy, f2.descriptors[:, :16]))
+    with pytest.raises(InputError, match="at least"):
+        efm(Features(f1.xy[:3], f1.descriptors[:3]), f2)
+    with pytest.raises(InputError, match="variant"):
+        efm(f1, f2, variant="efm3")
+    with pytest.raises(InputError, match="Features"):
+        efm(f1.xy, f2)
+    # no usable initial matching: clear error, no fallback
+    rng = np.random.default_rng(0)
+    d = np.abs(rng.normal(size=(20, 8))).astype(np.float32)
+    d1, d2 = d.copy(), d.copy()
+    d1[:, 4:] = 0
+    d2[:, :4] = 0  # every pair orthogonal: Q = inf for all, no pair can be matched
+    d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    g = Features(rng.uniform(0, 100, (20, 2)), d1)
+    h = Features(rng.uniform(0, 100, (20, 2)), d2)
+    with pytest.raises(InputError, match="SBR"):
+        efm(g, h, variant="efm1")
+
+
+def test_detect_rejects_unreadable_and_empty(tmp_path):
+    from fitmatch.features import detect
+
+    with pytest.raises(InputError):
+        detect(tmp_path / "missing.png")
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not an image")
+    with pytest.raises(InputError):
+        detect(bad)
+    with pytest.raises(InputError):
+        detect(np.zeros((0, 0), np.uint8))
