@@ -1,0 +1,82 @@
+"""``fitmatch match``: joint fitting & matching (EFM) of two images."""
+
+from __future__ import annotations
+
+import time
+
+import click
+
+from fitmatch.cli.common import write_json
+
+
+@click.command()
+@click.argument("img1", type=click.Path(dir_okay=False))
+@click.argument("img2", type=click.Path(dir_okay=False))
+@click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True)
+@click.option("--threshold", type=float, default=2.0, show_default=True,
+              help="T: outlier cost / largest symmetric transfer error (pixels).")
+@click.option("--label-cost", type=float, default=100.0, show_default=True, help="beta: cost per model.")
+@click.option("--smoothness", type=float, default=0.5, show_default=True, help="lambda: Potts weight (E2).")
+@click.option("--sbr", type=float, default=0.8, show_default=True, help="Ratio of the initial SIFT matching.")
+@click.option("--proposals", "n_proposals", type=int, default=300, show_default=True)
+@click.option("--max-features", type=int, default=8000, show_default=True,
+              help="Keep at most this many strongest SIFT features per image (0: all).")
+@click.option("--max-candidates", type=int, default=0, show_default=True,
+              help="Candidate right features per left feature and model (0: all with D < T).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--json", "json_out", type=str, default=None, help="Write the result as JSON here ('-': stdout).")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG of the matches by model.")
+@click.option("--quiet", is_flag=True, help="No progress lines.")
+def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
+          seed, json_out, plot, quiet):
+    """Detect SIFT in IMG1 and IMG2 and jointly fit homographies and match features (EFM).
+
+    Example: fitmatch match img1.png img2.png --variant efm2 --json out.json --plot out.png
+    """
+    from fitmatch.algorithms.efm import efm
+    from fitmatch.errors import InputError
+    from fitmatch.features import detect
+
+    def say(msg):
+        if not quiet:
+            click.echo(msg, err=True)
+
+    if not threshold > 0:
+        raise click.BadParameter(f"must be > 0, got {threshold}", param_hint="--threshold")
+    t0 = time.perf_counter()
+    try:
+        f1 = detect(img1, max_features)
+        f2 = detect(img2, max_features)
+    except InputError as exc:
+        raise click.UsageError(str(exc)) from exc
+    t_feat = time.perf_counter() - t0
+    say(f"features: {len(f1)} / {len(f2)} ({t_feat:.1f} s)")
+
+    def progress(s):
+        say(f"  [{s['seconds']:6.1f} s] {s['step']:<22s} energy {s['energy']:12.2f}  models {s['n_models']:3d}  "
+            f"matches {s['n_matches']:6d}")
+
+    try:
+        res = efm(f1, f2, threshold=threshold, label_cost=label_cost, smoothness=smoothness, seed=seed,
+                  variant=variant, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
+                  progress=progress)
+    except InputError as exc:
+        raise click.UsageError(str(exc)) from exc
+    counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
+    click.echo(f"{variant}: {len(res.matches)} matches, {len(res.models)} homographies {counts}, "
+               f"energy {res.energy:.2f}, {time.perf_counter() - t0:.1f} s")
+    if json_out is not None:
+        write_json({"variant": variant, "image_1": img1, "image_2": img2, "n_features": [len(f1), len(f2)],
+                    "parameters": {"threshold": threshold, "label_cost": label_cost, "smoothness": smoothness,
+                                   "sbr": sbr, "n_proposals": n_proposals, "max_features": max_features,
+                                   "max_candidates": max_candidates, "seed": seed},
+                    "models": res.models, "matches": res.matches, "labels": res.labels,
+                    "xy1": f1.xy[res.matches[:, 0]], "xy2": f2.xy[res.matches[:, 1]],
+                    "energy": res.energy, "energy_trace": res.energy_trace,
+                    "timings": {"features": t_feat, **res.timings}}, json_out)
+    if plot is not None:
+        from fitmatch.plotting.efm import plot_matches
+
+        plot_matches(img1, img2, f1.xy, f2.xy, res.matches, res.labels,
+                     title=f"{variant}: {len(res.matches)} matches, {len(res.models)} models", out=plot)
+        say(f"wrote {plot}")
