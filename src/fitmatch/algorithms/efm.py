@@ -347,7 +347,7 @@ def _check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 100.0, smoothness: float = 0.5,
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
@@ -362,14 +362,16 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
     threshold : float, default 2.0
         ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
         error ``||Hp - q|| + ||H^-1 q - p||``.
-    label_cost : float, default 100.0
-        ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if
-        it saves more than β against sending its matches to the outlier model, i.e. roughly
-        ``2 β / T`` matches (100 at T = 2). Lower values let E1 split one plane into several
+    label_cost : float, optional
+        ``β``, the cost of each model used (in the units of D, pixels); default
+        ``T · min(|F_l|, |F_r|) / 50`` (109 on Graffiti at T = 2). A model is kept only if it saves
+        more than β against sending its matches to the outlier model, i.e. roughly ``2 β / T``
+        matches: 4 % of the smaller feature set with the default (the gain of spurious split models
+        grows with the number of features too). Lower values let E1 split one plane into several
         near-identical models that pick up near-miss false matches (measured in docs/efm.md);
         lower it for scenes with small planes.
-    smoothness : float, default 0.5
-        ``λ``, the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
+    smoothness : float, optional
+        ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
         ``efm2``, ``ef``).
     seed : int, default 0
         Seeds every random choice; equal seeds give equal results.
@@ -408,8 +410,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float = 
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
     T = positive_float(threshold, "threshold")
-    beta = positive_float(label_cost, "label_cost", allow_zero=True)
-    lam = positive_float(smoothness, "smoothness", allow_zero=True)
+    beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)
+    lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
     if variant not in VARIANTS:
         raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
     if not (isinstance(sbr, float | int) and 0 < sbr <= 1):

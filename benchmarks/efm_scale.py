@@ -1,0 +1,134 @@
+"""EFM on large real photographs: time split and peak memory against the number of SIFT
+features, and accuracy on the CMP hand-checked points next to OpenCV USAC_MAGSAC.
+
+Part A (scaling): one CMP pair (default BostonLib), SIFT with contrast threshold 0.01 capped at
+1k, 2k, 5k, 10k, 20k, 35k strongest features per image; one EFM (efm2, defaults) run per cap in
+its own subprocess (peak RSS = ru_maxrss of that process).
+Part B (accuracy): every CMP pair at the CLI's default cap (8000), EFM vs USAC_MAGSAC on the SBR 0.8
+matches of the same features: transfer error ||H a - b|| (px) on the hand-checked points.
+
+    PYTHONPATH=src python benchmarks/efm_scale.py [--caps 1000 2000 ...] [--pairs ...] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def one_run(pair_name, cap, contrast, seed=0):
+    import cv2
+
+    from fitmatch.algorithms.efm import efm
+    from fitmatch.datasets.image_pairs import cmp_homogr
+    from fitmatch.features import detect, match_ratio
+    from fitmatch.geometry.homography import apply_homography
+
+    pair = cmp_homogr(pair_name)
+    t = time.perf_counter()
+    f1 = detect(pair.image_a, cap, contrast_threshold=contrast)
+    f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
+    t_feat = time.perf_counter() - t
+    t = time.perf_counter()
+    res = efm(f1, f2, seed=seed, variant="efm2")
+    t_efm = time.perf_counter() - t
+    a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
+
+    def err(H):
+        return np.linalg.norm(apply_homography(H, a) - b, axis=1)
+
+    out = {"pair": pair_name, "cap": cap, "n_features": [len(f1), len(f2)], "seconds_features": t_feat,
+           "seconds_efm": t_efm, "timings": res.timings, "n_matches": len(res.matches),
+           "n_models": len(res.models), "n_initial_matches": len(res.initial_matches)}
+    if res.models:
+        main = int(np.argmax(np.bincount(res.labels)))
+        e = err(res.models[main])
+        out["efm_error_mean"], out["efm_error_max"] = float(e.mean()), float(e.max())
+    else:
+        out["efm_error_mean"] = out["efm_error_max"] = float("inf")
+    t = time.perf_counter()
+    m = match_ratio(f1, f2, 0.8)
+    cv2.setRNGSeed(seed)
+    H, mask = cv2.findHomography(f1.xy[m[:, 0]], f2.xy[m[:, 1]], cv2.USAC_MAGSAC, 2.0) if len(m) >= 4 else (None, None)
+    out["seconds_magsac"] = time.perf_counter() - t
+    if H is not None:
+        e = err(H)
+        out["magsac_error_mean"], out["magsac_error_max"] = float(e.mean()), float(e.max())
+        out["magsac_inliers"] = int(mask.sum())
+    else:
+        out["magsac_error_mean"] = out["magsac_error_max"] = float("inf")
+    e = err(pair.H)
+    out["reference_H_error_mean"] = float(e.mean())
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--one", nargs=3, metavar=("PAIR", "CAP", "CONTRAST"))
+    ap.add_argument("--scale-pair", default="BostonLib")
+    ap.add_argument("--caps", type=int, nargs="*", default=[1000, 2000, 5000, 10000, 20000, 35000])
+    ap.add_argument("--pairs", nargs="*", default=["Boston", "BostonLib", "BruggeSquare", "BruggeTower",
+                                                   "LePoint1", "LePoint3", "boat", "graf"])
+    ap.add_argument("--skip-scale", action="store_true")
+    ap.add_argument("--skip-pairs", action="store_true")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default="benchmarks/results/efm_scale.json")
+    args = ap.parse_args(argv)
+    if args.one:
+        print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]))))
+        return
+    if args.quick:
+        args.caps, args.pairs = [1000, 2000], ["LePoint3", "graf"]
+
+    def sub(pair, cap, contrast):
+        cmd = [sys.executable, __file__, "--one", pair, str(cap), str(contrast)]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            return {"pair": pair, "cap": cap, "error": r.stderr.strip().splitlines()[-1] if r.stderr else "failed"}
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    out = {"command": " ".join(sys.argv), "scale": [], "pairs": []}
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not args.skip_scale:
+        print(f"scaling on {args.scale_pair} (contrast 0.01)")
+        print(f"{'cap':>6} {'|F_l|':>6} {'|F_r|':>6} {'feat s':>7} {'EFM s':>7} {'pearl':>6} {'cand':>6} {'assign':>6} "
+              f"{'match0':>6} {'RSS MB':>7} {'#m':>5} {'err EFM':>8} {'err MAGSAC':>10}", flush=True)
+        for cap in args.caps:
+            r = sub(args.scale_pair, cap, 0.01)
+            out["scale"].append(r)
+            path.write_text(json.dumps(out, indent=1, default=float))
+            if "error" in r:
+                print(f"{cap:>6} failed: {r['error']}", flush=True)
+                continue
+            t = r["timings"]
+            print(f"{cap:>6} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_features']:7.1f} "
+                  f"{r['seconds_efm']:7.1f} {t['pearl']:6.1f} {t['candidates']:6.1f} {t['assignment']:6.1f} "
+                  f"{t['initial_matching']:6.1f} {r['peak_rss_mb']:7.0f} {r['n_matches']:5d} "
+                  f"{r['efm_error_mean']:8.2f} {r['magsac_error_mean']:10.2f}", flush=True)
+    if not args.skip_pairs:
+        print("CMP pairs, cap 8000 (contrast 0.04): transfer error on hand-checked points, px (mean / max)")
+        for name in args.pairs:
+            r = sub(name, 8000, 0.04)
+            out["pairs"].append(r)
+            path.write_text(json.dumps(out, indent=1, default=float))
+            if "error" in r:
+                print(f"{name:12s} failed: {r['error']}", flush=True)
+                continue
+            print(f"{name:12s} |F| {r['n_features']} EFM {r['efm_error_mean']:.2f} / {r['efm_error_max']:.2f} "
+                  f"({r['n_matches']} matches, {r['n_models']} models, {r['seconds_efm']:.1f}s)  MAGSAC "
+                  f"{r['magsac_error_mean']:.2f} / {r['magsac_error_max']:.2f}  ref H {r['reference_H_error_mean']:.2f}",
+                  flush=True)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
