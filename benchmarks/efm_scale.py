@@ -80,6 +80,7 @@ def main(argv=None):
     ap.add_argument("--skip-scale", action="store_true")
     ap.add_argument("--skip-pairs", action="store_true")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds allowed per EFM subprocess")
     ap.add_argument("--out", default="benchmarks/results/efm_scale.json")
     args = ap.parse_args(argv)
     if args.one:
@@ -90,7 +91,10 @@ def main(argv=None):
 
     def sub(pair, cap, contrast):
         cmd = [sys.executable, __file__, "--one", pair, str(cap), str(contrast)]
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+        except subprocess.TimeoutExpired:
+            return {"pair": pair, "cap": cap, "error": f"did not finish within {args.timeout} s"}
         if r.returncode != 0:
             return {"pair": pair, "cap": cap, "error": r.stderr.strip().splitlines()[-1] if r.stderr else "failed"}
         return json.loads(r.stdout.strip().splitlines()[-1])

@@ -191,3 +191,53 @@ def best_model_costs(per_model, n_models: int | None = None):
     li, ri, c, m = li[order], ri[order], c[order], m[order]
     first = np.r_[True, (np.diff(li) != 0) | (np.diff(ri) != 0)]
     return li[first], ri[first], c[first], m[first]
+
+
+def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: int = 30, tree2=None):
+    """Alternate the optimal one-model matching (balanced assignment with dummies and the outlier
+    model at ``threshold``, :class:`fitmatch.assignment.SparseAssignment`) and an STE refit of the
+    model on its matches, until the assignment objective stops decreasing.
+
+    This is the section-4 ground-truth iteration, and block coordinate descent on E1 with one model.
+
+    Returns
+    -------
+    objective : float
+        Lowest balanced assignment cost reached.
+    H : ndarray (3, 3)
+        The model that gives it.
+    left, right : ndarray of int
+        Its matching.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> xy = np.array([[0., 0.], [50., 0.], [0., 50.], [50., 50.], [25., 10.]])
+    >>> d = np.eye(5)
+    >>> obj, H, l, r = single_model_refine(np.eye(3), xy, xy + [0.4, 0.], d, d, 2.0)
+    >>> l.tolist() == r.tolist() == [0, 1, 2, 3, 4]
+    True
+    """
+    from fitmatch.assignment import SparseAssignment
+    from fitmatch.geometry.ste_refine import refine_homography_ste
+
+    if tree2 is None:
+        tree2 = cKDTree(xy2)
+    H = np.asarray(H0, np.float64)
+    best = None
+    for _ in range(max_iterations):
+        li, ri, c = model_candidates(H, xy1, xy2, desc1, desc2, threshold, tree2=tree2)
+        a = SparseAssignment(len(xy1), len(xy2), li, ri, c, outlier_cost=threshold)
+        obj = float(a.solve())
+        if best is not None and obj >= best[0] - 1e-9 * max(1.0, abs(best[0])):
+            break
+        ml = np.asarray(a.match_left)
+        p = np.flatnonzero(ml >= 0)
+        best = (obj, H, p, ml[p])
+        if len(p) < 4:
+            break
+        H_new = refine_homography_ste(H, xy1[p], xy2[ml[p]])
+        if H_new is H:
+            break
+        H = H_new
+    return best

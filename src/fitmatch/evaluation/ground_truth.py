@@ -31,12 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from fitmatch.algorithms.efm_candidates import model_candidates
+from fitmatch.algorithms.efm_candidates import single_model_refine
 from fitmatch.errors import InputError
 from fitmatch.geometry.homography import apply_homography, dlt_homography
-from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.validation import positive_float, positive_int
 
 
@@ -77,27 +75,7 @@ def _perturbed_start(H: np.ndarray, xy1: np.ndarray, sigma: float, rng) -> np.nd
 
 
 def _solve_region(H0, xy1, xy2, d1, d2, T, max_iterations):
-    from fitmatch.assignment import SparseAssignment
-
-    tree2 = cKDTree(xy2)
-    H = H0
-    best = None
-    for _ in range(max_iterations):
-        li, ri, c = model_candidates(H, xy1, xy2, d1, d2, T, tree2=tree2)
-        a = SparseAssignment(len(xy1), len(xy2), li, ri, c, outlier_cost=T)
-        obj = float(a.solve())
-        if best is not None and obj >= best[0] - 1e-9 * max(1.0, abs(best[0])):
-            break
-        ml = np.asarray(a.match_left)
-        p = np.flatnonzero(ml >= 0)
-        best = (obj, H, p, ml[p])
-        if len(p) < 4:
-            break
-        H_new = refine_homography_ste(H, xy1[p], xy2[ml[p]])
-        if H_new is H:
-            break
-        H = H_new
-    return best
+    return single_model_refine(H0, xy1, xy2, d1, d2, T, max_iterations)
 
 
 def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n_restarts: int = 5,
