@@ -132,3 +132,24 @@ def test_detect_rejects_unreadable_and_empty(tmp_path):
         detect(bad)
     with pytest.raises(InputError):
         detect(np.zeros((0, 0), np.uint8))
+
+
+def test_cli_match_smoke(data_dir, tmp_path):
+    """Real-data smoke test of ``fitmatch match`` (Graffiti 1 -> 2, 800 features)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from fitmatch.cli import main
+
+    d = data_dir / "oxford_graf"
+    out, png = tmp_path / "out.json", tmp_path / "out.png"
+    r = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--max-features", "800",
+                                  "--proposals", "100", "--json", str(out), "--plot", str(png)])
+    assert r.exit_code == 0, r.output
+    j = json.loads(out.read_text())
+    assert len(j["matches"]) > 100 and len(j["models"]) >= 1 and png.stat().st_size > 0
+    bad = CliRunner().invoke(main, ["match", str(tmp_path / "nope.png"), str(d / "img2.png")])
+    assert bad.exit_code != 0 and "does not exist" in bad.output
+    bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--threshold", "0"])
+    assert bad.exit_code != 0 and "threshold" in bad.output
