@@ -163,11 +163,13 @@ def test_recycling_sequences_match_cold_solves():
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0, 0.6))
         pairs = as_pairs(li, ri, c)
         a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a.eager = bool(trial % 2)      # re-augment inside each update, or all at solve()
         a.solve()
         for step in range(50):
             for _ in range(int(rng.integers(1, 4))):   # 1-3 updates between solves
                 _random_update(rng, a, pairs, nl, nr, T)
-            cost = a.solve()
+            cost = a.solve(fallback=False)          # pure recycling, never a cold restart
+            assert not a.last_stats["cold"]
             assert a.dual_violation() <= 1e-9
             a._check_invariants()
             assert cost == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (trial, step)
@@ -186,6 +188,7 @@ def test_recycling_larger_instance_matches_cold():
     a.solve()
     pairs = as_pairs(li, ri, c)
     for step in range(40):
+        a.eager = step % 4 < 2
         rows = rng.choice(nl, size=int(rng.integers(1, 30)), replace=False)
         for p in rows:
             qs = rng.choice(nr, size=int(rng.integers(0, 25)), replace=False)
@@ -194,11 +197,13 @@ def test_recycling_larger_instance_matches_cold():
             for key in [k for k in pairs if k[0] == p]:
                 del pairs[key]
             pairs.update({(int(p), int(q)): float(v) for q, v in zip(qs, cs)})
-        got = a.solve()
+        got = a.solve(fallback=bool(step % 2))
+        assert a.last_stats["cold"] == a.last_stats["fallback"]
+        a._check_invariants()
         keys = np.array(list(pairs.keys()))
         cold = SparseAssignment(nl, nr, keys[:, 0], keys[:, 1], list(pairs.values()), outlier_cost=T)
         assert got == pytest.approx(cold.solve(), abs=1e-8)
-        assert a.last_stats["sources"] <= len(rows)
+        assert a.last_stats["sources"] <= len(rows) or a.last_stats["fallback"]
 
 
 def test_update_many_equals_sequential_updates():
