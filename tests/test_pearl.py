@@ -120,6 +120,10 @@ def test_bad_input():
         pearl(src, dst, initial_models=[np.eye(2)])
     with pytest.raises(InputError, match="neighbors"):
         pearl(src, dst, neighbors=[[0, 99]])
+    with pytest.raises(InputError, match="seed"):
+        pearl(src, dst, seed=-5)
+    with pytest.raises(InputError, match="n_proposals is 0"):
+        pearl(src, dst, n_proposals=0)
 
 
 def test_transfer_cost_matrix_matches_geometry_helper():
@@ -135,3 +139,58 @@ def test_transfer_cost_matrix_matches_geometry_helper():
         np.testing.assert_allclose(D[:, k], np.minimum(symmetric_transfer_error(Hs[k], src, dst), 1e9), rtol=1e-10)
     assert np.all(D[:, 7] == 1e9)
     assert np.all(transfer_cost_matrix(Hs, src, dst, cap=30.0) <= 30.0)
+
+
+def test_misclassification_equals_brute_force_matching():
+    import itertools
+
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        n = int(rng.integers(1, 30))
+        pred = rng.integers(-1, 3, n)
+        truth = rng.integers(0, 4, n)
+        pu, tu = np.unique(pred), np.unique(truth)
+        C = [[int(np.sum((pred == a) & (truth == b))) for b in tu] for a in pu]
+        if len(pu) > len(tu):  # enumerate injections of the smaller side into the larger
+            C = [list(col) for col in zip(*C)]
+        rows, cols = len(C), len(C[0])
+        best = max(sum(C[i][j] for i, j in zip(range(rows), perm))
+                   for perm in itertools.permutations(range(cols), rows))
+        assert misclassification(pred, truth) == pytest.approx(1 - best / n)
+    with pytest.raises(InputError):
+        misclassification([0, 1], [0])
+    with pytest.raises(InputError):
+        misclassification([0.5, 1.0], [0, 1])
+
+
+def test_cli_fit_homographies(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from fitmatch.cli import main
+
+    src, dst, truth, _ = planted_scene(3, n_planes=2, per_plane=40, n_out=20)
+    f = tmp_path / "m.txt"
+    np.savetxt(f, np.c_[src, dst])
+    out = tmp_path / "r.json"
+    png = tmp_path / "r.png"
+    r = CliRunner().invoke(main, ["fit", "homographies", str(f), "--threshold", "6", "--label-cost", "60",
+                                  "--smoothness", "0.5", "--proposals", "60", "--json", str(out), "--plot", str(png)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert len(data["models"]) == 2 and len(data["labels"]) == len(src)
+    assert misclassification(np.array(data["labels"]), truth) <= 0.05
+    assert png.stat().st_size > 1000
+    r = CliRunner().invoke(main, ["fit", "homographies", str(f), "--threshold", "0"])
+    assert r.exit_code != 0 and "threshold" in r.output
+
+
+def test_adelaide_smoke(data_dir):
+    """One AdelaideRMF scene with the documented defaults (full evaluation: benchmarks/adelaide_pearl.py)."""
+    from fitmatch.datasets.image_pairs import adelaide
+
+    pair = adelaide("nese")
+    res = pearl(pair.matches[:, :2], pair.matches[:, 2:], seed=0)
+    assert len(res.models) == 2  # two planes in the ground truth
+    assert misclassification(res.labels, pair.labels) < 0.05
