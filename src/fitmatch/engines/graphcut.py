@@ -120,7 +120,11 @@ def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.n
 
 
 def _reach_ortools(n, tails, heads, icap, s, t):
-    from ortools.graph.python import max_flow
+    try:
+        from ortools.graph.python import max_flow
+    except ImportError as exc:
+        raise ImportError("backend='ortools' needs the optional package ortools: "
+                          "pip install 'fitmatch[ortools]'") from exc
 
     smf = max_flow.SimpleMaxFlow()
     source_side = np.zeros(n, dtype=bool)
