@@ -1,0 +1,308 @@
+"""Structure from motion with known rotations (Yu et al. CVPR'11, Sec. 5.2) as linear rows.
+
+Cameras ``x ~ K_j (R_j X_i + t_j)`` with ``K_j`` and ``R_j`` known; unknowns are every 3-D
+point ``X_i`` and every camera translation ``t_j``. One datum is one observation
+``(point i, camera j, x, y)``. With ``K`` upper triangular and ``K[2, 2] = 1`` the depth is
+``d = r_j3 . X_i + t_j3`` and the pixel error along x is ``(k_1 . (R X + t) - x d) / d``, so the
+paper's linearised bound (the constraint after its eq. 17), written in pixels with the full K
+(skew included), is the two absolute-value pairs::
+
+    +-[(K R)_1 - x r_3] . X  +-  [k_1 - x e_3] . t  -  eps (r_3 . X + t_3)  <=  s
+    +-[(K R)_2 - y r_3] . X  +-  [k_2 - y e_3] . t  -  eps (r_3 . X + t_3)  <=  s
+
+plus the two depth rows of (17), ``d1 - (r_3 . X + t_3) <= s`` and ``(r_3 . X + t_3) - d2 <= s``,
+all six sharing the observation's slack ``s``. With ``s = 0`` they say exactly: the reprojection
+error ``max(|dx|, |dy|) <= eps`` and ``d1 <= depth <= d2``.
+
+Gauge: the problem is invariant to ``X -> X + c, t_j -> t_j - R_j c``; the translation of the
+gauge camera (by default camera 0) is fixed to ``t = 0``. The overall scale is fixed by the
+depth range (only the ratio ``d2 / d1`` matters for feasibility).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from fitmatch.errors import InputError
+from fitmatch.problems.base import LinearResidualProblem, ResidualRows
+from fitmatch.validation import as_float_array, positive_float
+
+__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "check_cameras", "check_observations", "DEPTH_RTOL"]
+
+#: relative tolerance on the depth range when classifying a model's observations
+#: (an LP solution meets its rows to ~1e-7 absolute): depth in [d1 - tol d2, d2 (1 + tol)].
+DEPTH_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class SfMModel:
+    """A known-rotation reconstruction.
+
+    Attributes
+    ----------
+    points : ndarray (P, 3)
+        3-D points in the caller's point order (NaN for points without observations).
+    translations : ndarray (C, 3)
+        Camera translations (``x ~ K (R X + t)``); the gauge camera's is 0.
+    errors : ndarray (M,)
+        Reprojection error ``max(|dx|, |dy|)`` in pixels of every observation (all of them,
+        in the caller's order, whether inlier or not).
+    depths : ndarray (M,)
+        ``(R X + t)[2]`` of every observation.
+    """
+
+    points: np.ndarray
+    translations: np.ndarray
+    errors: np.ndarray
+    depths: np.ndarray
+
+
+def to_gauge(points, translations, R, gauge: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The same scene moved so that camera ``gauge`` has ``t = 0``: ``X + c``, ``t_j - R_j c``
+    with ``c = R_g^T t_g`` (projections and depths unchanged).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X, t = to_gauge(np.zeros((1, 3)), np.array([[0., 0., 5.], [1., 0., 5.]]), np.stack([np.eye(3)] * 2))
+    >>> X.tolist(), t.tolist()
+    ([[0.0, 0.0, 5.0]], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    """
+    X = np.array(points, dtype=np.float64)
+    T = np.array(translations, dtype=np.float64)
+    c = R[gauge].T @ T[gauge]
+    return X + c, T - np.einsum("cij,j->ci", np.asarray(R, float), c)
+
+
+def check_cameras(K, R, *, name_K: str = "K", name_R: str = "R") -> tuple[np.ndarray, np.ndarray]:
+    """Validated copies of (C, 3, 3) calibrations (scaled to ``K[2, 2] = 1``) and rotations."""
+    K = as_float_array(K, name_K, ndim=3)
+    R = as_float_array(R, name_R, ndim=3)
+    if K.shape[1:] != (3, 3) or R.shape[1:] != (3, 3):
+        raise InputError(f"{name_K} and {name_R} must have shape (C, 3, 3), got {K.shape} and {R.shape}")
+    if K.shape[0] != R.shape[0] or K.shape[0] == 0:
+        raise InputError(f"{name_K} and {name_R} must hold the same number (>= 1) of cameras, "
+                         f"got {K.shape[0]} and {R.shape[0]}")
+    for j in range(K.shape[0]):
+        if np.any(K[j][np.tril_indices(3, -1)] != 0) or K[j, 2, 2] <= 0:
+            raise InputError(f"{name_K}[{j}] must be upper triangular with K[2, 2] > 0, got {K[j].tolist()}")
+        K[j] /= K[j, 2, 2]
+        if K[j, 0, 0] <= 0 or K[j, 1, 1] <= 0:
+            raise InputError(f"{name_K}[{j}] must have positive focal lengths, got {K[j].tolist()}")
+        err = np.abs(R[j] @ R[j].T - np.eye(3)).max()
+        if err > 1e-6 or np.linalg.det(R[j]) <= 0:
+            raise InputError(f"{name_R}[{j}] is not a rotation (|R R^T - I| = {err:.3g}, "
+                             f"det = {np.linalg.det(R[j]):.6g}): {R[j].tolist()}")
+    return K, R
+
+
+def check_observations(obs, n_cameras: int, n_points: int | None, name: str = "obs") -> tuple[np.ndarray, int]:
+    """Validated copy of (M, 4) observations ``(point, camera, x, y)`` and the number of points."""
+    obs = as_float_array(obs, name, shape=(None, 4))
+    if obs.shape[0] == 0:
+        raise InputError(f"{name} must hold at least one observation, got shape {obs.shape}")
+    idx = obs[:, :2]
+    bad = np.nonzero(np.any((idx != np.round(idx)) | (idx < 0), axis=1))[0]
+    if len(bad):
+        raise InputError(f"{name}[{bad[0]}] has point/camera index {obs[bad[0], :2].tolist()}: "
+                         "indices must be non-negative integers")
+    cam = obs[:, 1].astype(np.int64)
+    bad = np.nonzero(cam >= n_cameras)[0]
+    if len(bad):
+        raise InputError(f"{name}[{bad[0]}] names camera {cam[bad[0]]} but there are only {n_cameras} cameras")
+    pt = obs[:, 0].astype(np.int64)
+    if n_points is None:
+        n_points = int(pt.max()) + 1
+    else:
+        if isinstance(n_points, bool) or int(n_points) != n_points or n_points < 1:
+            raise InputError(f"n_points must be a positive integer, got {n_points!r}")
+        n_points = int(n_points)
+        bad = np.nonzero(pt >= n_points)[0]
+        if len(bad):
+            raise InputError(f"{name}[{bad[0]}] names point {pt[bad[0]]} but n_points = {n_points}")
+    empty = np.nonzero(np.bincount(cam, minlength=n_cameras) == 0)[0]
+    if len(empty):
+        raise InputError(f"camera {int(empty[0])} has no observations in {name} "
+                         f"({len(empty)} empty cameras); pass only cameras that are observed")
+    return obs, n_points
+
+
+class KnownRotationSfM(LinearResidualProblem):
+    """Known-rotation SfM: points and translations from pixels, one datum per observation.
+
+    Parameters
+    ----------
+    obs : array (M, 4)
+        Rows ``(point, camera, x, y)``, pixel coordinates; point/camera are 0-based integers.
+    K, R : arrays (C, 3, 3)
+        Upper-triangular calibrations (any ``K[2, 2] > 0``; scaled to 1) and rotations.
+    eps : float
+        Tolerance on ``max(|dx|, |dy|)`` in pixels.
+    depth : (float, float)
+        Depth range ``d1 < d2`` of every observed point, eq. (17); ``d1 > 0``.
+    n_points : int, optional
+        Number of points (default ``max(obs[:, 0]) + 1``); a point without observations gets
+        NaN coordinates in the model.
+    gauge : int
+        Camera whose translation is fixed to 0 (default 0).
+
+    Raises
+    ------
+    InputError
+        Malformed arrays, NaN/inf, an observation naming a missing camera or point, a
+        non-rotation ``R``, a camera without observations, an observed point seen fewer than
+        twice, ``eps <= 0`` or a bad depth range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.datasets.sfm import synthetic_scene
+    >>> scene, _ = synthetic_scene(3, 8, noise=0.0, seed=0)
+    >>> prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps=1.0, depth=(1.0, 20.0))
+    >>> prob.n_data, prob.n_vars, prob.rows().A.shape
+    (21, 30, (126, 30))
+    >>> X, t = to_gauge(scene.points, scene.t, scene.R, gauge=0)   # the truth with t_0 = 0
+    >>> model = prob.model_from_vector(prob.vector_from(X, t))
+    >>> bool(np.all(prob.residuals(model) <= 1e-9))
+    True
+    """
+
+    def __init__(self, obs, K, R, eps, depth=(0.1, 100.0), *, n_points: int | None = None, gauge: int = 0):
+        self.K, self.R = check_cameras(K, R)
+        C = self.K.shape[0]
+        self.obs, self.n_points = check_observations(obs, C, n_points)
+        self.eps = positive_float(eps, "eps")
+        try:
+            d1, d2 = (float(v) for v in depth)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"depth must be a pair (d1, d2), got {depth!r}") from exc
+        if not (np.isfinite(d1) and np.isfinite(d2) and 0 < d1 < d2):
+            raise InputError(f"depth must satisfy 0 < d1 < d2 < inf, got {depth!r}")
+        self.depth = (d1, d2)
+        if isinstance(gauge, bool) or int(gauge) != gauge or not 0 <= gauge < C:
+            raise InputError(f"gauge must be a camera index in [0, {C}), got {gauge!r}")
+        self.gauge = int(gauge)
+        self.n_cameras = C
+        self.point = self.obs[:, 0].astype(np.int64)
+        self.camera = self.obs[:, 1].astype(np.int64)
+        counts = np.bincount(self.point, minlength=self.n_points)
+        single = np.nonzero(counts == 1)[0]
+        if len(single):
+            raise InputError(f"point {int(single[0])} has only 1 observation in obs ({len(single)} such points); "
+                             "every observed point needs >= 2")
+        self._observed = counts > 0
+        # variable layout: 3 per observed point (in point order), then 3 per non-gauge camera
+        self.point_col = np.full(self.n_points, -1, np.int64)
+        self.point_col[self._observed] = 3 * np.arange(int(self._observed.sum()))
+        n_pt_vars = 3 * int(self._observed.sum())
+        self.cam_col = np.full(C, -1, np.int64)
+        others = np.array([j for j in range(C) if j != self.gauge], dtype=np.int64)
+        self.cam_col[others] = n_pt_vars + 3 * np.arange(len(others))
+        self.n_vars = n_pt_vars + 3 * len(others)
+        self.n_data = int(self.obs.shape[0])
+        self._rows = None
+
+    # ----------------------------------------------------------------- rows
+    def rows(self) -> ResidualRows:
+        if self._rows is None:
+            self._rows = self._build_rows()
+        return self._rows
+
+    def _build_rows(self) -> ResidualRows:
+        M = self.n_data
+        eps = self.eps
+        d1, d2 = self.depth
+        Kc = self.K[self.camera]          # (M, 3, 3)
+        Rc = self.R[self.camera]
+        Q = np.einsum("mij,mjk->mik", Kc, Rc)  # K R
+        r3 = Rc[:, 2, :]
+        x, y = self.obs[:, 2], self.obs[:, 3]
+        gx = Q[:, 0, :] - x[:, None] * r3      # X-coefficients of the x numerator
+        gy = Q[:, 1, :] - y[:, None] * r3
+        e3 = np.array([0.0, 0.0, 1.0])
+        hx = Kc[:, 0, :] - x[:, None] * e3     # t-coefficients
+        hy = Kc[:, 1, :] - y[:, None] * e3
+        # six rows per observation: +x, -x, +y, -y, depth >= d1, depth <= d2
+        AX = np.stack([gx - eps * r3, -gx - eps * r3, gy - eps * r3, -gy - eps * r3, -r3, r3], axis=1)
+        At = np.stack([hx - eps * e3, -hx - eps * e3, hy - eps * e3, -hy - eps * e3,
+                       np.broadcast_to(-e3, (M, 3)), np.broadcast_to(e3, (M, 3))], axis=1)  # (M, 6, 3)
+        b = np.tile(np.array([0.0, 0.0, 0.0, 0.0, -d1, d2]), M)
+        row = np.arange(6 * M).reshape(M, 6)
+        pc = self.point_col[self.point]
+        cc = self.cam_col[self.camera]
+        rX = np.repeat(row[:, :, None], 3, axis=2)
+        cX = np.broadcast_to((pc[:, None] + np.arange(3))[:, None, :], (M, 6, 3))
+        has_t = cc >= 0
+        rt = rX[has_t]
+        ct = np.broadcast_to((cc[has_t, None] + np.arange(3))[:, None, :], (int(has_t.sum()), 6, 3))
+        rows_ = np.concatenate([rX.ravel(), rt.ravel()])
+        cols_ = np.concatenate([cX.ravel(), ct.ravel()])
+        vals = np.concatenate([AX.ravel(), At[has_t].ravel()])
+        keep = vals != 0
+        A = sp.csr_matrix((vals[keep], (rows_[keep], cols_[keep])), shape=(6 * M, self.n_vars))
+        owner = np.repeat(np.arange(M, dtype=np.int64), 6)
+        return ResidualRows(A=A, b=b, owner=owner)
+
+    # ---------------------------------------------------------------- model
+    def vector_from(self, points, translations) -> np.ndarray:
+        """The solution vector ``w`` of given points (P, 3) and translations (C, 3).
+
+        The gauge camera's translation must be 0 (shift the scene first otherwise).
+        """
+        X = as_float_array(points, "points", shape=(self.n_points, 3), finite=False)
+        T = as_float_array(translations, "translations", shape=(self.n_cameras, 3))
+        if np.any(np.abs(T[self.gauge]) > 1e-12 * max(1.0, np.abs(T).max())):
+            raise InputError(f"translations[{self.gauge}] (the gauge camera) must be 0, got {T[self.gauge].tolist()}")
+        w = np.zeros(self.n_vars)
+        obs_pts = np.nonzero(self._observed)[0]
+        if not np.all(np.isfinite(X[obs_pts])):
+            raise InputError("points: observed points must be finite")
+        w[(self.point_col[obs_pts][:, None] + np.arange(3)).ravel()] = X[obs_pts].ravel()
+        others = np.nonzero(self.cam_col >= 0)[0]
+        w[(self.cam_col[others][:, None] + np.arange(3)).ravel()] = T[others].ravel()
+        return w
+
+    def model_from_vector(self, w: np.ndarray) -> SfMModel:
+        w = np.asarray(w, dtype=np.float64)
+        if w.shape != (self.n_vars,):
+            raise InputError(f"w must have shape ({self.n_vars},), got {w.shape}")
+        X = np.full((self.n_points, 3), np.nan)
+        obs_pts = np.nonzero(self._observed)[0]
+        X[obs_pts] = w[(self.point_col[obs_pts][:, None] + np.arange(3))]
+        T = np.zeros((self.n_cameras, 3))
+        others = np.nonzero(self.cam_col >= 0)[0]
+        T[others] = w[(self.cam_col[others][:, None] + np.arange(3))]
+        errors, depths = self.reprojection(X, T)
+        return SfMModel(points=X, translations=T, errors=errors, depths=depths)
+
+    def reprojection(self, points: np.ndarray, translations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-observation ``max(|dx|, |dy|)`` (px) and depth for given points and translations."""
+        cam = np.einsum("mij,mj->mi", self.R[self.camera], points[self.point]) + translations[self.camera]
+        h = np.einsum("mij,mj->mi", self.K[self.camera], cam)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = h[:, :2] / h[:, 2:3]
+            err = np.max(np.abs(uv - self.obs[:, 2:4]), axis=1)
+        err = np.where(np.isfinite(err), err, np.inf)
+        return err, cam[:, 2]
+
+    def residuals(self, model: SfMModel) -> np.ndarray:
+        """``model.errors``, with ``inf`` where the depth leaves ``[d1, d2]`` (rel. tol DEPTH_RTOL)."""
+        d1, d2 = self.depth
+        tol = DEPTH_RTOL * d2
+        ok = (model.depths >= d1 - tol) & (model.depths <= d2 + tol)
+        return np.where(ok, model.errors, np.inf)
+
+    def dependent_removals(self, alive: np.ndarray) -> np.ndarray:
+        """The last alive observation of every point left with exactly one."""
+        alive = np.asarray(alive, bool)
+        counts = np.bincount(self.point[alive], minlength=self.n_points)
+        lonely = counts == 1
+        return np.nonzero(alive & lonely[self.point])[0].astype(np.int64)
+
+    def removed_points(self, alive: np.ndarray) -> np.ndarray:
+        """Points (caller's indices) that had observations and have none left in ``alive``."""
+        counts = np.bincount(self.point[np.asarray(alive, bool)], minlength=self.n_points)
+        return np.nonzero(self._observed & (counts == 0))[0]

@@ -1,0 +1,183 @@
+"""L-infinity triangulation with fully known cameras as linear rows (one datum per observation).
+
+With a camera ``P`` (3x4, pixels, scaled so that ``|P[2, :3]| = 1`` and points in front have
+``P[2] . [X; 1] > 0``) the bound ``max(|dx|, |dy|) <= eps`` on an observation ``(x, y)`` is::
+
+    +-(p_1 - x p_3) . [X; 1] - eps p_3 . [X; 1] <= s,    +-(p_2 - y p_3) . [X; 1] - eps p_3 . [X; 1] <= s
+
+and the depth range ``d1 <= p_3 . [X; 1] <= d2`` gives two more rows on the same slack, exactly
+as in :mod:`fitmatch.problems.sfm` with the translations known. Several points can be
+triangulated at once (the LP is then block diagonal); each point needs >= 2 observations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from fitmatch.errors import InputError
+from fitmatch.problems.base import LinearResidualProblem, ResidualRows
+from fitmatch.problems.sfm import DEPTH_RTOL
+from fitmatch.validation import as_float_array, positive_float
+
+__all__ = ["Triangulation", "TriangulationModel"]
+
+
+@dataclass(frozen=True)
+class TriangulationModel:
+    """Triangulated point(s).
+
+    Attributes
+    ----------
+    points : ndarray (P, 3)
+        One row per point (P = 1 for a single-point problem); NaN for points without data.
+    errors : ndarray (M,)
+        ``max(|dx|, |dy|)`` (px) of every observation.
+    depths : ndarray (M,)
+    """
+
+    points: np.ndarray
+    errors: np.ndarray
+    depths: np.ndarray
+
+    @property
+    def point(self) -> np.ndarray:
+        """The (3,) point of a single-point problem."""
+        return self.points[0]
+
+
+class Triangulation(LinearResidualProblem):
+    """Triangulate from pixel observations in known cameras.
+
+    Parameters
+    ----------
+    obs : array (m, 3) or (M, 4)
+        ``(camera, x, y)`` rows of one point, or ``(point, camera, x, y)`` rows of several.
+    cameras : array (C, 3, 4)
+        Pixel cameras ``K [R | t]``; each is rescaled to ``|P[2, :3]| = 1`` (its sign is kept:
+        points in front must have ``P[2] . [X; 1] > 0``).
+    eps : float
+        Tolerance on ``max(|dx|, |dy|)`` in pixels.
+    depth : (float, float)
+        Depth range ``0 <= d1 < d2`` (``d2`` may be inf: then no upper row).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P0 = np.c_[np.eye(3), [0., 0., 5.]]; P1 = np.c_[np.eye(3), [-1., 0., 5.]]
+    >>> X = np.array([0.2, 0.1, 1.0])
+    >>> uv = [(P @ np.r_[X, 1])[:2] / (P @ np.r_[X, 1])[2] for P in (P0, P1)]
+    >>> prob = Triangulation([[0, *uv[0]], [1, *uv[1]]], np.stack([P0, P1]), eps=1e-3)
+    >>> prob.n_data, prob.n_vars, prob.rows().A.shape
+    (2, 3, (12, 3))
+    >>> bool(np.all(prob.residuals(prob.model_from_vector(X)) < 1e-12))
+    True
+    """
+
+    def __init__(self, obs, cameras, eps, depth=(0.1, 100.0)):
+        P = as_float_array(cameras, "cameras", ndim=3)
+        if P.shape[1:] != (3, 4) or P.shape[0] == 0:
+            raise InputError(f"cameras must have shape (C, 3, 4) with C >= 1, got {P.shape}")
+        n3 = np.linalg.norm(P[:, 2, :3], axis=1)
+        if np.any(n3 == 0):
+            raise InputError(f"cameras[{int(np.argmin(n3))}] has a zero third row (camera at infinity)")
+        self.cameras = P / n3[:, None, None]
+        o = as_float_array(obs, "obs", ndim=2)
+        if o.shape[1] == 3:
+            self.single = True
+            o = np.column_stack([np.zeros(len(o)), o])
+        elif o.shape[1] == 4:
+            self.single = False
+        else:
+            raise InputError(f"obs must have shape (m, 3) or (M, 4), got {o.shape}")
+        if len(o) < 2:
+            raise InputError(f"obs must hold at least 2 observations, got {len(o)}")
+        idx = o[:, :2]
+        bad = np.nonzero(np.any((idx != np.round(idx)) | (idx < 0), axis=1))[0]
+        if len(bad):
+            raise InputError(f"obs[{bad[0]}] has a non-integer or negative index {idx[bad[0]].tolist()}")
+        self.point = o[:, 0].astype(np.int64)
+        self.camera = o[:, 1].astype(np.int64)
+        bad = np.nonzero(self.camera >= len(P))[0]
+        if len(bad):
+            raise InputError(f"obs[{bad[0]}] names camera {self.camera[bad[0]]} but there are only {len(P)} cameras")
+        self.obs = o
+        self.n_points = int(self.point.max()) + 1
+        counts = np.bincount(self.point, minlength=self.n_points)
+        if np.any((counts > 0) & (counts < 2)):
+            i = int(np.nonzero((counts > 0) & (counts < 2))[0][0])
+            raise InputError(f"point {i} has only 1 observation; triangulation needs >= 2")
+        self._observed = counts > 0
+        self.eps = positive_float(eps, "eps")
+        try:
+            d1, d2 = (float(v) for v in depth)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"depth must be a pair (d1, d2), got {depth!r}") from exc
+        if not (np.isfinite(d1) and d1 >= 0 and d2 > d1):
+            raise InputError(f"depth must satisfy 0 <= d1 < d2, got {depth!r}")
+        self.depth = (d1, d2)
+        self.point_col = np.full(self.n_points, -1, np.int64)
+        self.point_col[self._observed] = 3 * np.arange(int(self._observed.sum()))
+        self.n_vars = 3 * int(self._observed.sum())
+        self.n_data = len(o)
+        self._rows = None
+
+    def rows(self) -> ResidualRows:
+        if self._rows is None:
+            self._rows = self._build()
+        return self._rows
+
+    def _build(self) -> ResidualRows:
+        M = self.n_data
+        Pc = self.cameras[self.camera]
+        x, y = self.obs[:, 2], self.obs[:, 3]
+        p3 = Pc[:, 2]
+        gx = Pc[:, 0] - x[:, None] * p3     # (M, 4): coefficients on [X; 1]
+        gy = Pc[:, 1] - y[:, None] * p3
+        e = self.eps
+        blocks = [gx - e * p3, -gx - e * p3, gy - e * p3, -gy - e * p3, -p3]
+        d1, d2 = self.depth
+        consts = [0.0, 0.0, 0.0, 0.0, -d1]
+        if np.isfinite(d2):
+            blocks.append(p3)
+            consts.append(d2)
+        G = np.stack(blocks, axis=1)                     # (M, r, 4)
+        r = G.shape[1]
+        b = (np.asarray(consts)[None, :] - G[:, :, 3]).ravel()
+        rows_ = np.repeat(np.arange(M * r), 3)
+        cols_ = (self.point_col[self.point][:, None, None] + np.arange(3)[None, None, :])
+        cols_ = np.broadcast_to(cols_, (M, r, 3)).ravel()
+        A = sp.csr_matrix((G[:, :, :3].ravel(), (rows_, cols_)), shape=(M * r, self.n_vars))
+        return ResidualRows(A=A, b=b, owner=np.repeat(np.arange(M, dtype=np.int64), r))
+
+    def model_from_vector(self, w) -> TriangulationModel:
+        w = np.asarray(w, dtype=np.float64)
+        if w.shape != (self.n_vars,):
+            raise InputError(f"w must have shape ({self.n_vars},), got {w.shape}")
+        X = np.full((self.n_points, 3), np.nan)
+        obs_pts = np.nonzero(self._observed)[0]
+        X[obs_pts] = w[self.point_col[obs_pts][:, None] + np.arange(3)]
+        err, dep = self.reprojection(X)
+        return TriangulationModel(points=X, errors=err, depths=dep)
+
+    def reprojection(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-observation ``max(|dx|, |dy|)`` and depth for points (P, 3)."""
+        Xh = np.c_[points, np.ones(len(points))][self.point]
+        h = np.einsum("mij,mj->mi", self.cameras[self.camera], Xh)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            err = np.max(np.abs(h[:, :2] / h[:, 2:3] - self.obs[:, 2:4]), axis=1)
+        return np.where(np.isfinite(err), err, np.inf), h[:, 2]
+
+    def residuals(self, model: TriangulationModel) -> np.ndarray:
+        d1, d2 = self.depth
+        tol = DEPTH_RTOL * (d2 if np.isfinite(d2) else max(1.0, d1))
+        ok = (model.depths >= d1 - tol) & (model.depths <= d2 + tol) & (model.depths > 0)
+        return np.where(ok, model.errors, np.inf)
+
+    def dependent_removals(self, alive: np.ndarray) -> np.ndarray:
+        """The last alive observation of every point left with exactly one."""
+        alive = np.asarray(alive, bool)
+        counts = np.bincount(self.point[alive], minlength=self.n_points)
+        return np.nonzero(alive & (counts == 1)[self.point])[0].astype(np.int64)
