@@ -83,7 +83,7 @@ def _our_lp(prob, objective="linf"):
 def test_rows_equal_the_projection_constraints_at_random_points():
     scene, _ = _scene()
     eps, depth = 1.5, (0.5, 30.0)
-    prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps, depth)
+    prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps, depth, row_scale="pixel")
     rows = prob.rows()
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -97,6 +97,19 @@ def test_rows_equal_the_projection_constraints_at_random_points():
         assert np.allclose(np.maximum(ours[:, 2], ours[:, 3]), ref[:, 1], atol=1e-8)
         assert np.allclose(ours[:, 4:], ref[:, 2:], atol=1e-9)
     assert np.array_equal(rows.owner, np.repeat(np.arange(scene.n_obs), 6))
+
+
+def test_focal_rows_are_pixel_rows_scaled_per_camera():
+    scene, _ = _scene(skew=5.0)
+    scene.K[1, 0, 0] = 900.0  # cameras with different focal lengths
+    pix = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0, row_scale="pixel").rows()
+    foc = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0).rows()
+    cam = scene.obs[:, 1].astype(int)
+    f = np.sqrt(scene.K[cam, 0, 0] * scene.K[cam, 1, 1])
+    sc = np.c_[np.repeat(1 / f[:, None], 4, 1), np.ones((len(f), 2))].ravel()
+    assert np.allclose(foc.A.toarray(), sc[:, None] * pix.A.toarray()) and np.allclose(foc.b, sc * pix.b)
+    with pytest.raises(InputError, match="row_scale"):
+        KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0, row_scale="px")
 
 
 def test_truth_is_feasible_and_a_moved_observation_is_not():
@@ -126,7 +139,7 @@ def test_truth_is_feasible_and_a_moved_observation_is_not():
 def test_lp_optimum_matches_independent_formulation(seed, objective):
     scene, _ = _scene(C=3, P=6, noise=0.3, seed=seed, outlier_fraction=0.15)
     eps, depth = 0.5, (0.1, 100.0)
-    prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps, depth, gauge=1)
+    prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps, depth, gauge=1, row_scale="pixel")
     ours, w = _our_lp(prob, objective)
     ref = _independent_lp(scene, eps, depth, gauge=1, objective=objective)
     assert ours == pytest.approx(ref, rel=1e-6, abs=1e-6)
@@ -138,7 +151,7 @@ def test_linf_optimum_by_bisection_agrees_with_independent_lp():
     scene, _ = _scene(C=3, P=5, noise=0.8, seed=4)
 
     def feasible_ours(eps):
-        return _our_lp(KnownRotationSfM(scene.obs, scene.K, scene.R, eps, (0.1, 100.0)))[0] <= 1e-9
+        return _our_lp(KnownRotationSfM(scene.obs, scene.K, scene.R, eps, (0.1, 100.0), row_scale="pixel"))[0] <= 1e-9
 
     def feasible_ref(eps):
         return _independent_lp(scene, eps, (0.1, 100.0)) <= 1e-9

@@ -148,6 +148,13 @@ class KnownRotationSfM(LinearResidualProblem):
         NaN coordinates in the model.
     gauge : int
         Camera whose translation is fixed to 0 (default 0).
+    row_scale : {"focal", "pixel"}
+        The four reprojection rows of an observation in camera j are divided by
+        ``sqrt(K_j[0, 0] K_j[1, 1])`` ("focal", default) or left in pixels x depth ("pixel").
+        A positive row scale does not change what ``s = 0`` means (the pixel bound with the
+        full K); it sets the units of the slack that K-slack sums: "focal" makes them the
+        normalised-image units of the paper's formulation (its rows use R, not K R), so the
+        depth rows (17) and the reprojection rows are weighed as in the paper.
 
     Raises
     ------
@@ -170,7 +177,8 @@ class KnownRotationSfM(LinearResidualProblem):
     True
     """
 
-    def __init__(self, obs, K, R, eps, depth=(0.1, 100.0), *, n_points: int | None = None, gauge: int = 0):
+    def __init__(self, obs, K, R, eps, depth=(0.1, 100.0), *, n_points: int | None = None, gauge: int = 0,
+                 row_scale: str = "focal"):
         self.K, self.R = check_cameras(K, R)
         C = self.K.shape[0]
         self.obs, self.n_points = check_observations(obs, C, n_points)
@@ -185,6 +193,9 @@ class KnownRotationSfM(LinearResidualProblem):
         if isinstance(gauge, bool) or int(gauge) != gauge or not 0 <= gauge < C:
             raise InputError(f"gauge must be a camera index in [0, {C}), got {gauge!r}")
         self.gauge = int(gauge)
+        if row_scale not in ("focal", "pixel"):
+            raise InputError(f"row_scale must be 'focal' or 'pixel', got {row_scale!r}")
+        self.row_scale = row_scale
         self.n_cameras = C
         self.point = self.obs[:, 0].astype(np.int64)
         self.camera = self.obs[:, 1].astype(np.int64)
@@ -229,6 +240,11 @@ class KnownRotationSfM(LinearResidualProblem):
         AX = np.stack([gx - eps * r3, -gx - eps * r3, gy - eps * r3, -gy - eps * r3, -r3, r3], axis=1)
         At = np.stack([hx - eps * e3, -hx - eps * e3, hy - eps * e3, -hy - eps * e3,
                        np.broadcast_to(-e3, (M, 3)), np.broadcast_to(e3, (M, 3))], axis=1)  # (M, 6, 3)
+        if self.row_scale == "focal":
+            f = np.sqrt(Kc[:, 0, 0] * Kc[:, 1, 1])
+            sc = np.c_[np.repeat((1.0 / f)[:, None], 4, axis=1), np.ones((M, 2))][:, :, None]
+            AX = AX * sc
+            At = At * sc
         b = np.tile(np.array([0.0, 0.0, 0.0, 0.0, -d1, d2]), M)
         row = np.arange(6 * M).reshape(M, 6)
         pc = self.point_col[self.point]
