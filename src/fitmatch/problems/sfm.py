@@ -30,7 +30,7 @@ from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
 from fitmatch.validation import as_float_array, positive_float
 
-__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "check_cameras", "check_observations", "DEPTH_RTOL"]
+__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
 #: relative tolerance on the depth range when classifying a model's observations
 #: (an LP solution meets its rows to ~1e-7 absolute): depth in [d1 - tol d2, d2 (1 + tol)].
@@ -322,3 +322,87 @@ class KnownRotationSfM(LinearResidualProblem):
         """Points (caller's indices) that had observations and have none left in ``alive``."""
         counts = np.bincount(self.point[np.asarray(alive, bool)], minlength=self.n_points)
         return np.nonzero(self._observed & (counts == 0))[0]
+
+
+def refine(problem: KnownRotationSfM, model: SfMModel, inliers, *, max_nfev: int = 50) -> SfMModel:
+    """Least squares on the pixel reprojection error of the ``inliers`` over points and
+    translations, rotations and calibrations fixed (the model a user would keep).
+
+    Starts from ``model``; the gauge camera keeps ``t = 0``; points or cameras without inlier
+    observations keep their values. Uses scipy's ``least_squares`` (trust region, LSMR) with the
+    analytic sparse Jacobian. The result is no longer bound by eps or the depth range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.datasets.sfm import synthetic_scene
+    >>> scene, _ = synthetic_scene(3, 20, noise=0.5, seed=0)
+    >>> prob = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0)
+    >>> X, t = to_gauge(scene.points, scene.t, scene.R)
+    >>> start = prob.model_from_vector(prob.vector_from(X + 0.01, t))
+    >>> ref = refine(prob, start, np.ones(prob.n_data, bool))
+    >>> rms = lambda m: float(np.sqrt(np.mean(m.errors ** 2)))
+    >>> bool(rms(ref) < rms(start))
+    True
+    """
+    from scipy.optimize import least_squares
+
+    inl = np.asarray(inliers, bool)
+    if inl.shape != (problem.n_data,):
+        raise InputError(f"inliers must have shape ({problem.n_data},), got {inl.shape}")
+    if not inl.any():
+        return model
+    p = problem.point[inl]
+    c = problem.camera[inl]
+    uv = problem.obs[inl, 2:4]
+    pts = np.unique(p)
+    cams = np.unique(c[c != problem.gauge])
+    pcol = np.full(problem.n_points, -1, np.int64)
+    pcol[pts] = 3 * np.arange(len(pts))
+    ccol = np.full(problem.n_cameras, -1, np.int64)
+    ccol[cams] = 3 * len(pts) + 3 * np.arange(len(cams))
+    n = 3 * len(pts) + 3 * len(cams)
+    X0 = model.points.copy()
+    T0 = model.translations.copy()
+    z0 = np.r_[X0[pts].ravel(), T0[cams].ravel()]
+    Rm = problem.R[c]
+    Km = problem.K[c]
+    m = len(p)
+    has_t = ccol[c] >= 0
+
+    def unpack(z):
+        X = X0.copy()
+        T = T0.copy()
+        X[pts] = z[: 3 * len(pts)].reshape(-1, 3)
+        T[cams] = z[3 * len(pts):].reshape(-1, 3)
+        return X, T
+
+    def fun(z):
+        X, T = unpack(z)
+        cam = np.einsum("mij,mj->mi", Rm, X[p]) + T[c]
+        h = np.einsum("mij,mj->mi", Km, cam)
+        return (h[:, :2] / h[:, 2:3] - uv).ravel()
+
+    def jac(z):
+        X, T = unpack(z)
+        cam = np.einsum("mij,mj->mi", Rm, X[p]) + T[c]
+        h = np.einsum("mij,mj->mi", Km, cam)
+        d = cam[:, 2]
+        u = h[:, :2] / d[:, None]
+        # d(u)/d(cam) = (K[0] - u e3) / d,  d(v)/d(cam) = (K[1] - v e3) / d
+        Ju = (Km[:, 0, :] - u[:, 0:1] * np.array([0, 0, 1.0])) / d[:, None]
+        Jv = (Km[:, 1, :] - u[:, 1:2] * np.array([0, 0, 1.0])) / d[:, None]
+        Jc = np.stack([Ju, Jv], axis=1)                       # (m, 2, 3) w.r.t. cam
+        JX = np.einsum("mrk,mkj->mrj", Jc, Rm)               # w.r.t. X
+        rows = np.repeat(np.arange(2 * m).reshape(m, 2)[:, :, None], 3, axis=2)
+        colsX = np.broadcast_to((pcol[p][:, None] + np.arange(3))[:, None, :], (m, 2, 3))
+        colsT = np.broadcast_to((ccol[c][:, None] + np.arange(3))[:, None, :], (m, 2, 3))
+        r_ = np.r_[rows.ravel(), rows[has_t].ravel()]
+        c_ = np.r_[colsX.ravel(), colsT[has_t].ravel()]
+        v_ = np.r_[JX.ravel(), Jc[has_t].ravel()]
+        return sp.csr_matrix((v_, (r_, c_)), shape=(2 * m, n))
+
+    sol = least_squares(fun, z0, jac=jac, method="trf", tr_solver="lsmr", x_scale="jac", max_nfev=max_nfev)
+    X, T = unpack(sol.x)
+    err, dep = problem.reprojection(X, T)
+    return SfMModel(points=X, translations=T, errors=err, depths=dep)
