@@ -48,6 +48,8 @@ class KSlackRound:
         Solver wall time, iterations, backend name, whether it started from a kept basis.
     update_seconds : float
         Time to delete rows/columns from the live model (or rebuild it) before the solve.
+    w : ndarray or None
+        This LP's solution vector (only with ``kslack(..., keep_w=True)``).
     """
 
     index: int
@@ -62,6 +64,7 @@ class KSlackRound:
     backend: str
     warm: bool
     update_seconds: float
+    w: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -151,7 +154,8 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
 
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
-           max_rounds: int | None = None, threads: int = 1,
+           max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
+           keep_w: bool = False, working_set="auto", seed: int = 0,
            progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
     """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
 
@@ -176,6 +180,17 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     max_rounds : int, optional
         Stop (with SolverError) after this many LPs; default N + 1.
     threads : int
+        Solver threads.
+    solver_options : dict, optional
+        Passed to the LP engine (HiGHS option names, or Clarabel settings).
+    working_set : bool or "auto"
+        Solve every LP on a working set grown until it is exact (see
+        :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
+        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md).
+    seed : int
+        Seed of the initial working set.
+    keep_w : bool
+        Store every round's solution vector in ``rounds[i].w``.
     progress : callable, optional
         Called as ``progress(round_record, alive)`` after every LP (alive: bool (N,)).
 
@@ -193,10 +208,10 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     Examples
     --------
     >>> import numpy as np, fitmatch
-    >>> x = np.linspace(0, 1, 10); y = 2 * x + 1; y[3] += 5
-    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=1)
-    >>> np.flatnonzero(~res.inliers).tolist(), np.round(res.model, 6).tolist()
-    ([3], [2.0, 1.0])
+    >>> x = np.linspace(0, 1, 10); y = 2 * x + 1 + 0.005 * (-1) ** np.arange(10); y[3] += 5
+    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=0.2)
+    >>> np.flatnonzero(~res.inliers).tolist(), res.n_lps, bool(res.max_inlier_residual <= 0.01)
+    ([3], 2, True)
     """
     if not isinstance(problem, LinearResidualProblem):
         raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
@@ -210,10 +225,15 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     if max_rounds is None:
         max_rounds = n + 1
     t_start = time.perf_counter()
+    if working_set == "auto":
+        working_set = n >= 1000 and 4 * kk <= n
+    elif not isinstance(working_set, (bool, np.bool_)):
+        raise InputError(f"working_set must be True, False or 'auto', got {working_set!r}")
     rows = problem.rows()
     lb, ub = problem.var_bounds()
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                  threads=threads)
+                  threads=threads, solver_options=solver_options,
+                  working_set=working_set, seed=seed)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     while True:
@@ -239,7 +259,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         rec = KSlackRound(index=len(rounds), n_data=len(sol.data), k=k_eff, objective=sol.objective,
                           potential_outliers=O.astype(np.int64), removed=removed,
                           dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
-                          backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds)
+                          backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds,
+                          w=sol.w.copy() if keep_w else None)
         rounds.append(rec)
         if progress is not None:
             progress(rec, alive.copy())
