@@ -105,8 +105,9 @@ def test_focal_rows_are_pixel_rows_scaled_per_camera():
     pix = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0, row_scale="pixel").rows()
     foc = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0).rows()
     cam = scene.obs[:, 1].astype(int)
-    f = np.sqrt(scene.K[cam, 0, 0] * scene.K[cam, 1, 1])
-    sc = np.c_[np.repeat(1 / f[:, None], 4, 1), np.ones((len(f), 2))].ravel()
+    fc = np.sqrt(scene.K[:, 0, 0] * scene.K[:, 1, 1])
+    f, f_ref = fc[cam], np.median(fc)
+    sc = np.c_[np.repeat(f_ref / f[:, None], 4, 1), np.full((len(f), 2), f_ref)].ravel()
     assert np.allclose(foc.A.toarray(), sc[:, None] * pix.A.toarray()) and np.allclose(foc.b, sc * pix.b)
     with pytest.raises(InputError, match="row_scale"):
         KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0, row_scale="px")

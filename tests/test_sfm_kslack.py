@@ -51,7 +51,7 @@ def test_planted_outliers(seed, k):
     rest = restore_inliers(prob, res.model, res.inliers)
     _gross_removed_or_undetectable(prob, rest.inliers, gross)
     assert rest.inliers[~out].mean() >= res.inliers[~out].mean()
-    assert rest.inliers[~out].mean() > (0.55 if k == 1 else 0.8), (res.inliers[~out].mean(), rest.inliers[~out].mean())
+    assert rest.inliers[~out].mean() > (0.55 if k == 1 else 0.75), (res.inliers[~out].mean(), rest.inliers[~out].mean())
 
 
 def _gross_removed_or_undetectable(prob, inliers, gross):

@@ -149,12 +149,14 @@ class KnownRotationSfM(LinearResidualProblem):
     gauge : int
         Camera whose translation is fixed to 0 (default 0).
     row_scale : {"focal", "pixel"}
-        The four reprojection rows of an observation in camera j are divided by
-        ``sqrt(K_j[0, 0] K_j[1, 1])`` ("focal", default) or left in pixels x depth ("pixel").
-        A positive row scale does not change what ``s = 0`` means (the pixel bound with the
-        full K); it sets the units of the slack that K-slack sums: "focal" makes them the
-        normalised-image units of the paper's formulation (its rows use R, not K R), so the
-        depth rows (17) and the reprojection rows are weighed as in the paper.
+        Relative weight of the reprojection and depth rows in the slack that K-slack sums.
+        "pixel": reprojection rows in pixels x depth, depth rows in depth units. "focal"
+        (default): the depth rows are multiplied by the median focal length ``f_ref`` and the
+        reprojection rows of camera j by ``f_ref / f_j`` (``f_j = sqrt(fx fy)``). Since the
+        world scale is free, this is the paper's formulation in normalised image coordinates
+        (its rows use R, not K R) up to one global factor, while the slack keeps pixel-sized
+        units (an absolute slack tolerance of 1e-7 is <= 1e-6 px at depth >= 0.1). Positive row
+        scales never change what ``s = 0`` means (the pixel bound with the full K).
 
     Raises
     ------
@@ -240,12 +242,12 @@ class KnownRotationSfM(LinearResidualProblem):
         AX = np.stack([gx - eps * r3, -gx - eps * r3, gy - eps * r3, -gy - eps * r3, -r3, r3], axis=1)
         At = np.stack([hx - eps * e3, -hx - eps * e3, hy - eps * e3, -hy - eps * e3,
                        np.broadcast_to(-e3, (M, 3)), np.broadcast_to(e3, (M, 3))], axis=1)  # (M, 6, 3)
-        if self.row_scale == "focal":
-            f = np.sqrt(Kc[:, 0, 0] * Kc[:, 1, 1])
-            sc = np.c_[np.repeat((1.0 / f)[:, None], 4, axis=1), np.ones((M, 2))][:, :, None]
-            AX = AX * sc
-            At = At * sc
         b = np.tile(np.array([0.0, 0.0, 0.0, 0.0, -d1, d2]), M)
+        if self.row_scale == "focal":
+            sc = self.focal_row_scales().reshape(M, 6)
+            AX = AX * sc[:, :, None]
+            At = At * sc[:, :, None]
+            b = b * sc.ravel()
         row = np.arange(6 * M).reshape(M, 6)
         pc = self.point_col[self.point]
         cc = self.cam_col[self.camera]
@@ -261,6 +263,15 @@ class KnownRotationSfM(LinearResidualProblem):
         A = sp.csr_matrix((vals[keep], (rows_[keep], cols_[keep])), shape=(6 * M, self.n_vars))
         owner = np.repeat(np.arange(M, dtype=np.int64), 6)
         return ResidualRows(A=A, b=b, owner=owner)
+
+    def focal_row_scales(self) -> np.ndarray:
+        """Per-row factors of ``row_scale="focal"`` (6 per observation): ``f_ref / f_j`` on the
+        four reprojection rows and ``f_ref`` on the two depth rows, with ``f_j = sqrt(fx fy)`` of
+        the observation's camera and ``f_ref`` the median of the ``f_j`` over cameras."""
+        f = np.sqrt(self.K[:, 0, 0] * self.K[:, 1, 1])
+        f_ref = float(np.median(f))
+        fj = f[self.camera]
+        return np.c_[np.repeat((f_ref / fj)[:, None], 4, axis=1), np.full((len(fj), 2), f_ref)].ravel()
 
     # ---------------------------------------------------------------- model
     def vector_from(self, points, translations) -> np.ndarray:
