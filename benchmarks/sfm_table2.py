@@ -87,12 +87,15 @@ def main(argv=None):
     ap.add_argument("--sweep", action="store_true", help="K sweep (Fig. 8) on the first set")
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
     ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
+    ap.add_argument("--table-only", action="store_true", help="print the table of the JSON and exit")
     a = ap.parse_args(argv)
     sets = ["house", "merton1"] if a.quick else a.sets.split(",")
     methods = ["l1", "kslack"] if a.quick else a.methods.split(",")
     out_path = Path(a.out)
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results.setdefault("runs", {})
+    if a.table_only:
+        return print_table(results)
     for name in sets:
         d = load(name)
         print(f"== {name}: {d.n_cameras} cameras, {d.n_points} points, {d.n_obs} observations", flush=True)
@@ -135,18 +138,20 @@ def fmt(name, m, r):
 
 
 def print_table(results):
-    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / 1st LP |")
+    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / cold L1 LP |")
     print("|---|---|---|---|---|---|---|---|")
     for key, r in results["runs"].items():
         name, m = key.split("/")
+        l1 = results["runs"].get(f"{name}/l1", {})
+        ratio = f"{r['seconds'] / l1['first_lp_seconds']:.2f}" if l1.get("complete") and r.get("complete") else ""
         if r.get("complete"):
             print(f"| {name} | {m} | {r['lps']} | {r['removed_obs']} ({r['removed_points']}) | {r['seconds']:.1f} | "
-                  f"{r['rms_lp']:.3f} ({r['backend']}) | {r['rms_refined']:.3f} | {r['ratio_total_over_first_lp']:.2f} |")
+                  f"{r['rms_lp']:.3f} ({r['backend']}) | {r['rms_refined']:.3f} | {ratio} |")
         else:
             print(f"| {name} | {m} | stopped: {r['lps_done']} LPs in {r['seconds']:.0f} s | {r['removed_so_far']} so far | | | | |")
         if name == "dino2" and m in PAPER_DINO:
             p = PAPER_DINO[m]
-            print(f"| Dino (paper) | {m} | {p[0]} | {p[1]} ({p[2]}) | {p[3]} | {p[4]} (MOSEK) | | {p[3] / (p[3] / p[0] if m != 'l1' else p[3]):.1f}* |")
+            print(f"| Dino (paper) | {m} | {p[0]} | {p[1]} ({p[2]}) | {p[3]} | {p[4]} (MOSEK) | | {p[3] / 4.8:.1f} |")
 
 
 if __name__ == "__main__":
