@@ -17,12 +17,14 @@ so some optimal ``alpha`` is >= 0; the bound removes the zero-cost ray of ``alph
 The engine knows nothing of what the rows mean. It keeps one HiGHS model alive: after
 :meth:`KSlackLP.remove` it deletes the removed data's rows and columns
 (``deleteRows``/``deleteCols``) and the next :meth:`KSlackLP.solve` starts from the kept
-basis. The previous optimum stays primal feasible after a deletion (the removed slacks
-appear nowhere else), so warm rounds use the primal simplex.
+basis (dual simplex by default; ``solver_options={"warm_strategy": 4}`` for the primal
+simplex, for which the previous optimum stays feasible after a deletion — measured no
+better). With ``working_set=True`` each LP is solved on a growing subset of the data
+(added with ``addCols``/``addRows``) until it is provably optimal for all of them.
 
 Backends (``backend=``):
 
-``"highs-simplex"``  HiGHS dual simplex cold, primal simplex warm from the kept basis.
+``"highs-simplex"``  HiGHS dual simplex, cold or warm from the kept basis.
 ``"highs-ipm"``      HiGHS interior point (no crossover) on the same live model.
 ``"clarabel"``       Clarabel interior point on the conic form ``Gx + z = h, z >= 0`` built
                      directly from the same sparse rows (cold every round).
@@ -449,9 +451,9 @@ class KSlackLP:
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.max_threads = self.threads
-        settings.tol_gap_abs = 1e-10
-        settings.tol_gap_rel = 1e-10
-        settings.tol_feas = 1e-10
+        settings.tol_gap_abs = 1e-9
+        settings.tol_gap_rel = 1e-9
+        settings.tol_feas = 1e-9
         for name, value in self.solver_options.items():
             if hasattr(settings, name):
                 setattr(settings, name, value)
@@ -527,9 +529,18 @@ class KSlackLP:
                 viol = np.flatnonzero(g > max(alpha, 0.0) + self.ws_tol * max(1.0, alpha))
                 if len(viol) == 0:
                     break
-                cap = max(self.k, 500)
+                cap = max(2 * self.k, 500)
                 if len(viol) > cap:
                     viol = viol[np.argsort(-g[viol], kind="stable")[:cap]]
+                else:
+                    # also bring in the largest non-violating slacks: each pass costs a full
+                    # solve, and they are the likeliest violators of the next pass
+                    extra = min(len(rest) - len(viol), max(64, self.k // 4))
+                    if extra > 0:
+                        g2 = g.copy()
+                        g2[viol] = -np.inf
+                        near = np.argpartition(-g2, extra - 1)[:extra]
+                        viol = np.r_[viol, near[g2[near] > 0]]
                 self._active = np.sort(np.r_[self._active, rest[viol]])
                 if self.backend == "auto" and backend != "highs-simplex" and self._h is None:
                     backend = choose_backend(int(self._counts[self._active].sum()))
