@@ -43,9 +43,10 @@ def test_kslack_line_and_bad_eps(tmp_path):
 def test_demo_runs(tmp_path):
     r = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert r.exit_code == 0, r.output
-    for name in ("line_k_panels.png", "homography_k10.png", "homography_kN.png"):
+    for name in ("line_k_panels.png", "homography_k10.png", "homography_kN.png", "pearl_planes.png",
+                 "efm_pair.png"):
         assert (tmp_path / name).stat().st_size > 1000
-    assert "K=5" in r.output
+    assert "K=5" in r.output and "find_homography" in r.output and "EFM2" in r.output
 
 
 def test_sfm_subcommand_registered_lazily(monkeypatch):

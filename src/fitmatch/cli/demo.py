@@ -1,8 +1,12 @@
-"""``fitmatch demo``: K-slack on data it generates itself (no downloads).
+"""``fitmatch demo``: both methods on data it generates itself (no downloads).
 
 1. The 2-D line example of Figs. 1-3 (N = 38, 35% outliers, eps = 0.05): panels for
    K = 1, 5 and N with the first LP's potential outliers circled.
-2. A synthetic homography (N = 300, 20% outliers, eps = 2 px, K = 10%).
+2. A synthetic homography (N = 300, 20% outliers, eps = 2 px): K-slack with K = 10% and
+   K = N, and the robust pipeline :func:`fitmatch.find_homography`.
+3. Multi-model fitting: PEARL on three planted planes with gross outliers.
+4. Joint fitting & matching: EFM against second-best-ratio matching on a synthetic pair
+   with repetitive texture (many true matches that the ratio test rejects).
 """
 
 from __future__ import annotations
@@ -109,6 +113,51 @@ def run_demo(out_dir: Path, seed: int = 0):
         match_plot(src, dst, res.inliers, out_dir / f"homography_{tag}.png",
                    title=f"K-slack {label}: removed {rem.sum()} of {len(src)}, max grid error {err:.2f} px",
                    truth=truth_h)
+    t = time.perf_counter()
+    H_fh, mask, info = fitmatch.find_homography(src, dst, eps=2.0)
+    sec = time.perf_counter() - t
+    rem = ~mask
+    err = float(transfer_error(H_fh, grid, apply_homography(H, grid)).max())
+    rows.append(dict(case="homography N=300", K="find_homography", lps=info.n_lps,
+                     first_O=0, removed=int(rem.sum()), recall=(rem & truth_h).sum() / truth_h.sum(),
+                     precision=(rem & truth_h).sum() / max(rem.sum(), 1), seconds=sec, error=err))
+    return rows
+
+
+def run_multimodel_demo(out_dir: Path, seed: int = 0):
+    """PEARL on planted planes and EFM vs ratio matching on a synthetic pair; returns rows."""
+    import fitmatch
+    from fitmatch.algorithms.efm import synthetic_pair
+    from fitmatch.datasets.synthetic import planted_planes
+    from fitmatch.evaluation.misclassification import misclassification
+    from fitmatch.evaluation.roc import roc_attributes
+    from fitmatch.features import match_ratio
+    from fitmatch.plotting.multimodel import plot_labels
+
+    out_dir = Path(out_dir)
+    rows = []
+    src, dst, labels, Hs = planted_planes(seed)
+    t = time.perf_counter()
+    res = fitmatch.pearl(src, dst, seed=seed)
+    sec = time.perf_counter() - t
+    err = misclassification(res.labels, labels)
+    rows.append(dict(case=f"{len(Hs)} planes + {int((labels == 0).sum())} outliers", method="PEARL",
+                     models=len(res.models), quality=f"misclassified {100 * err:.1f}%", seconds=sec))
+    plot_labels(src, dst, res.labels, out_dir / "pearl_planes.png",
+                title=f"PEARL: {len(res.models)} models, misclassification {100 * err:.1f}%")
+    f1, f2, H, gt = synthetic_pair(n=300, seed=seed, repeated=60)
+    m = match_ratio(f1, f2, 0.8)
+    roc = roc_attributes(m, gt, len(f1), len(f2))
+    rows.append(dict(case=f"pair, {len(gt)} true matches", method="SBR 0.8", models=0,
+                     quality=f"TPR {roc.TPR:.2f}, FP {roc.FP}", seconds=0.0))
+    t = time.perf_counter()
+    res = fitmatch.efm(f1, f2, threshold=2.0, seed=seed)
+    sec = time.perf_counter() - t
+    roc = roc_attributes(res.matches, gt, len(f1), len(f2))
+    rows.append(dict(case=f"pair, {len(gt)} true matches", method="EFM2", models=len(res.models),
+                     quality=f"TPR {roc.TPR:.2f}, FP {roc.FP}", seconds=sec))
+    plot_labels(f1.xy[res.matches[:, 0]], f2.xy[res.matches[:, 1]], res.labels, out_dir / "efm_pair.png",
+                title=f"EFM: {len(res.matches)} matches, TPR {roc.TPR:.2f}")
     return rows
 
 
@@ -117,11 +166,13 @@ def run_demo(out_dir: Path, seed: int = 0):
               help="Folder for the PNGs.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the generated data.")
 def demo(out_dir, seed):
-    """K-slack on generated data: the line example of Figs. 1-3 and a synthetic homography."""
+    """Both methods on generated data: K-slack (line, homography), find_homography, PEARL, EFM."""
     from rich.console import Console
     from rich.table import Table
 
     t = time.perf_counter()
+    console = Console(width=120)
+    console.print("running K-slack on generated line and homography data ...")
     rows = run_demo(Path(out_dir), seed)
     table = Table(title="fitmatch demo: K-slack outlier removal")
     for col in ("case", "K", "#LPs", "|O| 1st LP", "removed", "outlier recall", "precision", "model error", "s"):
@@ -129,9 +180,16 @@ def demo(out_dir, seed):
     for r in rows:
         table.add_row(r["case"], r["K"], str(r["lps"]), str(r["first_O"]), str(r["removed"]), f"{r['recall']:.2f}",
                       f"{r['precision']:.2f}", f"{r['error']:.3g}", f"{r['seconds']:.2f}")
-    console = Console(width=120)
     console.print(table)
     console.print("model error: line = max |w - (0.6, 0.2)|; homography = max transfer error (px) to the true H "
                   "on a 9x7 grid over image 1")
-    console.print(f"PNGs in {out_dir}/: line_k_panels.png, homography_k10.png, homography_kN.png "
-                  f"({time.perf_counter() - t:.1f} s)")
+    console.print("running PEARL and EFM on generated multi-plane matches and a synthetic feature pair ...")
+    mm = run_multimodel_demo(Path(out_dir), seed)
+    table = Table(title="fitmatch demo: multi-model fitting and joint fitting & matching")
+    for col in ("data", "method", "models", "quality", "s"):
+        table.add_column(col, justify="left" if col in ("data", "method", "quality") else "right")
+    for r in mm:
+        table.add_row(r["case"], r["method"], str(r["models"]), r["quality"], f"{r['seconds']:.2f}")
+    console.print(table)
+    console.print(f"PNGs in {out_dir}/: line_k_panels.png, homography_k10.png, homography_kN.png, "
+                  f"pearl_planes.png, efm_pair.png ({time.perf_counter() - t:.1f} s)")
