@@ -1,0 +1,158 @@
+"""Data sets as the benchmark tasks see them, loaded on the worker and cached per process.
+
+A task receives only a small dataset spec (``{"name": "graf", "target": 3}``); the worker
+reads the files from ``FITMATCH_DATA`` (see :func:`fitmatch.datasets.data_root`) the first
+time it needs them and keeps them for later tasks, so data are read once per worker and
+never pickled per task.
+
+Two-view sets (:func:`matches_for`) give a :class:`MatchSet`:
+
+``synthetic_homography``
+    A random homography between two 640x480 views; ``n_inliers`` (200) noisy correspondences
+    (Gaussian ``noise`` px, 0.5), ``n_outliers`` (100) uniform random pairs; drawn from the seed.
+``graf``
+    Oxford Graffiti img1 -> img``target``: SIFT on both images, Lowe ratio matching at the
+    task's ``ratio``; a match is true when its symmetric transfer error under the ground-truth
+    H is <= ``gt_threshold`` px (default 2); the ground-truth matching is the set of mutual
+    nearest feature pairs within that bound.
+``cmp``
+    A CMP homogr pair (``pair``): its shipped tentative matches, scored like ``graf``; the
+    ground-truth correspondences are the hand-checked points.
+
+Examples
+--------
+>>> m = matches_for({"name": "synthetic_homography", "n_inliers": 20, "n_outliers": 10}, seed=0)
+>>> m.src.shape, int(m.truth.sum()), m.n_positive
+((30, 2), 20, 20)
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from fitmatch.errors import InputError
+
+
+@dataclass(frozen=True)
+class MatchSet:
+    """Tentative matches of one image pair with the ground truth needed to score them.
+
+    Attributes
+    ----------
+    src, dst : ndarray (n, 2)
+        The tentative matches (image A, image B pixels).
+    truth : ndarray (n,) bool
+        Which tentative matches are correct.
+    H : ndarray (3, 3)
+        Ground-truth homography A -> B.
+    gt_src, gt_dst : ndarray (m, 2)
+        Ground-truth correspondences (used for the GQ ratio).
+    n_positive : int
+        Size of the ground-truth matching (denominator of TPR).
+    n_negative : int
+        Number of wrong candidate pairs (denominator of FPR).
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    truth: np.ndarray
+    H: np.ndarray
+    gt_src: np.ndarray
+    gt_dst: np.ndarray
+    n_positive: int
+    n_negative: int
+
+
+def _synthetic(n_inliers=200, n_outliers=100, noise=0.5, width=640.0, height=480.0, *, seed: int) -> MatchSet:
+    from fitmatch.geometry.homography import apply_homography, dlt_homography
+
+    rng = np.random.default_rng(seed)
+    corners = np.array([[0, 0], [width, 0], [width, height], [0, height]], float)
+    moved = corners + rng.uniform(-0.15, 0.15, size=(4, 2)) * [width, height]
+    H = dlt_homography(corners, moved)
+    n_inliers, n_outliers = int(n_inliers), int(n_outliers)
+    size = np.array([width, height])
+    src_in = rng.uniform(0, 1, size=(n_inliers, 2)) * size
+    clean = apply_homography(H, src_in)
+    dst_in = clean + rng.normal(0, float(noise), size=clean.shape)
+    src_out = rng.uniform(0, 1, size=(n_outliers, 2)) * size
+    dst_out = rng.uniform(0, 1, size=(n_outliers, 2)) * size
+    order = rng.permutation(n_inliers + n_outliers)
+    src = np.vstack([src_in, src_out])[order]
+    dst = np.vstack([dst_in, dst_out])[order]
+    truth = np.r_[np.ones(n_inliers, bool), np.zeros(n_outliers, bool)][order]
+    return MatchSet(src, dst, truth, H, src_in, dst_in, n_inliers, max(n_outliers, 1))
+
+
+@functools.lru_cache(maxsize=16)
+def _graf_features(target: int):
+    from fitmatch.datasets.image_pairs import oxford_graf
+    from fitmatch.features import detect
+
+    pair = oxford_graf(target)
+    return pair, detect(pair.image_a), detect(pair.image_b)
+
+
+@functools.lru_cache(maxsize=16)
+def _graf_ground_truth(target: int, gt_threshold: float):
+    from fitmatch.geometry.homography import apply_homography
+    from scipy.spatial import cKDTree
+
+    pair, fa, fb = _graf_features(target)
+    proj = apply_homography(pair.H, fa.xy)
+    d_ab, j = cKDTree(fb.xy).query(proj)
+    back = apply_homography(np.linalg.inv(pair.H), fb.xy)
+    d_ba, i = cKDTree(fa.xy).query(back)
+    idx = np.arange(len(fa))
+    mutual = (i[j] == idx) & (d_ab + d_ba[j] <= gt_threshold)
+    return fa.xy[mutual], fb.xy[j[mutual]]
+
+
+def _graf(target=3, gt_threshold=2.0, *, ratio: float) -> MatchSet:
+    from fitmatch.features import match_ratio
+    from fitmatch.geometry.homography import symmetric_transfer_error
+
+    pair, fa, fb = _graf_features(int(target))
+    gt_src, gt_dst = _graf_ground_truth(int(target), float(gt_threshold))
+    m = match_ratio(fa, fb, ratio)
+    src, dst = fa.xy[m[:, 0]], fb.xy[m[:, 1]]
+    truth = symmetric_transfer_error(pair.H, src, dst) <= float(gt_threshold)
+    n_pos = len(gt_src)
+    return MatchSet(src, dst, truth, pair.H, gt_src, gt_dst, n_pos, len(fa) * len(fb) - n_pos)
+
+
+@functools.lru_cache(maxsize=16)
+def _cmp_pair(name: str):
+    from fitmatch.datasets.image_pairs import cmp_homogr
+
+    return cmp_homogr(name)
+
+
+def _cmp(pair="graf", gt_threshold=2.0) -> MatchSet:
+    from fitmatch.geometry.homography import symmetric_transfer_error
+
+    p = _cmp_pair(str(pair))
+    src, dst = p.matches[:, :2], p.matches[:, 2:]
+    truth = symmetric_transfer_error(p.H, src, dst) <= float(gt_threshold)
+    return MatchSet(src, dst, truth, p.H, p.gt_points[:, :2], p.gt_points[:, 2:],
+                    int(truth.sum()), max(int((~truth).sum()), 1))
+
+
+def matches_for(dataset: dict, ratio: float = 0.8, seed: int = 0) -> MatchSet:
+    """The :class:`MatchSet` of a two-view dataset spec (see the module docstring)."""
+    args = {k: v for k, v in dataset.items() if k != "name"}
+    name = dataset.get("name")
+    try:
+        if name == "synthetic_homography":
+            return _synthetic(**args, seed=seed)
+        if name == "graf":
+            return _graf(**args, ratio=ratio)
+        if name == "cmp":
+            return _cmp(**args)
+    except TypeError as exc:
+        raise InputError(f"dataset {dataset!r}: bad arguments ({exc})") from exc
+    raise InputError(f"dataset name {name!r} is not a two-view data set; "
+                     "known: synthetic_homography, graf, cmp")

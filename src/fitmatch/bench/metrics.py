@@ -1,0 +1,36 @@
+"""Scores of an estimated homography + inlier set against a :class:`~fitmatch.bench.data.MatchSet`.
+
+* ``gq``: Isack & Boykov's geometric error ratio, mean symmetric transfer error of the
+  estimate over the ground-truth correspondences divided by that of the ground-truth H
+  (1 is perfect; ``inf`` without an estimate).
+* ``tp``/``fp``: inlier matches that are correct / wrong; ``tpr = tp / n_positive``,
+  ``fpr = fp / n_negative`` (see :class:`~fitmatch.bench.data.MatchSet`).
+
+Examples
+--------
+>>> from fitmatch.bench.data import matches_for
+>>> m = matches_for({"name": "synthetic_homography", "n_inliers": 30, "n_outliers": 5}, seed=1)
+>>> s = two_view_scores(m.H, m.truth, m, 2.0)
+>>> s["tp"], s["fp"], s["tpr"], round(s["gq"], 6)
+(30, 0, 1.0, 1.0)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def two_view_scores(H, inliers: np.ndarray, pair, threshold: float) -> dict:
+    from fitmatch.geometry.homography import symmetric_transfer_error
+
+    inliers = np.asarray(inliers, bool)
+    tp = int((inliers & pair.truth).sum())
+    fp = int((inliers & ~pair.truth).sum())
+    if H is None or len(pair.gt_src) == 0:
+        gq = float("inf")
+    else:
+        ref = symmetric_transfer_error(pair.H, pair.gt_src, pair.gt_dst).mean()
+        est = symmetric_transfer_error(H, pair.gt_src, pair.gt_dst).mean()
+        gq = float(est / ref) if ref > 0 else float("inf")
+    return {"tp": tp, "fp": fp, "tpr": tp / max(pair.n_positive, 1), "fpr": fp / max(pair.n_negative, 1),
+            "gq": gq}

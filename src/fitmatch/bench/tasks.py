@@ -1,0 +1,186 @@
+"""The task registry: method name -> ``fn(dataset, params, seed) -> dict of metrics``.
+
+Every task function takes the dataset spec (a dict with ``name`` and the data set's own
+arguments), the parameter dict and the integer seed, and returns a flat dict of metrics
+(numbers or short strings). It must be deterministic given its arguments, import the
+algorithm it runs *inside* the function (so that the runner, and the tasks of algorithms
+that exist, work on a checkout where some algorithm is still missing), and read its data
+through :mod:`fitmatch.bench.data` (the worker loads a data set from ``FITMATCH_DATA`` once
+and caches it; no data travel with a task).
+
+Metric names shared with the report (:mod:`fitmatch.bench.report`):
+
+* two-view matching (fit-&-match Tables 1-2): ``gq``, ``tp``, ``fp``, ``tpr``, ``fpr``,
+  ``n_matches``, ``n_inliers``;
+* K-slack (K-slack Table 2, Figs. 5 and 8): ``n_lp`` (LPs solved), ``n_removed``,
+  ``n_removed_points``, ``rms``, ``cpu_s`` (added by the runner for every task).
+
+Registered now
+--------------
+``debug.sleep``, ``debug.fail``
+    Runner diagnostics (sleep / raise), used by the runner's tests and overhead benchmark.
+``homography.ransac``
+    Plain RANSAC + DLT homography (:mod:`fitmatch.bench.baselines`) on ``synthetic_homography``,
+    ``graf`` (SIFT + ratio matching) or ``cmp`` (the pairs' tentative matches), scored against
+    ground truth. Runs on ``main`` (needs only geometry + features).
+
+Registration points for algorithms on other branches
+----------------------------------------------------
+``kslack.*`` (issue 2), ``kslack.sfm`` (issue 4), ``pearl.homography`` (issue 6, the paper's
+"EF") and ``efm.homography`` (issue 8) are registered by :func:`register` calls at the bottom
+of this module once the algorithm exists; see ``docs/bench.md`` ("Adding a task").
+
+Examples
+--------
+>>> from fitmatch.bench.tasks import get_task, run_task
+>>> sorted(name for name in available() if name.startswith("debug"))
+['debug.fail', 'debug.sleep']
+>>> run_task({"method": "debug.sleep", "dataset": {"name": "none"},
+...           "params": {"seconds": 0}, "seed": 3})["metrics"]["seed"]
+3
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Callable
+
+from fitmatch.errors import InputError
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    name: str
+    fn: Callable
+    description: str
+
+
+_REGISTRY: dict[str, TaskInfo] = {}
+
+
+def register(name: str, description: str = ""):
+    """Decorator: register ``fn(dataset, params, seed) -> dict`` under ``name``."""
+    def deco(fn):
+        _REGISTRY[name] = TaskInfo(name, fn, description or (fn.__doc__ or "").strip().split("\n")[0])
+        return fn
+    return deco
+
+
+def available() -> dict[str, TaskInfo]:
+    """All registered tasks, by name."""
+    return dict(_REGISTRY)
+
+
+def get_task(name: str) -> TaskInfo:
+    """The registered task ``name``; InputError listing the known names otherwise."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise InputError(f"method {name!r} is not a registered task; known: {sorted(_REGISTRY)}") from None
+
+
+def run_task(spec: dict, data_root: str | None = None) -> dict:
+    """Run one task spec (``method``, ``dataset``, ``params``, ``seed``) and return its record.
+
+    Never raises for a failing task: the record has ``status`` ``"ok"`` or ``"error"``
+    (with ``error`` = ``"Type: message"`` and ``traceback``), ``metrics``, ``wall_s`` and
+    ``cpu_s`` (CPU time of the worker process during the task), ``host`` and ``pid``.
+    This is the function the executor ships to the workers.
+    """
+    if data_root:
+        from fitmatch.datasets import ENV_VAR
+
+        os.environ[ENV_VAR] = str(data_root)
+    rec = {"status": "ok", "error": "", "traceback": "", "metrics": {},
+           "host": platform.node(), "pid": os.getpid()}
+    w0, c0 = time.perf_counter(), time.process_time()
+    rec["started"] = time.time()
+    try:
+        info = get_task(spec["method"])
+        metrics = info.fn(dict(spec["dataset"]), dict(spec["params"]), int(spec["seed"]))
+        if not isinstance(metrics, dict):
+            raise TypeError(f"task {spec['method']!r} returned {type(metrics).__name__}, not a dict")
+        rec["metrics"] = _plain(metrics)
+    except Exception as exc:  # a failing task is data, not a crash of the grid
+        rec["status"] = "error"
+        rec["error"] = f"{type(exc).__name__}: {exc}"
+        rec["traceback"] = traceback.format_exc(limit=20)
+    rec["wall_s"] = time.perf_counter() - w0
+    rec["cpu_s"] = time.process_time() - c0
+    return rec
+
+
+def _plain(metrics: dict) -> dict:
+    import numpy as np
+
+    out = {}
+    for k, v in metrics.items():
+        if isinstance(v, np.generic):
+            v = v.item()
+        if not isinstance(v, (int, float, str, bool)) and v is not None:
+            raise TypeError(f"metric {k!r} must be a number or string, got {type(v).__name__}")
+        out[str(k)] = v
+    return out
+
+
+def _only(params: dict, allowed: set, method: str) -> None:
+    extra = set(params) - allowed
+    if extra:
+        raise InputError(f"{method}: unknown params {sorted(extra)}; allowed {sorted(allowed)}")
+
+
+# --------------------------------------------------------------------------------------
+# runner diagnostics
+
+
+@register("debug.sleep")
+def _debug_sleep(dataset: dict, params: dict, seed: int) -> dict:
+    """Sleep ``params['seconds']`` (default 0) and report the seed and the worker pid.
+
+    With ``params['mark_dir']`` it first creates the file ``<mark_dir>/<seed>-<pid>`` (tests use
+    it to see which process started which task)."""
+    _only(params, {"seconds", "mark_dir"}, "debug.sleep")
+    seconds = float(params.get("seconds", 0.0))
+    if params.get("mark_dir"):
+        from pathlib import Path
+
+        (Path(params["mark_dir"]) / f"{seed}-{os.getpid()}").touch()
+    if seconds > 0:
+        time.sleep(seconds)
+    return {"seed": seed, "slept_s": seconds, "worker_pid": os.getpid()}
+
+
+@register("debug.fail")
+def _debug_fail(dataset: dict, params: dict, seed: int) -> dict:
+    """Always raise RuntimeError (to test that failures are recorded)."""
+    raise RuntimeError(f"debug.fail: deliberate failure (seed {seed})")
+
+
+# --------------------------------------------------------------------------------------
+# homography baselines (work on main)
+
+
+@register("homography.ransac")
+def _homography_ransac(dataset: dict, params: dict, seed: int) -> dict:
+    """RANSAC + DLT homography on tentative matches, scored against ground truth.
+
+    params: ``threshold`` (symmetric transfer error inlier bound, px, default 2), ``iterations``
+    (default 1000), ``ratio`` (SBR for ``graf``; default 0.8).
+    """
+    import numpy as np
+
+    from fitmatch.bench import baselines, data, metrics
+
+    _only(params, {"threshold", "iterations", "ratio"}, "homography.ransac")
+    threshold = float(params.get("threshold", 2.0))
+    iterations = int(params.get("iterations", 1000))
+    rng = np.random.default_rng(seed)
+    pair = data.matches_for(dataset, ratio=float(params.get("ratio", 0.8)), seed=seed)
+    H, inliers = baselines.ransac_homography(pair.src, pair.dst, threshold, iterations, rng)
+    out = {"n_matches": int(len(pair.src)), "n_inliers": int(inliers.sum())}
+    out.update(metrics.two_view_scores(H, inliers, pair, threshold))
+    return out
