@@ -1,0 +1,21 @@
+"""``fitmatch report RESULTS --out DIR``: the HTML report of benchmark results (see docs/bench.md)."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("report")
+@click.argument("results", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("--out", "out", type=click.Path(file_okay=False), default="fitmatch-report", show_default=True,
+              help="Folder for index.html and its PNGs.")
+def report(results, out):
+    """Write one HTML page (+ PNGs) of every results folder in or under RESULTS."""
+    from fitmatch.bench.report import build_report
+    from fitmatch.errors import InputError
+
+    try:
+        page = build_report(list(results), out)
+    except InputError as exc:
+        raise click.UsageError(str(exc)) from exc
+    click.echo(f"wrote {page}")

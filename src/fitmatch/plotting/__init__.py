@@ -1,0 +1,1 @@
+"""Figures, one module per area (matplotlib, Agg backend)."""
