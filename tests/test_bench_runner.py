@@ -201,3 +201,27 @@ def test_cli_bench_inprocess(tmp_path):
     r = CliRunner().invoke(main, ["bench", str(grid), "--scheduler", "udp://x", "--fresh",
                                   "--out", str(tmp_path / "o2")])
     assert r.exit_code != 0 and "udp://x" in r.output
+
+
+def test_pending_method_is_listed_not_run(tmp_path):
+    from fitmatch.bench import tasks
+
+    calls = []
+
+    @tasks.register("test.pending", needs=("no_such_algorithm",))
+    def _pending(dataset, params, seed):  # pragma: no cover - must not run
+        calls.append(seed)
+        return {}
+
+    try:
+        assert tasks.get_task("test.pending").missing() == ["no_such_algorithm"]
+        assert tasks.get_task("homography.ransac").missing() == []
+        g = _grid("[grid]\nname='p'\nseeds=3\n[[experiment]]\nmethod='test.pending'\nlabel='later'\n"
+                  "datasets=['d']\n[[experiment]]\nmethod='debug.sleep'\ndatasets=['d']\n")
+        s = run_grid(g, tmp_path, scheduler="inprocess", progress=False)
+        assert (s.n_tasks, s.n_ok, s.n_pending, calls) == (3, 3, 3, [])
+        meta = json.loads((tmp_path / META).read_text())
+        assert meta["pending"] == [{"method": "test.pending", "label": "later", "dataset": "d",
+                                    "missing": ["fitmatch.no_such_algorithm"], "n_tasks": 3}]
+    finally:
+        tasks._REGISTRY.pop("test.pending")

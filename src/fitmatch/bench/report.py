@@ -16,7 +16,8 @@ What a grid's ``[report]`` table controls (all optional)::
     stand_in = "Olsson's Lund Door (12 cameras) stands in for House, which is not available"
     [report.methods]                 # our experiment label -> the paper's method row
     "K-slack 10%" = "K-slack"
-    [report.missing]                 # paper rows we could not run, and why
+    "RANSAC 0.8" = { paper = "EF SBR=0.8", stand_in = "RANSAC instead of PEARL" }
+    [report.missing]                 # paper rows we could not run, and why ("data" or "data / method")
     UWO = "Olsson's UWO set (57 cameras) is not available here"
     [[report.figure]]
     paper_figure = "kslack_fig8"     # a key of fitmatch.bench.paper.FIGURES (caption)
@@ -150,17 +151,28 @@ def _paper_section(meta, df, rep) -> str:
     methods = rep.get("methods", {})
     missing = rep.get("missing", {})
     ok = df[df["status"] == "ok"] if "status" in df else df
+    def paper_row(ds, label):
+        info = dsmap.get(ds, {})
+        m = methods.get(label, label)
+        m = m if isinstance(m, dict) else {"paper": m}
+        notes = [n for n in (info.get("stand_in"), m.get("stand_in")) if n]
+        return (info.get("paper", ds), m.get("paper", label)), notes
+
     # our groups -> paper rows
     ours: dict[tuple, dict] = {}
     for (ds, label), g in ok.groupby(["dataset", "label"], sort=False):
-        info = dsmap.get(ds, {})
-        prow = (info.get("paper", ds), methods.get(label, label))
+        prow, notes = paper_row(ds, label)
         entry = ours.setdefault(prow, {"frames": [], "datasets": [], "stand_in": []})
         entry["frames"].append(g)
-        entry["datasets"].append(ds)
-        if info.get("stand_in"):
-            entry["stand_in"].append(info["stand_in"])
+        entry["datasets"].append(f"{ds} / {label}")
+        entry["stand_in"].extend(n for n in notes if n not in entry["stand_in"])
+    pend: dict[tuple, list] = {}
+    for p in meta.get("pending", []):
+        prow, _ = paper_row(p["dataset"], p["label"])
+        pend.setdefault(prow, []).append(f"{p['method']} pending: needs {', '.join(p['missing'])}, "
+                                         "not in this checkout")
     rows = list(table.rows) + [r for r in ours if r not in table.rows]
+    rows += [r for r in pend if r not in rows]
     cols: list[Column] = table.columns
     head = ['<tr><th class="l" rowspan="2">Data</th><th class="l" rowspan="2">Method</th>']
     head += [f'<th colspan="2">{html.escape(c.header)}</th>' for c in cols]
@@ -183,8 +195,11 @@ def _paper_section(meta, df, rep) -> str:
             runs = str(len(g))
         else:
             g, cls, runs = None, "missing", "0"
-            why = missing.get(prow[0]) or missing.get(f"{prow[0]} / {prow[1]}") or "not run"
-            used = '<span class="badge none">no data</span> ' + html.escape(why)
+            if prow in pend:
+                used = '<span class="badge none">pending</span> ' + html.escape("; ".join(sorted(set(pend[prow]))))
+            else:
+                why = missing.get(f"{prow[0]} / {prow[1]}") or missing.get(prow[0]) or "not run"
+                used = '<span class="badge none">no data</span> ' + html.escape(why)
         cells = [f'<td class="l">{html.escape(prow[0])}</td><td class="l">{html.escape(prow[1])}</td>']
         for c in cols:
             pv = _fmt(paper_vals.get(c.header), c.fmt)
@@ -295,6 +310,12 @@ def build_report(results, out_dir) -> Path:
         if rep.get("note"):
             s.append(f"<p><span class='badge'>note</span> {html.escape(rep['note'])}</p>")
         s.append(_paper_section(meta, df, rep) if rep.get("paper_table") else _summary_section(df))
+        if meta.get("pending"):
+            items = "".join(f"<li>{p['n_tasks']} × <code>{html.escape(p['method'])}</code> "
+                            f"({html.escape(p['label'])}, {html.escape(p['dataset'])}): needs "
+                            f"{html.escape(', '.join(p['missing']))}</li>" for p in meta["pending"])
+            s.append(f"<p><span class='badge none'>pending</span> tasks not run because their algorithm is "
+                     f"not in this checkout:</p><ul>{items}</ul>")
         s.append(_figures(meta, df, rep, out, slug))
         s.append(_failures(df))
         sections.append("\n".join(s))

@@ -75,13 +75,17 @@ class InProcessExecutor(cf.Executor):
 
 @dataclass
 class RunSummary:
-    """What :func:`run_grid` did: counts, the results folder, the executor used, wall time."""
+    """What :func:`run_grid` did: counts, the results folder, the executor used, wall time.
+
+    ``n_tasks`` counts the runnable tasks; ``n_pending`` the tasks of pending methods (their
+    algorithm is not in this checkout), which are listed in ``metadata.json`` but not run."""
 
     out_dir: Path
     n_tasks: int
     n_ok: int = 0
     n_failed: int = 0
     n_skipped: int = 0
+    n_pending: int = 0
     executor: str = ""
     wall_s: float = 0.0
     failed: list = field(default_factory=list)
@@ -129,6 +133,16 @@ def load_records(out_dir) -> dict[str, dict]:
                 continue
             recs[r["task_id"]] = r
     return recs
+
+
+def _pending_groups(pending: list[Task], missing: dict) -> list[dict]:
+    groups: dict[tuple, dict] = {}
+    for t in pending:
+        g = groups.setdefault((t.method, t.label, t.dataset_name()), {
+            "method": t.method, "label": t.label, "dataset": t.dataset_name(),
+            "missing": ["fitmatch." + m for m in missing[t.method]], "n_tasks": 0})
+        g["n_tasks"] += 1
+    return list(groups.values())
 
 
 def _execute(spec: dict, data_root: str | None) -> dict:
@@ -220,7 +234,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     on_record : callable, optional
         Called with each new record in the driver as it arrives (tests use it).
     max_tasks : int, optional
-        Run at most this many of the pending tasks.
+        Run at most this many of the tasks not yet done.
 
     Returns
     -------
@@ -228,9 +242,10 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     """
     if not isinstance(grid, Grid):
         grid = load_grid(grid)
-    tasks = expand(grid)
-    for t in tasks:  # fail fast on a typo in a method name
-        get_task(t.method)
+    all_tasks = expand(grid)
+    missing = {m: get_task(m).missing() for m in {t.method for t in all_tasks}}  # fails fast on a typo
+    tasks = [t for t in all_tasks if not missing[t.method]]
+    pending = [t for t in all_tasks if missing[t.method]]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     log_path = out_dir / LOG
@@ -238,7 +253,8 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         log_path.unlink()
     done = load_records(out_dir)
     todo = [t for t in tasks if t.task_id not in done or (retry_failed and done[t.task_id]["status"] != "ok")]
-    summary = RunSummary(out_dir=out_dir, n_tasks=len(tasks), n_skipped=len(tasks) - len(todo))
+    summary = RunSummary(out_dir=out_dir, n_tasks=len(tasks), n_skipped=len(tasks) - len(todo),
+                         n_pending=len(pending))
     if max_tasks is not None:
         todo = todo[:max_tasks]
     version = code_version()
@@ -246,7 +262,8 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     meta = {"grid": grid.name, "title": grid.meta.get("title", grid.name),
             "description": grid.meta.get("description", ""), "source": grid.source,
             "grid_meta": grid.meta, "report": grid.report, "code_version": version, "machine": machine(),
-            "started": started, "n_tasks": len(tasks)}
+            "started": started, "n_tasks": len(tasks),
+            "pending": _pending_groups(pending, missing)}
     closer = lambda: None  # noqa: E731
     if executor is not None:
         desc = type(executor).__name__

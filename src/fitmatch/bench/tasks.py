@@ -26,9 +26,11 @@ Registered now
 
 Registration points for algorithms on other branches
 ----------------------------------------------------
-``kslack.*`` (issue 2), ``kslack.sfm`` (issue 4), ``pearl.homography`` (issue 6, the paper's
-"EF") and ``efm.homography`` (issue 8) are registered by :func:`register` calls at the bottom
-of this module once the algorithm exists; see ``docs/bench.md`` ("Adding a task").
+A task registered with ``needs=("efm",)`` is *pending* while ``fitmatch.efm`` does not exist
+in the checkout: the runner accepts grids naming it but does not run its tasks, and the report
+marks the rows "pending". The ones at the bottom of this module whose body raises
+NotImplementedError are registration points only (the algorithm's API was not available when
+the runner was written); see ``docs/bench.md`` ("Adding a task").
 
 Examples
 --------
@@ -54,18 +56,43 @@ from fitmatch.errors import InputError
 
 @dataclass(frozen=True)
 class TaskInfo:
+    """A registered task. ``needs``: the ``fitmatch`` attributes the task imports; while one
+    of them does not exist yet (its branch has not landed) the task is *pending*: grids naming
+    it are accepted, its tasks are not run, and the report says why."""
+
     name: str
     fn: Callable
     description: str
+    needs: tuple = ()
+
+    def missing(self) -> list[str]:
+        """The ``needs`` not importable in this checkout (empty: the task can run)."""
+        import importlib.util
+
+        import fitmatch
+
+        out = []
+        for attr in self.needs:
+            module = fitmatch._EXPORTS.get(attr)
+            try:
+                if module is None or importlib.util.find_spec(module) is None:
+                    out.append(attr)
+            except ModuleNotFoundError:
+                out.append(attr)
+        return out
 
 
 _REGISTRY: dict[str, TaskInfo] = {}
 
 
-def register(name: str, description: str = ""):
-    """Decorator: register ``fn(dataset, params, seed) -> dict`` under ``name``."""
+def register(name: str, description: str = "", needs: tuple = ()):
+    """Decorator: register ``fn(dataset, params, seed) -> dict`` under ``name``.
+
+    ``needs`` names the public ``fitmatch`` attributes (e.g. ``("efm",)``) the task imports;
+    see :meth:`TaskInfo.missing`."""
     def deco(fn):
-        _REGISTRY[name] = TaskInfo(name, fn, description or (fn.__doc__ or "").strip().split("\n")[0])
+        _REGISTRY[name] = TaskInfo(name, fn, description or (fn.__doc__ or "").strip().split("\n")[0],
+                                   tuple(needs))
         return fn
     return deco
 
@@ -184,3 +211,25 @@ def _homography_ransac(dataset: dict, params: dict, seed: int) -> dict:
     out = {"n_matches": int(len(pair.src)), "n_inliers": int(inliers.sum())}
     out.update(metrics.two_view_scores(H, inliers, pair, threshold))
     return out
+
+
+# --------------------------------------------------------------------------------------
+# registration points: algorithms being written on other branches. Each raises until its body
+# is written against the landed API (the runner reports such tasks as failures, not results).
+
+
+def _not_written(name: str, issue: int):
+    raise NotImplementedError(f"{name}: registration point only; the task body is written once the "
+                              f"algorithm of issue {issue} has landed (see docs/bench.md, 'Adding a task')")
+
+
+@register("pearl.homography", needs=("pearl",))
+def _pearl_homography(dataset: dict, params: dict, seed: int) -> dict:
+    """PEARL on SIFT matches at SBR ``ratio`` (the fit-&-match tables' "EF"), issue 6."""
+    _not_written("pearl.homography", 6)
+
+
+@register("efm.homography", needs=("efm",))
+def _efm_homography(dataset: dict, params: dict, seed: int) -> dict:
+    """EFM (joint fitting & matching) on a two-view pair, issue 8."""
+    _not_written("efm.homography", 8)

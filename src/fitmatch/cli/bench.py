@@ -31,8 +31,12 @@ def bench(grid, out, scheduler, n_workers, fresh, no_retry_failed, data_root, ma
     try:
         g = load_grid(grid)
         if list_only:
+            from fitmatch.bench.tasks import get_task
+
             for t in expand(g):
-                click.echo(f"{t.task_id}  {t.method:22s} {t.dataset_name():28s} seed={t.seed} {t.params}")
+                miss = get_task(t.method).missing()
+                flag = f"  [pending: needs fitmatch.{', fitmatch.'.join(miss)}]" if miss else ""
+                click.echo(f"{t.task_id}  {t.method:22s} {t.dataset_name():28s} seed={t.seed} {t.params}{flag}")
             return
         out = out or str(Path("bench-results") / g.name)
         s = run_grid(g, out, scheduler=scheduler, n_workers=n_workers, resume=not fresh,
@@ -41,7 +45,8 @@ def bench(grid, out, scheduler, n_workers, fresh, no_retry_failed, data_root, ma
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     click.echo(f"{g.name}: {s.n_tasks} tasks, {s.n_ok} ran ok, {s.n_failed} failed, {s.n_skipped} already done "
-               f"[{s.executor}, {s.wall_s:.1f} s] -> {out}")
+               f"[{s.executor}, {s.wall_s:.1f} s] -> {out}"
+               + (f"; {s.n_pending} pending (algorithm not in this checkout)" if s.n_pending else ""))
     for tid, err in s.failed[:10]:
         click.echo(f"  failed {tid}: {err}", err=True)
     if s.n_failed:
