@@ -18,6 +18,13 @@ Two-view sets (:func:`matches_for`) give a :class:`MatchSet`:
 ``cmp``
     A CMP homogr pair (``pair``): its shipped tentative matches, scored like ``graf``; the
     ground-truth correspondences are the hand-checked points.
+``keble``
+    VGG Keble ``a`` -> ``b`` (default a, b): SIFT + ratio matching; no ground truth (``truth``
+    and ``H`` are None).
+
+:func:`line_data` gives the synthetic 2-D line data of the K-slack paper's Figs. 1-3
+(``synthetic_line``: ``n`` points (100), ``outlier_fraction`` (0.2), inlier noise uniform in
++-``noise`` (0.04) about y = 0.5 x + 0.2 on x in [0, 1], outliers uniform in y in [-1, 2]).
 
 Examples
 --------
@@ -44,9 +51,9 @@ class MatchSet:
     ----------
     src, dst : ndarray (n, 2)
         The tentative matches (image A, image B pixels).
-    truth : ndarray (n,) bool
-        Which tentative matches are correct.
-    H : ndarray (3, 3)
+    truth : ndarray (n,) bool or None
+        Which tentative matches are correct (None: unknown).
+    H : ndarray (3, 3) or None
         Ground-truth homography A -> B.
     gt_src, gt_dst : ndarray (m, 2)
         Ground-truth correspondences (used for the GQ ratio).
@@ -141,6 +148,60 @@ def _cmp(pair="graf", gt_threshold=2.0) -> MatchSet:
                     int(truth.sum()), max(int((~truth).sum()), 1))
 
 
+@functools.lru_cache(maxsize=8)
+def _keble_features(a: str, b: str):
+    from fitmatch.datasets.image_pairs import keble
+    from fitmatch.features import detect
+
+    pair = keble(a, b)
+    return detect(pair.image_a), detect(pair.image_b)
+
+
+def _keble(a="a", b="b", *, ratio: float) -> MatchSet:
+    from fitmatch.features import match_ratio
+
+    fa, fb = _keble_features(str(a), str(b))
+    m = match_ratio(fa, fb, ratio)
+    empty = np.zeros((0, 2))
+    return MatchSet(fa.xy[m[:, 0]], fb.xy[m[:, 1]], None, None, empty, empty, 0, 0)
+
+
+@dataclass(frozen=True)
+class LineData:
+    x: np.ndarray
+    y: np.ndarray
+    truth: np.ndarray  # True = inlier
+
+
+def line_data(dataset: dict, seed: int = 0) -> LineData:
+    """The ``synthetic_line`` data set of a dataset spec, drawn from ``seed`` (see above).
+
+    Examples
+    --------
+    >>> d = line_data({"name": "synthetic_line", "n": 50, "outlier_fraction": 0.2}, seed=0)
+    >>> d.x.shape, int((~d.truth).sum())
+    ((50,), 10)
+    """
+    args = {k: v for k, v in dataset.items() if k != "name"}
+    if dataset.get("name") != "synthetic_line":
+        raise InputError(f"dataset name {dataset.get('name')!r} is not a line data set; known: synthetic_line")
+    extra = set(args) - {"n", "outlier_fraction", "noise"}
+    if extra:
+        raise InputError(f"dataset synthetic_line: unknown arguments {sorted(extra)}")
+    n = int(args.get("n", 100))
+    frac = float(args.get("outlier_fraction", 0.2))
+    noise = float(args.get("noise", 0.04))
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0, 1, n)
+    y = 0.5 * x + 0.2 + rng.uniform(-noise, noise, n)
+    n_out = int(round(frac * n))
+    out = rng.choice(n, n_out, replace=False)
+    y[out] = rng.uniform(-1, 2, n_out)
+    truth = np.ones(n, bool)
+    truth[out] = False
+    return LineData(x, y, truth)
+
+
 def matches_for(dataset: dict, ratio: float = 0.8, seed: int = 0) -> MatchSet:
     """The :class:`MatchSet` of a two-view dataset spec (see the module docstring)."""
     args = {k: v for k, v in dataset.items() if k != "name"}
@@ -152,7 +213,9 @@ def matches_for(dataset: dict, ratio: float = 0.8, seed: int = 0) -> MatchSet:
             return _graf(**args, ratio=ratio)
         if name == "cmp":
             return _cmp(**args)
+        if name == "keble":
+            return _keble(**args, ratio=ratio)
     except TypeError as exc:
         raise InputError(f"dataset {dataset!r}: bad arguments ({exc})") from exc
     raise InputError(f"dataset name {name!r} is not a two-view data set; "
-                     "known: synthetic_homography, graf, cmp")
+                     "known: synthetic_homography, graf, cmp, keble")

@@ -13,12 +13,16 @@ Metric names shared with the report (:mod:`fitmatch.bench.report`):
 * two-view matching (fit-&-match Tables 1-2): ``gq``, ``tp``, ``fp``, ``tpr``, ``fpr``,
   ``n_matches``, ``n_inliers``;
 * K-slack (K-slack Table 2, Figs. 5 and 8): ``n_lp`` (LPs solved), ``n_removed``,
-  ``n_removed_points``, ``rms``, ``cpu_s`` (added by the runner for every task).
+  ``n_removed_points``, ``rms``, ``kslack_s`` (seconds of the K-slack run itself; the runner
+  adds ``wall_s``/``cpu_s`` of the whole task, data loading included, to every task).
 
 Registered now
 --------------
 ``debug.sleep``, ``debug.fail``
     Runner diagnostics (sleep / raise), used by the runner's tests and overhead benchmark.
+``kslack.line``, ``kslack.homography``
+    :func:`fitmatch.kslack` on ``synthetic_line`` (:class:`fitmatch.LineFit`) and on the two-view
+    sets (:class:`fitmatch.Homography`): LPs, removed data, RMS, time, ground-truth scores.
 ``homography.ransac``
     Plain RANSAC + DLT homography (:mod:`fitmatch.bench.baselines`) on ``synthetic_homography``,
     ``graf`` (SIFT + ratio matching) or ``cmp`` (the pairs' tentative matches), scored against
@@ -210,6 +214,69 @@ def _homography_ransac(dataset: dict, params: dict, seed: int) -> dict:
     H, inliers = baselines.ransac_homography(pair.src, pair.dst, threshold, iterations, rng)
     out = {"n_matches": int(len(pair.src)), "n_inliers": int(inliers.sum())}
     out.update(metrics.two_view_scores(H, inliers, pair, threshold))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# K-slack (issue 2)
+
+
+def _k_param(params: dict):
+    k = params.get("k", 0.1)
+    return k
+
+
+def _kslack_common(res, n: int) -> dict:
+    return {"n_data": n, "k": int(res.k), "k_pct": 100.0 * res.k / n, "n_lp": int(res.n_lps),
+            "n_removed": int((~res.inliers).sum()), "removed_pct": 100.0 * (~res.inliers).sum() / n,
+            "kslack_s": float(res.seconds), "solver_s": float(res.solver_seconds),
+            "max_inlier_residual": float(res.max_inlier_residual)}
+
+
+@register("kslack.line", needs=("kslack", "LineFit"))
+def _kslack_line(dataset: dict, params: dict, seed: int) -> dict:
+    """K-slack on ``synthetic_line`` (K-slack Figs. 1-3). params: ``k`` (int, fraction of N or
+    "all"; default 0.1), ``eps`` (default 0.05, the paper's)."""
+    import numpy as np
+
+    import fitmatch
+    from fitmatch.bench import data
+
+    _only(params, {"k", "eps"}, "kslack.line")
+    d = data.line_data(dataset, seed)
+    eps = float(params.get("eps", 0.05))
+    res = fitmatch.kslack(fitmatch.LineFit(d.x, d.y, eps), k=_k_param(params))
+    out = _kslack_common(res, len(d.x))
+    kept = res.inliers
+    resid = np.abs(d.x * res.model[0] + res.model[1] - d.y)
+    out.update({"outliers_removed": int((~kept & ~d.truth).sum()), "inliers_removed": int((~kept & d.truth).sum()),
+                "outliers_kept": int((kept & ~d.truth).sum()), "rms": float(np.sqrt(np.mean(resid[kept] ** 2))),
+                "slope_error": float(abs(res.model[0] - 0.5)), "intercept_error": float(abs(res.model[1] - 0.2))})
+    return out
+
+
+@register("kslack.homography", needs=("kslack", "Homography"))
+def _kslack_homography(dataset: dict, params: dict, seed: int) -> dict:
+    """K-slack homography (residual (13), cheirality) on a two-view data set (K-slack Figs. 5-6).
+
+    params: ``k`` (default 0.1), ``eps`` (px, default 2, the paper's), ``ratio`` (SBR of the
+    SIFT matching for graf/keble, default 0.8). ``rms``: RMS one-way transfer error of the
+    kept matches under the returned H; ``tp``/``fp``/``gq`` where ground truth exists.
+    """
+    import numpy as np
+
+    import fitmatch
+    from fitmatch.bench import data, metrics
+    from fitmatch.geometry.homography import transfer_error
+
+    _only(params, {"k", "eps", "ratio"}, "kslack.homography")
+    pair = data.matches_for(dataset, ratio=float(params.get("ratio", 0.8)), seed=seed)
+    eps = float(params.get("eps", 2.0))
+    res = fitmatch.kslack(fitmatch.Homography(pair.src, pair.dst, eps), k=_k_param(params))
+    out = _kslack_common(res, len(pair.src))
+    H = np.asarray(res.model)
+    out["rms"] = float(np.sqrt(np.mean(transfer_error(H, pair.src[res.inliers], pair.dst[res.inliers]) ** 2)))
+    out.update(metrics.two_view_scores(H, res.inliers, pair, 2 * eps))
     return out
 
 

@@ -1,0 +1,70 @@
+"""Registered benchmark tasks: their metrics agree with a direct computation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fitmatch
+from fitmatch.bench import data
+from fitmatch.bench.tasks import available, get_task, run_task
+from fitmatch.errors import InputError
+from fitmatch.geometry.homography import apply_homography, transfer_error
+
+
+def _run(method, dataset, params, seed=0):
+    rec = run_task({"method": method, "dataset": dataset, "params": params, "seed": seed})
+    assert rec["status"] == "ok", rec["error"] + rec["traceback"]
+    return rec["metrics"]
+
+
+def test_synthetic_homography_is_what_it_says():
+    m = data.matches_for({"name": "synthetic_homography", "n_inliers": 50, "n_outliers": 25, "noise": 0.0}, seed=3)
+    assert len(m.src) == 75 and m.truth.sum() == 50 and m.n_positive == 50
+    assert np.allclose(apply_homography(m.H, m.src[m.truth]), m.dst[m.truth])
+    assert np.median(transfer_error(m.H, m.src[~m.truth], m.dst[~m.truth])) > 20
+    again = data.matches_for({"name": "synthetic_homography", "n_inliers": 50, "n_outliers": 25, "noise": 0.0}, seed=3)
+    assert np.array_equal(again.src, m.src)   # reproducible from the seed
+
+
+def test_bad_dataset_specs():
+    with pytest.raises(InputError, match="nosuch"):
+        data.matches_for({"name": "nosuch"})
+    with pytest.raises(InputError, match="bad arguments"):
+        data.matches_for({"name": "synthetic_homography", "colour": 1})
+    with pytest.raises(InputError, match="unknown params"):
+        get_task("homography.ransac").fn({"name": "synthetic_homography"}, {"thresh": 1}, 0)
+
+
+@pytest.mark.skipif("kslack.line" not in available() or get_task("kslack.line").missing(),
+                    reason="fitmatch.kslack not in this checkout")
+def test_kslack_line_task_matches_direct_run():
+    ds = {"name": "synthetic_line", "n": 40, "outlier_fraction": 0.25}
+    got = _run("kslack.line", ds, {"k": 0.1, "eps": 0.05}, seed=2)
+    d = data.line_data(ds, 2)
+    res = fitmatch.kslack(fitmatch.LineFit(d.x, d.y, 0.05), k=0.1)
+    assert got["k"] == 4 and got["n_lp"] == res.n_lps and got["n_removed"] == (~res.inliers).sum()
+    assert got["outliers_removed"] + got["outliers_kept"] == 10
+    assert got["outliers_removed"] + got["inliers_removed"] == got["n_removed"]
+    r = np.abs(d.x * res.model[0] + res.model[1] - d.y)[res.inliers]
+    assert got["rms"] == pytest.approx(np.sqrt(np.mean(r ** 2)))
+    assert got["max_inlier_residual"] <= 0.05 * (1 + 1e-4)
+
+
+@pytest.mark.skipif("kslack.homography" not in available() or get_task("kslack.homography").missing(),
+                    reason="fitmatch.kslack not in this checkout")
+def test_kslack_homography_task_on_planted_data():
+    ds = {"name": "synthetic_homography", "n_inliers": 60, "n_outliers": 15, "noise": 0.3}
+    got = _run("kslack.homography", ds, {"k": "all", "eps": 2.0}, seed=1)
+    assert got["n_data"] == 75 and got["k"] == 75 and got["k_pct"] == 100.0
+    assert got["tp"] + got["fp"] == 75 - got["n_removed"]
+    # every kept match within eps (max-abs residual) => one-way RMS within sqrt(2) eps
+    assert got["max_inlier_residual"] <= 2.0 * (1 + 1e-4) and got["rms"] <= 2.0 * np.sqrt(2)
+    assert got["gq"] < 5 and got["fp"] <= 2
+
+
+def test_cmp_pair_scores(data_dir):
+    m = data.matches_for({"name": "cmp", "pair": "graf"})
+    assert len(m.src) > 100 and 0 < m.truth.sum() < len(m.src)
+    got = _run("homography.ransac", {"name": "cmp", "pair": "graf"}, {"iterations": 300, "threshold": 3.0})
+    assert np.isnan(got["gq"]) and got["gt_ste"] < 5 and got["tp"] > got["fp"]
