@@ -68,3 +68,17 @@ def test_cmp_pair_scores(data_dir):
     assert len(m.src) > 100 and 0 < m.truth.sum() < len(m.src)
     got = _run("homography.ransac", {"name": "cmp", "pair": "graf"}, {"iterations": 300, "threshold": 3.0})
     assert np.isnan(got["gq"]) and got["gt_ste"] < 5 and got["tp"] > got["fp"]
+
+
+@pytest.mark.skipif("kslack.sfm" not in available() or get_task("kslack.sfm").missing(),
+                    reason="fitmatch.kslack / KnownRotationSfM not in this checkout")
+def test_kslack_sfm_task_on_synthetic_scene():
+    ds = {"name": "synthetic_sfm", "n_cameras": 4, "n_points": 25, "outlier_fraction": 0.1}
+    got = _run("kslack.sfm", ds, {"k": 0.1, "eps": 1.0, "d1": 1.0, "d2": 30.0}, seed=0)
+    scene, planted = data.sfm_data(ds, 0)
+    assert got["n_obs"] == scene.n_obs and got["perturbed"] == planted.sum()
+    assert got["perturbed_removed"] + got["perturbed_kept"] == planted.sum()
+    # planted outliers are 10-40 px off with eps = 1: none can be kept; inlier noise 0.3 px (max-norm)
+    assert got["perturbed_kept"] == 0
+    assert got["max_inlier_residual"] <= 1.0 * (1 + 1e-4) and got["rms"] <= np.sqrt(2) * 1.0 * (1 + 1e-4)
+    assert got["n_removed"] >= planted.sum()

@@ -202,6 +202,50 @@ def line_data(dataset: dict, seed: int = 0) -> LineData:
     return LineData(x, y, truth)
 
 
+@functools.lru_cache(maxsize=4)
+def _sfm_loaded(name: str):
+    from fitmatch.datasets.sfm import load
+
+    return load(name)
+
+
+def sfm_data(dataset: dict, seed: int = 0):
+    """``(SfMData, planted)`` of an SfM dataset spec (see :func:`fitmatch.bench.tasks` ``kslack.sfm``);
+    ``planted`` is the mask of perturbed / outlier observations, or None for clean real data.
+
+    Examples
+    --------
+    >>> scene, planted = sfm_data({"name": "synthetic_sfm", "n_cameras": 4, "n_points": 30,
+    ...                            "outlier_fraction": 0.1}, seed=0)
+    >>> scene.n_cameras, int(planted.sum()) == round(0.1 * scene.n_obs)
+    (4, True)
+    """
+    from fitmatch.datasets import sfm
+
+    args = {k: v for k, v in dataset.items() if k != "name"}
+    frac = float(args.pop("perturb", 0.0))
+    px = float(args.pop("perturb_px", 5.0))
+    name = str(dataset.get("name"))
+    if name == "synthetic_sfm":
+        extra = set(args) - {"n_cameras", "n_points", "outlier_fraction", "noise"}
+        if extra:
+            raise InputError(f"dataset synthetic_sfm: unknown arguments {sorted(extra)}")
+        scene, planted = sfm.synthetic_scene(int(args.get("n_cameras", 5)), int(args.get("n_points", 100)),
+                                             noise=float(args.get("noise", 0.3)),
+                                             outlier_fraction=float(args.get("outlier_fraction", 0.1)), seed=seed)
+    else:
+        if args:
+            raise InputError(f"dataset {name}: unknown arguments {sorted(args)} (perturb, perturb_px allowed)")
+        if name.lower() not in sfm.LOADERS:
+            raise InputError(f"dataset name {name!r} is not an SfM data set; known: synthetic_sfm, "
+                             f"{', '.join(sorted(sfm.LOADERS))}")
+        scene, planted = _sfm_loaded(name.lower()), None
+    if frac > 0:
+        scene, mask = sfm.perturb(scene, frac, px, seed=seed)
+        planted = mask if planted is None else (planted | mask)
+    return scene, planted
+
+
 def matches_for(dataset: dict, ratio: float = 0.8, seed: int = 0) -> MatchSet:
     """The :class:`MatchSet` of a two-view dataset spec (see the module docstring)."""
     args = {k: v for k, v in dataset.items() if k != "name"}

@@ -20,9 +20,10 @@ Registered now
 --------------
 ``debug.sleep``, ``debug.fail``
     Runner diagnostics (sleep / raise), used by the runner's tests and overhead benchmark.
-``kslack.line``, ``kslack.homography``
-    :func:`fitmatch.kslack` on ``synthetic_line`` (:class:`fitmatch.LineFit`) and on the two-view
-    sets (:class:`fitmatch.Homography`): LPs, removed data, RMS, time, ground-truth scores.
+``kslack.line``, ``kslack.homography``, ``kslack.sfm``
+    :func:`fitmatch.kslack` on ``synthetic_line`` (:class:`fitmatch.LineFit`), on the two-view
+    sets (:class:`fitmatch.Homography`) and on the SfM sets (:class:`fitmatch.KnownRotationSfM`):
+    LPs, removed data, RMS, time, ground-truth scores.
 ``homography.ransac``
     Plain RANSAC + DLT homography (:mod:`fitmatch.bench.baselines`) on ``synthetic_homography``,
     ``graf`` (SIFT + ratio matching) or ``cmp`` (the pairs' tentative matches), scored against
@@ -277,6 +278,47 @@ def _kslack_homography(dataset: dict, params: dict, seed: int) -> dict:
     H = np.asarray(res.model)
     out["rms"] = float(np.sqrt(np.mean(transfer_error(H, pair.src[res.inliers], pair.dst[res.inliers]) ** 2)))
     out.update(metrics.two_view_scores(H, res.inliers, pair, 2 * eps))
+    return out
+
+
+@register("kslack.sfm", needs=("kslack", "KnownRotationSfM"))
+def _kslack_sfm(dataset: dict, params: dict, seed: int) -> dict:
+    """K-slack on known-rotation SfM (K-slack Table 2, Figs. 7-8), issue 4's problem and data.
+
+    dataset: a :data:`fitmatch.datasets.sfm.LOADERS` name (``dino``, ``lund_door``, ``alcatraz``,
+    ``model_house``, ``merton1``) or ``synthetic_sfm`` (``n_cameras``, ``n_points``,
+    ``outlier_fraction``, ``noise``); optional ``perturb`` (fraction of observations moved by up
+    to ``perturb_px`` px, default 5, drawn from the task seed: the paper's Dino / Church2).
+    params: ``k`` (default 0.1), ``eps`` (px, default 2), ``d1``, ``d2`` (depth range, default
+    0.1, 100). Metrics: ``n_lp``, ``n_removed`` (observations), ``n_removed_points`` (3-D points
+    left without observations), ``rms`` (Euclidean reprojection error of the kept observations,
+    px), ``kslack_s``; on perturbed / synthetic data ``perturbed_removed`` / ``perturbed_kept``.
+    """
+    import numpy as np
+
+    import fitmatch
+    from fitmatch.bench import data
+
+    _only(params, {"k", "eps", "d1", "d2"}, "kslack.sfm")
+    scene, planted = data.sfm_data(dataset, seed)
+    eps = float(params.get("eps", 2.0))
+    prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, eps=eps,
+                                     depth=(float(params.get("d1", 0.1)), float(params.get("d2", 100.0))),
+                                     n_points=scene.n_points)
+    res = fitmatch.kslack(prob, k=_k_param(params))
+    out = _kslack_common(res, prob.n_data)
+    kept = res.inliers
+    X, T = res.model.points, res.model.translations
+    pt, cam = prob.point[kept], prob.camera[kept]
+    c = np.einsum("mij,mj->mi", prob.R[cam], X[pt]) + T[cam]
+    h = np.einsum("mij,mj->mi", prob.K[cam], c)
+    err = np.linalg.norm(h[:, :2] / h[:, 2:3] - prob.obs[kept, 2:4], axis=1)
+    out.update({"n_obs": int(prob.n_data), "n_points": int(scene.n_points), "n_cameras": int(prob.n_cameras),
+                "n_removed_points": int(len(prob.removed_points(kept))),
+                "rms": float(np.sqrt(np.mean(err ** 2))) if len(err) else float("nan")})
+    if planted is not None:
+        out.update({"perturbed": int(planted.sum()), "perturbed_removed": int((planted & ~kept).sum()),
+                    "perturbed_kept": int((planted & kept).sum())})
     return out
 
 
