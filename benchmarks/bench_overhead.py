@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     _timed_run(_grid("debug.sleep", '"none"', {"seconds": 0.0}, 4, "warm"), scheduler="inprocess")
     t_inproc = _timed_run(noop, scheduler="inprocess")
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         startup = time.perf_counter() - t0
         _timed_run(_grid("debug.sleep", '"none"', {"seconds": 0.0}, 4, "warm"), executor=client.get_executor(pure=False))
@@ -90,8 +90,8 @@ def main(argv=None) -> int:
     walls: dict[int, list] = {1: [], 2: []}
     # both clusters live at once; rounds alternate 1 and 2 workers so that the (shared,
     # fluctuating) machine load hits both alike; the speed-up is the median of the round ratios
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as c1, \
-            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c2, \
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as c1, \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c2, \
             Client(c1) as k1, Client(c2) as k2:
         ex = {1: k1.get_executor(pure=False), 2: k2.get_executor(pure=False)}
         for n in (1, 2):

@@ -151,7 +151,7 @@ datasets = ["none"]
 seeds = 1
 """)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+                                  dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
         pids = set(client.run(os.getpid).values())
         assert len(pids) == 2
         killed = {}

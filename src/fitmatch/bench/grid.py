@@ -174,14 +174,19 @@ def _datasets(value, where: str) -> list[dict]:
     raise InputError(f"{where}: a dataset is a name or a table with name = \"...\", got {value!r}")
 
 
-def expand(grid: Grid) -> list[Task]:
-    """All tasks of ``grid``, in file order, without duplicates (same ``task_id`` kept once)."""
+def expand(grid: Grid, max_seeds: int | None = None) -> list[Task]:
+    """All tasks of ``grid``, in file order, without duplicates (same ``task_id`` kept once).
+
+    ``max_seeds`` keeps only the first that many seeds of every experiment (a quick run whose
+    tasks are a subset of the full grid's, so a later full run resumes from it)."""
     out: list[Task] = []
     seen: set[str] = set()
     default_seeds = grid.meta.get("seeds", 1)
     for i, exp in enumerate(grid.experiments):
         where = f"grid {grid.source}: experiment {i} ({exp['method']})"
         seeds = _seeds(exp.get("seeds", default_seeds), where)
+        if max_seeds is not None:
+            seeds = seeds[:max(1, int(max_seeds))]
         if "dataset" in exp and "datasets" in exp:
             raise InputError(f"{where}: give dataset or datasets, not both")
         raw = exp.get("datasets", [exp["dataset"]] if "dataset" in exp else None)

@@ -17,6 +17,7 @@ What a grid's ``[report]`` table controls (all optional)::
     [report.methods]                 # our experiment label -> the paper's method row
     "K-slack 10%" = "K-slack"
     "RANSAC 0.8" = { paper = "EF SBR=0.8", stand_in = "RANSAC instead of PEARL" }
+    data_from_param = { param = "T", format = "T<={:g}" }   # paper data row named by a parameter
     [report.missing]                 # paper rows we could not run, and why ("data" or "data / method")
     UWO = "Olsson's UWO set (57 cameras) is not available here"
     [[report.figure]]
@@ -158,10 +159,17 @@ def _paper_section(meta, df, rep) -> str:
         notes = [n for n in (info.get("stand_in"), m.get("stand_in")) if n]
         return (info.get("paper", ds), m.get("paper", label)), notes
 
-    # our groups -> paper rows
+    # our groups -> paper rows; report.data_from_param = {param = "T", format = "T<={:g}"} names the
+    # paper's data row after a parameter instead of the data set
+    dfp = rep.get("data_from_param")
+    keys = ["dataset", "label"] + ([f"param.{dfp['param']}"] if dfp else [])
+    groups = ok.groupby(keys, sort=False) if len(ok) and all(k in ok.columns for k in keys) else []
     ours: dict[tuple, dict] = {}
-    for (ds, label), g in ok.groupby(["dataset", "label"], sort=False):
+    for key, g in groups:
+        ds, label = key[0], key[1]
         prow, notes = paper_row(ds, label)
+        if dfp:
+            prow = (dfp.get("format", "{}").format(key[2]), prow[1])
         entry = ours.setdefault(prow, {"frames": [], "datasets": [], "stand_in": []})
         entry["frames"].append(g)
         entry["datasets"].append(f"{ds} / {label}")
@@ -171,8 +179,12 @@ def _paper_section(meta, df, rep) -> str:
         prow, _ = paper_row(p["dataset"], p["label"])
         pend.setdefault(prow, []).append(f"{p['method']} pending: needs {', '.join(p['missing'])}, "
                                          "not in this checkout")
-    rows = list(table.rows) + [r for r in ours if r not in table.rows]
-    rows += [r for r in pend if r not in rows]
+    rows = list(table.rows)
+    for r in [r for r in ours if r not in table.rows] + [r for r in pend if r not in table.rows]:
+        if r in rows:
+            continue
+        same = [i for i, x in enumerate(rows) if x[0] == r[0]]  # after the paper's rows of that data
+        rows.insert(same[-1] + 1 if same else len(rows), r)
     cols: list[Column] = table.columns
     head = ['<tr><th class="l" rowspan="2">Data</th><th class="l" rowspan="2">Method</th>']
     head += [f'<th colspan="2">{html.escape(c.header)}</th>' for c in cols]

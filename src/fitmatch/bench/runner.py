@@ -166,7 +166,7 @@ def _make_executor(scheduler, n_workers):
         desc = f"dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)"
         return client.get_executor(pure=False), desc, client.close
     n = n_workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
     client = Client(cluster)
 
     def close():
@@ -209,7 +209,7 @@ def write_table(out_dir, tasks: list[Task] | None = None) -> Path:
 def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | None = None,
              executor: cf.Executor | None = None, resume: bool = True, retry_failed: bool = True,
              progress: bool = True, data_root: str | None = None, on_record=None,
-             max_tasks: int | None = None) -> RunSummary:
+             max_tasks: int | None = None, max_seeds: int | None = None) -> RunSummary:
     """Run every task of ``grid`` (a :class:`~fitmatch.bench.grid.Grid` or a path) into ``out_dir``.
 
     Parameters
@@ -235,6 +235,8 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         Called with each new record in the driver as it arrives (tests use it).
     max_tasks : int, optional
         Run at most this many of the tasks not yet done.
+    max_seeds : int, optional
+        Only the first that many seeds of every experiment (see :func:`~fitmatch.bench.grid.expand`).
 
     Returns
     -------
@@ -242,7 +244,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     """
     if not isinstance(grid, Grid):
         grid = load_grid(grid)
-    all_tasks = expand(grid)
+    all_tasks = expand(grid, max_seeds)
     missing = {m: get_task(m).missing() for m in {t.method for t in all_tasks}}  # fails fast on a typo
     tasks = [t for t in all_tasks if not missing[t.method]]
     pending = [t for t in all_tasks if missing[t.method]]
@@ -262,7 +264,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     meta = {"grid": grid.name, "title": grid.meta.get("title", grid.name),
             "description": grid.meta.get("description", ""), "source": grid.source,
             "grid_meta": grid.meta, "report": grid.report, "code_version": version, "machine": machine(),
-            "started": started, "n_tasks": len(tasks),
+            "started": started, "n_tasks": len(tasks), "max_seeds": max_seeds,
             "pending": _pending_groups(pending, missing)}
     closer = lambda: None  # noqa: E731
     if executor is not None:

@@ -8,9 +8,10 @@ import click
 
 
 @click.command("bench")
-@click.argument("grid", type=click.Path(exists=True, dir_okay=False))
+@click.argument("grids", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
-              help="Results folder (default: bench-results/<grid name>).")
+              help="Results folder of a single GRID (default: bench-results/<grid name>); with several "
+                   "GRIDs, the parent folder: results go to OUT/<grid name>.")
 @click.option("--scheduler", default=None,
               help="'inprocess', or a Dask scheduler address tcp://HOST:PORT (default: a local Dask cluster; "
                    "in-process for a single task).")
@@ -20,28 +21,50 @@ import click
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="FITMATCH_DATA for the workers (default: their own).")
 @click.option("--max-tasks", type=int, default=None, help="Run at most this many pending tasks.")
+@click.option("--seeds", "max_seeds", type=int, default=None,
+              help="Only the first N seeds of every experiment (a quick run; the full run resumes from it).")
 @click.option("--list", "list_only", is_flag=True, help="Print the expanded tasks and exit.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def bench(grid, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, list_only, no_progress):
-    """Run every task of GRID (dataset x method x parameters x seeds); resumable."""
-    from fitmatch.bench.grid import expand, load_grid
+def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, list_only,
+          no_progress):
+    """Run every task of each GRID (dataset x method x parameters x seeds); resumable."""
+    from fitmatch.bench.grid import load_grid
+    from fitmatch.errors import InputError
+
+    try:
+        loaded = [load_grid(g) for g in grids]
+    except InputError as exc:
+        raise click.UsageError(str(exc)) from exc
+    failed = 0
+    for g in loaded:
+        if len(loaded) == 1 and out:
+            dest = out
+        else:
+            dest = str(Path(out or "bench-results") / g.name)
+        failed += _one(g, dest, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds,
+                       list_only, no_progress)
+    if failed:
+        raise SystemExit(1)
+
+
+def _one(g, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, list_only,
+         no_progress) -> int:
+    from fitmatch.bench.grid import expand
     from fitmatch.bench.runner import run_grid
     from fitmatch.errors import InputError
 
     try:
-        g = load_grid(grid)
         if list_only:
             from fitmatch.bench.tasks import get_task
 
-            for t in expand(g):
+            for t in expand(g, max_seeds):
                 miss = get_task(t.method).missing()
                 flag = f"  [pending: needs fitmatch.{', fitmatch.'.join(miss)}]" if miss else ""
                 click.echo(f"{t.task_id}  {t.method:22s} {t.dataset_name():28s} seed={t.seed} {t.params}{flag}")
-            return
-        out = out or str(Path("bench-results") / g.name)
+            return 0
         s = run_grid(g, out, scheduler=scheduler, n_workers=n_workers, resume=not fresh,
                      retry_failed=not no_retry_failed, progress=not no_progress, data_root=data_root,
-                     max_tasks=max_tasks)
+                     max_tasks=max_tasks, max_seeds=max_seeds)
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     click.echo(f"{g.name}: {s.n_tasks} tasks, {s.n_ok} ran ok, {s.n_failed} failed, {s.n_skipped} already done "
@@ -49,5 +72,4 @@ def bench(grid, out, scheduler, n_workers, fresh, no_retry_failed, data_root, ma
                + (f"; {s.n_pending} pending (algorithm not in this checkout)" if s.n_pending else ""))
     for tid, err in s.failed[:10]:
         click.echo(f"  failed {tid}: {err}", err=True)
-    if s.n_failed:
-        raise SystemExit(1)
+    return s.n_failed
