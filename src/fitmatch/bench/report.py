@@ -135,9 +135,22 @@ def _slug(text: str) -> str:
 def _load(folder: Path):
     import pandas as pd
 
+    from fitmatch.bench.runner import LOG, table_frame
+
     meta = json.loads((folder / META).read_text())
+    log = folder / LOG
     try:
-        df = pd.read_csv(folder / TABLE)
+        if log.is_file() and log.stat().st_mtime > (folder / TABLE).stat().st_mtime:
+            # a run still in progress (or interrupted): the log is ahead of the CSV; round-trip
+            # through CSV so that the column types are those of a finished run
+            import io
+
+            buf = io.StringIO()
+            table_frame(folder).to_csv(buf, index=False)
+            buf.seek(0)
+            df = pd.read_csv(buf)
+        else:
+            df = pd.read_csv(folder / TABLE)
     except pd.errors.EmptyDataError:
         df = pd.DataFrame(columns=["task_id", "label", "dataset", "status", "wall_s"])
     return meta, df
@@ -236,7 +249,8 @@ def _summary_section(df) -> str:
     metric_cols = [c for c in ok.columns if c not in fixed and not c.startswith(("param.", "dataset."))
                    and ok[c].dtype.kind in "fiub"]
     keys = ["dataset", "label"] + params
-    head = "".join(f'<th class="l">{html.escape(k.removeprefix("param."))}</th>' for k in keys)
+    head = "".join(f'<th class="l">{html.escape(k.removeprefix("param."))}'
+                   f'{" (param)" if k.startswith("param.") else ""}</th>' for k in keys)
     head += '<th>runs</th>' + "".join(f"<th>{html.escape(m)}</th>" for m in metric_cols)
     body = []
     for key, g in ok.groupby(keys, sort=True, dropna=False):

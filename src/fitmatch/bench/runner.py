@@ -192,17 +192,22 @@ def _row(task: Task, rec: dict) -> dict:
     return row
 
 
-def write_table(out_dir, tasks: list[Task] | None = None) -> Path:
-    """(Re)write ``results.csv`` from ``tasks.jsonl``; only ``tasks`` when given."""
+def table_frame(out_dir, tasks: list[Task] | None = None):
+    """The tidy table (pandas DataFrame) of the records in ``tasks.jsonl``; only ``tasks`` when given.
+    Readable while a run is still writing the log."""
     import pandas as pd
 
-    out_dir = Path(out_dir)
     recs = load_records(out_dir)
     if tasks is None:
         tasks = [Task.from_spec(r["spec"], r.get("label", ""), r.get("experiment", 0)) for r in recs.values()]
     rows = [_row(t, recs[t.task_id]) for t in tasks if t.task_id in recs]
-    path = out_dir / TABLE
-    pd.DataFrame(rows).convert_dtypes().to_csv(path, index=False)
+    return pd.DataFrame(rows).convert_dtypes()
+
+
+def write_table(out_dir, tasks: list[Task] | None = None) -> Path:
+    """(Re)write ``results.csv`` from ``tasks.jsonl``; only ``tasks`` when given."""
+    path = Path(out_dir) / TABLE
+    table_frame(out_dir, tasks).to_csv(path, index=False)
     return path
 
 
@@ -277,6 +282,9 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         desc = "none (all tasks done)"
     summary.executor = desc
     meta["executor"] = desc
+    meta["finished"] = None  # rewritten at the end; a report of a run in progress reads the log
+    (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
+    write_table(out_dir, tasks)
     t0 = time.perf_counter()
     try:
         if todo:
