@@ -1,1 +1,1 @@
-"""Figures, one module per area (matplotlib, Agg backend)."""
+"""Figures (matplotlib, Agg backend)."""
