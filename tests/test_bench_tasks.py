@@ -82,3 +82,25 @@ def test_kslack_sfm_task_on_synthetic_scene():
     assert got["perturbed_kept"] == 0
     assert got["max_inlier_residual"] <= 1.0 * (1 + 1e-4) and got["rms"] <= np.sqrt(2) * 1.0 * (1 + 1e-4)
     assert got["n_removed"] >= planted.sum()
+
+
+@pytest.mark.skipif("efm.homography" not in available() or get_task("efm.homography").missing(),
+                    reason="fitmatch.efm not in this checkout")
+def test_fit_and_match_tasks_on_planted_pair():
+    from fitmatch.algorithms.efm import synthetic_pair
+    from fitmatch.evaluation.roc import roc_attributes
+
+    ds = {"name": "synthetic_pair", "n": 60, "seed": 2}
+    params = {"T": 2.0, "n_proposals": 50}
+    f1, f2, H, gt = synthetic_pair(n=60, seed=2)
+    for method in ("pearl.homography", "efm.homography"):
+        got = _run(method, ds, params, seed=0)
+        assert got["n_left"] == len(f1) and got["n_right"] == len(f2) and got["p"] == len(gt)
+        assert got["tp"] + got["fp"] == got["n_matched"]
+        assert got["tpr"] == pytest.approx(got["tp"] / len(gt))
+        # planted scene, 0.3 px noise: the single model is found and nearly all true matches
+        assert got["n_models"] >= 1 and got["gq"] < 1.2 and got["tpr"] > 0.8
+    # EF and the direct call agree (same seed -> same result)
+    res = fitmatch.efm(f1, f2, threshold=2.0, seed=0, variant="ef", sbr=0.8, n_proposals=50)
+    roc = roc_attributes(res.matches, gt, len(f1), len(f2))
+    assert _run("pearl.homography", ds, params, seed=0)["tp"] == roc.TP

@@ -246,6 +246,59 @@ def sfm_data(dataset: dict, seed: int = 0):
     return scene, planted
 
 
+@dataclass(frozen=True)
+class FMPair:
+    """Features of two images and their section-4 ground truth (fit-&-match tasks)."""
+
+    f1: object
+    f2: object
+    gt: object
+    gt_seconds: float
+
+
+@functools.lru_cache(maxsize=8)
+def _fm_pair_cached(key: str, T: float, max_features: int, gt_restarts: int) -> FMPair:
+    import json
+    import time
+
+    from fitmatch.evaluation.ground_truth import GroundTruth, ground_truth
+
+    spec = json.loads(key)
+    name = spec.pop("name")
+    if name == "graf":
+        from fitmatch.datasets.image_pairs import oxford_graf
+        from fitmatch.features import detect
+
+        extra = set(spec) - {"target"}
+        if extra:
+            raise InputError(f"dataset graf: unknown arguments {sorted(extra)}")
+        p = oxford_graf(int(spec.get("target", 3)))
+        f1, f2 = detect(p.image_a, max_features), detect(p.image_b, max_features)
+        t = time.perf_counter()
+        gt = ground_truth(f1, f2, [p.H], threshold=T, n_restarts=gt_restarts, seed=0)
+        return FMPair(f1, f2, gt, time.perf_counter() - t)
+    if name == "synthetic_pair":
+        from fitmatch.algorithms.efm import synthetic_pair
+
+        f1, f2, H, gt = synthetic_pair(**spec)
+        gt = np.asarray(gt, np.int64)
+        return FMPair(f1, f2, GroundTruth(matches=gt, labels=np.zeros(len(gt), np.int64), models=[H],
+                                          objective=[], restart_objectives=[]), 0.0)
+    raise InputError(f"dataset name {name!r} is not a fit-&-match data set; known: graf, synthetic_pair")
+
+
+def fm_pair(dataset: dict, T: float = 2.0, max_features: int = 0, gt_restarts: int = 5) -> FMPair:
+    """Features + ground truth of ``graf`` (``target``; SIFT of both images, the section-4
+    ground truth from the data set's H at threshold ``T``) or ``synthetic_pair`` (the planted
+    truth of :func:`fitmatch.algorithms.efm.synthetic_pair`); cached per worker process."""
+    import json
+
+    try:
+        return _fm_pair_cached(json.dumps(dataset, sort_keys=True), float(T), int(max_features), int(gt_restarts))
+    except TypeError as exc:
+        raise InputError(f"dataset {dataset!r}: bad arguments ({exc})") from exc
+
+
 def matches_for(dataset: dict, ratio: float = 0.8, seed: int = 0) -> MatchSet:
     """The :class:`MatchSet` of a two-view dataset spec (see the module docstring)."""
     args = {k: v for k, v in dataset.items() if k != "name"}

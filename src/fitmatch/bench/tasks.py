@@ -29,13 +29,16 @@ Registered now
     ``graf`` (SIFT + ratio matching) or ``cmp`` (the pairs' tentative matches), scored against
     ground truth. Runs on ``main`` (needs only geometry + features).
 
-Registration points for algorithms on other branches
-----------------------------------------------------
+``pearl.homography``, ``efm.homography``
+    The fit-&-match tables' EF and EFM (``fitmatch.efm`` variants ``ef`` and ``efm2``) on
+    Graffiti or a synthetic pair, scored against the section-4 ground truth
+    (``fitmatch.evaluation``).
+
+Pending tasks
+-------------
 A task registered with ``needs=("efm",)`` is *pending* while ``fitmatch.efm`` does not exist
 in the checkout: the runner accepts grids naming it but does not run its tasks, and the report
-marks the rows "pending". The ones at the bottom of this module whose body raises
-NotImplementedError are registration points only (the algorithm's API was not available when
-the runner was written); see ``docs/bench.md`` ("Adding a task").
+marks the rows "pending"; see ``docs/bench.md`` ("Adding a task").
 
 Examples
 --------
@@ -323,22 +326,57 @@ def _kslack_sfm(dataset: dict, params: dict, seed: int) -> dict:
 
 
 # --------------------------------------------------------------------------------------
-# registration points: algorithms being written on other branches. Each raises until its body
-# is written against the landed API (the runner reports such tasks as failures, not results).
+# joint fitting & matching (issues 6 and 8): EFM and the paper's EF (PEARL on SIFT matches)
 
 
-def _not_written(name: str, issue: int):
-    raise NotImplementedError(f"{name}: registration point only; the task body is written once the "
-                              f"algorithm of issue {issue} has landed (see docs/bench.md, 'Adding a task')")
+def _fm_scores(models, matches, pair) -> dict:
+    from fitmatch.evaluation.roc import gq_per_model, roc_attributes
+
+    roc = roc_attributes(matches, pair.gt.matches, len(pair.f1), len(pair.f2))
+    g = gq_per_model(models, pair.gt.models, pair.f1.xy, pair.f2.xy, pair.gt.matches, pair.gt.labels)
+    out = {"tp": int(roc.TP), "fp": int(roc.FP), "tpr": float(roc.TPR), "fpr": float(roc.FPR),
+           "p": int(roc.P), "n_models": len(models), "n_matched": int(len(matches)),
+           "n_left": len(pair.f1), "n_right": len(pair.f2)}
+    for i, v in enumerate(g):
+        out["gq" if i == 0 else f"gq_{i + 1}"] = float(v)
+    return out
 
 
-@register("pearl.homography", needs=("pearl",))
+def _fm_run(dataset: dict, params: dict, seed: int, variant: str, method: str) -> dict:
+    import fitmatch
+    from fitmatch.bench import data
+
+    _only(params, {"T", "ratio", "label_cost", "smoothness", "n_proposals", "max_iterations", "max_features",
+                   "gt_restarts"}, method)
+    T = float(params.get("T", 2.0))
+    pair = data.fm_pair(dataset, T, int(params.get("max_features", 0)), int(params.get("gt_restarts", 5)))
+    kw = {k: params[k] for k in ("label_cost", "smoothness", "n_proposals", "max_iterations") if k in params}
+    res = fitmatch.efm(pair.f1, pair.f2, threshold=T, seed=seed, variant=variant,
+                       sbr=float(params.get("ratio", 0.8)), **kw)
+    out = _fm_scores(res.models, res.matches, pair)
+    out.update({"energy": float(res.energy), "n_iterations": len(res.energy_trace),
+                "gt_seconds": float(pair.gt_seconds)})
+    out.update({f"t_{k}": float(v) for k, v in res.timings.items() if isinstance(v, (int, float))})
+    return out
+
+
+@register("pearl.homography", needs=("efm", "pearl"))
 def _pearl_homography(dataset: dict, params: dict, seed: int) -> dict:
-    """PEARL on SIFT matches at SBR ``ratio`` (the fit-&-match tables' "EF"), issue 6."""
-    _not_written("pearl.homography", 6)
+    """The fit-&-match tables' "EF": PEARL on SIFT matches at SBR ``ratio`` (``fitmatch.efm`` with
+    ``variant="ef"``), scored against the section-4 ground truth.
+
+    dataset: ``graf`` (``target``) or ``synthetic_pair`` (arguments of
+    ``fitmatch.algorithms.efm.synthetic_pair``). params: ``T`` (fitting threshold px, default 2),
+    ``ratio`` (default 0.8), ``label_cost``, ``smoothness``, ``n_proposals``, ``max_iterations``,
+    ``max_features`` (SIFT cap, 0 = all), ``gt_restarts`` (default 5). Metrics: ``gq`` (``gq_2`` ...
+    for further ground-truth models), ``tp``, ``fp``, ``tpr``, ``fpr``, ``p``, ``energy``.
+    """
+    return _fm_run(dataset, params, seed, "ef", "pearl.homography")
 
 
 @register("efm.homography", needs=("efm",))
 def _efm_homography(dataset: dict, params: dict, seed: int) -> dict:
-    """EFM (joint fitting & matching) on a two-view pair, issue 8."""
-    _not_written("efm.homography", 8)
+    """EFM (EFM1 then one EFM2 iteration, ``fitmatch.efm`` default ``variant="efm2"``) on a
+    two-view pair; data, params and metrics as ``pearl.homography`` (``ratio``: the initial SBR
+    matching)."""
+    return _fm_run(dataset, params, seed, "efm2", "efm.homography")
