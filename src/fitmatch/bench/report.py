@@ -145,8 +145,12 @@ def _load(folder: Path):
             # through CSV so that the column types are those of a finished run
             import io
 
+            from fitmatch.bench.grid import Task
+
+            tasks = [Task.from_spec(v["spec"], v.get("label", ""), v.get("experiment", 0))
+                     for v in meta.get("tasks", {}).values()] or None
             buf = io.StringIO()
-            table_frame(folder).to_csv(buf, index=False)
+            table_frame(folder, tasks).to_csv(buf, index=False)
             buf.seek(0)
             df = pd.read_csv(buf)
         else:

@@ -270,7 +270,8 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
             "description": grid.meta.get("description", ""), "source": grid.source,
             "grid_meta": grid.meta, "report": grid.report, "code_version": version, "machine": machine(),
             "started": started, "n_tasks": len(tasks), "max_seeds": max_seeds,
-            "pending": _pending_groups(pending, missing)}
+            "pending": _pending_groups(pending, missing),
+            "tasks": {t.task_id: {"spec": t.spec(), "label": t.label, "experiment": t.experiment} for t in tasks}}
     closer = lambda: None  # noqa: E731
     if executor is not None:
         desc = type(executor).__name__
@@ -297,7 +298,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         meta.update({"finished": time.time(), "wall_s": summary.wall_s,
                      "n_ok": sum(1 for t in tasks if recs.get(t.task_id, {}).get("status") == "ok"),
                      "n_failed": sum(1 for t in tasks if recs.get(t.task_id, {}).get("status") == "error"),
-                     "tasks": {t.task_id: {"spec": t.spec(), "label": t.label} for t in tasks}})
+                     })
         (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return summary
 

@@ -126,10 +126,22 @@ def run_task(spec: dict, data_root: str | None = None) -> dict:
     ``cpu_s`` (CPU time of the worker process during the task), ``host`` and ``pid``.
     This is the function the executor ships to the workers.
     """
-    if data_root:
-        from fitmatch.datasets import ENV_VAR
+    from fitmatch.datasets import ENV_VAR
 
+    previous = os.environ.get(ENV_VAR)
+    if data_root:
         os.environ[ENV_VAR] = str(data_root)
+    try:
+        return _run_task(spec)
+    finally:
+        if data_root:
+            if previous is None:
+                os.environ.pop(ENV_VAR, None)
+            else:
+                os.environ[ENV_VAR] = previous
+
+
+def _run_task(spec: dict) -> dict:
     rec = {"status": "ok", "error": "", "traceback": "", "metrics": {},
            "host": platform.node(), "pid": os.getpid()}
     w0, c0 = time.perf_counter(), time.process_time()
