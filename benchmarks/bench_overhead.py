@@ -8,7 +8,7 @@ Usage::
    already started 2-worker ``LocalCluster``; overhead per task = wall time / N (the whole
    grid: expansion, submission, scheduling, result transfer, the JSONL log, the CSV).
    The same grid in-process is shown for comparison; cluster start-up is reported apart.
-2. Speed-up: a grid of >= 20 CPU-bound tasks (``efm.homography`` on a synthetic pair when
+2. Speed-up: a grid of >= 20 CPU-bound tasks (``efm.homography`` on a synthetic 600-inlier pair when
    ``fitmatch.efm`` exists, else
    ``homography.ransac`` on a synthetic 600-match pair with 1000 iterations, the heaviest
    task available on main) on a 1-worker and a 2-worker cluster, alternating, 3 rounds
@@ -55,9 +55,11 @@ def heavy_task():
     from fitmatch.bench.tasks import available
 
     if "efm.homography" in available() and not available()["efm.homography"].missing():
-        return ("efm.homography", '{ name = "synthetic_pair", n = 120, seed = 0 }', {"T": 2.0, "n_proposals": 100},
-                "efm.homography (EFM2, 100 proposals) on a synthetic 120-inlier pair (fitmatch.algorithms.efm."
-                "synthetic_pair); a Graffiti EFM run takes minutes")
+        return ("efm.homography",
+                '{ name = "synthetic_pair", n = 600, seed = 0, n_outliers_left = 120, n_outliers_right = 150 }',
+                {"T": 2.0, "n_proposals": 300},
+                "efm.homography (EFM2, 300 proposals) on a synthetic 600-inlier pair (fitmatch.algorithms.efm."
+                "synthetic_pair), about 1.1 CPU-s per run; a Graffiti EFM run takes minutes")
     return ("homography.ransac", '{ name = "synthetic_homography", n_inliers = 400, n_outliers = 200 }',
             {"iterations": 1000, "threshold": 2.0},
             "homography.ransac (RANSAC + DLT, 1000 iterations, 600 synthetic matches); EFM not available")
