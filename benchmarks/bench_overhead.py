@@ -39,13 +39,18 @@ def _grid(method: str, dataset: str, params: dict, seeds: int, name: str):
                       f"datasets = [{dataset}]\nparams = {{ {p} }}\n", source=name)
 
 
+_CPU: list = []
+
+
 def _timed_run(grid, executor=None, scheduler=None):
-    from fitmatch.bench.runner import run_grid
+    """Wall time of run_grid; the tasks' summed CPU seconds are appended to _CPU."""
+    from fitmatch.bench.runner import load_records, run_grid
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         s = run_grid(grid, tmp, executor=executor, scheduler=scheduler, progress=False)
         wall = time.perf_counter() - t0
+        _CPU.append(sum(r["cpu_s"] for r in load_records(tmp).values()))
     assert s.n_ok == s.n_tasks, (s.n_ok, s.n_tasks, s.failed[:3])
     return wall
 
@@ -93,6 +98,7 @@ def main(argv=None) -> int:
     method, ds, params, desc = heavy_task()
     heavy = _grid(method, ds, params, n_heavy, "heavy")
     walls: dict[int, list] = {1: [], 2: []}
+    cpus: dict[int, list] = {1: [], 2: []}
     # both clusters live at once; rounds alternate 1 and 2 workers so that the (shared,
     # fluctuating) machine load hits both alike; the speed-up is the median of the round ratios
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as c1, \
@@ -104,11 +110,13 @@ def main(argv=None) -> int:
         for r in range(rounds):
             for n in ((1, 2) if r % 2 == 0 else (2, 1)):
                 walls[n].append(_timed_run(heavy, executor=ex[n]))
+                cpus[n].append(_CPU[-1])
     ratios = [a / b for a, b in zip(walls[1], walls[2])]
     import statistics
 
     res["speedup"] = {"task": desc, "method": method, "n_tasks": n_heavy, "rounds": rounds,
                       "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "ratios": ratios,
+                      "task_cpu_1_worker_s": cpus[1], "task_cpu_2_workers_s": cpus[2],
                       "speedup": statistics.median(ratios), "load_average_at_end": os.getloadavg()}
 
     o, s = res["overhead"], res["speedup"]
@@ -121,6 +129,9 @@ def main(argv=None) -> int:
     print(f"{'heavy grid, 2 workers (per round)':44s} {', '.join(f'{w:.2f}' for w in s['wall_2_workers_s'])} s")
     print(f"{'speed-up 1 -> 2 workers (median of rounds)':44s} {s['speedup']:.2f}x  "
           f"(rounds: {', '.join(f'{x:.2f}' for x in s['ratios'])})")
+    print(f"{'CPU share obtained (task CPU-s / wall-s)':44s} 1 worker "
+          f"{', '.join(f'{c / w:.2f}' for c, w in zip(s['task_cpu_1_worker_s'], s['wall_1_worker_s']))}, "
+          f"2 workers {', '.join(f'{c / w:.2f}' for c, w in zip(s['task_cpu_2_workers_s'], s['wall_2_workers_s']))}")
     print(f"load average at start {load[0]:.2f}, at end {s['load_average_at_end'][0]:.2f} (2 cores, shared)")
     out = HERE / "results" / "bench_overhead.json"
     out.parent.mkdir(parents=True, exist_ok=True)
