@@ -225,3 +225,18 @@ def test_pending_method_is_listed_not_run(tmp_path):
                                     "missing": ["fitmatch.no_such_algorithm"], "n_tasks": 3}]
     finally:
         tasks._REGISTRY.pop("test.pending")
+
+
+def test_cli_bench_several_grids_go_to_subfolders(tmp_path):
+    from fitmatch.cli import main
+
+    for name in ("one", "two"):
+        (tmp_path / f"{name}.toml").write_text(f"[grid]\nname='{name}'\nseeds=2\n[[experiment]]\n"
+                                               "method='debug.sleep'\ndatasets=['none']\n")
+    r = CliRunner().invoke(main, ["bench", str(tmp_path / "one.toml"), str(tmp_path / "two.toml"),
+                                  "--out", str(tmp_path / "res"), "--scheduler", "inprocess", "--no-progress",
+                                  "--seeds", "1"])
+    assert r.exit_code == 0, r.output
+    for name in ("one", "two"):
+        t = pd.read_csv(tmp_path / "res" / name / TABLE)
+        assert list(t["seed"]) == [0]          # --seeds 1: the first seed only

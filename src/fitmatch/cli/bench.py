@@ -20,7 +20,7 @@ import click
 @click.option("--no-retry-failed", is_flag=True, help="On resume, do not rerun tasks that failed before.")
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="FITMATCH_DATA for the workers (default: their own).")
-@click.option("--max-tasks", type=int, default=None, help="Run at most this many pending tasks.")
+@click.option("--max-tasks", type=int, default=None, help="Run at most this many of the tasks not yet done.")
 @click.option("--seeds", "max_seeds", type=int, default=None,
               help="Only the first N seeds of every experiment (a quick run; the full run resumes from it).")
 @click.option("--list", "list_only", is_flag=True, help="Print the expanded tasks and exit.")
