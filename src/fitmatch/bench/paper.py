@@ -47,7 +47,7 @@ class PaperTable:
 
 def _kslack_table2() -> PaperTable:
     cols = [Column("LP", "n_lp", fmt=".0f"), Column("Removed", "n_removed", fmt=".0f"),
-            Column("Removed 3D", "n_removed_points", fmt=".0f"), Column("CPU", "kslack_s", fmt=".1f"),
+            Column("Removed 3D", "n_removed_points", fmt=".0f"), Column("CPU", "kslack_cpu_s", fmt=".1f"),
             Column("RMS", "rms", fmt=".2f")]
     t = PaperTable("kslack_table2", "K-slack Table 2: SfM with known rotations",
                    "Yu, Eriksson, Chin, Suter (CVPR 2011), Table 2: LPs solved, removed 2D observations "

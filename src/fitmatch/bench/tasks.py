@@ -13,7 +13,8 @@ Metric names shared with the report (:mod:`fitmatch.bench.report`):
 * two-view matching (fit-&-match Tables 1-2): ``gq``, ``tp``, ``fp``, ``tpr``, ``fpr``,
   ``n_matches``, ``n_inliers``;
 * K-slack (K-slack Table 2, Figs. 5 and 8): ``n_lp`` (LPs solved), ``n_removed``,
-  ``n_removed_points``, ``rms``, ``kslack_s`` (seconds of the K-slack run itself; the runner
+  ``n_removed_points``, ``rms``, ``kslack_cpu_s`` / ``kslack_s`` (CPU / wall seconds of the
+  K-slack run itself; the runner
   adds ``wall_s``/``cpu_s`` of the whole task, data loading included, to every task).
 
 Registered now
@@ -242,8 +243,17 @@ def _k_param(params: dict):
     return k
 
 
-def _kslack_common(res, n: int) -> dict:
-    return {"n_data": n, "k": int(res.k), "k_pct": 100.0 * res.k / n, "n_lp": int(res.n_lps),
+def _timed_kslack(problem, k):
+    """``(result, CPU seconds of this process during the call)``."""
+    import fitmatch
+
+    c0 = time.process_time()
+    res = fitmatch.kslack(problem, k=k)
+    return res, time.process_time() - c0
+
+
+def _kslack_common(res, n: int, cpu: float) -> dict:
+    return {"n_data": n, "kslack_cpu_s": float(cpu), "k": int(res.k), "k_pct": 100.0 * res.k / n, "n_lp": int(res.n_lps),
             "n_removed": int((~res.inliers).sum()), "removed_pct": 100.0 * (~res.inliers).sum() / n,
             "kslack_s": float(res.seconds), "solver_s": float(res.solver_seconds),
             "max_inlier_residual": float(res.max_inlier_residual)}
@@ -261,8 +271,8 @@ def _kslack_line(dataset: dict, params: dict, seed: int) -> dict:
     _only(params, {"k", "eps"}, "kslack.line")
     d = data.line_data(dataset, seed)
     eps = float(params.get("eps", 0.05))
-    res = fitmatch.kslack(fitmatch.LineFit(d.x, d.y, eps), k=_k_param(params))
-    out = _kslack_common(res, len(d.x))
+    res, cpu = _timed_kslack(fitmatch.LineFit(d.x, d.y, eps), _k_param(params))
+    out = _kslack_common(res, len(d.x), cpu)
     kept = res.inliers
     resid = np.abs(d.x * res.model[0] + res.model[1] - d.y)
     out.update({"outliers_removed": int((~kept & ~d.truth).sum()), "inliers_removed": int((~kept & d.truth).sum()),
@@ -288,8 +298,8 @@ def _kslack_homography(dataset: dict, params: dict, seed: int) -> dict:
     _only(params, {"k", "eps", "ratio"}, "kslack.homography")
     pair = data.matches_for(dataset, ratio=float(params.get("ratio", 0.8)), seed=seed)
     eps = float(params.get("eps", 2.0))
-    res = fitmatch.kslack(fitmatch.Homography(pair.src, pair.dst, eps), k=_k_param(params))
-    out = _kslack_common(res, len(pair.src))
+    res, cpu = _timed_kslack(fitmatch.Homography(pair.src, pair.dst, eps), _k_param(params))
+    out = _kslack_common(res, len(pair.src), cpu)
     H = np.asarray(res.model)
     out["rms"] = float(np.sqrt(np.mean(transfer_error(H, pair.src[res.inliers], pair.dst[res.inliers]) ** 2)))
     out.update(metrics.two_view_scores(H, res.inliers, pair, 2 * eps))
@@ -307,7 +317,7 @@ def _kslack_sfm(dataset: dict, params: dict, seed: int) -> dict:
     params: ``k`` (default 0.1), ``eps`` (px, default 2), ``d1``, ``d2`` (depth range, default
     0.1, 100). Metrics: ``n_lp``, ``n_removed`` (observations), ``n_removed_points`` (3-D points
     left without observations), ``rms`` (Euclidean reprojection error of the kept observations,
-    px), ``kslack_s``; on perturbed / synthetic data ``perturbed_removed`` / ``perturbed_kept``.
+    px), ``kslack_cpu_s``; on perturbed / synthetic data ``perturbed_removed`` / ``perturbed_kept``.
     """
     import numpy as np
 
@@ -320,8 +330,8 @@ def _kslack_sfm(dataset: dict, params: dict, seed: int) -> dict:
     prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, eps=eps,
                                      depth=(float(params.get("d1", 0.1)), float(params.get("d2", 100.0))),
                                      n_points=scene.n_points)
-    res = fitmatch.kslack(prob, k=_k_param(params))
-    out = _kslack_common(res, prob.n_data)
+    res, cpu = _timed_kslack(prob, _k_param(params))
+    out = _kslack_common(res, prob.n_data, cpu)
     kept = res.inliers
     X, T = res.model.points, res.model.translations
     pt, cam = prob.point[kept], prob.camera[kept]
