@@ -240,3 +240,28 @@ def test_cli_bench_several_grids_go_to_subfolders(tmp_path):
     for name in ("one", "two"):
         t = pd.read_csv(tmp_path / "res" / name / TABLE)
         assert list(t["seed"]) == [0]          # --seeds 1: the first seed only
+
+
+def test_sigterm_stops_a_run_cleanly(tmp_path):
+    """A terminated `fitmatch bench` keeps what it recorded and writes its table."""
+    import subprocess
+    import sys
+    import time
+
+    grid = tmp_path / "g.toml"
+    grid.write_text("[grid]\nname='term'\nseeds=40\n[[experiment]]\nmethod='debug.sleep'\ndatasets=['none']\n"
+                    "params={seconds=0.5}\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1] / "src"))
+    proc = subprocess.Popen([sys.executable, "-m", "fitmatch.cli", "bench", str(grid), "--out", str(tmp_path / "o"),
+                             "--scheduler", "inprocess", "--no-progress"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and not ((tmp_path / "o" / LOG).exists()
+                                          and len((tmp_path / "o" / LOG).read_text().splitlines()) >= 2):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    n = len(load_records(tmp_path / "o"))
+    assert 2 <= n < 40
+    assert len(pd.read_csv(tmp_path / "o" / TABLE)) == n
+    assert json.loads((tmp_path / "o" / META).read_text())["finished"] is not None

@@ -46,8 +46,10 @@ import concurrent.futures as cf
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,6 +135,18 @@ def load_records(out_dir) -> dict[str, dict]:
                 continue
             recs[r["task_id"]] = r
     return recs
+
+
+def _on_sigterm_interrupt():
+    """In the main thread: make SIGTERM raise KeyboardInterrupt (so that a terminated run shuts
+    its local cluster down and writes its table); returns the previous handler, or None."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def _pending_groups(pending: list[Task], missing: dict) -> list[dict]:
@@ -287,10 +301,13 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
     write_table(out_dir, tasks)
     t0 = time.perf_counter()
+    previous = _on_sigterm_interrupt()
     try:
         if todo:
             _drive(executor, todo, log_path, version, data_root, progress, on_record, summary, grid.name)
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         closer()
         summary.wall_s = time.perf_counter() - t0
         write_table(out_dir, tasks)
@@ -303,10 +320,19 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     return summary
 
 
+def _completed(executor, todo, data_root):
+    """(future, task) pairs as they complete. In-process: one task at a time, each recorded
+    before the next starts; otherwise everything is submitted at once."""
+    if isinstance(executor, InProcessExecutor):
+        for t in todo:
+            yield executor.submit(_execute, t.spec(), data_root), t
+        return
+    by_future = {executor.submit(_execute, t.spec(), data_root): t for t in todo}
+    for fut in cf.as_completed(by_future):
+        yield fut, by_future[fut]
+
+
 def _drive(executor, todo, log_path, version, data_root, progress, on_record, summary, name):
-    by_future = {}
-    for t in todo:
-        by_future[executor.submit(_execute, t.spec(), data_root)] = t
     bar = None
     if progress:
         from rich.console import Console
@@ -321,8 +347,7 @@ def _drive(executor, todo, log_path, version, data_root, progress, on_record, su
     recorded: set[str] = set()
     try:
         with log_path.open("a") as log:
-            for fut in cf.as_completed(by_future):
-                t = by_future[fut]
+            for fut, t in _completed(executor, todo, data_root):
                 try:
                     rec = fut.result()
                 except Exception as exc:  # the executor lost the task (e.g. killed worker too often)
