@@ -94,6 +94,9 @@ method = "debug.fail"
 datasets = ["none"]
 seeds = 1
 """)
+    s0 = run_grid(g, tmp_path / "out", scheduler="inprocess", progress=False, select="debug.fail")
+    assert (s0.n_ok, s0.n_failed) == (0, 1)
+    (tmp_path / "out" / LOG).unlink()
     s1 = run_grid(g, tmp_path / "out", scheduler="inprocess", progress=False, max_tasks=2)
     assert (s1.n_ok, s1.n_failed, s1.n_skipped) == (2, 0, 0)
     s2 = run_grid(g, tmp_path / "out", scheduler="inprocess", progress=False)

@@ -228,7 +228,7 @@ def write_table(out_dir, tasks: list[Task] | None = None) -> Path:
 def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | None = None,
              executor: cf.Executor | None = None, resume: bool = True, retry_failed: bool = True,
              progress: bool = True, data_root: str | None = None, on_record=None,
-             max_tasks: int | None = None, max_seeds: int | None = None) -> RunSummary:
+             max_tasks: int | None = None, max_seeds: int | None = None, select: str | None = None) -> RunSummary:
     """Run every task of ``grid`` (a :class:`~fitmatch.bench.grid.Grid` or a path) into ``out_dir``.
 
     Parameters
@@ -256,6 +256,9 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         Run at most this many of the tasks not yet done.
     max_seeds : int, optional
         Only the first that many seeds of every experiment (see :func:`~fitmatch.bench.grid.expand`).
+    select : str, optional
+        Run only the tasks whose ``"<label> <method> <dataset>"`` contains this text (the table
+        and metadata still cover the whole grid).
 
     Returns
     -------
@@ -276,6 +279,8 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     todo = [t for t in tasks if t.task_id not in done or (retry_failed and done[t.task_id]["status"] != "ok")]
     summary = RunSummary(out_dir=out_dir, n_tasks=len(tasks), n_skipped=len(tasks) - len(todo),
                          n_pending=len(pending))
+    if select:
+        todo = [t for t in todo if select in f"{t.label} {t.method} {t.dataset_name()}"]
     if max_tasks is not None:
         todo = todo[:max_tasks]
     version = code_version()

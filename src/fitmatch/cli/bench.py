@@ -23,10 +23,12 @@ import click
 @click.option("--max-tasks", type=int, default=None, help="Run at most this many of the tasks not yet done.")
 @click.option("--seeds", "max_seeds", type=int, default=None,
               help="Only the first N seeds of every experiment (a quick run; the full run resumes from it).")
+@click.option("--select", default=None,
+              help="Run only the tasks whose '<label> <method> <dataset>' contains this text.")
 @click.option("--list", "list_only", is_flag=True, help="Print the expanded tasks and exit.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, list_only,
-          no_progress):
+def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, select,
+          list_only, no_progress):
     """Run every task of each GRID (dataset x method x parameters x seeds); resumable."""
     from fitmatch.bench.grid import load_grid
     from fitmatch.errors import InputError
@@ -42,12 +44,12 @@ def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, m
         else:
             dest = str(Path(out or "bench-results") / g.name)
         failed += _one(g, dest, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds,
-                       list_only, no_progress)
+                       select, list_only, no_progress)
     if failed:
         raise SystemExit(1)
 
 
-def _one(g, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, list_only,
+def _one(g, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, select, list_only,
          no_progress) -> int:
     from fitmatch.bench.grid import expand
     from fitmatch.bench.runner import run_grid
@@ -64,7 +66,7 @@ def _one(g, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_ta
             return 0
         s = run_grid(g, out, scheduler=scheduler, n_workers=n_workers, resume=not fresh,
                      retry_failed=not no_retry_failed, progress=not no_progress, data_root=data_root,
-                     max_tasks=max_tasks, max_seeds=max_seeds)
+                     max_tasks=max_tasks, max_seeds=max_seeds, select=select)
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     click.echo(f"{g.name}: {s.n_tasks} tasks, {s.n_ok} ran ok, {s.n_failed} failed, {s.n_skipped} already done "
