@@ -243,6 +243,13 @@ def test_cli_bench_several_grids_go_to_subfolders(tmp_path):
     for name in ("one", "two"):
         t = pd.read_csv(tmp_path / "res" / name / TABLE)
         assert list(t["seed"]) == [0]          # --seeds 1: the first seed only
+    r = CliRunner().invoke(main, ["bench", str(tmp_path / "one.toml"), "--out", str(tmp_path / "res" / "one"),
+                                  "--scheduler", "inprocess", "--no-progress"])
+    assert r.exit_code == 0 and "1 ran ok" in r.output and "1 already done" in r.output
+    r = CliRunner().invoke(main, ["bench", str(tmp_path / "one.toml"), "--out", str(tmp_path / "res" / "one"),
+                                  "--scheduler", "inprocess", "--no-progress", "--seeds", "1"])
+    # a later quick run still tabulates every recorded task of the grid
+    assert r.exit_code == 0 and sorted(pd.read_csv(tmp_path / "res" / "one" / TABLE)["seed"]) == [0, 1]
 
 
 def test_sigterm_stops_a_run_cleanly(tmp_path):

@@ -266,8 +266,11 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     """
     if not isinstance(grid, Grid):
         grid = load_grid(grid)
-    all_tasks = expand(grid, max_seeds)
-    missing = {m: get_task(m).missing() for m in {t.method for t in all_tasks}}  # fails fast on a typo
+    full = expand(grid)
+    missing = {m: get_task(m).missing() for m in {t.method for t in full}}  # fails fast on a typo
+    # the table and metadata cover the whole grid; max_seeds / select / max_tasks limit what runs
+    table_tasks = [t for t in full if not missing[t.method]]
+    all_tasks = expand(grid, max_seeds) if max_seeds is not None else full
     tasks = [t for t in all_tasks if not missing[t.method]]
     pending = [t for t in all_tasks if missing[t.method]]
     out_dir = Path(out_dir)
@@ -288,9 +291,10 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     meta = {"grid": grid.name, "title": grid.meta.get("title", grid.name),
             "description": grid.meta.get("description", ""), "source": grid.source,
             "grid_meta": grid.meta, "report": grid.report, "code_version": version, "machine": machine(),
-            "started": started, "n_tasks": len(tasks), "max_seeds": max_seeds,
+            "started": started, "n_tasks": len(table_tasks), "max_seeds": max_seeds,
             "pending": _pending_groups(pending, missing),
-            "tasks": {t.task_id: {"spec": t.spec(), "label": t.label, "experiment": t.experiment} for t in tasks}}
+            "tasks": {t.task_id: {"spec": t.spec(), "label": t.label, "experiment": t.experiment}
+                      for t in table_tasks}}
     closer = lambda: None  # noqa: E731
     if executor is not None:
         desc = type(executor).__name__
@@ -304,7 +308,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     meta["executor"] = desc
     meta["finished"] = None  # rewritten at the end; a report of a run in progress reads the log
     (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
-    write_table(out_dir, tasks)
+    write_table(out_dir, table_tasks)
     t0 = time.perf_counter()
     previous = _on_sigterm_interrupt()
     try:
@@ -315,12 +319,11 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
             signal.signal(signal.SIGTERM, previous)
         closer()
         summary.wall_s = time.perf_counter() - t0
-        write_table(out_dir, tasks)
+        write_table(out_dir, table_tasks)
         recs = load_records(out_dir)
         meta.update({"finished": time.time(), "wall_s": summary.wall_s,
-                     "n_ok": sum(1 for t in tasks if recs.get(t.task_id, {}).get("status") == "ok"),
-                     "n_failed": sum(1 for t in tasks if recs.get(t.task_id, {}).get("status") == "error"),
-                     })
+                     "n_ok": sum(1 for t in table_tasks if recs.get(t.task_id, {}).get("status") == "ok"),
+                     "n_failed": sum(1 for t in table_tasks if recs.get(t.task_id, {}).get("status") == "error")})
         (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return summary
 
