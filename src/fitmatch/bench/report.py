@@ -67,7 +67,7 @@ h1{font-size:1.6em}h2{font-size:1.3em;border-bottom:1px solid #ccc;padding-botto
 table{border-collapse:collapse;margin:.6em 0;font-size:.82em}
 th,td{border:1px solid #ccc;padding:.2em .45em;text-align:right;white-space:nowrap}
 th{background:#f0f0f0}td.l,th.l{text-align:left}
-td.paper{background:#f7f7ff;color:#335}td.ours{background:#f4fff4}
+td.used{white-space:normal;min-width:16em;max-width:26em;font-size:.95em}td.paper{background:#f7f7ff;color:#335}td.ours{background:#f4fff4}
 tr.standin td.ours{background:#fff6e0}tr.missing td.ours{color:#999}
 .badge{display:inline-block;font-size:.75em;padding:0 .4em;border-radius:.5em;background:#f0b429;color:#000}
 .badge.none{background:#ddd}.meta{color:#555;font-size:.85em}
@@ -203,9 +203,9 @@ def _paper_section(meta, df, rep) -> str:
         same = [i for i, x in enumerate(rows) if x[0] == r[0]]  # after the paper's rows of that data
         rows.insert(same[-1] + 1 if same else len(rows), r)
     cols: list[Column] = table.columns
-    head = ['<tr><th class="l" rowspan="2">Data</th><th class="l" rowspan="2">Method</th>']
-    head += [f'<th colspan="2">{html.escape(c.header)}</th>' for c in cols]
-    head += ['<th class="l" rowspan="2">runs</th><th class="l" rowspan="2">data used here</th></tr><tr>']
+    head = ['<tr><th class="l" rowspan="2">Data</th><th class="l" rowspan="2">Method</th>'
+            '<th class="l" rowspan="2">data used here</th><th rowspan="2">runs</th>']
+    head += [f'<th colspan="2">{html.escape(c.header)}</th>' for c in cols] + ["</tr><tr>"]
     head += ['<th>paper</th><th>ours</th>' for _ in cols] + ["</tr>"]
     body = []
     for prow in rows:
@@ -229,12 +229,12 @@ def _paper_section(meta, df, rep) -> str:
             else:
                 why = missing.get(f"{prow[0]} / {prow[1]}") or missing.get(prow[0]) or "not run"
                 used = '<span class="badge none">no data</span> ' + html.escape(why)
-        cells = [f'<td class="l">{html.escape(prow[0])}</td><td class="l">{html.escape(prow[1])}</td>']
+        cells = [f'<td class="l">{html.escape(prow[0])}</td><td class="l">{html.escape(prow[1])}</td>'
+                 f'<td class="l used">{used}</td><td>{runs}</td>']
         for c in cols:
             pv = _fmt(paper_vals.get(c.header), c.fmt)
             ov = _fmt(_agg(g[c.metric], c.agg), c.fmt) if g is not None and c.metric in g else "—"
             cells.append(f'<td class="paper">{pv}</td><td class="ours">{ov}</td>')
-        cells.append(f'<td class="l">{runs}</td><td class="l">{used}</td>')
         body.append(f'<tr class="{cls}">' + "".join(cells) + "</tr>")
     agg_note = ", ".join(sorted({f"{c.header}: {c.agg}" for c in cols if c.agg != "mean"})) or "all means"
     return (f"<h3>{html.escape(table.title)}</h3><p class='meta'>{html.escape(table.caption)} "
