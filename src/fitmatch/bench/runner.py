@@ -296,16 +296,22 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
             "tasks": {t.task_id: {"spec": t.spec(), "label": t.label, "experiment": t.experiment}
                       for t in table_tasks}}
     closer = lambda: None  # noqa: E731
-    if executor is not None:
+    if not todo:
+        desc = "none (nothing to run)"
+    elif executor is not None:
         desc = type(executor).__name__
     elif scheduler is None and len(todo) <= 1:
         executor, desc = InProcessExecutor(), "in-process"
     elif todo:
         executor, desc, closer = _make_executor(scheduler, n_workers)
-    else:
-        desc = "none (all tasks done)"
     summary.executor = desc
     meta["executor"] = desc
+    if not todo and (out_dir / META).is_file():  # nothing runs: keep where and when the tasks ran
+        try:
+            old = json.loads((out_dir / META).read_text())
+            meta["executor"], meta["started"] = old.get("executor", desc), old.get("started", started)
+        except (OSError, json.JSONDecodeError):
+            pass
     meta["finished"] = None  # rewritten at the end; a report of a run in progress reads the log
     (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
     write_table(out_dir, table_tasks)
@@ -322,6 +328,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
         write_table(out_dir, table_tasks)
         recs = load_records(out_dir)
         meta.update({"finished": time.time(), "wall_s": summary.wall_s,
+
                      "n_ok": sum(1 for t in table_tasks if recs.get(t.task_id, {}).get("status") == "ok"),
                      "n_failed": sum(1 for t in table_tasks if recs.get(t.task_id, {}).get("status") == "error")})
         (out_dir / META).write_text(json.dumps(meta, indent=1, default=str) + "\n")
