@@ -108,7 +108,9 @@ def _agg(values, how: str) -> float:
     if how == "median":
         return float(np.median(v))
     if how == "var":
-        return float(v.var(ddof=1)) if v.size > 1 else float("nan")
+        if v.size < 2 or not np.all(np.isfinite(v)):
+            return float("nan")  # no variance of a single run, or of runs that found no model (GQ inf)
+        return float(v.var(ddof=1))
     raise InputError(f"aggregation must be mean, median or var, got {how!r}")
 
 
