@@ -1,8 +1,8 @@
 """scipy.sparse.csgraph.maximum_flow vs OR-tools SimpleMaxFlow vs our numba Dinic inside α-expansion.
 
-Same instances for both backends: the first PEARL expansion problem of AdelaideRMF scenes
-(proposals + outlier column, Delaunay Potts edges, label costs) and random sparse
-instances. Reports seconds per full α-expansion (best of repeats, numba compiled beforehand),
+Same instances for all backends: the first PEARL expansion problem of AdelaideRMF scenes
+(500 raw minimal-sample proposals, not polished, + outlier column, Delaunay Potts edges,
+label costs, PEARL's default T, β, λ; all-outlier start) and random sparse instances. Reports seconds per full α-expansion (best of repeats, numba compiled beforehand),
 per max-flow call, the ratios scipy / OR-tools and OR-tools / numba, and whether the
 converged energies agree.
 
@@ -110,9 +110,10 @@ def main():
                   " ".join(f"{row['ms_per_cut_' + b]:14.3f}" for b in B) +
                   f" {row['ratio_scipy_over_ortools']:8.2f} {row['ratio_ortools_over_numba']:8.2f} {str(same):>6s}",
                   flush=True)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"quick": args.quick, "repeats": reps, "rows": rows}, indent=2) + "\n")
-    print(f"wrote {OUT}")
+    out = OUT.with_name("graphcut_engines_quick.json") if args.quick else OUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"quick": args.quick, "repeats": reps, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -24,9 +24,10 @@ An expansion move on label α lets every site keep its label (``x_p = 0``) or sw
   ``h_α z + Σ_p h_α (1 - z) x_p`` (exactly ``h_α [∃p: x_p = 1]``).
 
 All pairwise terms are submodular, so the optimal move is a minimum s-t cut, solved by
-:func:`min_cut` with ``scipy.sparse.csgraph.maximum_flow`` (BSD) or OR-tools'
-``SimpleMaxFlow`` (Apache-2.0). Both need integer capacities: every move is scaled to a
-fixed integer budget and rounded, and the move is then re-evaluated in floating point;
+:func:`min_cut` with our numba Dinic (:mod:`fitmatch.engines.maxflow`, the default: fastest
+in ``benchmarks/graphcut_engines.py``), ``scipy.sparse.csgraph.maximum_flow`` (BSD) or
+OR-tools' ``SimpleMaxFlow`` (Apache-2.0). All need integer capacities: every move is scaled
+to a fixed integer budget and rounded, and the move is then re-evaluated in floating point;
 a move is accepted only when its float energy is lower, and the engine asserts that the
 float energy of the cut never exceeds the current energy by more than the rounding bound.
 """
@@ -392,6 +393,17 @@ def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=N
     return float(label_cost[alpha] + neg.sum() + elim.sum())
 
 
+def _gain_bounds(D, h, f, alphas, cut_weight, d_now):
+    """:func:`move_gain_bound` for several (unused) labels at once, shape (len(alphas),)."""
+    G = D[:, alphas] - (d_now + 0.5 * cut_weight)[:, None]
+    out = h[alphas] + np.minimum(G, 0.0).sum(axis=0)
+    np.maximum(G, 0.0, out=G)
+    for lab in np.unique(f):
+        if h[lab] > 0:
+            out += np.minimum(0.0, G[f == lab].sum(axis=0) - h[lab])
+    return out
+
+
 def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
                     max_sweeps: int = 20, *, backend: str = "numba", label_order=None,
                     check: bool = True, prune: bool = True) -> ExpansionResult:
@@ -480,11 +492,19 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     d_now = D[idx, f]
     used = np.zeros(L, dtype=bool)
     used[f] = True
+    bound = np.zeros(L)
     for sweeps in range(1, max_sweeps + 1):
         moved = False
-        for alpha in order:
-            if prune and not used[alpha] and move_gain_bound(D, h, f, alpha, cutw, d_now) >= 0:
-                continue
+        stale = True
+        for i, alpha in enumerate(order):
+            if prune and not used[alpha]:
+                if stale:  # bounds of the labels still to visit in this sweep, for the current f
+                    rest = order[i:]
+                    rest = rest[~used[rest]]
+                    bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now)
+                    stale = False
+                if bound[alpha] >= 0:
+                    continue
             new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
             new_parts = energy_parts(D, h, e, w, new)
             E_new = sum(new_parts)
@@ -498,6 +518,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
             if E_new < E - 1e-12 * max(1.0, abs(E)):
                 f, E, parts = new, E_new, new_parts
                 if prune:
+                    stale = True
                     cutw = _cut_weight(N, e, w, f)
                     d_now = D[idx, f]
                     used[:] = False
