@@ -6,31 +6,14 @@ import numpy as np
 import pytest
 
 from fitmatch import pearl
+from fitmatch.datasets.synthetic import planted_planes
 from fitmatch.errors import InputError
 from fitmatch.evaluation.misclassification import misclassification
-from fitmatch.geometry.homography import apply_homography
 
 
 def planted_scene(seed, n_planes=3, per_plane=60, n_out=60, noise=0.5):
     """Planes occupy separate vertical strips of a 900x600 image; gross outliers anywhere."""
-    rng = np.random.default_rng(seed)
-    src, dst, lab = [], [], []
-    Hs = []
-    for k in range(n_planes):
-        x0 = 900.0 * k / n_planes
-        pts = np.c_[rng.uniform(x0 + 20, x0 + 900.0 / n_planes - 20, per_plane), rng.uniform(20, 580, per_plane)]
-        H = np.array([[1.0 + 0.1 * rng.standard_normal(), 0.1 * rng.standard_normal(), rng.uniform(-60, 60)],
-                      [0.1 * rng.standard_normal(), 1.0 + 0.1 * rng.standard_normal(), rng.uniform(-60, 60)],
-                      [2e-4 * rng.standard_normal(), 2e-4 * rng.standard_normal(), 1.0]])
-        Hs.append(H)
-        src.append(pts)
-        dst.append(apply_homography(H, pts) + rng.normal(0, noise, pts.shape))
-        lab.append(np.full(per_plane, k + 1))
-    src.append(np.c_[rng.uniform(0, 900, n_out), rng.uniform(0, 600, n_out)])
-    dst.append(np.c_[rng.uniform(0, 900, n_out), rng.uniform(0, 600, n_out)])
-    lab.append(np.zeros(n_out, dtype=int))
-    perm = rng.permutation(n_planes * per_plane + n_out)
-    return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab)[perm], Hs
+    return planted_planes(seed, n_planes=n_planes, per_plane=per_plane, n_outliers=n_out, noise=noise)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
