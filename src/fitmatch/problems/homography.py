@@ -9,11 +9,29 @@ Per datum, with ``h_j`` the rows of the normalised H and ``(p, q)`` the normalis
 
     +-(h_1 - p h_3)^T u - eps' h_3^T u <= s_i      (15, x)
     +-(h_2 - q h_3)^T u - eps' h_3^T u <= s_i      (15, y)
-    -h_3^T u <= s_i                                (16, cheirality)
+    -h_3^T u <= -delta + s_i                       (16, cheirality with a depth margin)
 
-Fixing ``h33 = 1`` in normalised coordinates puts the centroid of ``src`` in front
-(``h_3^T u > 0`` there); cheirality asks every inlier to lie on the same side of the
-vanishing line as that centroid.
+Fixing ``h33 = 1`` in normalised coordinates puts the centroid ``c`` of ``src`` in front
+with projective depth ``h_3^T u_c = 1``; ``h_3^T u_i`` is then the depth *ratio*
+``lambda_i = (H x_i)_3 / (H c)_3`` (pixel coordinates; invariant to the scale of H): the
+distance of ``x_i`` to H's vanishing line over that of the centroid. Cheirality asks every
+inlier to lie on the same side of the vanishing line as the centroid.
+
+Why the margin ``delta`` (``min_depth``, default 1e-3) and not the paper's ``-h_3^T u <= s_i``:
+at ``h_3^T u_i = 0`` rows (15) force ``h_1^T u_i = h_2^T u_i = 0`` as well, i.e. ``H u_i = 0``:
+a *singular* H whose kernel is datum i. Such an LP point has zero slack for datum i although
+it maps ``x_i`` nowhere (``residuals`` gives inf), and an LP solution with tiny positive depth
+turns the solver's ~1e-9 row accuracy into an unbounded transfer error. On small or
+hopeless data (few matches, mostly outliers) the LP optimum sits exactly there, and
+:func:`fitmatch.kslack` then failed its final check. With ``lambda_i >= delta`` an LP-feasible
+datum has a finite residual within eps, and a row error ``r`` moves it by at most
+``r / delta`` normalised units. The margin excludes only models under which an inlier is
+over ``1 / delta`` times closer to the vanishing line than the centroid of ``src``. Since
+H's local area magnification is ``det(H) / (H x)_3^3``, such a model scales areas at that
+inlier ``delta^-3 = 1e9`` times more than at the centroid: a linear scale change of over
+3e4 across the matched region. No matcher pairs features across that (the 8 CMP pairs in
+``shared/data``: ``lambda`` between 0.41 and 1.5 over whole image frames, see
+docs/kslack.md). Lower ``min_depth`` for data that really need it.
 """
 
 from __future__ import annotations
@@ -26,6 +44,9 @@ from fitmatch.geometry.homography import apply_homography, is_degenerate_sample,
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
 from fitmatch.validation import as_points, positive_float, same_length
 
+#: Default depth margin ``delta`` of the cheirality row (16) (see the module docstring).
+DEFAULT_MIN_DEPTH = 1e-3
+
 
 class Homography(LinearResidualProblem):
     """K-slack homography problem: eqs. (13)-(16), five LP rows per correspondence.
@@ -36,12 +57,17 @@ class Homography(LinearResidualProblem):
         Pixel coordinates in image 1 and image 2; ``dst ~ H src``.
     eps : float
         Tolerance on ``max(|x' - x|, |y' - y|)`` in pixels of image 2, > 0.
+    min_depth : float, default 1e-3
+        Depth margin ``delta`` of the cheirality row (16), in (0, 1): an LP inlier must have
+        depth ratio ``(H x_i)_3 / (H c)_3 >= min_depth`` (``c`` the centroid of ``src``; see
+        the module docstring for why and for the value).
 
     Raises
     ------
     InputError
         Non-finite values, wrong shapes, mismatched lengths, fewer than 4 data, all
-        ``src`` or all ``dst`` points collinear or coincident, or ``eps <= 0``.
+        ``src`` or all ``dst`` points collinear or coincident, ``eps <= 0``, or
+        ``min_depth`` outside (0, 1).
 
     Examples
     --------
@@ -55,11 +81,14 @@ class Homography(LinearResidualProblem):
     True
     """
 
-    def __init__(self, src, dst, eps: float):
+    def __init__(self, src, dst, eps: float, min_depth: float = DEFAULT_MIN_DEPTH):
         src = as_points(src, "src")
         dst = as_points(dst, "dst")
         same_length(src, dst, "src", "dst")
         self.eps = positive_float(eps, "eps")
+        self.min_depth = positive_float(min_depth, "min_depth")
+        if not self.min_depth < 1.0:
+            raise InputError(f"min_depth must lie in (0, 1) (a depth ratio to the centroid's), got {min_depth!r}")
         if len(src) < 4:
             raise InputError(f"too few data: a homography needs at least 4 correspondences, got {len(src)}")
         if is_degenerate_sample(src):
@@ -90,7 +119,8 @@ class Homography(LinearResidualProblem):
             (np.c_[-x, -y, -one, z, z, z, (p - e) * x, (p - e) * y], -(p - e)),
             (np.c_[z, z, z, x, y, one, -(q + e) * x, -(q + e) * y], q + e),
             (np.c_[z, z, z, -x, -y, -one, (q - e) * x, (q - e) * y], -(q - e)),
-            (np.c_[z, z, z, z, z, z, -x, -y], one),
+            # (16) -(h31 x + h32 y + 1) <= -delta + s  <=>  -(h31 x + h32 y) - s <= 1 - delta
+            (np.c_[z, z, z, z, z, z, -x, -y], (1.0 - self.min_depth) * one),
         ]
         A = np.stack([blk for blk, _ in blocks], axis=1).reshape(5 * n, 8)
         b = np.stack([rhs for _, rhs in blocks], axis=1).reshape(5 * n)
@@ -107,7 +137,12 @@ class Homography(LinearResidualProblem):
 
     def residuals(self, model) -> np.ndarray:
         """Max-abs transfer error (13) in pixels; ``inf`` where cheirality fails (the point is
-        not on the same side of H's vanishing line as the centroid of ``src``)."""
+        not strictly on the same side of H's vanishing line as the centroid of ``src``).
+
+        The LP rows are stricter by the depth margin: a datum with zero slack has depth
+        ratio ``>= min_depth`` and a residual ``<= eps``; a datum with residual ``<= eps``
+        and depth ratio ``>= min_depth`` has zero slack (``tests/test_problems_homography.py``).
+        """
         H = np.asarray(model, dtype=np.float64)
         if H.shape != (3, 3) or not np.all(np.isfinite(H)):
             raise InputError(f"model must be a finite 3x3 matrix, got shape {H.shape}")
