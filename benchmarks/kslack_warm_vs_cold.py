@@ -24,8 +24,10 @@ from fitmatch.engines.lp import KSlackLP
 from _kslack_common import save, synthetic, table, timed_cpu
 
 
-def round2(rows, n, k, backend, working_set):
+def round2(rows, n, k, backend, working_set, keep_all=False):
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=k, backend=backend, working_set=working_set)
+    if keep_all:
+        lp.ws_keep = None   # the previous scheme: the whole working set carries over
     s1, _, t1 = timed_cpu(lp.solve)
     O = s1.data[potential_outlier_set(s1.slack, k, 1e-7, 1e-6)]
     lp.remove(O)
@@ -47,6 +49,8 @@ def main():
     ap.add_argument("--sizes", default=None)
     ap.add_argument("--simplex-max", type=int, default=5000, help="largest N for the HiGHS simplex runs")
     ap.add_argument("--ipm-max", type=int, default=20000, help="largest N for the cold HiGHS IPM reference")
+    ap.add_argument("--no-keep-all", action="store_true",
+                    help="skip the 'keep all' working-set configurations (the scheme before ws_keep)")
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")] if a.sizes else ([2000] if a.quick else [5000, 50000])
     out = []
@@ -54,18 +58,21 @@ def main():
         src, dst, _, _ = synthetic(n)
         rows = fitmatch.Homography(src, dst, 2.0).rows()
         k = math.ceil(0.1 * n)
-        configs = [("highs-simplex", False), ("highs-simplex", True), ("clarabel", True), ("clarabel", False)]
+        configs = [("highs-simplex", False, False), ("highs-simplex", True, True), ("highs-simplex", True, False),
+                   ("clarabel", True, True), ("clarabel", True, False), ("clarabel", False, False)]
+        if a.no_keep_all:
+            configs = [c for c in configs if not c[2]]
         removed = None
         res = {}
-        for be, ws in configs:
+        for be, ws, keep_all in configs:
             if be == "highs-simplex" and n > a.simplex_max:
                 continue
             if be == "clarabel" and not ws and n > a.ipm_max:
                 continue   # Clarabel has no warm start: this is a second cold solve, minutes at 50 000
-            r, O = round2(rows, n, k, be, ws)
+            r, O = round2(rows, n, k, be, ws, keep_all)
             removed = O if removed is None else removed
-            res[(be, ws)] = (r, O)
-            print(f"N={n} {be} ws={ws}: round1 {r['t_round1']:.2f}s  round2 {r['t_round2_warm']:.2f}s "
+            res[(be, ws, keep_all)] = (r, O)
+            print(f"N={n} {be} ws={ws} keep_all={keep_all}: round1 {r['t_round1']:.2f}s  round2 {r['t_round2_warm']:.2f}s "
                   f"(inner {r['n_inner']}, active {r['n_active']})", flush=True)
         # cold references on the reduced LP of the first configuration's O
         ref_O = next(iter(res.values()))[1]
@@ -75,10 +82,10 @@ def main():
             colds[be] = (t, obj)
             print(f"N={n} cold {be}: {t:.2f}s objective {obj:.6g}", flush=True)
         best_cold = min(t for t, _ in colds.values())
-        for (be, ws), (r, O) in res.items():
+        for (be, ws, keep_all), (r, O) in res.items():
             same = np.array_equal(np.sort(O), np.sort(ref_O))
             c_same = colds.get(be, (None, None))[0]
-            out.append(dict(N=n, warm_config=f"{be}{' + working set' if ws else ''}", warm_s=r["t_round2_warm"],
+            out.append(dict(N=n, warm_config=f"{be}{' + working set' if ws else ''}{' (keep all)' if keep_all else ''}", warm_s=r["t_round2_warm"],
                             cold_same_backend_s=c_same, ratio_same_backend=(r["t_round2_warm"] / c_same) if c_same and same else None,
                             best_cold_s=best_cold, best_cold_backend=min(colds, key=lambda b: colds[b][0]),
                             ratio_vs_best_cold=(r["t_round2_warm"] / best_cold) if same else None,

@@ -157,6 +157,32 @@ def test_working_set_is_exact(be):
         assert np.array_equal(a.data, c.data)
 
 
+@pytest.mark.parametrize("be", ["highs-simplex", "clarabel"])
+@pytest.mark.parametrize("keep", [None, 0.0])
+def test_working_set_trimmed_between_rounds_is_exact(be, keep):
+    """Later rounds start from the previous working set's most active data (ws_keep x K, at
+    least 200); None carries the whole set over. Every round's optimum is the full LP's."""
+    src, dst, _ = homography_data(600, 0.25, 2.0, 5)
+    rows = fitmatch.Homography(src, dst, 2.0).rows()
+    full = _run(KSlackLP(rows.A, rows.b, rows.owner, 600, k=30, backend=be), 30)
+    lp = KSlackLP(rows.A, rows.b, rows.owner, 600, k=30, backend=be, working_set=True)
+    lp.ws_keep = keep
+    ws = _run(lp, 30)
+    assert len(full) == len(ws) >= 3
+    for a, c in zip(full, ws):
+        assert c.objective == pytest.approx(a.objective, rel=1e-6, abs=1e-7)
+        assert c.topk_objective == pytest.approx(a.objective, rel=1e-6, abs=1e-7)
+        assert np.array_equal(a.data, c.data)
+    starts = [c.n_start for c in ws[1:]]
+    lo = [prev.n_active - (len(prev.data) - len(c.data)) for prev, c in zip(ws, ws[1:])]  # removed all in W
+    hi = [prev.n_active for prev in ws[:-1]]
+    if keep is None:                    # nothing trimmed: the previous set minus the removed data
+        assert all(a <= st <= b for a, st, b in zip(lo, starts, hi))
+    else:
+        assert all(st <= max(int(np.ceil(keep * 30)), 200) for st in starts)
+        assert any(st < a for st, a in zip(starts, lo))
+
+
 def test_live_model_add_delete_matches_rebuild():
     """Adding and deleting data in the live HiGHS model gives the LP a fresh build gives."""
     x, y, _ = line_data(80, 0.3, 0.05, 4)

@@ -97,6 +97,8 @@ class LPSolution:
         LPs solved for this solve (1 without the working set).
     n_active : int
         Data in the last LP (the working set's size; all alive data without it).
+    n_start : int
+        Data in the first LP of this solve (the working set it started from).
     """
 
     data: np.ndarray
@@ -112,6 +114,7 @@ class LPSolution:
     iterations: int
     n_inner: int = 1
     n_active: int = 0
+    n_start: int = 0
 
     @property
     def topk_objective(self) -> float:
@@ -149,7 +152,10 @@ class KSlackLP:
     working_set : bool
         Solve each LP on a working set of data, adding the data whose rows the current
         solution violates beyond ``alpha`` until there are none (exact: the final solution
-        is optimal for all alive data). The working set carries over between rounds.
+        is optimal for all alive data). The working set carries over between rounds,
+        trimmed to the ``ws_keep * K`` (attribute, default 1.2; at least max(4d, 200);
+        None keeps all) data most active at the previous optimum (largest
+        ``max_r A[r] w - b[r]``).
     seed : int
         Seed of the initial working set.
 
@@ -211,7 +217,9 @@ class KSlackLP:
         self.working_set = bool(working_set)
         self.ws_tol = 1e-9
         self.seed = int(seed)
+        self.ws_keep = 1.2        # working-set data kept into a later round, x K (None: all)
         self._active = None       # working set (original indices), when used
+        self._last_w = None       # last working-set solution (ranks the kept data)
         self._h = None            # live HiGHS model
         self._model_data = None   # data in the live model
         self._has_basis = False
@@ -250,13 +258,19 @@ class KSlackLP:
         local = np.repeat(np.arange(len(data), dtype=np.int64), self._counts[np.asarray(data, np.int64)])
         return self._A[rows], self._b[rows], local
 
-    def tight_slacks(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
-        """``max(0, max_r A[r] w - b[r])`` per datum of ``data``."""
+    def row_max(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
+        """``max_r A[r] w - b[r]`` per datum of ``data`` (negative: strictly inside)."""
         data = np.asarray(data, dtype=np.int64)
+        if len(data) == 0:
+            return np.zeros(0)
         A, b, _ = self.submatrix(data)
         g = A @ w - b
         starts = np.r_[0, np.cumsum(self._counts[data])[:-1]]
-        return np.maximum(np.maximum.reduceat(g, starts), 0.0) if len(data) else np.zeros(0)
+        return np.maximum.reduceat(g, starts)
+
+    def tight_slacks(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
+        """``max(0, max_r A[r] w - b[r])`` per datum of ``data``."""
+        return np.maximum(self.row_max(w, data), 0.0)
 
     def _lp_arrays(self, data: np.ndarray):
         """Column-wise sparse (10) over ``data``: returns (M csc, row_upper, col_lb, col_ub, cost)."""
@@ -483,6 +497,12 @@ class KSlackLP:
     def _ws_initial_size(self) -> int:
         return min(self.n_alive, max(2 * self.k, 4 * self.n_vars, 200))
 
+    def _ws_keep_size(self) -> int:
+        """Working-set data carried into a later round: ``ws_keep`` x K (at least 4d, 200)."""
+        if self.ws_keep is None:
+            return self.n_data
+        return max(int(np.ceil(self.ws_keep * self.k)), 4 * self.n_vars, 200)
+
     def _solve_on(self, data: np.ndarray, backend: str):
         if backend == "clarabel":
             return self._solve_clarabel(data)
@@ -503,6 +523,7 @@ class KSlackLP:
         if not self.working_set:
             w, alpha, obj, seconds, update, iters, warm = self._solve_on(data, backend)
             n_inner, n_active = 1, len(data)
+            n_start = n_active
         else:
             # Working set W: (10) on W is a relaxation of (10) on all data; its optimum is
             # optimal for all data when no datum j outside W has A_j w - b_j > alpha (then
@@ -512,9 +533,17 @@ class KSlackLP:
                 self._active = np.sort(rng.choice(data, self._ws_initial_size(), replace=False))
             else:
                 self._active = self._active[self.alive[self._active]]
+                keep = self._ws_keep_size()
+                if self._last_w is not None and len(self._active) > keep:
+                    # a later round: keep the working-set data most active at the previous
+                    # optimum (largest max_r A_r w - b_r); the rest are the dead weight of
+                    # the removed outliers' rounds (measured in docs/kslack.md)
+                    g = self.row_max(self._last_w, self._active)
+                    self._active = np.sort(self._active[np.argsort(-g, kind="stable")[:keep]])
             seconds = update = 0.0
             iters = n_inner = 0
             warm = None
+            n_start = len(self._active)
             while True:
                 w, alpha, obj, sec, upd, it, wm = self._solve_on(self._active, backend)
                 warm = wm if warm is None else warm
@@ -545,11 +574,12 @@ class KSlackLP:
                 if self.backend == "auto" and backend != "highs-simplex" and self._h is None:
                     backend = choose_backend(int(self._counts[self._active].sum()))
             n_active = len(self._active)
+            self._last_w = w.copy()
         self.n_solves += 1
         slack = self.tight_slacks(w, data)
         return LPSolution(data=data, slack=slack, w=w, alpha=alpha, objective=obj, k=self.k,
                           backend=backend, warm=bool(warm), seconds=seconds, update_seconds=update,
-                          iterations=iters, n_inner=n_inner, n_active=n_active)
+                          iterations=iters, n_inner=n_inner, n_active=n_active, n_start=n_start)
 
     def remove(self, data) -> None:
         """Remove data (original indices) from the LP; the live model is updated lazily."""
