@@ -161,7 +161,8 @@ def test_working_set_is_exact(be):
 @pytest.mark.parametrize("keep", [None, 0.0])
 def test_working_set_trimmed_between_rounds_is_exact(be, keep):
     """Later rounds start from the previous working set's most active data (ws_keep x K, at
-    least 200); None carries the whole set over. Every round's optimum is the full LP's."""
+    least 200), filled up with the data the previous optimum violates most when removing O
+    left fewer; None carries the whole set over. Every round's optimum is the full LP's."""
     src, dst, _ = homography_data(600, 0.25, 2.0, 5)
     rows = fitmatch.Homography(src, dst, 2.0).rows()
     full = _run(KSlackLP(rows.A, rows.b, rows.owner, 600, k=30, backend=be), 30)
@@ -178,8 +179,8 @@ def test_working_set_trimmed_between_rounds_is_exact(be, keep):
     hi = [prev.n_active for prev in ws[:-1]]
     if keep is None:                    # nothing trimmed: the previous set minus the removed data
         assert all(a <= st <= b for a, st, b in zip(lo, starts, hi))
-    else:
-        assert all(st <= max(int(np.ceil(keep * 30)), 200) for st in starts)
+    else:                               # trimmed to, or filled up to, exactly the keep size
+        assert starts == [min(max(int(np.ceil(keep * 30)), 200), len(c.data)) for c in ws[1:]]
         assert any(st < a for st, a in zip(starts, lo))
 
 

@@ -533,13 +533,20 @@ class KSlackLP:
                 self._active = np.sort(rng.choice(data, self._ws_initial_size(), replace=False))
             else:
                 self._active = self._active[self.alive[self._active]]
-                keep = self._ws_keep_size()
+                keep = min(self._ws_keep_size(), len(data))
                 if self._last_w is not None and len(self._active) > keep:
                     # a later round: keep the working-set data most active at the previous
                     # optimum (largest max_r A_r w - b_r); the rest are the dead weight of
                     # the removed outliers' rounds (measured in docs/kslack.md)
                     g = self.row_max(self._last_w, self._active)
                     self._active = np.sort(self._active[np.argsort(-g, kind="stable")[:keep]])
+                elif self._last_w is not None and len(self._active) < keep and self.ws_keep is not None:
+                    # removing O emptied the set: fill it with the alive data the previous
+                    # optimum violates most
+                    rest = np.setdiff1d(data, self._active, assume_unique=True)
+                    g = self.row_max(self._last_w, rest)
+                    fill = rest[np.argsort(-g, kind="stable")[: keep - len(self._active)]]
+                    self._active = np.sort(np.r_[self._active, fill])
             seconds = update = 0.0
             iters = n_inner = 0
             warm = None
