@@ -155,7 +155,8 @@ class KSlackLP:
         is optimal for all alive data). The working set carries over between rounds,
         trimmed to the ``ws_keep * K`` (attribute, default 1.2; at least max(4d, 200);
         None keeps all) data most active at the previous optimum (largest
-        ``max_r A[r] w - b[r]``).
+        ``max_r A[r] w - b[r]``), or filled up to that size with the alive data the
+        previous optimum violates most when removing O left fewer.
     seed : int
         Seed of the initial working set.
 
