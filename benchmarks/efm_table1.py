@@ -1,7 +1,7 @@
 """Table 1 of Isack & Boykov: Oxford Graffiti img1 -> img2..img6, EFM vs EF (SBR 0.6/0.7/0.8) vs
 OpenCV USAC_MAGSAC on the SBR matches, against the section-4 ground truth started from H1toNp.
 
-    PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick]
+    PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick] [--only-efm]
 
 Prints the table and writes benchmarks/results/efm_table1.json.
 """
@@ -65,6 +65,7 @@ def main(argv=None):
     ap.add_argument("--gt-restarts", type=int, default=5)
     ap.add_argument("--variant", default="efm2")
     ap.add_argument("--max-features", type=int, default=0)
+    ap.add_argument("--only-efm", action="store_true", help="run the EFM row only (baselines skipped)")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -91,9 +92,9 @@ def main(argv=None):
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
         methods = {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant)}
-        for r in (0.6, 0.7, 0.8):
+        for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"EF SBR={r}"] = (lambda r: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=r))(r)
-        for r in (0.6, 0.7, 0.8):
+        for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
         for name, fn in methods.items():
             runs, secs, timings = [], [], []

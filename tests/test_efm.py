@@ -153,3 +153,32 @@ def test_cli_match_smoke(data_dir, tmp_path):
     assert bad.exit_code != 0 and "does not exist" in bad.output
     bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--threshold", "0"])
     assert bad.exit_code != 0 and "threshold" in bad.output
+
+
+def test_polished_proposals_find_a_plane_the_sbr_matches_cannot_pay_for():
+    """Repetitive texture: 175 of 200 inliers share one descriptor, so the ratio test keeps only
+    ~23 true matches, which cannot pay β = 60 at T = 2 (PEARL keeps no model). Their plane has
+    ~190 features within T, so an LS-GAP add move of a proposal polished on all features pays β."""
+    f1, f2, H, gt = synthetic_pair(n=200, seed=3, repeated=175, occluded=10)
+    gts = set(map(tuple, gt.tolist()))
+    kw = dict(threshold=2.0, label_cost=60.0, seed=0, variant="efm1", n_proposals=50)
+    old = efm(f1, f2, polish_proposals=0, **kw)
+    assert len(old.models) == 0 and len(old.matches) == 0          # the previous failure mode
+    new = efm(f1, f2, **kw)
+    assert len(new.models) == 1
+    correct = sum(tuple(m) in gts for m in new.matches.tolist())
+    assert correct >= 0.95 * len(gt) and len(new.matches) - correct <= 2
+    e = [s["energy"] for s in new.energy_trace]
+    assert all(b <= a + 1e-9 for a, b in zip(e, e[1:])) and e[-1] < old.energy - 60.0
+    # E1 of the result, re-evaluated independently: Σ min(D, T) over matches + T per unmatched + β
+    from fitmatch.algorithms.efm_candidates import pair_costs
+    d = pair_costs(new.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, new.matches[:, 0], new.matches[:, 1])
+    e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(new.matches)) + 60.0
+    assert abs(e1 - new.energy) < 1e-6
+    again = efm(f1, f2, **kw)
+    assert np.array_equal(again.matches, new.matches) and np.allclose(again.models[0], new.models[0])
+    assert new.timings["polish"] > 0
+    with pytest.raises(InputError, match="polish_radius"):
+        efm(f1, f2, polish_radius=0.5, **kw)
+    with pytest.raises(InputError, match="polish_proposals"):
+        efm(f1, f2, polish_proposals=-1, **kw)

@@ -87,7 +87,7 @@ class EFMResult:
         The SBR matching the run started from (empty for ``noinit``).
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
-        refits), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
+        refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
         ``proposals`` (``noinit``).
     """
 
@@ -242,13 +242,73 @@ def _from_gap(res, models) -> _State:
     return _compact(_State(ml, np.where(ml >= 0, fl, -1), list(models)))
 
 
-def _ls_gap_step(P: _Problem, s: _State, per_model, seed=None) -> _State:
+def _ls_gap_step(P: _Problem, s: _State, per_model, models=None, seed=None) -> _State:
+    """LS-GAP over the label set ``models`` (default ``s.models``), started from the labels in use.
+
+    ``models`` must begin with ``s.models`` (extra proposals are appended after them), so the
+    start subset is the current one and LS-GAP can only improve on its GAP solution.
+    """
     from fitmatch.assignment import ls_gap
 
+    models = s.models if models is None else models
     init = np.unique(s.label_left[s.label_left >= 0])
     li, ri, mi, c = _triplets(per_model)
-    res = ls_gap(P.n1, P.n2, li, ri, mi, c, P.T, P.beta, n_models=len(per_model), initial=init, seed=seed)
-    return _from_gap(res, s.models)
+    res = ls_gap(P.n1, P.n2, li, ri, mi, c, P.T, P.beta, n_models=max(1, len(per_model)), initial=init, seed=seed)
+    return _from_gap(res, models)
+
+
+def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_samples: int, n_keep: int,
+                       radius: float, rng: np.random.Generator, n_score: int = 30, loose_iterations: int = 3,
+                       refine_iterations: int = 10) -> list:
+    """Proposals for LS-GAP's label set, polished on all features (the "seed" stage of EFM1).
+
+    1. ``n_samples`` random minimal samples of the SBR matches ``src -> dst`` (local sampling on
+       their Delaunay graph, as PEARL), each polished by 2 rounds of inlier DLT at ``T``;
+    2. the ``n_score`` proposals with most SBR matches within ``radius`` (STE, px) are scored by
+       the number of *all* left features with a candidate ``D < radius`` (appearance gate
+       included); the ``n_keep`` best (distinct, in score order) are kept;
+    3. each is polished by the section-4 alternation of re-matching (one-model balanced assignment
+       over all features with dummies) and re-fitting (LM on the symmetric transfer error),
+       :func:`single_model_refine`: first with outlier cost ``radius`` (at most
+       ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``).
+
+    The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
+    at the user's ``T`` and ``β``, so this stage cannot raise E1.
+    """
+    from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
+    from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, \
+        transfer_cost_matrix
+
+    if n_keep <= 0 or len(src) < 4:
+        return []
+    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src))
+    if not props:
+        return []
+    props = inlier_dlt_refine(props, src, dst, P.T, iterations=2)
+    D = transfer_cost_matrix(props, src, dst, cap=10.0 * radius)
+    sbr_support = (D < radius).sum(axis=0)
+    order = np.argsort(-sbr_support, kind="stable")[:n_score]
+    full = []
+    for h in order:
+        li, _, _ = model_candidates(props[h], P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
+                                    max_per_left=P.max_candidates)
+        full.append(len(np.unique(li)))
+    ranked = [order[i] for i in np.argsort(-np.asarray(full), kind="stable")]
+    out = []
+    for h in ranked:
+        if len(out) >= n_keep:
+            break
+        H = props[h]
+        if radius > P.T:
+            H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
+                                    tree2=P.tree2)[1]
+        H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, P.T, max_iterations=refine_iterations,
+                                tree2=P.tree2)[1]
+        H = np.asarray(H, float) / H[2, 2]
+        if any(np.allclose(H, G, rtol=1e-6, atol=1e-6) for G in out):
+            continue
+        out.append(H)
+    return out
 
 
 def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:
@@ -350,6 +410,7 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
+        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 100,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -389,6 +450,19 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
+    polish_proposals : int, default 3
+        EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
+        proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
+        matches (``polish_samples`` of them), ranked by their support among all features within
+        ``polish_radius · T``, and re-fitted by alternating one-model assignment over all features
+        and STE refits, first at ``polish_radius · T`` and then at ``T``. This lets a plane whose
+        SBR support is too small to pay β in PEARL (wide viewpoint) enter through an LS-GAP add
+        move. LS-GAP accepts a proposal only if it lowers E1 (at the user's ``T`` and ``β``).
+        0 disables the stage (LS-GAP over PEARL's models only).
+    polish_radius : float, default 2.0
+        The looser radius of that stage, as a multiple of ``T`` (>= 1).
+    polish_samples : int, default 100
+        Minimal samples of the SBR matches drawn for that stage.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -420,10 +494,15 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_iterations = positive_int(max_iterations, "max_iterations")
     efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
     max_candidates = positive_int(max_candidates, "max_candidates", minimum=0)
+    polish_proposals = positive_int(polish_proposals, "polish_proposals", minimum=0)
+    polish_samples = positive_int(polish_samples, "polish_samples")
+    polish_radius = positive_float(polish_radius, "polish_radius")
+    if polish_radius < 1:
+        raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     seed = int(seed)
 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)
-    timings = {"initial_matching": 0.0, "pearl": 0.0, "candidates": 0.0, "assignment": 0.0,
+    timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
                "refits": 0.0, "proposals": 0.0}
     trace: list[dict] = []
     t0 = time.perf_counter()
@@ -475,13 +554,21 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         else:
             cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
         if variant in ("efm1", "efm2"):
+            polish_seed = next(seeds)
             for it in range(max_iterations):
                 start_e = cur_e
+                label_set = list(cur.models)
+                if it == 0 and polish_proposals:
+                    ta = time.perf_counter()
+                    label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
+                                                    polish_proposals, polish_radius * T,
+                                                    np.random.default_rng(polish_seed))
+                    timings["polish"] += time.perf_counter() - ta
                 ta = time.perf_counter()
-                per_model = P.candidates(cur.models)
+                per_model = P.candidates(label_set)
                 timings["candidates"] += time.perf_counter() - ta
                 ta = time.perf_counter()
-                new = _ls_gap_step(P, cur, per_model)
+                new = _ls_gap_step(P, cur, per_model, label_set)
                 timings["assignment"] += time.perf_counter() - ta
                 cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
                 ta = time.perf_counter()
