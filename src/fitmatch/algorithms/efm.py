@@ -258,8 +258,8 @@ def _ls_gap_step(P: _Problem, s: _State, per_model, models=None, seed=None) -> _
 
 
 def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_samples: int, n_keep: int,
-                       radius: float, rng: np.random.Generator, n_score: int = 30, loose_iterations: int = 3,
-                       refine_iterations: int = 10) -> list:
+                       radius: float, rng: np.random.Generator, n_score: int = 30, loose_iterations: int = 10,
+                       refine_iterations: int = 10, max_nfev: int = 20) -> list:
     """Proposals for LS-GAP's label set, polished on all features (the "seed" stage of EFM1).
 
     1. ``n_samples`` random minimal samples of the SBR matches ``src -> dst`` (local sampling on
@@ -270,7 +270,8 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
     3. each is polished by the section-4 alternation of re-matching (one-model balanced assignment
        over all features with dummies) and re-fitting (LM on the symmetric transfer error),
        :func:`single_model_refine`: first with outlier cost ``radius`` (at most
-       ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``).
+       ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``);
+       each LM refit is bounded by ``max_nfev`` (the outer alternation continues the descent).
 
     The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
     at the user's ``T`` and ``β``, so this stage cannot raise E1.
@@ -301,9 +302,9 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
         H = props[h]
         if radius > P.T:
             H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
-                                    tree2=P.tree2)[1]
+                                    tree2=P.tree2, max_nfev=max_nfev)[1]
         H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, P.T, max_iterations=refine_iterations,
-                                tree2=P.tree2)[1]
+                                tree2=P.tree2, max_nfev=max_nfev)[1]
         H = np.asarray(H, float) / H[2, 2]
         if any(np.allclose(H, G, rtol=1e-6, atol=1e-6) for G in out):
             continue

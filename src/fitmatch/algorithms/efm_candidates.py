@@ -193,12 +193,14 @@ def best_model_costs(per_model, n_models: int | None = None):
     return li[first], ri[first], c[first], m[first]
 
 
-def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: int = 30, tree2=None):
+def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: int = 30, tree2=None,
+                        max_nfev: int = 200):
     """Alternate the optimal one-model matching (balanced assignment with dummies and the outlier
     model at ``threshold``, :class:`fitmatch.assignment.SparseAssignment`) and an STE refit of the
     model on its matches, until the assignment objective stops decreasing.
 
     This is the section-4 ground-truth iteration, and block coordinate descent on E1 with one model.
+    ``max_nfev`` bounds each LM refit (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`).
 
     Returns
     -------
@@ -236,7 +238,7 @@ def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: i
         best = (obj, H, p, ml[p])
         if len(p) < 4:
             break
-        H_new = refine_homography_ste(H, xy1[p], xy2[ml[p]])
+        H_new = refine_homography_ste(H, xy1[p], xy2[ml[p]], max_nfev=max_nfev)
         if H_new is H:
             break
         H = H_new
