@@ -65,6 +65,7 @@ def main(argv=None):
     ap.add_argument("--gt-restarts", type=int, default=5)
     ap.add_argument("--variant", default="efm2")
     ap.add_argument("--max-features", type=int, default=0)
+    ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
     ap.add_argument("--only-efm", action="store_true", help="run the EFM row only (baselines skipped)")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
@@ -91,7 +92,9 @@ def main(argv=None):
             continue
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
-        methods = {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant)}
+        methods = {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant,
+                                                                **({} if args.polish is None else
+                                                                   {"polish_proposals": args.polish}))}
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"EF SBR={r}"] = (lambda r: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=r))(r)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):

@@ -164,7 +164,7 @@ def test_polished_proposals_find_a_plane_the_sbr_matches_cannot_pay_for():
     kw = dict(threshold=2.0, label_cost=60.0, seed=0, variant="efm1", n_proposals=50)
     old = efm(f1, f2, polish_proposals=0, **kw)
     assert len(old.models) == 0 and len(old.matches) == 0          # the previous failure mode
-    new = efm(f1, f2, **kw)
+    new = efm(f1, f2, polish_proposals=3, **kw)
     assert len(new.models) == 1
     correct = sum(tuple(m) in gts for m in new.matches.tolist())
     assert correct >= 0.95 * len(gt) and len(new.matches) - correct <= 2
@@ -175,10 +175,10 @@ def test_polished_proposals_find_a_plane_the_sbr_matches_cannot_pay_for():
     d = pair_costs(new.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, new.matches[:, 0], new.matches[:, 1])
     e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(new.matches)) + 60.0
     assert abs(e1 - new.energy) < 1e-6
-    again = efm(f1, f2, **kw)
+    again = efm(f1, f2, polish_proposals=3, **kw)
     assert np.array_equal(again.matches, new.matches) and np.allclose(again.models[0], new.models[0])
     assert new.timings["polish"] > 0
     with pytest.raises(InputError, match="polish_radius"):
-        efm(f1, f2, polish_radius=0.5, **kw)
+        efm(f1, f2, polish_proposals=3, polish_radius=0.5, **kw)
     with pytest.raises(InputError, match="polish_proposals"):
         efm(f1, f2, polish_proposals=-1, **kw)

@@ -411,7 +411,7 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
-        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 100,
+        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 100,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -451,7 +451,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
-    polish_proposals : int, default 3
+    polish_proposals : int, default 0
+        **Off by default** (measured: it lets EFM find the Graffiti 1→4 plane in 3 of 5 runs, but
+        costs ≈ 65 s per run at 1→2 on the loaded 2-core machine; see docs/efm.md). 3 is the
+        setting measured there.
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
         proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
         matches (``polish_samples`` of them), ranked by their support among all features within
@@ -459,7 +462,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         and STE refits, first at ``polish_radius · T`` and then at ``T``. This lets a plane whose
         SBR support is too small to pay β in PEARL (wide viewpoint) enter through an LS-GAP add
         move. LS-GAP accepts a proposal only if it lowers E1 (at the user's ``T`` and ``β``).
-        0 disables the stage (LS-GAP over PEARL's models only).
+        0 disables the stage (LS-GAP over PEARL's models only, the behaviour before this
+        parameter existed).
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 100
