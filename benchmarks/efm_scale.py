@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 
-def one_run(pair_name, cap, contrast, seed=0):
+def one_run(pair_name, cap, contrast, seed=0, polish=None):
     import cv2
 
     from fitmatch.algorithms.efm import efm
@@ -37,7 +37,7 @@ def one_run(pair_name, cap, contrast, seed=0):
     f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
     t_feat = time.perf_counter() - t
     t = time.perf_counter()
-    res = efm(f1, f2, seed=seed, variant="efm2")
+    res = efm(f1, f2, seed=seed, variant="efm2", **({} if polish is None else {"polish_proposals": polish}))
     t_efm = time.perf_counter() - t
     a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
 
@@ -77,6 +77,7 @@ def main(argv=None):
     ap.add_argument("--caps", type=int, nargs="*", default=[1000, 2000, 5000, 10000, 20000, 35000])
     ap.add_argument("--pairs", nargs="*", default=["Boston", "BostonLib", "BruggeSquare", "BruggeTower",
                                                    "LePoint1", "LePoint3", "boat", "graf"])
+    ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
     ap.add_argument("--skip-scale", action="store_true")
     ap.add_argument("--skip-pairs", action="store_true")
     ap.add_argument("--quick", action="store_true")
@@ -84,13 +85,15 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/results/efm_scale.json")
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]))))
+        print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]), polish=args.polish)))
         return
     if args.quick:
         args.caps, args.pairs = [1000, 2000], ["LePoint3", "graf"]
 
     def sub(pair, cap, contrast):
         cmd = [sys.executable, __file__, "--one", pair, str(cap), str(contrast)]
+        if args.polish is not None:
+            cmd += ["--polish", str(args.polish)]
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
         except subprocess.TimeoutExpired:
