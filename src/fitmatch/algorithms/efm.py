@@ -411,7 +411,7 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
-        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 100,
+        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 300,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -466,7 +466,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         parameter existed).
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
-    polish_samples : int, default 100
+    polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
