@@ -37,13 +37,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from fitmatch.engines.maxflow import _build as _mf_build
+from fitmatch.engines.maxflow import _dinic as _mf_dinic
 from fitmatch.errors import InputError, SolverError
 
 BACKENDS = ("numba", "ortools", "scipy")
 
 # integer budget (sum of all rounded capacities of one cut problem) per backend
 _CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**52), "numba": float(2**52)}
+
+# numba backend: build each move's graph, cut it and compute the pruning bounds in compiled
+# kernels (True, default) or with the numpy construction + :func:`min_cut` (False; the code
+# path before the kernels, kept for tests and ``benchmarks/adelaide_pearl.py --timing``)
+_COMPILED = True
 
 
 # --------------------------------------------------------------------------------------
@@ -215,6 +223,11 @@ def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndar
     >>> new.tolist(), round(value, 6)
     ([0, 0, 1], 2.0)
     """
+    if backend == "numba" and _COMPILED:  # compiled graph construction + cut (same graph as below)
+        used = np.zeros(data_cost.shape[1], dtype=bool)
+        used[labels] = True
+        return _expansion_move_compiled(*_contiguous(data_cost, label_cost, edges, edge_weights, labels),
+                                        int(alpha), used)
     N, L = data_cost.shape
     f = labels
     idx = np.arange(N)
@@ -358,6 +371,13 @@ def _check_problem(data_cost, label_cost, edges, edge_weights):
     return D, h, e, w
 
 
+def _contiguous(D, h, e, w, f):
+    """The arrays the compiled kernels take (no copy when already in that form)."""
+    return (np.ascontiguousarray(D, dtype=np.float64), np.ascontiguousarray(h, dtype=np.float64),
+            np.ascontiguousarray(np.reshape(e, (-1, 2)), dtype=np.int64),
+            np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(f, dtype=np.int64))
+
+
 def _cut_weight(N, e, w, f):
     """Per site: total weight of its incident edges whose ends have different labels."""
     if len(e) == 0:
@@ -399,6 +419,19 @@ def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=N
 
 def _gain_bounds(D, h, f, alphas, cut_weight, d_now):
     """:func:`move_gain_bound` for several (unused) labels at once, shape (len(alphas),)."""
+    if len(alphas) == 0:
+        return np.zeros(0)
+    if not _COMPILED:
+        return _gain_bounds_numpy(D, h, f, alphas, cut_weight, d_now)
+    return _gain_bounds_kernel(np.ascontiguousarray(D, dtype=np.float64),
+                               np.ascontiguousarray(h, dtype=np.float64),
+                               np.ascontiguousarray(f, dtype=np.int64),
+                               np.ascontiguousarray(alphas, dtype=np.int64),
+                               d_now + 0.5 * cut_weight)
+
+
+def _gain_bounds_numpy(D, h, f, alphas, cut_weight, d_now):
+    """Reference (numpy) version of :func:`_gain_bounds`, kept for the tests."""
     G = D[:, alphas] - (d_now + 0.5 * cut_weight)[:, None]
     out = h[alphas] + np.minimum(G, 0.0).sum(axis=0)
     np.maximum(G, 0.0, out=G)
@@ -536,3 +569,218 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     return ExpansionResult(labels=f, energy=float(E), data=parts[0], smooth=parts[1], label=parts[2],
                            n_sweeps=sweeps, n_moves=n_moves, trace=np.asarray(trace, dtype=np.float64),
                            converged=converged)
+
+
+# --------------------------------------------------------------------------------------
+# compiled kernels (numba backend): move graph, min cut, pruning bounds
+# --------------------------------------------------------------------------------------
+@njit(cache=True)
+def _move_graph(D, h, e, w, f, alpha, used):
+    """Arcs of the binary problem of the α-move, in :func:`min_cut`'s order.
+
+    Same construction (and the same arc order, floating-point accumulation order of the unary
+    terms included) as the numpy path of :func:`expansion_move`; returns
+    ``(n_nodes, tails, heads, caps, const)`` with terminal arcs first (``s = n_nodes``,
+    ``t = n_nodes + 1``) and zero capacities dropped.
+    """
+    N = D.shape[0]
+    L = D.shape[1]
+    E = e.shape[0]
+    u0 = np.empty(N)
+    u1 = np.empty(N)
+    plus = np.zeros(N)
+    minus = np.zeros(N)
+    for p in range(N):
+        u0[p] = D[p, f[p]]
+    const = 0.0
+    n_pair = 0
+    pc = np.empty(E)
+    for k in range(E):
+        p, q = e[k, 0], e[k, 1]
+        fp, fq = f[p], f[q]
+        A = w[k] if fp != fq else 0.0
+        B = w[k] if fp != alpha else 0.0
+        C = w[k] if fq != alpha else 0.0
+        const += A
+        plus[p] += C - A
+        minus[q] += C
+        pc[k] = B + C - A
+        if pc[k] > 0:
+            n_pair += 1
+    for p in range(N):
+        u1[p] = D[p, alpha] + plus[p] - minus[p]
+    # auxiliary nodes: one per used label l != alpha with h_l > 0, then z for unused alpha
+    n_aux_y = 0
+    n_member = 0
+    for lab in range(L):
+        if used[lab] and h[lab] > 0 and lab != alpha:
+            n_aux_y += 1
+    for p in range(N):
+        lab = f[p]
+        if lab != alpha and h[lab] > 0:
+            n_member += 1
+    has_z = (not used[alpha]) and h[alpha] > 0
+    if used[alpha]:
+        const += h[alpha]
+    n_nodes = N + n_aux_y + (1 if has_z else 0)
+    U0 = np.empty(n_nodes)
+    U1 = np.empty(n_nodes)
+    U0[:N] = u0
+    U1[:N] = u1
+    ynode = np.full(L, -1, np.int64)
+    y = N
+    for lab in range(L):
+        if used[lab] and h[lab] > 0 and lab != alpha:
+            ynode[lab] = y
+            U0[y] = h[lab]
+            U1[y] = 0.0
+            y += 1
+    if has_z:
+        U0[y] = 0.0
+        U1[y] = h[alpha]
+    m_inner = n_pair + n_member + (N if has_z else 0)
+    n_src = 0
+    n_snk = 0
+    src = np.empty(n_nodes)
+    snk = np.empty(n_nodes)
+    for v in range(n_nodes):
+        mv = min(U0[v], U1[v])
+        const += mv
+        src[v] = U1[v] - mv
+        snk[v] = U0[v] - mv
+        if src[v] > 0:
+            n_src += 1
+        if snk[v] > 0:
+            n_snk += 1
+    # inner arcs in the numpy path's order: Potts pairs, members of each used label (by label), z
+    it = np.empty(m_inner, np.int64)
+    ih = np.empty(m_inner, np.int64)
+    ic = np.empty(m_inner)
+    j = 0
+    for k in range(E):
+        if pc[k] > 0:
+            it[j] = e[k, 0]
+            ih[j] = e[k, 1]
+            ic[j] = pc[k]
+            j += 1
+    if n_member:
+        # members grouped by label (ascending), each group in site order
+        count = np.zeros(L + 1, np.int64)
+        for p in range(N):
+            if ynode[f[p]] >= 0:
+                count[f[p] + 1] += 1
+        for lab in range(L):
+            count[lab + 1] += count[lab]
+        for p in range(N):
+            lab = f[p]
+            if ynode[lab] >= 0:
+                r = j + count[lab]
+                count[lab] += 1
+                it[r] = p
+                ih[r] = ynode[lab]
+                ic[r] = h[lab]
+        j += n_member
+    if has_z:
+        for p in range(N):
+            it[j] = n_nodes - 1
+            ih[j] = p
+            ic[j] = h[alpha]
+            j += 1
+    n_inner = 0
+    for k in range(m_inner):
+        if ic[k] > 0:
+            n_inner += 1
+    M = n_src + n_snk + n_inner
+    tails = np.empty(M, np.int64)
+    heads = np.empty(M, np.int64)
+    caps = np.empty(M)
+    s, t = n_nodes, n_nodes + 1
+    j = 0
+    for v in range(n_nodes):
+        if src[v] > 0:
+            tails[j] = s
+            heads[j] = v
+            caps[j] = src[v]
+            j += 1
+    for v in range(n_nodes):
+        if snk[v] > 0:
+            tails[j] = v
+            heads[j] = t
+            caps[j] = snk[v]
+            j += 1
+    for k in range(m_inner):
+        if ic[k] > 0:
+            tails[j] = it[k]
+            heads[j] = ih[k]
+            caps[j] = ic[k]
+            j += 1
+    return n_nodes, tails, heads, caps, const
+
+
+@njit(cache=True)
+def _gain_bounds_kernel(D, h, f, alphas, base):
+    """:func:`move_gain_bound` for several labels: ``base = d_now + cut_weight / 2``."""
+    N = D.shape[0]
+    L = D.shape[1]
+    slot = np.full(L, -1, np.int64)
+    K = 0
+    for p in range(N):
+        if slot[f[p]] < 0:
+            slot[f[p]] = K
+            K += 1
+    labs = np.empty(K, np.int64)
+    for lab in range(L):
+        if slot[lab] >= 0:
+            labs[slot[lab]] = lab
+    A = len(alphas)
+    neg = np.zeros(A)
+    pos = np.zeros((A, K))
+    for p in range(N):
+        b = base[p]
+        sp = slot[f[p]]
+        for k in range(A):
+            g = D[p, alphas[k]] - b
+            if g < 0:
+                neg[k] += g
+            else:
+                pos[k, sp] += g
+    out = np.empty(A)
+    for k in range(A):
+        val = h[alphas[k]] + neg[k]
+        for i in range(K):
+            hl = h[labs[i]]
+            if hl > 0:
+                d = pos[k, i] - hl
+                if d < 0:
+                    val += d
+        out[k] = val
+    return out
+
+
+@njit(cache=True)
+def _cut_move(n_nodes, tails, heads, caps, icap, f, alpha):
+    """Min cut of the move graph (Dinic on ``icap``): new labels and the cut's float value."""
+    from_s = n_nodes
+    to_t = n_nodes + 1
+    start, to, res, rev = _mf_build(n_nodes + 2, tails, heads, icap)
+    side = _mf_dinic(n_nodes + 2, start, to, res, rev, from_s, to_t)[1]
+    N = len(f)
+    new = f.copy()
+    for p in range(N):
+        if not side[p]:
+            new[p] = alpha
+    value = 0.0
+    for k in range(len(tails)):
+        if side[tails[k]] and not side[heads[k]]:
+            value += caps[k]
+    return new, value
+
+
+def _expansion_move_compiled(D, h, e, w, f, alpha, used):
+    n_nodes, tails, heads, caps, const = _move_graph(D, h, e, w, f, alpha, used)
+    total = float(caps.sum())
+    scale = _CAP_BUDGET["numba"] / total if total > 0 else 1.0
+    icap = np.rint(caps * scale).astype(np.int64)
+    tol = 0.5 * len(caps) / scale if total > 0 else 0.0
+    new, value = _cut_move(n_nodes, tails, heads, caps, icap, f, alpha)
+    return new, const + value, tol
