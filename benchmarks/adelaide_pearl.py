@@ -13,6 +13,8 @@ coloured by model (seed 0), energy against time (seeds 0-4).
     PYTHONPATH=src python benchmarks/adelaide_pearl.py --configs main --runs 50
     PYTHONPATH=src python benchmarks/adelaide_pearl.py --configs no_smooth,no_label,p100,p2000 --ablation-runs 5
     PYTHONPATH=src python benchmarks/adelaide_pearl.py --table-only
+    # before/after of the engine's compiled kernels, same scenes and seeds, interleaved:
+    PYTHONPATH=src python benchmarks/adelaide_pearl.py --timing --runs 5
 """
 
 from __future__ import annotations
@@ -141,6 +143,63 @@ def table(parts, quick):
     return "\n".join(lines)
 
 
+def timing(scenes, runs):
+    """PEARL defaults with the engine's numpy move construction (before) and the compiled
+    kernels (after, ``graphcut._COMPILED``), interleaved per seed; writes adelaide_pearl_timing.json."""
+    from fitmatch.engines import graphcut as G
+
+    cfg = configs()["main"][1]
+    first = next(iter(scenes.values()))
+    for flag in (False, True):  # compile / warm up both paths
+        G._COMPILED = flag
+        P.pearl(first.matches[:, :2], first.matches[:, 2:], seed=123, **cfg)
+    per = {}
+    for name, pair in scenes.items():
+        src, dst = pair.matches[:, :2], pair.matches[:, 2:]
+        rec = {"before": ([], []), "after": ([], [])}
+        same = True
+        for seed in range(runs):
+            got = {}
+            for key, flag in (("before", False), ("after", True)):
+                G._COMPILED = flag
+                t = time.perf_counter()
+                r = P.pearl(src, dst, seed=seed, **cfg)
+                rec[key][0].append(time.perf_counter() - t)
+                rec[key][1].append(100.0 * misclassification(r.labels, pair.labels))
+                got[key] = (r.labels, r.energy)
+            same &= bool(np.array_equal(got["before"][0], got["after"][0])) and \
+                abs(got["before"][1] - got["after"][1]) <= 1e-9 * max(1.0, abs(got["before"][1]))
+        per[name] = {k: dict(seconds=float(np.mean(v[0])), seconds_all=v[0], mean=float(np.mean(v[1])),
+                             median=float(np.median(v[1])), errors=v[1]) for k, v in rec.items()}
+        per[name]["identical"] = same
+        b, a = per[name]["before"], per[name]["after"]
+        print(f"  {name:16s} before {b['seconds']:.3f} s  after {a['seconds']:.3f} s  "
+              f"x{b['seconds'] / a['seconds']:.2f}  mean err {b['mean']:.2f}% / {a['mean']:.2f}%  "
+              f"identical {same}", flush=True)
+    G._COMPILED = True
+    summ = {k: dict(seconds=float(np.mean([v[k]["seconds"] for v in per.values()])),
+                    mean_of_means=float(np.mean([v[k]["mean"] for v in per.values()])),
+                    median_of_means=float(np.median([v[k]["mean"] for v in per.values()])))
+            for k in ("before", "after")}
+    lines = ["| scene | before s/scene | after s/scene | speed-up | before mean % | after mean % | identical |",
+             "|---|---|---|---|---|---|---|"]
+    for name, v in per.items():
+        lines.append(f"| {name} | {v['before']['seconds']:.3f} | {v['after']['seconds']:.3f} | "
+                     f"{v['before']['seconds'] / v['after']['seconds']:.2f} | {v['before']['mean']:.2f} | "
+                     f"{v['after']['mean']:.2f} | {v['identical']} |")
+    b, a = summ["before"], summ["after"]
+    lines.append(f"| **mean** | {b['seconds']:.3f} | {a['seconds']:.3f} | {b['seconds'] / a['seconds']:.2f} | "
+                 f"{b['mean_of_means']:.2f} | {a['mean_of_means']:.2f} | |")
+    lines.append(f"| **median over scenes** | | | | {b['median_of_means']:.2f} | {a['median_of_means']:.2f} | |")
+    tab = "\n".join(lines)
+    print()
+    print(tab)
+    fn = RESULTS / "adelaide_pearl_timing.json"
+    fn.write_text(json.dumps({"runs": runs, "config": cfg, "table_markdown": tab, "summary": summ,
+                              "per_scene": per}, indent=1) + "\n")
+    print(f"wrote {fn}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 scenes, 3 runs, ablations 2 runs, no figures")
@@ -149,10 +208,15 @@ def main():
     ap.add_argument("--configs", default="main,no_smooth,no_label,p100,p2000")
     ap.add_argument("--table-only", action="store_true", help="only build the table/figures from saved parts")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--timing", action="store_true",
+                    help="before/after of the engine's compiled kernels (PEARL defaults, --runs seeds)")
     args = ap.parse_args()
     names = ("barrsmith", "nese", "johnssona") if args.quick else ADELAIDE_SCENES
     runs = 3 if args.quick else args.runs
     abl_runs = 2 if args.quick else (args.ablation_runs or min(args.runs, 10))
+    if args.timing:
+        timing({n: adelaide(n) for n in names}, runs)
+        return
     cf = configs()
     pdir = PARTS / ("quick" if args.quick else "full")
     pdir.mkdir(parents=True, exist_ok=True)

@@ -253,3 +253,40 @@ def test_vectorised_bounds_equal_scalar_bound():
     alphas = np.arange(6, 12)
     vec = _gain_bounds(D, h, f, alphas, c, d_now)
     np.testing.assert_allclose(vec, [move_gain_bound(D, h, f, a, c) for a in alphas], rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_kernels_equal_numpy_construction(monkeypatch):
+    """The numba backend's compiled move graph / cut / bounds reproduce the numpy path exactly."""
+    from fitmatch.engines import graphcut as G
+
+    rng = np.random.default_rng(7)
+    n_checked = 0
+    for _ in range(60):
+        N, L = int(rng.integers(2, 30)), int(rng.integers(2, 7))
+        D = rng.uniform(0, 5, (N, L))
+        h = rng.uniform(0, 3, L) * (rng.random(L) < 0.8)
+        e = rng.integers(0, N, (int(rng.integers(0, 3 * N)), 2))
+        e = e[e[:, 0] != e[:, 1]]
+        w = rng.uniform(0, 2, len(e))
+        f = rng.integers(0, max(1, L - 2), N)  # leaves some labels unused
+        for a in range(L):
+            monkeypatch.setattr(G, "_COMPILED", True)
+            new1, v1, _ = G.expansion_move(D, h, e, w, f, a)
+            monkeypatch.setattr(G, "_COMPILED", False)
+            new2, v2, _ = G.expansion_move(D, h, e, w, f, a)
+            assert np.array_equal(new1, new2) and v1 == pytest.approx(v2, abs=1e-9)
+            n_checked += 1
+        free = np.setdiff1d(np.arange(L), f)
+        if len(free):
+            cw, dn = G._cut_weight(N, e, w, f), D[np.arange(N), f]
+            monkeypatch.setattr(G, "_COMPILED", True)
+            b1 = G._gain_bounds(D, h, f, free, cw, dn)
+            b2 = G._gain_bounds_numpy(D, h, f, free, cw, dn)
+            np.testing.assert_allclose(b1, b2, atol=1e-9)
+        for flag in (True, False):
+            monkeypatch.setattr(G, "_COMPILED", flag)
+            r = alpha_expansion(D, h, e, w, init_labels=f)
+            if flag:
+                ref = r
+        assert np.array_equal(ref.labels, r.labels) and np.array_equal(ref.trace, r.trace)
+    assert n_checked > 150

@@ -52,6 +52,8 @@ _CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**52), "numba": float(2*
 # kernels (True, default) or with the numpy construction + :func:`min_cut` (False; the code
 # path before the kernels, kept for tests and ``benchmarks/adelaide_pearl.py --timing``)
 _COMPILED = True
+# pruning bounds are computed for at most this many upcoming labels at a time (compiled path)
+_BOUND_CHUNK = 64
 
 
 # --------------------------------------------------------------------------------------
@@ -417,13 +419,15 @@ def move_gain_bound(data_cost, label_cost, labels, alpha, cut_weight, data_now=N
     return float(label_cost[alpha] + neg.sum() + elim.sum())
 
 
-def _gain_bounds(D, h, f, alphas, cut_weight, d_now):
+def _gain_bounds(D, h, f, alphas, cut_weight, d_now, DT=None):
     """:func:`move_gain_bound` for several (unused) labels at once, shape (len(alphas),)."""
     if len(alphas) == 0:
         return np.zeros(0)
     if not _COMPILED:
         return _gain_bounds_numpy(D, h, f, alphas, cut_weight, d_now)
-    return _gain_bounds_kernel(np.ascontiguousarray(D, dtype=np.float64),
+    if DT is None:
+        DT = np.ascontiguousarray(np.asarray(D, dtype=np.float64).T)
+    return _gain_bounds_kernel(DT,
                                np.ascontiguousarray(h, dtype=np.float64),
                                np.ascontiguousarray(f, dtype=np.int64),
                                np.ascontiguousarray(alphas, dtype=np.int64),
@@ -530,15 +534,25 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     used = np.zeros(L, dtype=bool)
     used[f] = True
     bound = np.zeros(L)
+    fresh = np.zeros(L, dtype=bool)  # bound[l] valid for the current f
+    DT = None  # D transposed for the compiled bounds (made on first use)
     for sweeps in range(1, max_sweeps + 1):
         moved = False
         stale = True
         for i, alpha in enumerate(order):
             if prune and not used[alpha]:
-                if stale:  # bounds of the labels still to visit in this sweep, for the current f
+                if stale or not fresh[alpha]:
+                    # bounds, for the current f, of the next unused labels still to visit in this
+                    # sweep (a chunk: a move makes them stale, so don't compute far ahead)
                     rest = order[i:]
                     rest = rest[~used[rest]]
-                    bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now)
+                    if _COMPILED:
+                        rest = rest[:_BOUND_CHUNK]
+                        fresh[:] = False
+                    fresh[rest] = True
+                    if DT is None and _COMPILED:
+                        DT = np.ascontiguousarray(np.asarray(D, dtype=np.float64).T)
+                    bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now, DT)
                     stale = False
                 if bound[alpha] >= 0:
                     continue
@@ -718,10 +732,10 @@ def _move_graph(D, h, e, w, f, alpha, used):
 
 
 @njit(cache=True)
-def _gain_bounds_kernel(D, h, f, alphas, base):
-    """:func:`move_gain_bound` for several labels: ``base = d_now + cut_weight / 2``."""
-    N = D.shape[0]
-    L = D.shape[1]
+def _gain_bounds_kernel(DT, h, f, alphas, base):
+    """:func:`move_gain_bound` for several labels: ``DT = D.T``, ``base = d_now + cut_weight / 2``."""
+    N = DT.shape[1]
+    L = DT.shape[0]
     slot = np.full(L, -1, np.int64)
     K = 0
     for p in range(N):
@@ -735,15 +749,14 @@ def _gain_bounds_kernel(D, h, f, alphas, base):
     A = len(alphas)
     neg = np.zeros(A)
     pos = np.zeros((A, K))
-    for p in range(N):
-        b = base[p]
-        sp = slot[f[p]]
-        for k in range(A):
-            g = D[p, alphas[k]] - b
+    for k in range(A):  # DT = D.T (C-contiguous): one contiguous row per label
+        col = DT[alphas[k]]
+        for p in range(N):
+            g = col[p] - base[p]
             if g < 0:
                 neg[k] += g
             else:
-                pos[k, sp] += g
+                pos[k, slot[f[p]]] += g
     out = np.empty(A)
     for k in range(A):
         val = h[alphas[k]] + neg[k]
