@@ -534,12 +534,15 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     used = np.zeros(L, dtype=bool)
     used[f] = True
     bound = np.zeros(L)
+    failed_at = np.full(L, -1, dtype=np.int64)  # n_moves when the cut on l last gave no move
     fresh = np.zeros(L, dtype=bool)  # bound[l] valid for the current f
     DT = None  # D transposed for the compiled bounds (made on first use)
     for sweeps in range(1, max_sweeps + 1):
         moved = False
         stale = True
         for i, alpha in enumerate(order):
+            if failed_at[alpha] == n_moves:
+                continue  # same labelling as when this move last failed: same cut, fails again
             if prune and not used[alpha]:
                 if stale or not fresh[alpha]:
                     # bounds, for the current f, of the next unused labels still to visit in this
@@ -577,6 +580,8 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                 trace.append(parts)
                 n_moves += 1
                 moved = True
+            elif _COMPILED:
+                failed_at[alpha] = n_moves
         if not moved:
             converged = True
             break
@@ -771,15 +776,10 @@ def _gain_bounds_kernel(DT, h, f, alphas, base):
 
 
 @njit(cache=True)
-def _cut_move(n_nodes, tails, heads, caps, icap, f, alpha):
-    """Min cut of the move graph (Dinic on ``icap``): new labels and the cut's float value."""
-    from_s = n_nodes
-    to_t = n_nodes + 1
-    start, to, res, rev = _mf_build(n_nodes + 2, tails, heads, icap)
-    side = _mf_dinic(n_nodes + 2, start, to, res, rev, from_s, to_t)[1]
-    N = len(f)
+def _apply_cut(side, tails, heads, caps, f, alpha):
+    """New labels (sites on the sink side take α) and the float value of the cut."""
     new = f.copy()
-    for p in range(N):
+    for p in range(len(f)):
         if not side[p]:
             new[p] = alpha
     value = 0.0
@@ -795,5 +795,9 @@ def _expansion_move_compiled(D, h, e, w, f, alpha, used):
     scale = _CAP_BUDGET["numba"] / total if total > 0 else 1.0
     icap = np.rint(caps * scale).astype(np.int64)
     tol = 0.5 * len(caps) / scale if total > 0 else 0.0
-    new, value = _cut_move(n_nodes, tails, heads, caps, icap, f, alpha)
+    # max-flow kernels called from here, not from a compiled caller: numba's cache of a caller
+    # does not notice edits of a callee in another module
+    start, to, res, rev = _mf_build(n_nodes + 2, tails, heads, icap)
+    side = _mf_dinic(n_nodes + 2, start, to, res, rev, n_nodes, n_nodes + 1)[1]
+    new, value = _apply_cut(side, tails, heads, caps, f, alpha)
     return new, const + value, tol
