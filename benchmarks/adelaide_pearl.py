@@ -143,7 +143,7 @@ def table(parts, quick):
     return "\n".join(lines)
 
 
-def timing(scenes, runs):
+def timing(scenes, runs, quick=False):
     """PEARL defaults with the engine's numpy move construction (before) and the compiled
     kernels (after, ``graphcut._COMPILED``), interleaved per seed; writes adelaide_pearl_timing.json."""
     from fitmatch.engines import graphcut as G
@@ -194,7 +194,7 @@ def timing(scenes, runs):
     tab = "\n".join(lines)
     print()
     print(tab)
-    fn = RESULTS / "adelaide_pearl_timing.json"
+    fn = RESULTS / ("adelaide_pearl_timing_quick.json" if quick else "adelaide_pearl_timing.json")
     fn.write_text(json.dumps({"runs": runs, "config": cfg, "table_markdown": tab, "summary": summ,
                               "per_scene": per}, indent=1) + "\n")
     print(f"wrote {fn}")
@@ -215,7 +215,7 @@ def main():
     runs = 3 if args.quick else args.runs
     abl_runs = 2 if args.quick else (args.ablation_runs or min(args.runs, 10))
     if args.timing:
-        timing({n: adelaide(n) for n in names}, runs)
+        timing({n: adelaide(n) for n in names}, runs, quick=args.quick)
         return
     cf = configs()
     pdir = PARTS / ("quick" if args.quick else "full")
