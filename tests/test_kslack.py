@@ -33,7 +33,9 @@ def test_theorem_a1_every_round_line(seed, k):
         if len(r.potential_outliers) >= r.k:
             assert min_max_slack(prob, r.potential_outliers) > 1e-7, (r.index, r.potential_outliers)
             checked += 1
-    assert res.n_lps == len(res.rounds) >= 2
+    assert res.n_lps == len(res.rounds) >= 1
+    # the run ends on a zero optimum: a solved LP with O empty, or the exact early stop
+    assert res.certified or len(res.rounds[-1].potential_outliers) == 0
     if k != "all":
         assert checked >= 1
 
@@ -242,3 +244,25 @@ def test_theorem_a1_with_working_set(seed):
             assert min_max_slack(prob, r.potential_outliers) > 1e-7
     assert np.all(prob.residuals(res.model)[res.inliers] <= 0.05 * (1 + 1e-4))
     assert ((~res.inliers) & out).sum() == out.sum()
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("k", [1, 3, "all"])
+def test_early_stop_is_exact(seed, k):
+    """The exact early stop skips only the confirming LP: same inliers, model within eps,
+    and its certificate holds (every datum left fits all its rows at the last w)."""
+    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    for prob in (fitmatch.LineFit(x, y, 0.05), fitmatch.Homography(*homography_data(40, 0.2, 2.0, seed)[:2], 2.0)):
+        a = fitmatch.kslack(prob, k=k, backend="highs-simplex", early_stop=True)
+        b = fitmatch.kslack(prob, k=k, backend="highs-simplex", early_stop=False)
+        assert not b.certified
+        np.testing.assert_array_equal(a.inliers, b.inliers)
+        assert a.n_lps == len(a.rounds) == b.n_lps - int(a.certified)
+        assert a.max_inlier_residual <= prob.eps * (1 + 1e-6)
+        ra = np.asarray(prob.residuals(a.model))[a.inliers]
+        rb = np.asarray(prob.residuals(b.model))[b.inliers]
+        assert np.all(ra <= prob.eps * (1 + 1e-6)) and np.all(rb <= prob.eps * (1 + 1e-6))
+        if a.certified:
+            rows = prob.rows()
+            g = rows.A @ a.w - rows.b
+            assert np.all(g[a.inliers[rows.owner]] <= 1e-7)

@@ -92,7 +92,10 @@ def test_theorem_a1_every_round(seed, k):
 
 def test_restoration_and_refinement():
     scene, out, prob = _problem(5)
-    res = fitmatch.kslack(prob, k="all")  # L1 removes plenty, so there is something to restore
+    # L1 removes plenty; without the early stop the confirming LP moves the model, so some removed
+    # data fit again (with it, L1's w has positive slack on every removed datum and, the L1 LP
+    # decoupling per point once cameras are fixed, nothing need be restorable)
+    res = fitmatch.kslack(prob, k="all", early_stop=False)
     rest = restore_inliers(prob, res.model, res.inliers)
     assert np.all(rest.inliers >= res.inliers)
     assert rest.inliers.sum() == res.inliers.sum() + rest.restored_obs_kept_points + rest.restored_obs_removed_points

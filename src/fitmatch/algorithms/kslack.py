@@ -6,6 +6,12 @@ relative ``tie_rtol`` of ``s^K`` count as ties and all go into O; with fewer tha
 positive slacks O is all of them), removes O plus whatever the problem says must leave
 with it (:meth:`~fitmatch.problems.base.LinearResidualProblem.dependent_removals`), and
 repeats until every slack is zero within ``tol`` (the optimum of (10) is then zero).
+
+Exact early stop (``early_stop=True``, default): after a removal, when every datum left
+already satisfies all its rows at the current solution w (``max_r A_r w - b_r <= tol``), the
+next LP's optimum is 0 and w attains it (slacks >= 0, so 0 is a lower bound), hence that LP
+is not solved and the run stops; ``KSlackResult.certified`` records it. ``rounds`` holds
+only the LPs actually solved and ``n_lps == len(rounds)``, so L1 counts 1 LP, as in the paper.
 ``k=1`` is the 1-slack method (2)/(8), ``k=N`` (or ``"all"``) the L1 method (3).
 """
 
@@ -87,6 +93,10 @@ class KSlackResult:
         ``max(problem.residuals(model)[inliers])``, checked to be <= eps.
     seconds : float
         Wall time of the whole run.
+    certified : bool
+        True when the run stopped by the exact early stop: the LP that would have confirmed a
+        zero optimum was not solved because the last LP's w already fits every datum left
+        (within ``tol``). ``rounds`` / ``n_lps`` count only LPs actually solved.
     """
 
     inliers: np.ndarray
@@ -97,6 +107,7 @@ class KSlackResult:
     k: int = 1
     max_inlier_residual: float = 0.0
     seconds: float = 0.0
+    certified: bool = False
 
     @property
     def removed(self) -> np.ndarray:
@@ -155,7 +166,7 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
            max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
-           keep_w: bool = False, working_set="auto", seed: int = 0,
+           keep_w: bool = False, working_set="auto", seed: int = 0, early_stop: bool = True,
            progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
     """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
 
@@ -189,6 +200,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md).
     seed : int
         Seed of the initial working set.
+    early_stop : bool
+        Skip the final LP when the current w already fits every datum left within ``tol``
+        (exact: that LP's optimum is 0 and w attains it); see ``KSlackResult.certified``.
     keep_w : bool
         Store every round's solution vector in ``rounds[i].w``.
     progress : callable, optional
@@ -210,8 +224,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     >>> import numpy as np, fitmatch
     >>> x = np.linspace(0, 1, 10); y = 2 * x + 1 + 0.005 * (-1) ** np.arange(10); y[3] += 5
     >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.01), k=0.2)
-    >>> np.flatnonzero(~res.inliers).tolist(), res.n_lps, bool(res.max_inlier_residual <= 0.01)
-    ([3], 2, True)
+    >>> np.flatnonzero(~res.inliers).tolist(), res.n_lps, res.certified, bool(res.max_inlier_residual <= 0.01)
+    ([3], 1, True, True)
     """
     if not isinstance(problem, LinearResidualProblem):
         raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
@@ -236,6 +250,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
                   working_set=working_set, seed=seed)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
+    certified = False
     while True:
         if len(rounds) >= max_rounds:
             raise SolverError(f"kslack did not terminate within max_rounds={max_rounds} LPs")
@@ -270,6 +285,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
             raise SolverError("kslack removed every datum; no model fits any subset within eps "
                               "(check eps and the data)")
         lp.remove(removed)
+        if early_stop and float(lp.row_max(sol.w, np.flatnonzero(alive)).max()) <= tol:
+            certified = True  # the next LP's optimum is 0 and sol.w attains it
+            break
     model = problem.model_from_vector(sol.w)
     res = np.asarray(problem.residuals(model), dtype=np.float64)
     worst = float(res[alive].max()) if alive.any() else 0.0
@@ -284,4 +302,5 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
 
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return KSlackResult(inliers=alive, model=model, w=sol.w.copy(), rounds=rounds, n_lps=len(rounds), k=kk,
-                        max_inlier_residual=worst, seconds=time.perf_counter() - t_start)
+                        max_inlier_residual=worst, seconds=time.perf_counter() - t_start,
+                        certified=certified)
