@@ -145,3 +145,21 @@ def test_cli_sfm(tmp_path):
     assert r.exit_code != 0 and "DATASET" in r.output
     r = CliRunner().invoke(main, ["kslack", "sfm", str(path), "--perturb", "x"])
     assert r.exit_code != 0 and "FRACTION:PIXELS" in r.output
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_batched_restoration_equals_per_point(seed):
+    """One stacked (block-diagonal) L1 triangulation gives the per-point loop's results."""
+    from fitmatch.datasets.sfm import synthetic_scene
+
+    scene, _ = synthetic_scene(6, 80, noise=0.5, outlier_fraction=0.15, seed=seed)
+    prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0)
+    res = fitmatch.kslack(prob, k=0.1, backend="highs-simplex")
+    a = restore_inliers(prob, res.model, res.inliers, batch=True)
+    b = restore_inliers(prob, res.model, res.inliers, batch=False)
+    assert a.removed_points_before > 0 and a.restored_points > 0
+    np.testing.assert_array_equal(a.inliers, b.inliers)
+    assert (a.restored_points, a.restored_obs_removed_points, a.restored_obs_kept_points) == \
+        (b.restored_points, b.restored_obs_removed_points, b.restored_obs_kept_points)
+    np.testing.assert_allclose(a.model.points, b.model.points, atol=1e-6, equal_nan=True)
+    assert np.all(prob.residuals(a.model)[a.inliers] <= 1.0 * (1 + 1e-6))

@@ -7,7 +7,11 @@ Once outliers are removed all cameras are known (they are part of the model), so
 2. every *removed* point is triangulated from all its original observations (L1 K-slack on a
    :class:`~fitmatch.problems.triangulation.Triangulation` with the cameras fixed, i.e.
    Algorithm 1 with K = N on that point alone), and the observations within eps of the
-   triangulated point are restored; the point comes back when >= 2 are.
+   triangulated point are restored; the point comes back when >= 2 are. By default
+   (``batch=True``) all removed points are triangulated by ONE L1 K-slack run on a stacked
+   :class:`Triangulation` (block-diagonal LP: with the cameras fixed the L1 objective and the
+   dependent removals decouple per point, so this is the per-point Algorithm 1 run side by
+   side); ``batch=False`` keeps the one-run-per-point loop (reference; slow on Dino).
 
 Restored observations satisfy the same bound as the inliers: error <= eps, depth in range.
 """
@@ -72,7 +76,8 @@ class Restoration:
     rms_after: float
 
 
-def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, backend: str = "highs-simplex") -> Restoration:
+def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, backend: str = "highs-simplex",
+                    batch: bool = True) -> Restoration:
     """Restore removed observations that the known cameras explain within eps.
 
     Parameters
@@ -82,7 +87,9 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
         The model returned with ``inliers`` (e.g. ``res.model`` of :func:`fitmatch.kslack`).
     inliers : bool array (M,)
     backend : str
-        LP backend for the per-point triangulations (small LPs: simplex).
+        LP backend for the triangulations (block-diagonal or small LPs: simplex).
+    batch : bool
+        Triangulate all removed points in one stacked L1 run (default) instead of one run each.
 
     Examples
     --------
@@ -118,22 +125,44 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
     n_pts = 0
     order = np.argsort(problem.point, kind="stable")
     starts = np.searchsorted(problem.point[order], np.arange(problem.n_points + 1))
-    for i in removed_pts:
-        idx = order[starts[i]:starts[i + 1]]
-        tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth)
-        try:
-            r = kslack(tri, k="all", backend=backend, verify="off")
-        except SolverError:
-            continue  # no two observations of this point agree within eps
-        Xi = r.model.point
+
+    def accept(i, idx, Xi, tri_res):
+        nonlocal n_obs_rp, n_pts
         if not np.all(np.isfinite(Xi)):
-            continue
-        ok = tri.residuals(tri.model_from_vector(Xi)) <= tol
+            return
+        ok = tri_res <= tol
         if ok.sum() >= 2:
             inl[idx[ok]] = True
             X[i] = Xi
             n_obs_rp += int(ok.sum())
             n_pts += 1
+
+    if batch and len(removed_pts):
+        idx_all = [order[starts[i]:starts[i + 1]] for i in removed_pts]
+        lens = np.array([len(ix) for ix in idx_all])
+        idx_cat = np.concatenate(idx_all)
+        local_pt = np.repeat(np.arange(len(removed_pts)), lens)
+        tri = Triangulation(np.column_stack([local_pt, problem.obs[idx_cat, 1:]]), Ps, eps, problem.depth)
+        try:
+            r = kslack(tri, k="all", backend=backend, verify="off")
+        except SolverError:
+            r = None  # every removed point lost all its observations
+        if r is not None:
+            alive_cnt = np.bincount(local_pt[r.inliers], minlength=len(removed_pts))
+            tri_res = tri.residuals(r.model)
+            off = np.r_[0, np.cumsum(lens)]
+            for j, i in enumerate(removed_pts):
+                if alive_cnt[j] >= 2:  # the per-point run would have ended with this point alive
+                    accept(i, idx_all[j], r.model.points[j], tri_res[off[j]:off[j + 1]])
+    elif len(removed_pts):
+        for i in removed_pts:
+            idx = order[starts[i]:starts[i + 1]]
+            tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth)
+            try:
+                r = kslack(tri, k="all", backend=backend, verify="off")
+            except SolverError:
+                continue  # no two observations of this point agree within eps
+            accept(i, idx, r.model.point, tri.residuals(r.model))
     err, dep = problem.reprojection(X, T)
     new_model = SfMModel(points=X, translations=T, errors=err, depths=dep)
     rms_after = rms(pixel_residuals(problem, X, T)[inl])
