@@ -84,6 +84,7 @@ def main(argv=None):
     ap.add_argument("--methods", default="l1,1slack,kslack")
     ap.add_argument("--budget", type=float, default=300.0, help="stop any run after this many s")
     ap.add_argument("--backend", default="clarabel")
+    ap.add_argument("--backend-1slack", default=None, help="backend for the 1-slack runs (default --backend)")
     ap.add_argument("--sweep", action="store_true", help="K sweep (Fig. 8) on the first set")
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
     ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
@@ -100,7 +101,8 @@ def main(argv=None):
         d = load(name)
         print(f"== {name}: {d.n_cameras} cameras, {d.n_points} points, {d.n_obs} observations", flush=True)
         for m in methods:
-            r = run_one(d, m, a.backend, a.budget)
+            be = a.backend_1slack if (m == "1slack" and a.backend_1slack) else a.backend
+            r = run_one(d, m, be, a.budget)
             pts = r.pop("_points", None)
             r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras)
             results["runs"][f"{name}/{m}"] = r

@@ -67,7 +67,9 @@ class SfMRun:
         out = {"lps": self.result.n_lps, "k": self.result.k, "removed_obs": self.removed_obs,
                "removed_points": self.removed_points, "seconds": self.seconds, "rms_lp": self.rms_lp,
                "rms_refined": self.rms_refined, "backend": self.backend,
-               "max_inlier_error": self.result.max_inlier_residual, "extra_seconds": self.extra_seconds}
+               "max_inlier_error": self.result.max_inlier_residual, "extra_seconds": self.extra_seconds,
+               "certified_without_lp": bool(getattr(self.result, "certified", False)),
+               "lp_seconds": [float(r.seconds) for r in self.result.rounds]}
         if self.restoration is not None:
             r = self.restoration
             out["restoration"] = {k: getattr(r, k) for k in (
