@@ -92,7 +92,10 @@ def test_theorem_a1_every_round(seed, k):
 
 def test_restoration_and_refinement():
     scene, out, prob = _problem(5)
-    res = fitmatch.kslack(prob, k="all")  # L1 removes plenty, so there is something to restore
+    # L1 removes plenty; without the early stop the confirming LP moves the model, so some removed
+    # data fit again (with it, L1's w has positive slack on every removed datum and, the L1 LP
+    # decoupling per point once cameras are fixed, nothing need be restorable)
+    res = fitmatch.kslack(prob, k="all", early_stop=False)
     rest = restore_inliers(prob, res.model, res.inliers)
     assert np.all(rest.inliers >= res.inliers)
     assert rest.inliers.sum() == res.inliers.sum() + rest.restored_obs_kept_points + rest.restored_obs_removed_points
@@ -142,3 +145,21 @@ def test_cli_sfm(tmp_path):
     assert r.exit_code != 0 and "DATASET" in r.output
     r = CliRunner().invoke(main, ["kslack", "sfm", str(path), "--perturb", "x"])
     assert r.exit_code != 0 and "FRACTION:PIXELS" in r.output
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_batched_restoration_equals_per_point(seed):
+    """One stacked (block-diagonal) L1 triangulation gives the per-point loop's results."""
+    from fitmatch.datasets.sfm import synthetic_scene
+
+    scene, _ = synthetic_scene(6, 80, noise=0.5, outlier_fraction=0.15, seed=seed)
+    prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0)
+    res = fitmatch.kslack(prob, k=0.1, backend="highs-simplex")
+    a = restore_inliers(prob, res.model, res.inliers, batch=True)
+    b = restore_inliers(prob, res.model, res.inliers, batch=False)
+    assert a.removed_points_before > 0 and a.restored_points > 0
+    np.testing.assert_array_equal(a.inliers, b.inliers)
+    assert (a.restored_points, a.restored_obs_removed_points, a.restored_obs_kept_points) == \
+        (b.restored_points, b.restored_obs_removed_points, b.restored_obs_kept_points)
+    np.testing.assert_allclose(a.model.points, b.model.points, atol=1e-6, equal_nan=True)
+    assert np.all(prob.residuals(a.model)[a.inliers] <= 1.0 * (1 + 1e-6))
