@@ -48,6 +48,7 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -509,6 +510,15 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
                "refits": 0.0, "proposals": 0.0}
+
+    @contextlib.contextmanager
+    def timed(key):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            timings[key] += time.perf_counter() - start
+
     trace: list[dict] = []
     t0 = time.perf_counter()
 
@@ -535,11 +545,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
 
     if variant in ("efm1", "efm2", "ef"):
-        ta = time.perf_counter()
-        init = match_ratio(f1, f2, sbr)
-        # a pair with Q = inf can only go to the outlier model: not part of M
-        init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
-        timings["initial_matching"] += time.perf_counter() - ta
+        with timed("initial_matching"):
+            init = match_ratio(f1, f2, sbr)
+            # a pair with Q = inf can only go to the outlier model: not part of M
+            init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
         if len(init) < 4:
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
@@ -548,11 +557,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         cur = _State(ml, np.full(P.n1, -1, np.int64), [])
         smooth = variant == "ef"
         cur_e = record("initial matching", cur, smooth)
-        ta = time.perf_counter()
-        new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
-        if not smooth:
-            new = _clean(new, P)
-        timings["pearl"] += time.perf_counter() - ta
+        with timed("pearl"):
+            new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
+            if not smooth:
+                new = _clean(new, P)
         if smooth:  # EF is PEARL's result on the fixed matching, by definition
             cur = new
             cur_e = record("pearl", cur, smooth)
@@ -564,21 +572,17 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 start_e = cur_e
                 label_set = list(cur.models)
                 if it == 0 and polish_proposals:
-                    ta = time.perf_counter()
-                    label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
-                                                    polish_proposals, polish_radius * T,
-                                                    np.random.default_rng(polish_seed))
-                    timings["polish"] += time.perf_counter() - ta
-                ta = time.perf_counter()
-                per_model = P.candidates(label_set)
-                timings["candidates"] += time.perf_counter() - ta
-                ta = time.perf_counter()
-                new = _ls_gap_step(P, cur, per_model, label_set)
-                timings["assignment"] += time.perf_counter() - ta
+                    with timed("polish"):
+                        label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
+                                                        polish_proposals, polish_radius * T,
+                                                        np.random.default_rng(polish_seed))
+                with timed("candidates"):
+                    per_model = P.candidates(label_set)
+                with timed("assignment"):
+                    new = _ls_gap_step(P, cur, per_model, label_set)
                 cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
-                ta = time.perf_counter()
-                new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
-                timings["pearl"] += time.perf_counter() - ta
+                with timed("pearl"):
+                    new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
                 cur, cur_e = try_step("pearl", cur, new, cur_e, False)
                 if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                     break
@@ -586,50 +590,41 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
             cur_e = record("E2 of EFM1 result", cur, True)
             for it in range(efm2_iterations):
                 start_e = cur_e
-                ta = time.perf_counter()
-                new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
-                timings["pearl"] += time.perf_counter() - ta
+                with timed("pearl"):
+                    new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
                 cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
-                ta = time.perf_counter()
-                per_model = P.candidates(cur.models)
-                timings["candidates"] += time.perf_counter() - ta
-                ta = time.perf_counter()
-                new = _lc_gap_step(P, cur, per_model)
-                timings["assignment"] += time.perf_counter() - ta
+                with timed("candidates"):
+                    per_model = P.candidates(cur.models)
+                with timed("assignment"):
+                    new = _lc_gap_step(P, cur, per_model)
                 cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
                 if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                     break
     else:  # noinit
-        ta = time.perf_counter()
-        props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
-        timings["proposals"] += time.perf_counter() - ta
+        with timed("proposals"):
+            props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
         cur = empty
         cur_e = record("empty", cur, False)
         if not props:
             raise InputError("no non-degenerate proposal could be sampled from the possible matches")
-        ta = time.perf_counter()
-        per_model = P.candidates(props)
-        timings["candidates"] += time.perf_counter() - ta
-        ta = time.perf_counter()
-        new = _h_gap_step(P, props, per_model)
-        timings["assignment"] += time.perf_counter() - ta
+        with timed("candidates"):
+            per_model = P.candidates(props)
+        with timed("assignment"):
+            new = _h_gap_step(P, props, per_model)
         cur, cur_e = try_step("h-gap", cur, new, cur_e, False)
         for it in range(max_iterations):
             start_e = cur_e
-            ta = time.perf_counter()
-            models = []
-            for h, H in enumerate(cur.models):
-                idx = np.flatnonzero((cur.label_left == h) & (cur.match_left >= 0))
-                models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[cur.match_left[idx]]))
-            timings["refits"] += time.perf_counter() - ta
+            with timed("refits"):
+                models = []
+                for h, H in enumerate(cur.models):
+                    idx = np.flatnonzero((cur.label_left == h) & (cur.match_left >= 0))
+                    models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[cur.match_left[idx]]))
             new = _State(cur.match_left.copy(), cur.label_left.copy(), models)
             cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
-            ta = time.perf_counter()
-            per_model = P.candidates(cur.models)
-            timings["candidates"] += time.perf_counter() - ta
-            ta = time.perf_counter()
-            new = _gap_fixed_labels(P, cur, per_model)
-            timings["assignment"] += time.perf_counter() - ta
+            with timed("candidates"):
+                per_model = P.candidates(cur.models)
+            with timed("assignment"):
+                new = _gap_fixed_labels(P, cur, per_model)
             cur, cur_e = try_step("gap", cur, new, cur_e, False)
             if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                 break
