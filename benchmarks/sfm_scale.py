@@ -1,12 +1,13 @@
 """How the known-rotation SfM LP scales, and which backend wins.
 
     PYTHONPATH=src python benchmarks/sfm_scale.py [--quick] [--sizes 10000,50000,200000]
-        [--budget 900] [--backends house]
+        [--budget 900] [--backends house] [--kslack-first] [--no-kslack] [--out PATH]
 
 For each size: a synthetic scene (cameras on a sphere, points in a box, 15% outliers of
 10-40 px, noise 0.3 px), one cold L1 LP (k="all") and a K-slack run (K = 10%), each in its own
 subprocess (peak RSS per size). Reports s/LP, peak memory, the fitted exponent of s/LP against
-M, and K-slack total / one cold L1 LP. A size whose single LP exceeds --budget s is stopped.
+M, and K-slack total / one cold L1 LP (``--kslack-first``: only the first, cold K-slack LP,
+for sizes where a whole run does not fit the time). A size whose single LP exceeds --budget s is stopped.
 ``--backends DATASET`` times the first K-slack LP (K=10%) of a real set with HiGHS simplex,
 HiGHS IPM and Clarabel. Writes benchmarks/results/sfm_scale.json.
 """
@@ -90,10 +91,13 @@ def main(argv=None):
     ap.add_argument("--backends", default=None, help="real data set for the backend comparison")
     ap.add_argument("--backend-budget", type=float, default=300.0)
     ap.add_argument("--no-kslack", action="store_true", help="only the cold L1 LP per size")
+    ap.add_argument("--kslack-first", action="store_true",
+                    help="K-slack (K = 10%%): only its first LP (cold), not the whole run")
+    ap.add_argument("--out", default=str(OUT / "sfm_scale.json"))
     a = ap.parse_args(argv)
     if a.child:
         return child(*a.child)
-    path = OUT / "sfm_scale.json"
+    path = Path(a.out)
     results = json.loads(path.read_text()) if path.exists() else {}
     if a.backends:
         rows = []
@@ -110,11 +114,18 @@ def main(argv=None):
     scale = results.setdefault("scale", {})
     for m in sizes:
         first = run_child(["first", f"syn:{m}", a.backend, "all"], a.budget)
-        entry = {"l1_first": first}
+        entry = scale.get(str(m), {})
+        entry["l1_first"] = first
         print(f"M={m}: one cold L1 LP: " + (f"{first['first_lp_s']:.1f} s ({first['n_rows']} rows, "
               f"{first['n_vars']} vars), peak {first['peak_rss_mb']:.0f} MB" if "first_lp_s" in first else str(first)),
               flush=True)
-        if not a.no_kslack and "first_lp_s" in first:
+        if not a.no_kslack and a.kslack_first and "first_lp_s" in first:
+            ks = run_child(["first", f"syn:{m}", a.backend, "0.1"], a.budget)
+            entry["kslack_first"] = ks
+            print("   K-slack 10%, first LP: " + (f"{ks['first_lp_s']:.1f} s ({ks['iterations']} it), "
+                  f"ratio to the cold L1 LP {ks['first_lp_s'] / first['first_lp_s']:.2f}, peak "
+                  f"{ks['peak_rss_mb']:.0f} MB" if "first_lp_s" in ks else str(ks)), flush=True)
+        elif not a.no_kslack and "first_lp_s" in first:
             ks = run_child(["kslack", f"syn:{m}", a.backend, "0.1"], a.budget)
             entry["kslack"] = ks
             if "total_s" in ks:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import resource
 import sys
 import time
 from pathlib import Path
@@ -48,6 +49,11 @@ def load(name):
     return d
 
 
+def peak_rss_mb():
+    """Peak resident set size of this process so far (ru_maxrss, a running max over all runs)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_one(d, method, backend, budget, k=None, verbose=True):
     prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0))
     t0 = time.perf_counter()
@@ -68,9 +74,12 @@ def run_one(d, method, backend, budget, k=None, verbose=True):
     except Budget:
         return {"method": method, "stopped_after_s": budget, "lps_done": len(log),
                 "removed_so_far": int(sum(r[2] for r in log)), "seconds": time.perf_counter() - t0,
-                "backend": backend, "complete": False}
+                "backend": backend, "complete": False, "lp_seconds": [r[3] for r in log],
+                "peak_rss_mb": peak_rss_mb()}
     s = run.summary()
     s.update(method=method, complete=True, seconds=run.seconds, points_refined=None,
+             refine_seconds=run.extra_seconds, wall_with_refine_s=time.perf_counter() - t0,
+             cpu_s_process=time.process_time(), peak_rss_mb=peak_rss_mb(),
              first_lp_seconds=run.result.rounds[0].seconds,
              ratio_total_over_first_lp=run.seconds / run.result.rounds[0].seconds)
     s["_points"] = run.model.points[np.bincount(prob.point[run.inliers], minlength=prob.n_points) >= 2]
@@ -136,7 +145,8 @@ def fmt(name, m, r):
                 f"{r['removed_so_far']} obs removed so far")
     return (f"{name:10s} {m:7s} LPs {r['lps']:4d}  removed {r['removed_obs']:6d} ({r['removed_points']:5d})  "
             f"CPU {r['seconds']:8.1f} s  RMS {r['rms_lp']:.3f} [{r['backend']}]  refined {r['rms_refined']:.3f}  "
-            f"total/first-LP {r['ratio_total_over_first_lp']:.2f}")
+            f"total/first-LP {r['ratio_total_over_first_lp']:.2f}  refine {r.get('refine_seconds', 0):.1f} s  "
+            f"peak RSS {r.get('peak_rss_mb', 0):.0f} MB")
 
 
 def print_table(results):
