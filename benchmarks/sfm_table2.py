@@ -54,7 +54,7 @@ def peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_one(d, method, backend, budget, k=None, verbose=True):
+def run_one(d, method, backend, budget, k=None, verbose=True, solver_options=None):
     prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0))
     t0 = time.perf_counter()
     log = []
@@ -70,7 +70,8 @@ def run_one(d, method, backend, budget, k=None, verbose=True):
 
     kk = METHOD_K[method] if k is None else k
     try:
-        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress)
+        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress,
+                         solver_options=solver_options)
     except Budget:
         return {"method": method, "stopped_after_s": budget, "lps_done": len(log),
                 "removed_so_far": int(sum(r[2] for r in log)), "seconds": time.perf_counter() - t0,
@@ -94,6 +95,8 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=300.0, help="stop any run after this many s")
     ap.add_argument("--backend", default="clarabel")
     ap.add_argument("--backend-1slack", default=None, help="backend for the 1-slack runs (default --backend)")
+    ap.add_argument("--solver-options", default=None,
+                    help='JSON dict for the LP engine, e.g. \'{"max_iter": 1000}\' (Clarabel settings)')
     ap.add_argument("--sweep", action="store_true", help="K sweep (Fig. 8) on the first set")
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
     ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
@@ -111,7 +114,9 @@ def main(argv=None):
         print(f"== {name}: {d.n_cameras} cameras, {d.n_points} points, {d.n_obs} observations", flush=True)
         for m in methods:
             be = a.backend_1slack if (m == "1slack" and a.backend_1slack) else a.backend
-            r = run_one(d, m, be, a.budget)
+            r = run_one(d, m, be, a.budget, solver_options=json.loads(a.solver_options) if a.solver_options else None)
+            if a.solver_options:
+                r["solver_options"] = json.loads(a.solver_options)
             pts = r.pop("_points", None)
             r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras)
             results["runs"][f"{name}/{m}"] = r
