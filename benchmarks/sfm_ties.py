@@ -1,6 +1,6 @@
 """Why the K-slack potential outlier set O of (6) exceeds K on SfM LPs: the tie structure.
 
-    PYTHONPATH=src python benchmarks/sfm_ties.py [--sets house2,syn:10000,dino2] [--k 0.1]
+    PYTHONPATH=src python benchmarks/sfm_ties.py [--quick] [--sets house2,syn:10000,dino2] [--k 0.1]
         [--backends clarabel,highs-simplex] [--out benchmarks/results/sfm_ties.json]
 
 Solves the first K-slack LP (10) (K = ceil(k N)) of each set and looks at the tight slacks
@@ -97,12 +97,15 @@ def analyse(prob, k, backend, solver_options=None):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="House 2, K = 3%% only (about 10 s)")
     ap.add_argument("--sets", default="house2,syn:10000")
     ap.add_argument("--k", type=float, default=0.1)
     ap.add_argument("--backends", default="clarabel")
     ap.add_argument("--loose", action="store_true", help="also Clarabel at tolerances 1e-7 (noise test)")
     ap.add_argument("--out", default=str(OUT / "sfm_ties.json"))
     a = ap.parse_args(argv)
+    if a.quick:
+        a.sets, a.k = "house2", 0.03
     path = Path(a.out)
     results = json.loads(path.read_text()) if path.exists() else {}
     for name in a.sets.split(","):
