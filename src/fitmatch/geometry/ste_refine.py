@@ -2,10 +2,12 @@
 
 The objective is the geometric part of eq. (2) of Isack & Boykov summed over the matches,
 ``sum_i ||H p_i - q_i|| + ||H^-1 q_i - p_i||`` (norms, not squares: the energies of the paper are
-sums of these distances). It is minimised by Levenberg-Marquardt-type least squares
-(:func:`scipy.optimize.least_squares`) on a smoothed square root of each distance, in Hartley
-normalised coordinates; the result is returned only if it lowers the exact objective, so a refit
-never increases it.
+sums of these distances). It is minimised by Levenberg-Marquardt least squares
+(:func:`scipy.optimize.least_squares`, ``method="lm"``) on a smoothed square root of each
+distance, ``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
+normalised coordinates (plus the residual ``‖h‖² − 1`` fixing the scale), with the **analytic
+Jacobian** of these residuals (:func:`ste_residuals`); the result is returned only if it lowers
+the exact objective, so a refit never increases it.
 
 Examples
 --------
@@ -24,11 +26,14 @@ True
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import least_squares
 
 from fitmatch.geometry.homography import normalize_scale, normalizing_transform, symmetric_transfer_error
 
 _EPS = 1e-3
+_BIG = 1e6
+_FTOL = 1e-10
 
 
 def ste_sum(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
@@ -38,10 +43,135 @@ def ste_sum(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
     return float(np.sum(symmetric_transfer_error(H, src, dst)))
 
 
+@njit(cache=True)
+def _ste_kernel(x, a, b, s1, s2, Hi, want_jac, r, J):  # pragma: no cover - compiled
+    n = a.shape[0]
+    eps2 = _EPS * _EPS
+    for i in range(n):
+        ax, ay = a[i, 0], a[i, 1]
+        bx, by = b[i, 0], b[i, 1]
+        # forward: H a~
+        p0 = x[0] * ax + x[1] * ay + x[2]
+        p1 = x[3] * ax + x[4] * ay + x[5]
+        w = x[6] * ax + x[7] * ay + x[8]
+        fx, fy = p0 / w, p1 / w
+        dx, dy = fx - bx, fy - by
+        uf = np.sqrt((dx * dx + dy * dy) / (s2 * s2) + eps2)
+        rf = np.sqrt(uf)
+        # backward: H^-1 b~
+        g0 = Hi[0, 0] * bx + Hi[0, 1] * by + Hi[0, 2]
+        g1 = Hi[1, 0] * bx + Hi[1, 1] * by + Hi[1, 2]
+        g2 = Hi[2, 0] * bx + Hi[2, 1] * by + Hi[2, 2]
+        gx, gy = g0 / g2, g1 / g2
+        ex, ey = gx - ax, gy - ay
+        ub = np.sqrt((ex * ex + ey * ey) / (s1 * s1) + eps2)
+        rb = np.sqrt(ub)
+        okf = np.isfinite(rf)
+        okb = np.isfinite(rb)
+        r[i] = rf if okf else _BIG
+        r[n + i] = rb if okb else _BIG
+        if not want_jac:
+            continue
+        # forward: d fa_c / d H_jk = (δ_cj − fa_c δ_2j) a~_k / w ; dr = (d · dfa) / (2 s2² rf uf)
+        cf = 1.0 / (2.0 * s2 * s2 * rf * uf * w)
+        rows0 = dx * cf
+        rows1 = dy * cf
+        rows2 = -(dx * fx + dy * fy) * cf
+        # backward: d fb_c / d H_jk = −(Hi_cj − fb_c Hi_2j) [fb, 1]_k ; dr = (e · dfb) / (2 s1² rb ub)
+        cb = -1.0 / (2.0 * s1 * s1 * rb * ub)
+        sf = ex * gx + ey * gy
+        for j in range(3):
+            rowf = rows0 if j == 0 else (rows1 if j == 1 else rows2)
+            tb = (ex * Hi[0, j] + ey * Hi[1, j] - sf * Hi[2, j]) * cb
+            vf0, vf1, vf2 = rowf * ax, rowf * ay, rowf
+            vb0, vb1, vb2 = tb * gx, tb * gy, tb
+            if okf and np.isfinite(vf0) and np.isfinite(vf1) and np.isfinite(vf2):
+                J[i, 3 * j] = vf0
+                J[i, 3 * j + 1] = vf1
+                J[i, 3 * j + 2] = vf2
+            else:
+                J[i, 3 * j] = 0.0
+                J[i, 3 * j + 1] = 0.0
+                J[i, 3 * j + 2] = 0.0
+            if okb and np.isfinite(vb0) and np.isfinite(vb1) and np.isfinite(vb2):
+                J[n + i, 3 * j] = vb0
+                J[n + i, 3 * j + 1] = vb1
+                J[n + i, 3 * j + 2] = vb2
+            else:
+                J[n + i, 3 * j] = 0.0
+                J[n + i, 3 * j + 1] = 0.0
+                J[n + i, 3 * j + 2] = 0.0
+    ss = 0.0
+    for k in range(9):
+        ss += x[k] * x[k]
+        if want_jac:
+            J[2 * n, k] = 2.0 * x[k]
+    r[2 * n] = ss - 1.0
+
+
+def ste_residuals(x: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float, jac: bool = False):
+    """The least-squares residuals of the STE refit, and optionally their Jacobian.
+
+    Parameters
+    ----------
+    x : ndarray (9,)
+        The homography in normalised coordinates, row-major (``a -> b``).
+    a, b : ndarray (n, 2)
+        Normalised source / destination points (``a = s1·p + t1``, ``b = s2·q + t2``).
+    s1, s2 : float
+        The normalisations' scales: errors are measured in pixels, ``‖H a − b‖ / s2`` and
+        ``‖H⁻¹ b − a‖ / s1``.
+    jac : bool
+        Also return the Jacobian ``∂r/∂x`` (2n + 1, 9).
+
+    Returns
+    -------
+    r : ndarray (2n + 1,)
+        ``(e_f² + ε²)^(1/4)`` for the n forward errors, the same for the n backward ones, and
+        ``‖x‖² − 1``. Non-finite entries (a point mapped to infinity, singular H) are set to 1e6
+        and their Jacobian rows to 0.
+    J : ndarray (2n + 1, 9), if ``jac``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[0., 0.], [1., 0.], [0., 1.], [1., 1.]])
+    >>> r = ste_residuals(np.eye(3).ravel() / np.sqrt(3), a, a, 1.0, 1.0)
+    >>> bool(np.allclose(r[:8], np.sqrt(1e-3)))
+    True
+    """
+    a = np.ascontiguousarray(a, np.float64)
+    b = np.ascontiguousarray(b, np.float64)
+    x = np.ascontiguousarray(x, np.float64)
+    n = len(a)
+    r = np.empty(2 * n + 1)
+    J = np.empty((2 * n + 1, 9)) if jac else np.empty((0, 9))
+    try:
+        Hi = np.linalg.inv(x.reshape(3, 3))
+    except np.linalg.LinAlgError:
+        r[:] = _BIG
+        if jac:
+            J[:] = 0.0
+            return r, J
+        return r
+    if not np.all(np.isfinite(Hi)):
+        r[:] = _BIG
+        if jac:
+            J[:] = 0.0
+            return r, J
+        return r
+    with np.errstate(all="ignore"):
+        _ste_kernel(x, a, b, float(s1), float(s2), Hi, bool(jac), r, J)
+    return (r, J) if jac else r
+
+
 def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 200) -> np.ndarray:
     """H (3x3) lowering :func:`ste_sum` from the start ``H``; ``H`` itself if no lower one is found.
 
-    Needs at least 4 matches (returns ``H`` unchanged otherwise).
+    Levenberg-Marquardt with the analytic Jacobian (:func:`ste_residuals`), at most
+    ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians: the iteration budget of
+    the earlier finite-difference version, which spent ``9 · max_nfev`` evaluations on about as
+    many Jacobians). Needs at least 4 matches (returns ``H`` unchanged otherwise).
     """
     src = np.asarray(src, np.float64)
     dst = np.asarray(dst, np.float64)
@@ -51,37 +181,27 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
     a = src @ T1[:2, :2].T + T1[:2, 2]
     b = dst @ T2[:2, :2].T + T2[:2, 2]
-    s2 = T2[0, 0]  # the similarity scale of image 2; errors are measured in pixels below
-    s1 = T1[0, 0]
+    s1, s2 = T1[0, 0], T2[0, 0]  # the similarity scales; errors are measured in pixels
     Hn = T2 @ H @ np.linalg.inv(T1)
-    Hn = Hn / np.linalg.norm(Hn)
-    x0 = Hn.ravel()
+    x0 = (Hn / np.linalg.norm(Hn)).ravel()
+    cache = {}
 
-    def resid(x):
-        Hx = x.reshape(3, 3)
-        ph = a @ Hx[:, :2].T + Hx[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fa = ph[:, :2] / ph[:, 2:3]
-            try:
-                Hi = np.linalg.inv(Hx)
-            except np.linalg.LinAlgError:
-                return np.full(2 * len(a) + 1, 1e6)
-            qh = b @ Hi[:, :2].T + Hi[:, 2]
-            fb = qh[:, :2] / qh[:, 2:3]
-        ef = np.sqrt(np.sum((fa - b) ** 2, axis=1)) / s2
-        eb = np.sqrt(np.sum((fb - a) ** 2, axis=1)) / s1
-        r = np.concatenate([np.sqrt(np.sqrt(ef ** 2 + _EPS ** 2)), np.sqrt(np.sqrt(eb ** 2 + _EPS ** 2)),
-                            [np.sum(x ** 2) - 1.0]])
-        r[~np.isfinite(r)] = 1e6
+    def fun(x):
+        r, J = ste_residuals(x, a, b, s1, s2, jac=True)
+        cache["x"], cache["J"] = x.copy(), J
         return r
 
+    def jac(x):
+        if "x" in cache and np.array_equal(cache["x"], x):
+            return cache["J"]
+        return ste_residuals(x, a, b, s1, s2, jac=True)[1]
+
     try:
-        sol = least_squares(resid, x0, method="lm", max_nfev=max_nfev * 9)
+        sol = least_squares(fun, x0, jac=jac, method="lm", max_nfev=max(2, 2 * int(max_nfev)), ftol=_FTOL, xtol=_FTOL)
     except Exception:  # pragma: no cover - least_squares failure keeps the start
         return H
-    Hr = np.linalg.inv(T2) @ sol.x.reshape(3, 3) @ T1
     try:
-        Hr = normalize_scale(Hr)
+        Hr = normalize_scale(np.linalg.inv(T2) @ sol.x.reshape(3, 3) @ T1)
     except Exception:  # pragma: no cover
         return H
     if not np.all(np.isfinite(Hr)):
