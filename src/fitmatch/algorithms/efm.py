@@ -115,7 +115,9 @@ class _State:
 class _Problem:
     def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
         self.xy1, self.xy2 = f1.xy, f2.xy
-        self.d1, self.d2 = f1.descriptors, f2.descriptors
+        # float64 once: the candidate costs take dot products of descriptor rows many times
+        self.d1 = np.asarray(f1.descriptors, np.float64)
+        self.d2 = np.asarray(f2.descriptors, np.float64)
         self.n1, self.n2 = len(f1), len(f2)
         self.T, self.beta, self.lam = T, beta, lam
         self.max_candidates = max_candidates
@@ -301,6 +303,10 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
         if len(out) >= n_keep:
             break
         H = props[h]
+        # a proposal that maps the SBR left points to within `radius` of an already polished
+        # model (median) would polish to the same plane: skip it instead of polishing it again
+        if out and min(_median_map_distance(H, G, src) for G in out) < radius:
+            continue
         if radius > P.T:
             H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
                                     tree2=P.tree2, max_nfev=max_nfev)[1]
@@ -311,6 +317,16 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
             continue
         out.append(H)
     return out
+
+
+def _median_map_distance(H: np.ndarray, G: np.ndarray, pts: np.ndarray) -> float:
+    """Median over ``pts`` of ``||H p - G p||`` (px; ``inf`` where a point maps to infinity)."""
+    from fitmatch.geometry.homography import apply_homography
+
+    with np.errstate(all="ignore"):
+        d = np.linalg.norm(apply_homography(H, pts) - apply_homography(G, pts), axis=1)
+    d[~np.isfinite(d)] = np.inf
+    return float(np.median(d))
 
 
 def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:

@@ -63,7 +63,7 @@ def pair_costs(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.ndarra
     fwd = np.linalg.norm(apply_homography(H, p) - q, axis=1)
     bwd = np.linalg.norm(apply_homography(Hinv, q) - p, axis=1)
     d = fwd + bwd
-    cos = np.einsum("ij,ij->i", desc1[left_idx].astype(np.float64), desc2[right_idx].astype(np.float64))
+    cos = np.einsum("ij,ij->i", np.asarray(desc1[left_idx], np.float64), np.asarray(desc2[right_idx], np.float64))
     d[~(cos > np.cos(max_angle))] = np.inf
     d[~np.isfinite(d)] = np.inf
     return d
