@@ -275,6 +275,9 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
        :func:`single_model_refine`: first with outlier cost ``radius`` (at most
        ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``);
        each LM refit is bounded by ``max_nfev`` (the outer alternation continues the descent).
+       A ranked proposal that maps the SBR left points to within ``radius`` (median) of a model
+       already polished is skipped (it would polish to the same plane), so the stage polishes
+       at most ``n_keep`` distinct planes and usually far fewer proposals than ``n_score``.
 
     The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
     at the user's ``T`` and ``β``, so this stage cannot raise E1.
@@ -428,7 +431,7 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
-        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 300,
+        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -468,10 +471,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
-    polish_proposals : int, default 0
-        **Off by default** (measured: it lets EFM find the Graffiti 1→4 plane in 3 of 5 runs, but
-        costs ≈ 65 s per run at 1→2 on the loaded 2-core machine; see docs/efm.md). 3 is the
-        setting measured there.
+    polish_proposals : int, default 3
+        On by default (measured in docs/efm.md: it lets EFM find the Graffiti 1→4 plane, whose
+        SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
         proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
         matches (``polish_samples`` of them), ranked by their support among all features within
