@@ -62,7 +62,10 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--pairs", type=int, nargs="*", default=[2, 3, 4, 5, 6])
     ap.add_argument("--threshold", type=float, default=2.0)
-    ap.add_argument("--gt-restarts", type=int, default=5)
+    ap.add_argument("--gt-restarts", type=int, default=41,
+                    help="section-4 restarts: the first from H1toNp, the others from H1toNp perturbed")
+    ap.add_argument("--gt-sigmas", type=float, nargs="*", default=[1.0, 2.0, 4.0, 8.0],
+                    help="perturbations (px) cycled over the restarts (never started from any method's output)")
     ap.add_argument("--variant", default="efm2")
     ap.add_argument("--max-features", type=int, default=0)
     ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
@@ -80,12 +83,19 @@ def main(argv=None):
         f1, f2 = detect(pair.image_a, args.max_features), detect(pair.image_b, args.max_features)
         t_feat = time.perf_counter() - t
         t = time.perf_counter()
-        gt = ground_truth(f1, f2, [pair.H], threshold=T, n_restarts=args.gt_restarts, seed=0)
+        gt = ground_truth(f1, f2, [pair.H], threshold=T, n_restarts=args.gt_restarts, seed=0,
+                          start_sigma=args.gt_sigmas)
         t_gt = time.perf_counter() - t
+        # the earlier, narrower ground truth (5 restarts, sigma T/2), kept for comparison
+        gt5 = ground_truth(f1, f2, [pair.H], threshold=T, n_restarts=5, seed=0)
         rec = {"n_features": [len(f1), len(f2)], "P": len(gt.matches), "gt_objective": gt.objective,
                "gt_restart_objectives": gt.restart_objectives, "seconds_features": t_feat, "seconds_gt": t_gt,
+               "gt_sigmas": args.gt_sigmas, "P_gt5": len(gt5.matches), "gt5_objective": gt5.objective,
+               "gt5_vs_gt_TP": roc_attributes(gt5.matches, gt.matches, len(f1), len(f2)).TP,
                "methods": {}}
-        print(f"graf 1->{n}: |F_l|={len(f1)} |F_r|={len(f2)} P={len(gt.matches)} (GT {t_gt:.1f}s)", flush=True)
+        print(f"graf 1->{n}: |F_l|={len(f1)} |F_r|={len(f2)} P={len(gt.matches)} GT objective {gt.objective[0]:.2f} "
+              f"(GT {t_gt:.1f}s; 5-restart sigma-T/2 GT: P={len(gt5.matches)}, objective {gt5.objective[0]:.2f}, "
+              f"{rec['gt5_vs_gt_TP']} matches in common)", flush=True)
         if len(gt.matches) < 4:
             print("  ground truth has fewer than 4 matches; skipped", flush=True)
             out["pairs"][str(n)] = rec
@@ -100,7 +110,7 @@ def main(argv=None):
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
         for name, fn in methods.items():
-            runs, secs, timings = [], [], []
+            runs, secs, timings, runs5, energies = [], [], [], [], []
             for s in range(args.runs):
                 t = time.perf_counter()
                 try:
@@ -115,19 +125,28 @@ def main(argv=None):
                 else:
                     models, matches = res.models, res.matches
                     timings.append(res.timings)
+                    energies.append(res.energy)
                 runs.append(evaluate(models, matches, gt, f1, f2))
+                runs5.append(evaluate(models, matches, gt5, f1, f2))
             gqs = [r["GQ"] for r in runs]
             row = {**{f"GQ_{k}": v for k, v in summarize(gqs).items()},
                    "TP": float(np.mean([r["TP"] for r in runs])), "FP": float(np.mean([r["FP"] for r in runs])),
                    "TPR": float(np.mean([r["TPR"] for r in runs])), "FPR": float(np.mean([r["FPR"] for r in runs])),
                    "seconds_mean": float(np.mean(secs)), "n_runs": len(runs),
                    "n_errors": sum("error" in r for r in runs)}
+            row["vs_gt5"] = {"GQ_median": float(np.median([r["GQ"] for r in runs5])),
+                             "TP": float(np.mean([r["TP"] for r in runs5])), "FP": float(np.mean([r["FP"] for r in runs5])),
+                             "TPR": float(np.mean([r["TPR"] for r in runs5]))}
+            row["per_run"] = [{k: r[k] for k in ("GQ", "TP", "FP")} for r in runs]
+            if energies:
+                row["energies"] = energies
             if timings:
                 row["timings_mean"] = {k: float(np.mean([t[k] for t in timings])) for k in timings[0]}
             rec["methods"][name] = row
             print(f"  {name:16s} GQ med {row['GQ_median']:.4f} mean {row['GQ_mean']:.4f} var {row['GQ_variance']:.2e} "
                   f"TP {row['TP']:.1f} FP {row['FP']:.2f} TPR {row['TPR']:.3f} FPR {row['FPR']:.2e} "
-                  f"{row['seconds_mean']:.2f}s/run", flush=True)
+                  f"{row['seconds_mean']:.2f}s/run | vs 5-restart GT: GQ med {row['vs_gt5']['GQ_median']:.4f} "
+                  f"TPR {row['vs_gt5']['TPR']:.3f}", flush=True)
         out["pairs"][str(n)] = rec
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1, default=float))

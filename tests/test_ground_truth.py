@@ -68,3 +68,19 @@ def test_bad_input():
         ground_truth(f1, f2, [H, H])
     with pytest.raises(InputError):
         ground_truth(f1, f2, [np.full((3, 3), np.nan)])
+
+
+def test_start_sigma_sequence_widens_restarts_and_keeps_the_lowest():
+    f1, f2, H, _ = synthetic_pair(n=120, seed=7, noise=0.2, occluded=10)
+    H0 = H.copy()
+    H0[0, 2] += 0.3
+    one = ground_truth(f1, f2, [H0], threshold=2.0, n_restarts=5, seed=1, start_sigma=1.0)
+    cyc = ground_truth(f1, f2, [H0], threshold=2.0, n_restarts=5, seed=1, start_sigma=[1.0, 4.0])
+    # restart 0 starts from H0 in both; restart 1 draws the same perturbation (sigma 1, same seed)
+    assert cyc.restart_objectives[0][:2] == pytest.approx(one.restart_objectives[0][:2])
+    assert cyc.objective[0] == pytest.approx(min(cyc.restart_objectives[0]))
+    assert cyc.objective[0] == pytest.approx(_dense_objective(cyc.models[0], f1, f2, 2.0), rel=1e-9)
+    with pytest.raises(InputError, match="start_sigma"):
+        ground_truth(f1, f2, [H0], start_sigma=[])
+    with pytest.raises(InputError, match="start_sigma"):
+        ground_truth(f1, f2, [H0], start_sigma=[1.0, -2.0])

@@ -79,7 +79,7 @@ def _solve_region(H0, xy1, xy2, d1, d2, T, max_iterations):
 
 
 def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n_restarts: int = 5,
-                 seed: int = 0, max_iterations: int = 30, start_sigma: float | None = None) -> GroundTruth:
+                 seed: int = 0, max_iterations: int = 30, start_sigma=None) -> GroundTruth:
     """Ground-truth matching by the section-4 procedure.
 
     Parameters
@@ -99,8 +99,10 @@ def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n
         Seeds the perturbations.
     max_iterations : int, default 30
         Re-matching / re-fitting rounds per run.
-    start_sigma : float, optional
+    start_sigma : float or sequence of float, optional
         Perturbation (pixels, applied to the images of the region's corners); default ``T / 2``.
+        A sequence is cycled over the perturbed restarts (restart ``r >= 1`` uses
+        ``start_sigma[(r - 1) % len(start_sigma)]``): wider starts from the same given model.
 
     Returns
     -------
@@ -120,7 +122,14 @@ def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n
         regions = [(np.ones(len(f1), bool), np.ones(len(f2), bool))]
     if len(regions) != len(models0):
         raise InputError(f"regions ({len(regions)}) and initial_models ({len(models0)}) differ in number")
-    sigma = 0.5 * T if start_sigma is None else positive_float(start_sigma, "start_sigma")
+    if start_sigma is None:
+        sigmas = [0.5 * T]
+    elif np.ndim(start_sigma) == 0:
+        sigmas = [positive_float(start_sigma, "start_sigma")]
+    else:
+        sigmas = [positive_float(x, "start_sigma") for x in start_sigma]
+        if not sigmas:
+            raise InputError("start_sigma must not be an empty sequence")
     rng = np.random.default_rng(seed)
     all_p, all_q, all_lab, all_cost, models, objs, restart_objs = [], [], [], [], [], [], []
     for k, ((m1, m2), H0) in enumerate(zip(regions, models0)):
@@ -130,7 +139,8 @@ def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n
         d1, d2 = f1.descriptors[i1], f2.descriptors[i2]
         runs = []
         for r in range(n_restarts):
-            start = H0 if r == 0 else _perturbed_start(H0, xy1 if len(xy1) else np.zeros((1, 2)), sigma, rng)
+            start = H0 if r == 0 else _perturbed_start(H0, xy1 if len(xy1) else np.zeros((1, 2)),
+                                                       sigmas[(r - 1) % len(sigmas)], rng)
             if len(xy1) == 0 or len(xy2) == 0:
                 runs.append((T * max(len(xy1), len(xy2)), H0, np.zeros(0, int), np.zeros(0, int)))
                 continue
