@@ -1,0 +1,116 @@
+"""The default label cost β of :func:`fitmatch.efm`, measured on the shipped pairs.
+
+Rules compared (T = the threshold, n = min(|F_l|, |F_r|)):
+``n/50``: β = T·n/50 (the rule before); ``n/100``: β = T·n/100; ``25T``: β = 25·T (a model must
+save ≈ 50 matches' worth of T/2, whatever the number of features).
+
+Pairs: Oxford Graffiti 1->2, 1->3, 1->4 (TPR / FP / GQ against the section-4 ground truth from
+H1toNp, 41 restarts as in efm_table1), AdelaideRMF oldclassicswing (2 planes; TP against the
+two-region ground truth of efm_table2, models found), CMP Boston, boat, BruggeTower (feature cap
+8000; mean error of the main model on the hand-checked points, px).
+
+    PYTHONPATH=src python benchmarks/efm_beta.py [--seeds 3] [--rules n/50 n/100 25T]
+
+Writes benchmarks/results/efm_beta.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fitmatch.algorithms.efm import efm
+from fitmatch.evaluation.ground_truth import ground_truth
+from fitmatch.evaluation.roc import gq_per_model, roc_attributes
+from fitmatch.features import detect
+
+
+def beta_of(rule, T, f1, f2):
+    n = min(len(f1), len(f2))
+    return {"n/50": T * n / 50.0, "n/100": T * n / 100.0, "25T": 25.0 * T}[rule]
+
+
+def graf_cases(pairs):
+    from fitmatch.datasets.image_pairs import oxford_graf
+
+    for n in pairs:
+        p = oxford_graf(n)
+        f1, f2 = detect(p.image_a), detect(p.image_b)
+        gt = ground_truth(f1, f2, [p.H], threshold=2.0, n_restarts=41, seed=0, start_sigma=[1.0, 2.0, 4.0, 8.0])
+        yield f"graf1-{n}", f1, f2, gt, None
+
+
+def adelaide_case(scene="oldclassicswing"):
+    sys.path.insert(0, str(Path(__file__).parent))
+    from efm_table2 import hull_mask
+
+    from fitmatch.datasets.image_pairs import adelaide
+    from fitmatch.geometry.homography import dlt_homography
+
+    p = adelaide(scene)
+    f1, f2 = detect(p.image_a), detect(p.image_b)
+    regions, H0 = [], []
+    for k in [k for k in np.unique(p.labels) if k > 0]:
+        m = p.matches[p.labels == k]
+        regions.append((hull_mask(m[:, :2], f1.xy, 15.0), hull_mask(m[:, 2:], f2.xy, 15.0)))
+        H0.append(dlt_homography(m[:, :2], m[:, 2:]))
+    gt = ground_truth(f1, f2, H0, threshold=2.0, regions=regions, n_restarts=5, seed=0)
+    return scene, f1, f2, gt, None
+
+
+def cmp_case(name, cap=8000):
+    from fitmatch.datasets.image_pairs import cmp_homogr
+
+    p = cmp_homogr(name)
+    f1, f2 = detect(p.image_a, cap), detect(p.image_b, cap)
+    return name, f1, f2, None, p.gt_points
+
+
+def main(argv=None):
+    from fitmatch.geometry.homography import apply_homography
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--rules", nargs="*", default=["n/50", "n/100", "25T"])
+    ap.add_argument("--graf", type=int, nargs="*", default=[2, 3, 4])
+    ap.add_argument("--cmp", nargs="*", default=["Boston", "boat", "BruggeTower"])
+    ap.add_argument("--cmp-seeds", type=int, default=1)
+    ap.add_argument("--out", default="benchmarks/results/efm_beta.json")
+    args = ap.parse_args(argv)
+    out = {"command": " ".join(sys.argv), "rows": []}
+    cases = list(graf_cases(args.graf)) + [adelaide_case()] + [cmp_case(c) for c in args.cmp]
+    for name, f1, f2, gt, pts in cases:
+        for rule in args.rules:
+            beta = beta_of(rule, 2.0, f1, f2)
+            for s in range(args.cmp_seeds if pts is not None else args.seeds):
+                t = time.perf_counter()
+                res = efm(f1, f2, threshold=2.0, label_cost=beta, seed=s)
+                row = {"case": name, "rule": rule, "beta": beta, "seed": s, "seconds": time.perf_counter() - t,
+                       "n_models": len(res.models), "n_matches": len(res.matches), "energy": res.energy,
+                       "n_features": [len(f1), len(f2)]}
+                if gt is not None:
+                    roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
+                    g = gq_per_model(res.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
+                    row.update(P=roc.P, TP=roc.TP, FP=roc.FP, TPR=roc.TPR, GQ=[float(x) for x in g])
+                else:
+                    if res.models:
+                        main_h = int(np.argmax(np.bincount(res.labels)))
+                        e = np.linalg.norm(apply_homography(res.models[main_h], pts[:, :2]) - pts[:, 2:], axis=1)
+                        row["error_mean"] = float(e.mean())
+                    else:
+                        row["error_mean"] = float("inf")
+                out["rows"].append(row)
+                print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()
+                               if k != "n_features"), flush=True)
+                Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+                Path(args.out).write_text(json.dumps(out, indent=1, default=float))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
