@@ -24,6 +24,15 @@ from fitmatch.features import detect, match_ratio
 from fitmatch.plotting.efm import plot_energy_histograms, plot_energy_time, plot_matches, plot_roc_scatter
 
 
+def shrink_png(path, limit=300_000):
+    """Re-save a PNG above ``limit`` bytes with a 256-colour palette (repository size rule)."""
+    from PIL import Image
+
+    path = Path(path)
+    if path.stat().st_size > limit:
+        Image.open(path).convert("RGB").quantize(256).save(path, optimize=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--pair", type=int, default=2)
@@ -62,6 +71,8 @@ def main(argv=None):
                  title=f"EF (SBR 0.8): {len(ef.matches)} matches", out=out / "efm_fig7_ef.png", max_lines=300)
     plot_matches(mp.image_a, mp.image_b, g1.xy, g2.xy, fm.matches, fm.labels,
                  title=f"EFM: {len(fm.matches)} matches", out=out / "efm_fig7_efm.png", max_lines=300)
+    for name in ("efm_fig7_ef.png", "efm_fig7_efm.png"):
+        shrink_png(out / name)
     (out / "efm_figures.json").write_text(json.dumps(
         {"command": " ".join(sys.argv), "roc_points": pts, "sbr_curve": sbr,
          "final_energies": {str(k): v for k, v in energies.items()},

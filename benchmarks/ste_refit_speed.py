@@ -1,6 +1,7 @@
 """Per-call time of the STE refit: analytic Jacobian (fitmatch.geometry.ste_refine, now) against
-the finite-difference Levenberg-Marquardt on the same residuals (the refit before, which let
-scipy estimate the Jacobian with 9 extra evaluations per iteration, budget 9 * max_nfev).
+the refit before it (commit be9f2dd: the same residuals in numpy, finite-difference Jacobian
+estimated by scipy with 9 extra evaluations per iteration, budget 9 * max_nfev; reproduced here
+as ``before_refit``).
 
     PYTHONPATH=src python benchmarks/ste_refit_speed.py [--problems 30]
 
@@ -21,7 +22,26 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from fitmatch.geometry.homography import apply_homography, normalize_scale, normalizing_transform
-from fitmatch.geometry.ste_refine import refine_homography_ste, ste_residuals, ste_sum
+from fitmatch.geometry.ste_refine import refine_homography_ste, ste_sum
+
+
+def _numpy_residuals(x, a, b, s1, s2, eps=1e-3):
+    """The residuals of the refit before the analytic Jacobian (numpy, one array op per term)."""
+    Hx = x.reshape(3, 3)
+    ph = a @ Hx[:, :2].T + Hx[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fa = ph[:, :2] / ph[:, 2:3]
+        try:
+            Hi = np.linalg.inv(Hx)
+        except np.linalg.LinAlgError:
+            return np.full(2 * len(a) + 1, 1e6)
+        qh = b @ Hi[:, :2].T + Hi[:, 2]
+        fb = qh[:, :2] / qh[:, 2:3]
+    ef = np.sqrt(np.sum((fa - b) ** 2, axis=1)) / s2
+    eb = np.sqrt(np.sum((fb - a) ** 2, axis=1)) / s1
+    r = np.concatenate([np.sqrt(np.sqrt(ef ** 2 + eps ** 2)), np.sqrt(np.sqrt(eb ** 2 + eps ** 2)), [np.sum(x ** 2) - 1.0]])
+    r[~np.isfinite(r)] = 1e6
+    return r
 
 
 def fd_refit(H, src, dst, max_nfev):
@@ -29,7 +49,7 @@ def fd_refit(H, src, dst, max_nfev):
     a = src @ T1[:2, :2].T + T1[:2, 2]
     b = dst @ T2[:2, :2].T + T2[:2, 2]
     Hn = T2 @ normalize_scale(H) @ np.linalg.inv(T1)
-    sol = least_squares(lambda x: ste_residuals(x, a, b, T1[0, 0], T2[0, 0]), (Hn / np.linalg.norm(Hn)).ravel(),
+    sol = least_squares(lambda x: _numpy_residuals(x, a, b, T1[0, 0], T2[0, 0]), (Hn / np.linalg.norm(Hn)).ravel(),
                         method="lm", max_nfev=9 * max_nfev)
     Hr = normalize_scale(np.linalg.inv(T2) @ sol.x.reshape(3, 3) @ T1)
     return Hr if ste_sum(Hr, src, dst) < ste_sum(H, src, dst) else H
@@ -63,12 +83,12 @@ def main(argv=None):
             Hf = fd_refit(H0, p, q, nf)
             t_fd.append(time.perf_counter() - t)
             rel.append((ste_sum(Hn, p, q) - ste_sum(Hf, p, q)) / ste_sum(Hf, p, q))
-        row = {"max_nfev": nf, "ms_analytic": 1e3 * float(np.mean(t_new)), "ms_finite_difference": 1e3 * float(np.mean(t_fd)),
+        row = {"max_nfev": nf, "ms_analytic": 1e3 * float(np.mean(t_new)), "ms_before": 1e3 * float(np.mean(t_fd)),
                "speedup": float(np.mean(t_fd) / np.mean(t_new)), "rel_objective_diff_max": float(np.max(rel)),
                "rel_objective_diff_min": float(np.min(rel)), "fraction_not_worse": float(np.mean(np.array(rel) <= 1e-9))}
         out["rows"].append(row)
-        print(f"max_nfev={nf}: analytic {row['ms_analytic']:.1f} ms/call, finite-difference {row['ms_finite_difference']:.1f} "
-              f"ms/call (x{row['speedup']:.1f}); (new - fd)/fd objective in [{row['rel_objective_diff_min']:.1e}, "
+        print(f"max_nfev={nf}: analytic {row['ms_analytic']:.1f} ms/call, before (numpy, finite-difference) {row['ms_before']:.1f} "
+              f"ms/call (x{row['speedup']:.1f}); (new - before)/before objective in [{row['rel_objective_diff_min']:.1e}, "
               f"{row['rel_objective_diff_max']:.1e}], not worse in {row['fraction_not_worse']:.0%}", flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
