@@ -203,3 +203,17 @@ def test_polish_skips_proposals_of_an_already_polished_plane(monkeypatch):
     # the polished model is the plane: its median transfer error on the true matches is small
     from fitmatch.geometry.homography import transfer_error
     assert np.median(transfer_error(out[0], f1.xy[gt[:, 0]], f2.xy[gt[:, 1]])) < 0.5
+
+
+def test_ste_refit_steps_keep_the_energy_exact_and_monotone():
+    from fitmatch.algorithms.efm_candidates import pair_costs
+
+    f1, f2, H, gt = synthetic_pair(n=150, seed=5)
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm1", n_proposals=50, ste_refit=True)
+    steps = [s["step"] for s in res.energy_trace]
+    assert any(s.startswith("ste refit") for s in steps)
+    e = [s["energy"] for s in res.energy_trace]
+    assert all(b <= a + 1e-9 * max(1.0, abs(a)) for a, b in zip(e, e[1:]))
+    d = pair_costs(res.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, res.matches[:, 0], res.matches[:, 1])
+    e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(res.matches)) + 40.0 * len(res.models)
+    assert len(res.models) == 1 and abs(e1 - res.energy) < 1e-6

@@ -322,6 +322,21 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
     return out
 
 
+def _ste_refit_step(P: "_Problem", s: _State, max_nfev: int = 50) -> _State:
+    """Every model refitted on its matches by minimising their summed STE (the data term of E1
+    for fixed matches and labels; PEARL's own refit minimises the squared errors instead).
+
+    :func:`refine_homography_ste` returns a model only if it lowers the summed STE of its matches,
+    so ``Σ min(D, T)`` over them cannot increase; the caller's guard checks the energy anyway.
+    """
+    models = []
+    for h, H in enumerate(s.models):
+        idx = np.flatnonzero((s.label_left == h) & (s.match_left >= 0))
+        models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[s.match_left[idx]], max_nfev=max_nfev)
+                      if len(idx) >= 4 else H)
+    return _State(s.match_left.copy(), s.label_left.copy(), models)
+
+
 def _median_map_distance(H: np.ndarray, G: np.ndarray, pts: np.ndarray) -> float:
     """Median over ``pts`` of ``||H p - G p||`` (px; ``inf`` where a point maps to infinity)."""
     from fitmatch.geometry.homography import apply_homography
@@ -432,7 +447,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
-        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        ste_refit: bool = False, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
     Parameters
@@ -487,6 +502,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
+    ste_refit : bool, default False
+        After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
+        minimising their summed symmetric transfer error
+        (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`, analytic-Jacobian LM): the
+        exact data term of E1 / E2 for fixed matches and labels (PEARL's refit minimises squared
+        errors). Accepted only if the energy does not increase, like every step. Off by default:
+        measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
+        run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -599,6 +622,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 with timed("assignment"):
                     new = _ls_gap_step(P, cur, per_model, label_set)
                 cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
+                if ste_refit and cur.models:
+                    with timed("refits"):
+                        new = _clean(_ste_refit_step(P, cur), P)
+                    cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
                 with timed("pearl"):
                     new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
                 cur, cur_e = try_step("pearl", cur, new, cur_e, False)
@@ -616,6 +643,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 with timed("assignment"):
                     new = _lc_gap_step(P, cur, per_model)
                 cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
+                if ste_refit and cur.models:
+                    with timed("refits"):
+                        new = _ste_refit_step(P, cur)
+                    cur, cur_e = try_step("ste refit", cur, new, cur_e, True)
                 if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                     break
     else:  # noinit
