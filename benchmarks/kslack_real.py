@@ -97,14 +97,14 @@ def main():
             r = next(x for x in sweep if x["name"] == name and x["K"] == k) if any(
                 x["name"] == name and x["K"] == k for x in sweep) else None
             tag = "k15" if k != n else "kN"
-            mosaic(img_a, img_b, results[k].model, RESULTS / f"kslack_real_mosaic_{name}_{tag}.png",
+            mosaic(pair.image_a, pair.image_b, results[k].model, RESULTS / f"kslack_real_mosaic_{name}_{tag}.png",
                    title=f"{name}: K-slack K={k}" + (" (=N, L1)" if k == n else " (15% N)"))
             if r is not None:
                 summary.append(dict(name=name, method=f"K-slack K={k}", N=n, seconds=r["seconds"], wall=r["wall"],
                                     removed_pct=r["removed_pct"], rms=r["rms"],
                                     **{kk: r[kk] for kk in ("gt_pts_mean", "gt_pts_max", "vs_H1to3p_mean",
                                                             "vs_H1to3p_max") if kk in r}))
-        mosaic(img_a, img_b, Hm, RESULTS / f"kslack_real_mosaic_{name}_magsac.png", title=f"{name}: cv2 MAGSAC++")
+        mosaic(pair.image_a, pair.image_b, Hm, RESULTS / f"kslack_real_mosaic_{name}_magsac.png", title=f"{name}: cv2 MAGSAC++")
     k_sweep(sweep, RESULTS / "kslack_real_sweep.png", title=f"K-slack on SIFT matches (ratio {a.ratio}), eps={a.eps} px")
     cols = ["name", "N", "K", "seconds", "n_lps", "removed_pct", "rms", "gt_pts_mean", "gt_pts_max",
             "vs_H1to3p_mean", "vs_H1to3p_max"]

@@ -35,29 +35,48 @@ def _rgb(img) -> np.ndarray:
     return arr[..., :3].astype(np.uint8)
 
 
-def mosaic(img_a, img_b, H: np.ndarray, max_side: int = 4000) -> np.ndarray:
+def mosaic(img_a, img_b, H: np.ndarray, max_side: int = 4000, fit: bool = False) -> np.ndarray:
     """Image A warped by H into image B's frame, on a canvas holding both; the overlap is
     the average of the two. RGB uint8.
 
     Parameters
     ----------
     img_a, img_b : path or ndarray
+        Paths, or RGB / grey arrays.
     H : ndarray (3, 3)
         Maps A -> B.
     max_side : int, default 4000
-        The canvas is clipped to this size (a wild H cannot allocate a huge image).
+        Longest side of the canvas: clipped to it (a wild H cannot allocate a huge image),
+        or with ``fit`` the whole canvas scaled down to it.
+    fit : bool, default False
+        Scale the canvas down to ``max_side`` instead of clipping it; an H that sends a corner
+        of A behind the camera or more than 20 image sizes away is shown on a fixed canvas of
+        three times image B's frame.
     """
     import cv2
 
     a, b = _rgb(img_a), _rgb(img_b)
     ha, wa = a.shape[:2]
     hb, wb = b.shape[:2]
-    corners = apply_homography(H, np.array([[0, 0], [wa, 0], [wa, ha], [0, ha]], float))
-    pts = np.vstack([corners[np.isfinite(corners).all(axis=1)], [[0, 0], [wb, hb]]])
-    lo = np.floor(np.maximum(pts.min(axis=0), [-max_side, -max_side]))
-    hi = np.ceil(np.minimum(pts.max(axis=0), [wb + max_side, hb + max_side]))
-    T = np.array([[1, 0, -lo[0]], [0, 1, -lo[1]], [0, 0, 1]], float)
-    size = (int(min(hi[0] - lo[0], max_side)), int(min(hi[1] - lo[1], max_side)))
+    H = np.asarray(H, float)
+    ph = np.c_[np.array([[0, 0], [wa, 0], [wa, ha], [0, ha]], float), np.ones(4)] @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corners = ph[:, :2] / ph[:, 2:3]
+    scale = 1.0
+    if fit:
+        allc = np.r_[corners, [[0, 0], [wb, hb]]]
+        lo, hi = np.floor(allc.min(axis=0)), np.ceil(allc.max(axis=0))
+        if (not np.all(np.isfinite(hi - lo)) or max(hi - lo) > 20 * max(wb, hb)
+                or np.any(ph[:, 2] <= 0)):
+            lo, hi = np.array([-wb, -hb], float), np.array([2 * wb, 2 * hb], float)
+        scale = min(1.0, max_side / max(hi - lo))
+        size = (int((hi[0] - lo[0]) * scale) + 1, int((hi[1] - lo[1]) * scale) + 1)
+    else:
+        pts = np.vstack([corners[np.isfinite(corners).all(axis=1)], [[0, 0], [wb, hb]]])
+        lo = np.floor(np.maximum(pts.min(axis=0), [-max_side, -max_side]))
+        hi = np.ceil(np.minimum(pts.max(axis=0), [wb + max_side, hb + max_side]))
+        size = (int(min(hi[0] - lo[0], max_side)), int(min(hi[1] - lo[1], max_side)))
+    T = np.array([[scale, 0, -scale * lo[0]], [0, scale, -scale * lo[1]], [0, 0, 1]], float)
     wa_img = cv2.warpPerspective(a, T @ H, size)
     wa_mask = cv2.warpPerspective(np.ones((ha, wa), np.uint8), T @ H, size) > 0
     wb_img = cv2.warpPerspective(b, T, size)

@@ -93,38 +93,12 @@ def k_sweep(records, path, title=""):
 
 
 def mosaic(img_a, img_b, H, path, title="", max_side=600):
-    """Fig. 6: image A warped by H into B's frame, blended with B on a common canvas."""
-    import cv2
+    """Fig. 6: image A (path or RGB array) warped by H into B's frame, blended with B."""
+    from fitmatch.plotting.homography import mosaic as mosaic_array
 
-    a = img_a if img_a.ndim == 3 else cv2.cvtColor(img_a, cv2.COLOR_GRAY2BGR)
-    b = img_b if img_b.ndim == 3 else cv2.cvtColor(img_b, cv2.COLOR_GRAY2BGR)
-    ha, wa = a.shape[:2]
-    hb, wb = b.shape[:2]
-    corners = np.array([[0, 0], [wa, 0], [wa, ha], [0, ha]], float)
-    ph = np.c_[corners, np.ones(4)] @ H.T
-    warped = ph[:, :2] / ph[:, 2:3]
-    allc = np.r_[warped, [[0, 0], [wb, hb]]]
-    lo = np.floor(allc.min(0))
-    hi = np.ceil(allc.max(0))
-    size = hi - lo
-    scale = min(1.0, max_side / max(size), 4.0)
-    if not np.all(np.isfinite(size)) or max(size) > 20 * max(wb, hb) or np.any(ph[:, 2] <= 0):
-        lo, hi = np.array([-wb, -hb], float), np.array([2 * wb, 2 * hb], float)
-        size = hi - lo
-        scale = max_side / max(size)
-    T = np.array([[scale, 0, -scale * lo[0]], [0, scale, -scale * lo[1]], [0, 0, 1]])
-    out_size = (int(size[0] * scale) + 1, int(size[1] * scale) + 1)
-    wa_img = cv2.warpPerspective(a, T @ H, out_size)
-    wb_img = cv2.warpPerspective(b, T, out_size)
-    ma = cv2.warpPerspective(np.ones(a.shape[:2], np.uint8), T @ H, out_size) > 0
-    mb = cv2.warpPerspective(np.ones(b.shape[:2], np.uint8), T, out_size) > 0
-    out = np.zeros_like(wb_img)
-    both = ma & mb
-    out[ma & ~mb] = wa_img[ma & ~mb]
-    out[mb & ~ma] = wb_img[mb & ~ma]
-    out[both] = (0.5 * wa_img[both] + 0.5 * wb_img[both]).astype(np.uint8)
+    out = mosaic_array(img_a, img_b, H, max_side=max_side, fit=True)
     fig, ax = plt.subplots(figsize=(5, 5 * out.shape[0] / out.shape[1]))
-    ax.imshow(out[..., ::-1])
+    ax.imshow(out)
     ax.set_axis_off()
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
