@@ -215,6 +215,15 @@ def _rms(H, src, dst):
 
 
 # --------------------------------------------------------------------------- stage 1
+# OpenCV's USAC presets (score, local optimisation, LO iterations, LO sample size, final
+# polisher, polisher iterations), as cv2.USAC_MAGSAC / USAC_ACCURATE / USAC_DEFAULT set them.
+_USAC_PRESETS = {
+    "magsac": ("SCORE_METHOD_MAGSAC", "LOCAL_OPTIM_SIGMA", 10, 50, "MAGSAC", 10),
+    "accurate": ("SCORE_METHOD_MSAC", "LOCAL_OPTIM_GC", 10, 20, "LSQ_POLISHER", 3),
+    "default": ("SCORE_METHOD_MSAC", "LOCAL_OPTIM_INNER_AND_ITER_LO", 10, 14, "LSQ_POLISHER", 3),
+}
+
+
 def _usac_params(method: str, threshold: float, seed: int, max_iters: int, confidence: float):
     import cv2
 
@@ -225,27 +234,13 @@ def _usac_params(method: str, threshold: float, seed: int, max_iters: int, confi
     p.confidence = float(confidence)
     p.sampler = cv2.SAMPLING_UNIFORM
     p.isParallel = False
-    if method == "magsac":          # as cv2.USAC_MAGSAC
-        p.score = cv2.SCORE_METHOD_MAGSAC
-        p.loMethod = cv2.LOCAL_OPTIM_SIGMA
-        p.loIterations = 10
-        p.loSampleSize = 50
-        p.final_polisher = cv2.MAGSAC
-        p.final_polisher_iterations = 10
-    elif method == "accurate":      # as cv2.USAC_ACCURATE (GC-RANSAC local optimisation)
-        p.score = cv2.SCORE_METHOD_MSAC
-        p.loMethod = cv2.LOCAL_OPTIM_GC
-        p.loIterations = 10
-        p.loSampleSize = 20
-        p.final_polisher = cv2.LSQ_POLISHER
-        p.final_polisher_iterations = 3
-    else:                           # as cv2.USAC_DEFAULT
-        p.score = cv2.SCORE_METHOD_MSAC
-        p.loMethod = cv2.LOCAL_OPTIM_INNER_AND_ITER_LO
-        p.loIterations = 10
-        p.loSampleSize = 14
-        p.final_polisher = cv2.LSQ_POLISHER
-        p.final_polisher_iterations = 3
+    score, lo, lo_iters, lo_size, polisher, pol_iters = _USAC_PRESETS.get(method, _USAC_PRESETS["default"])
+    p.score = getattr(cv2, score)
+    p.loMethod = getattr(cv2, lo)
+    p.loIterations = lo_iters
+    p.loSampleSize = lo_size
+    p.final_polisher = getattr(cv2, polisher)
+    p.final_polisher_iterations = pol_iters
     return p
 
 
