@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from fitmatch.errors import InputError
 
@@ -107,29 +108,173 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
     return Features(xy, desc, gray.shape[:2])
 
 
-def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = False) -> np.ndarray:
-    """Second-best-ratio (Lowe) matching of descriptors, brute force L2.
+_MATCH_METHODS = ("exact", "bf", "flann")
+
+
+@njit(cache=True)
+def _top_m_rows(S, m):  # pragma: no cover - compiled
+    """Per row of S, the m largest entries by (value descending, column ascending)."""
+    n, k = S.shape
+    idx = np.full((n, m), -1, np.int64)
+    val = np.full((n, m), -np.inf, np.float32)
+    for i in range(n):
+        filled = 0
+        for j in range(k):
+            s = S[i, j]
+            if filled == m and not s > val[i, m - 1]:
+                continue  # ties keep the lower column (scanned first)
+            pos = filled if filled < m else m - 1
+            while pos > 0 and s > val[i, pos - 1]:
+                val[i, pos] = val[i, pos - 1]
+                idx[i, pos] = idx[i, pos - 1]
+                pos -= 1
+            val[i, pos] = s
+            idx[i, pos] = j
+            if filled < m:
+                filled += 1
+    return idx, val
+
+
+def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_bytes: int = 1 << 26,
+                        exact_recheck: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Exact k nearest rows of ``d2`` (L2) for every row of ``d1``, by blocked matrix products.
+
+    For unit descriptors ``||a - b||² = ||a||² + ||b||² - 2 a·b``: the dot products of a block of
+    rows of ``d1`` with all of ``d2`` are one float32 BLAS product (memory bounded by
+    ``block_bytes``), the ``k + exact_recheck`` largest per row are kept (ties: lower index), and
+    those are re-ranked by their distance recomputed in float64 (ties: lower index), so the result
+    does not depend on float32 rounding of near-equal distances. O(n1·n2·d) time like brute force,
+    O(block·n2) memory.
+
+    Parameters
+    ----------
+    d1 : ndarray (n1, d)
+        Query descriptors.
+    d2 : ndarray (n2, d)
+        Reference descriptors, n2 >= 1.
+    k : int, default 2
+        Neighbours per query (capped at n2).
+    block_bytes : int, default 64 MiB
+        Size of one float32 block of dot products.
+    exact_recheck : int, default 2
+        Extra float32 candidates re-ranked in float64.
+
+    Returns
+    -------
+    idx : ndarray (n1, k) int64
+        Row indices into ``d2``, nearest first.
+    dist : ndarray (n1, k) float64
+        Their L2 distances.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d2 = np.eye(4, dtype=np.float32)
+    >>> d1 = np.array([[0.9, 0.1, 0, 0], [0, 0, 0.2, 0.8]], np.float32)
+    >>> idx, dist = nearest_descriptors(d1, d2, k=2)
+    >>> idx.tolist()
+    [[0, 1], [3, 2]]
+    """
+    d1 = np.asarray(d1)
+    d2 = np.asarray(d2)
+    if d1.ndim != 2 or d2.ndim != 2 or d1.shape[1] != d2.shape[1]:
+        raise InputError(f"descriptor arrays must be (n, d) with equal d, got {d1.shape} and {d2.shape}")
+    if len(d2) == 0:
+        raise InputError("d2 is empty: no neighbours to find")
+    k = int(k)
+    if k < 1:
+        raise InputError(f"k must be >= 1, got {k!r}")
+    k = min(k, len(d2))
+    m = min(k + max(int(exact_recheck), 0), len(d2))
+    n1, n2 = len(d1), len(d2)
+    a32 = np.ascontiguousarray(d1, dtype=np.float32)
+    b32 = np.ascontiguousarray(d2, dtype=np.float32)
+    a64, b64 = d1.astype(np.float64), d2.astype(np.float64)
+    nb = np.einsum("ij,ij->i", b64, b64)
+    # the float32 screen ranks by a.b - ||b||^2/2 (larger = nearer), also for non-unit rows
+    half_nb = (0.5 * nb).astype(np.float32)
+    idx = np.empty((n1, k), np.int64)
+    dist = np.empty((n1, k), np.float64)
+    rows = max(1, int(block_bytes) // (4 * n2))
+    for s in range(0, n1, rows):
+        e = min(n1, s + rows)
+        S = a32[s:e] @ b32.T
+        S -= half_nb
+        cand, _ = _top_m_rows(S, m)
+        diff = a64[s:e, None, :] - b64[cand]
+        d2x = np.einsum("ijk,ijk->ij", diff, diff)
+        # rank by (float64 distance, index): stable sort by index, then stable sort by distance
+        o1 = np.argsort(cand, axis=1, kind="stable")
+        cand = np.take_along_axis(cand, o1, axis=1)
+        d2x = np.take_along_axis(d2x, o1, axis=1)
+        o2 = np.argsort(d2x, axis=1, kind="stable")[:, :k]
+        idx[s:e] = np.take_along_axis(cand, o2, axis=1)
+        dist[s:e] = np.sqrt(np.take_along_axis(d2x, o2, axis=1))
+    return idx, dist
+
+
+def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = False,
+                method: str = "exact") -> np.ndarray:
+    """Second-best-ratio (Lowe) matching of descriptors.
+
+    Parameters
+    ----------
+    f1, f2 : Features
+    ratio : float in (0, 1], default 0.8
+        Keep ``i -> j`` when ``dist(i, j) < ratio · dist(i, second nearest)``.
+    mutual : bool, default False
+        Also require ``i`` to be the nearest of ``j`` in ``f1``.
+    method : {"exact", "bf", "flann"}, default "exact"
+        ``"exact"``: brute-force L2 by blocked matrix products (:func:`nearest_descriptors`; the
+        same result as OpenCV's BFMatcher up to ties and float rounding, several times faster on
+        large images: docs/efm.md). ``"bf"``: ``cv2.BFMatcher`` (the former implementation).
+        ``"flann"``: ``cv2.FlannBasedMatcher`` (5 KD-trees, 50 checks): approximate, faster
+        still, misses some matches (recall measured in docs/efm.md).
 
     Returns
     -------
     matches : ndarray (k, 2) int64
         Rows ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2``, sorted by i.
-    """
-    import cv2
 
-    if not 0 < ratio <= 1:
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.features import Features
+    >>> d = np.eye(3, 8, dtype=np.float32)
+    >>> f = Features(np.zeros((3, 2)), d)
+    >>> match_ratio(f, f).tolist()
+    [[0, 0], [1, 1], [2, 2]]
+    """
+    if not isinstance(ratio, (int, float, np.floating)) or not 0 < ratio <= 1:
         raise InputError(f"ratio must be in (0, 1], got {ratio!r}")
+    if method not in _MATCH_METHODS:
+        raise InputError(f"method must be one of {_MATCH_METHODS}, got {method!r}")
     if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
         raise InputError(f"descriptor sizes differ: {f1.descriptors.shape[1]} and {f2.descriptors.shape[1]}")
     if len(f1) == 0 or len(f2) < 2:
         return np.zeros((0, 2), np.int64)
-    bf = cv2.BFMatcher(cv2.NORM_L2)
-    knn = bf.knnMatch(f1.descriptors, f2.descriptors, k=2)
+    if method == "exact":
+        idx, dist = nearest_descriptors(f1.descriptors, f2.descriptors, k=2)
+        keep = dist[:, 0] < ratio * dist[:, 1]
+        out = np.stack([np.flatnonzero(keep), idx[keep, 0]], axis=1).astype(np.int64)
+        if mutual and len(out):
+            back, _ = nearest_descriptors(f2.descriptors, f1.descriptors, k=1)
+            out = out[back[out[:, 1], 0] == out[:, 0]]
+        return out
+    import cv2
+
+    if method == "bf":
+        matcher = cv2.BFMatcher(cv2.NORM_L2)
+    else:
+        matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 5}, {"checks": 50})
+    q = np.ascontiguousarray(f1.descriptors, np.float32)
+    t = np.ascontiguousarray(f2.descriptors, np.float32)
+    knn = matcher.knnMatch(q, t, k=2)
     rows = [(m[0].queryIdx, m[0].trainIdx) for m in knn
             if len(m) == 2 and m[0].distance < ratio * m[1].distance]
     out = np.array(rows, dtype=np.int64).reshape(-1, 2)
     if mutual and len(out):
-        back = bf.match(f2.descriptors, f1.descriptors)
+        back = matcher.match(t, q)
         best_back = np.full(len(f2), -1)
         for m in back:
             best_back[m.queryIdx] = m.trainIdx
