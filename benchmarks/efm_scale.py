@@ -1,13 +1,16 @@
 """EFM on large real photographs: time split and peak memory against the number of SIFT
 features, and accuracy on the CMP hand-checked points next to OpenCV USAC_MAGSAC.
 
-Part A (scaling): one CMP pair (default BostonLib), SIFT with contrast threshold 0.01 capped at
-1k, 2k, 5k, 10k, 20k, 35k strongest features per image; one EFM (efm2, defaults) run per cap in
-its own subprocess (peak RSS = ru_maxrss of that process).
+Part A (scaling): one CMP pair (default Boston, the only shipped pair whose image A exceeds 35k
+SIFT features: 43.5k / 28.1k at contrast threshold 0.005), capped at 1k, 2k, 5k, 10k, 20k, 35k
+strongest features per image and uncapped (cap 0); one EFM (efm2, defaults) run per cap in its own
+subprocess (peak RSS = ru_maxrss of that process, also recorded after detection).
 Part B (accuracy): every CMP pair at the CLI's default cap (8000), EFM vs USAC_MAGSAC on the SBR 0.8
 matches of the same features: transfer error ||H a - b|| (px) on the hand-checked points.
+Part C (--knobs): the bounding knobs' effect on accuracy and time: feature cap (2000, 4000, 8000,
+all) and max_candidates (1, 3; 0 = unlimited is the cap-8000 run) on --knob-pairs.
 
-    PYTHONPATH=src python benchmarks/efm_scale.py [--caps 1000 2000 ...] [--pairs ...] [--quick]
+    PYTHONPATH=src python benchmarks/efm_scale.py [--caps 1000 2000 ...] [--pairs ...] [--knobs] [--quick]
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 
-def one_run(pair_name, cap, contrast, seed=0, polish=None):
+def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0):
     import cv2
 
     from fitmatch.algorithms.efm import efm
@@ -36,15 +39,21 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None):
     f1 = detect(pair.image_a, cap, contrast_threshold=contrast)
     f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
     t_feat = time.perf_counter() - t
+    rss_features = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    kw = {} if polish is None else {"polish_proposals": polish}
+    if max_candidates:
+        kw["max_candidates"] = max_candidates
     t = time.perf_counter()
-    res = efm(f1, f2, seed=seed, variant="efm2", **({} if polish is None else {"polish_proposals": polish}))
+    res = efm(f1, f2, seed=seed, variant="efm2", **kw)
     t_efm = time.perf_counter() - t
     a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
 
     def err(H):
         return np.linalg.norm(apply_homography(H, a) - b, axis=1)
 
-    out = {"pair": pair_name, "cap": cap, "n_features": [len(f1), len(f2)], "seconds_features": t_feat,
+    out = {"pair": pair_name, "cap": cap, "contrast": contrast, "max_candidates": max_candidates,
+           "polish": polish, "peak_rss_after_features_mb": rss_features,
+           "n_features": [len(f1), len(f2)], "seconds_features": t_feat,
            "seconds_efm": t_efm, "timings": res.timings, "n_matches": len(res.matches),
            "n_models": len(res.models), "n_initial_matches": len(res.initial_matches)}
     if res.models:
@@ -73,8 +82,14 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("PAIR", "CAP", "CONTRAST"))
-    ap.add_argument("--scale-pair", default="BostonLib")
-    ap.add_argument("--caps", type=int, nargs="*", default=[1000, 2000, 5000, 10000, 20000, 35000])
+    ap.add_argument("--scale-pair", default="Boston")
+    ap.add_argument("--scale-contrast", type=float, default=0.005)
+    ap.add_argument("--caps", type=int, nargs="*", default=[1000, 2000, 5000, 10000, 20000, 35000, 0])
+    ap.add_argument("--max-candidates", type=int, default=0, help="efm(max_candidates=N) for --one / part B")
+    ap.add_argument("--knobs", action="store_true", help="run part C only")
+    ap.add_argument("--knob-pairs", nargs="*", default=["Boston", "BostonLib", "graf"])
+    ap.add_argument("--knob-caps", type=int, nargs="*", default=[2000, 4000, 8000, 0])
+    ap.add_argument("--knob-candidates", type=int, nargs="*", default=[1, 3])
     ap.add_argument("--pairs", nargs="*", default=["Boston", "BostonLib", "BruggeSquare", "BruggeTower",
                                                    "LePoint1", "LePoint3", "boat", "graf"])
     ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
@@ -85,13 +100,15 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/results/efm_scale.json")
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]), polish=args.polish)))
+        print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]), polish=args.polish,
+                                 max_candidates=args.max_candidates)))
         return
     if args.quick:
         args.caps, args.pairs = [1000, 2000], ["LePoint3", "graf"]
 
-    def sub(pair, cap, contrast):
-        cmd = [sys.executable, __file__, "--one", pair, str(cap), str(contrast)]
+    def sub(pair, cap, contrast, max_candidates=None):
+        cmd = [sys.executable, __file__, "--one", pair, str(cap), str(contrast),
+               "--max-candidates", str(args.max_candidates if max_candidates is None else max_candidates)]
         if args.polish is not None:
             cmd += ["--polish", str(args.polish)]
         try:
@@ -102,24 +119,43 @@ def main(argv=None):
             return {"pair": pair, "cap": cap, "error": r.stderr.strip().splitlines()[-1] if r.stderr else "failed"}
         return json.loads(r.stdout.strip().splitlines()[-1])
 
-    out = {"command": " ".join(sys.argv), "scale": [], "pairs": []}
+    out = {"command": " ".join(sys.argv), "scale": [], "pairs": [], "knobs": []}
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if args.knobs:
+        args.skip_scale = args.skip_pairs = True
+        print("knobs: feature cap and max_candidates (contrast 0.04)")
+        print(f"{'pair':12s} {'cap':>6} {'maxc':>4} {'|F_l|':>6} {'|F_r|':>6} {'EFM s':>7} {'RSS MB':>7} {'#m':>5} "
+              f"{'err EFM mean/max':>17} {'err MAGSAC mean/max':>19}", flush=True)
+        runs = [(p, c, 0) for p in args.knob_pairs for c in args.knob_caps]
+        runs += [(p, 8000, m) for p in args.knob_pairs for m in args.knob_candidates]
+        for pair, cap, maxc in runs:
+            r = sub(pair, cap, 0.04, maxc)
+            out["knobs"].append(r)
+            path.write_text(json.dumps(out, indent=1, default=float))
+            if "error" in r:
+                print(f"{pair:12s} {cap:>6} {maxc:>4} failed: {r['error']}", flush=True)
+                continue
+            print(f"{pair:12s} {cap:>6} {maxc:>4} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_efm']:7.1f} "
+                  f"{r['peak_rss_mb']:7.0f} {r['n_matches']:5d} {r['efm_error_mean']:8.2f} / {r['efm_error_max']:6.2f} "
+                  f"{r['magsac_error_mean']:9.2f} / {r['magsac_error_max']:6.2f}", flush=True)
     if not args.skip_scale:
-        print(f"scaling on {args.scale_pair} (contrast 0.01)")
+        print(f"scaling on {args.scale_pair} (contrast {args.scale_contrast})")
         print(f"{'cap':>6} {'|F_l|':>6} {'|F_r|':>6} {'feat s':>7} {'EFM s':>7} {'pearl':>6} {'cand':>6} {'assign':>6} "
-              f"{'match0':>6} {'RSS MB':>7} {'#m':>5} {'err EFM':>8} {'err MAGSAC':>10}", flush=True)
+              f"{'polish':>6} {'match0':>6} {'RSS0 MB':>7} {'RSS MB':>7} {'#m':>5} {'err EFM':>8} {'err MAGSAC':>10}",
+              flush=True)
         for cap in args.caps:
-            r = sub(args.scale_pair, cap, 0.01)
+            r = sub(args.scale_pair, cap, args.scale_contrast)
             out["scale"].append(r)
             path.write_text(json.dumps(out, indent=1, default=float))
             if "error" in r:
                 print(f"{cap:>6} failed: {r['error']}", flush=True)
                 continue
             t = r["timings"]
-            print(f"{cap:>6} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_features']:7.1f} "
+            print(f"{cap or 'all':>6} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_features']:7.1f} "
                   f"{r['seconds_efm']:7.1f} {t['pearl']:6.1f} {t['candidates']:6.1f} {t['assignment']:6.1f} "
-                  f"{t['initial_matching']:6.1f} {r['peak_rss_mb']:7.0f} {r['n_matches']:5d} "
+                  f"{t.get('polish', 0.0):6.1f} {t['initial_matching']:6.1f} {r['peak_rss_after_features_mb']:7.0f} "
+                  f"{r['peak_rss_mb']:7.0f} {r['n_matches']:5d} "
                   f"{r['efm_error_mean']:8.2f} {r['magsac_error_mean']:10.2f}", flush=True)
     if not args.skip_pairs:
         print("CMP pairs, cap 8000 (contrast 0.04): transfer error on hand-checked points, px (mean / max)")

@@ -112,30 +112,45 @@ _MATCH_METHODS = ("exact", "bf", "flann")
 
 
 @njit(cache=True)
-def _top_m_rows(S, m):  # pragma: no cover - compiled
-    """Per row of S, the m largest entries by (value descending, column ascending)."""
+def _top_m_rows(S, shift, m):  # pragma: no cover - compiled
+    """Per row of ``S - shift`` (m <= S.shape[1]), the m largest entries by (value descending, column
+    ascending)."""
     n, k = S.shape
-    idx = np.full((n, m), -1, np.int64)
-    val = np.full((n, m), -np.inf, np.float32)
+    idx = np.empty((n, m), np.int64)
+    val = np.empty((n, m), np.float32)
+    bi = np.empty(m, np.int64)
+    bv = np.empty(m, np.float32)
     for i in range(n):
+        row = S[i]
         filled = 0
-        for j in range(k):
-            s = S[i, j]
-            if filled == m and not s > val[i, m - 1]:
-                continue  # ties keep the lower column (scanned first)
-            pos = filled if filled < m else m - 1
-            while pos > 0 and s > val[i, pos - 1]:
-                val[i, pos] = val[i, pos - 1]
-                idx[i, pos] = idx[i, pos - 1]
+        for j in range(m):  # the first m columns, insertion-sorted
+            s = row[j] - shift[j]
+            pos = filled
+            while pos > 0 and s > bv[pos - 1]:
+                bv[pos] = bv[pos - 1]
+                bi[pos] = bi[pos - 1]
                 pos -= 1
-            val[i, pos] = s
-            idx[i, pos] = j
-            if filled < m:
-                filled += 1
+            bv[pos] = s
+            bi[pos] = j
+            filled += 1
+        thr = bv[m - 1]
+        for j in range(m, k):
+            s = row[j] - shift[j]
+            if s > thr:  # strict: a tie keeps the lower column, scanned first
+                pos = m - 1
+                while pos > 0 and s > bv[pos - 1]:
+                    bv[pos] = bv[pos - 1]
+                    bi[pos] = bi[pos - 1]
+                    pos -= 1
+                bv[pos] = s
+                bi[pos] = j
+                thr = bv[m - 1]
+        idx[i] = bi
+        val[i] = bv
     return idx, val
 
 
-def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_bytes: int = 1 << 26,
+def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_bytes: int = 1 << 24,
                         exact_recheck: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Exact k nearest rows of ``d2`` (L2) for every row of ``d1``, by blocked matrix products.
 
@@ -154,7 +169,7 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
         Reference descriptors, n2 >= 1.
     k : int, default 2
         Neighbours per query (capped at n2).
-    block_bytes : int, default 64 MiB
+    block_bytes : int, default 16 MiB
         Size of one float32 block of dot products.
     exact_recheck : int, default 2
         Extra float32 candidates re-ranked in float64.
@@ -199,8 +214,7 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
     for s in range(0, n1, rows):
         e = min(n1, s + rows)
         S = a32[s:e] @ b32.T
-        S -= half_nb
-        cand, _ = _top_m_rows(S, m)
+        cand, _ = _top_m_rows(S, half_nb, m)
         diff = a64[s:e, None, :] - b64[cand]
         d2x = np.einsum("ijk,ijk->ij", diff, diff)
         # rank by (float64 distance, index): stable sort by index, then stable sort by distance
