@@ -26,7 +26,27 @@ from pathlib import Path
 import numpy as np
 
 
-def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0):
+def _status_mb(key):
+    """VmRSS / VmHWM of this process from /proc (Linux), MB; None elsewhere."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _reset_peak_rss():
+    """Reset VmHWM (Linux >= 4.0: write 5 to /proc/self/clear_refs); True if it worked."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, label_cost=None):
     import cv2
 
     from fitmatch.algorithms.efm import efm
@@ -40,19 +60,26 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0):
     f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
     t_feat = time.perf_counter() - t
     rss_features = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    # EFM's own peak: VmHWM reset after detection (SIFT on a 1368x1712 image dominates ru_maxrss)
+    rss_efm_start = _status_mb("VmRSS")
+    reset_ok = _reset_peak_rss()
     kw = {} if polish is None else {"polish_proposals": polish}
     if max_candidates:
         kw["max_candidates"] = max_candidates
+    if label_cost is not None:
+        kw["label_cost"] = label_cost
     t = time.perf_counter()
     res = efm(f1, f2, seed=seed, variant="efm2", **kw)
     t_efm = time.perf_counter() - t
+    rss_efm_peak = _status_mb("VmHWM") if reset_ok else None
     a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
 
     def err(H):
         return np.linalg.norm(apply_homography(H, a) - b, axis=1)
 
     out = {"pair": pair_name, "cap": cap, "contrast": contrast, "max_candidates": max_candidates,
-           "polish": polish, "peak_rss_after_features_mb": rss_features,
+           "polish": polish, "label_cost": label_cost, "peak_rss_after_features_mb": rss_features,
+           "rss_at_efm_start_mb": rss_efm_start, "peak_rss_during_efm_mb": rss_efm_peak,
            "n_features": [len(f1), len(f2)], "seconds_features": t_feat,
            "seconds_efm": t_efm, "timings": res.timings, "n_matches": len(res.matches),
            "n_models": len(res.models), "n_initial_matches": len(res.initial_matches)}
@@ -86,6 +113,7 @@ def main(argv=None):
     ap.add_argument("--scale-contrast", type=float, default=0.005)
     ap.add_argument("--caps", type=int, nargs="*", default=[1000, 2000, 5000, 10000, 20000, 35000, 0])
     ap.add_argument("--max-candidates", type=int, default=0, help="efm(max_candidates=N) for --one / part B")
+    ap.add_argument("--label-cost", type=float, default=None, help="efm(label_cost=B); default: efm's default rule")
     ap.add_argument("--knobs", action="store_true", help="run part C only")
     ap.add_argument("--knob-pairs", nargs="*", default=["Boston", "BostonLib", "graf"])
     ap.add_argument("--knob-caps", type=int, nargs="*", default=[2000, 4000, 8000, 0])
@@ -101,7 +129,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]), polish=args.polish,
-                                 max_candidates=args.max_candidates)))
+                                 max_candidates=args.max_candidates, label_cost=args.label_cost)))
         return
     if args.quick:
         args.caps, args.pairs = [1000, 2000], ["LePoint3", "graf"]
@@ -111,6 +139,8 @@ def main(argv=None):
                "--max-candidates", str(args.max_candidates if max_candidates is None else max_candidates)]
         if args.polish is not None:
             cmd += ["--polish", str(args.polish)]
+        if args.label_cost is not None:
+            cmd += ["--label-cost", str(args.label_cost)]
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
         except subprocess.TimeoutExpired:
@@ -125,7 +155,7 @@ def main(argv=None):
     if args.knobs:
         args.skip_scale = args.skip_pairs = True
         print("knobs: feature cap and max_candidates (contrast 0.04)")
-        print(f"{'pair':12s} {'cap':>6} {'maxc':>4} {'|F_l|':>6} {'|F_r|':>6} {'EFM s':>7} {'RSS MB':>7} {'#m':>5} "
+        print(f"{'pair':12s} {'cap':>6} {'maxc':>4} {'|F_l|':>6} {'|F_r|':>6} {'EFM s':>7} {'EFMpk':>7} {'#m':>5} "
               f"{'err EFM mean/max':>17} {'err MAGSAC mean/max':>19}", flush=True)
         runs = [(p, c, 0) for p in args.knob_pairs for c in args.knob_caps]
         runs += [(p, 8000, m) for p in args.knob_pairs for m in args.knob_candidates]
@@ -137,12 +167,13 @@ def main(argv=None):
                 print(f"{pair:12s} {cap:>6} {maxc:>4} failed: {r['error']}", flush=True)
                 continue
             print(f"{pair:12s} {cap:>6} {maxc:>4} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_efm']:7.1f} "
-                  f"{r['peak_rss_mb']:7.0f} {r['n_matches']:5d} {r['efm_error_mean']:8.2f} / {r['efm_error_max']:6.2f} "
+                  f"{r.get('peak_rss_during_efm_mb') or 0:7.0f} {r['n_matches']:5d} {r['efm_error_mean']:8.2f} / {r['efm_error_max']:6.2f} "
                   f"{r['magsac_error_mean']:9.2f} / {r['magsac_error_max']:6.2f}", flush=True)
     if not args.skip_scale:
         print(f"scaling on {args.scale_pair} (contrast {args.scale_contrast})")
         print(f"{'cap':>6} {'|F_l|':>6} {'|F_r|':>6} {'feat s':>7} {'EFM s':>7} {'pearl':>6} {'cand':>6} {'assign':>6} "
-              f"{'polish':>6} {'match0':>6} {'RSS0 MB':>7} {'RSS MB':>7} {'#m':>5} {'err EFM':>8} {'err MAGSAC':>10}",
+              f"{'polish':>6} {'match0':>6} {'RSS MB':>7} {'EFM0 MB':>7} {'EFMpk MB':>8} {'#m':>5} {'err EFM':>8} "
+              f"{'err MAGSAC':>10}",
               flush=True)
         for cap in args.caps:
             r = sub(args.scale_pair, cap, args.scale_contrast)
@@ -154,8 +185,8 @@ def main(argv=None):
             t = r["timings"]
             print(f"{cap or 'all':>6} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_features']:7.1f} "
                   f"{r['seconds_efm']:7.1f} {t['pearl']:6.1f} {t['candidates']:6.1f} {t['assignment']:6.1f} "
-                  f"{t.get('polish', 0.0):6.1f} {t['initial_matching']:6.1f} {r['peak_rss_after_features_mb']:7.0f} "
-                  f"{r['peak_rss_mb']:7.0f} {r['n_matches']:5d} "
+                  f"{t.get('polish', 0.0):6.1f} {t['initial_matching']:6.1f} {r['peak_rss_mb']:7.0f} "
+                  f"{r.get('rss_at_efm_start_mb') or 0:7.0f} {r.get('peak_rss_during_efm_mb') or 0:8.0f} {r['n_matches']:5d} "
                   f"{r['efm_error_mean']:8.2f} {r['magsac_error_mean']:10.2f}", flush=True)
     if not args.skip_pairs:
         print("CMP pairs, cap 8000 (contrast 0.04): transfer error on hand-checked points, px (mean / max)")

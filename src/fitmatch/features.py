@@ -204,8 +204,8 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
     n1, n2 = len(d1), len(d2)
     a32 = np.ascontiguousarray(d1, dtype=np.float32)
     b32 = np.ascontiguousarray(d2, dtype=np.float32)
-    a64, b64 = d1.astype(np.float64), d2.astype(np.float64)
-    nb = np.einsum("ij,ij->i", b64, b64)
+    # float64 only per block (no float64 copies of the whole arrays: memory stays O(block))
+    nb = np.einsum("ij,ij->i", d2, d2, dtype=np.float64)
     # the float32 screen ranks by a.b - ||b||^2/2 (larger = nearer), also for non-unit rows
     half_nb = (0.5 * nb).astype(np.float32)
     idx = np.empty((n1, k), np.int64)
@@ -215,7 +215,7 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
         e = min(n1, s + rows)
         S = a32[s:e] @ b32.T
         cand, _ = _top_m_rows(S, half_nb, m)
-        diff = a64[s:e, None, :] - b64[cand]
+        diff = np.asarray(d1[s:e], np.float64)[:, None, :] - np.asarray(d2[cand], np.float64)
         d2x = np.einsum("ijk,ijk->ij", diff, diff)
         # rank by (float64 distance, index): stable sort by index, then stable sort by distance
         o1 = np.argsort(cand, axis=1, kind="stable")
