@@ -87,6 +87,9 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, lab
         main = int(np.argmax(np.bincount(res.labels)))
         e = err(res.models[main])
         out["efm_error_mean"], out["efm_error_max"] = float(e.mean()), float(e.max())
+        # oracle choice (for multi-plane scenes): the model closest to the hand-checked points
+        best = min((err(H) for H in res.models), key=lambda x: float(x.mean()))
+        out["efm_best_model_error_mean"], out["efm_best_model_error_max"] = float(best.mean()), float(best.max())
     else:
         out["efm_error_mean"] = out["efm_error_max"] = float("inf")
     t = time.perf_counter()
