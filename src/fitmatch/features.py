@@ -1,5 +1,9 @@
 """SIFT features (OpenCV), second-best-ratio matching, and the appearance penalty Q.
 
+The ratio matching is exact brute-force L2 computed by blocked float32 matrix products with a
+float64 re-rank of the best candidates (:func:`nearest_descriptors`): OpenCV BFMatcher's result,
+several times faster and with O(block) memory on 10k-40k features per image.
+
 Examples
 --------
 >>> import numpy as np
@@ -81,7 +85,9 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
     image : path or ndarray
         Grey or BGR image.
     max_features : int, default 0
-        Keep at most this many strongest keypoints (0: all), OpenCV's ``nfeatures``.
+        Keep at most this many strongest keypoints (0: all), OpenCV's ``nfeatures``. The feature
+        cap that bounds EFM on large photographs (the CLI uses 8000; time, memory and accuracy
+        against the cap are measured in docs/efm.md, "Scaling with the number of features").
     contrast_threshold : float, default 0.04
         OpenCV SIFT's contrast threshold.
 
