@@ -115,7 +115,9 @@ class _State:
 class _Problem:
     def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
         self.xy1, self.xy2 = f1.xy, f2.xy
-        self.d1, self.d2 = f1.descriptors, f2.descriptors
+        # float64 once: the candidate costs take dot products of descriptor rows many times
+        self.d1 = np.asarray(f1.descriptors, np.float64)
+        self.d2 = np.asarray(f2.descriptors, np.float64)
         self.n1, self.n2 = len(f1), len(f2)
         self.T, self.beta, self.lam = T, beta, lam
         self.max_candidates = max_candidates
@@ -273,6 +275,9 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
        :func:`single_model_refine`: first with outlier cost ``radius`` (at most
        ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``);
        each LM refit is bounded by ``max_nfev`` (the outer alternation continues the descent).
+       A ranked proposal that maps the SBR left points to within ``radius`` (median) of a model
+       already polished is skipped (it would polish to the same plane), so the stage polishes
+       at most ``n_keep`` distinct planes and usually far fewer proposals than ``n_score``.
 
     The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
     at the user's ``T`` and ``β``, so this stage cannot raise E1.
@@ -301,6 +306,10 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
         if len(out) >= n_keep:
             break
         H = props[h]
+        # a proposal that maps the SBR left points to within `radius` of an already polished
+        # model (median) would polish to the same plane: skip it instead of polishing it again
+        if out and min(_median_map_distance(H, G, src) for G in out) < radius:
+            continue
         if radius > P.T:
             H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
                                     tree2=P.tree2, max_nfev=max_nfev)[1]
@@ -311,6 +320,16 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
             continue
         out.append(H)
     return out
+
+
+def _median_map_distance(H: np.ndarray, G: np.ndarray, pts: np.ndarray) -> float:
+    """Median over ``pts`` of ``||H p - G p||`` (px; ``inf`` where a point maps to infinity)."""
+    from fitmatch.geometry.homography import apply_homography
+
+    with np.errstate(all="ignore"):
+        d = np.linalg.norm(apply_homography(H, pts) - apply_homography(G, pts), axis=1)
+    d[~np.isfinite(d)] = np.inf
+    return float(np.median(d))
 
 
 def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:
@@ -412,7 +431,7 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
-        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 300,
+        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -452,10 +471,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
-    polish_proposals : int, default 0
-        **Off by default** (measured: it lets EFM find the Graffiti 1→4 plane in 3 of 5 runs, but
-        costs ≈ 65 s per run at 1→2 on the loaded 2-core machine; see docs/efm.md). 3 is the
-        setting measured there.
+    polish_proposals : int, default 3
+        On by default (measured in docs/efm.md: it lets EFM find the Graffiti 1→4 plane, whose
+        SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
         proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
         matches (``polish_samples`` of them), ranked by their support among all features within
