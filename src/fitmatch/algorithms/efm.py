@@ -57,7 +57,7 @@ from scipy.spatial import Delaunay, cKDTree
 
 from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
 from fitmatch.errors import InputError
-from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.features import Features, appearance_ok, match_ratio, nearest_descriptors
 from fitmatch.geometry.homography import dlt_homography, is_degenerate_sample
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.validation import positive_float, positive_int
@@ -397,9 +397,7 @@ def random_match_proposals(f1: Features, f2: Features, n_proposals: int, seed: i
     rng = np.random.default_rng(seed)
     d1, d2 = f1.descriptors.astype(np.float32), f2.descriptors.astype(np.float32)
     k = min(k_appearance, len(f2))
-    tree_d = cKDTree(d2)
-    _, nn = tree_d.query(d1, k=k)
-    nn = np.asarray(nn).reshape(len(f1), k)
+    nn, _ = nearest_descriptors(d1, d2, k)     # exact, blocked matrix products
     ok = np.stack([appearance_ok(d1, d2[nn[:, j]]) for j in range(k)], axis=1)
     usable = np.flatnonzero(ok.any(axis=1))
     if len(usable) < 4:
