@@ -197,7 +197,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     working_set : bool or "auto"
         Solve every LP on a working set grown until it is exact (see
         :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
-        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md).
+        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md). When the
+        problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
+        the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
     seed : int
         Seed of the initial working set.
     early_stop : bool
@@ -247,7 +249,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     lb, ub = problem.var_bounds()
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
                   threads=threads, solver_options=solver_options,
-                  working_set=working_set, seed=seed)
+                  working_set=working_set, seed=seed, blocks=problem.local_blocks())
+    lp.block_guess = getattr(problem, "local_guess", None)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False

@@ -159,6 +159,17 @@ class KSlackLP:
         previous optimum violates most when removing O left fewer.
     seed : int
         Seed of the initial working set.
+    blocks : (var_block, data_block), optional
+        Local variable blocks (see :meth:`set_blocks`; e.g. SfM points). With
+        ``working_set=True`` the working set is then a set of blocks: (10) is solved on W,
+        the variables of the blocks outside W are completed with the others fixed (previous
+        values, ``block_guess`` (attribute, optional callable ``(w, blocks, alive) -> w``),
+        else the per-block min-max LP :meth:`complete_blocks`), and W grows by the blocks
+        that then exceed alpha until none does (exact). Attributes ``ws_init_fraction``
+        (0.05: first W, seeded random blocks), ``ws_add_k`` / ``ws_add_blocks`` (a pass adds
+        at most max(64, 0.3 K) violating blocks, the worst, and a quarter as many near ones),
+        ``ws_drop`` (the first 3 passes drop W blocks strictly inactive at the optimum), later
+        rounds start from the previous W. ``pass_log``: one dict per pass.
 
     Examples
     --------
@@ -179,7 +190,7 @@ class KSlackLP:
 
     def __init__(self, A, b, owner, n_data: int, k: int, lb=None, ub=None, backend: str = "auto",
                  warm: bool = True, threads: int = 1, solver_options: dict | None = None,
-                 working_set: bool = False, seed: int = 0):
+                 working_set: bool = False, seed: int = 0, blocks=None):
         A = sp.csr_matrix(A, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64).ravel()
         owner = np.asarray(owner).ravel()
@@ -225,6 +236,274 @@ class KSlackLP:
         self._model_data = None   # data in the live model
         self._has_basis = False
         self.n_solves = 0
+        # block working set (problems with local variable blocks, see set_blocks)
+        self.n_blocks = 0
+        self.ws_init_fraction = 0.05  # first LP: this fraction of the blocks, seeded random
+        self.ws_min_blocks = 32       # at least this many blocks in W
+        self.ws_add_blocks = 64       # a pass adds at most max(ws_add_blocks, ws_add_k K) violating
+        self.ws_add_k = 0.3           #   blocks (the worst), plus a quarter as many near-violators
+        self.ws_drop = True           # drop strictly inactive W blocks in the first passes
+        self.ws_drop_passes = 3
+        self.ws_drop_tol = 1e-3
+        self.ws_complete_backend = "highs"
+        self.ws_complete_chunk = 50   # blocks per completion LP
+        self._wb = None               # blocks in W (bool, n_blocks)
+        self._w_full = None           # last completed solution (every alive block has values)
+        self.block_guess = None       # optional callable(w, blocks, alive) -> w (problem's guess)
+        self.pass_log = []            # block working set: one dict per pass (sizes, seconds)
+        if blocks is not None:
+            self.set_blocks(*blocks)
+
+    # ------------------------------------------------------------------ blocks
+    def set_blocks(self, var_block, data_block) -> None:
+        """Declare local variable blocks for the block working set.
+
+        ``var_block[c]`` (shape (d,)) is the block of variable c, -1 for a global variable;
+        ``data_block[i]`` (shape (N,)) the block of datum i, -1 for a datum that touches only
+        global variables. Every row of datum i may involve only global variables and those of
+        block ``data_block[i]`` (checked). With ``working_set=True`` the working set is then a
+        set of blocks (see :meth:`solve`).
+        """
+        vb = np.asarray(var_block).ravel()
+        db = np.asarray(data_block).ravel()
+        if vb.shape != (self.n_vars,) or db.shape != (self.n_data,):
+            raise InputError(f"blocks must be (var_block ({self.n_vars},), data_block ({self.n_data},)), "
+                             f"got shapes {vb.shape} and {db.shape}")
+        if not (np.issubdtype(vb.dtype, np.integer) and np.issubdtype(db.dtype, np.integer)):
+            raise InputError(f"var_block and data_block must be integer arrays, got {vb.dtype} and {db.dtype}")
+        vb = vb.astype(np.int64)
+        db = db.astype(np.int64)
+        if (len(vb) and vb.min() < -1) or (len(db) and db.min() < -1):
+            raise InputError("var_block and data_block must be >= -1 (-1: global)")
+        B = int(max(vb.max(initial=-1), db.max(initial=-1))) + 1
+        rows_owner = np.repeat(self._owner, np.diff(self._A.indptr))
+        colblk = vb[self._A.indices]
+        bad = np.flatnonzero((colblk >= 0) & (colblk != db[rows_owner]))
+        if len(bad):
+            i = int(rows_owner[bad[0]])
+            raise InputError(f"datum {i} (data_block {int(db[i])}) has a row on variable "
+                             f"{int(self._A.indices[bad[0]])} of block {int(colblk[bad[0]])}")
+        self._vb, self._db, self.n_blocks = vb, db, B
+        loc = np.flatnonzero(vb >= 0)
+        order = loc[np.argsort(vb[loc], kind="stable")]
+        self._bvar = order                                   # variables grouped by block
+        self._bvar_start = np.r_[0, np.cumsum(np.bincount(vb[loc], minlength=B))].astype(np.int64)
+        self._wb = None
+        self._w_full = None
+
+    def _block_vars(self, blocks: np.ndarray) -> np.ndarray:
+        blocks = np.asarray(blocks, dtype=np.int64)
+        st = self._bvar_start[blocks]
+        cnt = self._bvar_start[blocks + 1] - st
+        rep = np.repeat(st - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
+        return self._bvar[rep + np.arange(cnt.sum(), dtype=np.int64)]
+
+    def _block_max(self, g: np.ndarray, data: np.ndarray) -> np.ndarray:
+        """Per block, the largest ``g`` of its data in ``data`` (-inf for blocks without any)."""
+        gb = np.full(self.n_blocks, -np.inf)
+        db = self._db[data]
+        m = db >= 0
+        np.maximum.at(gb, db[m], g[m])
+        return gb
+
+    def complete_blocks(self, w: np.ndarray, blocks: np.ndarray, data: np.ndarray):
+        """Values of the variables of ``blocks`` minimising, per block, its largest positive row
+        ``max(0, max_r A_r w - b_r)`` over its ``data`` (their rows), the other variables of
+        ``w`` fixed. The blocks decouple, so this is one block-diagonal LP
+        ``min sum_p z_p  s.t.  A_r w - z_block(r) <= b_r, z >= 0`` (backend
+        ``ws_complete_backend``: "clarabel" or "highs"). Returns a copy of ``w`` with them set.
+        """
+        w = np.array(w, dtype=np.float64)
+        blocks = np.unique(np.asarray(blocks, dtype=np.int64))
+        data = np.asarray(data, dtype=np.int64)
+        data = data[np.isin(self._db[data], blocks)]
+        if len(data) == 0:
+            return w
+        ch = self.ws_complete_chunk
+        if ch and len(blocks) > ch:
+            # the blocks decouple: small LPs are much faster than one big one (the solvers'
+            # iteration counts and per-iteration costs grow with the size, measured)
+            db = self._db[data]
+            order = np.argsort(db, kind="stable")
+            data, db = data[order], db[order]
+            for i in range(0, len(blocks), ch):
+                lo, hi = np.searchsorted(db, [blocks[i], blocks[min(i + ch, len(blocks)) - 1]], side="left")[0], \
+                    np.searchsorted(db, blocks[min(i + ch, len(blocks)) - 1], side="right")
+                w = self._complete_once(w, blocks[i:i + ch], data[lo:hi])
+            return w
+        return self._complete_once(w, blocks, data)
+
+    def _complete_once(self, w, blocks, data):
+        if len(data) == 0:
+            return w
+        cols = self._block_vars(blocks)
+        rows = self.rows_of(data)
+        A = self._A[rows]
+        w0 = w.copy()
+        w0[cols] = 0.0
+        rhs = self._b[rows] - A @ w0
+        Al = A[:, cols].tocsr()
+        used = np.diff(Al.tocsc().indptr) > 0
+        cols, Al = cols[used], Al[:, used]
+        nl, nb, R = len(cols), len(blocks), len(rows)
+        zpos = np.searchsorted(blocks, self._db[self._owner[rows]])
+        G = sp.hstack([Al, sp.csr_matrix((-np.ones(R), (np.arange(R), zpos)), shape=(R, nb))], format="csr")
+        cost = np.r_[np.zeros(nl), np.ones(nb)]
+        lb = np.r_[self.lb[cols], np.zeros(nb)]
+        ub = np.r_[self.ub[cols], np.full(nb, np.inf)]
+        if self.ws_complete_backend == "highs":
+            # z free: the deepest point of each block (min max_r), a vertex, strictly inside
+            # where the block fits; z >= 0 only if some block's rows leave z unbounded below
+            lb[nl:] = -np.inf
+            x = self._highs_lp(G, rhs, cost, lb, ub)
+            if x is None:
+                lb[nl:] = 0.0
+                x = self._highs_lp(G, rhs, cost, lb, ub)
+            if x is None:
+                raise SolverError("HiGHS did not solve the block completion LP")
+        else:
+            x = self._clarabel_solve(G, rhs, cost, lb, ub, "block completion LP")[0]
+        w[cols] = x[:nl]
+        return w
+
+    def _highs_lp(self, G, rhs, cost, lb, ub):
+        """min cost x s.t. G x <= rhs, lb <= x <= ub (HiGHS, default solver); None unless optimal."""
+        import highspy
+
+        h = self._new_highs()
+        inf = highspy.kHighsInf
+        Gc = sp.csc_matrix(G)
+        Gc.sort_indices()
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = Gc.shape[1], Gc.shape[0]
+        lp.col_cost_ = np.asarray(cost, float)
+        lp.col_lower_ = np.where(np.isfinite(lb), lb, -inf)
+        lp.col_upper_ = np.where(np.isfinite(ub), ub, inf)
+        lp.row_lower_ = np.full(Gc.shape[0], -inf)
+        lp.row_upper_ = np.asarray(rhs, float)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = Gc.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = Gc.indices.astype(np.int32)
+        lp.a_matrix_.value_ = Gc.data
+        h.passModel(lp)
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            return None
+        return np.asarray(h.getSolution().col_value)
+
+    def _solve_blocks(self, data: np.ndarray, backend: str):
+        """Block working set: W is a set of blocks (all their alive data) plus the global data.
+
+        (10) on W is a relaxation of (10) on all alive data. Its solution leaves the variables
+        of blocks outside W unconstrained; they are *completed* with the global variables
+        fixed (previous values when those already fit, else :meth:`complete_blocks`). When no
+        datum outside W then has ``max_r A_r w - b_r > alpha``, its ``s_j <= alpha`` and
+        ``beta_j = 0`` extend the solution at the same objective: optimal for all data.
+        Otherwise the violating blocks (plus the most nearly violating) join W; repeat.
+        """
+        db = self._db[data]
+        B = self.n_blocks
+        blk_alive = np.zeros(B, dtype=bool)
+        blk_alive[db[db >= 0]] = True
+        cand = np.flatnonzero(blk_alive)
+        kk = min(self.k, len(data))
+        if self._wb is None or self._w_full is None:
+            rng = np.random.default_rng(self.seed)
+            m = min(len(cand), max(self.ws_min_blocks, int(np.ceil(self.ws_init_fraction * len(cand)))))
+            wb = np.zeros(B, dtype=bool)
+            wb[rng.choice(cand, m, replace=False)] = True
+            have = np.zeros(B, dtype=bool)
+            w_prev = np.zeros(self.n_vars)
+        else:
+            w_prev = self._w_full
+            have = blk_alive.copy()
+            # a later round: the previous W minus the removed data (the first passes drop
+            # its blocks that are no longer active), at least ws_min_blocks blocks (the alive
+            # blocks most active at the previous optimum)
+            wb = self._wb & blk_alive
+            nb = min(len(cand), self.ws_min_blocks)
+            if wb.sum() < nb:
+                g = self.row_max(w_prev, data)
+                gb = self._block_max(g, data)
+                rest = cand[~wb[cand]]
+                wb[rest[np.argsort(-gb[rest], kind="stable")[: nb - int(wb.sum())]]] = True
+        glob = db < 0
+        seconds = update = 0.0
+        iters = n_inner = 0
+        warm = None
+        n_start = None
+        while True:
+            act = data[glob | ((db >= 0) & wb[np.maximum(db, 0)])]
+            n_start = len(act) if n_start is None else n_start
+            w, alpha, obj, sec, upd, it, wm = self._solve_on(act, backend)
+            warm = wm if warm is None else warm
+            seconds += sec
+            update += upd
+            iters += it
+            n_inner += 1
+            entry = {"n_data": int(len(act)), "n_blocks": int(wb.sum()), "seconds": sec, "setup": upd,
+                     "iterations": it, "alpha": alpha}
+            self.pass_log.append(entry)
+            out = cand[~wb[cand]]
+            if len(out) == 0:
+                break
+            t0 = time.perf_counter()
+            ov = self._block_vars(out)
+            w[ov] = w_prev[ov]
+            rest = data[(db >= 0) & ~wb[np.maximum(db, 0)]]
+            thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
+            g = self.row_max(w, rest)
+            gb = self._block_max(g, rest)
+            redo = out[(gb[out] > thr) | ~have[out]]
+            entry["redo"] = int(len(redo))
+            if len(redo) and self.block_guess is not None:
+                # a cheap guess from the problem first; the LP only where it does not fit
+                w = self.block_guess(w, redo, self.alive)
+                sel = np.isin(self._db[rest], redo)
+                g[sel] = self.row_max(w, rest[sel])
+                gb = self._block_max(g, rest)
+                have[redo] = True
+                redo = redo[gb[redo] > thr]
+            entry["redo_lp"] = int(len(redo))
+            if len(redo):
+                w = self.complete_blocks(w, redo, rest)
+                sel = np.isin(self._db[rest], redo)
+                g[sel] = self.row_max(w, rest[sel])
+                gb = self._block_max(g, rest)
+                have[redo] = True
+            update += time.perf_counter() - t0
+            w_prev = w.copy()     # every alive block has values now (W: this pass's LP)
+            have = blk_alive.copy()
+            viol = out[gb[out] > thr]
+            entry["complete_seconds"] = time.perf_counter() - t0
+            entry["violating_blocks"] = int(len(viol))
+            if len(viol) == 0:
+                break
+            viol = viol[np.argsort(-gb[viol], kind="stable")]
+            viol = viol[: max(self.ws_add_blocks, int(np.ceil(self.ws_add_k * kk)))]
+            if self.ws_drop and n_inner <= self.ws_drop_passes:
+                # drop the W blocks whose data are all strictly inactive (max_r A_r w - b_r below
+                # alpha by a margin): their rows do not bind near w, so (10) on the smaller W has
+                # the same optimum; later passes only grow W (no cycling)
+                inw = cand[wb[cand]]
+                actd = data[(db >= 0) & wb[np.maximum(db, 0)]]
+                gw = self._block_max(self.row_max(w, actd), actd)
+                margin = self.ws_drop_tol * max(1.0, alpha)
+                drop = inw[gw[inw] < alpha - margin]
+                if len(drop):
+                    wb[drop] = False
+                    entry["dropped_blocks"] = int(len(drop))
+            near = out[~np.isin(out, viol)]
+            n_near = min(len(near), max(16, len(viol) // 4))
+            if n_near:
+                near = near[np.argsort(-gb[near], kind="stable")[:n_near]]
+                viol = np.r_[viol, near]
+            wb[viol] = True
+        self._wb = wb
+        self._w_full = w.copy()
+        self._last_w = w.copy()
+        n_active = int(len(act))
+        return w, alpha, obj, seconds, update, iters, bool(warm), n_inner, n_active, int(n_start)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -443,13 +722,22 @@ class KSlackLP:
         return w, alpha, obj, seconds, update, iters, warm
 
     # ------------------------------------------------------------------ Clarabel
-    def _solve_clarabel(self, data: np.ndarray):
+    def _clarabel_solve(self, M, row_ub, cost, col_lb, col_ub, what: str):
+        """min cost x s.t. M x <= row_ub, col_lb <= x <= col_ub with Clarabel; returns (x,
+        objective, iterations, seconds, setup seconds). Columns in no row get their value
+        clipped 0 (any value within the bounds is optimal for them) and are left out."""
         import clarabel
 
         t0 = time.perf_counter()
-        M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
+        M = sp.csc_matrix(M)
+        nv_all = M.shape[1]
+        empty = (np.diff(M.indptr) == 0) & (cost == 0)
+        x_all = np.clip(np.zeros(nv_all), col_lb, col_ub)
+        keep = np.flatnonzero(~empty)
+        if len(keep) < nv_all:
+            M, cost, col_lb, col_ub = M[:, keep], cost[keep], col_lb[keep], col_ub[keep]
         nv = M.shape[1]
-        # G x + z = h, z in R_+ : rows of (10), then -x <= -lb, x <= ub for finite bounds
+        # G x + z = h, z in R_+ : rows, then -x <= -lb, x <= ub for finite bounds
         blocks, rhs = [M], [row_ub]
         fl = np.flatnonzero(np.isfinite(col_lb))
         fu = np.flatnonzero(np.isfinite(col_ub))
@@ -472,17 +760,25 @@ class KSlackLP:
         for name, value in self.solver_options.items():
             if hasattr(settings, name):
                 setattr(settings, name, value)
-        solver = clarabel.DefaultSolver(P, cost, G, hvec, [clarabel.NonnegativeConeT(G.shape[0])], settings)
+        solver = clarabel.DefaultSolver(P, np.asarray(cost, float), G, hvec,
+                                        [clarabel.NonnegativeConeT(G.shape[0])], settings)
         update = time.perf_counter() - t0
         t1 = time.perf_counter()
         sol = solver.solve()
         seconds = time.perf_counter() - t1
         status = str(sol.status)
         if status not in ("Solved", "AlmostSolved", "SolverStatus.Solved", "SolverStatus.AlmostSolved"):
-            raise SolverError(f"Clarabel did not solve the K-slack LP: status {status!r} "
-                              f"(n_data={len(data)}, k={self.k})")
-        x = np.asarray(sol.x)
-        return x[: self.n_vars].copy(), float(x[-1]), float(sol.obj_val), seconds, update, int(sol.iterations), False
+            raise SolverError(f"Clarabel did not solve the {what}: status {status!r}")
+        x_all[keep] = np.asarray(sol.x)
+        return x_all, float(sol.obj_val), int(sol.iterations), seconds, update
+
+    def _solve_clarabel(self, data: np.ndarray):
+        t0 = time.perf_counter()
+        M, row_ub, col_lb, col_ub, cost = self._lp_arrays(data)
+        build = time.perf_counter() - t0
+        x, obj, iters, seconds, update = self._clarabel_solve(
+            M, row_ub, cost, col_lb, col_ub, f"K-slack LP (n_data={len(data)}, k={self.k})")
+        return x[: self.n_vars].copy(), float(x[-1]), obj, seconds, build + update, iters, False
 
     # ------------------------------------------------------------------ public
     def backend_for_next_solve(self) -> str:
@@ -491,7 +787,9 @@ class KSlackLP:
         if self._h is not None and self._has_basis and self.warm:
             return "highs-simplex"          # warm re-solve from the kept basis
         n_rows = int(self._counts[self.alive].sum())
-        if self.working_set:
+        if self.working_set and self.n_blocks > 0:
+            n_rows = int(np.ceil(self.ws_init_fraction * n_rows))
+        elif self.working_set:
             n_rows = min(n_rows, int(self._counts[self.alive].mean() * self._ws_initial_size()))
         return choose_backend(n_rows)
 
@@ -525,6 +823,9 @@ class KSlackLP:
             w, alpha, obj, seconds, update, iters, warm = self._solve_on(data, backend)
             n_inner, n_active = 1, len(data)
             n_start = n_active
+        elif self.n_blocks > 0:
+            w, alpha, obj, seconds, update, iters, warm, n_inner, n_active, n_start = \
+                self._solve_blocks(data, backend)
         else:
             # Working set W: (10) on W is a relaxation of (10) on all data; its optimum is
             # optimal for all data when no datum j outside W has A_j w - b_j > alpha (then

@@ -66,6 +66,16 @@ class LinearResidualProblem(ABC):
     def model_from_vector(self, w: np.ndarray) -> Any:
         """The user-facing model (in the caller's units) for a solution vector ``w``."""
 
+    def local_blocks(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Optional local variable blocks, for the LP engine's block working set.
+
+        Returns None (default: no structure) or ``(var_block, data_block)``: int arrays of
+        shape (n_vars,) and (n_data,), -1 meaning global, such that the rows of datum i involve
+        only global variables and those of block ``data_block[i]`` (e.g. SfM: a point's three
+        coordinates form its block, the translations are global).
+        """
+        return None
+
     def dependent_removals(self, alive: np.ndarray) -> np.ndarray:
         """Data that must leave together with removed ones.
 

@@ -322,6 +322,62 @@ class KnownRotationSfM(LinearResidualProblem):
         ok = (model.depths >= d1 - tol) & (model.depths <= d2 + tol)
         return np.where(ok, model.errors, np.inf)
 
+    def local_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Point blocks for the engine's block working set: ``var_block`` gives each point
+        coordinate its point's index and each translation -1 (global); ``data_block`` is the
+        point of each observation.
+
+        Examples
+        --------
+        >>> from fitmatch.datasets.sfm import synthetic_scene
+        >>> scene, _ = synthetic_scene(3, 4, views=(2, 2), seed=0)
+        >>> vb, db = KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0).local_blocks()
+        >>> vb.tolist(), db.tolist()
+        ([0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, -1, -1, -1, -1, -1, -1], [0, 0, 1, 1, 2, 2, 3, 3])
+        """
+        vb = np.full(self.n_vars, -1, np.int64)
+        pts = np.nonzero(self._observed)[0]
+        vb[(self.point_col[pts][:, None] + np.arange(3)).ravel()] = np.repeat(pts, 3)
+        return vb, self.point.copy()
+
+    def local_guess(self, w: np.ndarray, blocks: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
+        """``w`` with the points ``blocks`` linearly triangulated from their (``alive``)
+        observations, translations taken from ``w``: least squares on
+        ``((K R)_1 - x r_3) X = -(k_1 - x e_3) t`` and the same in y (the numerators of the
+        reprojection rows). A cheap starting completion for the engine's block working set
+        (it is checked there, and replaced by the exact min-max completion LP when it fails).
+        """
+        w = np.array(w, dtype=np.float64)
+        pts = np.asarray(blocks, dtype=np.int64)
+        sel = np.isin(self.point, pts)
+        if alive is not None:
+            sel &= np.asarray(alive, bool)
+        o = np.flatnonzero(sel)
+        if len(o) == 0:
+            return w
+        T = np.zeros((self.n_cameras, 3))
+        others = np.nonzero(self.cam_col >= 0)[0]
+        T[others] = w[(self.cam_col[others][:, None] + np.arange(3))]
+        c = self.camera[o]
+        Kc, Rc = self.K[c], self.R[c]
+        Q = np.einsum("mij,mjk->mik", Kc, Rc)
+        x, y = self.obs[o, 2], self.obs[o, 3]
+        G = np.stack([Q[:, 0] - x[:, None] * Rc[:, 2], Q[:, 1] - y[:, None] * Rc[:, 2]], axis=1)  # (m, 2, 3)
+        kt = np.einsum("mij,mj->mi", Kc, T[c])
+        rhs = -np.stack([kt[:, 0] - x * T[c, 2], kt[:, 1] - y * T[c, 2]], axis=1)               # (m, 2)
+        pos = np.searchsorted(np.unique(self.point[o]), self.point[o])
+        n = int(pos.max()) + 1
+        N = np.zeros((n, 3, 3))
+        v = np.zeros((n, 3))
+        np.add.at(N, pos, np.einsum("mri,mrj->mij", G, G))
+        np.add.at(v, pos, np.einsum("mri,mr->mi", G, rhs))
+        N += 1e-12 * np.trace(N, axis1=1, axis2=2)[:, None, None] * np.eye(3)
+        X = np.linalg.solve(N, v[:, :, None])[:, :, 0]
+        up = np.unique(self.point[o])
+        ok = self.point_col[up] >= 0
+        w[(self.point_col[up[ok]][:, None] + np.arange(3)).ravel()] = X[ok].ravel()
+        return w
+
     def dependent_removals(self, alive: np.ndarray) -> np.ndarray:
         """The last alive observation of every point left with exactly one."""
         alive = np.asarray(alive, bool)
