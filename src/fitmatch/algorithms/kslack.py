@@ -53,7 +53,11 @@ class KSlackRound:
     seconds, iterations, backend, warm
         Solver wall time, iterations, backend name, whether it started from a kept basis.
     update_seconds : float
-        Time to delete rows/columns from the live model (or rebuild it) before the solve.
+        Time to delete rows/columns from the live model (or rebuild it) before the solve
+        (with a working set: also the checks and block completions).
+    n_inner, n_start, n_active : int
+        Working set: LPs solved for this round (passes), data in the first and the last pass
+        (1, n_data, n_data without it).
     w : ndarray or None
         This LP's solution vector (only with ``kslack(..., keep_w=True)``).
     """
@@ -71,6 +75,9 @@ class KSlackRound:
     warm: bool
     update_seconds: float
     w: np.ndarray | None = None
+    n_inner: int = 1
+    n_start: int = 0
+    n_active: int = 0
 
 
 @dataclass(frozen=True)
@@ -278,7 +285,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
                           potential_outliers=O.astype(np.int64), removed=removed,
                           dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
                           backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds,
-                          w=sol.w.copy() if keep_w else None)
+                          w=sol.w.copy() if keep_w else None, n_inner=sol.n_inner,
+                          n_start=sol.n_start, n_active=sol.n_active)
         rounds.append(rec)
         if progress is not None:
             progress(rec, alive.copy())

@@ -247,6 +247,7 @@ class KSlackLP:
         self.ws_drop_tol = 1e-3
         self.ws_complete_backend = "highs"
         self.ws_complete_chunk = 50   # blocks per completion LP
+        self.ws_final_central = True  # reported w: central completion where the guess does not fit
         self._wb = None               # blocks in W (bool, n_blocks)
         self._w_full = None           # last completed solution (every alive block has values)
         self.block_guess = None       # optional callable(w, blocks, alive) -> w (problem's guess)
@@ -499,6 +500,33 @@ class KSlackLP:
                 near = near[np.argsort(-gb[near], kind="stable")[:n_near]]
                 viol = np.r_[viol, near]
             wb[viol] = True
+        out = cand[~wb[cand]]
+        if self.block_guess is not None and len(out):
+            # the reported optimum: outside W prefer the problem's guess (SfM: least-squares
+            # triangulation, the lowest reprojection RMS) wherever it raises no block's largest
+            # row above max(0, its current value), which keeps the certificate above
+            rest = data[(db >= 0) & ~wb[np.maximum(db, 0)]]
+            wg = self.block_guess(w, out, self.alive)
+            cur = self._block_max(self.row_max(w, rest), rest)
+            new = self._block_max(self.row_max(wg, rest), rest)
+            ok = new[out] <= np.maximum(cur[out], 0.0)
+            if np.any(ok):
+                v = self._block_vars(out[ok])
+                w[v] = wg[v]
+            if self.ws_final_central and not np.all(ok):
+                # where it does not, a central completion (interior point, z >= 0) instead of the
+                # vertex of the min-max LP (which trades reprojection error for depth)
+                be, self.ws_complete_backend = self.ws_complete_backend, "clarabel"
+                try:
+                    wc = self.complete_blocks(w, out[~ok], rest)
+                finally:
+                    self.ws_complete_backend = be
+                thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
+                new = self._block_max(self.row_max(wc, rest), rest)
+                good = out[~ok][new[out[~ok]] <= np.minimum(np.maximum(cur[out[~ok]], 0.0) + self.ws_tol, thr)]
+                if len(good):
+                    v = self._block_vars(good)
+                    w[v] = wc[v]
         self._wb = wb
         self._w_full = w.copy()
         self._last_w = w.copy()
