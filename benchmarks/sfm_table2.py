@@ -4,7 +4,9 @@ K-slack (k = ceil(10% N)) with eps = 2 px, depth [0.1, 100].
     PYTHONPATH=src python benchmarks/sfm_table2.py [--quick] [--sets dino,house2,...]
         [--methods l1,1slack,kslack] [--budget 300] [--backend clarabel] [--sweep] [--plots]
 
-Columns: LPs, removed observations (points), CPU s (K-slack wall time, LPs included), RMS
+Columns: LPs, removed observations (points), CPU s (K-slack wall time, LPs included; ratio =
+this total / the wall time of the first (cold, no working set) LP of the L1 run, problem build
+included), per-LP wall seconds with working-set passes and W sizes (data), RMS
 (Euclidean px) of the last LP's model on the kept data with the solver named, RMS after the
 final least-squares refinement. 1-slack runs are stopped after --budget seconds (marked).
 Writes benchmarks/results/sfm_table2.json (+ PNGs with --sweep / --plots).
@@ -19,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+import clarabel  # noqa: F401  (imported before any timing: the first LP of a run must not pay for it)
+import highspy  # noqa: F401
 import numpy as np
 
 from fitmatch.algorithms.sfm import kslack_sfm
@@ -48,31 +52,39 @@ def load(name):
     return d
 
 
-def run_one(d, method, backend, budget, k=None, verbose=True):
+def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto"):
     prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0))
     t0 = time.perf_counter()
     log = []
 
+    t_last = [t0]
+
     def progress(r, alive):
-        log.append((r.index, r.n_data, len(r.removed), r.seconds))
+        now = time.perf_counter()
+        log.append({"index": r.index, "n_data": r.n_data, "removed": len(r.removed), "solver_seconds": r.seconds,
+                    "update_seconds": r.update_seconds, "wall_seconds": now - t_last[0], "passes": r.n_inner,
+                    "w_first": r.n_start, "w_last": r.n_active, "objective": r.objective})
+        t_last[0] = now
         if verbose:
             print(f"    [{method}] LP {r.index}: {r.n_data} obs, objective {r.objective:.4g}, "
-                  f"removed {len(r.removed)} ({len(r.dependent)} dependent), {r.seconds:.1f} s {r.backend}",
+                  f"removed {len(r.removed)} ({len(r.dependent)} dependent), {log[-1]['wall_seconds']:.1f} s "
+                  f"(solver {r.seconds:.1f}) {r.backend}, passes {r.n_inner}, W {r.n_start}->{r.n_active}",
                   flush=True, file=sys.stderr)
         if budget and time.perf_counter() - t0 > budget and len(r.removed):
             raise Budget()
 
     kk = METHOD_K[method] if k is None else k
     try:
-        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress)
+        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress, working_set=ws)
     except Budget:
         return {"method": method, "stopped_after_s": budget, "lps_done": len(log),
-                "removed_so_far": int(sum(r[2] for r in log)), "seconds": time.perf_counter() - t0,
-                "backend": backend, "complete": False}
+                "removed_so_far": int(sum(r["removed"] for r in log)), "seconds": time.perf_counter() - t0,
+                "backend": backend, "complete": False, "lp_log": log, "working_set": ws}
     s = run.summary()
+    s.update(lp_log=log, working_set=ws, lp_wall_seconds=[e["wall_seconds"] for e in log])
     s.update(method=method, complete=True, seconds=run.seconds, points_refined=None,
-             first_lp_seconds=run.result.rounds[0].seconds,
-             ratio_total_over_first_lp=run.seconds / run.result.rounds[0].seconds)
+             first_lp_seconds=log[0]["wall_seconds"], first_lp_solver_seconds=run.result.rounds[0].seconds,
+             ratio_total_over_first_lp=run.seconds / log[0]["wall_seconds"])
     s["_points"] = run.model.points[np.bincount(prob.point[run.inliers], minlength=prob.n_points) >= 2]
     return s
 
@@ -89,6 +101,8 @@ def main(argv=None):
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
     ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
     ap.add_argument("--table-only", action="store_true", help="print the table of the JSON and exit")
+    ap.add_argument("--working-set", default="auto", choices=["auto", "on", "off"],
+                    help="kslack(working_set=...): auto (block working set for K <= N/4), on, off")
     a = ap.parse_args(argv)
     sets = ["house", "merton1"] if a.quick else a.sets.split(",")
     methods = ["l1", "kslack"] if a.quick else a.methods.split(",")
@@ -102,7 +116,8 @@ def main(argv=None):
         print(f"== {name}: {d.n_cameras} cameras, {d.n_points} points, {d.n_obs} observations", flush=True)
         for m in methods:
             be = a.backend_1slack if (m == "1slack" and a.backend_1slack) else a.backend
-            r = run_one(d, m, be, a.budget)
+            ws = {"auto": "auto", "on": True, "off": False}[a.working_set]
+            r = run_one(d, m, be, a.budget, ws=ws)
             pts = r.pop("_points", None)
             r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras)
             results["runs"][f"{name}/{m}"] = r
@@ -139,18 +154,32 @@ def fmt(name, m, r):
             f"total/first-LP {r['ratio_total_over_first_lp']:.2f}")
 
 
+def lp_cell(r):
+    log = r.get("lp_log") or []
+    if not log or not isinstance(log[0], dict):
+        return ""
+    if len(log) > 6:
+        s = [e["wall_seconds"] for e in log]
+        p = [e["passes"] for e in log]
+        return (f"{len(log)} LPs {min(s):.1f}-{max(s):.1f} s (mean {np.mean(s):.2f}), passes {min(p)}-{max(p)}, "
+                f"W <= {max(e['w_last'] for e in log)}")
+    return ", ".join(f"{e['wall_seconds']:.1f} s [{e['passes']}p, W {e['w_first']}->{e['w_last']}]" for e in log)
+
+
 def print_table(results):
-    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / cold L1 LP |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / cold L1 LP "
+          "| per LP: wall s [passes, W first->last] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for key, r in results["runs"].items():
         name, m = key.split("/")
         l1 = results["runs"].get(f"{name}/l1", {})
         ratio = f"{r['seconds'] / l1['first_lp_seconds']:.2f}" if l1.get("complete") and r.get("complete") else ""
         if r.get("complete"):
             print(f"| {name} | {m} | {r['lps']} | {r['removed_obs']} ({r['removed_points']}) | {r['seconds']:.1f} | "
-                  f"{r['rms_lp']:.3f} ({r['backend']}) | {r['rms_refined']:.3f} | {ratio} |")
+                  f"{r['rms_lp']:.3f} ({r['backend']}) | {r['rms_refined']:.3f} | {ratio} | {lp_cell(r)} |")
         else:
-            print(f"| {name} | {m} | stopped: {r['lps_done']} LPs in {r['seconds']:.0f} s | {r['removed_so_far']} so far | | | | |")
+            print(f"| {name} | {m} | stopped: {r['lps_done']} LPs in {r['seconds']:.0f} s | {r['removed_so_far']} so far "
+                  f"| | | | | {lp_cell(r)} |")
         if name == "dino2" and m in PAPER_DINO:
             p = PAPER_DINO[m]
             print(f"| Dino (paper) | {m} | {p[0]} | {p[1]} ({p[2]}) | {p[3]} | {p[4]} (MOSEK) | | {p[3] / 4.8:.1f} |")
