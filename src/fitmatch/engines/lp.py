@@ -168,7 +168,8 @@ class KSlackLP:
         that then exceed alpha until none does (exact). Attributes ``ws_init_fraction``
         (0.05: first W, seeded random blocks), ``ws_add_k`` / ``ws_add_blocks`` (a pass adds
         at most max(64, 0.3 K) violating blocks, the worst, and a quarter as many near ones),
-        ``ws_drop`` (the first 3 passes drop W blocks strictly inactive at the optimum), later
+        ``ws_drop`` ("auto": for K >= 1% of the data the first 3 passes drop W blocks strictly
+        inactive at the optimum), later
         rounds start from the previous W. ``pass_log``: one dict per pass.
 
     Examples
@@ -242,7 +243,13 @@ class KSlackLP:
         self.ws_min_blocks = 32       # at least this many blocks in W
         self.ws_add_blocks = 64       # a pass adds at most max(ws_add_blocks, ws_add_k K) violating
         self.ws_add_k = 0.3           #   blocks (the worst), plus a quarter as many near-violators
-        self.ws_drop = True           # drop strictly inactive W blocks in the first passes
+        # drop strictly inactive W blocks in the first passes: True, False or "auto" (when
+        # K >= ws_drop_min_k x data; measured on Dino: faster for K = 10%, 2-4x slower for
+        # K = 1, whose large optimal face lets a trimmed W's solution wander off)
+        self.ws_drop = "auto"
+        self.ws_drop_min_k = 0.01
+        self.ws_round_keep = 0.5      # without dropping: per-round trim (None: keep all of W)
+        self._last_alpha = None
         self.ws_drop_passes = 3
         self.ws_drop_tol = 1e-3
         self.ws_complete_backend = "highs"
@@ -423,9 +430,19 @@ class KSlackLP:
             # blocks most active at the previous optimum)
             wb = self._wb & blk_alive
             nb = min(len(cand), self.ws_min_blocks)
-            if wb.sum() < nb:
+            g = gb = None
+            drop0 = self.ws_drop if self.ws_drop != "auto" else kk >= self.ws_drop_min_k * len(data)
+            if not drop0 and self.ws_round_keep is not None and self._last_alpha is not None:
+                # no dropping within passes (small K): trim once per round instead, to the W
+                # blocks whose largest row was within ws_round_keep x alpha of alpha
                 g = self.row_max(w_prev, data)
                 gb = self._block_max(g, data)
+                a0 = max(self._last_alpha, 0.0)
+                wb &= gb >= a0 * (1.0 - self.ws_round_keep) - self.ws_drop_tol * max(1.0, a0)
+            if wb.sum() < nb:
+                if gb is None:
+                    g = self.row_max(w_prev, data)
+                    gb = self._block_max(g, data)
                 rest = cand[~wb[cand]]
                 wb[rest[np.argsort(-gb[rest], kind="stable")[: nb - int(wb.sum())]]] = True
         glob = db < 0
@@ -482,7 +499,8 @@ class KSlackLP:
                 break
             viol = viol[np.argsort(-gb[viol], kind="stable")]
             viol = viol[: max(self.ws_add_blocks, int(np.ceil(self.ws_add_k * kk)))]
-            if self.ws_drop and n_inner <= self.ws_drop_passes:
+            drop = self.ws_drop if self.ws_drop != "auto" else kk >= self.ws_drop_min_k * len(data)
+            if drop and n_inner <= self.ws_drop_passes:
                 # drop the W blocks whose data are all strictly inactive (max_r A_r w - b_r below
                 # alpha by a margin): their rows do not bind near w, so (10) on the smaller W has
                 # the same optimum; later passes only grow W (no cycling)
@@ -528,6 +546,7 @@ class KSlackLP:
                     v = self._block_vars(good)
                     w[v] = wc[v]
         self._wb = wb
+        self._last_alpha = float(alpha)
         self._w_full = w.copy()
         self._last_w = w.copy()
         n_active = int(len(act))
