@@ -57,14 +57,16 @@ def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto"):
     t0 = time.perf_counter()
     log = []
 
-    t_last = [t0]
+    c0 = time.process_time()
+    t_last = [t0, c0]
 
     def progress(r, alive):
-        now = time.perf_counter()
+        now, cnow = time.perf_counter(), time.process_time()
         log.append({"index": r.index, "n_data": r.n_data, "removed": len(r.removed), "solver_seconds": r.seconds,
-                    "update_seconds": r.update_seconds, "wall_seconds": now - t_last[0], "passes": r.n_inner,
+                    "update_seconds": r.update_seconds, "wall_seconds": now - t_last[0],
+                    "cpu_seconds": cnow - t_last[1], "passes": r.n_inner,
                     "w_first": r.n_start, "w_last": r.n_active, "objective": r.objective})
-        t_last[0] = now
+        t_last[0], t_last[1] = now, cnow
         if verbose:
             print(f"    [{method}] LP {r.index}: {r.n_data} obs, objective {r.objective:.4g}, "
                   f"removed {len(r.removed)} ({len(r.dependent)} dependent), {log[-1]['wall_seconds']:.1f} s "
@@ -81,7 +83,8 @@ def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto"):
                 "removed_so_far": int(sum(r["removed"] for r in log)), "seconds": time.perf_counter() - t0,
                 "backend": backend, "complete": False, "lp_log": log, "working_set": ws}
     s = run.summary()
-    s.update(lp_log=log, working_set=ws, lp_wall_seconds=[e["wall_seconds"] for e in log])
+    s.update(lp_log=log, working_set=ws, lp_wall_seconds=[e["wall_seconds"] for e in log],
+             cpu_seconds=sum(e["cpu_seconds"] for e in log), first_lp_cpu_seconds=log[0]["cpu_seconds"])
     s.update(method=method, complete=True, seconds=run.seconds, points_refined=None,
              first_lp_seconds=log[0]["wall_seconds"], first_lp_solver_seconds=run.result.rounds[0].seconds,
              ratio_total_over_first_lp=run.seconds / log[0]["wall_seconds"])
@@ -167,13 +170,17 @@ def lp_cell(r):
 
 
 def print_table(results):
-    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / cold L1 LP "
+    print("\n| data | method | LPs | removed (points) | CPU s | RMS last LP (solver) | RMS refined | total / cold L1 LP, wall (CPU) "
           "| per LP: wall s [passes, W first->last] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for key, r in results["runs"].items():
         name, m = key.split("/")
         l1 = results["runs"].get(f"{name}/l1", {})
-        ratio = f"{r['seconds'] / l1['first_lp_seconds']:.2f}" if l1.get("complete") and r.get("complete") else ""
+        ratio = ""
+        if l1.get("complete") and r.get("complete"):
+            ratio = f"{r['seconds'] / l1['first_lp_seconds']:.2f}"
+            if "cpu_seconds" in r and "first_lp_cpu_seconds" in l1:
+                ratio += f" (CPU {r['cpu_seconds'] / l1['first_lp_cpu_seconds']:.2f})"
         if r.get("complete"):
             print(f"| {name} | {m} | {r['lps']} | {r['removed_obs']} ({r['removed_points']}) | {r['seconds']:.1f} | "
                   f"{r['rms_lp']:.3f} ({r['backend']}) | {r['rms_refined']:.3f} | {ratio} | {lp_cell(r)} |")
