@@ -118,6 +118,17 @@ _MATCH_METHODS = ("exact", "bf", "flann")
 
 
 @njit(cache=True)
+def _insert_sorted(bv, bi, pos, s, j):  # pragma: no cover - compiled
+    """Insert (s, j) into the descending list bv/bi, shifting entries 0..pos-1 down from pos."""
+    while pos > 0 and s > bv[pos - 1]:
+        bv[pos] = bv[pos - 1]
+        bi[pos] = bi[pos - 1]
+        pos -= 1
+    bv[pos] = s
+    bi[pos] = j
+
+
+@njit(cache=True)
 def _top_m_rows(S, shift, m):  # pragma: no cover - compiled
     """Per row of ``S - shift`` (m <= S.shape[1]), the m largest entries by (value descending, column
     ascending)."""
@@ -128,28 +139,13 @@ def _top_m_rows(S, shift, m):  # pragma: no cover - compiled
     bv = np.empty(m, np.float32)
     for i in range(n):
         row = S[i]
-        filled = 0
         for j in range(m):  # the first m columns, insertion-sorted
-            s = row[j] - shift[j]
-            pos = filled
-            while pos > 0 and s > bv[pos - 1]:
-                bv[pos] = bv[pos - 1]
-                bi[pos] = bi[pos - 1]
-                pos -= 1
-            bv[pos] = s
-            bi[pos] = j
-            filled += 1
+            _insert_sorted(bv, bi, j, row[j] - shift[j], j)
         thr = bv[m - 1]
         for j in range(m, k):
             s = row[j] - shift[j]
             if s > thr:  # strict: a tie keeps the lower column, scanned first
-                pos = m - 1
-                while pos > 0 and s > bv[pos - 1]:
-                    bv[pos] = bv[pos - 1]
-                    bi[pos] = bi[pos - 1]
-                    pos -= 1
-                bv[pos] = s
-                bi[pos] = j
+                _insert_sorted(bv, bi, m - 1, s, j)
                 thr = bv[m - 1]
         idx[i] = bi
         val[i] = bv
