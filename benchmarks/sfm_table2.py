@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import resource
 import sys
 import time
 from pathlib import Path
@@ -52,7 +53,12 @@ def load(name):
     return d
 
 
-def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto"):
+def peak_rss_mb():
+    """Peak resident set size of this process so far (ru_maxrss, a running max over all runs)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto", solver_options=None):
     prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0))
     t0 = time.perf_counter()
     log = []
@@ -77,15 +83,19 @@ def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto"):
 
     kk = METHOD_K[method] if k is None else k
     try:
-        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress, working_set=ws)
+        run = kslack_sfm(prob, k=kk, refine=True, backend=backend, progress=progress, working_set=ws,
+                         solver_options=solver_options)
     except Budget:
         return {"method": method, "stopped_after_s": budget, "lps_done": len(log),
                 "removed_so_far": int(sum(r["removed"] for r in log)), "seconds": time.perf_counter() - t0,
-                "backend": backend, "complete": False, "lp_log": log, "working_set": ws}
+                "backend": backend, "complete": False, "lp_log": log, "working_set": ws,
+                "peak_rss_mb": peak_rss_mb()}
     s = run.summary()
     s.update(lp_log=log, working_set=ws, lp_wall_seconds=[e["wall_seconds"] for e in log],
              cpu_seconds=sum(e["cpu_seconds"] for e in log), first_lp_cpu_seconds=log[0]["cpu_seconds"])
     s.update(method=method, complete=True, seconds=run.seconds, points_refined=None,
+             refine_seconds=run.extra_seconds, wall_with_refine_s=time.perf_counter() - t0,
+             cpu_s_process=time.process_time(), peak_rss_mb=peak_rss_mb(),
              first_lp_seconds=log[0]["wall_seconds"], first_lp_solver_seconds=run.result.rounds[0].seconds,
              ratio_total_over_first_lp=run.seconds / log[0]["wall_seconds"])
     s["_points"] = run.model.points[np.bincount(prob.point[run.inliers], minlength=prob.n_points) >= 2]
@@ -100,6 +110,8 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=300.0, help="stop any run after this many s")
     ap.add_argument("--backend", default="clarabel")
     ap.add_argument("--backend-1slack", default=None, help="backend for the 1-slack runs (default --backend)")
+    ap.add_argument("--solver-options", default=None,
+                    help='JSON dict for the LP engine, e.g. \'{"max_iter": 1000}\' (Clarabel settings)')
     ap.add_argument("--sweep", action="store_true", help="K sweep (Fig. 8) on the first set")
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
     ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
@@ -120,7 +132,10 @@ def main(argv=None):
         for m in methods:
             be = a.backend_1slack if (m == "1slack" and a.backend_1slack) else a.backend
             ws = {"auto": "auto", "on": True, "off": False}[a.working_set]
-            r = run_one(d, m, be, a.budget, ws=ws)
+            opts = json.loads(a.solver_options) if a.solver_options else None
+            r = run_one(d, m, be, a.budget, ws=ws, solver_options=opts)
+            if opts:
+                r["solver_options"] = opts
             pts = r.pop("_points", None)
             r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras)
             results["runs"][f"{name}/{m}"] = r
@@ -154,7 +169,8 @@ def fmt(name, m, r):
                 f"{r['removed_so_far']} obs removed so far")
     return (f"{name:10s} {m:7s} LPs {r['lps']:4d}  removed {r['removed_obs']:6d} ({r['removed_points']:5d})  "
             f"CPU {r['seconds']:8.1f} s  RMS {r['rms_lp']:.3f} [{r['backend']}]  refined {r['rms_refined']:.3f}  "
-            f"total/first-LP {r['ratio_total_over_first_lp']:.2f}")
+            f"total/first-LP {r['ratio_total_over_first_lp']:.2f}  refine {r.get('refine_seconds', 0):.1f} s  "
+            f"peak RSS {r.get('peak_rss_mb', 0):.0f} MB")
 
 
 def lp_cell(r):
