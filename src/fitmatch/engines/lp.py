@@ -804,6 +804,9 @@ class KSlackLP:
         settings.tol_gap_abs = 1e-9
         settings.tol_gap_rel = 1e-9
         settings.tol_feas = 1e-9
+        # Clarabel's default of 200 iterations is too few for the largest SfM LPs (Alcatraz,
+        # 1 017 708 rows: 296 iterations; failed after 20 min with the default)
+        settings.max_iter = 1000
         for name, value in self.solver_options.items():
             if hasattr(settings, name):
                 setattr(settings, name, value)
