@@ -182,3 +182,38 @@ def test_polished_proposals_find_a_plane_the_sbr_matches_cannot_pay_for():
         efm(f1, f2, polish_proposals=3, polish_radius=0.5, **kw)
     with pytest.raises(InputError, match="polish_proposals"):
         efm(f1, f2, polish_proposals=-1, **kw)
+
+
+def test_polish_skips_proposals_of_an_already_polished_plane(monkeypatch):
+    """One plane: every ranked proposal maps the SBR points near the first polished model, so the
+    stage polishes it once (two single_model_refine calls: loose radius, then T) and returns one
+    model, instead of polishing each of the 30 ranked proposals to the same plane."""
+    import fitmatch.algorithms.efm_candidates as ec
+    from fitmatch.algorithms.efm import _Problem, polished_proposals
+    from fitmatch.features import match_ratio
+
+    f1, f2, H, gt = synthetic_pair(n=200, seed=4, n_outliers_left=0, n_outliers_right=0)
+    P = _Problem(f1, f2, 2.0, 60.0, 0.0, 0)
+    m = match_ratio(f1, f2, 0.8)
+    calls = []
+    real = ec.single_model_refine
+    monkeypatch.setattr(ec, "single_model_refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 100, 3, 4.0, np.random.default_rng(0))
+    assert len(out) == 1 and len(calls) == 2
+    # the polished model is the plane: its median transfer error on the true matches is small
+    from fitmatch.geometry.homography import transfer_error
+    assert np.median(transfer_error(out[0], f1.xy[gt[:, 0]], f2.xy[gt[:, 1]])) < 0.5
+
+
+def test_ste_refit_steps_keep_the_energy_exact_and_monotone():
+    from fitmatch.algorithms.efm_candidates import pair_costs
+
+    f1, f2, H, gt = synthetic_pair(n=150, seed=5)
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm1", n_proposals=50, ste_refit=True)
+    steps = [s["step"] for s in res.energy_trace]
+    assert any(s.startswith("ste refit") for s in steps)
+    e = [s["energy"] for s in res.energy_trace]
+    assert all(b <= a + 1e-9 * max(1.0, abs(a)) for a, b in zip(e, e[1:]))
+    d = pair_costs(res.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, res.matches[:, 0], res.matches[:, 1])
+    e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(res.matches)) + 40.0 * len(res.models)
+    assert len(res.models) == 1 and abs(e1 - res.energy) < 1e-6

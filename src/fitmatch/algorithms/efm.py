@@ -57,7 +57,7 @@ from scipy.spatial import Delaunay, cKDTree
 
 from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
 from fitmatch.errors import InputError
-from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.features import Features, appearance_ok, match_ratio, nearest_descriptors
 from fitmatch.geometry.homography import dlt_homography, is_degenerate_sample
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.validation import positive_float, positive_int
@@ -115,7 +115,9 @@ class _State:
 class _Problem:
     def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
         self.xy1, self.xy2 = f1.xy, f2.xy
-        self.d1, self.d2 = f1.descriptors, f2.descriptors
+        # float64 once: the candidate costs take dot products of descriptor rows many times
+        self.d1 = np.asarray(f1.descriptors, np.float64)
+        self.d2 = np.asarray(f2.descriptors, np.float64)
         self.n1, self.n2 = len(f1), len(f2)
         self.T, self.beta, self.lam = T, beta, lam
         self.max_candidates = max_candidates
@@ -273,6 +275,9 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
        :func:`single_model_refine`: first with outlier cost ``radius`` (at most
        ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``);
        each LM refit is bounded by ``max_nfev`` (the outer alternation continues the descent).
+       A ranked proposal that maps the SBR left points to within ``radius`` (median) of a model
+       already polished is skipped (it would polish to the same plane), so the stage polishes
+       at most ``n_keep`` distinct planes and usually far fewer proposals than ``n_score``.
 
     The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
     at the user's ``T`` and ``β``, so this stage cannot raise E1.
@@ -301,6 +306,10 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
         if len(out) >= n_keep:
             break
         H = props[h]
+        # a proposal that maps the SBR left points to within `radius` of an already polished
+        # model (median) would polish to the same plane: skip it instead of polishing it again
+        if out and min(_median_map_distance(H, G, src) for G in out) < radius:
+            continue
         if radius > P.T:
             H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
                                     tree2=P.tree2, max_nfev=max_nfev)[1]
@@ -311,6 +320,31 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
             continue
         out.append(H)
     return out
+
+
+def _ste_refit_step(P: "_Problem", s: _State, max_nfev: int = 50) -> _State:
+    """Every model refitted on its matches by minimising their summed STE (the data term of E1
+    for fixed matches and labels; PEARL's own refit minimises the squared errors instead).
+
+    :func:`refine_homography_ste` returns a model only if it lowers the summed STE of its matches,
+    so ``Σ min(D, T)`` over them cannot increase; the caller's guard checks the energy anyway.
+    """
+    models = []
+    for h, H in enumerate(s.models):
+        idx = np.flatnonzero((s.label_left == h) & (s.match_left >= 0))
+        models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[s.match_left[idx]], max_nfev=max_nfev)
+                      if len(idx) >= 4 else H)
+    return _State(s.match_left.copy(), s.label_left.copy(), models)
+
+
+def _median_map_distance(H: np.ndarray, G: np.ndarray, pts: np.ndarray) -> float:
+    """Median over ``pts`` of ``||H p - G p||`` (px; ``inf`` where a point maps to infinity)."""
+    from fitmatch.geometry.homography import apply_homography
+
+    with np.errstate(all="ignore"):
+        d = np.linalg.norm(apply_homography(H, pts) - apply_homography(G, pts), axis=1)
+    d[~np.isfinite(d)] = np.inf
+    return float(np.median(d))
 
 
 def _lc_gap_step(P: _Problem, s: _State, per_model) -> _State:
@@ -363,9 +397,7 @@ def random_match_proposals(f1: Features, f2: Features, n_proposals: int, seed: i
     rng = np.random.default_rng(seed)
     d1, d2 = f1.descriptors.astype(np.float32), f2.descriptors.astype(np.float32)
     k = min(k_appearance, len(f2))
-    tree_d = cKDTree(d2)
-    _, nn = tree_d.query(d1, k=k)
-    nn = np.asarray(nn).reshape(len(f1), k)
+    nn, _ = nearest_descriptors(d1, d2, k)     # exact, blocked matrix products
     ok = np.stack([appearance_ok(d1, d2[nn[:, j]]) for j in range(k)], axis=1)
     usable = np.flatnonzero(ok.any(axis=1))
     if len(usable) < 4:
@@ -412,8 +444,8 @@ def _check_features(f, name):
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
-        polish_proposals: int = 0, polish_radius: float = 2.0, polish_samples: int = 300,
-        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
+        ste_refit: bool = False, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
     Parameters
@@ -452,10 +484,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
-    polish_proposals : int, default 0
-        **Off by default** (measured: it lets EFM find the Graffiti 1→4 plane in 3 of 5 runs, but
-        costs ≈ 65 s per run at 1→2 on the loaded 2-core machine; see docs/efm.md). 3 is the
-        setting measured there.
+    polish_proposals : int, default 3
+        On by default (measured in docs/efm.md: it lets EFM find the Graffiti 1→4 plane, whose
+        SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
         proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
         matches (``polish_samples`` of them), ranked by their support among all features within
@@ -469,6 +500,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
+    ste_refit : bool, default False
+        After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
+        minimising their summed symmetric transfer error
+        (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`, analytic-Jacobian LM): the
+        exact data term of E1 / E2 for fixed matches and labels (PEARL's refit minimises squared
+        errors). Accepted only if the energy does not increase, like every step. Off by default:
+        measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
+        run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -581,6 +620,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 with timed("assignment"):
                     new = _ls_gap_step(P, cur, per_model, label_set)
                 cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
+                if ste_refit and cur.models:
+                    with timed("refits"):
+                        new = _clean(_ste_refit_step(P, cur), P)
+                    cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
                 with timed("pearl"):
                     new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
                 cur, cur_e = try_step("pearl", cur, new, cur_e, False)
@@ -598,6 +641,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 with timed("assignment"):
                     new = _lc_gap_step(P, cur, per_model)
                 cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
+                if ste_refit and cur.models:
+                    with timed("refits"):
+                        new = _ste_refit_step(P, cur)
+                    cur, cur_e = try_step("ste refit", cur, new, cur_e, True)
                 if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                     break
     else:  # noinit

@@ -53,7 +53,11 @@ class KSlackRound:
     seconds, iterations, backend, warm
         Solver wall time, iterations, backend name, whether it started from a kept basis.
     update_seconds : float
-        Time to delete rows/columns from the live model (or rebuild it) before the solve.
+        Time to delete rows/columns from the live model (or rebuild it) before the solve
+        (with a working set: also the checks and block completions).
+    n_inner, n_start, n_active : int
+        Working set: LPs solved for this round (passes), data in the first and the last pass
+        (1, n_data, n_data without it).
     w : ndarray or None
         This LP's solution vector (only with ``kslack(..., keep_w=True)``).
     """
@@ -71,6 +75,9 @@ class KSlackRound:
     warm: bool
     update_seconds: float
     w: np.ndarray | None = None
+    n_inner: int = 1
+    n_start: int = 0
+    n_active: int = 0
 
 
 @dataclass(frozen=True)
@@ -197,7 +204,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     working_set : bool or "auto"
         Solve every LP on a working set grown until it is exact (see
         :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
-        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md).
+        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md). When the
+        problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
+        the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
     seed : int
         Seed of the initial working set.
     early_stop : bool
@@ -247,7 +256,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     lb, ub = problem.var_bounds()
     lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
                   threads=threads, solver_options=solver_options,
-                  working_set=working_set, seed=seed)
+                  working_set=working_set, seed=seed, blocks=problem.local_blocks())
+    lp.block_guess = getattr(problem, "local_guess", None)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False
@@ -275,7 +285,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
                           potential_outliers=O.astype(np.int64), removed=removed,
                           dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
                           backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds,
-                          w=sol.w.copy() if keep_w else None)
+                          w=sol.w.copy() if keep_w else None, n_inner=sol.n_inner,
+                          n_start=sol.n_start, n_active=sol.n_active)
         rounds.append(rec)
         if progress is not None:
             progress(rec, alive.copy())
