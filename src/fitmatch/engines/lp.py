@@ -341,21 +341,29 @@ class KSlackLP:
             return w
         return self._complete_once(w, blocks, data)
 
+    def _row_entries(self, rows: np.ndarray):
+        """(local row position, column, value) of every stored entry of the grouped rows
+        ``rows``, straight from the CSR arrays (no scipy fancy indexing)."""
+        A = self._A
+        st = A.indptr[rows].astype(np.int64)
+        cnt = A.indptr[rows + 1].astype(np.int64) - st
+        rep = np.repeat(st - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
+        e = rep + np.arange(cnt.sum(), dtype=np.int64)
+        return np.repeat(np.arange(len(rows), dtype=np.int64), cnt), A.indices[e].astype(np.int64), A.data[e]
+
     def _complete_once(self, w, blocks, data):
         if len(data) == 0:
             return w
-        cols = self._block_vars(blocks)
         rows = self.rows_of(data)
-        A = self._A[rows]
-        w0 = w.copy()
-        w0[cols] = 0.0
-        rhs = self._b[rows] - A @ w0
-        Al = A[:, cols].tocsr()
-        used = np.diff(Al.tocsc().indptr) > 0
-        cols, Al = cols[used], Al[:, used]
-        nl, nb, R = len(cols), len(blocks), len(rows)
+        R = len(rows)
+        r_e, c_e, v_e = self._row_entries(rows)
+        loc = self._vb[c_e] >= 0          # a row's local entries are its own block's variables
+        rhs = self._b[rows] - np.bincount(r_e[~loc], v_e[~loc] * w[c_e[~loc]], minlength=R)
+        cols, cpos = np.unique(c_e[loc], return_inverse=True)   # block variables in some row
+        nl, nb = len(cols), len(blocks)
         zpos = np.searchsorted(blocks, self._db[self._owner[rows]])
-        G = sp.hstack([Al, sp.csr_matrix((-np.ones(R), (np.arange(R), zpos)), shape=(R, nb))], format="csr")
+        G = sp.csr_matrix((np.r_[v_e[loc], -np.ones(R)],
+                           (np.r_[r_e[loc], np.arange(R)], np.r_[cpos.ravel(), nl + zpos])), shape=(R, nl + nb))
         cost = np.r_[np.zeros(nl), np.ones(nb)]
         lb = np.r_[self.lb[cols], np.zeros(nb)]
         ub = np.r_[self.ub[cols], np.full(nb, np.inf)]
@@ -590,8 +598,11 @@ class KSlackLP:
         data = np.asarray(data, dtype=np.int64)
         if len(data) == 0:
             return np.zeros(0)
-        A, b, _ = self.submatrix(data)
-        g = A @ w - b
+        rows = self.rows_of(data)
+        if 8 * len(rows) >= self._A.shape[0]:
+            g = (self._A @ w - self._b)[rows]     # one product over all rows: cheaper than slicing
+        else:
+            g = self._A[rows] @ w - self._b[rows]
         starts = np.r_[0, np.cumsum(self._counts[data])[:-1]]
         return np.maximum.reduceat(g, starts)
 

@@ -367,10 +367,10 @@ class KnownRotationSfM(LinearResidualProblem):
         rhs = -np.stack([kt[:, 0] - x * T[c, 2], kt[:, 1] - y * T[c, 2]], axis=1)               # (m, 2)
         pos = np.searchsorted(np.unique(self.point[o]), self.point[o])
         n = int(pos.max()) + 1
-        N = np.zeros((n, 3, 3))
-        v = np.zeros((n, 3))
-        np.add.at(N, pos, np.einsum("mri,mrj->mij", G, G))
-        np.add.at(v, pos, np.einsum("mri,mr->mi", G, rhs))
+        GG = np.einsum("mri,mrj->mij", G, G).reshape(len(o), 9)
+        Gr = np.einsum("mri,mr->mi", G, rhs)
+        N = np.stack([np.bincount(pos, GG[:, j], minlength=n) for j in range(9)], axis=1).reshape(n, 3, 3)
+        v = np.stack([np.bincount(pos, Gr[:, j], minlength=n) for j in range(3)], axis=1)
         N += 1e-12 * np.trace(N, axis1=1, axis2=2)[:, None, None] * np.eye(3)
         X = np.linalg.solve(N, v[:, :, None])[:, :, 0]
         up = np.unique(self.point[o])
