@@ -200,3 +200,27 @@ def test_local_blocks_contract_and_bad_input():
         KSlackLP(rows.A, rows.b, rows.owner, prob.n_data, k=2, blocks=(vb, bad))
     with pytest.raises(InputError, match=">= -1"):
         KSlackLP(rows.A, rows.b, rows.owner, prob.n_data, k=2, blocks=(vb, np.full_like(db, -2)))
+
+
+def test_lp_arrays_row_max_and_completion_match_scipy_slicing():
+    """The LP matrix, row maxima and completion right-hand sides are assembled from the CSR
+    arrays directly; they must equal the same objects built by scipy slicing."""
+    rng = np.random.default_rng(5)
+    _, _, prob = _sfm(5, P=30)
+    rows = prob.rows()
+    lp = _engine(prob, 3)
+    data = np.sort(rng.choice(prob.n_data, prob.n_data // 3, replace=False))
+    M, row_ub, *_ = lp._lp_arrays(data)
+    A, b, loc = lp.submatrix(data)
+    R, n, d = A.shape[0], len(data), lp.n_vars
+    E = sp.csr_matrix((-np.ones(R), (np.arange(R), loc)), shape=(R, n))
+    ref = sp.vstack([sp.hstack([A, E, sp.csr_matrix((R, n + 1))]),
+                     sp.hstack([sp.csr_matrix((n, d)), sp.identity(n), -sp.identity(n), -np.ones((n, 1))])])
+    assert abs(M - ref).max() == 0 and M.shape == ref.shape
+    assert np.array_equal(row_ub, np.r_[b, np.zeros(n)])
+    w = rng.normal(size=d)
+    for sub in (data, data[:3]):          # both row_max paths (full product / slicing)
+        g = A @ w - b if sub is data else lp.submatrix(sub)[0] @ w - lp.submatrix(sub)[1]
+        st = np.r_[0, np.cumsum(lp._counts[sub])[:-1]]
+        assert np.allclose(lp.row_max(w, sub), np.maximum.reduceat(g, st))
+    assert rows.A.shape[0] == lp._A.shape[0]

@@ -612,17 +612,20 @@ class KSlackLP:
 
     def _lp_arrays(self, data: np.ndarray):
         """Column-wise sparse (10) over ``data``: returns (M csc, row_upper, col_lb, col_ub, cost)."""
+        data = np.asarray(data, dtype=np.int64)
         n = len(data)
         d = self.n_vars
-        A, b, local = self.submatrix(data)
-        R = A.shape[0]
-        # residual rows: [A | -E | 0 | 0]; link rows: [0 | I | -I | -1]
-        E = sp.csr_matrix((-np.ones(R), (np.arange(R), local)), shape=(R, n))
-        top = sp.hstack([A, E, sp.csr_matrix((R, n + 1))], format="csr")
-        I = sp.identity(n, format="csr")
-        link = sp.hstack([sp.csr_matrix((n, d)), I, -I, -np.ones((n, 1))], format="csr")
-        M = sp.vstack([top, link], format="csc")
-        row_ub = np.r_[b, np.zeros(n)]
+        rows = self.rows_of(data)
+        R = len(rows)
+        local = np.repeat(np.arange(n, dtype=np.int64), self._counts[data])
+        r_e, c_e, v_e = self._row_entries(rows)
+        # residual rows: [A | -E | 0 | 0]; link rows: [0 | I | -I | -1] (one COO assembly)
+        ln = np.arange(n, dtype=np.int64)
+        M = sp.csc_matrix((np.r_[v_e, -np.ones(R), np.ones(n), -np.ones(2 * n)],
+                           (np.r_[r_e, np.arange(R), R + ln, R + ln, R + ln],
+                            np.r_[c_e, d + local, d + ln, d + n + ln, np.full(n, d + 2 * n)])),
+                          shape=(R + n, d + 2 * n + 1))
+        row_ub = np.r_[self._b[rows], np.zeros(n)]
         col_lb = np.r_[self.lb, np.zeros(2 * n + 1)]
         col_ub = np.r_[self.ub, np.full(2 * n + 1, np.inf)]
         cost = np.r_[np.zeros(d + n), np.ones(n), float(self.k)]
