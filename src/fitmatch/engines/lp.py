@@ -387,6 +387,10 @@ class KSlackLP:
         import highspy
 
         h = self._new_highs()
+        if "presolve" not in self.solver_options:
+            # small block LPs: presolve costs more than it saves (Dino 2 1-slack, first 15 LPs:
+            # completions 3.8 s -> 3.1 s)
+            h.setOptionValue("presolve", "off")
         inf = highspy.kHighsInf
         Gc = sp.csc_matrix(G)
         Gc.sort_indices()
