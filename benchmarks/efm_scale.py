@@ -154,6 +154,17 @@ def main(argv=None):
 
     out = {"command": " ".join(sys.argv), "scale": [], "pairs": [], "knobs": []}
     path = Path(args.out)
+
+    def record(section, label, *sub_args):
+        """Run one case in its subprocess, append it to the JSON; None (printed) if it failed."""
+        r = sub(*sub_args)
+        out[section].append(r)
+        path.write_text(json.dumps(out, indent=1, default=float))
+        if "error" in r:
+            print(f"{label} failed: {r['error']}", flush=True)
+            return None
+        return r
+
     path.parent.mkdir(parents=True, exist_ok=True)
     if args.knobs:
         args.skip_scale = args.skip_pairs = True
@@ -163,11 +174,8 @@ def main(argv=None):
         runs = [(p, c, 0) for p in args.knob_pairs for c in args.knob_caps]
         runs += [(p, 8000, m) for p in args.knob_pairs for m in args.knob_candidates]
         for pair, cap, maxc in runs:
-            r = sub(pair, cap, 0.04, maxc)
-            out["knobs"].append(r)
-            path.write_text(json.dumps(out, indent=1, default=float))
-            if "error" in r:
-                print(f"{pair:12s} {cap:>6} {maxc:>4} failed: {r['error']}", flush=True)
+            r = record("knobs", f"{pair:12s} {cap:>6} {maxc:>4}", pair, cap, 0.04, maxc)
+            if r is None:
                 continue
             print(f"{pair:12s} {cap:>6} {maxc:>4} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_efm']:7.1f} "
                   f"{r.get('peak_rss_during_efm_mb') or 0:7.0f} {r['n_matches']:5d} {r['efm_error_mean']:8.2f} / {r['efm_error_max']:6.2f} "
@@ -179,11 +187,8 @@ def main(argv=None):
               f"{'err MAGSAC':>10}",
               flush=True)
         for cap in args.caps:
-            r = sub(args.scale_pair, cap, args.scale_contrast)
-            out["scale"].append(r)
-            path.write_text(json.dumps(out, indent=1, default=float))
-            if "error" in r:
-                print(f"{cap:>6} failed: {r['error']}", flush=True)
+            r = record("scale", f"{cap:>6}", args.scale_pair, cap, args.scale_contrast)
+            if r is None:
                 continue
             t = r["timings"]
             print(f"{cap or 'all':>6} {r['n_features'][0]:>6} {r['n_features'][1]:>6} {r['seconds_features']:7.1f} "
@@ -194,11 +199,8 @@ def main(argv=None):
     if not args.skip_pairs:
         print("CMP pairs, cap 8000 (contrast 0.04): transfer error on hand-checked points, px (mean / max)")
         for name in args.pairs:
-            r = sub(name, 8000, 0.04)
-            out["pairs"].append(r)
-            path.write_text(json.dumps(out, indent=1, default=float))
-            if "error" in r:
-                print(f"{name:12s} failed: {r['error']}", flush=True)
+            r = record("pairs", f"{name:12s}", name, 8000, 0.04)
+            if r is None:
                 continue
             print(f"{name:12s} |F| {r['n_features']} EFM {r['efm_error_mean']:.2f} / {r['efm_error_max']:.2f} "
                   f"({r['n_matches']} matches, {r['n_models']} models, {r['seconds_efm']:.1f}s)  MAGSAC "
