@@ -662,11 +662,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         for it in range(max_iterations):
             start_e = cur_e
             with timed("refits"):
-                models = []
-                for h, H in enumerate(cur.models):
-                    idx = np.flatnonzero((cur.label_left == h) & (cur.match_left >= 0))
-                    models.append(refine_homography_ste(H, P.xy1[idx], P.xy2[cur.match_left[idx]]))
-            new = _State(cur.match_left.copy(), cur.label_left.copy(), models)
+                new = _ste_refit_step(P, cur, max_nfev=200)
             cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
             with timed("candidates"):
                 per_model = P.candidates(cur.models)
