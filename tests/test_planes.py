@@ -195,6 +195,17 @@ def test_merton_nview_corners_on_a_plane_agree_with_its_h(merton):
     assert np.median(transfer_error(merton.homographies[0], c[:, :2], c[:, 2:])) > 5.0
 
 
+def test_merton_plane_lines_map_by_its_h(merton):
+    """VGG's 3-D line segments on a plane: their endpoints' projections agree with its H."""
+    for k, H in enumerate(merton.homographies[:2]):
+        seg = merton.lines[merton.plane_lines[k]]
+        assert len(seg) >= 10
+        ends = seg.reshape(-1, 3)
+        assert np.max(np.abs(plane_distance(merton.planes[k], ends))) <= 0.05
+        e = transfer_error(H, merton.project("a", ends), merton.project("b", ends))
+        assert np.max(e) < 1.0, (k, np.max(e))
+
+
 def test_merton_plane_h_cheirality(merton):
     for k, H in enumerate(merton.homographies):
         X = merton.points[merton.plane_points[k]]

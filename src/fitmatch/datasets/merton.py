@@ -8,7 +8,8 @@ group of points (single linkage in 3-D, radius ``link_factor`` x the median near
 distance of the plane's points: drops coplanar points of other structures, e.g. the tower behind
 the right facade), and returns for each plane the exact homography it induces between the two
 images (:func:`fitmatch.geometry.planes.plane_homography`) and its region in each image: the
-convex hull of the projections of its points, grown by ``margin`` px. These replace the paper's
+convex hull of the projections of its points and of the endpoints of VGG's 3-D line segments
+(``3D/l3d``) lying on it (both endpoints within ``plane_threshold``), grown by ``margin`` px. These replace the paper's
 manually segmented regions and RANSAC start of section 4.
 
 Planes are returned in the order found (most supporting points first). With the defaults the
@@ -26,7 +27,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from fitmatch.datasets import require
 from fitmatch.errors import InputError
-from fitmatch.geometry.planes import fit_plane_lsq, fit_planes, plane_homography
+from fitmatch.geometry.planes import fit_plane_lsq, fit_planes, plane_distance, plane_homography
 from fitmatch.validation import as_points, positive_float, positive_int
 
 __all__ = ["MertonPlanes", "merton_planes", "convex_region_mask", "merton_views"]
@@ -94,6 +95,11 @@ class MertonPlanes:
     plane_points : list of ndarray (k,) int
         Indices into ``points`` of each plane's points (RANSAC inliers of the plane, largest
         connected group).
+    lines : ndarray (L, 6)
+        VGG's 3-D line segments ``x0 y0 z0 x1 y1 z1`` (``3D/l3d``).
+    plane_lines : list of ndarray (j,) int
+        Indices into ``lines`` of the segments on each plane (both endpoints within
+        ``plane_threshold`` and within the linking radius of the plane's points).
     homographies : list of ndarray (3, 3)
         Plane-induced homography image A -> image B (OpenCV convention), signed so that
         ``(H @ [x, y, 1])[2] > 0`` for plane points in front of both cameras, ``|H[2, 2]| = 1``.
@@ -115,6 +121,8 @@ class MertonPlanes:
     points: np.ndarray
     planes: list
     plane_points: list
+    lines: np.ndarray
+    plane_lines: list
     homographies: list
     regions_a: list
     regions_b: list
@@ -140,26 +148,28 @@ class MertonPlanes:
 
 
 def merton_views():
-    """(P, points, corners, nview) of Merton College I: the 3 cameras, ``p3d``, the corners of
-    each view and the (717, 3) corner index table (-1 = not seen)."""
+    """(P, points, lines, corners, nview) of Merton College I: the 3 cameras, ``p3d``, ``l3d``,
+    the corners of each view and the (717, 3) corner index table (-1 = not seen)."""
     d = require("vgg_merton_college") / "merton_college_I"
     P = [np.loadtxt(d / "2D" / f"00{j}.P") for j in (1, 2, 3)]
     X = np.loadtxt(d / "3D" / "p3d")
+    L = np.loadtxt(d / "3D" / "l3d")
     corners = [np.loadtxt(d / "2D" / f"00{j}.corners") for j in (1, 2, 3)]
     idx = np.array([[-1 if tok == "*" else int(tok) for tok in line.split()]
                     for line in open(d / "2D" / "nview-corners") if line.strip()])
-    return P, X, corners, idx
+    return P, X, L, corners, idx
 
 
-def _largest_group(Y: np.ndarray, link_factor: float) -> np.ndarray:
+def _largest_group(Y: np.ndarray, link_factor: float):
+    """Indices of the largest single-linkage group of Y and the linking radius."""
     if len(Y) < 3:
-        return np.arange(len(Y))
+        return np.arange(len(Y)), np.inf
     tree = cKDTree(Y)
     nn = tree.query(Y, 2)[0][:, 1]
     r = link_factor * float(np.median(nn))
     graph = tree.sparse_distance_matrix(tree, r)
     _, lab = connected_components(graph, directed=False)
-    return np.flatnonzero(lab == np.argmax(np.bincount(lab)))
+    return np.flatnonzero(lab == np.argmax(np.bincount(lab))), r
 
 
 def _hull(xy: np.ndarray) -> np.ndarray:
@@ -210,28 +220,36 @@ def merton_planes(pair=(1, 2), n_planes: int = 2, plane_threshold: float = 0.05,
     margin = positive_float(margin, "margin", allow_zero=True)
     link_factor = positive_float(link_factor, "link_factor")
     d = require("vgg_merton_college") / "merton_college_I"
-    P, X, corners, idx = merton_views()
+    P, X, L, corners, idx = merton_views()
     a, b = pair[0] - 1, pair[1] - 1
     fits = fit_planes(X, n_planes, plane_threshold, seed=seed)
     if len(fits) < n_planes:
         raise InputError(f"only {len(fits)} planes found, n_planes={n_planes}")
-    planes, members, Hs, ra, rb = [], [], [], [], []
+    planes, members, on_lines, Hs, ra, rb = [], [], [], [], [], []
 
     def proj(Pm, Y):
         x = np.c_[Y, np.ones(len(Y))] @ Pm.T
         return x[:, :2] / x[:, 2:]
 
     for f in fits:
-        keep = f.inliers[_largest_group(X[f.inliers], link_factor)]
+        grp, radius = _largest_group(X[f.inliers], link_factor)
+        keep = f.inliers[grp]
         plane = fit_plane_lsq(X[keep])
+        ends = L.reshape(-1, 3)
+        near = cKDTree(X[keep]).query(ends)[0].reshape(-1, 2) <= radius
+        on = np.abs(plane_distance(plane, ends)).reshape(-1, 2) <= plane_threshold
+        seg = np.flatnonzero(np.all(on & near, axis=1))
+        pts = np.r_[X[keep], L[seg, :3], L[seg, 3:]]
         planes.append(plane)
         members.append(keep)
+        on_lines.append(seg)
         Hs.append(plane_homography(P[a], P[b], plane))
-        ra.append(_hull(proj(P[a], X[keep])))
-        rb.append(_hull(proj(P[b], X[keep])))
+        ra.append(_hull(proj(P[a], pts)))
+        rb.append(_hull(proj(P[b], pts)))
     both = np.flatnonzero((idx[:, a] >= 0) & (idx[:, b] >= 0))
     corr = np.c_[corners[a][idx[both, a]], corners[b][idx[both, b]]]
     return MertonPlanes(name=f"merton1_00{pair[0]}-00{pair[1]}", image_a=d / f"00{pair[0]}.jpg",
                         image_b=d / f"00{pair[1]}.jpg", P_a=P[a], P_b=P[b], points=X, planes=planes,
-                        plane_points=members, homographies=Hs, regions_a=ra, regions_b=rb, margin=margin,
+                        plane_points=members, lines=L, plane_lines=on_lines, homographies=Hs,
+                        regions_a=ra, regions_b=rb, margin=margin,
                         correspondences=corr, correspondence_points=both)
