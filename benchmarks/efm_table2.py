@@ -66,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--max-features", type=int, default=0, help="SIFT feature cap per image (0: all)")
     ap.add_argument("--label-cost", type=float, default=None,
                     help="EFM's beta as a multiple of T (beta = value * T); default: EFM's default rule")
+    ap.add_argument("--polish-proposals", type=int, default=None,
+                    help="EFM's polish_proposals (default: EFM's default); a search knob, not an energy term")
     ap.add_argument("--only-efm", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None, help="default benchmarks/results/efm_table2[_merton].json")
@@ -94,6 +96,7 @@ def main(argv=None):
         name = args.scene
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
            "max_features": args.max_features, "label_cost_per_T": args.label_cost,
+           "polish_proposals": args.polish_proposals,
            "region_features": [[int(a.sum()), int(b.sum())] for a, b in regions],
            "runs": args.runs, "thresholds": {}, "paper": PAPER}
     print(f"{name}: |F_l|={len(f1)} |F_r|={len(f2)}, {len(planes)} planes, region features "
@@ -107,7 +110,8 @@ def main(argv=None):
         print(f" T<={T:g}: P={len(gt.matches)} per plane {rec['P_per_model']} "
               f"(GT {rec['gt_seconds']:.1f}s)", flush=True)
         beta = None if args.label_cost is None else args.label_cost * T
-        methods = {"EFM (efm2)": lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta)}
+        kw = {} if args.polish_proposals is None else {"polish_proposals": args.polish_proposals}
+        methods = {"EFM (efm2)": lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta, **kw)}
         if not args.only_efm:
             methods["EF SBR=0.7"] = lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=0.7,
                                                   label_cost=beta)
