@@ -9,7 +9,9 @@ H1toNp, 41 restarts as in efm_table1), AdelaideRMF oldclassicswing (2 planes; TP
 two-region ground truth of efm_table2, models found), CMP Boston, boat, BruggeTower (feature cap
 8000; mean error of the main model on the hand-checked points, px).
 
-    PYTHONPATH=src python benchmarks/efm_beta.py [--seeds 3] [--rules n/50 n/100 25T]
+    PYTHONPATH=src python benchmarks/efm_beta.py [--seeds 3] [--rules n/50 n/100 25T] [--merton]
+
+(``--graf --cmp --no-adelaide --merton``: Merton College I only, the other Table-2 scene.)
 
 Writes benchmarks/results/efm_beta.json.
 """
@@ -63,6 +65,17 @@ def adelaide_case(scene="oldclassicswing"):
     return scene, f1, f2, gt, None
 
 
+def merton_case(pair=(1, 2)):
+    """Merton College I with its two facades (exact plane-induced starts, efm_table2 --scene merton)."""
+    from fitmatch.datasets.merton import merton_planes
+
+    m = merton_planes(tuple(pair), n_planes=2)
+    f1, f2 = detect(m.image_a), detect(m.image_b)
+    gt = ground_truth(f1, f2, m.homographies, threshold=2.0, regions=m.region_masks(f1.xy, f2.xy),
+                      n_restarts=5, seed=0)
+    return m.name, f1, f2, gt, None
+
+
 def cmp_case(name, cap=8000):
     from fitmatch.datasets.image_pairs import cmp_homogr
 
@@ -80,10 +93,13 @@ def main(argv=None):
     ap.add_argument("--graf", type=int, nargs="*", default=[2, 3, 4])
     ap.add_argument("--cmp", nargs="*", default=["Boston", "boat", "BruggeTower"])
     ap.add_argument("--cmp-seeds", type=int, default=1)
+    ap.add_argument("--no-adelaide", action="store_true", help="leave out oldclassicswing")
+    ap.add_argument("--merton", action="store_true", help="add Merton College I 001->002 (two facades)")
     ap.add_argument("--out", default="benchmarks/results/efm_beta.json")
     args = ap.parse_args(argv)
     out = {"command": " ".join(sys.argv), "rows": []}
-    cases = list(graf_cases(args.graf)) + [adelaide_case()] + [cmp_case(c) for c in args.cmp]
+    cases = list(graf_cases(args.graf)) + ([] if args.no_adelaide else [adelaide_case()]) + \
+        ([merton_case()] if args.merton else []) + [cmp_case(c) for c in args.cmp]
     for name, f1, f2, gt, pts in cases:
         for rule in args.rules:
             beta = beta_of(rule, 2.0, f1, f2)
