@@ -124,7 +124,7 @@ def test_complete_blocks_minimises_each_blocks_largest_row():
     w[prob.n_vars - 3 * (prob.n_cameras - 1):] = prob.vector_from(X, T)[prob.n_vars - 3 * (prob.n_cameras - 1):]
     blocks = np.arange(prob.n_points)
     data = np.arange(prob.n_data)
-    for be in ("highs", "clarabel"):
+    for be in ("minmax", "highs", "clarabel"):
         lp.ws_complete_backend = be
         lp.ws_complete_chunk = 7
         wc = lp.complete_blocks(w, blocks, data)
@@ -139,7 +139,7 @@ def test_complete_blocks_minimises_each_blocks_largest_row():
             assert ref.status == 0
             got = g[r].max()
             assert got <= max(ref.fun, 0.0) + 1e-6 * max(1.0, abs(ref.fun))
-            if be == "highs":         # z free: the deepest point
+            if be != "clarabel":      # z free: the deepest point
                 assert got == pytest.approx(ref.fun, rel=1e-6, abs=1e-6)
         # the other variables are untouched
         others = np.setdiff1d(np.arange(prob.n_vars), np.concatenate([prob.point_col[:, None] + np.arange(3)]).ravel())

@@ -252,7 +252,9 @@ class KSlackLP:
         self._last_alpha = None
         self.ws_drop_passes = 3
         self.ws_drop_tol = 1e-3
-        self.ws_complete_backend = "highs"
+        self.ws_complete_backend = "minmax"  # compiled per-block min-max LP (HiGHS fallback)
+        self.n_minmax = 0             # blocks completed by the compiled kernel
+        self.n_minmax_fallback = 0    # blocks it could not certify (solved by HiGHS instead)
         self.ws_complete_chunk = 50   # blocks per completion LP
         self.ws_final_central = True  # reported w: central completion where the guess does not fit
         self._wb = None               # blocks in W (bool, n_blocks)
@@ -295,7 +297,10 @@ class KSlackLP:
         loc = np.flatnonzero(vb >= 0)
         order = loc[np.argsort(vb[loc], kind="stable")]
         self._bvar = order                                   # variables grouped by block
-        self._bvar_start = np.r_[0, np.cumsum(np.bincount(vb[loc], minlength=B))].astype(np.int64)
+        bcnt = np.bincount(vb[loc], minlength=B)
+        self._bvar_start = np.r_[0, np.cumsum(bcnt)].astype(np.int64)
+        self._var_pos = np.full(self.n_vars, -1, dtype=np.int64)  # position within its block
+        self._var_pos[order] = np.arange(len(order)) - np.repeat(self._bvar_start[:-1], bcnt)
         self._wb = None
         self._w_full = None
 
@@ -320,6 +325,10 @@ class KSlackLP:
         ``w`` fixed. The blocks decouple, so this is one block-diagonal LP
         ``min sum_p z_p  s.t.  A_r w - z_block(r) <= b_r, z >= 0`` (backend
         ``ws_complete_backend``: "clarabel" or "highs"). Returns a copy of ``w`` with them set.
+        Backend "minmax" (default): every block's ``min_x max_r`` LP by the compiled
+        active-set kernel :func:`fitmatch.engines.small_lp.minmax_lp` (z free, a certified
+        optimum, as "highs"); blocks it cannot certify (or with bounded variables) go to "highs"
+        (counted in ``n_minmax_fallback``).
         """
         w = np.array(w, dtype=np.float64)
         blocks = np.unique(np.asarray(blocks, dtype=np.int64))
@@ -327,6 +336,16 @@ class KSlackLP:
         data = data[np.isin(self._db[data], blocks)]
         if len(data) == 0:
             return w
+        if self.ws_complete_backend == "minmax":
+            w, blocks = self._complete_minmax(w, blocks, data)
+            if len(blocks) == 0:
+                return w
+            data = data[np.isin(self._db[data], blocks)]
+            be, self.ws_complete_backend = self.ws_complete_backend, "highs"
+            try:
+                return self.complete_blocks(w, blocks, data)
+            finally:
+                self.ws_complete_backend = be
         ch = self.ws_complete_chunk
         if ch and len(blocks) > ch:
             # the blocks decouple: small LPs are much faster than one big one (the solvers'
@@ -340,6 +359,48 @@ class KSlackLP:
                 w = self._complete_once(w, blocks[i:i + ch], data[lo:hi])
             return w
         return self._complete_once(w, blocks, data)
+
+    def _complete_minmax(self, w, blocks, data):
+        """The compiled per-block min-max completion; returns (w, blocks left uncertified)."""
+        from fitmatch.engines.small_lp import MAX_VARS, OPTIMAL, EMPTY, minmax_lp
+
+        nbv = self._bvar_start[blocks + 1] - self._bvar_start[blocks]
+        bv = self._block_vars(blocks)
+        free = np.ones(len(blocks), dtype=bool)
+        fin = ~(np.isneginf(self.lb[bv]) & np.isposinf(self.ub[bv]))
+        if np.any(fin):
+            free[np.repeat(np.arange(len(blocks)), nbv)[fin]] = False
+        ok_b = free & (nbv <= MAX_VARS) & (nbv > 0)
+        if not np.any(ok_b):
+            return w, blocks
+        kb = blocks[ok_b]
+        db = self._db[data]
+        data = data[np.isin(db, kb)]
+        data = data[np.argsort(self._db[data], kind="stable")]
+        rows = self.rows_of(data)
+        R = len(rows)
+        n = int(nbv[ok_b].max())
+        r_e, c_e, v_e = self._row_entries(rows)
+        loc = self._vb[c_e] >= 0
+        rhs = self._b[rows] - np.bincount(r_e[~loc], v_e[~loc] * w[c_e[~loc]], minlength=R)
+        G = np.zeros((R, n))
+        np.add.at(G, (r_e[loc], self._var_pos[c_e[loc]]), v_e[loc])
+        rb = self._db[self._owner[rows]]
+        ptr = np.r_[np.searchsorted(rb, kb, side="left"), R].astype(np.int64)
+        # variable index of each (block, position); padding (-1) for smaller blocks
+        vi = np.full((len(kb), n), -1, dtype=np.int64)
+        cnt = nbv[ok_b]
+        vi[np.repeat(np.arange(len(kb)), cnt), np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt)] = \
+            self._block_vars(kb)
+        x0 = np.where(vi >= 0, w[np.maximum(vi, 0)], 0.0)
+        x, _, status, _ = minmax_lp(G, rhs, ptr, x0)
+        good = (status == OPTIMAL) | (status == EMPTY)
+        sel = good[:, None] & (vi >= 0)
+        w[vi[sel]] = x[sel]
+        self.n_minmax += int(good.sum())
+        left = np.r_[blocks[~ok_b], kb[~good]]
+        self.n_minmax_fallback += len(left)
+        return w, np.sort(left)
 
     def _row_entries(self, rows: np.ndarray):
         """(local row position, column, value) of every stored entry of the grouped rows
