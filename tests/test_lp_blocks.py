@@ -224,3 +224,24 @@ def test_lp_arrays_row_max_and_completion_match_scipy_slicing():
         st = np.r_[0, np.cumsum(lp._counts[sub])[:-1]]
         assert np.allclose(lp.row_max(w, sub), np.maximum.reduceat(g, st))
     assert rows.A.shape[0] == lp._A.shape[0]
+
+
+@pytest.mark.parametrize("seed,k", [(0, 1), (2, 0.1)])
+def test_deferred_central_completion_reported_w(seed, k):
+    """ws_defer_central postpones the central completion of blocks far below alpha to
+    reported_w: same LP, same O, and reported_w(w) is the non-deferred w."""
+    _, _, prob = _sfm(seed, P=80)
+    kk = resolve_k(k, prob.n_data)
+    sols = {}
+    for defer in (False, True):
+        lp = _engine(prob, kk, ws_init_fraction=0.1, ws_min_blocks=8, ws_add_blocks=8, ws_defer_central=defer)
+        sols[defer] = (lp.solve(), lp)
+    (sa, lpa), (sb, lpb) = sols[False], sols[True]
+    assert lpb.n_deferred_central > 0 and lpa.n_deferred_central == 0
+    assert sa.objective == sb.objective
+    oa = sa.data[potential_outlier_set(sa.slack, kk, 1e-7, 1e-6)]
+    ob = sb.data[potential_outlier_set(sb.slack, kk, 1e-7, 1e-6)]
+    np.testing.assert_array_equal(oa, ob)
+    assert not np.array_equal(sa.w, sb.w)                       # something was deferred
+    np.testing.assert_allclose(lpb.reported_w(sb.w), sa.w, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(lpa.reported_w(sa.w), sa.w)   # nothing pending: unchanged

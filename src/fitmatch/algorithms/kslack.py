@@ -299,7 +299,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         if early_stop and float(lp.row_max(sol.w, np.flatnonzero(alive)).max()) <= tol:
             certified = True  # the next LP's optimum is 0 and sol.w attains it
             break
-    model = problem.model_from_vector(sol.w)
+    w_final = lp.reported_w(sol.w)      # the block working set's central completion (else sol.w)
+    model = problem.model_from_vector(w_final)
     res = np.asarray(problem.residuals(model), dtype=np.float64)
     worst = float(res[alive].max()) if alive.any() else 0.0
     limit = problem.eps * (1.0 + verify_rtol)
@@ -312,6 +313,6 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         import warnings
 
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
-    return KSlackResult(inliers=alive, model=model, w=sol.w.copy(), rounds=rounds, n_lps=len(rounds), k=kk,
+    return KSlackResult(inliers=alive, model=model, w=w_final, rounds=rounds, n_lps=len(rounds), k=kk,
                         max_inlier_residual=worst, seconds=time.perf_counter() - t_start,
                         certified=certified)

@@ -249,6 +249,7 @@ class KSlackLP:
         self.ws_drop = "auto"
         self.ws_drop_min_k = 0.01
         self.ws_round_keep = 0.5      # without dropping: per-round trim (None: keep all of W)
+        self.ws_round_min_frac = None  # ... keeping at least this fraction of the previous W
         self._last_alpha = None
         self.ws_drop_passes = 3
         self.ws_drop_tol = 1e-3
@@ -257,6 +258,14 @@ class KSlackLP:
         self.n_minmax_fallback = 0    # blocks it could not certify (solved by HiGHS instead)
         self.ws_complete_chunk = 50   # blocks per completion LP
         self.ws_final_central = True  # reported w: central completion where the guess does not fit
+        # ... only in reported_w (the model kept), not every round, except for blocks whose largest
+        # row is within ws_defer_rtol of alpha. Off by default: not exact on Dino 2 1-slack (the
+        # deferred blocks' values rank the near-violators added to W, so W and then a tie in
+        # round 18's O differ; docs/sfm.md)
+        self.ws_defer_central = False
+        self.ws_defer_rtol = 1e-3
+        self._pending_central = None
+        self.n_deferred_central = 0   # blocks whose central completion was deferred (summed)
         self._wb = None               # blocks in W (bool, n_blocks)
         self._w_full = None           # last completed solution (every alive block has values)
         self.block_guess = None       # optional callable(w, blocks, alive) -> w (problem's guess)
@@ -482,6 +491,7 @@ class KSlackLP:
         ``beta_j = 0`` extend the solution at the same objective: optimal for all data.
         Otherwise the violating blocks (plus the most nearly violating) join W; repeat.
         """
+        self._pending_central = None
         db = self._db[data]
         B = self.n_blocks
         blk_alive = np.zeros(B, dtype=bool)
@@ -511,7 +521,12 @@ class KSlackLP:
                 g = self.row_max(w_prev, data)
                 gb = self._block_max(g, data)
                 a0 = max(self._last_alpha, 0.0)
+                prev = np.flatnonzero(wb)
                 wb &= gb >= a0 * (1.0 - self.ws_round_keep) - self.ws_drop_tol * max(1.0, a0)
+                nmin = int(np.ceil(self.ws_round_min_frac * len(prev))) if self.ws_round_min_frac else 0
+                if wb.sum() < nmin:
+                    # keep at least this fraction of the previous W: its blocks most active there
+                    wb[prev[np.argsort(-gb[prev], kind="stable")[:nmin]]] = True
             if wb.sum() < nb:
                 if gb is None:
                     g = self.row_max(w_prev, data)
@@ -605,25 +620,60 @@ class KSlackLP:
                 v = self._block_vars(out[ok])
                 w[v] = wg[v]
             if self.ws_final_central and not np.all(ok):
-                # where it does not, a central completion (interior point, z >= 0) instead of the
-                # vertex of the min-max LP (which trades reprojection error for depth)
-                be, self.ws_complete_backend = self.ws_complete_backend, "clarabel"
-                try:
-                    wc = self.complete_blocks(w, out[~ok], rest)
-                finally:
-                    self.ws_complete_backend = be
-                thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
-                new = self._block_max(self.row_max(wc, rest), rest)
-                good = out[~ok][new[out[~ok]] <= np.minimum(np.maximum(cur[out[~ok]], 0.0) + self.ws_tol, thr)]
-                if len(good):
-                    v = self._block_vars(good)
-                    w[v] = wc[v]
+                pend = out[~ok]
+                if self.ws_defer_central:
+                    # now only the blocks whose largest row is near alpha (their data may join O
+                    # through ties, which the central point changes); the others cannot: their
+                    # slacks stay below alpha (1 - ws_defer_rtol) + ws_tol either way
+                    near = cur[pend] >= max(alpha, 0.0) * (1.0 - self.ws_defer_rtol) - self.ws_tol
+                    if np.any(near):
+                        w = self._central_completion(w, pend[near], rest, alpha, cur)
+                    if not np.all(near):
+                        self._pending_central = (w.copy(), pend[~near], rest, float(alpha), cur)
+                        self.n_deferred_central += int((~near).sum())
+                else:
+                    w = self._central_completion(w, pend, rest, alpha, cur)
         self._wb = wb
         self._last_alpha = float(alpha)
         self._w_full = w.copy()
         self._last_w = w.copy()
         n_active = int(len(act))
         return w, alpha, obj, seconds, update, iters, bool(warm), n_inner, n_active, int(n_start)
+
+    def _central_completion(self, w, blocks, rest, alpha, cur):
+        """Where the guess does not fit: a central completion (interior point, z >= 0) instead
+        of the vertex of the min-max LP (which, on SfM, trades reprojection error for depth),
+        kept per block only where it raises no block's largest row above max(0, current) (+ws_tol)."""
+        w = np.array(w, dtype=np.float64)
+        be, self.ws_complete_backend = self.ws_complete_backend, "clarabel"
+        try:
+            wc = self.complete_blocks(w, blocks, rest)
+        finally:
+            self.ws_complete_backend = be
+        thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
+        new = self._block_max(self.row_max(wc, rest), rest)
+        good = blocks[new[blocks] <= np.minimum(np.maximum(cur[blocks], 0.0) + self.ws_tol, thr)]
+        if len(good):
+            v = self._block_vars(good)
+            w[v] = wc[v]
+        return w
+
+    def reported_w(self, w: np.ndarray) -> np.ndarray:
+        """The solution to report for the last :meth:`solve` (whose ``w`` is passed back).
+
+        With the block working set and ``ws_defer_central=True`` (default False), the central
+        completion of the blocks outside W where the problem's guess does not fit and whose
+        largest row is below ``alpha (1 - ws_defer_rtol)`` is only computed here, for the model
+        a caller keeps, not in every round (their slacks cannot reach a tie with alpha either
+        way). It is not the default because later rounds differ: those blocks' values rank the
+        near-violators that join W, and a different W moves a tie of O (Dino 2 1-slack: round
+        18, docs/sfm.md). Otherwise ``w`` is returned unchanged.
+        """
+        pend = self._pending_central
+        if pend is None or not np.array_equal(pend[0], w):
+            return np.array(w, dtype=np.float64)
+        self._pending_central = None
+        return self._central_completion(w, *pend[1:])
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
