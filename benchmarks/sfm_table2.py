@@ -27,6 +27,7 @@ import highspy  # noqa: F401
 import numpy as np
 
 from fitmatch.algorithms.sfm import kslack_sfm
+from fitmatch.engines.small_lp import minmax_lp
 from fitmatch.datasets import sfm as ds
 from fitmatch.problems.sfm import KnownRotationSfM
 
@@ -39,6 +40,9 @@ SETS = {  # name -> (loader, perturb?)
     "lund": ("lund_door", False), "lund2": ("lund_door", True), "alcatraz": ("alcatraz", False),
 }
 METHOD_K = {"l1": "all", "1slack": 1, "kslack": 0.1}
+# the block completions' numba kernel, compiled (first run: ~8 s) or loaded from numba's disk
+# cache (~0.8 s) before any timing, as clarabel / highspy are imported above
+minmax_lp(np.ones((1, 3)), np.zeros(1), np.array([0, 1]))
 
 
 class Budget(Exception):

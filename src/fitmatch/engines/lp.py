@@ -312,6 +312,7 @@ class KSlackLP:
         self._var_pos[order] = np.arange(len(order)) - np.repeat(self._bvar_start[:-1], bcnt)
         self._wb = None
         self._w_full = None
+        self._blk_free = None
 
     def _block_vars(self, blocks: np.ndarray) -> np.ndarray:
         blocks = np.asarray(blocks, dtype=np.int64)
@@ -342,7 +343,10 @@ class KSlackLP:
         w = np.array(w, dtype=np.float64)
         blocks = np.unique(np.asarray(blocks, dtype=np.int64))
         data = np.asarray(data, dtype=np.int64)
-        data = data[np.isin(self._db[data], blocks)]
+        db = self._db[data]
+        mask = np.zeros(self.n_blocks, dtype=bool)
+        mask[blocks[blocks >= 0]] = True
+        data = data[(db >= 0) & mask[np.maximum(db, 0)]]
         if len(data) == 0:
             return w
         if self.ws_complete_backend == "minmax":
@@ -374,17 +378,18 @@ class KSlackLP:
         from fitmatch.engines.small_lp import MAX_VARS, OPTIMAL, EMPTY, minmax_lp
 
         nbv = self._bvar_start[blocks + 1] - self._bvar_start[blocks]
-        bv = self._block_vars(blocks)
-        free = np.ones(len(blocks), dtype=bool)
-        fin = ~(np.isneginf(self.lb[bv]) & np.isposinf(self.ub[bv]))
-        if np.any(fin):
-            free[np.repeat(np.arange(len(blocks)), nbv)[fin]] = False
-        ok_b = free & (nbv <= MAX_VARS) & (nbv > 0)
+        if self._blk_free is None:
+            # blocks whose variables are all free (the kernel has no bounds)
+            fin = ~(np.isneginf(self.lb[self._bvar]) & np.isposinf(self.ub[self._bvar]))
+            self._blk_free = np.ones(self.n_blocks, dtype=bool)
+            self._blk_free[self._vb[self._bvar[fin]]] = False
+        ok_b = self._blk_free[blocks] & (nbv <= MAX_VARS) & (nbv > 0)
         if not np.any(ok_b):
             return w, blocks
         kb = blocks[ok_b]
-        db = self._db[data]
-        data = data[np.isin(db, kb)]
+        mask = np.zeros(self.n_blocks, dtype=bool)
+        mask[kb] = True
+        data = data[mask[self._db[data]]]
         data = data[np.argsort(self._db[data], kind="stable")]
         rows = self.rows_of(data)
         R = len(rows)
@@ -393,14 +398,17 @@ class KSlackLP:
         loc = self._vb[c_e] >= 0
         rhs = self._b[rows] - np.bincount(r_e[~loc], v_e[~loc] * w[c_e[~loc]], minlength=R)
         G = np.zeros((R, n))
-        np.add.at(G, (r_e[loc], self._var_pos[c_e[loc]]), v_e[loc])
+        G[r_e[loc], self._var_pos[c_e[loc]]] = v_e[loc]     # (row, column) pairs are unique (CSR)
         rb = self._db[self._owner[rows]]
         ptr = np.r_[np.searchsorted(rb, kb, side="left"), R].astype(np.int64)
         # variable index of each (block, position); padding (-1) for smaller blocks
-        vi = np.full((len(kb), n), -1, dtype=np.int64)
         cnt = nbv[ok_b]
-        vi[np.repeat(np.arange(len(kb)), cnt), np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt)] = \
-            self._block_vars(kb)
+        if np.all(cnt == n):
+            vi = self._bvar[self._bvar_start[kb][:, None] + np.arange(n)]
+        else:
+            vi = np.full((len(kb), n), -1, dtype=np.int64)
+            vi[np.repeat(np.arange(len(kb)), cnt), np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt)] = \
+                self._block_vars(kb)
         x0 = np.where(vi >= 0, w[np.maximum(vi, 0)], 0.0)
         x, _, status, _ = minmax_lp(G, rhs, ptr, x0)
         good = (status == OPTIMAL) | (status == EMPTY)

@@ -217,6 +217,7 @@ class KnownRotationSfM(LinearResidualProblem):
         self.n_vars = n_pt_vars + 3 * len(others)
         self.n_data = int(self.obs.shape[0])
         self._rows = None
+        self._guess_G = self._guess_GG = None     # local_guess's per-observation constants
 
     # ----------------------------------------------------------------- rows
     def rows(self) -> ResidualRows:
@@ -349,7 +350,9 @@ class KnownRotationSfM(LinearResidualProblem):
         """
         w = np.array(w, dtype=np.float64)
         pts = np.asarray(blocks, dtype=np.int64)
-        sel = np.isin(self.point, pts)
+        pmask = np.zeros(self.n_points, dtype=bool)
+        pmask[pts] = True
+        sel = pmask[self.point]
         if alive is not None:
             sel &= np.asarray(alive, bool)
         o = np.flatnonzero(sel)
@@ -358,22 +361,29 @@ class KnownRotationSfM(LinearResidualProblem):
         T = np.zeros((self.n_cameras, 3))
         others = np.nonzero(self.cam_col >= 0)[0]
         T[others] = w[(self.cam_col[others][:, None] + np.arange(3))]
+        if self._guess_G is None:
+            # per observation, independent of w: the numerators' X-coefficients G (M, 2, 3)
+            # and G^T G (M, 9)
+            Kc, Rc = self.K[self.camera], self.R[self.camera]
+            Q = np.einsum("mij,mjk->mik", Kc, Rc)
+            x, y = self.obs[:, 2], self.obs[:, 3]
+            G = np.stack([Q[:, 0] - x[:, None] * Rc[:, 2], Q[:, 1] - y[:, None] * Rc[:, 2]], axis=1)
+            self._guess_G = G
+            self._guess_GG = np.einsum("mri,mrj->mij", G, G).reshape(len(G), 9)
         c = self.camera[o]
-        Kc, Rc = self.K[c], self.R[c]
-        Q = np.einsum("mij,mjk->mik", Kc, Rc)
+        Kc = self.K[c]
         x, y = self.obs[o, 2], self.obs[o, 3]
-        G = np.stack([Q[:, 0] - x[:, None] * Rc[:, 2], Q[:, 1] - y[:, None] * Rc[:, 2]], axis=1)  # (m, 2, 3)
+        G = self._guess_G[o]                                                                     # (m, 2, 3)
         kt = np.einsum("mij,mj->mi", Kc, T[c])
         rhs = -np.stack([kt[:, 0] - x * T[c, 2], kt[:, 1] - y * T[c, 2]], axis=1)               # (m, 2)
-        pos = np.searchsorted(np.unique(self.point[o]), self.point[o])
-        n = int(pos.max()) + 1
-        GG = np.einsum("mri,mrj->mij", G, G).reshape(len(o), 9)
+        up, pos = np.unique(self.point[o], return_inverse=True)
+        n = len(up)
+        GG = self._guess_GG[o]
         Gr = np.einsum("mri,mr->mi", G, rhs)
         N = np.stack([np.bincount(pos, GG[:, j], minlength=n) for j in range(9)], axis=1).reshape(n, 3, 3)
         v = np.stack([np.bincount(pos, Gr[:, j], minlength=n) for j in range(3)], axis=1)
         N += 1e-12 * np.trace(N, axis1=1, axis2=2)[:, None, None] * np.eye(3)
         X = np.linalg.solve(N, v[:, :, None])[:, :, 0]
-        up = np.unique(self.point[o])
         ok = self.point_col[up] >= 0
         w[(self.point_col[up[ok]][:, None] + np.arange(3)).ravel()] = X[ok].ravel()
         return w
