@@ -164,7 +164,9 @@ class KSlackLP:
         ``working_set=True`` the working set is then a set of blocks: (10) is solved on W,
         the variables of the blocks outside W are completed with the others fixed (previous
         values, ``block_guess`` (attribute, optional callable ``(w, blocks, alive) -> w``),
-        else the per-block min-max LP :meth:`complete_blocks`), and W grows by the blocks
+        else the per-block min-max LP :meth:`complete_blocks`: the compiled kernel
+        :func:`fitmatch.engines.small_lp.minmax_lp`, HiGHS for blocks it cannot certify,
+        ``n_minmax`` / ``n_minmax_fallback`` count them), and W grows by the blocks
         that then exceed alpha until none does (exact). Attributes ``ws_init_fraction``
         (0.05: first W, seeded random blocks), ``ws_add_k`` / ``ws_add_blocks`` (a pass adds
         at most max(64, 0.3 K) violating blocks, the worst, and a quarter as many near ones),
