@@ -245,3 +245,51 @@ def test_deferred_central_completion_reported_w(seed, k):
     assert not np.array_equal(sa.w, sb.w)                       # something was deferred
     np.testing.assert_allclose(lpb.reported_w(sb.w), sa.w, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(lpa.reported_w(sa.w), sa.w)   # nothing pending: unchanged
+
+
+def test_minmax_completion_fallbacks_generic_blocks():
+    """Generic blocks (no SfM): the compiled completion equals a scipy per-block min-max LP where
+    it certifies; unbounded blocks and blocks with bounded variables go to HiGHS (counted)."""
+    rng = np.random.default_rng(3)
+    nb, nvb, ng = 12, 3, 2                       # 12 blocks of 3 variables, 2 global variables
+    d = nb * nvb + ng
+    vb = np.r_[np.repeat(np.arange(nb), nvb), [-1] * ng]
+    rows, owner, dblock = [], [], []
+    for b in range(nb):
+        for _ in range(1 if b in (0, 1) else 3):   # blocks 0, 1: one datum with one row -> unbounded
+            i = len(dblock)
+            dblock.append(b)
+            for _ in range(1 if b in (0, 1) else int(rng.integers(1, 3))):
+                a = np.zeros(d)
+                a[b * nvb:(b + 1) * nvb] = rng.normal(size=nvb)
+                a[nb * nvb:] = rng.normal(size=ng)
+                pair = [a] if b in (0, 1) else [a, -a + 0.1 * rng.normal(size=d) * (a != 0)]
+                for row in pair:                    # +- pairs (like |.| rows): bounded below
+                    rows.append(row)
+                    owner.append(i)
+    A = sp.csr_matrix(np.array(rows))
+    bvec = rng.normal(size=len(rows))
+    lb = np.full(d, -np.inf)
+    lb[2 * nvb] = -0.5                          # block 2 has a bounded variable
+    lp = KSlackLP(A, bvec, np.array(owner), len(dblock), k=1, lb=lb, backend="clarabel", working_set=True,
+                  blocks=(vb, np.array(dblock)))
+    w = rng.normal(size=d)
+    wc = lp.complete_blocks(w, np.arange(nb), np.arange(len(dblock)))
+    assert lp.n_minmax_fallback == 3 and lp.n_minmax == nb - 3
+    g = A @ wc - bvec
+    owner = np.array(owner)
+    for b in range(nb):
+        r = np.isin(owner, np.flatnonzero(np.array(dblock) == b))
+        cols = np.arange(b * nvb, (b + 1) * nvb)
+        Ab = A[r][:, cols].toarray()
+        rhs = bvec[r] - A[r][:, nb * nvb:] @ w[nb * nvb:]
+        bounds = [(lb[c] if np.isfinite(lb[c]) else None, None) for c in cols] + [(None, None)]
+        ref = linprog(np.r_[np.zeros(nvb), 1.0], A_ub=np.c_[Ab, -np.ones(len(Ab))], b_ub=rhs, bounds=bounds,
+                      method="highs")
+        if b in (0, 1):
+            assert ref.status == 3                 # unbounded below: HiGHS retried with z >= 0
+            assert g[r].max() <= 1e-7
+        else:
+            assert ref.status == 0
+            assert g[r].max() == pytest.approx(ref.fun, rel=1e-9, abs=1e-9)
+    np.testing.assert_array_equal(wc[nb * nvb:], w[nb * nvb:])
