@@ -1,7 +1,8 @@
 """Table 1 of Isack & Boykov: Oxford Graffiti img1 -> img2..img6, EFM vs EF (SBR 0.6/0.7/0.8) vs
 OpenCV USAC_MAGSAC on the SBR matches, against the section-4 ground truth started from H1toNp.
 
-    PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick] [--only-efm]
+    PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick]
+        [--only-efm | --skip-efm] [--restarts N] [--polish N]
 
 Prints the table and writes benchmarks/results/efm_table1.json.
 """
@@ -70,13 +71,16 @@ def main(argv=None):
     ap.add_argument("--max-features", type=int, default=0)
     ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
     ap.add_argument("--only-efm", action="store_true", help="run the EFM row only (baselines skipped)")
+    ap.add_argument("--skip-efm", action="store_true", help="run the baseline rows only (EF, MAGSAC)")
+    ap.add_argument("--restarts", type=int, default=None, help="efm(restarts=N); default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
     if args.quick:
         args.runs, args.pairs = 3, [2, 4]
     T = args.threshold
-    out = {"command": " ".join(sys.argv), "threshold": T, "runs": args.runs, "variant": args.variant, "pairs": {}}
+    out = {"command": " ".join(sys.argv), "threshold": T, "runs": args.runs, "variant": args.variant,
+           "restarts": args.restarts, "pairs": {}}
     for n in args.pairs:
         pair = oxford_graf(n)
         t = time.perf_counter()
@@ -102,9 +106,10 @@ def main(argv=None):
             continue
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
-        methods = {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant,
-                                                                **({} if args.polish is None else
-                                                                   {"polish_proposals": args.polish}))}
+        efm_kw = {**({} if args.polish is None else {"polish_proposals": args.polish}),
+                  **({} if args.restarts is None else {"restarts": args.restarts})}
+        methods = {} if args.skip_efm else \
+            {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant, **efm_kw)}
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"EF SBR={r}"] = (lambda r: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=r))(r)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):

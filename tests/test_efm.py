@@ -217,3 +217,56 @@ def test_ste_refit_steps_keep_the_energy_exact_and_monotone():
     d = pair_costs(res.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, res.matches[:, 0], res.matches[:, 1])
     e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(res.matches)) + 40.0 * len(res.models)
     assert len(res.models) == 1 and abs(e1 - res.energy) < 1e-6
+
+
+def _two_plane_pair():
+    Ha = np.array([[1.0, 0.0, 10.0], [0.0, 1.0, 5.0], [0.0, 0.0, 1.0]])
+    Hb = np.array([[0.9, 0.1, 300.0], [0.0, 1.1, -20.0], [0.0, 0.0, 1.0]])
+    fa, fb, _, _ = synthetic_pair(n=150, seed=5, H=Ha, size=300, n_outliers_left=10, n_outliers_right=10)
+    fc, fd, _, _ = synthetic_pair(n=150, seed=6, H=Hb, size=300, n_outliers_left=10, n_outliers_right=10)
+    from fitmatch.geometry.homography import apply_homography
+
+    sh = np.array([[1, 0, 400.0], [0, 1, 0], [0, 0, 1]])
+    f1 = Features(np.vstack([fa.xy, apply_homography(sh, fc.xy)]), np.vstack([fa.descriptors, fc.descriptors]))
+    f2 = Features(np.vstack([fb.xy, fd.xy]), np.vstack([fb.descriptors, fd.descriptors]))
+    return f1, f2
+
+
+def _e1_of_result(res, f1, f2, T, beta):
+    """E1 recomputed from the returned models / matches / labels only (independent bookkeeping)."""
+    from fitmatch.algorithms.efm_candidates import pair_costs
+
+    d = np.concatenate([pair_costs(H, f1.xy, f2.xy, f1.descriptors.astype(float), f2.descriptors.astype(float),
+                                   res.matches[res.labels == h, 0], res.matches[res.labels == h, 1])
+                        for h, H in enumerate(res.models)]) if len(res.models) else np.zeros(0)
+    return float(d.sum() + T * (max(len(f1), len(f2)) - len(res.matches)) + beta * len(res.models))
+
+
+def test_restarts_keep_the_lowest_energy_run():
+    # few proposals, no polish: the restarts end in different local minima (seed 7: the third is lowest)
+    f1, f2 = _two_plane_pair()
+    kw = dict(threshold=2.0, label_cost=40.0, variant="efm1", n_proposals=10, polish_proposals=0)
+    res = efm(f1, f2, seed=7, restarts=3, **kw)
+    e = res.restart_energies
+    assert len(e) == 3 and len(set(np.round(e, 9))) > 1          # the restarts differ
+    assert res.energy == min(e) and res.energy_trace[-1]["restart"] == int(np.argmin(e))
+    assert res.energy == pytest.approx(_e1_of_result(res, f1, f2, 2.0, 40.0), rel=1e-9)
+    assert _monotone(res.energy_trace) and {s["restart"] for s in res.energy_trace} == {int(np.argmin(e))}
+    # restart 0 is the single run of the same seed
+    one = efm(f1, f2, seed=7, **kw)
+    assert one.restart_energies == [one.energy] and one.energy == e[0]
+    assert one.energy > res.energy
+    # same seed -> same result; another seed -> other restarts
+    again = efm(f1, f2, seed=7, restarts=3, **kw)
+    assert again.restart_energies == e and np.array_equal(again.matches, res.matches)
+    assert all(np.array_equal(a, b) for a, b in zip(again.models, res.models))
+    assert efm(f1, f2, seed=8, restarts=3, **kw).restart_energies != e
+
+
+def test_restarts_efm2_and_bad_value(easy):
+    f1, f2, _, _ = easy
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm2", n_proposals=30, restarts=2)
+    assert len(res.restart_energies) == 2 and res.energy == min(res.restart_energies)
+    assert _monotone(res.energy_trace)
+    with pytest.raises(InputError, match="restarts"):
+        efm(f1, f2, restarts=0)

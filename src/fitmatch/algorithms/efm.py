@@ -82,14 +82,17 @@ class EFMResult:
         Final energy (E2 for ``efm2`` / ``ef``, E1 otherwise).
     energy_trace : list of dict
         After every step: ``step`` (name), ``energy``, ``data``, ``smooth``, ``label``,
-        ``n_matches``, ``n_models``, ``accepted``, ``seconds`` (since the start).
+        ``n_matches``, ``n_models``, ``accepted``, ``seconds`` (since the start of the call),
+        ``restart`` (the run it belongs to; only the kept run's trace is returned).
     variant : str
     initial_matches : ndarray (m, 2) int64
         The SBR matching the run started from (empty for ``noinit``).
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
         refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
-        ``proposals`` (``noinit``).
+        ``proposals`` (``noinit``), summed over all restarts.
+    restart_energies : list of float
+        Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
     """
 
     models: list
@@ -100,6 +103,7 @@ class EFMResult:
     variant: str
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
+    restart_energies: list = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------------------------
@@ -445,7 +449,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
-        ste_refit: bool = False, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        ste_refit: bool = False, restarts: int = 1, pearl_kwargs: dict | None = None,
+        progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
     Parameters
@@ -508,6 +513,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         errors). Accepted only if the energy does not increase, like every step. Off by default:
         measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
         run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
+    restarts : int, default 1
+        Independent runs of the whole method from the same initial SBR matching (computed once),
+        each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
+        ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
+        energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
+        its own energy trace. The time grows about linearly with ``restarts``. All final energies
+        are in ``restart_energies``. Measured effect on Graffiti in docs/efm.md.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -544,6 +556,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_radius = positive_float(polish_radius, "polish_radius")
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
+    restarts = positive_int(restarts, "restarts")
     seed = int(seed)
 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)
@@ -558,31 +571,122 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         finally:
             timings[key] += time.perf_counter() - start
 
-    trace: list[dict] = []
+    def run(restart):
+        trace: list[dict] = []
+
+        def record(step, s, smooth, accepted=True):
+            e = P.energy(s, smooth)
+            e.update(step=step, accepted=accepted, n_models=len(s.models), restart=restart,
+                     n_matches=int(np.count_nonzero((s.label_left >= 0) & (s.match_left >= 0) & (P.rho(s) < T))),
+                     seconds=time.perf_counter() - t0)
+            trace.append(e)
+            if progress is not None:
+                progress(e)
+            return e["energy"]
+
+        def try_step(step, cur, new, cur_e, smooth):
+            new_e = P.energy(new, smooth)["energy"]
+            if new_e <= cur_e + 1e-9 * max(1.0, abs(cur_e)):
+                return new, record(step, new, smooth, True)
+            record(step + " (rejected)", cur, smooth, False)
+            return cur, cur_e
+
+        empty = _State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
+        # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
+        # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
+        rng_seed = np.random.SeedSequence(seed) if restart == 0 else np.random.SeedSequence(seed, spawn_key=(restart,))
+        seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
+
+        if variant in ("efm1", "efm2", "ef"):
+            ml = np.full(P.n1, -1, np.int64)
+            ml[init[:, 0]] = init[:, 1]
+            cur = _State(ml, np.full(P.n1, -1, np.int64), [])
+            smooth = variant == "ef"
+            cur_e = record("initial matching", cur, smooth)
+            with timed("pearl"):
+                new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
+                if not smooth:
+                    new = _clean(new, P)
+            if smooth:  # EF is PEARL's result on the fixed matching, by definition
+                cur = new
+                cur_e = record("pearl", cur, smooth)
+            else:
+                cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
+            if variant in ("efm1", "efm2"):
+                polish_seed = next(seeds)
+                for it in range(max_iterations):
+                    start_e = cur_e
+                    label_set = list(cur.models)
+                    if it == 0 and polish_proposals:
+                        with timed("polish"):
+                            label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
+                                                            polish_proposals, polish_radius * T,
+                                                            np.random.default_rng(polish_seed))
+                    with timed("candidates"):
+                        per_model = P.candidates(label_set)
+                    with timed("assignment"):
+                        new = _ls_gap_step(P, cur, per_model, label_set)
+                    cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
+                    if ste_refit and cur.models:
+                        with timed("refits"):
+                            new = _clean(_ste_refit_step(P, cur), P)
+                        cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
+                    with timed("pearl"):
+                        new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
+                    cur, cur_e = try_step("pearl", cur, new, cur_e, False)
+                    if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+            if variant == "efm2":
+                cur_e = record("E2 of EFM1 result", cur, True)
+                for it in range(efm2_iterations):
+                    start_e = cur_e
+                    with timed("pearl"):
+                        new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
+                    cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
+                    with timed("candidates"):
+                        per_model = P.candidates(cur.models)
+                    with timed("assignment"):
+                        new = _lc_gap_step(P, cur, per_model)
+                    cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
+                    if ste_refit and cur.models:
+                        with timed("refits"):
+                            new = _ste_refit_step(P, cur)
+                        cur, cur_e = try_step("ste refit", cur, new, cur_e, True)
+                    if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+        else:  # noinit
+            with timed("proposals"):
+                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
+            cur = empty
+            cur_e = record("empty", cur, False)
+            if not props:
+                raise InputError("no non-degenerate proposal could be sampled from the possible matches")
+            with timed("candidates"):
+                per_model = P.candidates(props)
+            with timed("assignment"):
+                new = _h_gap_step(P, props, per_model)
+            cur, cur_e = try_step("h-gap", cur, new, cur_e, False)
+            for it in range(max_iterations):
+                start_e = cur_e
+                with timed("refits"):
+                    new = _ste_refit_step(P, cur, max_nfev=200)
+                cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
+                with timed("candidates"):
+                    per_model = P.candidates(cur.models)
+                with timed("assignment"):
+                    new = _gap_fixed_labels(P, cur, per_model)
+                cur, cur_e = try_step("gap", cur, new, cur_e, False)
+                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                    break
+
+        # the E1 -> E2 switch adds the (non-negative) smoothness term once; within each energy the
+        # trace must never increase
+        if variant != "ef":
+            _assert_monotone(trace)
+        return trace, cur
+
     t0 = time.perf_counter()
-
-    def record(step, s, smooth, accepted=True):
-        e = P.energy(s, smooth)
-        e.update(step=step, accepted=accepted, n_models=len(s.models),
-                 n_matches=int(np.count_nonzero((s.label_left >= 0) & (s.match_left >= 0) & (P.rho(s) < T))),
-                 seconds=time.perf_counter() - t0)
-        trace.append(e)
-        if progress is not None:
-            progress(e)
-        return e["energy"]
-
-    def try_step(step, cur, new, cur_e, smooth):
-        new_e = P.energy(new, smooth)["energy"]
-        if new_e <= cur_e + 1e-9 * max(1.0, abs(cur_e)):
-            return new, record(step, new, smooth, True)
-        record(step + " (rejected)", cur, smooth, False)
-        return cur, cur_e
-
     init = np.zeros((0, 2), np.int64)
-    empty = _State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
-    rng_seed = np.random.SeedSequence(seed)
-    seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
-
     if variant in ("efm1", "efm2", "ef"):
         with timed("initial_matching"):
             init = match_ratio(f1, f2, sbr)
@@ -591,93 +695,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         if len(init) < 4:
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
-        ml = np.full(P.n1, -1, np.int64)
-        ml[init[:, 0]] = init[:, 1]
-        cur = _State(ml, np.full(P.n1, -1, np.int64), [])
-        smooth = variant == "ef"
-        cur_e = record("initial matching", cur, smooth)
-        with timed("pearl"):
-            new = _pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
-            if not smooth:
-                new = _clean(new, P)
-        if smooth:  # EF is PEARL's result on the fixed matching, by definition
-            cur = new
-            cur_e = record("pearl", cur, smooth)
-        else:
-            cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
-        if variant in ("efm1", "efm2"):
-            polish_seed = next(seeds)
-            for it in range(max_iterations):
-                start_e = cur_e
-                label_set = list(cur.models)
-                if it == 0 and polish_proposals:
-                    with timed("polish"):
-                        label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
-                                                        polish_proposals, polish_radius * T,
-                                                        np.random.default_rng(polish_seed))
-                with timed("candidates"):
-                    per_model = P.candidates(label_set)
-                with timed("assignment"):
-                    new = _ls_gap_step(P, cur, per_model, label_set)
-                cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
-                if ste_refit and cur.models:
-                    with timed("refits"):
-                        new = _clean(_ste_refit_step(P, cur), P)
-                    cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
-                with timed("pearl"):
-                    new = _clean(_pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
-                cur, cur_e = try_step("pearl", cur, new, cur_e, False)
-                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
-                    break
-        if variant == "efm2":
-            cur_e = record("E2 of EFM1 result", cur, True)
-            for it in range(efm2_iterations):
-                start_e = cur_e
-                with timed("pearl"):
-                    new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
-                cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
-                with timed("candidates"):
-                    per_model = P.candidates(cur.models)
-                with timed("assignment"):
-                    new = _lc_gap_step(P, cur, per_model)
-                cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
-                if ste_refit and cur.models:
-                    with timed("refits"):
-                        new = _ste_refit_step(P, cur)
-                    cur, cur_e = try_step("ste refit", cur, new, cur_e, True)
-                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
-                    break
-    else:  # noinit
-        with timed("proposals"):
-            props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
-        cur = empty
-        cur_e = record("empty", cur, False)
-        if not props:
-            raise InputError("no non-degenerate proposal could be sampled from the possible matches")
-        with timed("candidates"):
-            per_model = P.candidates(props)
-        with timed("assignment"):
-            new = _h_gap_step(P, props, per_model)
-        cur, cur_e = try_step("h-gap", cur, new, cur_e, False)
-        for it in range(max_iterations):
-            start_e = cur_e
-            with timed("refits"):
-                new = _ste_refit_step(P, cur, max_nfev=200)
-            cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
-            with timed("candidates"):
-                per_model = P.candidates(cur.models)
-            with timed("assignment"):
-                new = _gap_fixed_labels(P, cur, per_model)
-            cur, cur_e = try_step("gap", cur, new, cur_e, False)
-            if start_e - cur_e <= tol * max(1.0, abs(start_e)):
-                break
-
-    energies = [s["energy"] for s in trace if s["step"] != "E2 of EFM1 result"]
-    # the E1 -> E2 switch adds the (non-negative) smoothness term once; within each energy the
-    # trace must never increase
-    if variant != "ef":
-        _assert_monotone(trace)
-    final = cur
+    # independent restarts from the same initial matching; the lowest final energy is kept (the
+    # first of equal ones)
+    trace, final, restart_energies = None, None, []
+    for r in range(restarts):
+        tr, st = run(r)
+        restart_energies.append(float(tr[-1]["energy"]))
+        if trace is None or restart_energies[-1] < trace[-1]["energy"]:
+            trace, final = tr, st
     rho = P.rho(final)
     good = np.flatnonzero((final.label_left >= 0) & (final.match_left >= 0) & (rho < T))
     final_lab = final.label_left[good]
@@ -686,10 +711,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
         np.zeros((0, 2), np.int64)
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
-    del energies
     return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
-                     initial_matches=init, timings=timings)
+                     initial_matches=init, timings=timings, restart_energies=restart_energies)
 
 
 def _assert_monotone(trace):
