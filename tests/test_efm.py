@@ -145,10 +145,11 @@ def test_cli_match_smoke(data_dir, tmp_path):
     d = data_dir / "oxford_graf"
     out, png = tmp_path / "out.json", tmp_path / "out.png"
     r = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--max-features", "800",
-                                  "--proposals", "100", "--json", str(out), "--plot", str(png)])
+                                  "--proposals", "100", "--restarts", "2", "--json", str(out), "--plot", str(png)])
     assert r.exit_code == 0, r.output
     j = json.loads(out.read_text())
     assert len(j["matches"]) > 100 and len(j["models"]) >= 1 and png.stat().st_size > 0
+    assert len(j["restart_energies"]) == 2 and j["energy"] == min(j["restart_energies"])
     bad = CliRunner().invoke(main, ["match", str(tmp_path / "nope.png"), str(d / "img2.png")])
     assert bad.exit_code != 0 and "does not exist" in bad.output
     bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--threshold", "0"])
@@ -253,7 +254,7 @@ def test_restarts_keep_the_lowest_energy_run():
     assert res.energy == pytest.approx(_e1_of_result(res, f1, f2, 2.0, 40.0), rel=1e-9)
     assert _monotone(res.energy_trace) and {s["restart"] for s in res.energy_trace} == {int(np.argmin(e))}
     # restart 0 is the single run of the same seed
-    one = efm(f1, f2, seed=7, **kw)
+    one = efm(f1, f2, seed=7, restarts=1, **kw)
     assert one.restart_energies == [one.energy] and one.energy == e[0]
     assert one.energy > res.energy
     # same seed -> same result; another seed -> other restarts
@@ -261,6 +262,10 @@ def test_restarts_keep_the_lowest_energy_run():
     assert again.restart_energies == e and np.array_equal(again.matches, res.matches)
     assert all(np.array_equal(a, b) for a, b in zip(again.models, res.models))
     assert efm(f1, f2, seed=8, restarts=3, **kw).restart_energies != e
+    # the default: 3 restarts for efm1 / efm2 (the same as restarts=3), 1 for EF (the paper's baseline)
+    assert efm(f1, f2, seed=7, **kw).restart_energies == e
+    ef = efm(f1, f2, seed=7, threshold=2.0, label_cost=40.0, variant="ef", n_proposals=10)
+    assert len(ef.restart_energies) == 1
 
 
 def test_restarts_efm2_and_bad_value(easy):

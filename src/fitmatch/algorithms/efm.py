@@ -38,7 +38,7 @@ Examples
 >>> import numpy as np
 >>> from fitmatch.algorithms.efm import efm, synthetic_pair
 >>> f1, f2, H, gt = synthetic_pair(n=120, seed=0)
->>> res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm1", n_proposals=50)
+>>> res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm1", n_proposals=50, restarts=1)
 >>> len(res.models), len(res.matches) >= 100
 (1, True)
 >>> e = [s["energy"] for s in res.energy_trace]
@@ -63,6 +63,7 @@ from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.validation import positive_float, positive_int
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
+DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
 
@@ -449,7 +450,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
-        ste_refit: bool = False, restarts: int = 1, pearl_kwargs: dict | None = None,
+        ste_refit: bool = False, restarts: int | None = None, pearl_kwargs: dict | None = None,
         progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -513,13 +514,16 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         errors). Accepted only if the energy does not increase, like every step. Off by default:
         measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
         run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
-    restarts : int, default 1
+    restarts : int, optional
         Independent runs of the whole method from the same initial SBR matching (computed once),
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
-        its own energy trace. The time grows about linearly with ``restarts``. All final energies
-        are in ``restart_energies``. Measured effect on Graffiti in docs/efm.md.
+        its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
+        ``efm1`` / ``efm2`` (measured on Graffiti 1→2, 1→3, 1→4 over 50 seeds: lower final
+        energy at every pair, no split-wall local minimum at 1→2, TPR at 1→4 0.947 → 0.959, for
+        2.1–2.7× the time, 6–12 s per run; docs/efm.md), 1 for ``ef`` (the paper's EF baseline is
+        one PEARL run) and ``noinit`` (not measured). The time grows about linearly with it.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -556,7 +560,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_radius = positive_float(polish_radius, "polish_radius")
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
-    restarts = positive_int(restarts, "restarts")
+    restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
     seed = int(seed)
 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)

@@ -24,11 +24,13 @@ from fitmatch.cli.common import write_json
 @click.option("--max-candidates", type=int, default=0, show_default=True,
               help="Candidate right features per left feature and model (0: all with D < T).")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--restarts", type=int, default=None, show_default="3 for efm1/efm2, 1 otherwise",
+              help="Independent seeded runs; the lowest final energy is kept.")
 @click.option("--json", "json_out", type=str, default=None, help="Write the result as JSON here ('-': stdout).")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG of the matches by model.")
 @click.option("--quiet", is_flag=True, help="No progress lines.")
 def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
-          seed, json_out, plot, quiet):
+          seed, json_out, plot, quiet, restarts=None):
     """Detect SIFT in IMG1 and IMG2 and jointly fit homographies and match features (EFM).
 
     Example: fitmatch match img1.png img2.png --variant efm2 --json out.json --plot out.png
@@ -53,26 +55,27 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
     say(f"features: {len(f1)} / {len(f2)} ({t_feat:.1f} s)")
 
     def progress(s):
-        say(f"  [{s['seconds']:6.1f} s] {s['step']:<22s} energy {s['energy']:12.2f}  models {s['n_models']:3d}  "
+        say(f"  [{s['seconds']:6.1f} s] run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  models {s['n_models']:3d}  "
             f"matches {s['n_matches']:6d}")
 
     try:
         res = efm(f1, f2, threshold=threshold, label_cost=label_cost, smoothness=smoothness, seed=seed,
                   variant=variant, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
-                  progress=progress)
+                  restarts=restarts, progress=progress)
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
     click.echo(f"{variant}: {len(res.matches)} matches, {len(res.models)} homographies {counts}, "
-               f"energy {res.energy:.2f}, {time.perf_counter() - t0:.1f} s")
+               f"energy {res.energy:.2f} (best of {len(res.restart_energies)} runs), {time.perf_counter() - t0:.1f} s")
     if json_out is not None:
         write_json({"variant": variant, "image_1": img1, "image_2": img2, "n_features": [len(f1), len(f2)],
                     "parameters": {"threshold": threshold, "label_cost": label_cost, "smoothness": smoothness,
                                    "sbr": sbr, "n_proposals": n_proposals, "max_features": max_features,
-                                   "max_candidates": max_candidates, "seed": seed},
+                                   "max_candidates": max_candidates, "seed": seed, "restarts": restarts},
                     "models": res.models, "matches": res.matches, "labels": res.labels,
                     "xy1": f1.xy[res.matches[:, 0]], "xy2": f2.xy[res.matches[:, 1]],
-                    "energy": res.energy, "energy_trace": res.energy_trace,
+                    "energy": res.energy, "restart_energies": res.restart_energies,
+                    "energy_trace": res.energy_trace,
                     "timings": {"features": t_feat, **res.timings}}, json_out)
     if plot is not None:
         from fitmatch.plotting.efm import plot_matches
