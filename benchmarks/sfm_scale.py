@@ -27,12 +27,15 @@ import numpy as np
 OUT = Path(__file__).resolve().parent / "results"
 
 
-def scene_for(m_obs: int, seed: int = 0):
+def scene_for(m_obs: int, seed: int = 0, **overrides):
+    """The synthetic scene of about ``m_obs`` observations; ``overrides`` go to ``synthetic_scene``."""
     from fitmatch.datasets.sfm import synthetic_scene
 
     n_points = max(10, int(m_obs / 5))  # 4..6 views per point -> ~5 obs per point
     n_cams = max(6, min(60, int(np.sqrt(m_obs) / 5)))
-    return synthetic_scene(n_cams, n_points, views=(4, 6), noise=0.3, outlier_fraction=0.15, seed=seed)
+    kw = dict(views=(4, 6), noise=0.3, outlier_fraction=0.15, seed=seed)
+    kw.update(overrides)
+    return synthetic_scene(n_cams, n_points, **kw)
 
 
 def child(mode: str, arg: str, backend: str, k: str):
