@@ -21,7 +21,8 @@ from fitmatch.datasets.image_pairs import oxford_graf
 from fitmatch.evaluation.ground_truth import ground_truth
 from fitmatch.evaluation.roc import roc_attributes
 from fitmatch.features import detect, match_ratio
-from fitmatch.plotting.efm import plot_energy_histograms, plot_energy_time, plot_matches, plot_roc_scatter
+from fitmatch.plotting.efm import plot_energy_histograms, plot_energy_time, plot_roc_scatter
+from fitmatch.plotting.matches import plot_matches
 
 
 def shrink_png(path, limit=300_000):

@@ -75,7 +75,7 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
                     "energy": res.energy, "energy_trace": res.energy_trace,
                     "timings": {"features": t_feat, **res.timings}}, json_out)
     if plot is not None:
-        from fitmatch.plotting.efm import plot_matches
+        from fitmatch.plotting.matches import plot_matches
 
         plot_matches(img1, img2, f1.xy, f2.xy, res.matches, res.labels,
                      title=f"{variant}: {len(res.matches)} matches, {len(res.models)} models", out=plot)

@@ -1,5 +1,6 @@
-"""Figures of the fit-&-match work: matches on the images (Figs. 7/8), ROC scatter (Fig. 5a),
-energy histograms (Fig. 5b) and energy against time (Fig. 6). matplotlib, Agg backend."""
+"""Figures of the fit-&-match work: ROC scatter (Fig. 5a), energy histograms (Fig. 5b) and energy
+against time (Fig. 6). matplotlib, Agg backend. Matches on the images (Figs. 7/8):
+:func:`fitmatch.plotting.matches.plot_matches`."""
 
 from __future__ import annotations
 
@@ -13,59 +14,6 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def plot_matches(image_a, image_b, xy1, xy2, matches, labels=None, title="", out=None, max_lines=400, ax=None):
-    """Side-by-side images with matches drawn as lines coloured by model (Figs. 7/8).
-
-    Parameters
-    ----------
-    image_a, image_b : ndarray (grey or BGR) or path
-    xy1, xy2 : ndarray (n1, 2), (n2, 2)
-    matches : ndarray (k, 2) int
-    labels : ndarray (k,), optional
-    out : path, optional
-        Write a PNG there.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> a = np.zeros((20, 30), np.uint8); xy = np.array([[1., 2.], [5., 6.]])
-    >>> fig = plot_matches(a, a, xy, xy, np.array([[0, 0], [1, 1]]))
-    >>> fig.axes[0].get_title()
-    ''
-    """
-    from fitmatch.features import load_gray
-
-    plt = _plt()
-    A, B = load_gray(image_a), load_gray(image_b)
-    h = max(A.shape[0], B.shape[0])
-    canvas = np.zeros((h, A.shape[1] + B.shape[1]), np.uint8)
-    canvas[: A.shape[0], : A.shape[1]] = A
-    canvas[: B.shape[0], A.shape[1]:] = B
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(12, 12 * h / canvas.shape[1] + 0.5))
-    else:
-        fig = ax.figure
-    ax.imshow(canvas, cmap="gray")
-    m = np.asarray(matches, int).reshape(-1, 2)
-    lab = np.zeros(len(m), int) if labels is None else np.asarray(labels, int)
-    cmap = plt.get_cmap("tab10")
-    sel = np.arange(len(m))
-    if len(m) > max_lines:
-        sel = np.random.default_rng(0).choice(len(m), max_lines, replace=False)
-    for i in sel:
-        p, q = xy1[m[i, 0]], xy2[m[i, 1]]
-        ax.plot([p[0], q[0] + A.shape[1]], [p[1], q[1]], "-", lw=0.5, color=cmap(lab[i] % 10), alpha=0.7)
-    for k in np.unique(lab):
-        s = m[lab == k]
-        ax.plot(xy1[s[:, 0], 0], xy1[s[:, 0], 1], ".", ms=2, color=cmap(k % 10))
-        ax.plot(xy2[s[:, 1], 0] + A.shape[1], xy2[s[:, 1], 1], ".", ms=2, color=cmap(k % 10))
-    ax.set_title(title)
-    ax.set_axis_off()
-    if out is not None:
-        fig.savefig(out, dpi=80, bbox_inches="tight")
-    return fig
 
 
 def plot_roc_scatter(efm_points, sbr_curve, out=None, title="ROC: EFM runs vs SBR matching"):

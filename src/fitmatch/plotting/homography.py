@@ -16,23 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fitmatch.geometry.homography import apply_homography
-
-
-def _rgb(img) -> np.ndarray:
-    import cv2
-
-    from fitmatch.features import load_gray
-
-    if isinstance(img, (str, Path)):
-        arr = cv2.imread(str(img), cv2.IMREAD_COLOR)
-        if arr is None:
-            return np.dstack([load_gray(img)] * 3)
-        return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
-    arr = np.asarray(img)
-    if arr.ndim == 2:
-        return np.dstack([arr] * 3).astype(np.uint8)
-    return arr[..., :3].astype(np.uint8)
+from fitmatch.plotting.matches import _rgb, plot_matches
 
 
 def mosaic(img_a, img_b, H: np.ndarray, max_side: int = 4000, fit: bool = False) -> np.ndarray:
@@ -89,35 +73,9 @@ def mosaic(img_a, img_b, H: np.ndarray, max_side: int = 4000, fit: bool = False)
     return out.astype(np.uint8)
 
 
-def plot_matches(ax, src, dst, mask, img_a=None, img_b=None, max_outliers: int = 300):
-    """Images side by side (A left, B right) with inlier matches (green) and outliers (red)."""
-    src, dst, mask = np.asarray(src, float), np.asarray(dst, float), np.asarray(mask, bool)
-    if img_a is not None and img_b is not None:
-        a, b = _rgb(img_a), _rgb(img_b)
-    else:  # no images: blank canvases covering the points
-        ext_a = np.ceil(src.max(axis=0) + 10).astype(int) if len(src) else np.array([100, 100])
-        ext_b = np.ceil(dst.max(axis=0) + 10).astype(int) if len(dst) else np.array([100, 100])
-        a = np.full((ext_a[1], ext_a[0], 3), 255, np.uint8)
-        b = np.full((ext_b[1], ext_b[0], 3), 255, np.uint8)
-    h = max(a.shape[0], b.shape[0])
-    canvas = np.full((h, a.shape[1] + b.shape[1], 3), 255, np.uint8)
-    canvas[: a.shape[0], : a.shape[1]] = a
-    canvas[: b.shape[0], a.shape[1]:] = b
-    ax.imshow(canvas)
-    off = a.shape[1]
-    out_idx = np.flatnonzero(~mask)[:max_outliers]
-    for i in out_idx:
-        ax.plot([src[i, 0], dst[i, 0] + off], [src[i, 1], dst[i, 1]], "-", color="red", lw=0.3, alpha=0.5)
-    for i in np.flatnonzero(mask):
-        ax.plot([src[i, 0], dst[i, 0] + off], [src[i, 1], dst[i, 1]], "-", color="lime", lw=0.5, alpha=0.8)
-    ax.set_title(f"{int(mask.sum())} inliers (green) / {len(mask)} matches"
-                 + (f", {len(out_idx)} of {int((~mask).sum())} outliers (red)" if (~mask).any() else ""))
-    ax.set_axis_off()
-    return ax
-
-
 def plot_homography(path, src, dst, mask, H, img_a=None, img_b=None, title: str = "") -> Path:
-    """Write a PNG: inlier matches, and the mosaic when both images are given."""
+    """Write a PNG: inlier matches (green, all) and outliers (red, at most 300) drawn by
+    :func:`fitmatch.plotting.matches.plot_matches`, and the mosaic when both images are given."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,7 +83,14 @@ def plot_homography(path, src, dst, mask, H, img_a=None, img_b=None, title: str 
 
     have_images = img_a is not None and img_b is not None
     fig, axes = plt.subplots(1, 2 if have_images else 1, figsize=(16 if have_images else 9, 6), squeeze=False)
-    plot_matches(axes[0, 0], src, dst, mask, img_a, img_b)
+    src, dst, mask = np.asarray(src, float), np.asarray(dst, float), np.asarray(mask, bool)
+    n_out = int((~mask).sum())
+    drawn = min(n_out, 300)
+    pair = np.repeat(np.arange(len(mask))[:, None], 2, axis=1)
+    plot_matches(img_a, img_b, src, dst, pair, np.where(mask, 0, -1), ax=axes[0, 0], max_lines=None,
+                 colors=["lime"], alpha=0.8, grey=False, points=False, max_outliers=300,
+                 title=f"{int(mask.sum())} inliers (green) / {len(mask)} matches"
+                 + (f", {drawn} of {n_out} outliers (red)" if n_out else ""))
     if have_images:
         axes[0, 1].imshow(mosaic(img_a, img_b, H))
         axes[0, 1].set_title("mosaic: image 1 warped by H onto image 2")
