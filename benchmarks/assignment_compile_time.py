@@ -4,7 +4,7 @@
 
 Exercises every engine path once (solve, eager and lazy left/right updates, batch update,
 the dense cold path, the dual certificate), prints the cumulative wall time after each step
-and every kernel that was compiled for more than one signature.
+and every kernel that was compiled for more than one signature (beyond the intended ones).
 """
 
 import time
@@ -28,6 +28,10 @@ a.eager = False
 a.update_left(0, [0, 1], [0.05, 0.2]); a.update_right(1, [0], [0.1]); a.solve(); step("lazy")
 a._cold_start = "dense"; a.solve(cold=True); step("dense")
 a.dual_violation(); step("dual")
+# _set_list takes its side as a literal True / False: one specialisation per side, on purpose
+# (the branch on the side folds away, as in the two copies it replaced)
+INTENDED = {"_set_list": 2}
 multi = {k: len(v.signatures) for k, v in vars(E).items()
-         if hasattr(v, "signatures") and len(v.signatures) > 1}
-print("kernels with several signatures:", multi or "none")
+         if hasattr(v, "signatures") and len(v.signatures) > INTENDED.get(k, 1)}
+print("kernels with several signatures:", multi or "none",
+      "(intended:", ", ".join(f"{k} {len(getattr(E, k).signatures)}" for k in INTENDED) + ")")

@@ -100,12 +100,16 @@ def scipy_dense(n, li, ri, c, T):
     return run
 
 
-def recycled(a, inst, m, rng, reps, kind):
+def recycled(a, inst, m, rng, reps, kind, side="left"):
+    """Median time of update + solve for m features; ``side="right"``: m right features get
+    K new random candidates each (``update_right`` / ``update_right_many``)."""
     n = a.n_left
     times = []
     for _ in range(reps):
         rows = rng.choice(n, m, replace=False)
-        if kind == "geometric":
+        if side == "right":
+            new = [(rng.choice(n, K, replace=False), rng.uniform(0, 1, K)) for _ in rows]
+        elif kind == "geometric":
             new = []
             for p in rows:
                 xp = inst["xl"][p] + rng.normal(0, 2.0, 2)
@@ -118,9 +122,9 @@ def recycled(a, inst, m, rng, reps, kind):
         costs = np.concatenate([cq for _, cq in new])
         t0 = time.perf_counter()
         if m == 1:
-            a.update_left(int(rows[0]), cols, costs)
+            (a.update_left if side == "left" else a.update_right)(int(rows[0]), cols, costs)
         else:
-            a.update_left_many(rows, ptr, cols, costs)
+            (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, costs)
         a.solve()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))

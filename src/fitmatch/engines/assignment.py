@@ -802,86 +802,59 @@ def _dpush(dlist, dcnt, q, col_sat, col_from):
 
 
 @njit(cache=True)
-def _set_row(p, cols, costs, r_start, r_len, r_cap, r_col, r_cost, r_top,
-             c_start, c_len, c_cap, c_row, c_top):
-    """Replace row p's candidate list (both the row and the column adjacency)."""
-    # remove p from the column lists of its old candidates
-    s = r_start[p]
-    for k in range(s, s + r_len[p]):
-        q = r_col[k]
-        cs = c_start[q]
-        for j in range(cs, cs + c_len[q]):
-            if c_row[j] == p:
-                c_row[j] = c_row[cs + c_len[q] - 1]
-                c_len[q] -= 1
+def _set_list(o, new, costs, own_is_row, r_cost,
+              a_start, a_len, a_cap, a_idx, a_top,
+              b_start, b_len, b_cap, b_idx, b_top):
+    """Replace the candidate list of node ``o`` of side a by ``new`` / ``costs`` and mirror it
+    in the adjacency of side b.  Side a is the row adjacency (a = r_*, b = c_*) when
+    ``own_is_row``, else the column adjacency (a = c_*, b = r_*); edge costs live only in
+    ``r_cost``, aligned with the row adjacency, so they move with side a's or side b's entries.
+    Callers pass ``own_is_row`` as a literal True / False, so numba compiles one specialisation
+    per side with the side tests folded away (the machine code of two mirrored copies).
+    """
+    # unlink o from the lists of its old partners (swap with the last entry)
+    s = a_start[o]
+    for k in range(s, s + a_len[o]):
+        v = a_idx[k]
+        vs = b_start[v]
+        last = vs + b_len[v] - 1
+        for j in range(vs, last + 1):
+            if b_idx[j] == o:
+                b_idx[j] = b_idx[last]
+                if not own_is_row:
+                    r_cost[j] = r_cost[last]
+                b_len[v] -= 1
                 break
-    m = cols.shape[0]
-    if m > r_cap[p]:
+    m = new.shape[0]
+    if m > a_cap[o]:                  # a fresh block at the top; the old one is abandoned
         cap = 2 * m
-        r_start[p] = r_top[0]
-        r_cap[p] = cap
-        r_top[0] += cap
-    s = r_start[p]
+        a_start[o] = a_top[0]
+        a_cap[o] = cap
+        a_top[0] += cap
+    s = a_start[o]
     for k in range(m):
-        r_col[s + k] = cols[k]
-        r_cost[s + k] = costs[k]
-    r_len[p] = m
+        a_idx[s + k] = new[k]
+        if own_is_row:
+            r_cost[s + k] = costs[k]
+    a_len[o] = m
     for k in range(m):
-        q = cols[k]
-        if c_len[q] == c_cap[q]:
-            cap = 2 * c_cap[q] + 2
-            ns = c_top[0]
-            cs = c_start[q]
-            for j in range(c_len[q]):
-                c_row[ns + j] = c_row[cs + j]
-            c_start[q] = ns
-            c_cap[q] = cap
-            c_top[0] += cap
-        c_row[c_start[q] + c_len[q]] = p
-        c_len[q] += 1
-
-
-@njit(cache=True)
-def _set_col(q, rows, costs, r_start, r_len, r_cap, r_col, r_cost, r_top,
-             c_start, c_len, c_cap, c_row, c_top):
-    """Replace column q's candidate list (both adjacencies)."""
-    cs = c_start[q]
-    for j in range(cs, cs + c_len[q]):
-        p = c_row[j]
-        s = r_start[p]
-        for k in range(s, s + r_len[p]):
-            if r_col[k] == q:
-                last = s + r_len[p] - 1
-                r_col[k] = r_col[last]
-                r_cost[k] = r_cost[last]
-                r_len[p] -= 1
-                break
-    m = rows.shape[0]
-    if m > c_cap[q]:
-        cap = 2 * m
-        c_start[q] = c_top[0]
-        c_cap[q] = cap
-        c_top[0] += cap
-    cs = c_start[q]
-    for j in range(m):
-        c_row[cs + j] = rows[j]
-    c_len[q] = m
-    for j in range(m):
-        p = rows[j]
-        if r_len[p] == r_cap[p]:
-            cap = 2 * r_cap[p] + 2
-            ns = r_top[0]
-            s = r_start[p]
-            for k in range(r_len[p]):
-                r_col[ns + k] = r_col[s + k]
-                r_cost[ns + k] = r_cost[s + k]
-            r_start[p] = ns
-            r_cap[p] = cap
-            r_top[0] += cap
-        k = r_start[p] + r_len[p]
-        r_col[k] = q
-        r_cost[k] = costs[j]
-        r_len[p] += 1
+        v = new[k]
+        if b_len[v] == b_cap[v]:      # full: move v's list to a block twice as large
+            cap = 2 * b_cap[v] + 2
+            ns = b_top[0]
+            vs = b_start[v]
+            for j in range(b_len[v]):
+                b_idx[ns + j] = b_idx[vs + j]
+                if not own_is_row:
+                    r_cost[ns + j] = r_cost[vs + j]
+            b_start[v] = ns
+            b_cap[v] = cap
+            b_top[0] += cap
+        j = b_start[v] + b_len[v]
+        b_idx[j] = o
+        if not own_is_row:
+            r_cost[j] = costs[k]
+        b_len[v] += 1
 
 
 @njit(cache=True)
@@ -923,8 +896,8 @@ def _update_rows(rows, ptr, cols, costs, nl, nr, T, solved,
         p = rows[i]
         a = ptr[i]
         b = ptr[i + 1]
-        _set_row(p, cols[a:b], costs[a:b], r_start, r_len, r_cap, r_col, r_cost, r_top,
-                 c_start, c_len, c_cap, c_row, c_top)
+        _set_list(p, cols[a:b], costs[a:b], True, r_cost, r_start, r_len, r_cap, r_col, r_top,
+                  c_start, c_len, c_cap, c_row, c_top)
         if not solved:
             continue
         cur = row_to[p]
@@ -989,8 +962,8 @@ def _update_cols(qs, ptr, rows, costs, nl, nr, T, solved,
         q = qs[i]
         a = ptr[i]
         b = ptr[i + 1]
-        _set_col(q, rows[a:b], costs[a:b], r_start, r_len, r_cap, r_col, r_cost, r_top,
-                 c_start, c_len, c_cap, c_row, c_top)
+        _set_list(q, rows[a:b], costs[a:b], False, r_cost, c_start, c_len, c_cap, c_row, c_top,
+                  r_start, r_len, r_cap, r_col, r_top)
         if not solved:
             continue
         w = nl + q
