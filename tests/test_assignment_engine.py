@@ -324,3 +324,40 @@ def test_dense_path_chosen_automatically_and_exact():
     M[3, :m] = np.minimum(new, 0.6)
     r, cc = linear_sum_assignment(M)
     assert a.solve() == pytest.approx(M[r, cc].sum(), abs=1e-9)
+
+
+def test_edge_storage_invariants_under_growth():
+    """Both adjacencies stay mirror images of the candidate set, every list sits in its own
+    region below the top, and the abandoned regions stay below the live capacity (why the
+    storage is never compacted), through updates that grow and shrink lists on both sides."""
+    rng = np.random.default_rng(7)
+    n = 40
+    li = np.repeat(np.arange(n), 2)
+    ri = rng.integers(0, n, li.size)
+    key = np.unique(li * n + ri)
+    li, ri = key // n, key % n
+    a = SparseAssignment(n, n, li, ri, rng.uniform(0, 0.7, li.size), outlier_cost=0.8)
+    cand = {(int(p), int(q)) for p, q in zip(li, ri)}
+    a.solve()
+    for step in range(300):
+        left = bool(rng.integers(0, 2))
+        o = int(rng.integers(0, n))
+        m = int(rng.integers(0, n if step % 3 else 4))
+        idx = rng.choice(n, m, replace=False)
+        c = rng.uniform(0, 0.7, m)                     # below T: every candidate is stored
+        (a.update_left if left else a.update_right)(o, idx, c)
+        cand = {e for e in cand if (e[0] if left else e[1]) != o}
+        cand |= {(o, int(v)) if left else (int(v), o) for v in idx}
+        if step % 10 == 0:
+            a.solve()
+        for start, ln, cap, arr, top in ((a._r_start, a._r_len, a._r_cap, a._r_col, a._r_top),
+                                         (a._c_start, a._c_len, a._c_cap, a._c_row, a._c_top)):
+            assert np.all(ln <= cap) and np.all(start + cap <= top[0]) and top[0] <= arr.shape[0]
+            order = np.argsort(start)
+            assert np.all(start[order][1:] >= (start + cap)[order][:-1])      # disjoint regions
+            assert top[0] - cap.sum() < cap.sum()                              # garbage < live
+        rows = {(p, int(q)) for p in range(n) for q in a._r_col[a._r_start[p]:a._r_start[p] + a._r_len[p]]}
+        cols = {(int(p), q) for q in range(n) for p in a._c_row[a._c_start[q]:a._c_start[q] + a._c_len[q]]}
+        assert rows == cand and cols == cand
+    cl, cr, cc = a.candidates()
+    assert a.solve() == pytest.approx(SparseAssignment(n, n, cl, cr, cc, outlier_cost=0.8).solve(), abs=1e-9)

@@ -1140,6 +1140,37 @@ def _validate_csr(ptr, idx, cost, upper, T):
 
 
 # ----------------------------------------------------------------------------------------
+# edge storage
+# ----------------------------------------------------------------------------------------
+
+def _packed(owner, idx, cost, n):
+    """Adjacency lists in one array with 2 free slots per list: ``owner`` (sorted; each list
+    in the given order) -> ``(idx int32, cost float64 or None, start, len, cap, used size)``;
+    the arrays get 50 % spare room at the top for relocated lists (at least 16 slots).
+
+    Examples
+    --------
+    >>> idx, cost, start, ln, cap, size = _packed(np.array([0, 0, 2]), np.array([5, 7, 1]), None, 3)
+    >>> idx[:size].tolist(), start.tolist(), ln.tolist(), cap.tolist(), cost is None
+    ([5, 7, 0, 0, 0, 0, 1, 0, 0], [0, 4, 6], [2, 0, 1], [4, 2, 3], True)
+    """
+    ln = np.bincount(owner, minlength=n).astype(np.int64)
+    cap = ln + 2
+    start = np.zeros(n, dtype=np.int64)
+    if n:
+        start[1:] = np.cumsum(cap)[:-1]
+    size = int(cap.sum())
+    out = np.zeros(max(size + size // 2, 16), dtype=np.int32)
+    out_cost = None if cost is None else np.zeros(out.shape[0], dtype=np.float64)
+    if owner.size:
+        slot = start[owner] + (np.arange(owner.size) - np.repeat(np.cumsum(ln) - ln, ln))
+        out[slot] = idx
+        if cost is not None:
+            out_cost[slot] = cost
+    return out, out_cost, start, ln, cap, size
+
+
+# ----------------------------------------------------------------------------------------
 # input checks
 # ----------------------------------------------------------------------------------------
 
@@ -1268,34 +1299,11 @@ class SparseAssignment:
         # row-major storage with per-row capacity (slack regions, relocated when they grow)
         order = np.lexsort((ri, li))
         li, ri, c = li[order], ri[order], c[order]
-        r_len = np.bincount(li, minlength=nl).astype(np.int64)
-        r_cap = r_len + 2
-        r_start = np.zeros(nl, dtype=np.int64)
-        if nl:
-            r_start[1:] = np.cumsum(r_cap)[:-1]
-        size = int(r_cap.sum())
-        self._r_col = np.zeros(max(size + size // 2, 16), dtype=np.int32)
-        self._r_cost = np.zeros(self._r_col.shape[0], dtype=np.float64)
-        if li.size:
-            slot = r_start[li] + (np.arange(li.size) - np.repeat(np.cumsum(r_len) - r_len, r_len))
-            self._r_col[slot] = ri
-            self._r_cost[slot] = c
-        self._r_start, self._r_len, self._r_cap = r_start, r_len, r_cap
+        self._r_col, self._r_cost, self._r_start, self._r_len, self._r_cap, size = _packed(li, ri, c, nl)
         self._r_top = np.array([size], dtype=np.int64)
         # column-major adjacency (row ids only), for update_right
         corder = np.argsort(ri, kind="stable")
-        c_len = np.bincount(ri, minlength=nr).astype(np.int64)
-        c_cap = c_len + 2
-        c_start = np.zeros(nr, dtype=np.int64)
-        if nr:
-            c_start[1:] = np.cumsum(c_cap)[:-1]
-        csize = int(c_cap.sum())
-        self._c_row = np.zeros(max(csize + csize // 2, 16), dtype=np.int32)
-        if li.size:
-            rs = ri[corder]
-            slot = c_start[rs] + (np.arange(rs.size) - np.repeat(np.cumsum(c_len) - c_len, c_len))
-            self._c_row[slot] = li[corder]
-        self._c_start, self._c_len, self._c_cap = c_start, c_len, c_cap
+        self._c_row, _, self._c_start, self._c_len, self._c_cap, csize = _packed(ri[corder], li[corder], None, nr)
         self._c_top = np.array([csize], dtype=np.int64)
         # flow state, potentials and Dijkstra work arrays
         N = nl + nr + 2          # rows, columns, sink t, cursor over t's arcs
@@ -1362,54 +1370,22 @@ class SparseAssignment:
             raise InputError(f"{what} is only available after solve()")
 
     # -- updates ----------------------------------------------------------------------
-    def _ensure_row_space(self, extra: int):
-        need = int(self._r_top[0]) + extra
-        if need > self._r_col.shape[0]:
-            garbage = int(self._r_top[0] - self._r_cap.sum())
-            if garbage > self._r_cap.sum():
-                self._compact_rows()
-                need = int(self._r_top[0]) + extra
-            if need > self._r_col.shape[0]:
-                new = max(need, 2 * self._r_col.shape[0])
-                self._r_col = np.concatenate([self._r_col, np.zeros(new - self._r_col.shape[0], np.int32)])
-                self._r_cost = np.concatenate([self._r_cost, np.zeros(new - self._r_cost.shape[0])])
-
-    def _ensure_col_space(self, extra: int):
-        need = int(self._c_top[0]) + extra
-        if need > self._c_row.shape[0]:
-            garbage = int(self._c_top[0] - self._c_cap.sum())
-            if garbage > self._c_cap.sum():
-                self._compact_cols()
-                need = int(self._c_top[0]) + extra
-            if need > self._c_row.shape[0]:
-                new = max(need, 2 * self._c_row.shape[0])
-                self._c_row = np.concatenate([self._c_row, np.zeros(new - self._c_row.shape[0], np.int32)])
-
-    def _compact_rows(self):
-        cap = self._r_len + 2
-        start = np.zeros_like(self._r_start)
-        if cap.size:
-            start[1:] = np.cumsum(cap)[:-1]
-        col = np.zeros(max(int(cap.sum()) * 3 // 2, 16), np.int32)
-        cost = np.zeros(col.shape[0])
-        for p in range(self.n_left):
-            s, m = self._r_start[p], self._r_len[p]
-            col[start[p]:start[p] + m] = self._r_col[s:s + m]
-            cost[start[p]:start[p] + m] = self._r_cost[s:s + m]
-        self._r_col, self._r_cost, self._r_start, self._r_cap = col, cost, start, cap
-        self._r_top[0] = int(cap.sum())
-
-    def _compact_cols(self):
-        cap = self._c_len + 2
-        start = np.zeros_like(self._c_start)
-        if cap.size:
-            start[1:] = np.cumsum(cap)[:-1]
-        row = np.zeros(max(int(cap.sum()) * 3 // 2, 16), np.int32)
-        for q in range(self.n_right):
-            s, m = self._c_start[q], self._c_len[q]
-            row[start[q]:start[q] + m] = self._c_row[s:s + m]
-        self._c_row, self._c_start, self._c_cap = row, start, cap
-        self._c_top[0] = int(cap.sum())
+    def _ensure_space(self, rows: bool, extra: int):
+        """Room for ``extra`` more slots at the top of the row (``rows``) or column adjacency,
+        grown at least 2x. Never compacted, and it need not be: a list is relocated only to a
+        block more than twice its capacity, so the regions it abandoned total less than its
+        live capacity, and the garbage of a side stays below the sum of its capacities
+        (checked in tests/test_assignment_engine.py)."""
+        idx, top = (self._r_col, self._r_top) if rows else (self._c_row, self._c_top)
+        need = int(top[0]) + extra
+        if need <= idx.shape[0]:
+            return
+        pad = max(need, 2 * idx.shape[0]) - idx.shape[0]
+        if rows:
+            self._r_col = np.concatenate([idx, np.zeros(pad, np.int32)])
+            self._r_cost = np.concatenate([self._r_cost, np.zeros(pad)])
+        else:
+            self._c_row = np.concatenate([idx, np.zeros(pad, np.int32)])
 
     def _state_args(self):
         return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal,
@@ -1501,12 +1477,8 @@ class SparseAssignment:
         other_cap = self._c_cap if by_row else self._r_cap
         other = int((4 * other_cap[idx] + 8).sum()) if idx.size else 0
         own = 2 * int(ptr[-1])
-        if by_row:
-            self._ensure_row_space(own)
-            self._ensure_col_space(other)
-        else:
-            self._ensure_col_space(own)
-            self._ensure_row_space(other)
+        self._ensure_space(by_row, own)
+        self._ensure_space(not by_row, other)
         done = 0
         if self._solved and self.eager and not self._force_cold and self._cold_scanned is not None \
                 and self._avg_rec is not None \
