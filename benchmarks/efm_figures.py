@@ -54,7 +54,7 @@ def main(argv=None):
     pts, energies, traces = [], {}, {}
     for L in args.sizes:
         for s in range(args.seeds):
-            res = efm(f1, f2, seed=s, n_proposals=L)
+            res = efm(f1, f2, seed=s, n_proposals=L, restarts=1)  # single runs, as the paper's Fig. 5/6
             roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
             pts.append((roc.FPR, roc.TPR, res.energy))
             energies.setdefault(L, []).append(res.energy)
@@ -67,7 +67,7 @@ def main(argv=None):
     mp = oxford_graf(args.match_pair)
     g1, g2 = detect(mp.image_a), detect(mp.image_b)
     ef = efm(g1, g2, variant="ef", sbr=0.8, seed=0)
-    fm = efm(g1, g2, variant="efm2", seed=0)
+    fm = efm(g1, g2, variant="efm2", seed=0, restarts=1)
     plot_matches(mp.image_a, mp.image_b, g1.xy, g2.xy, ef.matches, ef.labels,
                  title=f"EF (SBR 0.8): {len(ef.matches)} matches", out=out / "efm_fig7_ef.png", max_lines=300)
     plot_matches(mp.image_a, mp.image_b, g1.xy, g2.xy, fm.matches, fm.labels,

@@ -55,7 +55,8 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
     say(f"features: {len(f1)} / {len(f2)} ({t_feat:.1f} s)")
 
     def progress(s):
-        say(f"  [{s['seconds']:6.1f} s] run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  models {s['n_models']:3d}  "
+        say(f"  [{s['seconds']:6.1f} s] run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  "
+            f"models {s['n_models']:3d}  "
             f"matches {s['n_matches']:6d}")
 
     try:
