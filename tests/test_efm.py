@@ -145,10 +145,11 @@ def test_cli_match_smoke(data_dir, tmp_path):
     d = data_dir / "oxford_graf"
     out, png = tmp_path / "out.json", tmp_path / "out.png"
     r = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--max-features", "800",
-                                  "--proposals", "100", "--json", str(out), "--plot", str(png)])
+                                  "--proposals", "100", "--restarts", "2", "--json", str(out), "--plot", str(png)])
     assert r.exit_code == 0, r.output
     j = json.loads(out.read_text())
     assert len(j["matches"]) > 100 and len(j["models"]) >= 1 and png.stat().st_size > 0
+    assert len(j["restart_energies"]) == 2 and j["energy"] == min(j["restart_energies"])
     bad = CliRunner().invoke(main, ["match", str(tmp_path / "nope.png"), str(d / "img2.png")])
     assert bad.exit_code != 0 and "does not exist" in bad.output
     bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--threshold", "0"])
@@ -217,3 +218,60 @@ def test_ste_refit_steps_keep_the_energy_exact_and_monotone():
     d = pair_costs(res.models[0], f1.xy, f2.xy, f1.descriptors, f2.descriptors, res.matches[:, 0], res.matches[:, 1])
     e1 = d.sum() + 2.0 * (max(len(f1), len(f2)) - len(res.matches)) + 40.0 * len(res.models)
     assert len(res.models) == 1 and abs(e1 - res.energy) < 1e-6
+
+
+def _two_plane_pair():
+    Ha = np.array([[1.0, 0.0, 10.0], [0.0, 1.0, 5.0], [0.0, 0.0, 1.0]])
+    Hb = np.array([[0.9, 0.1, 300.0], [0.0, 1.1, -20.0], [0.0, 0.0, 1.0]])
+    fa, fb, _, _ = synthetic_pair(n=150, seed=5, H=Ha, size=300, n_outliers_left=10, n_outliers_right=10)
+    fc, fd, _, _ = synthetic_pair(n=150, seed=6, H=Hb, size=300, n_outliers_left=10, n_outliers_right=10)
+    from fitmatch.geometry.homography import apply_homography
+
+    sh = np.array([[1, 0, 400.0], [0, 1, 0], [0, 0, 1]])
+    f1 = Features(np.vstack([fa.xy, apply_homography(sh, fc.xy)]), np.vstack([fa.descriptors, fc.descriptors]))
+    f2 = Features(np.vstack([fb.xy, fd.xy]), np.vstack([fb.descriptors, fd.descriptors]))
+    return f1, f2
+
+
+def _e1_of_result(res, f1, f2, T, beta):
+    """E1 recomputed from the returned models / matches / labels only (independent bookkeeping)."""
+    from fitmatch.algorithms.efm_candidates import pair_costs
+
+    d = np.concatenate([pair_costs(H, f1.xy, f2.xy, f1.descriptors.astype(float), f2.descriptors.astype(float),
+                                   res.matches[res.labels == h, 0], res.matches[res.labels == h, 1])
+                        for h, H in enumerate(res.models)]) if len(res.models) else np.zeros(0)
+    return float(d.sum() + T * (max(len(f1), len(f2)) - len(res.matches)) + beta * len(res.models))
+
+
+def test_restarts_keep_the_lowest_energy_run():
+    # few proposals, no polish: the restarts end in different local minima (seed 7: the third is lowest)
+    f1, f2 = _two_plane_pair()
+    kw = dict(threshold=2.0, label_cost=40.0, variant="efm1", n_proposals=10, polish_proposals=0)
+    res = efm(f1, f2, seed=7, restarts=3, **kw)
+    e = res.restart_energies
+    assert len(e) == 3 and len(set(np.round(e, 9))) > 1          # the restarts differ
+    assert res.energy == min(e) and res.energy_trace[-1]["restart"] == int(np.argmin(e))
+    assert res.energy == pytest.approx(_e1_of_result(res, f1, f2, 2.0, 40.0), rel=1e-9)
+    assert _monotone(res.energy_trace) and {s["restart"] for s in res.energy_trace} == {int(np.argmin(e))}
+    # restart 0 is the single run of the same seed
+    one = efm(f1, f2, seed=7, restarts=1, **kw)
+    assert one.restart_energies == [one.energy] and one.energy == e[0]
+    assert one.energy > res.energy
+    # same seed -> same result; another seed -> other restarts
+    again = efm(f1, f2, seed=7, restarts=3, **kw)
+    assert again.restart_energies == e and np.array_equal(again.matches, res.matches)
+    assert all(np.array_equal(a, b) for a, b in zip(again.models, res.models))
+    assert efm(f1, f2, seed=8, restarts=3, **kw).restart_energies != e
+    # the default: 3 restarts for efm1 / efm2 (the same as restarts=3), 1 for EF (the paper's baseline)
+    assert efm(f1, f2, seed=7, **kw).restart_energies == e
+    ef = efm(f1, f2, seed=7, threshold=2.0, label_cost=40.0, variant="ef", n_proposals=10)
+    assert len(ef.restart_energies) == 1
+
+
+def test_restarts_efm2_and_bad_value(easy):
+    f1, f2, _, _ = easy
+    res = efm(f1, f2, threshold=2.0, label_cost=40.0, seed=0, variant="efm2", n_proposals=30, restarts=2)
+    assert len(res.restart_energies) == 2 and res.energy == min(res.restart_energies)
+    assert _monotone(res.energy_trace)
+    with pytest.raises(InputError, match="restarts"):
+        efm(f1, f2, restarts=0)

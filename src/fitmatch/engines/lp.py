@@ -164,7 +164,9 @@ class KSlackLP:
         ``working_set=True`` the working set is then a set of blocks: (10) is solved on W,
         the variables of the blocks outside W are completed with the others fixed (previous
         values, ``block_guess`` (attribute, optional callable ``(w, blocks, alive) -> w``),
-        else the per-block min-max LP :meth:`complete_blocks`), and W grows by the blocks
+        else the per-block min-max LP :meth:`complete_blocks`: the compiled kernel
+        :func:`fitmatch.engines.small_lp.minmax_lp`, HiGHS for blocks it cannot certify,
+        ``n_minmax`` / ``n_minmax_fallback`` count them), and W grows by the blocks
         that then exceed alpha until none does (exact). Attributes ``ws_init_fraction``
         (0.05: first W, seeded random blocks), ``ws_add_k`` / ``ws_add_blocks`` (a pass adds
         at most max(64, 0.3 K) violating blocks, the worst, and a quarter as many near ones),
@@ -249,12 +251,23 @@ class KSlackLP:
         self.ws_drop = "auto"
         self.ws_drop_min_k = 0.01
         self.ws_round_keep = 0.5      # without dropping: per-round trim (None: keep all of W)
+        self.ws_round_min_frac = None  # ... keeping at least this fraction of the previous W
         self._last_alpha = None
         self.ws_drop_passes = 3
         self.ws_drop_tol = 1e-3
-        self.ws_complete_backend = "highs"
+        self.ws_complete_backend = "minmax"  # compiled per-block min-max LP (HiGHS fallback)
+        self.n_minmax = 0             # blocks completed by the compiled kernel
+        self.n_minmax_fallback = 0    # blocks it could not certify (solved by HiGHS instead)
         self.ws_complete_chunk = 50   # blocks per completion LP
         self.ws_final_central = True  # reported w: central completion where the guess does not fit
+        # ... only in reported_w (the model kept), not every round, except for blocks whose largest
+        # row is within ws_defer_rtol of alpha. Off by default: not exact on Dino 2 1-slack (the
+        # deferred blocks' values rank the near-violators added to W, so W and then a tie in
+        # round 18's O differ; docs/sfm.md)
+        self.ws_defer_central = False
+        self.ws_defer_rtol = 1e-3
+        self._pending_central = None
+        self.n_deferred_central = 0   # blocks whose central completion was deferred (summed)
         self._wb = None               # blocks in W (bool, n_blocks)
         self._w_full = None           # last completed solution (every alive block has values)
         self.block_guess = None       # optional callable(w, blocks, alive) -> w (problem's guess)
@@ -295,9 +308,13 @@ class KSlackLP:
         loc = np.flatnonzero(vb >= 0)
         order = loc[np.argsort(vb[loc], kind="stable")]
         self._bvar = order                                   # variables grouped by block
-        self._bvar_start = np.r_[0, np.cumsum(np.bincount(vb[loc], minlength=B))].astype(np.int64)
+        bcnt = np.bincount(vb[loc], minlength=B)
+        self._bvar_start = np.r_[0, np.cumsum(bcnt)].astype(np.int64)
+        self._var_pos = np.full(self.n_vars, -1, dtype=np.int64)  # position within its block
+        self._var_pos[order] = np.arange(len(order)) - np.repeat(self._bvar_start[:-1], bcnt)
         self._wb = None
         self._w_full = None
+        self._blk_free = None
 
     def _block_vars(self, blocks: np.ndarray) -> np.ndarray:
         blocks = np.asarray(blocks, dtype=np.int64)
@@ -320,13 +337,30 @@ class KSlackLP:
         ``w`` fixed. The blocks decouple, so this is one block-diagonal LP
         ``min sum_p z_p  s.t.  A_r w - z_block(r) <= b_r, z >= 0`` (backend
         ``ws_complete_backend``: "clarabel" or "highs"). Returns a copy of ``w`` with them set.
+        Backend "minmax" (default): every block's ``min_x max_r`` LP by the compiled
+        active-set kernel :func:`fitmatch.engines.small_lp.minmax_lp` (z free, a certified
+        optimum, as "highs"); blocks it cannot certify (or with bounded variables) go to "highs"
+        (counted in ``n_minmax_fallback``).
         """
         w = np.array(w, dtype=np.float64)
         blocks = np.unique(np.asarray(blocks, dtype=np.int64))
         data = np.asarray(data, dtype=np.int64)
-        data = data[np.isin(self._db[data], blocks)]
+        db = self._db[data]
+        mask = np.zeros(self.n_blocks, dtype=bool)
+        mask[blocks[blocks >= 0]] = True
+        data = data[(db >= 0) & mask[np.maximum(db, 0)]]
         if len(data) == 0:
             return w
+        if self.ws_complete_backend == "minmax":
+            w, blocks = self._complete_minmax(w, blocks, data)
+            if len(blocks) == 0:
+                return w
+            data = data[np.isin(self._db[data], blocks)]
+            be, self.ws_complete_backend = self.ws_complete_backend, "highs"
+            try:
+                return self.complete_blocks(w, blocks, data)
+            finally:
+                self.ws_complete_backend = be
         ch = self.ws_complete_chunk
         if ch and len(blocks) > ch:
             # the blocks decouple: small LPs are much faster than one big one (the solvers'
@@ -340,6 +374,52 @@ class KSlackLP:
                 w = self._complete_once(w, blocks[i:i + ch], data[lo:hi])
             return w
         return self._complete_once(w, blocks, data)
+
+    def _complete_minmax(self, w, blocks, data):
+        """The compiled per-block min-max completion; returns (w, blocks left uncertified)."""
+        from fitmatch.engines.small_lp import MAX_VARS, OPTIMAL, EMPTY, minmax_lp
+
+        nbv = self._bvar_start[blocks + 1] - self._bvar_start[blocks]
+        if self._blk_free is None:
+            # blocks whose variables are all free (the kernel has no bounds)
+            fin = ~(np.isneginf(self.lb[self._bvar]) & np.isposinf(self.ub[self._bvar]))
+            self._blk_free = np.ones(self.n_blocks, dtype=bool)
+            self._blk_free[self._vb[self._bvar[fin]]] = False
+        ok_b = self._blk_free[blocks] & (nbv <= MAX_VARS) & (nbv > 0)
+        if not np.any(ok_b):
+            return w, blocks
+        kb = blocks[ok_b]
+        mask = np.zeros(self.n_blocks, dtype=bool)
+        mask[kb] = True
+        data = data[mask[self._db[data]]]
+        data = data[np.argsort(self._db[data], kind="stable")]
+        rows = self.rows_of(data)
+        R = len(rows)
+        n = int(nbv[ok_b].max())
+        r_e, c_e, v_e = self._row_entries(rows)
+        loc = self._vb[c_e] >= 0
+        rhs = self._b[rows] - np.bincount(r_e[~loc], v_e[~loc] * w[c_e[~loc]], minlength=R)
+        G = np.zeros((R, n))
+        G[r_e[loc], self._var_pos[c_e[loc]]] = v_e[loc]     # (row, column) pairs are unique (CSR)
+        rb = self._db[self._owner[rows]]
+        ptr = np.r_[np.searchsorted(rb, kb, side="left"), R].astype(np.int64)
+        # variable index of each (block, position); padding (-1) for smaller blocks
+        cnt = nbv[ok_b]
+        if np.all(cnt == n):
+            vi = self._bvar[self._bvar_start[kb][:, None] + np.arange(n)]
+        else:
+            vi = np.full((len(kb), n), -1, dtype=np.int64)
+            vi[np.repeat(np.arange(len(kb)), cnt), np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt)] = \
+                self._block_vars(kb)
+        x0 = np.where(vi >= 0, w[np.maximum(vi, 0)], 0.0)
+        x, _, status, _ = minmax_lp(G, rhs, ptr, x0)
+        good = (status == OPTIMAL) | (status == EMPTY)
+        sel = good[:, None] & (vi >= 0)
+        w[vi[sel]] = x[sel]
+        self.n_minmax += int(good.sum())
+        left = np.r_[blocks[~ok_b], kb[~good]]
+        self.n_minmax_fallback += len(left)
+        return w, np.sort(left)
 
     def _row_entries(self, rows: np.ndarray):
         """(local row position, column, value) of every stored entry of the grouped rows
@@ -421,6 +501,7 @@ class KSlackLP:
         ``beta_j = 0`` extend the solution at the same objective: optimal for all data.
         Otherwise the violating blocks (plus the most nearly violating) join W; repeat.
         """
+        self._pending_central = None
         db = self._db[data]
         B = self.n_blocks
         blk_alive = np.zeros(B, dtype=bool)
@@ -450,7 +531,12 @@ class KSlackLP:
                 g = self.row_max(w_prev, data)
                 gb = self._block_max(g, data)
                 a0 = max(self._last_alpha, 0.0)
+                prev = np.flatnonzero(wb)
                 wb &= gb >= a0 * (1.0 - self.ws_round_keep) - self.ws_drop_tol * max(1.0, a0)
+                nmin = int(np.ceil(self.ws_round_min_frac * len(prev))) if self.ws_round_min_frac else 0
+                if wb.sum() < nmin:
+                    # keep at least this fraction of the previous W: its blocks most active there
+                    wb[prev[np.argsort(-gb[prev], kind="stable")[:nmin]]] = True
             if wb.sum() < nb:
                 if gb is None:
                     g = self.row_max(w_prev, data)
@@ -544,25 +630,60 @@ class KSlackLP:
                 v = self._block_vars(out[ok])
                 w[v] = wg[v]
             if self.ws_final_central and not np.all(ok):
-                # where it does not, a central completion (interior point, z >= 0) instead of the
-                # vertex of the min-max LP (which trades reprojection error for depth)
-                be, self.ws_complete_backend = self.ws_complete_backend, "clarabel"
-                try:
-                    wc = self.complete_blocks(w, out[~ok], rest)
-                finally:
-                    self.ws_complete_backend = be
-                thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
-                new = self._block_max(self.row_max(wc, rest), rest)
-                good = out[~ok][new[out[~ok]] <= np.minimum(np.maximum(cur[out[~ok]], 0.0) + self.ws_tol, thr)]
-                if len(good):
-                    v = self._block_vars(good)
-                    w[v] = wc[v]
+                pend = out[~ok]
+                if self.ws_defer_central:
+                    # now only the blocks whose largest row is near alpha (their data may join O
+                    # through ties, which the central point changes); the others cannot: their
+                    # slacks stay below alpha (1 - ws_defer_rtol) + ws_tol either way
+                    near = cur[pend] >= max(alpha, 0.0) * (1.0 - self.ws_defer_rtol) - self.ws_tol
+                    if np.any(near):
+                        w = self._central_completion(w, pend[near], rest, alpha, cur)
+                    if not np.all(near):
+                        self._pending_central = (w.copy(), pend[~near], rest, float(alpha), cur)
+                        self.n_deferred_central += int((~near).sum())
+                else:
+                    w = self._central_completion(w, pend, rest, alpha, cur)
         self._wb = wb
         self._last_alpha = float(alpha)
         self._w_full = w.copy()
         self._last_w = w.copy()
         n_active = int(len(act))
         return w, alpha, obj, seconds, update, iters, bool(warm), n_inner, n_active, int(n_start)
+
+    def _central_completion(self, w, blocks, rest, alpha, cur):
+        """Where the guess does not fit: a central completion (interior point, z >= 0) instead
+        of the vertex of the min-max LP (which, on SfM, trades reprojection error for depth),
+        kept per block only where it raises no block's largest row above max(0, current) (+ws_tol)."""
+        w = np.array(w, dtype=np.float64)
+        be, self.ws_complete_backend = self.ws_complete_backend, "clarabel"
+        try:
+            wc = self.complete_blocks(w, blocks, rest)
+        finally:
+            self.ws_complete_backend = be
+        thr = max(alpha, 0.0) + self.ws_tol * max(1.0, alpha)
+        new = self._block_max(self.row_max(wc, rest), rest)
+        good = blocks[new[blocks] <= np.minimum(np.maximum(cur[blocks], 0.0) + self.ws_tol, thr)]
+        if len(good):
+            v = self._block_vars(good)
+            w[v] = wc[v]
+        return w
+
+    def reported_w(self, w: np.ndarray) -> np.ndarray:
+        """The solution to report for the last :meth:`solve` (whose ``w`` is passed back).
+
+        With the block working set and ``ws_defer_central=True`` (default False), the central
+        completion of the blocks outside W where the problem's guess does not fit and whose
+        largest row is below ``alpha (1 - ws_defer_rtol)`` is only computed here, for the model
+        a caller keeps, not in every round (their slacks cannot reach a tie with alpha either
+        way). It is not the default because later rounds differ: those blocks' values rank the
+        near-violators that join W, and a different W moves a tie of O (Dino 2 1-slack: round
+        18, docs/sfm.md). Otherwise ``w`` is returned unchanged.
+        """
+        pend = self._pending_central
+        if pend is None or not np.array_equal(pend[0], w):
+            return np.array(w, dtype=np.float64)
+        self._pending_central = None
+        return self._central_completion(w, *pend[1:])
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
