@@ -68,6 +68,7 @@ def main(argv=None):
                     help="EFM's beta as a multiple of T (beta = value * T); default: EFM's default rule")
     ap.add_argument("--polish-proposals", type=int, default=None,
                     help="EFM's polish_proposals (default: EFM's default); a search knob, not an energy term")
+    ap.add_argument("--restarts", type=int, default=None, help="EFM's restarts (default: EFM's default)")
     ap.add_argument("--only-efm", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None, help="default benchmarks/results/efm_table2[_merton].json")
@@ -96,7 +97,7 @@ def main(argv=None):
         name = args.scene
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
            "max_features": args.max_features, "label_cost_per_T": args.label_cost,
-           "polish_proposals": args.polish_proposals,
+           "polish_proposals": args.polish_proposals, "restarts": args.restarts,
            "region_features": [[int(a.sum()), int(b.sum())] for a, b in regions],
            "runs": args.runs, "thresholds": {}, "paper": PAPER}
     print(f"{name}: |F_l|={len(f1)} |F_r|={len(f2)}, {len(planes)} planes, region features "
@@ -111,6 +112,8 @@ def main(argv=None):
               f"(GT {rec['gt_seconds']:.1f}s)", flush=True)
         beta = None if args.label_cost is None else args.label_cost * T
         kw = {} if args.polish_proposals is None else {"polish_proposals": args.polish_proposals}
+        if args.restarts is not None:
+            kw["restarts"] = args.restarts
         methods = {"EFM (efm2)": lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta, **kw)}
         if not args.only_efm:
             methods["EF SBR=0.7"] = lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=0.7,

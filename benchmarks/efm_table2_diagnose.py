@@ -11,7 +11,7 @@ two facades, exact plane-induced starts):
 * proposals hitting each plane: of ``--samples`` local minimal samples of the SBR matches
   (PEARL's sampler, 2 rounds of inlier DLT), how many map the plane's ground-truth left points
   to within T (median) of its ground-truth model; and whether the polish stage's proposals do;
-* per seed, EFM1 (the first phase of efm2, same seeds) with the default beta or ``--label-cost``
+* per seed, one EFM1 run (``restarts=1``; the first phase of efm2, same seeds) with the default beta or ``--label-cost``
   x T: its final E1, models, ground-truth matches recovered per plane, and E1 - E1(GT models):
   > 0 means a lower-energy solution exists (search failure), <= 0 that the energy prefers the result.
 
@@ -127,7 +127,7 @@ def main(argv=None):
         for s in range(args.seeds):
             states = np.random.SeedSequence(s).generate_state(4 * (10 + 1 + 2))
             pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])))
-            res = efm(f1, f2, threshold=T, seed=s, variant="efm1", label_cost=beta)
+            res = efm(f1, f2, threshold=T, seed=s, variant="efm1", label_cost=beta, restarts=1)
             tp = [int(np.sum(np.isin(_keys(gt.matches[gt.labels == k]), _keys(res.matches)))) for k in range(K)]
             fp = ~np.isin(_keys(res.matches), _keys(gt.matches))
             in_region = np.zeros(len(res.matches), bool)
