@@ -53,6 +53,19 @@ def _row_dot(G, r, n, y):
 
 
 @njit(cache=True)
+def _max_row(G, c, lo, hi, n, x):
+    """``max_r (G_r x[:n] - c_r)`` over rows ``lo:hi`` (``-inf`` for no rows)."""
+    z = -np.inf
+    for r in range(lo, hi):
+        v = -c[r]
+        for j in range(n):
+            v += G[r, j] * x[j]
+        if v > z:
+            z = v
+    return z
+
+
+@njit(cache=True)
 def _qr_basis(G, W, k, n, Q, Rt):
     """Modified Gram-Schmidt on the columns (G_r, -1), r in W[:k]: Q (m, k) orthonormal,
     Rt (k, k) upper triangular with A_W^T = Q Rt. Returns False on a (numerically) dependent row."""
@@ -102,14 +115,7 @@ def _solve_one(G, c, lo, hi, n, x0, xout, max_iter, tol):
     for j in range(n):
         y[j] = x0[j]
     # feasible start: z = max_r (G_r x0 - c_r)
-    z = -np.inf
-    for r in range(lo, hi):
-        v = -c[r]
-        for j in range(n):
-            v += G[r, j] * x0[j]
-        if v > z:
-            z = v
-    y[n] = z
+    y[n] = _max_row(G, c, lo, hi, n, x0)
     rnorm = np.empty(nr)
     cscale = 0.0
     for i in range(nr):
@@ -201,13 +207,7 @@ def _solve_one(G, c, lo, hi, n, x0, xout, max_iter, tol):
     for j in range(n):
         xout[j] = y[j]
     # the value at x, recomputed, and the certificate
-    z = -np.inf
-    for r in range(lo, hi):
-        v = -c[r]
-        for j in range(n):
-            v += G[r, j] * y[j]
-        if v > z:
-            z = v
+    z = _max_row(G, c, lo, hi, n, y)
     if status != OPTIMAL:
         return status, z, it
     lsum = 0.0
