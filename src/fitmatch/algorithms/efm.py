@@ -595,6 +595,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
             record(step + " (rejected)", cur, smooth, False)
             return cur, cur_e
 
+        def rematch(step, cur, cur_e, smooth, models, solve):
+            """Candidates of ``models``, then ``solve(per_model)`` (a GAP-family step), kept if E does not rise."""
+            with timed("candidates"):
+                per_model = P.candidates(models)
+            with timed("assignment"):
+                new = solve(per_model)
+            return try_step(step, cur, new, cur_e, smooth)
+
         empty = _State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
@@ -626,11 +634,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
                                                             polish_proposals, polish_radius * T,
                                                             np.random.default_rng(polish_seed))
-                    with timed("candidates"):
-                        per_model = P.candidates(label_set)
-                    with timed("assignment"):
-                        new = _ls_gap_step(P, cur, per_model, label_set)
-                    cur, cur_e = try_step("ls-gap", cur, new, cur_e, False)
+                    cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
+                                         lambda pm: _ls_gap_step(P, cur, pm, label_set))
                     if ste_refit and cur.models:
                         with timed("refits"):
                             new = _clean(_ste_refit_step(P, cur), P)
@@ -647,11 +652,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                     with timed("pearl"):
                         new = _pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
                     cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
-                    with timed("candidates"):
-                        per_model = P.candidates(cur.models)
-                    with timed("assignment"):
-                        new = _lc_gap_step(P, cur, per_model)
-                    cur, cur_e = try_step("lc-gap", cur, new, cur_e, True)
+                    cur, cur_e = rematch("lc-gap", cur, cur_e, True, cur.models, lambda pm: _lc_gap_step(P, cur, pm))
                     if ste_refit and cur.models:
                         with timed("refits"):
                             new = _ste_refit_step(P, cur)
@@ -665,21 +666,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
             cur_e = record("empty", cur, False)
             if not props:
                 raise InputError("no non-degenerate proposal could be sampled from the possible matches")
-            with timed("candidates"):
-                per_model = P.candidates(props)
-            with timed("assignment"):
-                new = _h_gap_step(P, props, per_model)
-            cur, cur_e = try_step("h-gap", cur, new, cur_e, False)
+            cur, cur_e = rematch("h-gap", cur, cur_e, False, props, lambda pm: _h_gap_step(P, props, pm))
             for it in range(max_iterations):
                 start_e = cur_e
                 with timed("refits"):
                     new = _ste_refit_step(P, cur, max_nfev=200)
                 cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
-                with timed("candidates"):
-                    per_model = P.candidates(cur.models)
-                with timed("assignment"):
-                    new = _gap_fixed_labels(P, cur, per_model)
-                cur, cur_e = try_step("gap", cur, new, cur_e, False)
+                cur, cur_e = rematch("gap", cur, cur_e, False, cur.models, lambda pm: _gap_fixed_labels(P, cur, pm))
                 if start_e - cur_e <= tol * max(1.0, abs(start_e)):
                     break
 
