@@ -73,6 +73,9 @@ def main(argv=None):
     ap.add_argument("--only-efm", action="store_true", help="run the EFM row only (baselines skipped)")
     ap.add_argument("--skip-efm", action="store_true", help="run the baseline rows only (EF, MAGSAC)")
     ap.add_argument("--restarts", type=int, default=None, help="efm(restarts=N); default: efm's default")
+    ap.add_argument("--pearl-refit", nargs="*", default=None, choices=["ste", "squared"],
+                    help="PEARL's refit (pearl(refit=...)) for EF and EFM; several values run each method once per "
+                         "value in the same session (rows suffixed [refit=...]); default: PEARL's default")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -108,10 +111,16 @@ def main(argv=None):
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
         efm_kw = {**({} if args.polish is None else {"polish_proposals": args.polish}),
                   **({} if args.restarts is None else {"restarts": args.restarts})}
-        methods = {} if args.skip_efm else \
-            {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant, **efm_kw)}
-        for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
-            methods[f"EF SBR={r}"] = (lambda r: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=r))(r)
+        methods = {}
+        for pr in (args.pearl_refit or [None]):
+            sfx = "" if pr is None else f" [refit={pr}]"
+            pk = {} if pr is None else {"pearl_kwargs": {"refit": pr}}
+            if not args.skip_efm:
+                methods[f"EFM ({args.variant}){sfx}"] = (lambda pk: lambda s: efm(
+                    f1, f2, threshold=T, seed=s, variant=args.variant, **efm_kw, **pk))(pk)
+            for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
+                methods[f"EF SBR={r}{sfx}"] = (lambda r, pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef",
+                                                                           sbr=r, **pk))(r, pk)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
         for name, fn in methods.items():

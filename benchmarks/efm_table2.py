@@ -72,6 +72,9 @@ def main(argv=None):
     ap.add_argument("--polish-radius", type=float, default=None,
                     help="EFM's polish_radius, a multiple of T (default: EFM's default); a search knob")
     ap.add_argument("--only-efm", action="store_true")
+    ap.add_argument("--pearl-refit", nargs="*", default=None, choices=["ste", "squared"],
+                    help="PEARL's refit (pearl(refit=...)); several values run each method once per value in the "
+                         "same session (rows suffixed [refit=...]); default: PEARL's default")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None, help="default benchmarks/results/efm_table2[_merton].json")
     args = ap.parse_args(argv)
@@ -119,10 +122,15 @@ def main(argv=None):
             kw["restarts"] = args.restarts
         if args.polish_radius is not None:
             kw["polish_radius"] = args.polish_radius
-        methods = {"EFM (efm2)": lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta, **kw)}
-        if not args.only_efm:
-            methods["EF SBR=0.7"] = lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=0.7,
-                                                  label_cost=beta)
+        methods = {}
+        for pr in (args.pearl_refit or [None]):
+            sfx = "" if pr is None else f" [refit={pr}]"
+            pk = {} if pr is None else {"pearl_kwargs": {"refit": pr}}
+            methods[f"EFM (efm2){sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2",
+                                                                     label_cost=beta, **kw, **pk))(pk)
+            if not args.only_efm:
+                methods[f"EF SBR=0.7{sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef",
+                                                                         sbr=0.7, label_cost=beta, **pk))(pk)
         for name, fn in methods.items():
             runs = []
             t = time.perf_counter()

@@ -104,6 +104,78 @@ def test_nearest_descriptors_k_capped_and_bad_input():
         nearest_descriptors(np.zeros((3, 4)), np.zeros((3, 4)), k=0)
 
 
+def dyadic_rows(rng, n, d=128, levels=4):
+    """Rows with entries in {0, 1/4, ..., 1}: every dot product, norm and distance is exact in
+    float32 and float64, so exact distance ties are frequent and unambiguous."""
+    return (rng.integers(0, levels + 1, size=(n, d)) / levels).astype(np.float32)
+
+
+def test_nearest_descriptors_exact_ties_and_duplicates_equal_brute_force():
+    """Many exact ties (dyadic entries, 8 of 128 dimensions non-zero) and duplicated rows on
+    both sides: the kernel returns exactly the float64 brute force ranked by (distance, index)."""
+    rng = np.random.default_rng(6)
+    d = 128
+    d2 = np.zeros((300, d), np.float32)
+    d1 = np.zeros((150, d), np.float32)
+    for X in (d1, d2):
+        for r in range(len(X)):  # sparse dyadic rows: distances take few distinct values
+            cols = rng.choice(d, 8, replace=False)
+            X[r, cols] = rng.integers(1, 3, 8) / 2.0
+    d2[200:260] = d2[:60]           # duplicated reference rows (exact ties at any distance)
+    d1[100:130] = d1[:30]           # duplicated queries
+    d1[130:150] = d2[rng.choice(300, 20)]  # queries equal to a reference row (distance 0, tied copies)
+    for k in (1, 2, 3, 6):
+        ref_i, ref_d = brute_force_knn(d1, d2, k)
+        for block in (1 << 26, 4 * 300 * 13):
+            idx, dist = nearest_descriptors(d1, d2, k, block_bytes=block)
+            np.testing.assert_array_equal(idx, ref_i)
+            np.testing.assert_array_equal(dist, ref_d)
+        np.testing.assert_array_equal(idx[100:130], idx[:30])
+    # the ties are real: many rows have their k-th and (k+1)-th neighbours at equal distance
+    _, ref_d = brute_force_knn(d1, d2, 3)
+    assert np.sum(ref_d[:, 1] == ref_d[:, 2]) > 20
+
+
+@pytest.mark.parametrize("n2", [5, 67, 68, 69, 132, 200])
+def test_nearest_descriptors_planted_nearest_at_every_column(n2):
+    """The nearest neighbour planted at each column in turn (first, chunk edges, tail) is found;
+    the screen skips whole chunks, so every position relative to the chunks must be covered."""
+    rng = np.random.default_rng(7)
+    d2 = dyadic_rows(rng, n2, 16)
+    q = dyadic_rows(rng, 1, 16)[0]
+    d2[np.all(d2 == q, axis=1)] += 0.25  # no accidental copy of the query
+    assert np.all(np.linalg.norm(d2.astype(float) - q, axis=1) > 0.25)  # so the planted row is the nearest
+    for j in range(n2):
+        D = d2.copy()
+        D[j] = q
+        D[j, 0] += 0.25 if q[0] < 1 else -0.25  # at distance 1/4: nearer than every other row
+        d1 = np.repeat(q[None], 3, axis=0)
+        ref_i, ref_d = brute_force_knn(d1, D, 2)
+        idx, dist = nearest_descriptors(d1, D, 2)
+        assert idx[0, 0] == j
+        np.testing.assert_array_equal(idx, ref_i)
+        np.testing.assert_array_equal(dist, ref_d)
+
+
+def test_nearest_descriptors_k_above_n2_float64_input_and_empty_queries():
+    rng = np.random.default_rng(8)
+    d1 = rng.normal(size=(40, 24))  # float64 rows, not float32-representable
+    for n2 in (1, 2, 3, 4, 5):
+        d2 = rng.normal(size=(n2, 24))
+        for k in (n2, n2 + 1, 7):
+            ref_i, ref_d = brute_force_knn(d1, d2, min(k, n2))
+            idx, dist = nearest_descriptors(d1, d2, k)
+            assert idx.shape == (40, min(k, n2))
+            np.testing.assert_array_equal(idx, ref_i)
+            # the float64 re-rank reads the caller's float64 values, not their float32 copies
+            np.testing.assert_allclose(dist, ref_d, rtol=1e-12, atol=1e-12)
+    idx, dist = nearest_descriptors(np.zeros((0, 24)), rng.normal(size=(5, 24)), 2)
+    assert idx.shape == (0, 2) and dist.shape == (0, 2)
+    d1c = d1.copy()
+    nearest_descriptors(d1, d1, 2)
+    np.testing.assert_array_equal(d1, d1c)  # inputs untouched
+
+
 def reference_ratio_matches(d1, d2, ratio, mutual=False):
     idx, dist = brute_force_knn(d1, d2, 2)
     keep = dist[:, 0] < ratio * dist[:, 1]

@@ -1,8 +1,9 @@
 """SIFT features (OpenCV), second-best-ratio matching, and the appearance penalty Q.
 
 The ratio matching is exact brute-force L2 computed by blocked float32 matrix products with a
-float64 re-rank of the best candidates (:func:`nearest_descriptors`): OpenCV BFMatcher's result,
-several times faster and with O(block) memory on 10k-40k features per image.
+compiled top-k screen and a float64 re-rank of the best candidates (:func:`nearest_descriptors`):
+OpenCV BFMatcher's result, several times faster and with O(block) memory on 10k-40k features per
+image.
 
 Examples
 --------
@@ -128,40 +129,88 @@ def _insert_sorted(bv, bi, pos, s, j):  # pragma: no cover - compiled
     bi[pos] = j
 
 
+# chunk widths of the compiled screen: a chunk of _W1 columns is skipped after one vectorised count
+# of its entries above the row's current m-th best; a chunk with a hit is re-checked in sub-chunks
+# of _W2 and only those are scanned entry by entry (measured in docs/efm.md, "SBR matching at scale")
+_W1 = 64
+_W2 = 16
+
+
 @njit(cache=True)
-def _top_m_rows(S, shift, m):  # pragma: no cover - compiled
-    """Per row of ``S - shift`` (m <= S.shape[1]), the m largest entries by (value descending, column
-    ascending)."""
-    n, k = S.shape
-    idx = np.empty((n, m), np.int64)
-    val = np.empty((n, m), np.float32)
+def _scan_range(row, shift, j0, j1, bv, bi, m, thr):  # pragma: no cover - compiled
+    """Entry-by-entry insertion of columns [j0, j1) into the descending top-m list; the new m-th."""
+    for j in range(j0, j1):
+        s = row[j] - shift[j]
+        if s > thr:  # strict: a tie keeps the lower column, scanned first
+            _insert_sorted(bv, bi, m - 1, s, j)
+            thr = bv[m - 1]
+    return thr
+
+
+@njit(cache=True)
+def _knn_block(S, shift, A, B, s0, m, k, idx, dist):  # pragma: no cover - compiled
+    """Rows ``s0 .. s0 + len(S)`` of the exact kNN from their float32 dot products ``S``.
+
+    Per row of ``S - shift``: the m largest entries by (value descending, column ascending) —
+    the float32 screen; then those m candidates by (float64 squared distance ``Σ (A_i − B_c)²``
+    ascending, column ascending), the first k written to ``idx`` / ``dist`` (L2 distance).
+    """
+    n, ncol = S.shape
+    d = A.shape[1]
     bi = np.empty(m, np.int64)
     bv = np.empty(m, np.float32)
+    ci = np.empty(m, np.int64)
+    cd = np.empty(m, np.float64)
     for i in range(n):
         row = S[i]
         for j in range(m):  # the first m columns, insertion-sorted
             _insert_sorted(bv, bi, j, row[j] - shift[j], j)
         thr = bv[m - 1]
-        for j in range(m, k):
-            s = row[j] - shift[j]
-            if s > thr:  # strict: a tie keeps the lower column, scanned first
-                _insert_sorted(bv, bi, m - 1, s, j)
-                thr = bv[m - 1]
-        idx[i] = bi
-        val[i] = bv
-    return idx, val
+        j0 = m
+        while j0 + _W1 <= ncol:
+            c = 0  # entries of the chunk above the m-th best: a fixed-length loop, vectorised
+            for t in range(_W1):
+                c += 1 if row[j0 + t] - shift[j0 + t] > thr else 0
+            if c > 0:
+                for j2 in range(j0, j0 + _W1, _W2):
+                    c = 0
+                    for t in range(_W2):
+                        c += 1 if row[j2 + t] - shift[j2 + t] > thr else 0
+                    if c > 0:
+                        thr = _scan_range(row, shift, j2, j2 + _W2, bv, bi, m, thr)
+            j0 += _W1
+        thr = _scan_range(row, shift, j0, ncol, bv, bi, m, thr)
+        # float64 re-rank of the m candidates: (distance, column) ascending, insertion sort
+        a = s0 + i
+        for t in range(m):
+            c = bi[t]
+            acc = 0.0
+            for q in range(d):
+                x = np.float64(A[a, q]) - np.float64(B[c, q])
+                acc += x * x
+            pos = t
+            while pos > 0 and (acc < cd[pos - 1] or (acc == cd[pos - 1] and c < ci[pos - 1])):
+                cd[pos] = cd[pos - 1]
+                ci[pos] = ci[pos - 1]
+                pos -= 1
+            cd[pos] = acc
+            ci[pos] = c
+        for t in range(k):
+            idx[a, t] = ci[t]
+            dist[a, t] = np.sqrt(cd[t])
 
 
-def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_bytes: int = 1 << 24,
+def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_bytes: int = 1 << 26,
                         exact_recheck: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Exact k nearest rows of ``d2`` (L2) for every row of ``d1``, by blocked matrix products.
 
     For unit descriptors ``||a - b||² = ||a||² + ||b||² - 2 a·b``: the dot products of a block of
-    rows of ``d1`` with all of ``d2`` are one float32 BLAS product (memory bounded by
-    ``block_bytes``), the ``k + exact_recheck`` largest per row are kept (ties: lower index), and
-    those are re-ranked by their distance recomputed in float64 (ties: lower index), so the result
-    does not depend on float32 rounding of near-equal distances. O(n1·n2·d) time like brute force,
-    O(block·n2) memory.
+    rows of ``d1`` with all of ``d2`` are one float32 BLAS product (sgemm into one preallocated
+    buffer of at most ``block_bytes``), a compiled kernel keeps the ``k + exact_recheck`` largest
+    of ``a·b − ||b||²/2`` per row (ties: lower index; chunks of columns with no entry above the
+    row's current m-th best are skipped after one vectorised count), and re-ranks those by their
+    distance recomputed in float64 (ties: lower index), so the result does not depend on float32
+    rounding of near-equal distances. O(n1·n2·d) time like brute force, O(block·n2) memory.
 
     Parameters
     ----------
@@ -171,8 +220,9 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
         Reference descriptors, n2 >= 1.
     k : int, default 2
         Neighbours per query (capped at n2).
-    block_bytes : int, default 16 MiB
-        Size of one float32 block of dot products.
+    block_bytes : int, default 64 MiB
+        Size of the float32 buffer of dot products (at least one row of ``n2``). Blocks of 500+
+        rows keep sgemm near its best throughput (measured in docs/efm.md).
     exact_recheck : int, default 2
         Extra float32 candidates re-ranked in float64.
 
@@ -204,28 +254,27 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
     k = min(k, len(d2))
     m = min(k + max(int(exact_recheck), 0), len(d2))
     n1, n2 = len(d1), len(d2)
+    idx = np.empty((n1, k), np.int64)
+    dist = np.empty((n1, k), np.float64)
+    if n1 == 0:
+        return idx, dist
     a32 = np.ascontiguousarray(d1, dtype=np.float32)
     b32 = np.ascontiguousarray(d2, dtype=np.float32)
-    # float64 only per block (no float64 copies of the whole arrays: memory stays O(block))
+    if d1.dtype == np.float32 and d2.dtype == np.float32:
+        A, B = a32, b32  # the float64 re-rank reads the float32 rows (exact widening)
+    else:  # the re-rank uses the caller's values (e.g. float64 descriptors), not their float32 copies
+        A, B = np.ascontiguousarray(d1, dtype=np.float64), np.ascontiguousarray(d2, dtype=np.float64)
     nb = np.einsum("ij,ij->i", d2, d2, dtype=np.float64)
     # the float32 screen ranks by a.b - ||b||^2/2 (larger = nearer), also for non-unit rows
     half_nb = (0.5 * nb).astype(np.float32)
-    idx = np.empty((n1, k), np.int64)
-    dist = np.empty((n1, k), np.float64)
-    rows = max(1, int(block_bytes) // (4 * n2))
+    rows = max(1, min(n1, int(block_bytes) // (4 * n2)))
+    S = np.empty((rows, n2), np.float32)
+    bT = b32.T
     for s in range(0, n1, rows):
         e = min(n1, s + rows)
-        S = a32[s:e] @ b32.T
-        cand, _ = _top_m_rows(S, half_nb, m)
-        diff = np.asarray(d1[s:e], np.float64)[:, None, :] - np.asarray(d2[cand], np.float64)
-        d2x = np.einsum("ijk,ijk->ij", diff, diff)
-        # rank by (float64 distance, index): stable sort by index, then stable sort by distance
-        o1 = np.argsort(cand, axis=1, kind="stable")
-        cand = np.take_along_axis(cand, o1, axis=1)
-        d2x = np.take_along_axis(d2x, o1, axis=1)
-        o2 = np.argsort(d2x, axis=1, kind="stable")[:, :k]
-        idx[s:e] = np.take_along_axis(cand, o2, axis=1)
-        dist[s:e] = np.sqrt(np.take_along_axis(d2x, o2, axis=1))
+        blk = S[:e - s]
+        np.matmul(a32[s:e], bT, out=blk)
+        _knn_block(blk, half_nb, A, B, s, m, k, idx, dist)
     return idx, dist
 
 

@@ -16,8 +16,12 @@ Delaunay triangulation of the left points.
    samples rejected; plus any ``initial_models``.
 2. *Expand*: α-expansion with label costs (:func:`fitmatch.engines.graphcut.alpha_expansion`)
    starting from the current labelling (all outliers at first).
-3. *Re-estimate*: each used model by Levenberg–Marquardt on the symmetric transfer error of
-   its matches (kept only when its data term does not increase); unused labels dropped.
+3. *Re-estimate*: each used model by Levenberg–Marquardt on its matches (kept only when its
+   data term does not increase); unused labels dropped. ``refit="ste"`` (default) minimises the
+   summed symmetric transfer error ``Σ ||Hp − q|| + ||H⁻¹q − p||`` of the members — the data term
+   itself (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`); ``refit="squared"`` the
+   summed squared errors (:func:`~fitmatch.problems.multi_homography.refit_homography`, the
+   former behaviour). Measured in docs/efm.md ("PEARL's refit").
 4. Repeat 2–3 on the used models until the energy decrease falls below ``tol``.
 
 The energy is recorded after every step and never increases.
@@ -32,6 +36,7 @@ import numpy as np
 
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
+from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refine, refit_homography,
                                                 sample_homographies, transfer_cost_matrix)
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
@@ -41,6 +46,8 @@ DEFAULT_THRESHOLD = 20.0
 DEFAULT_LABEL_COST = 200.0
 DEFAULT_SMOOTHNESS = 1.0
 DEFAULT_N_PROPOSALS = 500
+DEFAULT_REFIT = "ste"
+_REFITS = ("ste", "squared")
 
 
 @dataclass(frozen=True)
@@ -123,7 +130,7 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
           smoothness: float = DEFAULT_SMOOTHNESS, n_proposals: int = DEFAULT_N_PROPOSALS, seed=0,
           initial_models=None, max_iterations: int = 10, neighbors=None, *, local_sampling: bool = True,
           hops: int = 3, refine_proposals: int = 2, n_refresh: int = 0, cap_factor: float = 10.0, max_sweeps: int = 10,
-          tol: float = 1e-6,
+          tol: float = 1e-6, refit: str = DEFAULT_REFIT, refit_nfev: int = 50,
           backend: str = "numba") -> PearlResult:
     """Fit several homographies to matches by PEARL on energy (9) (energy (6) if λ = 0).
 
@@ -170,6 +177,15 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         Maximum α-expansion sweeps per expand step.
     tol : float
         Stop when an iteration lowers the energy by less than ``tol * max(1, |E|)``.
+    refit : {"ste", "squared"}
+        What the re-estimation step minimises over each model's members: ``"ste"`` (default) the
+        summed symmetric transfer error, PEARL's data term (Levenberg–Marquardt with the analytic
+        Jacobian, :func:`~fitmatch.geometry.ste_refine.refine_homography_ste`); ``"squared"`` the
+        summed squared transfer errors of both images
+        (:func:`~fitmatch.problems.multi_homography.refit_homography`). Either way a refit is kept
+        only when the members' data term does not increase.
+    refit_nfev : int
+        Iteration budget of each refit (``max_nfev`` of the LM solver). Default 50.
     backend : {"numba", "ortools", "scipy"}
         Max-flow used by the engine.
 
@@ -209,6 +225,9 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     n_prop = positive_int(n_proposals, "n_proposals", minimum=0)
     max_it = positive_int(max_iterations, "max_iterations")
     hops = positive_int(hops, "hops")
+    if refit not in _REFITS:
+        raise InputError(f"refit must be one of {_REFITS}, got {refit!r}")
+    nfev = positive_int(refit_nfev, "refit_nfev")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
@@ -276,7 +295,10 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         for k in used:
             members = labels == k
             H = models[k]
-            H2 = refit_homography(H, src[members], dst[members])
+            if refit == "ste":
+                H2 = refine_homography_ste(H, src[members], dst[members], max_nfev=nfev)
+            else:
+                H2 = refit_homography(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
             new = transfer_cost_matrix([H2], src[members], dst[members], cap=cap).sum()
             new_models.append(H2 if new <= old else H)
