@@ -107,6 +107,43 @@ def test_bad_input():
         pearl(src, dst, seed=-5)
     with pytest.raises(InputError, match="n_proposals is 0"):
         pearl(src, dst, n_proposals=0)
+    with pytest.raises(InputError, match="refit"):
+        pearl(src, dst, refit="l1")
+    with pytest.raises(InputError, match="refit_nfev"):
+        pearl(src, dst, refit_nfev=0)
+
+
+def test_ste_refit_minimises_the_data_term():
+    """refit="ste" re-estimates each model on PEARL's own data term: the returned model is a local
+    minimum of its members' summed STE (no perturbation lowers it), lower than the squared-error
+    refit's model on the same members; the energy never increases with either refit."""
+    from fitmatch.geometry.homography import normalizing_transform
+    from fitmatch.problems.multi_homography import transfer_cost_matrix
+
+    rng = np.random.default_rng(3)
+    src, dst, _, _ = planted_scene(9, n_planes=1, per_plane=80, n_out=30, noise=0.0)
+    dst = dst.copy()
+    dst[:80] += rng.laplace(0, 1.0, (80, 2))  # heavy-tailed inlier noise: L1-type and L2 fits differ
+    kw = dict(threshold=12.0, label_cost=50.0, smoothness=0.0, n_proposals=60, seed=2)
+    r_ste = pearl(src, dst, refit="ste", **kw)
+    r_sq = pearl(src, dst, refit="squared", **kw)
+    for r in (r_ste, r_sq):
+        assert len(r.models) == 1
+        tot = r.energy_trace.sum(axis=1)
+        assert np.all(np.diff(tot) <= 1e-9 * tot[0])
+    mem = r_ste.labels == 0
+    H = r_ste.models[0]
+
+    def ste(G):
+        return transfer_cost_matrix([G], src[mem], dst[mem]).sum()
+
+    e0 = ste(H)
+    assert e0 < ste(r_sq.models[0])
+    T1, T2 = normalizing_transform(src[mem]), normalizing_transform(dst[mem])
+    Hn = T2 @ H @ np.linalg.inv(T1)
+    for _ in range(30):  # small perturbations of the normalised homography (the squared-error
+        dH = rng.normal(size=(3, 3)) * 1e-5 * np.abs(Hn).max()  # model fails this in 17 of 30)
+        assert ste(np.linalg.inv(T2) @ (Hn + dH) @ T1) > e0 - 1e-8 * e0
 
 
 def test_transfer_cost_matrix_matches_geometry_helper():
