@@ -185,6 +185,50 @@ def old_stage_split(d1, d2, block_bytes=1 << 24):
             "gemm_gflops_cpu": flops / max(t[0, 1], 1e-9) / 1e9}
 
 
+def flann_efm(args, pair_name="Boston", cap=35000, contrast=0.005, seed=0):
+    """EFM with the exact SBR matching against EFM with FLANN's (monkeypatched into efm's module for
+    this measurement only): agreement of the two SBR matchings, EFM time, matches and the error on
+    the pair's hand-checked points (mean / max px, the model with most matches)."""
+    import fitmatch.algorithms.efm as E
+    from fitmatch.datasets.image_pairs import cmp_homogr
+    from fitmatch.features import detect, match_ratio
+    from fitmatch.geometry.homography import apply_homography
+
+    pair = cmp_homogr(pair_name)
+    f1 = detect(pair.image_a, cap, contrast_threshold=contrast)
+    f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
+    a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
+    ex, tw_ex, tc_ex = timed(match_ratio, f1, f2, 0.8)
+    fl, tw_fl, tc_fl = timed(match_ratio, f1, f2, 0.8, method="flann")
+    se, sf = set(map(tuple, ex.tolist())), set(map(tuple, fl.tolist()))
+    out = {"command": " ".join(sys.argv), "pair": pair_name, "n_features": [len(f1), len(f2)],
+           "sbr_exact": len(ex), "sbr_flann": len(fl), "flann_recall": len(se & sf) / max(1, len(se)),
+           "flann_precision": len(se & sf) / max(1, len(sf)), "sbr_seconds_exact": tw_ex, "sbr_seconds_flann": tw_fl,
+           "sbr_cpu_exact": tc_ex, "sbr_cpu_flann": tc_fl, "efm": {}}
+    print(f"{pair_name} {len(f1)} / {len(f2)}: SBR 0.8 exact {len(ex)} ({tw_ex:.2f} s), FLANN {len(fl)} ({tw_fl:.2f} s), "
+          f"FLANN recall {out['flann_recall']:.3f} precision {out['flann_precision']:.3f}", flush=True)
+    orig = E.match_ratio
+    for name, method in (("exact", "exact"), ("flann", "flann")):
+        E.match_ratio = (lambda f1_, f2_, r, method=method, **kw: orig(f1_, f2_, r, method=method, **kw))
+        try:
+            res, w, c = timed(E.efm, f1, f2, seed=seed)
+        finally:
+            E.match_ratio = orig
+        rec = {"seconds": w, "cpu": c, "n_matches": int(len(res.matches)), "n_models": len(res.models),
+               "timings": res.timings, "energy": float(res.energy)}
+        if res.models:
+            H = res.models[int(np.argmax(np.bincount(res.labels)))]
+            e = np.linalg.norm(apply_homography(H, a) - b, axis=1)
+            rec["error_mean"], rec["error_max"] = float(e.mean()), float(e.max())
+        out["efm"][name] = rec
+        print(f"  EFM with {name:5s} SBR: {w:.1f} s (SBR stage {res.timings.get('initial_matching', float('nan')):.1f} s), "
+              f"{rec['n_matches']} matches, {rec['n_models']} models, energy {rec['energy']:.1f}, error "
+              f"{rec.get('error_mean', float('inf')):.2f} / {rec.get('error_max', float('inf')):.2f} px", flush=True)
+    p = Path(args.out).with_name("sbr_flann_efm.json")
+    p.write_text(json.dumps(out, indent=1, default=float))
+    print(f"wrote {p}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 5000, 10000, 20000, 35000],
@@ -192,6 +236,9 @@ def main(argv=None):
     ap.add_argument("--data", nargs="*", default=["synthetic", "boston"], choices=["synthetic", "boston"])
     ap.add_argument("--block-sweep", type=int, nargs="*", default=[16, 32, 64, 128],
                     help="block sizes (MiB) of the new implementation timed at the largest size (real data)")
+    ap.add_argument("--flann-efm", action="store_true",
+                    help="only: EFM on Boston (35k x 28k features) with the exact SBR matching and with OpenCV FLANN's "
+                         "approximate one substituted for it (a measurement, not an efm option)")
     ap.add_argument("--quick", action="store_true", help="sizes 1k and 5k, synthetic only, no sweep")
     ap.add_argument("--out", default="benchmarks/results/sbr_speed.json")
     args = ap.parse_args(argv)
@@ -199,6 +246,8 @@ def main(argv=None):
         args.sizes, args.data, args.block_sweep = [1000, 5000], ["synthetic"], []
     from fitmatch.features import nearest_descriptors
 
+    if args.flann_efm:
+        return flann_efm(args)
     # numba compilation outside the timings
     e4 = np.eye(8, dtype=np.float32)
     old_nearest_descriptors(e4, e4)
