@@ -8,7 +8,7 @@ by blocked float32 matrix products, a float32 top-(k+2) screen per row and a flo
   entry, the float64 re-rank in numpy (a (rows, 4, d) float64 temporary, two stable argsorts);
 * **new** (:func:`fitmatch.features.nearest_descriptors`): sgemm into one preallocated 64 MiB
   buffer (500+ rows per block), one compiled kernel per block doing the screen (a chunk of 64
-  columns is skipped after one vectorised count of its entries above the row's m-th best) and
+  columns is skipped after one vectorised test for an entry above the row's m-th best) and
   the float64 re-rank.
 
 For every size the two results are compared: identical neighbour indices (and the SBR 0.8

@@ -129,9 +129,10 @@ def _insert_sorted(bv, bi, pos, s, j):  # pragma: no cover - compiled
     bi[pos] = j
 
 
-# chunk widths of the compiled screen: a chunk of _W1 columns is skipped after one vectorised count
-# of its entries above the row's current m-th best; a chunk with a hit is re-checked in sub-chunks
-# of _W2 and only those are scanned entry by entry (measured in docs/efm.md, "SBR matching at scale")
+# chunk widths of the compiled screen: a chunk of _W1 columns is skipped after one vectorised test
+# (any entry above the row's current m-th best?); a chunk with a hit is re-tested in sub-chunks of
+# _W2 and only those are scanned entry by entry. A boolean OR vectorises better than a count
+# (measured in docs/efm.md, "SBR matching at scale"; ~20 of the ~440 chunks of a 28k row are hit)
 _W1 = 64
 _W2 = 16
 
@@ -168,15 +169,15 @@ def _knn_block(S, shift, A, B, s0, m, k, idx, dist):  # pragma: no cover - compi
         thr = bv[m - 1]
         j0 = m
         while j0 + _W1 <= ncol:
-            c = 0  # entries of the chunk above the m-th best: a fixed-length loop, vectorised
+            hit = False  # any entry of the chunk above the m-th best: a fixed-length loop, vectorised
             for t in range(_W1):
-                c += 1 if row[j0 + t] - shift[j0 + t] > thr else 0
-            if c > 0:
+                hit |= row[j0 + t] - shift[j0 + t] > thr
+            if hit:
                 for j2 in range(j0, j0 + _W1, _W2):
-                    c = 0
+                    hit = False
                     for t in range(_W2):
-                        c += 1 if row[j2 + t] - shift[j2 + t] > thr else 0
-                    if c > 0:
+                        hit |= row[j2 + t] - shift[j2 + t] > thr
+                    if hit:
                         thr = _scan_range(row, shift, j2, j2 + _W2, bv, bi, m, thr)
             j0 += _W1
         thr = _scan_range(row, shift, j0, ncol, bv, bi, m, thr)
@@ -208,7 +209,7 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
     rows of ``d1`` with all of ``d2`` are one float32 BLAS product (sgemm into one preallocated
     buffer of at most ``block_bytes``), a compiled kernel keeps the ``k + exact_recheck`` largest
     of ``a·b − ||b||²/2`` per row (ties: lower index; chunks of columns with no entry above the
-    row's current m-th best are skipped after one vectorised count), and re-ranks those by their
+    row's current m-th best are skipped after one vectorised test), and re-ranks those by their
     distance recomputed in float64 (ties: lower index), so the result does not depend on float32
     rounding of near-equal distances. O(n1·n2·d) time like brute force, O(block·n2) memory.
 
