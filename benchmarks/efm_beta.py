@@ -48,32 +48,22 @@ def graf_cases(pairs):
 
 
 def adelaide_case(scene="oldclassicswing"):
-    sys.path.insert(0, str(Path(__file__).parent))
-    from efm_table2 import hull_mask
+    from fitmatch.evaluation.multi_model import adelaide_scene
 
-    from fitmatch.datasets.image_pairs import adelaide
-    from fitmatch.geometry.homography import dlt_homography
-
-    p = adelaide(scene)
-    f1, f2 = detect(p.image_a), detect(p.image_b)
-    regions, H0 = [], []
-    for k in [k for k in np.unique(p.labels) if k > 0]:
-        m = p.matches[p.labels == k]
-        regions.append((hull_mask(m[:, :2], f1.xy, 15.0), hull_mask(m[:, 2:], f2.xy, 15.0)))
-        H0.append(dlt_homography(m[:, :2], m[:, 2:]))
-    gt = ground_truth(f1, f2, H0, threshold=2.0, regions=regions, n_restarts=5, seed=0)
-    return scene, f1, f2, gt, None
+    # 7.5 px: the regions of the measurements in docs/efm.md (grown by matplotlib's radius 15,
+    # a stroke width, before the scenes moved to fitmatch.evaluation.multi_model; see efm_table2.py)
+    s = adelaide_scene(scene, margin=7.5)
+    gt = s.ground_truth(threshold=2.0, n_restarts=5, seed=0)
+    return scene, s.f1, s.f2, gt, None
 
 
 def merton_case(pair=(1, 2)):
     """Merton College I with its two facades (exact plane-induced starts, efm_table2 --scene merton)."""
-    from fitmatch.datasets.merton import merton_planes
+    from fitmatch.evaluation.multi_model import merton_scene
 
-    m = merton_planes(tuple(pair), n_planes=2)
-    f1, f2 = detect(m.image_a), detect(m.image_b)
-    gt = ground_truth(f1, f2, m.homographies, threshold=2.0, regions=m.region_masks(f1.xy, f2.xy),
-                      n_restarts=5, seed=0)
-    return m.name, f1, f2, gt, None
+    s = merton_scene(tuple(pair), n_planes=2)
+    gt = s.ground_truth(threshold=2.0, n_restarts=5, seed=0)
+    return s.name, s.f1, s.f2, gt, None
 
 
 def cmp_case(name, cap=8000):

@@ -11,6 +11,14 @@ Scenes (``--scene``):
   the manually segmented regions: each plane's region is the convex hull of that plane's
   labelled points (grown by ``--margin`` px), its starting homography the DLT fit of them.
 
+The scenes, their ground truth and the per-plane scores are the library's
+(:mod:`fitmatch.evaluation.multi_model`: ``merton_scene``, ``adelaide_scene``, ``match_scores``),
+shared with the bench grid ``benchmarks/grids/fm_table2.toml``. Note: before the move the
+AdelaideRMF regions were grown with matplotlib's ``contains_points(radius=margin)``, whose
+radius is a stroke width: ``--margin 15`` grew the hulls by 7.5 px; the library grows them by
+exactly ``--margin`` px (``--margin 7.5`` reproduces the earlier regions, one feature of
+oldclassicswing's 1054 in its regions differs). Merton's regions are unchanged.
+
     PYTHONPATH=src python benchmarks/efm_table2.py [--runs 50] [--scene merton|oldclassicswing] [--quick]
 """
 
@@ -23,16 +31,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from matplotlib.path import Path as MplPath
-from scipy.spatial import ConvexHull
 
 from fitmatch.algorithms.efm import efm
-from fitmatch.datasets.image_pairs import adelaide
-from fitmatch.datasets.merton import merton_planes
-from fitmatch.evaluation.ground_truth import ground_truth
-from fitmatch.evaluation.roc import gq_per_model, roc_attributes, summarize
-from fitmatch.features import detect
-from fitmatch.geometry.homography import dlt_homography
+from fitmatch.evaluation.multi_model import adelaide_scene, match_scores, merton_scene
+from fitmatch.evaluation.roc import summarize
 
 PAPER = {  # Merton College I; GQ (median, mean, var) per model, then TP, FP, TPR, FPR
     "T<=1": {"EFM": [(1.0031, 1.0040, 6.3e-6), (1.0225, 1.1251, 0.0207), 529, 34.20, 0.95, 8.5e-6],
@@ -42,17 +44,6 @@ PAPER = {  # Merton College I; GQ (median, mean, var) per model, then TP, FP, TP
     "T<=3": {"EFM": [(1.0084, 1.0083, 0.4e-9), (1.0046, 1.0079, 1.2e-5), 720, 45, 0.99, 1.1e-5],
              "EF SBR=0.7": [(1.0372, 1.0347, 2.5e-5), (1.0500, 1.0589, 0.0015), 369, 65.34, 0.51, 1.6e-5]},
 }
-
-
-def hull_mask(points, query, margin):
-    hull = ConvexHull(points)
-    path = MplPath(points[hull.vertices])
-    return path.contains_points(query, radius=margin) | path.contains_points(query, radius=-margin)
-
-
-def _keys(m):
-    m = np.asarray(m, np.int64).reshape(-1, 2)
-    return m[:, 0] * (1 << 32) + m[:, 1]
 
 
 def main(argv=None):
@@ -81,33 +72,22 @@ def main(argv=None):
         args.out = "benchmarks/results/efm_table2_merton.json" if args.scene == "merton" \
             else "benchmarks/results/efm_table2.json"
     if args.scene == "merton":
-        scene = merton_planes(tuple(args.pair), n_planes=2, margin=args.margin)
-        f1 = detect(scene.image_a, args.max_features)
-        f2 = detect(scene.image_b, args.max_features)
-        regions, H0 = scene.region_masks(f1.xy, f2.xy), list(scene.homographies)
-        planes = list(range(len(H0)))
-        name = scene.name
+        scene = merton_scene(tuple(args.pair), n_planes=2, margin=args.margin, max_features=args.max_features)
     else:
-        pair = adelaide(args.scene)
-        f1, f2 = detect(pair.image_a, args.max_features), detect(pair.image_b, args.max_features)
-        planes = [k for k in np.unique(pair.labels) if k > 0]
-        regions, H0 = [], []
-        for k in planes:
-            m = pair.matches[pair.labels == k]
-            regions.append((hull_mask(m[:, :2], f1.xy, args.margin), hull_mask(m[:, 2:], f2.xy, args.margin)))
-            H0.append(dlt_homography(m[:, :2], m[:, 2:]))
-        name = args.scene
+        scene = adelaide_scene(args.scene, margin=args.margin, max_features=args.max_features)
+    f1, f2, name = scene.f1, scene.f2, scene.name
+    planes = list(range(scene.n_models))
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
            "max_features": args.max_features, "label_cost_per_T": args.label_cost,
            "polish_proposals": args.polish_proposals, "restarts": args.restarts,
            "polish_radius": args.polish_radius,
-           "region_features": [[int(a.sum()), int(b.sum())] for a, b in regions],
+           "region_features": [list(c) for c in scene.region_features()],
            "runs": args.runs, "thresholds": {}, "paper": PAPER}
     print(f"{name}: |F_l|={len(f1)} |F_r|={len(f2)}, {len(planes)} planes, region features "
           f"{out['region_features']}", flush=True)
     for T in args.thresholds:
         t0 = time.perf_counter()
-        gt = ground_truth(f1, f2, H0, threshold=T, regions=regions, n_restarts=args.gt_restarts, seed=0)
+        gt = scene.ground_truth(threshold=T, n_restarts=args.gt_restarts, seed=0)
         rec = {"P": len(gt.matches), "P_per_model": np.bincount(gt.labels, minlength=len(planes)).tolist(),
                "gt_objective": gt.objective, "gt_restart_objectives": gt.restart_objectives,
                "gt_seconds": time.perf_counter() - t0, "methods": {}}
@@ -128,13 +108,12 @@ def main(argv=None):
             t = time.perf_counter()
             for s in range(args.runs):
                 res = fn(s)
-                roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
-                g = gq_per_model(res.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
-                tp_plane = [int(np.sum(np.isin(_keys(gt.matches[gt.labels == k]), _keys(res.matches))))
-                            for k in range(len(planes))]
-                runs.append({"GQ": g.tolist(), "TP": roc.TP, "FP": roc.FP, "TPR": roc.TPR, "FPR": roc.FPR,
+                sc = match_scores(res.models, res.matches, gt, f1.xy, f2.xy)
+                roc = sc.roc
+                runs.append({"GQ": sc.gq.tolist(), "TP": roc.TP, "FP": roc.FP, "TPR": roc.TPR, "FPR": roc.FPR,
                              "n_models": len(res.models), "n_matches": int(len(res.matches)),
-                             "TP_per_plane": tp_plane, "energy": float(res.energy_trace[-1]["energy"])})
+                             "TP_per_plane": sc.tp_per_model.tolist(),
+                             "energy": float(res.energy_trace[-1]["energy"])})
             row = {"GQ_per_model": [summarize([r["GQ"][k] for r in runs]) for k in range(len(planes))],
                    "TP": float(np.mean([r["TP"] for r in runs])), "FP": float(np.mean([r["FP"] for r in runs])),
                    "TPR": float(np.mean([r["TPR"] for r in runs])), "FPR": float(np.mean([r["FPR"] for r in runs])),

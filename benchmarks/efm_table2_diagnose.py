@@ -27,36 +27,27 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from efm_table2 import _keys, hull_mask  # noqa: E402
-
-from fitmatch.algorithms import efm as efm_mod  # noqa: E402
-from fitmatch.algorithms.efm import efm  # noqa: E402
-from fitmatch.algorithms.efm_candidates import all_model_candidates  # noqa: E402
-from fitmatch.assignment import gap  # noqa: E402
-from fitmatch.evaluation.ground_truth import ground_truth  # noqa: E402
-from fitmatch.features import appearance_ok, detect, match_ratio  # noqa: E402
-from fitmatch.geometry.homography import apply_homography, dlt_homography, symmetric_transfer_error  # noqa: E402
+from fitmatch.algorithms import efm as efm_mod
+from fitmatch.algorithms.efm import efm
+from fitmatch.algorithms.efm_candidates import all_model_candidates
+from fitmatch.assignment import gap
+from fitmatch.evaluation.ground_truth import ground_truth
+from fitmatch.evaluation.roc import tp_per_model
+from fitmatch.features import appearance_ok, match_ratio
+from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
 
 
 def scene_setup(scene, pair, margin, max_features):
-    if scene == "merton":
-        from fitmatch.datasets.merton import merton_planes
+    from fitmatch.evaluation.multi_model import adelaide_scene, merton_scene
 
-        s = merton_planes(tuple(pair), n_planes=2, margin=margin)
-        f1, f2 = detect(s.image_a, max_features), detect(s.image_b, max_features)
-        return s.name, f1, f2, s.region_masks(f1.xy, f2.xy), list(s.homographies)
-    from fitmatch.datasets.image_pairs import adelaide
+    s = (merton_scene(tuple(pair), n_planes=2, margin=margin, max_features=max_features) if scene == "merton"
+         else adelaide_scene(scene, margin=margin, max_features=max_features))
+    return s.name, s.f1, s.f2, s.regions, s.starts
 
-    p = adelaide(scene)
-    f1, f2 = detect(p.image_a, max_features), detect(p.image_b, max_features)
-    regions, H0 = [], []
-    for k in [k for k in np.unique(p.labels) if k > 0]:
-        m = p.matches[p.labels == k]
-        regions.append((hull_mask(m[:, :2], f1.xy, margin), hull_mask(m[:, 2:], f2.xy, margin)))
-        H0.append(dlt_homography(m[:, :2], m[:, 2:]))
-    return scene, f1, f2, regions, H0
+
+def _keys(m, n_right):
+    m = np.asarray(m, np.int64).reshape(-1, 2)
+    return m[:, 0] * n_right + m[:, 1]
 
 
 def main(argv=None):
@@ -128,8 +119,8 @@ def main(argv=None):
             states = np.random.SeedSequence(s).generate_state(4 * (10 + 1 + 2))
             pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])))
             res = efm(f1, f2, threshold=T, seed=s, variant="efm1", label_cost=beta, restarts=1)
-            tp = [int(np.sum(np.isin(_keys(gt.matches[gt.labels == k]), _keys(res.matches)))) for k in range(K)]
-            fp = ~np.isin(_keys(res.matches), _keys(gt.matches))
+            tp = tp_per_model(res.matches, gt.matches, gt.labels, K, n_right=n2).tolist()
+            fp = ~np.isin(_keys(res.matches, n2), _keys(gt.matches, n2))
             in_region = np.zeros(len(res.matches), bool)
             for m1, _ in regions:
                 in_region |= np.asarray(m1, bool)[res.matches[:, 0]]

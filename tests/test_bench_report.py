@@ -169,3 +169,39 @@ def test_page_in_headless_chromium(report_dir, tmp_path):
     assert len(imgs) == 4
     for src, i in imgs.items():
         assert i["w"] > 0, src
+
+
+@pytest.mark.skipif(__import__("fitmatch.bench.tasks", fromlist=["get_task"]).get_task("pearl.homography").missing(),
+                    reason="fitmatch.efm not in this checkout")
+def test_fm_table2_second_model_columns(tmp_path):
+    """A two-model scene fills the paper table's #2 columns (GQ of ground-truth model 2)."""
+    g = parse_grid("""
+[grid]
+name = "fm2-two-planes"
+seeds = 2
+[[experiment]]
+label = "EF SBR=0.7"
+method = "pearl.homography"
+datasets = [{ name = "synthetic_planes", per_plane = 25, n_outliers = 10 }]
+params = { T = [2.0], ratio = 0.7, n_proposals = 50, gt_restarts = 1 }
+[report]
+paper_table = "fm_table2"
+data_from_param = { param = "T", format = "T<={:g}" }
+""", "test")
+    run_grid(g, tmp_path / "res", scheduler="inprocess", progress=False)
+    page = build_report(tmp_path / "res", tmp_path / "out").read_text()
+    ok = pd.read_csv(tmp_path / "res" / TABLE)
+    assert (ok.status == "ok").all() and len(ok) == 2
+    cls, cells = _row(page, "T&lt;=2", "EF SBR=0.7")
+    assert cls == "" and "synthetic_planes" in cells
+    vals = re.findall(r'<td class="(paper|ours)">([^<]*)</td>', cells)
+    ours = [v for k, v in vals if k == "ours"]
+    headers = [c.header for c in TABLES["fm_table2"].columns]
+    i = headers.index("GQ#2 median")
+    assert ours[i] == format(np.median(ok.gq_2), ".4g") and ours[i + 1] == format(ok.gq_2.mean(), ".4g")
+    assert ours[i + 2] == format(ok.gq_2.var(ddof=1), ".4g")
+    assert ours[headers.index("GQ median")] == format(np.median(ok.gq), ".4g")
+    assert all(v != "—" for v in ours[i:i + 2])
+    # rows without a run stay marked
+    cls, _ = _row(page, "T&lt;=1", "EFM")
+    assert cls == "missing"

@@ -72,6 +72,25 @@ def test_unknown_method_is_refused_before_running(tmp_path):
     assert not (tmp_path / LOG).exists()
 
 
+def test_select_sees_parameters(tmp_path):
+    g = parse_grid("""
+[grid]
+name = "sel"
+seeds = 2
+[[experiment]]
+label = "nap"
+method = "debug.sleep"
+datasets = ["none"]
+params = { seconds = [0.0, 0.001] }
+""")
+    texts = sorted({t.select_text() for t in expand(g)})
+    assert texts == ["nap debug.sleep none seconds=0.0", "nap debug.sleep none seconds=0.001"]
+    s = run_grid(g, tmp_path / "out", scheduler="inprocess", progress=False, select="seconds=0.001")
+    assert (s.n_ok, s.n_tasks) == (2, 4)
+    table = pd.read_csv(tmp_path / "out" / TABLE)
+    assert sorted(table.loc[table.status == "ok", "param.seconds"]) == [0.001, 0.001]
+
+
 def test_failing_task_is_recorded_not_raised():
     rec = run_task({"method": "debug.fail", "dataset": {"name": "x"}, "params": {}, "seed": 4})
     assert rec["status"] == "error" and "deliberate failure (seed 4)" in rec["error"]

@@ -104,3 +104,66 @@ def test_fit_and_match_tasks_on_planted_pair():
     res = fitmatch.efm(f1, f2, threshold=2.0, seed=0, variant="ef", sbr=0.8, n_proposals=50)
     roc = roc_attributes(res.matches, gt, len(f1), len(f2))
     assert _run("pearl.homography", ds, params, seed=0)["tp"] == roc.TP
+
+
+@pytest.mark.skipif("efm.homography" not in available() or get_task("efm.homography").missing(),
+                    reason="fitmatch.efm not in this checkout")
+def test_fit_and_match_tasks_multi_region_ground_truth():
+    """Two planted planes: one ground-truth model per region, per-model GQ / TP in the row."""
+    from fitmatch.evaluation.multi_model import planted_scene
+    from fitmatch.geometry.homography import symmetric_transfer_error
+
+    ds = {"name": "synthetic_planes", "per_plane": 30, "n_outliers": 15}
+    params = {"T": 2.0, "n_proposals": 50}
+    got = _run("pearl.homography", ds, params, seed=1)
+    # the same run by hand: scene, section-4 ground truth per region, EF
+    s = planted_scene(per_plane=30, n_outliers=15)
+    gt = s.ground_truth(threshold=2.0, n_restarts=5, seed=0)
+    res = fitmatch.efm(s.f1, s.f2, threshold=2.0, seed=1, variant="ef", sbr=0.8, n_proposals=50)
+    assert got["n_gt_models"] == 2 and got["p"] == len(gt.matches)
+    est = {tuple(r) for r in res.matches.tolist()}
+    for k in range(2):
+        sel = gt.matches[gt.labels == k]
+        a, b = s.f1.xy[sel[:, 0]], s.f2.xy[sel[:, 1]]
+        ref = symmetric_transfer_error(gt.models[k], a, b).sum()
+        want = min(symmetric_transfer_error(H, a, b).sum() for H in res.models) / ref
+        assert got["gq" if k == 0 else "gq_2"] == pytest.approx(want, rel=1e-12)
+        assert got[f"p_{k + 1}"] == len(sel)
+        assert got[f"tp_{k + 1}"] == len({tuple(r) for r in sel.tolist()} & est)
+    assert got["tp_1"] + got["tp_2"] == got["tp"] and got["p_1"] + got["p_2"] == got["p"]
+    # planted planes, 0.3 px noise: both found, both models close to the ground truth's
+    assert got["found_1"] == got["found_2"] == 1 and max(got["gq"], got["gq_2"]) < 1.2
+    efm = _run("efm.homography", ds, params, seed=1)
+    assert efm["n_gt_models"] == 2 and efm["found_1"] == efm["found_2"] == 1
+    assert max(efm["gq"], efm["gq_2"]) < 1.2 and efm["tpr"] > 0.9
+    # single-model sets keep their one ground-truth model
+    one = _run("pearl.homography", {"name": "synthetic_pair", "n": 60, "seed": 2}, params)
+    assert one["n_gt_models"] == 1 and "gq_2" not in one and one["tp_1"] == one["tp"]
+
+
+def test_fm_pair_bad_specs():
+    with pytest.raises(InputError, match="nosuch"):
+        data.fm_pair({"name": "nosuch"})
+    with pytest.raises(InputError, match="unknown arguments"):
+        data.fm_pair({"name": "merton", "pair": [1, 2]})
+    with pytest.raises(InputError, match="unknown arguments"):
+        data.fm_pair({"name": "synthetic_planes", "planes": 2})
+
+
+def test_merton_two_facade_ground_truth(data_dir):
+    """Real data (Merton College I 001 -> 002): two ground-truth models, one per facade."""
+    from fitmatch.datasets.merton import merton_planes
+    from fitmatch.geometry.homography import symmetric_transfer_error
+
+    p = data.fm_pair({"name": "merton", "a": 1, "b": 2}, T=2.0, max_features=3000, gt_restarts=1)
+    planes = merton_planes((1, 2))
+    regions = planes.region_masks(p.f1.xy, p.f2.xy)
+    assert len(p.gt.models) == 2 and p.name == "merton1_001-002" and len(p.f1) == 3000
+    for k in range(2):
+        sel = p.gt.matches[p.gt.labels == k]
+        assert len(sel) > 100
+        assert regions[k][0][sel[:, 0]].all() and regions[k][1][sel[:, 1]].all()
+        assert symmetric_transfer_error(p.gt.models[k], p.f1.xy[sel[:, 0]], p.f2.xy[sel[:, 1]]).max() <= 2.0 + 1e-9
+        # the refined model stays near the exact plane-induced homography on the facade's matches
+        d = symmetric_transfer_error(planes.homographies[k], p.f1.xy[sel[:, 0]], p.f2.xy[sel[:, 1]])
+        assert np.median(d) < 2.0

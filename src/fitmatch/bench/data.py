@@ -248,20 +248,37 @@ def sfm_data(dataset: dict, seed: int = 0):
 
 @dataclass(frozen=True)
 class FMPair:
-    """Features of two images and their section-4 ground truth (fit-&-match tasks)."""
+    """Features of two images and their section-4 ground truth (fit-&-match tasks).
+
+    ``gt`` has one model per region of the scene (one for ``graf`` and ``synthetic_pair``, one
+    per plane for ``merton``, ``adelaide`` and ``synthetic_planes``); ``region_features``: the
+    features of each image in each region."""
 
     f1: object
     f2: object
     gt: object
     gt_seconds: float
+    name: str = ""
+    region_features: tuple = ()
+
+
+_FM_SETS = "graf, merton, adelaide, synthetic_planes, synthetic_pair"
+
+
+def _args(spec: dict, name: str, allowed: dict) -> dict:
+    extra = set(spec) - set(allowed)
+    if extra:
+        raise InputError(f"dataset {name}: unknown arguments {sorted(extra)}; allowed {sorted(allowed)}")
+    return {k: spec.get(k, v) for k, v in allowed.items()}
 
 
 @functools.lru_cache(maxsize=8)
-def _fm_pair_cached(key: str, T: float, max_features: int, gt_restarts: int) -> FMPair:
+def _fm_scene_cached(key: str, max_features: int):
+    """The :class:`fitmatch.evaluation.multi_model.RegionScene` of a dataset spec (features
+    detected once per worker, shared by every T)."""
     import json
-    import time
 
-    from fitmatch.evaluation.ground_truth import GroundTruth, ground_truth
+    from fitmatch.evaluation import multi_model as mm
 
     spec = json.loads(key)
     name = spec.pop("name")
@@ -269,28 +286,74 @@ def _fm_pair_cached(key: str, T: float, max_features: int, gt_restarts: int) -> 
         from fitmatch.datasets.image_pairs import oxford_graf
         from fitmatch.features import detect
 
-        extra = set(spec) - {"target"}
-        if extra:
-            raise InputError(f"dataset graf: unknown arguments {sorted(extra)}")
-        p = oxford_graf(int(spec.get("target", 3)))
-        f1, f2 = detect(p.image_a, max_features), detect(p.image_b, max_features)
-        t = time.perf_counter()
-        gt = ground_truth(f1, f2, [p.H], threshold=T, n_restarts=gt_restarts, seed=0)
-        return FMPair(f1, f2, gt, time.perf_counter() - t)
-    if name == "synthetic_pair":
+        a = _args(spec, "graf", {"target": 3})
+        p = oxford_graf(int(a["target"]))
+        return mm.single_model_scene(f"graf1-{int(a['target'])}", detect(p.image_a, max_features),
+                                     detect(p.image_b, max_features), p.H)
+    if name == "merton":
+        a = _args(spec, "merton", {"a": 1, "b": 2, "n_planes": 2, "margin": 15.0})
+        return mm.merton_scene((int(a["a"]), int(a["b"])), n_planes=int(a["n_planes"]),
+                               margin=float(a["margin"]), max_features=max_features)
+    if name == "adelaide":
+        a = _args(spec, "adelaide", {"scene": "oldclassicswing", "margin": 15.0})
+        return mm.adelaide_scene(str(a["scene"]), margin=float(a["margin"]), max_features=max_features)
+    if name == "synthetic_planes":
+        a = _args(spec, "synthetic_planes", {"seed": 0, "n_planes": 2, "per_plane": 60, "n_outliers": 30,
+                                             "noise": 0.3, "margin": 15.0})
+        return mm.planted_scene(seed=int(a["seed"]), n_planes=int(a["n_planes"]), per_plane=int(a["per_plane"]),
+                                n_outliers=int(a["n_outliers"]), noise=float(a["noise"]), margin=float(a["margin"]))
+    raise InputError(f"dataset name {name!r} is not a fit-&-match data set; known: {_FM_SETS}")
+
+
+@functools.lru_cache(maxsize=16)
+def _fm_pair_cached(key: str, T: float, max_features: int, gt_restarts: int) -> FMPair:
+    import json
+    import time
+
+    from fitmatch.evaluation.ground_truth import GroundTruth
+
+    spec = json.loads(key)
+    if spec.get("name") == "synthetic_pair":
         from fitmatch.algorithms.efm import synthetic_pair
 
+        spec.pop("name")
         f1, f2, H, gt = synthetic_pair(**spec)
         gt = np.asarray(gt, np.int64)
         return FMPair(f1, f2, GroundTruth(matches=gt, labels=np.zeros(len(gt), np.int64), models=[H],
-                                          objective=[], restart_objectives=[]), 0.0)
-    raise InputError(f"dataset name {name!r} is not a fit-&-match data set; known: graf, synthetic_pair")
+                                          objective=[], restart_objectives=[]), 0.0, "synthetic_pair",
+                      ((len(f1), len(f2)),))
+    scene = _fm_scene_cached(key, max_features)
+    t = time.perf_counter()
+    gt = scene.ground_truth(threshold=T, n_restarts=gt_restarts, seed=0)
+    return FMPair(scene.f1, scene.f2, gt, time.perf_counter() - t, scene.name, tuple(scene.region_features()))
 
 
 def fm_pair(dataset: dict, T: float = 2.0, max_features: int = 0, gt_restarts: int = 5) -> FMPair:
-    """Features + ground truth of ``graf`` (``target``; SIFT of both images, the section-4
-    ground truth from the data set's H at threshold ``T``) or ``synthetic_pair`` (the planted
-    truth of :func:`fitmatch.algorithms.efm.synthetic_pair`); cached per worker process."""
+    """Features + section-4 ground truth of a fit-&-match dataset spec, cached per worker process.
+
+    ``graf`` (``target``, default 3)
+        Oxford Graffiti img1 -> img``target``: one region (the whole images), start ``H1toNp``.
+    ``merton`` (``a``, ``b``: the views, default 1, 2; ``n_planes`` 2; ``margin`` 15 px)
+        VGG Merton College I, the paper's Table 2 scene: one region per facade, start its exact
+        plane-induced homography (:func:`fitmatch.evaluation.multi_model.merton_scene`).
+    ``adelaide`` (``scene``, default oldclassicswing; ``margin`` 15 px)
+        An AdelaideRMF scene, one region per labelled plane (:func:`~fitmatch.evaluation.multi_model.adelaide_scene`).
+    ``synthetic_planes`` (``seed``, ``n_planes`` 2, ``per_plane`` 60, ``n_outliers`` 30, ``noise`` 0.3, ``margin``)
+        Planted planes (:func:`~fitmatch.evaluation.multi_model.planted_scene`); the scene's own
+        ``seed``, not the task's.
+    ``synthetic_pair`` (arguments of :func:`fitmatch.algorithms.efm.synthetic_pair`)
+        One planted model; its planted truth is the ground truth (no section-4 run).
+
+    The section-4 ground truth (:func:`fitmatch.evaluation.ground_truth.ground_truth`, one model
+    per region, ``gt_restarts`` runs each, seed 0) is computed at the task's threshold ``T``;
+    ``max_features`` caps SIFT per image (0: all).
+
+    Examples
+    --------
+    >>> p = fm_pair({"name": "synthetic_planes", "per_plane": 20, "n_outliers": 6}, T=2.0, gt_restarts=1)
+    >>> len(p.gt.models), np.bincount(p.gt.labels).tolist()
+    (2, [20, 20])
+    """
     import json
 
     try:

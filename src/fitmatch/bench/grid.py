@@ -90,6 +90,12 @@ class Task:
         args = ",".join(f"{k}={d[k]}" for k in sorted(d) if k != "name")
         return d["name"] + (f"[{args}]" if args else "")
 
+    def select_text(self) -> str:
+        """What ``--select`` searches: ``"<label> <method> <dataset> <param>=<value> ..."``
+        (params sorted by name, e.g. ``"EFM efm.homography merton[a=1,b=2] T=2.0"``)."""
+        params = " ".join(f"{k}={self.params[k]}" for k in sorted(self.params))
+        return f"{self.label} {self.method} {self.dataset_name()} {params}".rstrip()
+
 
 @dataclass
 class Grid:

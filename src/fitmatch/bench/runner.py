@@ -257,8 +257,9 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     max_seeds : int, optional
         Only the first that many seeds of every experiment (see :func:`~fitmatch.bench.grid.expand`).
     select : str, optional
-        Run only the tasks whose ``"<label> <method> <dataset>"`` contains this text (the table
-        and metadata still cover the whole grid).
+        Run only the tasks whose ``"<label> <method> <dataset> <param>=<value> ..."``
+        (:meth:`~fitmatch.bench.grid.Task.select_text`) contains this text, e.g. ``"T=2.0"``
+        (the table and metadata still cover the whole grid).
 
     Returns
     -------
@@ -283,7 +284,7 @@ def run_grid(grid, out_dir, *, scheduler: str | None = None, n_workers: int | No
     summary = RunSummary(out_dir=out_dir, n_tasks=len(tasks), n_skipped=len(tasks) - len(todo),
                          n_pending=len(pending))
     if select:
-        todo = [t for t in todo if select in f"{t.label} {t.method} {t.dataset_name()}"]
+        todo = [t for t in todo if select in t.select_text()]
     if max_tasks is not None:
         todo = todo[:max_tasks]
     version = code_version()

@@ -11,7 +11,8 @@ and caches it; no data travel with a task).
 Metric names shared with the report (:mod:`fitmatch.bench.report`):
 
 * two-view matching (fit-&-match Tables 1-2): ``gq``, ``tp``, ``fp``, ``tpr``, ``fpr``,
-  ``n_matches``, ``n_inliers``;
+  ``n_matches``, ``n_inliers``; multi-model scenes add ``gq_2`` ... (GQ of ground-truth model 2 ...,
+  the papers' "#2" columns) and ``tp_k`` / ``p_k`` / ``found_k`` per model k;
 * K-slack (K-slack Table 2, Figs. 5 and 8): ``n_lp`` (LPs solved), ``n_removed``,
   ``n_removed_points``, ``rms``, ``kslack_cpu_s`` / ``kslack_s`` (CPU / wall seconds of the
   K-slack run itself; the runner
@@ -32,8 +33,8 @@ Registered now
 
 ``pearl.homography``, ``efm.homography``
     The fit-&-match tables' EF and EFM (``fitmatch.efm`` variants ``ef`` and ``efm2``) on
-    Graffiti or a synthetic pair, scored against the section-4 ground truth
-    (``fitmatch.evaluation``).
+    Graffiti, Merton College I (two facades), AdelaideRMF or synthetic pairs, scored against the
+    section-4 ground truth, one model per region (``fitmatch.evaluation.multi_model``).
 
 Pending tasks
 -------------
@@ -352,15 +353,11 @@ def _kslack_sfm(dataset: dict, params: dict, seed: int) -> dict:
 
 
 def _fm_scores(models, matches, pair) -> dict:
-    from fitmatch.evaluation.roc import gq_per_model, roc_attributes
+    from fitmatch.evaluation.multi_model import match_scores
 
-    roc = roc_attributes(matches, pair.gt.matches, len(pair.f1), len(pair.f2))
-    g = gq_per_model(models, pair.gt.models, pair.f1.xy, pair.f2.xy, pair.gt.matches, pair.gt.labels)
-    out = {"tp": int(roc.TP), "fp": int(roc.FP), "tpr": float(roc.TPR), "fpr": float(roc.FPR),
-           "p": int(roc.P), "n_models": len(models), "n_matched": int(len(matches)),
-           "n_left": len(pair.f1), "n_right": len(pair.f2)}
-    for i, v in enumerate(g):
-        out["gq" if i == 0 else f"gq_{i + 1}"] = float(v)
+    out = match_scores(models, matches, pair.gt, pair.f1.xy, pair.f2.xy).metrics()
+    out.update({"n_models": len(models), "n_gt_models": len(pair.gt.models), "n_matched": int(len(matches)),
+                "n_left": len(pair.f1), "n_right": len(pair.f2)})
     return out
 
 
@@ -387,11 +384,15 @@ def _pearl_homography(dataset: dict, params: dict, seed: int) -> dict:
     """The fit-&-match tables' "EF": PEARL on SIFT matches at SBR ``ratio`` (``fitmatch.efm`` with
     ``variant="ef"``), scored against the section-4 ground truth.
 
-    dataset: ``graf`` (``target``) or ``synthetic_pair`` (arguments of
-    ``fitmatch.algorithms.efm.synthetic_pair``). params: ``T`` (fitting threshold px, default 2),
-    ``ratio`` (default 0.8), ``label_cost``, ``smoothness``, ``n_proposals``, ``max_iterations``,
-    ``max_features`` (SIFT cap, 0 = all), ``gt_restarts`` (default 5). Metrics: ``gq`` (``gq_2`` ...
-    for further ground-truth models), ``tp``, ``fp``, ``tpr``, ``fpr``, ``p``, ``energy``.
+    dataset: ``graf`` (``target``), ``merton`` (``a``, ``b``: the views; one ground-truth model
+    per facade), ``adelaide`` (``scene``), ``synthetic_planes`` or ``synthetic_pair`` (see
+    :func:`fitmatch.bench.data.fm_pair`). params: ``T`` (fitting threshold px, default 2; the
+    ground truth is computed at the same T), ``ratio`` (default 0.8), ``label_cost``,
+    ``smoothness``, ``n_proposals``, ``max_iterations``, ``max_features`` (SIFT cap, 0 = all),
+    ``gt_restarts`` (default 5). Metrics (:meth:`fitmatch.evaluation.multi_model.MatchScores.metrics`):
+    ``tp``, ``fp``, ``tpr``, ``fpr``, ``p`` of the whole matching; per ground-truth model k = 1, 2,
+    ...: ``gq`` (k = 1) / ``gq_k``, ``tp_k``, ``p_k``, ``found_k`` (``tp_k >= p_k / 2``); ``n_models``,
+    ``n_gt_models``, ``energy``, ``gt_seconds``.
     """
     return _fm_run(dataset, params, seed, "ef", "pearl.homography")
 

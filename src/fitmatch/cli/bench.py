@@ -24,7 +24,8 @@ import click
 @click.option("--seeds", "max_seeds", type=int, default=None,
               help="Only the first N seeds of every experiment (a quick run; the full run resumes from it).")
 @click.option("--select", default=None,
-              help="Run only the tasks whose '<label> <method> <dataset>' contains this text.")
+              help="Run only the tasks whose '<label> <method> <dataset> <param>=<value> ...' contains "
+                   "this text (e.g. 'T=2.0').")
 @click.option("--list", "list_only", is_flag=True, help="Print the expanded tasks and exit.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, select,

@@ -43,3 +43,59 @@ def planted_planes(seed: int = 0, n_planes: int = 3, per_plane: int = 80, n_outl
     lab.append(np.zeros(n_outliers, dtype=np.int64))
     perm = rng.permutation(n_planes * per_plane + n_outliers)
     return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab).astype(np.int64)[perm], Hs
+
+
+def planted_plane_features(seed: int = 0, n_planes: int = 2, per_plane: int = 60, n_outliers: int = 30,
+                           noise: float = 0.3, size: tuple[float, float] = (900.0, 600.0), dim: int = 32,
+                           descriptor_noise: float = 0.25):
+    """Two feature sets of a planted multi-plane scene (:func:`planted_planes`), with descriptors.
+
+    Each plane's ``per_plane`` points are features of both images (right position = the plane's
+    homography plus Gaussian ``noise`` px); the ``n_outliers`` gross-outlier pairs of
+    :func:`planted_planes` become unmatched features of each image. Descriptors of a true pair
+    are one random unit vector, each copy perturbed by ``descriptor_noise``; the outliers have
+    their own random descriptors. The right features are shuffled.
+
+    Returns
+    -------
+    f1, f2 : Features
+    matches : ndarray (k, 2) int64
+        The true pairs (indices into f1, f2), sorted by the left index.
+    labels : ndarray (k,) int64
+        Plane of each true pair, 0-based (the row order of ``homographies``).
+    homographies : list of ndarray (3, 3)
+        The planted homographies, image 1 -> image 2.
+
+    Examples
+    --------
+    >>> f1, f2, m, lab, Hs = planted_plane_features(per_plane=10, n_outliers=4)
+    >>> len(f1), len(f2), len(m), np.bincount(lab).tolist(), len(Hs)
+    (24, 24, 20, [10, 10], 2)
+    >>> k = m[lab == 1]                                   # the pairs of the second plane
+    >>> err = apply_homography(Hs[1], f1.xy[k[:, 0]]) - f2.xy[k[:, 1]]
+    >>> bool(np.abs(err).max() < 5 * 0.3)                 # noise 0.3 px
+    True
+    """
+    from fitmatch.features import Features
+
+    src, dst, lab, Hs = planted_planes(seed=seed, n_planes=n_planes, per_plane=per_plane, n_outliers=n_outliers,
+                                       noise=noise, size=size)
+    rng = np.random.default_rng([seed, 1])
+    n = len(src)
+
+    def unit(x):
+        return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+    base = unit(rng.normal(size=(n, dim)))
+    d1 = unit(base + rng.normal(0, descriptor_noise / np.sqrt(dim), base.shape))
+    d2 = unit(base + rng.normal(0, descriptor_noise / np.sqrt(dim), base.shape))
+    out = lab == 0
+    d2[out] = unit(rng.normal(size=(int(out.sum()), dim)))   # an outlier pair shares nothing
+    perm = rng.permutation(n)                                 # right feature j = dst[perm[j]]
+    inv = np.argsort(perm)
+    left = np.flatnonzero(~out)
+    matches = np.c_[left, inv[left]].astype(np.int64)
+    shape = (int(size[1]), int(size[0]))
+    f1 = Features(src.copy(), d1.astype(np.float32), shape)
+    f2 = Features(dst[perm], d2[perm].astype(np.float32), shape)
+    return f1, f2, matches, (lab[left] - 1).astype(np.int64), Hs

@@ -75,6 +75,45 @@ def roc_attributes(matches, gt_matches, n_left: int, n_right: int) -> ROC:
     return ROC(P=P, N=N, TP=TP, FP=FP, TPR=TP / P if P else float("nan"), FPR=FP / N if N else float("nan"))
 
 
+def tp_per_model(matches, gt_matches, gt_labels, n_models: int, n_right: int | None = None) -> np.ndarray:
+    """TP of ``matches`` per ground-truth model: how many of model ``k``'s ground-truth matches
+    (``gt_labels == k``) are in ``matches``.
+
+    Parameters
+    ----------
+    matches, gt_matches : array-like (k, 2) int
+        Rows ``(p, q)``; duplicates counted once.
+    gt_labels : array-like (len(gt_matches),) int
+        Model of each ground-truth match, in ``0 .. n_models - 1``.
+    n_models : int
+    n_right : int, optional
+        |F_r| (any bound above every right index; default: from the data).
+
+    Returns
+    -------
+    ndarray (n_models,) int64
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gt = np.array([[0, 0], [1, 1], [2, 2]])
+    >>> tp_per_model(np.array([[0, 0], [1, 2], [2, 2]]), gt, [0, 0, 1], n_models=2).tolist()
+    [1, 1]
+    """
+    m = _pairs(matches, "matches")
+    g = _pairs(gt_matches, "gt_matches")
+    lab = np.asarray(gt_labels, np.int64).reshape(-1)
+    if len(lab) != len(g):
+        raise InputError(f"gt_labels has {len(lab)} entries for {len(g)} gt_matches")
+    n_models = int(n_models)
+    if len(lab) and (lab.min() < 0 or lab.max() >= n_models):
+        raise InputError(f"gt_labels must lie in [0, {n_models}), got [{lab.min()}, {lab.max()}]")
+    base = int(n_right) if n_right is not None else 1 + max(int(m[:, 1].max()) if len(m) else 0,
+                                                            int(g[:, 1].max()) if len(g) else 0)
+    hit = np.isin(g[:, 0] * base + g[:, 1], m[:, 0] * base + m[:, 1])
+    return np.bincount(lab[hit], minlength=n_models).astype(np.int64)
+
+
 def ste_total(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
     """``STE(theta, f, M)``: summed symmetric transfer error of H over the pairs ``src[i] <-> dst[i]``."""
     return float(np.sum(symmetric_transfer_error(np.asarray(H, float), np.asarray(src, float),
