@@ -73,6 +73,12 @@ def main(argv=None):
     ap.add_argument("--only-efm", action="store_true", help="run the EFM row only (baselines skipped)")
     ap.add_argument("--skip-efm", action="store_true", help="run the baseline rows only (EF, MAGSAC)")
     ap.add_argument("--restarts", type=int, default=None, help="efm(restarts=N); default: efm's default")
+    ap.add_argument("--polish-start", type=float, default=None,
+                    help="efm(polish_start=PX); 0 = None (one loose stage); default: efm's default")
+    ap.add_argument("--polish-continuation", type=int, choices=(0, 1), default=None,
+                    help="efm(polish_continuation=bool); default: efm's default")
+    ap.add_argument("--polish-exclusive", type=int, choices=(0, 1), default=None,
+                    help="efm(polish_exclusive=bool); default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -80,7 +86,9 @@ def main(argv=None):
         args.runs, args.pairs = 3, [2, 4]
     T = args.threshold
     out = {"command": " ".join(sys.argv), "threshold": T, "runs": args.runs, "variant": args.variant,
-           "restarts": args.restarts, "pairs": {}}
+           "restarts": args.restarts, "polish_start": args.polish_start,
+           "polish_exclusive": args.polish_exclusive, "polish_continuation": args.polish_continuation,
+           "pairs": {}}
     for n in args.pairs:
         pair = oxford_graf(n)
         t = time.perf_counter()
@@ -107,7 +115,12 @@ def main(argv=None):
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
         efm_kw = {**({} if args.polish is None else {"polish_proposals": args.polish}),
-                  **({} if args.restarts is None else {"restarts": args.restarts})}
+                  **({} if args.restarts is None else {"restarts": args.restarts}),
+                  **({} if args.polish_start is None else
+                     {"polish_start": args.polish_start if args.polish_start > 0 else None}),
+                  **({} if args.polish_exclusive is None else {"polish_exclusive": bool(args.polish_exclusive)}),
+                  **({} if args.polish_continuation is None else
+                     {"polish_continuation": bool(args.polish_continuation)})}
         methods = {} if args.skip_efm else \
             {f"EFM ({args.variant})": lambda s: efm(f1, f2, threshold=T, seed=s, variant=args.variant, **efm_kw)}
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):

@@ -71,6 +71,12 @@ def main(argv=None):
     ap.add_argument("--restarts", type=int, default=None, help="EFM's restarts (default: EFM's default)")
     ap.add_argument("--polish-radius", type=float, default=None,
                     help="EFM's polish_radius, a multiple of T (default: EFM's default); a search knob")
+    ap.add_argument("--polish-start", type=float, default=None,
+                    help="EFM's polish_start (px; default: EFM's default); a search knob")
+    ap.add_argument("--polish-continuation", type=int, choices=(0, 1), default=None,
+                    help="efm(polish_continuation=bool); default: efm's default")
+    ap.add_argument("--polish-exclusive", type=int, choices=(0, 1), default=None,
+                    help="EFM's polish_exclusive (default: EFM's default); a search knob")
     ap.add_argument("--only-efm", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None, help="default benchmarks/results/efm_table2[_merton].json")
@@ -100,7 +106,8 @@ def main(argv=None):
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
            "max_features": args.max_features, "label_cost_per_T": args.label_cost,
            "polish_proposals": args.polish_proposals, "restarts": args.restarts,
-           "polish_radius": args.polish_radius,
+           "polish_radius": args.polish_radius, "polish_start": args.polish_start,
+           "polish_exclusive": args.polish_exclusive, "polish_continuation": args.polish_continuation,
            "region_features": [[int(a.sum()), int(b.sum())] for a, b in regions],
            "runs": args.runs, "thresholds": {}, "paper": PAPER}
     print(f"{name}: |F_l|={len(f1)} |F_r|={len(f2)}, {len(planes)} planes, region features "
@@ -119,6 +126,12 @@ def main(argv=None):
             kw["restarts"] = args.restarts
         if args.polish_radius is not None:
             kw["polish_radius"] = args.polish_radius
+        if args.polish_start is not None:
+            kw["polish_start"] = args.polish_start if args.polish_start > 0 else None
+        if args.polish_exclusive is not None:
+            kw["polish_exclusive"] = bool(args.polish_exclusive)
+        if args.polish_continuation is not None:
+            kw["polish_continuation"] = bool(args.polish_continuation)
         methods = {"EFM (efm2)": lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta, **kw)}
         if not args.only_efm:
             methods["EF SBR=0.7"] = lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef", sbr=0.7,

@@ -265,9 +265,42 @@ def _ls_gap_step(P: _Problem, s: _State, per_model, models=None, seed=None) -> _
     return _from_gap(res, models)
 
 
+def polish_schedule(T: float, radius: float, start_radius: float | None = None) -> list:
+    """The outlier-cost radii (px) of the polish stage's graduated re-fitting, loosest first.
+
+    Without ``start_radius`` (or when it is not above ``radius``): ``[radius, T]`` (``[T]`` if
+    ``radius <= T``), the single loose stage. Otherwise the radii halve from ``start_radius``
+    while they stay above ``radius``, then ``radius`` and ``T``: a proposal a few pixels off a
+    plane over most of its extent is first pulled onto the plane with a wide radius, then
+    tightened step by step (graduated, like a continuation in the threshold).
+
+    Examples
+    --------
+    >>> polish_schedule(1.0, 2.0)
+    [2.0, 1.0]
+    >>> polish_schedule(1.0, 2.0, start_radius=8.0)
+    [8.0, 4.0, 2.0, 1.0]
+    >>> polish_schedule(2.0, 4.0, start_radius=8.0), polish_schedule(3.0, 6.0, start_radius=8.0)
+    ([8.0, 4.0, 2.0], [8.0, 6.0, 3.0])
+    >>> polish_schedule(5.0, 10.0, start_radius=8.0)
+    [10.0, 5.0]
+    """
+    radii = []
+    if start_radius is not None and start_radius > radius:
+        r = float(start_radius)
+        while r > radius * (1 + 1e-9):
+            radii.append(r)
+            r /= 2.0
+    if radius > T:
+        radii.append(float(radius))
+    radii.append(float(T))
+    return radii
+
+
 def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_samples: int, n_keep: int,
                        radius: float, rng: np.random.Generator, n_score: int = 30, loose_iterations: int = 10,
-                       refine_iterations: int = 10, max_nfev: int = 20) -> list:
+                       refine_iterations: int = 10, max_nfev: int = 20, *, start_radius: float | None = None,
+                       exclusive: bool = False, sample_threshold: float | None = None) -> list:
     """Proposals for LS-GAP's label set, polished on all features (the "seed" stage of EFM1).
 
     1. ``n_samples`` random minimal samples of the SBR matches ``src -> dst`` (local sampling on
@@ -277,17 +310,41 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
        included); the ``n_keep`` best (distinct, in score order) are kept;
     3. each is polished by the section-4 alternation of re-matching (one-model balanced assignment
        over all features with dummies) and re-fitting (LM on the symmetric transfer error),
-       :func:`single_model_refine`: first with outlier cost ``radius`` (at most
-       ``loose_iterations`` rounds), then with outlier cost ``T`` (at most ``refine_iterations``);
-       each LM refit is bounded by ``max_nfev`` (the outer alternation continues the descent).
+       :func:`single_model_refine`, with the outlier costs of :func:`polish_schedule`: by
+       default first ``radius`` (at most ``loose_iterations`` rounds), then ``T`` (at most
+       ``refine_iterations``); with ``start_radius`` the loose stage is graduated
+       (``start_radius``, halved while above ``radius``, then ``radius``; each at most
+       ``loose_iterations`` rounds). Each LM refit is bounded by ``max_nfev`` (the outer
+       alternation continues the descent).
        A ranked proposal that maps the SBR left points to within ``radius`` (median) of a model
        already polished is skipped (it would polish to the same plane), so the stage polishes
        at most ``n_keep`` distinct planes and usually far fewer proposals than ``n_score``.
 
+    With ``exclusive`` the ranking is sequential (a RANSAC cascade): after each polished model,
+    the SBR matches within ``radius`` (STE) of it and the left features with a candidate within
+    ``radius`` of it no longer count in the two supports of step 2, and the remaining proposals
+    are ranked again, so the next polished proposal is on a plane the kept ones do not explain.
+    Polishing itself still uses all features.
+
     The result only enlarges the label set searched by LS-GAP; the energy is always evaluated
     at the user's ``T`` and ``β``, so this stage cannot raise E1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.efm import _Problem, polished_proposals, synthetic_pair
+    >>> from fitmatch.features import match_ratio
+    >>> from fitmatch.geometry.homography import transfer_error
+    >>> f1, f2, H, gt = synthetic_pair(n=150, seed=4, noise=0.2)
+    >>> P = _Problem(f1, f2, 1.0, 20.0, 0.0, 0)     # T = 1 px, β = 20
+    >>> m = match_ratio(f1, f2, 0.8)
+    >>> out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 60, 2, 2.0, np.random.default_rng(0),
+    ...                          start_radius=8.0, exclusive=True)
+    >>> len(out) >= 1, bool(np.median(transfer_error(out[0], f1.xy[gt[:, 0]], f2.xy[gt[:, 1]])) < 0.3)
+    (True, True)
     """
     from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
+    from fitmatch.geometry.homography import symmetric_transfer_error
     from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, \
         transfer_cost_matrix
 
@@ -296,34 +353,51 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
     props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src))
     if not props:
         return []
-    props = inlier_dlt_refine(props, src, dst, P.T, iterations=2)
+    props = inlier_dlt_refine(props, src, dst, P.T if sample_threshold is None else sample_threshold, iterations=2)
     D = transfer_cost_matrix(props, src, dst, cap=10.0 * radius)
-    sbr_support = (D < radius).sum(axis=0)
-    order = np.argsort(-sbr_support, kind="stable")[:n_score]
-    full = []
-    for h in order:
-        li, _, _ = model_candidates(props[h], P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
-                                    max_per_left=P.max_candidates)
-        full.append(len(np.unique(li)))
-    ranked = [order[i] for i in np.argsort(-np.asarray(full), kind="stable")]
-    out = []
-    for h in ranked:
-        if len(out) >= n_keep:
-            break
+    sbr_in = D < radius                      # (m SBR matches, k proposals)
+    radii = polish_schedule(P.T, radius, start_radius)
+    explained_sbr = np.zeros(len(src), bool)
+    explained = np.zeros(P.n1, bool)
+    left_of: dict = {}                       # proposal -> left features with a candidate D < radius
+    tried: set = set()
+    out: list = []
+
+    def ranking():
+        sbr_support = (sbr_in & ~explained_sbr[:, None]).sum(axis=0) if exclusive else sbr_in.sum(axis=0)
+        order = [h for h in np.argsort(-sbr_support, kind="stable") if h not in tried][:n_score]
+        full = []
+        for h in order:
+            if h not in left_of:
+                li, _, _ = model_candidates(props[h], P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
+                                            max_per_left=P.max_candidates)
+                left_of[h] = np.unique(li)
+            full.append(np.count_nonzero(~explained[left_of[h]]) if exclusive else len(left_of[h]))
+        return [order[i] for i in np.argsort(-np.asarray(full), kind="stable")]
+
+    ranked = ranking()
+    while len(out) < n_keep and ranked:
+        h = ranked.pop(0)
+        tried.add(h)
         H = props[h]
         # a proposal that maps the SBR left points to within `radius` of an already polished
         # model (median) would polish to the same plane: skip it instead of polishing it again
         if out and min(_median_map_distance(H, G, src) for G in out) < radius:
             continue
-        if radius > P.T:
-            H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, max_iterations=loose_iterations,
-                                    tree2=P.tree2, max_nfev=max_nfev)[1]
-        H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, P.T, max_iterations=refine_iterations,
-                                tree2=P.tree2, max_nfev=max_nfev)[1]
+        for r in radii:
+            H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, r, tree2=P.tree2, max_nfev=max_nfev,
+                                    max_iterations=refine_iterations if r == radii[-1] else loose_iterations)[1]
         H = np.asarray(H, float) / H[2, 2]
         if any(np.allclose(H, G, rtol=1e-6, atol=1e-6) for G in out):
             continue
         out.append(H)
+        if exclusive and len(out) < n_keep:
+            li, _, _ = model_candidates(H, P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
+                                        max_per_left=P.max_candidates)
+            explained[li] = True
+            with np.errstate(all="ignore"):
+                explained_sbr |= symmetric_transfer_error(H, src, dst) < radius
+            ranked = ranking()
     return out
 
 
@@ -450,6 +524,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
+        polish_start: float | None = None, polish_exclusive: bool = False, polish_continuation: bool = False,
         ste_refit: bool = False, restarts: int | None = None, pearl_kwargs: dict | None = None,
         progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
@@ -506,6 +581,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
+    polish_start : float, optional
+        Pixels. When given and above ``polish_radius · T``, the loose re-fitting of that stage is
+        graduated: outlier costs ``polish_start``, halved while above ``polish_radius · T``, then
+        ``polish_radius · T`` and ``T`` (:func:`polish_schedule`). None: one loose stage.
+    polish_exclusive : bool, default False
+        Rank that stage's proposals sequentially: after each polished model, the SBR matches and
+        left features it explains (within ``polish_radius · T``) no longer count in the ranking
+        of the next (:func:`polished_proposals`).
     ste_refit : bool, default False
         After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
         minimising their summed symmetric transfer error
@@ -560,6 +643,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_radius = positive_float(polish_radius, "polish_radius")
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
+    polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
     restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
     seed = int(seed)
 
@@ -633,7 +717,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                         with timed("polish"):
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
                                                             polish_proposals, polish_radius * T,
-                                                            np.random.default_rng(polish_seed))
+                                                            np.random.default_rng(polish_seed),
+                                                            start_radius=polish_start,
+                                                            exclusive=bool(polish_exclusive),
+                                                            sample_threshold=polish_radius * T if polish_continuation else None)
                     cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
                                          lambda pm: _ls_gap_step(P, cur, pm, label_set))
                     if ste_refit and cur.models:
