@@ -524,7 +524,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
-        polish_start: float | None = None, polish_exclusive: bool = False, polish_continuation: bool = False,
+        polish_start: float | None = 8.0, polish_exclusive: bool = True, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, pearl_kwargs: dict | None = None,
         progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
@@ -581,14 +581,27 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
-    polish_start : float, optional
-        Pixels. When given and above ``polish_radius · T``, the loose re-fitting of that stage is
-        graduated: outlier costs ``polish_start``, halved while above ``polish_radius · T``, then
-        ``polish_radius · T`` and ``T`` (:func:`polish_schedule`). None: one loose stage.
-    polish_exclusive : bool, default False
-        Rank that stage's proposals sequentially: after each polished model, the SBR matches and
+    polish_start : float or None, default 8.0
+        Pixels. When above ``polish_radius · T`` (T < 4 px with the defaults), the loose
+        re-fitting of that stage is graduated: outlier costs ``polish_start``, halved while above
+        ``polish_radius · T``, then ``polish_radius · T`` and ``T`` (:func:`polish_schedule`;
+        T = 1: 8, 4, 2, 1 px; T = 2: 8, 4, 2). A proposal a few pixels off a plane over most
+        of its extent is pulled onto the plane by the wide radius before the radius tightens.
+        None: one loose stage at ``polish_radius · T`` (the behaviour before this parameter).
+    polish_exclusive : bool, default True
+        Rank that stage's proposals as a cascade: after each polished model, the SBR matches and
         left features it explains (within ``polish_radius · T``) no longer count in the ranking
-        of the next (:func:`polished_proposals`).
+        of the next one (:func:`polished_proposals`), so the next polished proposal is on a plane
+        the kept ones do not explain (without it, the few ranked proposals are often all on the
+        plane with most SBR matches).
+    polish_continuation : bool, default True
+        Threshold continuation of that stage's proposals: the inlier DLT of its minimal samples
+        is fitted at ``polish_radius · T`` instead of ``T``. At small T the inliers of a sample
+        within T are a local patch, and a DLT on them extrapolates several pixels off the plane
+        (measured on Merton at T = 1: no proposal within 2 px of the second facade).
+    The three were measured together on Merton College I and Oxford Graffiti (docs/efm.md,
+    "Polish stage at small T"); the energy at the user's ``T`` and ``β`` stays the only judge,
+    since they only change which proposals LS-GAP may add.
     ste_refit : bool, default False
         After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
         minimising their summed symmetric transfer error
@@ -644,6 +657,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
+    polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
     restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
     seed = int(seed)
 
