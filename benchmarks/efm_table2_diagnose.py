@@ -126,7 +126,10 @@ def main(argv=None):
         runs = []
         for s in range(args.seeds):
             states = np.random.SeedSequence(s).generate_state(4 * (10 + 1 + 2))
-            pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])))
+            # efm()'s default polish stage (graduated radii from 8 px, cascade ranking, proposals'
+            # inlier DLT at 2T); the stage before them: start_radius=None, exclusive=False, sample_threshold=None
+            pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])),
+                                             start_radius=8.0, exclusive=True, sample_threshold=2.0 * T)
             res = efm(f1, f2, threshold=T, seed=s, variant="efm1", label_cost=beta, restarts=1)
             tp = [int(np.sum(np.isin(_keys(gt.matches[gt.labels == k]), _keys(res.matches)))) for k in range(K)]
             fp = ~np.isin(_keys(res.matches), _keys(gt.matches))

@@ -570,9 +570,12 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
         proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
-        matches (``polish_samples`` of them), ranked by their support among all features within
-        ``polish_radius · T``, and re-fitted by alternating one-model assignment over all features
-        and STE refits, first at ``polish_radius · T`` and then at ``T``. This lets a plane whose
+        matches (``polish_samples`` of them; inlier DLT at ``polish_radius · T`` with
+        ``polish_continuation``), ranked by their support among all features within
+        ``polish_radius · T`` (as a cascade with ``polish_exclusive``), and re-fitted by
+        alternating one-model assignment over all features and STE refits, at the outlier costs
+        of :func:`polish_schedule` (``polish_start``, halved down to ``polish_radius · T``, then
+        ``T``). This lets a plane whose
         SBR support is too small to pay β in PEARL (wide viewpoint) enter through an LS-GAP add
         move. LS-GAP accepts a proposal only if it lowers E1 (at the user's ``T`` and ``β``).
         0 disables the stage (LS-GAP over PEARL's models only, the behaviour before this
