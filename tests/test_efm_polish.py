@@ -87,11 +87,11 @@ def _e1(res, f1, f2):
     return float(d.sum() + T * (max(len(f1), len(f2)) - len(res.matches)) + BETA * len(res.models))
 
 
-def test_efm_with_the_new_polish_finds_both_planes_at_lower_energy(two_planes):
+def test_efm_with_the_exclusive_polish_finds_both_planes_at_lower_energy(two_planes):
     f1, f2, Hs, gt, lab, seed = two_planes
     kw = dict(threshold=T, label_cost=BETA, seed=seed, variant="efm1", n_proposals=50, restarts=1)
     old = efm(f1, f2, **OFF, **kw)
-    new = efm(f1, f2, **kw)                                              # the defaults
+    new = efm(f1, f2, polish_exclusive=True, **kw)                      # the other defaults
     r_old = roc_attributes(old.matches, gt, len(f1), len(f2))
     r_new = roc_attributes(new.matches, gt, len(f1), len(f2))
     assert len(old.models) == 1 and r_old.TPR < 0.55                    # plane A only
@@ -100,7 +100,7 @@ def test_efm_with_the_new_polish_finds_both_planes_at_lower_energy(two_planes):
     assert new.energy == pytest.approx(_e1(new, f1, f2), rel=1e-9)      # independent bookkeeping
     e = [s["energy"] for s in new.energy_trace]
     assert all(b <= a + 1e-9 * max(1.0, abs(a)) for a, b in zip(e, e[1:]))
-    again = efm(f1, f2, **kw)                                           # reproducible from the seed
+    again = efm(f1, f2, polish_exclusive=True, **kw)                    # reproducible from the seed
     assert again.energy == new.energy and np.array_equal(again.matches, new.matches)
 
 
@@ -139,3 +139,29 @@ def test_bad_polish_arguments():
         efm(f1, f2, polish_start=-1.0)
     with pytest.raises(InputError, match="polish_start"):
         efm(f1, f2, polish_start=0.0)
+
+
+def test_merton_T1_the_default_stage_polishes_both_facades_where_the_old_one_does_not(data_dir):
+    """Merton College I 001 -> 002 at T = 1 (docs/efm.md, Table 2): with the polish stage's
+    defaults (radii 8, 4, 2, 1 px; the samples' inlier DLT at 2T) both facades get a proposal
+    within 0.3 px of their exact plane-induced homography (VGG's cameras); the stage before
+    (radii 2, 1; DLT at T), on the same samples (EFM's polish stream of seed 9), gets neither
+    within 1 px. Checked on seeds 0, 3, 8, 9 (docs/efm.md)."""
+    from fitmatch.datasets.merton import merton_planes
+    from fitmatch.features import appearance_ok, detect
+
+    s = merton_planes((1, 2))
+    f1, f2 = detect(s.image_a, 0), detect(s.image_b, 0)
+    regions = s.region_masks(f1.xy, f2.xy)
+    m = match_ratio(f1, f2, 0.8)
+    m = m[appearance_ok(f1.descriptors[m[:, 0]], f2.descriptors[m[:, 1]])]
+    P = _Problem(f1, f2, T, T * min(len(f1), len(f2)) / 50, 0.25 * T, 0)
+    polish_seed = int(np.random.SeedSequence(9).generate_state(52)[1])     # efm(seed=9)'s polish stream
+    off = [[] for _ in range(2)]
+    for kw in ({}, dict(start_radius=8.0, sample_threshold=2.0 * T)):
+        out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2.0 * T,
+                                 np.random.default_rng(polish_seed), **kw)
+        for k in range(2):
+            off[k].append(min(_off(H, s.homographies[k], f1.xy[np.asarray(regions[k][0], bool)]) for H in out))
+    assert off[0][0] > 1.0 and off[1][0] > 1.0            # before: neither facade
+    assert off[0][1] < 0.3 and off[1][1] < 0.3            # now: both

@@ -524,7 +524,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
-        polish_start: float | None = 8.0, polish_exclusive: bool = True, polish_continuation: bool = True,
+        polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, pearl_kwargs: dict | None = None,
         progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
@@ -591,12 +591,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         T = 1: 8, 4, 2, 1 px; T = 2: 8, 4, 2). A proposal a few pixels off a plane over most
         of its extent is pulled onto the plane by the wide radius before the radius tightens.
         None: one loose stage at ``polish_radius · T`` (the behaviour before this parameter).
-    polish_exclusive : bool, default True
+    polish_exclusive : bool, default False
         Rank that stage's proposals as a cascade: after each polished model, the SBR matches and
         left features it explains (within ``polish_radius · T``) no longer count in the ranking
         of the next one (:func:`polished_proposals`), so the next polished proposal is on a plane
         the kept ones do not explain (without it, the few ranked proposals are often all on the
-        plane with most SBR matches).
+        plane with most SBR matches). Off by default: on Merton at T = 2 it adds a third plane
+        (the roof) whose runs end at higher E2 in 5 of 10 seeds (mean +11.7, docs/efm.md); it
+        helps when a plane has very few SBR matches (tests/test_efm_polish.py).
     polish_continuation : bool, default True
         Threshold continuation of that stage's proposals: the inlier DLT of its minimal samples
         is fitted at ``polish_radius · T`` instead of ``T``. At small T the inliers of a sample
