@@ -117,7 +117,10 @@ def main(argv=None):
         runs = []
         for s in range(args.seeds):
             states = np.random.SeedSequence(s).generate_state(4 * (10 + 1 + 2))
-            pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])))
+            # efm()'s default polish stage (graduated radii from 8 px, proposals' inlier DLT at 2T, no cascade
+            # ranking); the stage before them: start_radius=None, sample_threshold=None
+            pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1])),
+                                             start_radius=8.0, exclusive=False, sample_threshold=2.0 * T)
             res = efm(f1, f2, threshold=T, seed=s, variant="efm1", label_cost=beta, restarts=1)
             tp = tp_per_model(res.matches, gt.matches, gt.labels, K, n_right=n2).tolist()
             fp = ~np.isin(_keys(res.matches, n2), _keys(gt.matches, n2))
