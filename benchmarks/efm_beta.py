@@ -2,14 +2,18 @@
 
 Rules compared (T = the threshold, n = min(|F_l|, |F_r|)):
 ``n/50``: β = T·n/50 (the rule before); ``n/100``: β = T·n/100; ``25T``: β = 25·T (a model must
-save ≈ 50 matches' worth of T/2, whatever the number of features).
+save ≈ 50 matches' worth of T/2, whatever the number of features); ``support``: the scene-dependent
+rule of :mod:`fitmatch.algorithms.label_cost` (``max(10·T, 0.45·S_max)``, computed per seed, as
+``efm(label_cost="support", seed=s)`` does); ``support0.3`` / ``support0.2``: the same with
+fraction 0.3 / 0.2.
 
 Pairs: Oxford Graffiti 1->2, 1->3, 1->4 (TPR / FP / GQ against the section-4 ground truth from
 H1toNp, 41 restarts as in efm_table1), AdelaideRMF oldclassicswing (2 planes; TP against the
 two-region ground truth of efm_table2, models found), CMP Boston, boat, BruggeTower (feature cap
 8000; mean error of the main model on the hand-checked points, px).
 
-    PYTHONPATH=src python benchmarks/efm_beta.py [--seeds 3] [--rules n/50 n/100 25T] [--merton]
+    PYTHONPATH=src python benchmarks/efm_beta.py [--seeds 3] [--rules n/50 n/100 25T support] [--merton]
+        [--graf-pairs 5 6] [--cmp Boston BostonLib boat graf BruggeTower BruggeSquare LePoint1 LePoint3]
 
 (``--graf --cmp --no-adelaide --merton``: Merton College I only, the other Table-2 scene.)
 
@@ -32,18 +36,25 @@ from fitmatch.evaluation.roc import gq_per_model, roc_attributes
 from fitmatch.features import detect
 
 
-def beta_of(rule, T, f1, f2):
+def beta_of(rule, T, f1, f2, seed=0):
+    from fitmatch.algorithms.label_cost import label_cost_rule, support_label_cost
+
     n = min(len(f1), len(f2))
+    if rule == "support":
+        return label_cost_rule("support", f1, f2, T, seed=seed)
+    if rule.startswith("support"):
+        return support_label_cost(f1, f2, T, fraction=float(rule[len("support"):]), seed=seed)
     return {"n/50": T * n / 50.0, "n/100": T * n / 100.0, "25T": 25.0 * T}[rule]
 
 
-def graf_cases(pairs):
+def graf_cases(pairs, n_restarts=41):
     from fitmatch.datasets.image_pairs import oxford_graf
 
     for n in pairs:
         p = oxford_graf(n)
         f1, f2 = detect(p.image_a), detect(p.image_b)
-        gt = ground_truth(f1, f2, [p.H], threshold=2.0, n_restarts=41, seed=0, start_sigma=[1.0, 2.0, 4.0, 8.0])
+        gt = ground_truth(f1, f2, [p.H], threshold=2.0, n_restarts=n_restarts, seed=0,
+                          start_sigma=[1.0, 2.0, 4.0, 8.0])
         yield f"graf1-{n}", f1, f2, gt, None
 
 
@@ -92,21 +103,26 @@ def main(argv=None):
     ap.add_argument("--rules", nargs="*", default=["n/50", "n/100", "25T"])
     ap.add_argument("--graf", type=int, nargs="*", default=[2, 3, 4])
     ap.add_argument("--cmp", nargs="*", default=["Boston", "boat", "BruggeTower"])
+    ap.add_argument("--graf-pairs", type=int, nargs="*", default=[],
+                    help="extra Graffiti pairs (5 6) with an 11-restart ground truth (as efm_table1_56)")
     ap.add_argument("--cmp-seeds", type=int, default=1)
+    ap.add_argument("--restarts", type=int, default=None, help="efm(restarts=N); default: efm's default (3)")
     ap.add_argument("--no-adelaide", action="store_true", help="leave out oldclassicswing")
     ap.add_argument("--merton", action="store_true", help="add Merton College I 001->002 (two facades)")
     ap.add_argument("--out", default="benchmarks/results/efm_beta.json")
     args = ap.parse_args(argv)
     out = {"command": " ".join(sys.argv), "rows": []}
-    cases = list(graf_cases(args.graf)) + ([] if args.no_adelaide else [adelaide_case()]) + \
+    cases = list(graf_cases(args.graf)) + list(graf_cases(args.graf_pairs, n_restarts=11)) + ([] if args.no_adelaide else [adelaide_case()]) + \
         ([merton_case()] if args.merton else []) + [cmp_case(c) for c in args.cmp]
     for name, f1, f2, gt, pts in cases:
         for rule in args.rules:
-            beta = beta_of(rule, 2.0, f1, f2)
             for s in range(args.cmp_seeds if pts is not None else args.seeds):
                 t = time.perf_counter()
-                res = efm(f1, f2, threshold=2.0, label_cost=beta, seed=s)
+                beta = beta_of(rule, 2.0, f1, f2, seed=s)
+                t_beta = time.perf_counter() - t
+                res = efm(f1, f2, threshold=2.0, label_cost=beta, seed=s, restarts=args.restarts)
                 row = {"case": name, "rule": rule, "beta": beta, "seed": s, "seconds": time.perf_counter() - t,
+                       "seconds_beta": t_beta,
                        "n_models": len(res.models), "n_matches": len(res.matches), "energy": res.energy,
                        "n_features": [len(f1), len(f2)]}
                 if gt is not None:
@@ -118,6 +134,8 @@ def main(argv=None):
                         main_h = int(np.argmax(np.bincount(res.labels)))
                         e = np.linalg.norm(apply_homography(res.models[main_h], pts[:, :2]) - pts[:, 2:], axis=1)
                         row["error_mean"] = float(e.mean())
+                        row["best_model_error_mean"] = min(float(np.linalg.norm(apply_homography(H, pts[:, :2]) - pts[:, 2:],
+                                                                                axis=1).mean()) for H in res.models)
                     else:
                         row["error_mean"] = float("inf")
                 out["rows"].append(row)

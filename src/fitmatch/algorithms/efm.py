@@ -446,7 +446,7 @@ def _check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | None = None, smoothness: float | None = None,
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
@@ -470,7 +470,11 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         matches: 4 % of the smaller feature set with the default (the gain of spurious split models
         grows with the number of features too). Lower values let E1 split one plane into several
         near-identical models that pick up near-miss false matches (measured in docs/efm.md);
-        lower it for scenes with small planes.
+        lower it for scenes with small planes. A string names a scene-dependent rule of
+        :func:`fitmatch.algorithms.label_cost.label_cost_rule` (``"n/50"``: the default;
+        ``"support"``: ``max(10·T, 0.45·S_max)``, S_max the one-model saving of the strongest
+        polished SBR proposal, computed from ``seed`` before the search; measured against the
+        default in docs/efm.md, "A scene-dependent β").
     smoothness : float, optional
         ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
         ``efm2``, ``ef``).
@@ -545,7 +549,12 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
     T = positive_float(threshold, "threshold")
-    beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)
+    if isinstance(label_cost, str):  # a named, scene-dependent rule (fitmatch.algorithms.label_cost)
+        from fitmatch.algorithms.label_cost import label_cost_rule
+
+        beta = label_cost_rule(label_cost, f1, f2, T, seed=int(seed))
+    else:
+        beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
     if variant not in VARIANTS:
         raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
