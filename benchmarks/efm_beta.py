@@ -44,7 +44,31 @@ def beta_of(rule, T, f1, f2, seed=0):
         return label_cost_rule("support", f1, f2, T, seed=seed)
     if rule.startswith("support"):
         return support_label_cost(f1, f2, T, fraction=float(rule[len("support"):]), seed=seed)
-    return {"n/50": T * n / 50.0, "n/100": T * n / 100.0, "25T": 25.0 * T}[rule]
+    if rule.startswith("n/"):
+        return T * n / float(rule[2:])
+    return {"25T": 25.0 * T}[rule]
+
+
+def marginal_savings(res, f1, f2, T=2.0):
+    """Per model of an EFM result: its marginal data saving (data cost of the GAP over the other
+    models minus that over all of them: what dropping it costs before β) and its saving alone."""
+    from fitmatch.algorithms import efm as efm_mod
+    from fitmatch.algorithms.efm_candidates import all_model_candidates
+    from fitmatch.assignment import gap
+
+    n1, n2, K = len(f1), len(f2), len(res.models)
+    if K == 0:
+        return [], []
+    pm = all_model_candidates(res.models, f1.xy, f2.xy, np.asarray(f1.descriptors, float),
+                              np.asarray(f2.descriptors, float), T)
+    li, ri, mi, c = efm_mod._triplets(pm)
+
+    def data(sub):
+        return gap(n1, n2, li, ri, mi, c, T, n_models=K, models=list(sub)).matching_cost if sub else T * max(n1, n2)
+
+    full = data(range(K))
+    return ([float(data([j for j in range(K) if j != k]) - full) for k in range(K)],
+            [float(T * max(n1, n2) - data([k])) for k in range(K)])
 
 
 def graf_cases(pairs, n_restarts=41):
@@ -106,6 +130,8 @@ def main(argv=None):
     ap.add_argument("--graf-pairs", type=int, nargs="*", default=[],
                     help="extra Graffiti pairs (5 6) with an 11-restart ground truth (as efm_table1_56)")
     ap.add_argument("--cmp-seeds", type=int, default=1)
+    ap.add_argument("--marginals", action="store_true",
+                    help="record each model's marginal / alone data saving and S_max (label_cost.strongest_savings)")
     ap.add_argument("--restarts", type=int, default=None, help="efm(restarts=N); default: efm's default (3)")
     ap.add_argument("--no-adelaide", action="store_true", help="leave out oldclassicswing")
     ap.add_argument("--merton", action="store_true", help="add Merton College I 001->002 (two facades)")
@@ -125,6 +151,12 @@ def main(argv=None):
                        "seconds_beta": t_beta,
                        "n_models": len(res.models), "n_matches": len(res.matches), "energy": res.energy,
                        "n_features": [len(f1), len(f2)]}
+                if args.marginals:
+                    from fitmatch.algorithms.label_cost import strongest_savings
+
+                    row["counts"] = np.bincount(res.labels, minlength=len(res.models)).tolist()
+                    row["marginal_saving"], row["alone_saving"] = marginal_savings(res, f1, f2)
+                    row["S_max"] = float(strongest_savings(f1, f2, 2.0, seed=0)[0])
                 if gt is not None:
                     roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
                     g = gq_per_model(res.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
@@ -134,6 +166,8 @@ def main(argv=None):
                         main_h = int(np.argmax(np.bincount(res.labels)))
                         e = np.linalg.norm(apply_homography(res.models[main_h], pts[:, :2]) - pts[:, 2:], axis=1)
                         row["error_mean"] = float(e.mean())
+                        row["model_errors"] = [float(np.linalg.norm(apply_homography(H, pts[:, :2]) - pts[:, 2:],
+                                                                    axis=1).mean()) for H in res.models]
                         row["best_model_error_mean"] = min(float(np.linalg.norm(apply_homography(H, pts[:, :2]) - pts[:, 2:],
                                                                                 axis=1).mean()) for H in res.models)
                     else:
