@@ -119,6 +119,30 @@ def cmp_case(name, cap=8000):
     return name, f1, f2, None, p.gt_points
 
 
+def summarize(paths):
+    """Table per (case, rule) from efm_beta JSON files: runs, β, models, TPR mean, FP mean, GQ
+    median per GT model, or the CMP errors (main model / best model, px)."""
+    rows = [r for p in paths for r in json.loads(Path(p).read_text())["rows"]]
+    keys = list(dict.fromkeys((r["case"], r["rule"]) for r in rows))
+    print("| case | rule | runs | β | models | TPR mean | FP mean | GQ median per GT model | error main / best px |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for case, rule in keys:
+        rr = [r for r in rows if r["case"] == case and r["rule"] == rule]
+        b = [r["beta"] for r in rr]
+        beta = f"{min(b):.1f}" if max(b) - min(b) < 0.05 else f"{min(b):.1f}–{max(b):.1f}"
+        models = "/".join(str(r["n_models"]) for r in rr)
+        if "TPR" in rr[0]:
+            gq = np.median(np.array([r["GQ"] for r in rr], float), axis=0)
+            tpr = f"{np.mean([r['TPR'] for r in rr]):.4f}"
+            fp = f"{np.mean([r['FP'] for r in rr]):.1f}"
+            gqs = " / ".join(f"{g:.4f}" for g in gq)
+            err = "–"
+        else:
+            tpr = fp = gqs = "–"
+            err = "; ".join(f"{r['error_mean']:.2f} / {r.get('best_model_error_mean', float('inf')):.2f}" for r in rr)
+        print(f"| {case} | {rule} | {len(rr)} | {beta} | {models} | {tpr} | {fp} | {gqs} | {err} |")
+
+
 def main(argv=None):
     from fitmatch.geometry.homography import apply_homography
 
@@ -136,7 +160,11 @@ def main(argv=None):
     ap.add_argument("--no-adelaide", action="store_true", help="leave out oldclassicswing")
     ap.add_argument("--merton", action="store_true", help="add Merton College I 001->002 (two facades)")
     ap.add_argument("--out", default="benchmarks/results/efm_beta.json")
+    ap.add_argument("--summary", nargs="*", default=None, help="only print the table of these JSON files")
     args = ap.parse_args(argv)
+    if args.summary is not None:
+        summarize(args.summary)
+        return
     out = {"command": " ".join(sys.argv), "rows": []}
     cases = list(graf_cases(args.graf)) + list(graf_cases(args.graf_pairs, n_restarts=11)) + ([] if args.no_adelaide else [adelaide_case()]) + \
         ([merton_case()] if args.merton else []) + [cmp_case(c) for c in args.cmp]

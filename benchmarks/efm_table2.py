@@ -66,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--max-features", type=int, default=0, help="SIFT feature cap per image (0: all)")
     ap.add_argument("--label-cost", type=float, default=None,
                     help="EFM's beta as a multiple of T (beta = value * T); default: EFM's default rule")
+    ap.add_argument("--label-rule", default=None,
+                    help="EFM's label_cost as a named rule (fitmatch.algorithms.label_cost, e.g. support)")
     ap.add_argument("--polish-proposals", type=int, default=None,
                     help="EFM's polish_proposals (default: EFM's default); a search knob, not an energy term")
     ap.add_argument("--restarts", type=int, default=None, help="EFM's restarts (default: EFM's default)")
@@ -98,7 +100,7 @@ def main(argv=None):
             H0.append(dlt_homography(m[:, :2], m[:, 2:]))
         name = args.scene
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
-           "max_features": args.max_features, "label_cost_per_T": args.label_cost,
+           "max_features": args.max_features, "label_cost_per_T": args.label_cost, "label_rule": args.label_rule,
            "polish_proposals": args.polish_proposals, "restarts": args.restarts,
            "polish_radius": args.polish_radius,
            "region_features": [[int(a.sum()), int(b.sum())] for a, b in regions],
@@ -114,6 +116,8 @@ def main(argv=None):
         print(f" T<={T:g}: P={len(gt.matches)} per plane {rec['P_per_model']} "
               f"(GT {rec['gt_seconds']:.1f}s)", flush=True)
         beta = None if args.label_cost is None else args.label_cost * T
+        if args.label_rule is not None:
+            beta = args.label_rule
         kw = {} if args.polish_proposals is None else {"polish_proposals": args.polish_proposals}
         if args.restarts is not None:
             kw["restarts"] = args.restarts

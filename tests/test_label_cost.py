@@ -81,6 +81,16 @@ def test_deterministic_from_seed():
     assert label_cost_rule("n/50", f1, f2, 2.0) == pytest.approx(2.0 * min(len(f1), len(f2)) / 50)
 
 
+def test_given_matches_equal_computed_sbr():
+    from fitmatch.features import match_ratio
+
+    f1, f2, _, _ = synthetic_pair(n=100, seed=6)
+    m = match_ratio(f1, f2, 0.8)
+    assert np.array_equal(strongest_savings(f1, f2, 2.0, seed=2, matches=m), strongest_savings(f1, f2, 2.0, seed=2))
+    # no matches at all: nothing to support, the floor
+    assert support_label_cost(f1, f2, 2.0, matches=np.zeros((0, 2), np.int64)) == pytest.approx(20.0)
+
+
 def test_efm_named_rule_equals_its_value():
     f1, f2, _, _ = synthetic_pair(n=120, seed=0)
     beta = label_cost_rule("support", f1, f2, 2.0, seed=1)
@@ -101,6 +111,8 @@ def test_efm_named_rule_equals_its_value():
     lambda f1, f2: chance_savings(f1, f2, 2.0, n_samples=0),
     lambda f1, f2: strongest_savings(f1, f2, 2.0, sbr=1.5),
     lambda f1, f2: efm(f1, f2, label_cost="bogus"),
+    lambda f1, f2: strongest_savings(f1, f2, 2.0, matches=np.array([[0, 10**6]])),
+    lambda f1, f2: strongest_savings(f1, f2, 2.0, matches=np.zeros((3, 3), np.int64)),
 ])
 def test_bad_input_raises(call):
     f1, f2, _, _ = synthetic_pair(n=30, seed=0)

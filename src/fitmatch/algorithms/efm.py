@@ -91,7 +91,7 @@ class EFMResult:
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
         refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
-        ``proposals`` (``noinit``), summed over all restarts.
+        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
     """
@@ -549,10 +549,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
     T = positive_float(threshold, "threshold")
-    if isinstance(label_cost, str):  # a named, scene-dependent rule (fitmatch.algorithms.label_cost)
-        from fitmatch.algorithms.label_cost import label_cost_rule
+    rule = label_cost if isinstance(label_cost, str) else None
+    if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
+        from fitmatch.algorithms.label_cost import RULES, label_cost_rule
 
-        beta = label_cost_rule(label_cost, f1, f2, T, seed=int(seed))
+        if rule not in RULES:
+            raise InputError(f"label_cost must be a number or one of {RULES}, got {rule!r}")
+        beta = 0.0
     else:
         beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
@@ -574,7 +577,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
-               "refits": 0.0, "proposals": 0.0}
+               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0}
 
     @contextlib.contextmanager
     def timed(key):
@@ -701,6 +704,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         if len(init) < 4:
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
+    if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
+        with timed("label_cost"):
+            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
     # independent restarts from the same initial matching; the lowest final energy is kept (the
     # first of equal ones)
     trace, final, restart_energies = None, None, []

@@ -123,8 +123,25 @@ def chance_savings(f1: Features, f2: Features, threshold: float, *, n_samples: i
     return np.asarray(out, np.float64)
 
 
+def _sbr_matches(f1, f2, sbr, matches):
+    from fitmatch.features import appearance_ok, match_ratio
+
+    if matches is None:
+        if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
+            raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+        m = match_ratio(f1, f2, sbr)
+    else:
+        m = np.asarray(matches)
+        if m.ndim != 2 or m.shape[1] != 2 or (len(m) and not np.issubdtype(m.dtype, np.integer)):
+            raise InputError(f"matches must be a (k, 2) integer array, got shape {m.shape} and dtype {m.dtype}")
+        m = m.astype(np.int64)
+        if len(m) and (m.min() < 0 or m[:, 0].max() >= len(f1) or m[:, 1].max() >= len(f2)):
+            raise InputError("matches index features outside f1 / f2")
+    return m[appearance_ok(f1.descriptors[m[:, 0]], f2.descriptors[m[:, 1]])] if len(m) else m
+
+
 def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: float = 0.8, n_samples: int = 300,
-                      n_keep: int = 3, radius: float = 2.0, seed: int = 0) -> np.ndarray:
+                      n_keep: int = 3, radius: float = 2.0, seed: int = 0, matches=None) -> np.ndarray:
     """Savings of the strongest single models found before EFM's search, from the SBR matching.
 
     ``n_samples`` local minimal samples of the SBR (``sbr``) matches (PEARL's sampler, 2 rounds
@@ -133,11 +150,11 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     section-4 alternation (:func:`fitmatch.algorithms.efm_candidates.single_model_refine`: 10
     rounds at ``radius·T``, then 10 at T) and their exact savings (:func:`model_saving`) are
     returned, largest first. Empty if the SBR matching has fewer than 4 matches. Deterministic
-    for a given ``seed``.
+    for a given ``seed``. ``matches`` ((k, 2) indices into f1 / f2) replaces the SBR matching
+    (EFM passes its own, so it is not computed twice).
     """
     from fitmatch.algorithms.efm import delaunay_edges
     from fitmatch.algorithms.efm_candidates import single_model_refine
-    from fitmatch.features import appearance_ok, match_ratio
     from fitmatch.geometry.homography import apply_homography
     from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, \
         transfer_cost_matrix
@@ -146,11 +163,8 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     n_samples = positive_int(n_samples, "n_samples")
     n_keep = positive_int(n_keep, "n_keep")
     radius = positive_float(radius, "radius")
-    if not (0 < sbr <= 1):
-        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
     xy1, xy2, d1, d2 = _arrays(f1, f2)
-    init = match_ratio(f1, f2, sbr)
-    init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
+    init = _sbr_matches(f1, f2, sbr, matches)
     if len(init) < 4:
         return np.zeros(0)
     src, dst = xy1[init[:, 0]], xy2[init[:, 1]]
@@ -178,7 +192,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
 
 
 def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.45,
-                       floor: float = 10.0, seed: int = 0) -> float:
+                       floor: float = 10.0, seed: int = 0, matches=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
     ``S_max`` is the largest of :func:`strongest_savings` (the exact one-model saving of the
@@ -203,11 +217,12 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     floor = positive_float(floor, "floor", allow_zero=True)
     if fraction >= 1:
         raise InputError(f"fraction must be < 1 (else the strongest model itself cannot pay), got {fraction!r}")
-    s = strongest_savings(f1, f2, T, seed=seed)
+    s = strongest_savings(f1, f2, T, seed=seed, matches=matches)
     return float(max(floor * T, fraction * (s[0] if len(s) else 0.0)))
 
 
-def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, seed: int = 0) -> float:
+def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, seed: int = 0,
+                    matches=None) -> float:
     """β of a named rule (deterministic for the given features, threshold and seed).
 
     Parameters
@@ -219,6 +234,8 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     threshold : float
         T (px).
     seed : int, default 0
+    matches : ndarray (k, 2), optional
+        The SBR matching to start from (default: computed, ratio 0.8).
 
     Examples
     --------
@@ -235,4 +252,4 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     _arrays(f1, f2)
     if rule == "n/50":
         return T * min(len(f1), len(f2)) / 50.0
-    return support_label_cost(f1, f2, T, seed=seed)
+    return support_label_cost(f1, f2, T, seed=seed, matches=matches)
