@@ -3,9 +3,9 @@
 Rules compared (T = the threshold, n = min(|F_l|, |F_r|)):
 ``n/50``: β = T·n/50 (the rule before); ``n/100``: β = T·n/100; ``25T``: β = 25·T (a model must
 save ≈ 50 matches' worth of T/2, whatever the number of features); ``support``: the scene-dependent
-rule of :mod:`fitmatch.algorithms.label_cost` (``max(10·T, 0.45·S_max)``, computed per seed, as
-``efm(label_cost="support", seed=s)`` does); ``support0.3`` / ``support0.2``: the same with
-fraction 0.3 / 0.2.
+rule of :mod:`fitmatch.algorithms.label_cost` (``max(10·T, 0.3·S_max)``, computed per seed, as
+``efm(label_cost="support", seed=s)`` does); ``supportF`` (e.g. ``support0.45``, ``support0.2``): fraction F
+instead of 0.3.
 
 Pairs: Oxford Graffiti 1->2, 1->3, 1->4 (TPR / FP / GQ against the section-4 ground truth from
 H1toNp, 41 restarts as in efm_table1), AdelaideRMF oldclassicswing (2 planes; TP against the

@@ -472,7 +472,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         near-identical models that pick up near-miss false matches (measured in docs/efm.md);
         lower it for scenes with small planes. A string names a scene-dependent rule of
         :func:`fitmatch.algorithms.label_cost.label_cost_rule` (``"n/50"``: the default;
-        ``"support"``: ``max(10·T, 0.45·S_max)``, S_max the one-model saving of the strongest
+        ``"support"``: ``max(10·T, 0.3·S_max)``, S_max the one-model saving of the strongest
         polished SBR proposal, computed from ``seed`` before the search; measured against the
         default in docs/efm.md, "A scene-dependent β").
     smoothness : float, optional

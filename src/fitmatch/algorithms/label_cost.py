@@ -191,17 +191,22 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     return np.sort(np.asarray(out, np.float64))[::-1]
 
 
-def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.45,
+def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.3,
                        floor: float = 10.0, seed: int = 0, matches=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
     ``S_max`` is the largest of :func:`strongest_savings` (the exact one-model saving of the
     best of 3 distinct polished SBR proposals, computed before EFM's search). A further model
-    is kept only if it saves at least ``fraction`` of what the strongest one saves, so scenes
-    with a large plane keep a large β (no splits) and scenes whose best plane is weak get a small
-    one; the floor (10·T by default: at T = 2 wrong polished models saved at most 16.5 on the
-    shipped pairs with no findable plane, docs/efm.md) keeps junk models out when no real plane
-    is found (an empty SBR matching gives the floor).
+    pays β only if it saves at least ``fraction`` of what the strongest one saves, so scenes
+    with a large plane keep a large β (the split pieces of a large plane save little relative to
+    it) and scenes whose best plane is weak get a small one. The floor keeps junk models out when
+    no real plane is found (an empty SBR matching gives the floor): at T = 2, polished wrong
+    models saved at most 17 on the shipped pairs whose plane the search cannot reach (Graffiti
+    1→5 / 1→6, CMP LePoint1 / LePoint3), so 10·T = 20. Both constants are measured, not derived
+    (docs/efm.md, "A scene-dependent β"): fraction 0.2 splits Boston and Merton, 0.45 loses CMP
+    BruggeTower's second plane; the split of Boston into two buildings gains ≈ 0.44·S_max, so
+    below that the energy prefers it and only the search keeps Boston in one model (as with
+    ``n/50``, 0.26·S_max there).
 
     Examples
     --------
@@ -229,7 +234,7 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     ----------
     rule : {"n/50", "support"}
         ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's default. ``"support"``:
-        :func:`support_label_cost` with its defaults, ``max(10·T, 0.45·S_max)``.
+        :func:`support_label_cost` with its defaults, ``max(10·T, 0.3·S_max)``.
     f1, f2 : Features
     threshold : float
         T (px).
