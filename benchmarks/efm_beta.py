@@ -3,9 +3,9 @@
 Rules compared (T = the threshold, n = min(|F_l|, |F_r|)):
 ``n/50``: β = T·n/50 (the rule before); ``n/100``: β = T·n/100; ``25T``: β = 25·T (a model must
 save ≈ 50 matches' worth of T/2, whatever the number of features); ``support``: the scene-dependent
-rule of :mod:`fitmatch.algorithms.label_cost` (``max(10·T, 0.3·S_max)``, computed per seed, as
-``efm(label_cost="support", seed=s)`` does); ``supportF`` (e.g. ``support0.45``, ``support0.2``): fraction F
-instead of 0.3.
+rule of :mod:`fitmatch.algorithms.label_cost` (``max(10·T, 0.45·S_max)``, computed per seed, as
+``efm(label_cost="support", seed=s)`` does); ``supportF`` (e.g. ``support0.3``, ``support0.2``): fraction F
+instead of 0.45.
 
 Pairs: Oxford Graffiti 1->2, 1->3, 1->4 (TPR / FP / GQ against the section-4 ground truth from
 H1toNp, 41 restarts as in efm_table1), AdelaideRMF oldclassicswing (2 planes; TP against the
@@ -37,13 +37,11 @@ from fitmatch.features import detect
 
 
 def beta_of(rule, T, f1, f2, seed=0):
-    from fitmatch.algorithms.label_cost import label_cost_rule, support_label_cost
+    from fitmatch.algorithms.label_cost import label_cost_rule
 
     n = min(len(f1), len(f2))
-    if rule == "support":
-        return label_cost_rule("support", f1, f2, T, seed=seed)
     if rule.startswith("support"):
-        return support_label_cost(f1, f2, T, fraction=float(rule[len("support"):]), seed=seed)
+        return label_cost_rule(rule, f1, f2, T, seed=seed)
     if rule.startswith("n/"):
         return T * n / float(rule[2:])
     return {"25T": 25.0 * T}[rule]

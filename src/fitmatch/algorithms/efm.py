@@ -472,7 +472,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         near-identical models that pick up near-miss false matches (measured in docs/efm.md);
         lower it for scenes with small planes. A string names a scene-dependent rule of
         :func:`fitmatch.algorithms.label_cost.label_cost_rule` (``"n/50"``: the default;
-        ``"support"``: ``max(10·T, 0.3·S_max)``, S_max the one-model saving of the strongest
+        ``"support"``: ``max(10·T, 0.45·S_max)``, ``"support0.3"``: fraction 0.3, S_max the one-model saving of the strongest
         polished SBR proposal, computed from ``seed`` before the search; measured against the
         default in docs/efm.md, "A scene-dependent β").
     smoothness : float, optional
@@ -551,10 +551,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     T = positive_float(threshold, "threshold")
     rule = label_cost if isinstance(label_cost, str) else None
     if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
-        from fitmatch.algorithms.label_cost import RULES, label_cost_rule
+        from fitmatch.algorithms.label_cost import label_cost_rule, parse_rule
 
-        if rule not in RULES:
-            raise InputError(f"label_cost must be a number or one of {RULES}, got {rule!r}")
+        parse_rule(rule)  # InputError for an unknown name, before any work
         beta = 0.0
     else:
         beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)

@@ -42,7 +42,7 @@ from fitmatch.errors import InputError
 from fitmatch.features import Features
 from fitmatch.validation import positive_float, positive_int
 
-RULES = ("n/50", "support")
+RULES = ("n/50", "support")  # and "support<F>", see parse_rule
 
 
 def _arrays(f1, f2):
@@ -191,7 +191,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     return np.sort(np.asarray(out, np.float64))[::-1]
 
 
-def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.3,
+def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.45,
                        floor: float = 10.0, seed: int = 0, matches=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
@@ -203,10 +203,11 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     no real plane is found (an empty SBR matching gives the floor): at T = 2, polished wrong
     models saved at most 17 on the shipped pairs whose plane the search cannot reach (Graffiti
     1→5 / 1→6, CMP LePoint1 / LePoint3), so 10·T = 20. Both constants are measured, not derived
-    (docs/efm.md, "A scene-dependent β"): fraction 0.2 splits Boston and Merton, 0.45 loses CMP
-    BruggeTower's second plane; the split of Boston into two buildings gains ≈ 0.44·S_max, so
-    below that the energy prefers it and only the search keeps Boston in one model (as with
-    ``n/50``, 0.26·S_max there).
+    (docs/efm.md, "A scene-dependent β"): 0.45 is better than or equal to ``n/50`` on every
+    measured pair; 0.3 also keeps CMP BruggeTower's second plane but is mixed on Graffiti 1→3 /
+    1→4 (by ≤ 0.001 in TPR / GQ); 0.2 splits Boston and Merton. The split of Boston into two
+    buildings gains ≈ 0.44·S_max, so below that the energy prefers it and only the search keeps
+    Boston in one model (as with ``n/50``, 0.26·S_max there).
 
     Examples
     --------
@@ -232,9 +233,10 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
 
     Parameters
     ----------
-    rule : {"n/50", "support"}
-        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's default. ``"support"``:
-        :func:`support_label_cost` with its defaults, ``max(10·T, 0.3·S_max)``.
+    rule : str
+        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's earlier default. ``"support"``:
+        :func:`support_label_cost` with its defaults, ``max(10·T, 0.45·S_max)``;
+        ``"support<F>"`` (e.g. ``"support0.3"``): the same with ``fraction=F`` (0 < F < 1).
     f1, f2 : Features
     threshold : float
         T (px).
@@ -252,9 +254,31 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     True
     """
     T = positive_float(threshold, "threshold")
-    if rule not in RULES:
-        raise InputError(f"label cost rule must be one of {RULES}, got {rule!r}")
+    fraction = parse_rule(rule)
     _arrays(f1, f2)
-    if rule == "n/50":
+    if fraction is None:
         return T * min(len(f1), len(f2)) / 50.0
-    return support_label_cost(f1, f2, T, seed=seed, matches=matches)
+    return support_label_cost(f1, f2, T, fraction=fraction, seed=seed, matches=matches)
+
+
+def parse_rule(rule) -> float | None:
+    """Check a rule name: ``None`` for ``"n/50"``, the fraction of a ``"support[F]"`` rule.
+
+    Examples
+    --------
+    >>> parse_rule("support"), parse_rule("support0.3"), parse_rule("n/50")
+    (0.45, 0.3, None)
+    """
+    if isinstance(rule, str):
+        if rule == "n/50":
+            return None
+        if rule == "support":
+            return 0.45
+        if rule.startswith("support"):
+            try:
+                f = float(rule[len("support"):])
+            except ValueError:
+                f = -1.0
+            if 0 < f < 1:
+                return f
+    raise InputError(f"label cost rule must be one of {RULES} or 'support<F>' with 0 < F < 1, got {rule!r}")
