@@ -1,7 +1,8 @@
 """Why EFM returns no model on CMP BruggeSquare / LePoint1 / LePoint3 (and Graffiti 1->5 / 1->6):
 energy or search?
 
-Per pair (feature cap 8000, T = 2, the default β = T·min(n)/50):
+Per pair (feature cap 8000, T = 2, β of ``--rule``: default ``n/50`` = T·min(n)/50, EFM's default
+before the ``support`` rule, the β this study is about; ``--rule support`` for the current default):
 
 * reference homography: the CMP ``_model.txt`` model (``cmp_homogr(name).H``; Graffiti: ``H1toNp``),
   and the DLT of the hand-checked points (their mean error under both is printed);
@@ -15,7 +16,7 @@ Per pair (feature cap 8000, T = 2, the default β = T·min(n)/50):
   PEARL-style minimal samples of the SBR matches (2 rounds of inlier DLT) how many map the GT left
   points to within T (median) of the reference model; the same for EFM's polished proposals
   (``polished_proposals``, as in efm1's first LS-GAP) and their savings;
-* per seed one EFM1 run (``restarts=1``) with the default β: E1, models, E1 - E1(GT model).
+* per seed one EFM1 run (``restarts=1``) with that β: E1, models, E1 - E1(GT model).
 
     PYTHONPATH=src python benchmarks/efm_cmp_diagnose.py [--pairs BruggeSquare LePoint1 LePoint3] [--graf 5 6]
         [--seeds 2] [--quick]
@@ -54,14 +55,15 @@ def load(name, cap):
     return p, f1, f2, pts
 
 
-def diagnose(name, cap, T, seeds, samples, gt_restarts, n_chance):
+def diagnose(name, cap, T, seeds, samples, gt_restarts, n_chance, rule="n/50"):
+    from fitmatch.algorithms.label_cost import label_cost_rule
     from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies
 
     t0 = time.perf_counter()
     p, f1, f2, pts = load(name, cap)
     n1, n2 = len(f1), len(f2)
-    beta = T * min(n1, n2) / 50.0
-    rec = {"pair": name, "n_features": [n1, n2], "image_shapes": [list(f1.image_shape or ()), list(f2.image_shape or ())],
+    beta = label_cost_rule(rule, f1, f2, T, seed=0)
+    rec = {"pair": name, "rule": rule, "n_features": [n1, n2], "image_shapes": [list(f1.image_shape or ()), list(f2.image_shape or ())],
            "T": T, "beta": beta}
     H_ref = np.asarray(p.H, float)
     if pts is not None:
@@ -109,7 +111,7 @@ def diagnose(name, cap, T, seeds, samples, gt_restarts, n_chance):
         states = np.random.SeedSequence(s).generate_state(4 * (10 + 1 + 2))
         pol = efm_mod.polished_proposals(P, src, dst, 300, 3, 2.0 * T, np.random.default_rng(int(states[1]))) \
             if len(src) >= 4 else []
-        res = efm(f1, f2, threshold=T, seed=s, variant="efm1", restarts=1)
+        res = efm(f1, f2, threshold=T, seed=s, variant="efm1", restarts=1, label_cost=beta)
         r = {"seed": s, "E1": res.energy, "E1_minus_gt": res.energy - (gt.objective[0] + beta),
              "E1_minus_none": res.energy - e_none, "n_models": len(res.models), "n_matches": len(res.matches),
              "polished_distance": [near(H) for H in pol], "polished_saving": [model_saving(H, f1, f2, T) for H in pol]}
@@ -132,6 +134,7 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=300)
     ap.add_argument("--gt-restarts", type=int, default=11)
     ap.add_argument("--chance-samples", type=int, default=60)
+    ap.add_argument("--rule", default="n/50", help="label cost rule (fitmatch.algorithms.label_cost): n/50, support, ...")
     ap.add_argument("--quick", action="store_true", help="one seed, 3 GT restarts, 20 chance samples")
     ap.add_argument("--out", default="benchmarks/results/efm_cmp_diagnose.json")
     args = ap.parse_args(argv)
@@ -143,7 +146,8 @@ def main(argv=None):
           f"{'chance raw/ref max':>18} {'SBR (in T)':>11} {'props in T/10T':>14} {'polished dist / saving':>26} "
           f"{'EFM1 E1-GT (models)':>20}", flush=True)
     for name in names:
-        r = diagnose(name, args.cap, args.threshold, args.seeds, args.samples, args.gt_restarts, args.chance_samples)
+        r = diagnose(name, args.cap, args.threshold, args.seeds, args.samples, args.gt_restarts, args.chance_samples,
+                     args.rule)
         out["rows"].append(r)
         pol = r["runs"][0]
         pol_s = ", ".join(f"{d:.1f}/{s:.0f}" for d, s in zip(pol["polished_distance"], pol["polished_saving"]))

@@ -98,6 +98,8 @@ def test_efm_named_rule_equals_its_value():
     a = efm(f1, f2, label_cost="support", **kw)
     b = efm(f1, f2, label_cost=beta, **kw)
     assert a.energy == b.energy and np.array_equal(a.matches, b.matches)
+    c = efm(f1, f2, **kw)  # the default is the "support" rule
+    assert c.energy == a.energy and np.array_equal(c.matches, a.matches)
     assert a.energy_trace[-1]["label"] == pytest.approx(beta * len(a.models))
 
 

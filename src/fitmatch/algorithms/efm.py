@@ -463,18 +463,22 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     threshold : float, default 2.0
         ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
         error ``||Hp - q|| + ||H^-1 q - p||``.
-    label_cost : float, optional
-        ``β``, the cost of each model used (in the units of D, pixels); default
-        ``T · min(|F_l|, |F_r|) / 50`` (109 on Graffiti at T = 2). A model is kept only if it saves
-        more than β against sending its matches to the outlier model, i.e. roughly ``2 β / T``
-        matches: 4 % of the smaller feature set with the default (the gain of spurious split models
-        grows with the number of features too). Lower values let E1 split one plane into several
-        near-identical models that pick up near-miss false matches (measured in docs/efm.md);
-        lower it for scenes with small planes. A string names a scene-dependent rule of
-        :func:`fitmatch.algorithms.label_cost.label_cost_rule` (``"n/50"``: the default;
-        ``"support"``: ``max(10·T, 0.45·S_max)``, ``"support0.3"``: fraction 0.3, S_max the one-model saving of the strongest
-        polished SBR proposal, computed from ``seed`` before the search; measured against the
-        default in docs/efm.md, "A scene-dependent β").
+    label_cost : float or str, optional
+        ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if its
+        data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
+        scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
+        ``β = max(10·T, 0.45·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
+        of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
+        (``res.timings["label_cost"]``, 0.5–4 s on the shipped pairs): a further model must save at
+        least 45 % of what the strongest one does, so one large plane is not split (Graffiti 1→2:
+        β = 465), a weak scene gets a small β (CMP BruggeSquare: 50), and the floor keeps wrong
+        models out when nothing is found. Measured better than or equal to the earlier default
+        ``T · min(|F_l|, |F_r|) / 50`` (``"n/50"``, 109 on Graffiti at T = 2) on every shipped pair
+        tested (docs/efm.md, "A scene-dependent β"). Other strings: ``"n/50"``, ``"support<F>"``
+        (fraction F, e.g. ``"support0.3"``, which also keeps smaller second planes such as CMP
+        BruggeTower's). A number is used as β as given; lower values let E1 split one plane into
+        several near-identical models (measured in docs/efm.md); lower it for scenes with small
+        planes.
     smoothness : float, optional
         ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
         ``efm2``, ``ef``).
@@ -549,14 +553,14 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
     T = positive_float(threshold, "threshold")
-    rule = label_cost if isinstance(label_cost, str) else None
+    rule = label_cost if isinstance(label_cost, str) else ("support" if label_cost is None else None)
     if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
         from fitmatch.algorithms.label_cost import label_cost_rule, parse_rule
 
         parse_rule(rule)  # InputError for an unknown name, before any work
         beta = 0.0
     else:
-        beta = T * min(len(f1), len(f2)) / 50.0 if label_cost is None else positive_float(label_cost, "label_cost", allow_zero=True)
+        beta = positive_float(label_cost, "label_cost", allow_zero=True)
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
     if variant not in VARIANTS:
         raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
