@@ -57,6 +57,8 @@ def main(argv=None):
     ap.add_argument("--max-features", type=int, default=0, help="SIFT feature cap per image (0: all)")
     ap.add_argument("--label-cost", type=float, default=None,
                     help="EFM's beta as a multiple of T (beta = value * T); default: EFM's default rule")
+    ap.add_argument("--label-rule", default=None,
+                    help="EFM's label_cost as a named rule (fitmatch.algorithms.label_cost, e.g. support)")
     ap.add_argument("--polish-proposals", type=int, default=None,
                     help="EFM's polish_proposals (default: EFM's default); a search knob, not an energy term")
     ap.add_argument("--restarts", type=int, default=None, help="EFM's restarts (default: EFM's default)")
@@ -87,7 +89,7 @@ def main(argv=None):
     f1, f2, name = scene.f1, scene.f2, scene.name
     planes = list(range(scene.n_models))
     out = {"command": " ".join(sys.argv), "scene": name, "n_features": [len(f1), len(f2)],
-           "max_features": args.max_features, "label_cost_per_T": args.label_cost,
+           "max_features": args.max_features, "label_cost_per_T": args.label_cost, "label_rule": args.label_rule,
            "polish_proposals": args.polish_proposals, "restarts": args.restarts,
            "polish_radius": args.polish_radius, "polish_start": args.polish_start,
            "polish_exclusive": args.polish_exclusive, "polish_continuation": args.polish_continuation,
@@ -104,6 +106,8 @@ def main(argv=None):
         print(f" T<={T:g}: P={len(gt.matches)} per plane {rec['P_per_model']} "
               f"(GT {rec['gt_seconds']:.1f}s)", flush=True)
         beta = None if args.label_cost is None else args.label_cost * T
+        if args.label_rule is not None:
+            beta = args.label_rule
         kw = {} if args.polish_proposals is None else {"polish_proposals": args.polish_proposals}
         if args.restarts is not None:
             kw["restarts"] = args.restarts
