@@ -403,7 +403,8 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
 
 def _ste_refit_step(P: "_Problem", s: _State, max_nfev: int = 50) -> _State:
     """Every model refitted on its matches by minimising their summed STE (the data term of E1
-    for fixed matches and labels; PEARL's own refit minimises the squared errors instead).
+    for fixed matches and labels) — the criterion PEARL's default refit (``pearl(refit="ste")``)
+    also uses, but here on EFM's re-matched pairs instead of PEARL's fixed SBR matches.
 
     :func:`refine_homography_ste` returns a model only if it lowers the summed STE of its matches,
     so ``Σ min(D, T)`` over them cannot increase; the caller's guard checks the energy anyway.
