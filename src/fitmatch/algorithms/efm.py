@@ -543,18 +543,17 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if its
         data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
         scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
-        ``β = max(10·T, 0.45·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
+        ``β = max(10·T, 0.3·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
         of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
         (``res.timings["label_cost"]``, 0.5–4 s on the shipped pairs): a further model must save at
-        least 45 % of what the strongest one does, so one large plane is not split (Graffiti 1→2:
-        β = 465), a weak scene gets a small β (CMP BruggeSquare: 50), and the floor keeps wrong
-        models out when nothing is found. Measured better than or equal to the earlier default
-        ``T · min(|F_l|, |F_r|) / 50`` (``"n/50"``, 109 on Graffiti at T = 2) on every shipped pair
-        tested (docs/efm.md, "A scene-dependent β"). Other strings: ``"n/50"``, ``"support<F>"``
-        (fraction F, e.g. ``"support0.3"``, which also keeps smaller second planes such as CMP
-        BruggeTower's). A number is used as β as given; lower values let E1 split one plane into
-        several near-identical models (measured in docs/efm.md); lower it for scenes with small
-        planes.
+        least 30 % of what the strongest one does, so one large plane is not split (Graffiti 1→2:
+        β = 310), a weak scene gets a small β (CMP BruggeSquare: 33), and the floor keeps wrong
+        models out when nothing is found. Measured better than the earlier default
+        ``T · min(|F_l|, |F_r|) / 50`` (``"n/50"``, 109 on Graffiti at T = 2) or within 0.001 of it
+        in TPR and GQ on every shipped pair tested (docs/efm.md, "A scene-dependent β"). Other
+        strings: ``"n/50"``, ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is
+        used as β as given; lower values let E1 split one plane into several near-identical
+        models (measured in docs/efm.md); lower it for scenes with small planes.
     smoothness : float, optional
         ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
         ``efm2``, ``ef``).

@@ -191,7 +191,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     return np.sort(np.asarray(out, np.float64))[::-1]
 
 
-def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.45,
+def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.3,
                        floor: float = 10.0, seed: int = 0, matches=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
@@ -203,11 +203,14 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     no real plane is found (an empty SBR matching gives the floor): at T = 2, polished wrong
     models saved at most 17 on the shipped pairs whose plane the search cannot reach (Graffiti
     1→5 / 1→6, CMP LePoint1 / LePoint3), so 10·T = 20. Both constants are measured, not derived
-    (docs/efm.md, "A scene-dependent β"): 0.45 is better than or equal to ``n/50`` on every
-    measured pair; 0.3 also keeps CMP BruggeTower's second plane but is mixed on Graffiti 1→3 /
-    1→4 (by ≤ 0.001 in TPR / GQ); 0.2 splits Boston and Merton. The split of Boston into two
-    buildings gains ≈ 0.44·S_max, so below that the energy prefers it and only the search keeps
-    Boston in one model (as with ``n/50``, 0.26·S_max there).
+    (docs/efm.md, "A scene-dependent β"): 0.3 is better than ``n/50`` or within 0.001 of it
+    in TPR and GQ on every measured pair (Graffiti 1→2 … 1→4, Merton 001→002, CMP Boston /
+    BostonLib / boat / BruggeTower, AdelaideRMF oldclassicswing / unihouse / johnssona /
+    barrsmith; Graffiti 1→2 loses its split second model, FP 100 → 2); 0.45 loses
+    AdelaideRMF unihouse's second plane in 2 of 3 runs and CMP BruggeTower's second plane; 0.2
+    splits Boston and Merton. The split of Boston into two buildings gains ≈ 0.44·S_max, so
+    below that the energy prefers it and only the search keeps Boston in one model (as with
+    ``n/50``, 0.26·S_max there).
 
     Examples
     --------
@@ -235,8 +238,8 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     ----------
     rule : str
         ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's earlier default. ``"support"``:
-        :func:`support_label_cost` with its defaults, ``max(10·T, 0.45·S_max)``;
-        ``"support<F>"`` (e.g. ``"support0.3"``): the same with ``fraction=F`` (0 < F < 1).
+        :func:`support_label_cost` with its defaults, ``max(10·T, 0.3·S_max)``;
+        ``"support<F>"`` (e.g. ``"support0.45"``): the same with ``fraction=F`` (0 < F < 1).
     f1, f2 : Features
     threshold : float
         T (px).
@@ -266,14 +269,14 @@ def parse_rule(rule) -> float | None:
 
     Examples
     --------
-    >>> parse_rule("support"), parse_rule("support0.3"), parse_rule("n/50")
-    (0.45, 0.3, None)
+    >>> parse_rule("support"), parse_rule("support0.45"), parse_rule("n/50")
+    (0.3, 0.45, None)
     """
     if isinstance(rule, str):
         if rule == "n/50":
             return None
         if rule == "support":
-            return 0.45
+            return 0.3
         if rule.startswith("support"):
             try:
                 f = float(rule[len("support"):])

@@ -15,7 +15,7 @@ from fitmatch.cli.common import write_json
 @click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True)
 @click.option("--threshold", type=float, default=2.0, show_default=True,
               help="T: outlier cost / largest symmetric transfer error (pixels).")
-@click.option("--label-cost", type=float, default=None, show_default="max(10 T, 0.45 S_max), efm's 'support' rule", help="beta: cost per model.")
+@click.option("--label-cost", type=float, default=None, show_default="max(10 T, 0.3 S_max), efm's 'support' rule", help="beta: cost per model.")
 @click.option("--smoothness", type=float, default=None, show_default="T / 4", help="lambda: Potts weight (E2).")
 @click.option("--sbr", type=float, default=0.8, show_default=True, help="Ratio of the initial SIFT matching.")
 @click.option("--proposals", "n_proposals", type=int, default=300, show_default=True)
