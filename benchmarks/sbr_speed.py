@@ -42,14 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 # ------------------------------------------------------------------------------------------------
 # the former implementation (fitmatch/features.py at commit 642607f), kept here for the comparison
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True)
-def _old_insert_sorted(bv, bi, pos, s, j):  # pragma: no cover - compiled
-    while pos > 0 and s > bv[pos - 1]:
-        bv[pos] = bv[pos - 1]
-        bi[pos] = bi[pos - 1]
-        pos -= 1
-    bv[pos] = s
-    bi[pos] = j
+# the sorted insert is unchanged: shared with the library
+from fitmatch.features import _insert_sorted as _old_insert_sorted  # noqa: E402
 
 
 @njit(cache=True)
