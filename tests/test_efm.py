@@ -154,6 +154,8 @@ def test_cli_match_smoke(data_dir, tmp_path):
     assert bad.exit_code != 0 and "does not exist" in bad.output
     bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--threshold", "0"])
     assert bad.exit_code != 0 and "threshold" in bad.output
+    bad = CliRunner().invoke(main, ["match", str(d / "img1.png"), str(d / "img2.png"), "--label-cost", "supportx"])
+    assert bad.exit_code != 0 and "label cost rule" in bad.output
 
 
 def test_polished_proposals_find_a_plane_the_sbr_matches_cannot_pay_for():

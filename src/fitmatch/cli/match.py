@@ -15,7 +15,8 @@ from fitmatch.cli.common import write_json
 @click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True)
 @click.option("--threshold", type=float, default=2.0, show_default=True,
               help="T: outlier cost / largest symmetric transfer error (pixels).")
-@click.option("--label-cost", type=float, default=None, show_default="max(10 T, 0.3 S_max), efm's 'support' rule", help="beta: cost per model.")
+@click.option("--label-cost", type=str, default=None, show_default="support: max(10 T, 0.3 S_max)",
+              help="beta: cost per model, a number, or a rule: support, support<F> (e.g. support0.45), n/50.")
 @click.option("--smoothness", type=float, default=None, show_default="T / 4", help="lambda: Potts weight (E2).")
 @click.option("--sbr", type=float, default=0.8, show_default=True, help="Ratio of the initial SIFT matching.")
 @click.option("--proposals", "n_proposals", type=int, default=300, show_default=True)
@@ -45,6 +46,15 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
 
     if not threshold > 0:
         raise click.BadParameter(f"must be > 0, got {threshold}", param_hint="--threshold")
+    if label_cost is not None:
+        from fitmatch.algorithms.label_cost import parse_rule
+        try:
+            label_cost = float(label_cost)
+        except ValueError:
+            try:
+                parse_rule(label_cost)
+            except InputError as exc:
+                raise click.BadParameter(str(exc), param_hint="--label-cost") from exc
     t0 = time.perf_counter()
     try:
         f1 = detect(img1, max_features)
