@@ -41,7 +41,15 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 150, 300])
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--outdir", default="benchmarks/results")
+    ap.add_argument("--label-cost", default=None,
+                    help="efm(label_cost=...): a number or a rule name (support, n/50, ...); default: efm's")
     args = ap.parse_args(argv)
+    beta = args.label_cost
+    if beta is not None:
+        try:
+            beta = float(beta)
+        except ValueError:
+            pass
     out = Path(args.outdir)
     out.mkdir(parents=True, exist_ok=True)
     pair = oxford_graf(args.pair)
@@ -54,7 +62,7 @@ def main(argv=None):
     pts, energies, traces = [], {}, {}
     for L in args.sizes:
         for s in range(args.seeds):
-            res = efm(f1, f2, seed=s, n_proposals=L, restarts=1)  # single runs, as the paper's Fig. 5/6
+            res = efm(f1, f2, seed=s, n_proposals=L, restarts=1, label_cost=beta)  # single runs, as the paper's Fig. 5/6
             roc = roc_attributes(res.matches, gt.matches, len(f1), len(f2))
             pts.append((roc.FPR, roc.TPR, res.energy))
             energies.setdefault(L, []).append(res.energy)
@@ -66,8 +74,8 @@ def main(argv=None):
                       for k, v in traces.items()}, out=out / "efm_fig6.png")
     mp = oxford_graf(args.match_pair)
     g1, g2 = detect(mp.image_a), detect(mp.image_b)
-    ef = efm(g1, g2, variant="ef", sbr=0.8, seed=0)
-    fm = efm(g1, g2, variant="efm2", seed=0, restarts=1)
+    ef = efm(g1, g2, variant="ef", sbr=0.8, seed=0, label_cost=beta)
+    fm = efm(g1, g2, variant="efm2", seed=0, restarts=1, label_cost=beta)
     plot_matches(mp.image_a, mp.image_b, g1.xy, g2.xy, ef.matches, ef.labels,
                  title=f"EF (SBR 0.8): {len(ef.matches)} matches", out=out / "efm_fig7_ef.png", max_lines=300)
     plot_matches(mp.image_a, mp.image_b, g1.xy, g2.xy, fm.matches, fm.labels,
