@@ -605,7 +605,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         of the next one (:func:`polished_proposals`), so the next polished proposal is on a plane
         the kept ones do not explain (without it, the few ranked proposals are often all on the
         plane with most SBR matches). Off by default: on Merton at T = 2 it adds a third plane
-        (the roof) whose runs end at higher E2 in 5 of 10 seeds (mean +11.7, docs/efm.md); it
+        (the roof) whose runs end at higher E2 in 5 of 10 seeds (mean +11.7, measured on branch
+        mertont1; docs/efm.md); it
         helps when a plane has very few SBR matches (tests/test_efm_polish.py).
     polish_continuation : bool, default True
         Threshold continuation of that stage's proposals: the inlier DLT of its minimal samples
@@ -753,7 +754,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                                                             polish_proposals, polish_radius * T,
                                                             np.random.default_rng(polish_seed),
                                                             start_radius=polish_start,
-                                                            exclusive=bool(polish_exclusive),
+                                                            exclusive=polish_exclusive,
                                                             sample_threshold=polish_radius * T if polish_continuation else None)
                     cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
                                          lambda pm: _ls_gap_step(P, cur, pm, label_set))
