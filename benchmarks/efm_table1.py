@@ -22,6 +22,7 @@ from fitmatch.datasets.image_pairs import oxford_graf
 from fitmatch.evaluation.ground_truth import ground_truth
 from fitmatch.evaluation.roc import gq_per_model, roc_attributes, summarize
 from fitmatch.features import detect, match_ratio
+from fitmatch.geometry.homography import apply_homography
 
 PAPER = {  # Table 1, single-model blocks: (GQ median, mean, var, TP, FP, TPR, FPR)
     "small": {"EFM": (1.0048, 1.0074, 4.0e-6, 824, 18.08, 0.98, 2.3e-6),
@@ -52,10 +53,28 @@ def magsac(f1, f2, sbr, T, seed):
     return [H], m[mask.ravel().astype(bool)]
 
 
-def evaluate(models, matches, gt, f1, f2):
+def grid_error(models, H, shape1, shape2, step=20.0):
+    """Median distance (px, image 2) between the map of H (the data's H1toNp) and the closest of
+    ``models`` over a grid of image-1 points that H maps inside image 2; inf without a model."""
+    if not len(models):
+        return float("inf")
+    h1, w1 = shape1
+    h2, w2 = shape2
+    g = np.mgrid[step / 2:w1:step, step / 2:h1:step].reshape(2, -1).T
+    q = apply_homography(H, g)
+    g = g[(q[:, 0] >= 0) & (q[:, 0] < w2) & (q[:, 1] >= 0) & (q[:, 1] < h2)]
+    q = apply_homography(H, g)
+    with np.errstate(all="ignore"):
+        return float(min(np.median(np.linalg.norm(apply_homography(G, g) - q, axis=1)) for G in models))
+
+
+def evaluate(models, matches, gt, f1, f2, H=None):
     roc = roc_attributes(matches, gt.matches, len(f1), len(f2))
     g = gq_per_model(models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
-    return {"GQ": float(g[0]), "TP": roc.TP, "FP": roc.FP, "TPR": roc.TPR, "FPR": roc.FPR, "P": roc.P, "N": roc.N}
+    out = {"GQ": float(g[0]), "TP": roc.TP, "FP": roc.FP, "TPR": roc.TPR, "FPR": roc.FPR, "P": roc.P, "N": roc.N}
+    if H is not None:
+        out["grid_err"] = grid_error(models, H, f1.image_shape, f2.image_shape)
+    return out
 
 
 def main(argv=None):
@@ -82,6 +101,10 @@ def main(argv=None):
                     help="efm(polish_continuation=bool); default: efm's default")
     ap.add_argument("--polish-exclusive", type=int, choices=(0, 1), default=None,
                     help="efm(polish_exclusive=bool); default: efm's default")
+    ap.add_argument("--views", action="store_true",
+                    help="also run 'EFM+views': efm(proposals=...) from affine view simulation "
+                         "(fitmatch.view_proposals; detection once per pair, the fit per run)")
+    ap.add_argument("--max-tilt", type=float, default=2.0, help="view simulation's largest tilt (--views)")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -117,6 +140,10 @@ def main(argv=None):
             continue
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
+        rec["grid_err_of_gt_model"] = grid_error(gt.models, pair.H, f1.image_shape, f2.image_shape)
+        rec["grid_err_of_gt5_model"] = grid_error(gt5.models, pair.H, f1.image_shape, f2.image_shape)
+        print(f"  GT model vs H1to{n}p: {rec['grid_err_of_gt_model']:.2f} px (5-restart GT model "
+              f"{rec['grid_err_of_gt5_model']:.2f} px)", flush=True)
         efm_kw = {**({} if args.polish is None else {"polish_proposals": args.polish}),
                   **({} if args.restarts is None else {"restarts": args.restarts}),
                   **({} if args.polish_start is None else
@@ -134,6 +161,18 @@ def main(argv=None):
             for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
                 methods[f"EF SBR={r}{sfx}"] = (lambda r, pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef",
                                                                            sbr=r, **pk))(r, pk)
+        if args.views and not args.skip_efm:
+            from fitmatch.algorithms.view_proposals import detect_affine, fit_view_proposals
+
+            t = time.perf_counter()
+            a1, a2 = detect_affine(pair.image_a, args.max_tilt), detect_affine(pair.image_b, args.max_tilt)
+            rec["seconds_view_detect"] = time.perf_counter() - t
+            rec["n_view_features"] = [len(a1), len(a2)]
+            print(f"  view features {len(a1)} / {len(a2)} ({rec['seconds_view_detect']:.1f}s, once per pair; "
+                  "not in s/run)", flush=True)
+            methods[f"EFM+views ({args.variant})"] = lambda s: efm(
+                f1, f2, threshold=T, seed=s, variant=args.variant,
+                proposals=fit_view_proposals(a1, a2, T, seed=s), **efm_kw)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
         for name, fn in methods.items():
@@ -153,7 +192,7 @@ def main(argv=None):
                     models, matches = res.models, res.matches
                     timings.append(res.timings)
                     energies.append(res.energy)
-                runs.append(evaluate(models, matches, gt, f1, f2))
+                runs.append(evaluate(models, matches, gt, f1, f2, pair.H))
                 runs5.append(evaluate(models, matches, gt5, f1, f2))
             gqs = [r["GQ"] for r in runs]
             row = {**{f"GQ_{k}": v for k, v in summarize(gqs).items()},
@@ -164,7 +203,8 @@ def main(argv=None):
             row["vs_gt5"] = {"GQ_median": float(np.median([r["GQ"] for r in runs5])),
                              "TP": float(np.mean([r["TP"] for r in runs5])), "FP": float(np.mean([r["FP"] for r in runs5])),
                              "TPR": float(np.mean([r["TPR"] for r in runs5]))}
-            row["per_run"] = [{k: r[k] for k in ("GQ", "TP", "FP")} for r in runs]
+            row["per_run"] = [{k: r[k] for k in ("GQ", "TP", "FP", "grid_err") if k in r} for r in runs]
+            row["grid_err_median"] = float(np.median([r.get("grid_err", np.inf) for r in runs]))
             if energies:
                 row["energies"] = energies
             if timings:
@@ -172,7 +212,7 @@ def main(argv=None):
             rec["methods"][name] = row
             print(f"  {name:16s} GQ med {row['GQ_median']:.4f} mean {row['GQ_mean']:.4f} var {row['GQ_variance']:.2e} "
                   f"TP {row['TP']:.1f} FP {row['FP']:.2f} TPR {row['TPR']:.3f} FPR {row['FPR']:.2e} "
-                  f"{row['seconds_mean']:.2f}s/run | vs 5-restart GT: GQ med {row['vs_gt5']['GQ_median']:.4f} "
+                  f"{row['seconds_mean']:.2f}s/run | H1toNp grid err med {row['grid_err_median']:.2f}px | vs 5-restart GT: GQ med {row['vs_gt5']['GQ_median']:.4f} "
                   f"TPR {row['vs_gt5']['TPR']:.3f}", flush=True)
         out["pairs"][str(n)] = rec
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -29,6 +29,8 @@ _EXPORTS = {
     "pearl": "fitmatch.algorithms.pearl",
     "efm": "fitmatch.algorithms.efm",
     "detect": "fitmatch.features",
+    "view_proposals": "fitmatch.algorithms.view_proposals",
+    "detect_affine": "fitmatch.algorithms.view_proposals",
     "Features": "fitmatch.features",
     "InputError": "fitmatch.errors",
     "SolverError": "fitmatch.errors",

@@ -343,7 +343,7 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
     >>> len(out) >= 1, bool(np.median(transfer_error(out[0], f1.xy[gt[:, 0]], f2.xy[gt[:, 1]])) < 0.3)
     (True, True)
     """
-    from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
+    from fitmatch.algorithms.efm_candidates import model_candidates
     from fitmatch.geometry.homography import symmetric_transfer_error
     from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, \
         transfer_cost_matrix
@@ -384,10 +384,8 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
         # model (median) would polish to the same plane: skip it instead of polishing it again
         if out and min(_median_map_distance(H, G, src) for G in out) < radius:
             continue
-        for r in radii:
-            H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, r, tree2=P.tree2, max_nfev=max_nfev,
-                                    max_iterations=refine_iterations if r == radii[-1] else loose_iterations)[1]
-        H = np.asarray(H, float) / H[2, 2]
+        H = polish_model(P, H, radii, loose_iterations=loose_iterations, refine_iterations=refine_iterations,
+                         max_nfev=max_nfev)
         if any(np.allclose(H, G, rtol=1e-6, atol=1e-6) for G in out):
             continue
         out.append(H)
@@ -398,6 +396,37 @@ def polished_proposals(P: "_Problem", src: np.ndarray, dst: np.ndarray, n_sample
             with np.errstate(all="ignore"):
                 explained_sbr |= symmetric_transfer_error(H, src, dst) < radius
             ranked = ranking()
+    return out
+
+
+def polish_model(P: "_Problem", H: np.ndarray, radii, *, loose_iterations: int = 10, refine_iterations: int = 10,
+                 max_nfev: int = 20) -> np.ndarray:
+    """One proposal polished on all features: :func:`single_model_refine` at each outlier cost of
+    ``radii`` (loosest first; at most ``loose_iterations`` rounds each, ``refine_iterations`` at
+    the last), normalised to ``H[2, 2] = 1``. Deterministic."""
+    from fitmatch.algorithms.efm_candidates import single_model_refine
+
+    for r in radii:
+        H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, r, tree2=P.tree2, max_nfev=max_nfev,
+                                max_iterations=refine_iterations if r == radii[-1] else loose_iterations)[1]
+    return np.asarray(H, float) / H[2, 2]
+
+
+def _check_proposals(proposals) -> list:
+    """The user's initial homographies as a list of finite 3x3 arrays (InputError otherwise)."""
+    if proposals is None:
+        return []
+    if hasattr(proposals, "models") and not isinstance(proposals, np.ndarray):  # a ViewProposals
+        proposals = proposals.models
+    arr = [np.asarray(H, dtype=float) for H in (proposals if not isinstance(proposals, np.ndarray) or
+                                                 proposals.ndim == 3 else [proposals])]
+    out = []
+    for k, H in enumerate(arr):
+        if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12 or \
+                abs(np.linalg.det(H / H[2, 2])) < 1e-12:
+            raise InputError(f"proposals[{k}] must be a finite, invertible 3x3 homography with H[2, 2] != 0, "
+                             f"got shape {H.shape}")
+        out.append(H / H[2, 2])
     return out
 
 
@@ -526,7 +555,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
-        ste_refit: bool = False, restarts: int | None = None, pearl_kwargs: dict | None = None,
+        ste_refit: bool = False, restarts: int | None = None, proposals=None, pearl_kwargs: dict | None = None,
         progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
@@ -634,6 +663,18 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         energy at every pair, no split-wall local minimum at 1→2, TPR at 1→4 0.947 → 0.959, for
         2.1–2.7× the time, 6–12 s per run; docs/efm.md), 1 for ``ef`` (the paper's EF baseline is
         one PEARL run) and ``noinit`` (not measured). The time grows about linearly with it.
+    proposals : list of ndarray (3, 3) or ViewProposals, optional
+        Extra initial homographies (image 1 -> image 2) from another source, e.g.
+        :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide
+        viewpoints that the SBR matching misses: Graffiti 1→5 / 1→6, docs/efm.md "Wide
+        viewpoints"). Each is polished once on all features like the polish stage's proposals
+        (same schedule; ``res.timings["polish"]``; one that then maps the left features to within
+        ``polish_radius · T`` (median) of an earlier one is dropped as the same plane) and added
+        to the label set of EFM1's first LS-GAP in
+        every restart (to the H-GAP proposals for ``noinit``), so it enters only where it lowers
+        E1; with the default label-cost rule the polished proposals also count as candidates
+        for the strongest model ``S_max``. The matched features, the energy and so the result's
+        meaning are unchanged. Not accepted with ``ef`` (PEARL on the SBR matching, by definition).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -647,7 +688,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     ------
     InputError
         Non-Features input, fewer than 8 features in an image, descriptor sizes that differ,
-        ``threshold <= 0``, an unknown variant, or too few initial matches for PEARL.
+        ``threshold <= 0``, an unknown variant, too few initial matches for PEARL, or
+        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``).
     """
     _check_features(f1, "f1")
     _check_features(f2, "f2")
@@ -681,6 +723,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
     restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
     seed = int(seed)
+    given = _check_proposals(proposals)
+    if given and variant == "ef":
+        raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
+                         "or noinit")
 
     P = _Problem(f1, f2, T, beta, lam, max_candidates)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
@@ -748,6 +794,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                 for it in range(max_iterations):
                     start_e = cur_e
                     label_set = list(cur.models)
+                    if it == 0:
+                        label_set += given_polished
                     if it == 0 and polish_proposals:
                         with timed("polish"):
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
@@ -783,7 +831,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                         break
         else:  # noinit
             with timed("proposals"):
-                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds))
+                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds)) + given_polished
             cur = empty
             cur_e = record("empty", cur, False)
             if not props:
@@ -814,9 +862,18 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         if len(init) < 4:
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
+    given_polished: list = []
+    if given:  # polished once (deterministic), shared by every restart
+        with timed("polish"):
+            radii = polish_schedule(T, polish_radius * T, polish_start)
+            for H in given:  # a proposal polished to within polish_radius·T of a kept one is the same plane
+                H = polish_model(P, H, radii)
+                if not any(_median_map_distance(H, G, P.xy1) < polish_radius * T for G in given_polished):
+                    given_polished.append(H)
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
-            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
+            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None,
+                                     models=given_polished)
     # independent restarts from the same initial matching; the lowest final energy is kept (the
     # first of equal ones)
     trace, final, restart_energies = None, None, []

@@ -27,11 +27,15 @@ from fitmatch.cli.common import write_json
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--restarts", type=int, default=None, show_default="3 for efm1/efm2, 1 otherwise",
               help="Independent seeded runs; the lowest final energy is kept.")
+@click.option("--views", is_flag=True,
+              help="Add homography proposals from affine view simulation (ASIFT-style, fitmatch.view_proposals): "
+                   "for viewpoint changes past ~50 degrees (Oxford Graffiti 1->5, 1->6); +3-5 s on Graffiti.")
+@click.option("--max-tilt", type=float, default=2.0, show_default=True, help="Largest simulated tilt (--views).")
 @click.option("--json", "json_out", type=str, default=None, help="Write the result as JSON here ('-': stdout).")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG of the matches by model.")
 @click.option("--quiet", is_flag=True, help="No progress lines.")
 def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
-          seed, json_out, plot, quiet, restarts=None):
+          seed, json_out, plot, quiet, restarts=None, views=False, max_tilt=2.0):
     """Detect SIFT in IMG1 and IMG2 and jointly fit homographies and match features (EFM).
 
     Example: fitmatch match img1.png img2.png --variant efm2 --json out.json --plot out.png
@@ -63,6 +67,18 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
         raise click.UsageError(str(exc)) from exc
     t_feat = time.perf_counter() - t0
     say(f"features: {len(f1)} / {len(f2)} ({t_feat:.1f} s)")
+    vp, t_views = None, 0.0
+    if views:
+        from fitmatch.algorithms.view_proposals import view_proposals
+
+        t1 = time.perf_counter()
+        try:
+            vp = view_proposals(img1, img2, threshold, max_tilt=max_tilt, seed=seed, max_features=max_features)
+        except InputError as exc:
+            raise click.UsageError(str(exc)) from exc
+        t_views = time.perf_counter() - t1
+        say(f"view proposals: {len(vp.models)} homographies (inliers {vp.inliers}) from {vp.n_features[0]} / "
+            f"{vp.n_features[1]} simulated-view features ({t_views:.1f} s)")
 
     def progress(s):
         say(f"  [{s['seconds']:6.1f} s] run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  "
@@ -72,7 +88,7 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
     try:
         res = efm(f1, f2, threshold=threshold, label_cost=label_cost, smoothness=smoothness, seed=seed,
                   variant=variant, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
-                  restarts=restarts, progress=progress)
+                  restarts=restarts, proposals=vp, progress=progress)
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
@@ -82,12 +98,15 @@ def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposa
         write_json({"variant": variant, "image_1": img1, "image_2": img2, "n_features": [len(f1), len(f2)],
                     "parameters": {"threshold": threshold, "label_cost": label_cost, "smoothness": smoothness,
                                    "sbr": sbr, "n_proposals": n_proposals, "max_features": max_features,
-                                   "max_candidates": max_candidates, "seed": seed, "restarts": restarts},
+                                   "max_candidates": max_candidates, "seed": seed, "restarts": restarts,
+                                   "views": views, "max_tilt": max_tilt},
+                    "view_proposals": None if vp is None else {"models": vp.models, "inliers": vp.inliers,
+                                                               "n_features": list(vp.n_features)},
                     "models": res.models, "matches": res.matches, "labels": res.labels,
                     "xy1": f1.xy[res.matches[:, 0]], "xy2": f2.xy[res.matches[:, 1]],
                     "energy": res.energy, "restart_energies": res.restart_energies,
                     "energy_trace": res.energy_trace,
-                    "timings": {"features": t_feat, **res.timings}}, json_out)
+                    "timings": {"features": t_feat, "view_proposals": t_views, **res.timings}}, json_out)
     if plot is not None:
         from fitmatch.plotting.matches import plot_matches
 

@@ -99,3 +99,54 @@ def planted_plane_features(seed: int = 0, n_planes: int = 2, per_plane: int = 60
     f1 = Features(src.copy(), d1.astype(np.float32), shape)
     f2 = Features(dst[perm], d2[perm].astype(np.float32), shape)
     return f1, f2, matches, (lab[left] - 1).astype(np.int64), Hs
+
+
+def textured_plane_pair(seed: int = 0, shape: tuple[int, int] = (360, 480), tilt_deg: float = 0.0,
+                        rotation_deg: float = 15.0, scale: float = 0.9):
+    """Two grey images of one textured plane, the second a perspective view of the first.
+
+    The texture is random blobs and rectangles on smoothed noise (SIFT finds many keypoints on
+    it). Image 2 is image 1 warped by a homography: a rotation by ``rotation_deg`` and a scale,
+    then a foreshortening that compresses the x axis by ``cos(tilt_deg)`` (a camera turned by
+    ``tilt_deg`` about the vertical axis, as Oxford Graffiti's viewpoint series), centred in
+    the image.
+
+    Returns
+    -------
+    img1, img2 : ndarray (h, w) uint8
+    H : ndarray (3, 3)
+        Maps pixels of image 1 to image 2 (OpenCV's convention).
+
+    Examples
+    --------
+    >>> img1, img2, H = textured_plane_pair(seed=0)
+    >>> img1.shape, img2.dtype.name, round(float(H[2, 2]), 6)
+    ((360, 480), 'uint8', 1.0)
+    """
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    img = cv2.GaussianBlur((rng.random((h, w)) * 255).astype(np.float32), (0, 0), 3.0)
+    img = (img - img.min()) / max(float(np.ptp(img)), 1e-9) * 120 + 60
+    for _ in range(int(h * w / 900)):
+        c = (int(rng.integers(0, w)), int(rng.integers(0, h)))
+        col = float(rng.integers(0, 256))
+        if rng.random() < 0.6:
+            cv2.circle(img, c, int(rng.integers(3, 18)), col, -1)
+        else:
+            d = rng.integers(4, 24, 2)
+            cv2.rectangle(img, c, (c[0] + int(d[0]), c[1] + int(d[1])), col, -1)
+    img1 = np.clip(cv2.GaussianBlur(img, (0, 0), 1.0), 0, 255).astype(np.uint8)
+    cx, cy = w / 2.0, h / 2.0
+    C = np.array([[1, 0, -cx], [0, 1, -cy], [0, 0, 1.0]])
+    a = np.deg2rad(rotation_deg)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    t = np.deg2rad(tilt_deg)
+    # a camera turned about the vertical axis: x foreshortened by cos t, a perspective term
+    # along x (depth grows across the plane)
+    P = np.array([[np.cos(t), 0, 0], [0, 1, 0], [np.sin(t) / (2.5 * w), 0, 1.0]])
+    H = np.linalg.inv(C) @ P @ np.diag([scale, scale, 1.0]) @ R @ C
+    H = H / H[2, 2]
+    img2 = cv2.warpPerspective(img1, H, (w, h), flags=cv2.INTER_LINEAR, borderValue=128)
+    return img1, img2, H

@@ -1,0 +1,210 @@
+"""Homography proposals from affine view simulation (ASIFT-style), for wide viewpoints.
+
+SIFT is invariant to similarity transforms only. Past ≈ 50° of viewpoint change (Oxford
+Graffiti 1→5 / 1→6) too few of its matches are correct for any sampler to land near the plane
+(docs/efm.md, "Wide viewpoints"). Simulating the tilts of a camera before detection (Morel & Yu's
+ASIFT, here OpenCV's ``cv2.AffineFeature`` around SIFT) gives features that match across such
+changes; a sequential robust fit of their ratio matches gives a few homographies.
+
+These homographies are *proposals* only: :func:`fitmatch.efm` (``proposals=``) polishes them on
+the ordinary SIFT features (one-model assignment and STE refits, as its other polished
+proposals) and LS-GAP adds one only where it lowers E1 at the user's threshold and label cost.
+So the features that are matched, the energy and the ground truth of the evaluation stay those
+of plain SIFT; view simulation only widens the search.
+
+Examples
+--------
+>>> import numpy as np
+>>> from fitmatch.algorithms.view_proposals import view_proposals
+>>> from fitmatch.datasets.synthetic import textured_plane_pair
+>>> img1, img2, H = textured_plane_pair(seed=0)
+>>> vp = view_proposals(img1, img2, max_tilt=1.0)
+>>> len(vp.models) >= 1
+True
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fitmatch.errors import InputError
+from fitmatch.features import Features, load_gray, match_ratio
+from fitmatch.validation import positive_float, positive_int
+
+
+@dataclass
+class ViewProposals:
+    """Result of :func:`view_proposals`.
+
+    Attributes
+    ----------
+    models : list of ndarray (3, 3)
+        Homographies image 1 -> image 2 (``H[2, 2] = 1``), strongest first.
+    inliers : list of int
+        Ratio matches of the simulated-view features within the fitting threshold of each
+        model (removed before the next model is fitted).
+    n_features : tuple of int
+        Simulated-view features of image 1 and image 2.
+    n_matches : int
+        Their ratio matches.
+    timings : dict
+        Seconds spent in ``"detect"``, ``"match"`` and ``"fit"``.
+    """
+
+    models: list = field(default_factory=list)
+    inliers: list = field(default_factory=list)
+    n_features: tuple = (0, 0)
+    n_matches: int = 0
+    timings: dict = field(default_factory=dict)
+
+
+def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_features: int = 0,
+                  contrast_threshold: float = 0.04) -> Features:
+    """SIFT on simulated affine views of an image (``cv2.AffineFeature``), in original pixels.
+
+    The views are the tilts ``t = 1, √2, 2, …, max_tilt`` (``t = 1/cos`` of the simulated
+    latitude) at longitudes in steps of ``rotate_step / t`` degrees; their keypoints are mapped
+    back to the original image. The same point is usually found in several views, so positions
+    repeat. Sorted by position (then descriptor) so that the result does not depend on the
+    order OpenCV's parallel loop returns the views in.
+
+    Parameters
+    ----------
+    image : path or ndarray
+    max_tilt : float, default 2.0
+        Largest simulated tilt (1: no simulation, plain SIFT). 2 covers viewpoint changes up to
+        ≈ 60° from a frontal view; each factor √2 roughly doubles the time.
+    rotate_step : float, default 72.0
+        Longitude step at tilt 1 (degrees), OpenCV's ``rotateStepBase``.
+    max_features : int, default 0
+        SIFT's ``nfeatures`` per view (0: all).
+    contrast_threshold : float, default 0.04
+
+    Returns
+    -------
+    Features
+        L2-normalised descriptors, as :func:`fitmatch.detect`.
+    """
+    import cv2
+
+    max_tilt = positive_float(max_tilt, "max_tilt")
+    if max_tilt < 1:
+        raise InputError(f"max_tilt must be >= 1, got {max_tilt!r}")
+    rotate_step = positive_float(rotate_step, "rotate_step")
+    gray = load_gray(image)
+    sift = cv2.SIFT_create(nfeatures=int(max_features), contrastThreshold=contrast_threshold)
+    if max_tilt < np.sqrt(2.0) - 1e-9:   # no tilted view: plain SIFT
+        kps, desc = sift.detectAndCompute(gray, None)
+    else:
+        af = cv2.AffineFeature_create(sift)
+        af.setViewParams(*_view_params(max_tilt, rotate_step))
+        kps, desc = af.detectAndCompute(gray, None)
+    if desc is None or len(kps) == 0:
+        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), gray.shape[:2])
+    xy = np.array([k.pt for k in kps], dtype=np.float64)
+    desc = desc.astype(np.float32)
+    desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
+    order = np.lexsort(tuple(desc.T[::-1]) + (xy[:, 1], xy[:, 0]))
+    return Features(np.ascontiguousarray(xy[order]), np.ascontiguousarray(desc[order]), gray.shape[:2])
+
+
+def _view_params(max_tilt: float, rotate_step: float):
+    """(tilts, rolls) of every simulated view, as ``AffineFeature.setViewParams`` takes them."""
+    tilts, rolls = [1.0], [0.0]
+    k = 1
+    while np.sqrt(2.0) ** k <= max_tilt * (1 + 1e-9):
+        t = float(np.sqrt(2.0) ** k)
+        step = rotate_step / t
+        for j in range(int(np.ceil(180.0 / step - 1e-9))):
+            tilts.append(t)
+            rolls.append(float(j * step))
+        k += 1
+    return tilts, rolls
+
+
+def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 2.0, sbr: float = 0.8,
+                   max_models: int = 3, min_inliers: int = 15, fit_threshold: float | None = None,
+                   seed: int = 0, max_features: int = 0) -> ViewProposals:
+    """Up to ``max_models`` homographies from the ratio matches of simulated-view features.
+
+    Both images are detected with :func:`detect_affine`; their ratio (``sbr``) matches are
+    fitted sequentially with OpenCV's ``USAC_MAGSAC`` at ``fit_threshold`` (default ``2·T``):
+    after each model its inliers are removed and the next is fitted on the rest, until a model
+    has fewer than ``min_inliers`` inliers.
+
+    Parameters
+    ----------
+    image1, image2 : path or ndarray
+    threshold : float, default 2.0
+        EFM's T (px); sets the default fitting threshold.
+    max_tilt : float, default 2.0
+        See :func:`detect_affine`.
+    sbr : float, default 0.8
+    max_models : int, default 3
+    min_inliers : int, default 15
+    fit_threshold : float, optional
+        MAGSAC's threshold (px), default ``2 · threshold``.
+    seed : int, default 0
+        Seeds MAGSAC's sampling.
+    max_features : int, default 0
+        SIFT's ``nfeatures`` per view.
+
+    Returns
+    -------
+    ViewProposals
+    """
+    timings = {}
+    t0 = time.perf_counter()
+    g1, g2 = load_gray(image1), load_gray(image2)
+    a1 = detect_affine(g1, max_tilt, max_features=max_features)
+    a2 = detect_affine(g2, max_tilt, max_features=max_features)
+    timings["detect"] = time.perf_counter() - t0
+    out = fit_view_proposals(a1, a2, threshold, sbr=sbr, max_models=max_models, min_inliers=min_inliers,
+                             fit_threshold=fit_threshold, seed=seed)
+    out.timings = {**timings, **out.timings}
+    return out
+
+
+def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sbr: float = 0.8, max_models: int = 3,
+                       min_inliers: int = 15, fit_threshold: float | None = None, seed: int = 0) -> ViewProposals:
+    """The matching and sequential fitting of :func:`view_proposals`, on features already detected
+    (:func:`detect_affine`), e.g. to fit with several seeds after one detection."""
+    import cv2
+
+    T = positive_float(threshold, "threshold")
+    max_models = positive_int(max_models, "max_models", minimum=0)
+    min_inliers = positive_int(min_inliers, "min_inliers", minimum=4)
+    thr = 2.0 * T if fit_threshold is None else positive_float(fit_threshold, "fit_threshold")
+    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
+        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+    timings = {}
+    t0 = time.perf_counter()
+    m = match_ratio(a1, a2, sbr) if len(a1) and len(a2) >= 2 else np.zeros((0, 2), np.int64)
+    timings["match"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = ViewProposals(n_features=(len(a1), len(a2)), n_matches=len(m), timings=timings)
+    src = a1.xy[m[:, 0]].astype(np.float32)
+    dst = a2.xy[m[:, 1]].astype(np.float32)
+    params = cv2.UsacParams()
+    params.sampler = cv2.SAMPLING_UNIFORM
+    params.score = cv2.SCORE_METHOD_MAGSAC
+    params.loMethod = cv2.LOCAL_OPTIM_SIGMA
+    params.threshold = float(thr)
+    params.confidence = 0.999
+    params.maxIterations = 10000
+    params.randomGeneratorState = int(seed) % (2 ** 31)
+    while len(out.models) < max_models and len(src) >= max(min_inliers, 4):
+        H, mask = cv2.findHomography(src, dst, params=params)
+        if H is None or mask is None:
+            break
+        inl = mask.ravel().astype(bool)
+        if inl.sum() < min_inliers or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+            break
+        out.models.append(np.asarray(H, np.float64) / H[2, 2])
+        out.inliers.append(int(inl.sum()))
+        src, dst = src[~inl], dst[~inl]
+    timings["fit"] = time.perf_counter() - t0
+    return out
