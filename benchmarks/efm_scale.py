@@ -46,7 +46,8 @@ def _reset_peak_rss():
         return False
 
 
-def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, label_cost=None):
+def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, label_cost=None, views=False,
+            view_cap=4000):
     import cv2
 
     from fitmatch.algorithms.efm import efm
@@ -55,6 +56,11 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, lab
     from fitmatch.geometry.homography import apply_homography
 
     pair = cmp_homogr(pair_name)
+    a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
+
+    def err(H):
+        return np.linalg.norm(apply_homography(H, a) - b, axis=1)
+
     t = time.perf_counter()
     f1 = detect(pair.image_a, cap, contrast_threshold=contrast)
     f2 = detect(pair.image_b, cap, contrast_threshold=contrast)
@@ -68,21 +74,31 @@ def one_run(pair_name, cap, contrast, seed=0, polish=None, max_candidates=0, lab
         kw["max_candidates"] = max_candidates
     if label_cost is not None:
         kw["label_cost"] = label_cost
+    vp, t_views = None, 0.0
+    if views:
+        from fitmatch.algorithms.view_proposals import view_proposals
+
+        t = time.perf_counter()
+        vp = view_proposals(pair.image_a, pair.image_b, 2.0, seed=seed, max_features=view_cap)
+        t_views = time.perf_counter() - t
+        kw["proposals"] = vp
     t = time.perf_counter()
     res = efm(f1, f2, seed=seed, variant="efm2", **kw)
     t_efm = time.perf_counter() - t
     rss_efm_peak = _status_mb("VmHWM") if reset_ok else None
-    a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
-
-    def err(H):
-        return np.linalg.norm(apply_homography(H, a) - b, axis=1)
-
     out = {"pair": pair_name, "cap": cap, "contrast": contrast, "max_candidates": max_candidates,
            "polish": polish, "label_cost": label_cost, "peak_rss_after_features_mb": rss_features,
            "rss_at_efm_start_mb": rss_efm_start, "peak_rss_during_efm_mb": rss_efm_peak,
            "n_features": [len(f1), len(f2)], "seconds_features": t_feat,
            "seconds_efm": t_efm, "timings": res.timings, "n_matches": len(res.matches),
-           "n_models": len(res.models), "n_initial_matches": len(res.initial_matches)}
+           "n_models": len(res.models), "n_initial_matches": len(res.initial_matches),
+           "views": views, "view_cap": view_cap if views else None, "seconds_views": t_views}
+    if vp is not None:
+        out["view_features"] = list(vp.n_features)
+        out["view_inliers"] = vp.inliers
+        out["view_timings"] = vp.timings
+        # the simulated-view fit on its own (ASIFT + MAGSAC), as a baseline
+        out["view_model_errors_mean"] = [float(err(H).mean()) for H in vp.models]
     if res.models:
         main = int(np.argmax(np.bincount(res.labels)))
         e = err(res.models[main])
@@ -124,6 +140,9 @@ def main(argv=None):
     ap.add_argument("--pairs", nargs="*", default=["Boston", "BostonLib", "BruggeSquare", "BruggeTower",
                                                    "LePoint1", "LePoint3", "boat", "graf"])
     ap.add_argument("--polish", type=int, default=None, help="efm(polish_proposals=N); default: efm's default")
+    ap.add_argument("--views", action="store_true",
+                    help="efm(proposals=view_proposals(...)) (affine view simulation; its time is 'seconds_views')")
+    ap.add_argument("--view-cap", type=int, default=4000, help="SIFT nfeatures per simulated view (--views)")
     ap.add_argument("--skip-scale", action="store_true")
     ap.add_argument("--skip-pairs", action="store_true")
     ap.add_argument("--quick", action="store_true")
@@ -132,7 +151,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one_run(args.one[0], int(args.one[1]), float(args.one[2]), polish=args.polish,
-                                 max_candidates=args.max_candidates, label_cost=args.label_cost)))
+                                 max_candidates=args.max_candidates, label_cost=args.label_cost, views=args.views,
+                                 view_cap=args.view_cap)))
         return
     if args.quick:
         args.caps, args.pairs = [1000, 2000], ["LePoint3", "graf"]
@@ -144,6 +164,8 @@ def main(argv=None):
             cmd += ["--polish", str(args.polish)]
         if args.label_cost is not None:
             cmd += ["--label-cost", str(args.label_cost)]
+        if args.views:
+            cmd += ["--views", "--view-cap", str(args.view_cap)]
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
         except subprocess.TimeoutExpired:
@@ -204,7 +226,10 @@ def main(argv=None):
                 continue
             print(f"{name:12s} |F| {r['n_features']} EFM {r['efm_error_mean']:.2f} / {r['efm_error_max']:.2f} "
                   f"({r['n_matches']} matches, {r['n_models']} models, {r['seconds_efm']:.1f}s)  MAGSAC "
-                  f"{r['magsac_error_mean']:.2f} / {r['magsac_error_max']:.2f}  ref H {r['reference_H_error_mean']:.2f}",
+                  f"{r['magsac_error_mean']:.2f} / {r['magsac_error_max']:.2f}  ref H {r['reference_H_error_mean']:.2f}"
+                  + (f"  views {r['view_features']} inliers {r['view_inliers']} errors "
+                     f"{[round(x, 2) for x in r['view_model_errors_mean']]} ({r['seconds_views']:.1f}s); "
+                     f"best EFM model {r.get('efm_best_model_error_mean', float('inf')):.2f}" if r.get("views") else ""),
                   flush=True)
     print(f"wrote {args.out}")
 

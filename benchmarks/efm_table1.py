@@ -140,6 +140,10 @@ def main(argv=None):
             continue
         GQ_gt_self = gq_per_model(gt.models, gt.models, f1.xy, f2.xy, gt.matches, gt.labels)
         rec["GQ_of_gt_model"] = float(GQ_gt_self[0])
+        # the 5-restart ground truth scored as if it were a method: how well-defined the ground truth is
+        rec["gt5_as_method"] = evaluate(gt5.models, gt5.matches, gt, f1, f2, pair.H)
+        print(f"  5-restart GT scored against the GT: GQ {rec['gt5_as_method']['GQ']:.4f} TPR "
+              f"{rec['gt5_as_method']['TPR']:.3f}", flush=True)
         rec["grid_err_of_gt_model"] = grid_error(gt.models, pair.H, f1.image_shape, f2.image_shape)
         rec["grid_err_of_gt5_model"] = grid_error(gt5.models, pair.H, f1.image_shape, f2.image_shape)
         print(f"  GT model vs H1to{n}p: {rec['grid_err_of_gt_model']:.2f} px (5-restart GT model "

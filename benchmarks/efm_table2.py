@@ -71,6 +71,8 @@ def main(argv=None):
     ap.add_argument("--polish-exclusive", type=int, choices=(0, 1), default=None,
                     help="EFM's polish_exclusive (default: EFM's default); a search knob")
     ap.add_argument("--only-efm", action="store_true")
+    ap.add_argument("--views", action="store_true",
+                    help="also run 'EFM+views': efm(proposals=fit_view_proposals(...)) from affine view simulation")
     ap.add_argument("--pearl-refit", nargs="*", default=None, choices=["ste", "squared"],
                     help="PEARL's refit (pearl(refit=...)); several values run each method once per value in the "
                          "same session (rows suffixed [refit=...]); default: PEARL's default")
@@ -128,6 +130,17 @@ def main(argv=None):
             if not args.only_efm:
                 methods[f"EF SBR=0.7{sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef",
                                                                          sbr=0.7, label_cost=beta, **pk))(pk)
+        if args.views:
+            from fitmatch.algorithms.view_proposals import detect_affine, fit_view_proposals
+
+            if "view_features" not in out:
+                t = time.perf_counter()
+                views = detect_affine(scene.images[0]), detect_affine(scene.images[1])
+                out["view_features"] = [len(views[0]), len(views[1])]
+                out["seconds_view_detect"] = time.perf_counter() - t
+            methods["EFM+views (efm2)"] = (lambda T: lambda s: efm(
+                f1, f2, threshold=T, seed=s, variant="efm2", label_cost=beta,
+                proposals=fit_view_proposals(*views, T, seed=s), **kw))(T)
         for name, fn in methods.items():
             runs = []
             t = time.perf_counter()

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from fitmatch.algorithms.efm import efm, synthetic_pair
-from fitmatch.algorithms.label_cost import model_saving, support_label_cost
 from fitmatch.algorithms.view_proposals import detect_affine, fit_view_proposals, view_proposals, _view_params
 from fitmatch.datasets.synthetic import textured_plane_pair
 from fitmatch.errors import InputError
@@ -92,12 +91,17 @@ def test_proposals_true_model_with_no_sbr_support():
     assert len(found & {tuple(r) for r in gt.tolist()}) >= 0.95 * len(gt)
 
 
-def test_label_cost_counts_given_models():
-    f1, f2, H, _ = synthetic_pair(n=150, seed=0)
-    without = support_label_cost(f1, f2, 2.0, matches=np.zeros((0, 2), np.int64))
-    assert without == pytest.approx(20.0)          # empty SBR matching: the floor
-    with_h = support_label_cost(f1, f2, 2.0, matches=np.zeros((0, 2), np.int64), models=[H])
-    assert with_h == pytest.approx(max(20.0, 0.3 * model_saving(H, f1, f2, 2.0)))
+def test_proposals_never_raise_the_energy():
+    """The proposals' run is added to the restarts: same seed, never a higher energy, one more
+    restart energy, and the other restarts' energies are those of the call without proposals."""
+    img1, img2, H = textured_plane_pair(seed=0, tilt_deg=55)
+    f1, f2 = detect(img1), detect(img2)
+    wrong = H @ np.array([[1, 0, 25.0], [0, 1, -10.0], [0, 0, 1]])
+    for props in ([wrong], view_proposals(img1, img2, 2.0)):
+        a = efm(f1, f2, threshold=2.0, seed=3, restarts=2)
+        b = efm(f1, f2, threshold=2.0, seed=3, restarts=2, proposals=props)
+        assert len(b.restart_energies) == 3 and b.restart_energies[:2] == a.restart_energies
+        assert b.energy <= a.energy
 
 
 def test_cli_match_views(tmp_path):

@@ -412,6 +412,18 @@ def polish_model(P: "_Problem", H: np.ndarray, radii, *, loose_iterations: int =
     return np.asarray(H, float) / H[2, 2]
 
 
+def _overlap_points(P: "_Problem", G: np.ndarray) -> np.ndarray:
+    """The left features that ``G`` maps into the bounding box of the right features (all of them
+    if fewer than 4 do): where two models of image 1 -> image 2 can be compared."""
+    from fitmatch.geometry.homography import apply_homography
+
+    with np.errstate(all="ignore"):
+        q = apply_homography(G, P.xy1)
+    lo, hi = P.xy2.min(axis=0), P.xy2.max(axis=0)
+    inside = np.all((q >= lo) & (q <= hi), axis=1)
+    return P.xy1[inside] if np.count_nonzero(inside) >= 4 else P.xy1
+
+
 def _check_proposals(proposals) -> list:
     """The user's initial homographies as a list of finite 3x3 arrays (InputError otherwise)."""
     if proposals is None:
@@ -669,12 +681,16 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         viewpoints that the SBR matching misses: Graffiti 1→5 / 1→6, docs/efm.md "Wide
         viewpoints"). Each is polished once on all features like the polish stage's proposals
         (same schedule; ``res.timings["polish"]``; one that then maps the left features to within
-        ``polish_radius · T`` (median) of an earlier one is dropped as the same plane) and added
-        to the label set of EFM1's first LS-GAP in
-        every restart (to the H-GAP proposals for ``noinit``), so it enters only where it lowers
-        E1; with the default label-cost rule the polished proposals also count as candidates
-        for the strongest model ``S_max``. The matched features, the energy and so the result's
-        meaning are unchanged. Not accepted with ``ef`` (PEARL on the SBR matching, by definition).
+        ``polish_radius · T`` (median over those the earlier one maps into image 2) of an earlier
+        one is dropped as the same plane). They are searched in one extra run after the
+        ``restarts`` runs (random stream of restart number ``restarts``), where they are added to
+        the label set of EFM1's first LS-GAP (to the H-GAP proposals for ``noinit``); the other
+        runs, and β, are exactly those of a call without proposals, so the returned energy is
+        never higher than without them (``res.restart_energies`` has one more entry, the last).
+        An extra run rather than extra labels in every run: measured on Graffiti 1→3, the view
+        proposal entering every run's LS-GAP led all 10 seeds to a higher final energy
+        (6849.9 against 6848.3). The matched features and the energy are unchanged. Not accepted
+        with ``ef`` (PEARL on the SBR matching, by definition).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -740,7 +756,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         finally:
             timings[key] += time.perf_counter() - start
 
-    def run(restart):
+    def run(restart, extra=()):
         trace: list[dict] = []
 
         def record(step, s, smooth, accepted=True):
@@ -795,7 +811,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                     start_e = cur_e
                     label_set = list(cur.models)
                     if it == 0:
-                        label_set += given_polished
+                        label_set += list(extra)
                     if it == 0 and polish_proposals:
                         with timed("polish"):
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
@@ -831,7 +847,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
                         break
         else:  # noinit
             with timed("proposals"):
-                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds)) + given_polished
+                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds)) + list(extra)
             cur = empty
             cur_e = record("empty", cur, False)
             if not props:
@@ -868,17 +884,20 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
             radii = polish_schedule(T, polish_radius * T, polish_start)
             for H in given:  # a proposal polished to within polish_radius·T of a kept one is the same plane
                 H = polish_model(P, H, radii)
-                if not any(_median_map_distance(H, G, P.xy1) < polish_radius * T for G in given_polished):
+                if not any(_median_map_distance(H, G, _overlap_points(P, G)) < polish_radius * T
+                           for G in given_polished):
                     given_polished.append(H)
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
-            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None,
-                                     models=given_polished)
+            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
     # independent restarts from the same initial matching; the lowest final energy is kept (the
     # first of equal ones)
     trace, final, restart_energies = None, None, []
-    for r in range(restarts):
-        tr, st = run(r)
+    # the user's proposals get a run of their own (the restart after the last), so the other runs
+    # and hence the best of them are those of a call without proposals: the returned energy is
+    # never higher than without them
+    for r, extra in [(r, ()) for r in range(restarts)] + ([(restarts, given_polished)] if given_polished else []):
+        tr, st = run(r, extra)
         restart_energies.append(float(tr[-1]["energy"]))
         if trace is None or restart_energies[-1] < trace[-1]["energy"]:
             trace, final = tr, st

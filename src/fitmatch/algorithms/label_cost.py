@@ -192,12 +192,11 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
 
 
 def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.3,
-                       floor: float = 10.0, seed: int = 0, matches=None, models=()) -> float:
+                       floor: float = 10.0, seed: int = 0, matches=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
     ``S_max`` is the largest of :func:`strongest_savings` (the exact one-model saving of the
-    best of 3 distinct polished SBR proposals, computed before EFM's search; ``models``, e.g.
-    EFM's polished view proposals, are further candidates for it). A further model
+    best of 3 distinct polished SBR proposals, computed before EFM's search). A further model
     pays β only if it saves at least ``fraction`` of what the strongest one saves, so scenes
     with a large plane keep a large β (the split pieces of a large plane save little relative to
     it) and scenes whose best plane is weak get a small one. The floor keeps junk models out when
@@ -227,15 +226,12 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     floor = positive_float(floor, "floor", allow_zero=True)
     if fraction >= 1:
         raise InputError(f"fraction must be < 1 (else the strongest model itself cannot pay), got {fraction!r}")
-    s = list(strongest_savings(f1, f2, T, seed=seed, matches=matches))
-    if len(models):
-        tree2 = cKDTree(_arrays(f1, f2)[1])
-        s += [model_saving(H, f1, f2, T, tree2=tree2) for H in models]
-    return float(max(floor * T, fraction * max(s, default=0.0)))
+    s = strongest_savings(f1, f2, T, seed=seed, matches=matches)
+    return float(max(floor * T, fraction * (s[0] if len(s) else 0.0)))
 
 
 def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, seed: int = 0,
-                    matches=None, models=()) -> float:
+                    matches=None) -> float:
     """β of a named rule (deterministic for the given features, threshold and seed).
 
     Parameters
@@ -250,9 +246,6 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     seed : int, default 0
     matches : ndarray (k, 2), optional
         The SBR matching to start from (default: computed, ratio 0.8).
-    models : sequence of ndarray (3, 3), optional
-        Further (already polished) models from another source, candidates for ``S_max`` too
-        (EFM passes its polished ``proposals``).
 
     Examples
     --------
@@ -268,7 +261,7 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     _arrays(f1, f2)
     if fraction is None:
         return T * min(len(f1), len(f2)) / 50.0
-    return support_label_cost(f1, f2, T, fraction=fraction, seed=seed, matches=matches, models=models)
+    return support_label_cost(f1, f2, T, fraction=fraction, seed=seed, matches=matches)
 
 
 def parse_rule(rule) -> float | None:

@@ -32,6 +32,7 @@ import numpy as np
 
 from fitmatch.errors import InputError
 from fitmatch.features import Features, load_gray, match_ratio
+from fitmatch.geometry.homography import apply_homography
 from fitmatch.validation import positive_float, positive_int
 
 
@@ -126,14 +127,15 @@ def _view_params(max_tilt: float, rotate_step: float):
 
 
 def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 2.0, sbr: float = 0.8,
-                   max_models: int = 3, min_inliers: int = 15, fit_threshold: float | None = None,
+                   max_models: int = 3, min_inliers: int = 25, fit_threshold: float | None = None,
                    seed: int = 0, max_features: int = 0) -> ViewProposals:
     """Up to ``max_models`` homographies from the ratio matches of simulated-view features.
 
     Both images are detected with :func:`detect_affine`; their ratio (``sbr``) matches are
     fitted sequentially with OpenCV's ``USAC_MAGSAC`` at ``fit_threshold`` (default ``2·T``):
-    after each model its inliers are removed and the next is fitted on the rest, until a model
-    has fewer than ``min_inliers`` inliers.
+    after each model its inliers, and every match within ``clear_factor`` times that threshold of
+    it, are removed and the next is fitted on the rest, until a model has fewer than
+    ``min_inliers`` inliers.
 
     Parameters
     ----------
@@ -144,9 +146,15 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
         See :func:`detect_affine`.
     sbr : float, default 0.8
     max_models : int, default 3
-    min_inliers : int, default 15
+    min_inliers : int, default 25
+        A model with fewer simulated-view inliers ends the sequence (wrong models with 15 were
+        fitted on Graffiti 1→5 after the plane was cleared).
     fit_threshold : float, optional
         MAGSAC's threshold (px), default ``2 · threshold``.
+    clear_factor : float, default 3.0
+        Matches within ``clear_factor · fit_threshold`` of a fitted model are removed before the
+        next fit (measured on Graffiti: with the inliers alone removed, the next model was the
+        same plane 3–5 px off in 38 of 40 fits, or a wrong plane).
     seed : int, default 0
         Seeds MAGSAC's sampling.
     max_features : int, default 0
@@ -169,7 +177,8 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
 
 
 def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sbr: float = 0.8, max_models: int = 3,
-                       min_inliers: int = 15, fit_threshold: float | None = None, seed: int = 0) -> ViewProposals:
+                       min_inliers: int = 25, fit_threshold: float | None = None, clear_factor: float = 3.0,
+                       seed: int = 0) -> ViewProposals:
     """The matching and sequential fitting of :func:`view_proposals`, on features already detected
     (:func:`detect_affine`), e.g. to fit with several seeds after one detection."""
     import cv2
@@ -178,6 +187,7 @@ def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sb
     max_models = positive_int(max_models, "max_models", minimum=0)
     min_inliers = positive_int(min_inliers, "min_inliers", minimum=4)
     thr = 2.0 * T if fit_threshold is None else positive_float(fit_threshold, "fit_threshold")
+    clear_factor = positive_float(clear_factor, "clear_factor")
     if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
         raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
     timings = {}
@@ -205,6 +215,12 @@ def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sb
             break
         out.models.append(np.asarray(H, np.float64) / H[2, 2])
         out.inliers.append(int(inl.sum()))
-        src, dst = src[~inl], dst[~inl]
+        # remove the plane's matches out to `clear_factor` times the threshold: the ones just outside
+        # it (a tilted plane's simulated-view matches are a few px off) would otherwise be fitted
+        # next as a near-copy of this plane
+        with np.errstate(all="ignore"):
+            err = np.linalg.norm(apply_homography(out.models[-1], src.astype(np.float64)) - dst, axis=1)
+        keep = ~inl & ~(err < clear_factor * thr)
+        src, dst = src[keep], dst[keep]
     timings["fit"] = time.perf_counter() - t0
     return out

@@ -61,6 +61,9 @@ class RegionScene:
         :func:`~fitmatch.evaluation.ground_truth.ground_truth`).
     starts : list of ndarray (3, 3)
         Per model, the starting homography image 1 -> image 2.
+    images : tuple
+        (image 1, image 2) as paths or arrays where the scene comes from images (empty for
+        synthetic features), e.g. for :func:`fitmatch.view_proposals`.
     """
 
     name: str
@@ -68,6 +71,7 @@ class RegionScene:
     f2: object
     regions: list
     starts: list
+    images: tuple = ()
 
     @property
     def n_models(self) -> int:
@@ -175,7 +179,8 @@ def merton_scene(pair=(1, 2), n_planes: int = 2, margin: float = 15.0, max_featu
 
     planes = merton_planes(tuple(pair), n_planes=n_planes, margin=margin, **plane_kwargs)
     f1, f2 = detect(planes.image_a, max_features), detect(planes.image_b, max_features)
-    return RegionScene(planes.name, f1, f2, planes.region_masks(f1.xy, f2.xy), list(planes.homographies))
+    return RegionScene(planes.name, f1, f2, planes.region_masks(f1.xy, f2.xy), list(planes.homographies),
+                       images=(planes.image_a, planes.image_b))
 
 
 def adelaide_scene(scene: str, margin: float = 15.0, max_features: int = 0) -> RegionScene:
@@ -187,7 +192,7 @@ def adelaide_scene(scene: str, margin: float = 15.0, max_features: int = 0) -> R
     p = adelaide(scene)
     f1, f2 = detect(p.image_a, max_features), detect(p.image_b, max_features)
     regions, starts = labelled_regions(p.matches, p.labels, f1.xy, f2.xy, margin)
-    return RegionScene(scene, f1, f2, regions, starts)
+    return RegionScene(scene, f1, f2, regions, starts, images=(p.image_a, p.image_b))
 
 
 def planted_scene(seed: int = 0, n_planes: int = 2, per_plane: int = 60, n_outliers: int = 30,
