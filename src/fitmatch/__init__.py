@@ -5,7 +5,8 @@ Two published methods and what is built on them:
 * K-slack outlier removal (Yu, Eriksson, Chin, Suter, CVPR 2011): :func:`kslack`
   on a problem such as :class:`LineFit`, :class:`Homography`, :class:`KnownRotationSfM`
   or :class:`Triangulation`; :func:`find_homography` for an OpenCV-shaped robust estimator.
-* Joint fitting & matching (Isack & Boykov, 2014): :func:`detect`, :func:`pearl`, :func:`efm`.
+* Joint fitting & matching (Isack & Boykov, 2014): :func:`detect`, :func:`pearl`, :func:`efm`;
+  :func:`view_proposals` (affine view simulation) for wide viewpoints.
 
 Public names are imported lazily so that ``import fitmatch`` stays cheap (numba kernels
 compile only when an engine is first used).

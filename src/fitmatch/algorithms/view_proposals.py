@@ -51,6 +51,8 @@ class ViewProposals:
         Simulated-view features of image 1 and image 2.
     n_matches : int
         Their ratio matches.
+    degenerate : int
+        1 if the sequence stopped at a singular fit (not returned), else 0.
     timings : dict
         Seconds spent in ``"detect"``, ``"match"`` and ``"fit"``.
     """
@@ -59,6 +61,7 @@ class ViewProposals:
     inliers: list = field(default_factory=list)
     n_features: tuple = (0, 0)
     n_matches: int = 0
+    degenerate: int = 0
     timings: dict = field(default_factory=dict)
 
 
@@ -76,8 +79,10 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     ----------
     image : path or ndarray
     max_tilt : float, default 2.0
-        Largest simulated tilt (1: no simulation, plain SIFT). 2 covers viewpoint changes up to
-        ≈ 60° from a frontal view; each factor √2 roughly doubles the time.
+        Largest simulated tilt (below √2: no simulation, plain SIFT). Tilt 2 simulates a
+        60° latitude. The views number ``1 + Σ_t ceil(180 t / rotate_step)`` over the tilts
+        (10 at 2, 18 at 2√2), and the time and feature count grow about with them (Graffiti
+        img1: 19 975 features in ≈ 1.3 s at 2).
     rotate_step : float, default 72.0
         Longitude step at tilt 1 (degrees), OpenCV's ``rotateStepBase``.
     max_features : int, default 0
@@ -212,6 +217,10 @@ def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sb
             break
         inl = mask.ravel().astype(bool)
         if inl.sum() < min_inliers or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+            break
+        sv = np.linalg.svd(H / H[2, 2], compute_uv=False)
+        if sv[-1] < 1e-8 * sv[0]:  # a degenerate fit (measured: CMP LePoint1's second model): stop here
+            out.degenerate += 1
             break
         out.models.append(np.asarray(H, np.float64) / H[2, 2])
         out.inliers.append(int(inl.sum()))

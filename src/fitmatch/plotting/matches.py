@@ -138,5 +138,8 @@ def plot_matches(image_a, image_b, xy1, xy2, matches, labels=None, title="", out
     ax.set_title(title)
     ax.set_axis_off()
     if out is not None:
+        from pathlib import Path
+
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=80, bbox_inches="tight")
     return fig
