@@ -127,3 +127,13 @@ def test_cli_match_views(tmp_path):
     assert r.exit_code == 0 and json.loads(out.read_text())["models"] == []
     bad = CliRunner().invoke(main, ["match", str(a), str(b), "--views", "--max-tilt", "0.5"])
     assert bad.exit_code != 0 and "max_tilt" in bad.output
+
+
+def test_noinit_with_proposals_keeps_the_true_plane():
+    f1, f2, H, gt = synthetic_pair(n=80, seed=6, noise=0.3)
+    a = efm(f1, f2, threshold=2.0, seed=1, variant="noinit", n_proposals=20)
+    b = efm(f1, f2, threshold=2.0, seed=1, variant="noinit", n_proposals=20, proposals=[H])
+    assert len(b.restart_energies) == len(a.restart_energies) + 1
+    assert b.energy <= a.energy
+    found = {tuple(r) for r in b.matches.tolist()}
+    assert len(found & {tuple(r) for r in gt.tolist()}) >= 0.9 * len(gt)
