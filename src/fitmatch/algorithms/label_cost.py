@@ -153,8 +153,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     for a given ``seed``. ``matches`` ((k, 2) indices into f1 / f2) replaces the SBR matching
     (EFM passes its own, so it is not computed twice).
     """
-    from fitmatch.algorithms.efm import delaunay_edges
-    from fitmatch.algorithms.efm_candidates import single_model_refine
+    from fitmatch.algorithms.efm import _Problem, delaunay_edges, polish_model
     from fitmatch.geometry.homography import apply_homography
     from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, \
         transfer_cost_matrix
@@ -163,7 +162,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     n_samples = positive_int(n_samples, "n_samples")
     n_keep = positive_int(n_keep, "n_keep")
     radius = positive_float(radius, "radius")
-    xy1, xy2, d1, d2 = _arrays(f1, f2)
+    xy1, xy2 = _arrays(f1, f2)[:2]
     init = _sbr_matches(f1, f2, sbr, matches)
     if len(init) < 4:
         return np.zeros(0)
@@ -174,7 +173,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
         return np.zeros(0)
     props = inlier_dlt_refine(props, src, dst, T, iterations=2)
     support = (transfer_cost_matrix(props, src, dst, cap=10.0 * radius * T) < radius * T).sum(axis=0)
-    tree2 = cKDTree(xy2)
+    P = _Problem(f1, f2, T, 0.0, 0.0, 0)
     kept, out = [], []
     for h in np.argsort(-support, kind="stable"):
         if len(kept) >= n_keep:
@@ -185,9 +184,9 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
                    < radius * T for G in kept):
                 continue
         kept.append(H)
-        G = single_model_refine(H, xy1, xy2, d1, d2, radius * T, max_iterations=10, tree2=tree2, max_nfev=20)[1]
-        G = single_model_refine(G, xy1, xy2, d1, d2, T, max_iterations=10, tree2=tree2, max_nfev=20)[1]
-        out.append(model_saving(G, f1, f2, T, tree2=tree2))
+        # EFM's polish of one proposal: 10 rounds at radius·T, then 10 at T
+        G = polish_model(P, H, [radius * T, T], loose_iterations=10, refine_iterations=10, max_nfev=20)
+        out.append(model_saving(G, f1, f2, T, tree2=P.tree2))
     return np.sort(np.asarray(out, np.float64))[::-1]
 
 
