@@ -71,6 +71,7 @@ def main(argv=None):
     ap.add_argument("--polish-exclusive", type=int, choices=(0, 1), default=None,
                     help="EFM's polish_exclusive (default: EFM's default); a search knob")
     ap.add_argument("--only-efm", action="store_true")
+    ap.add_argument("--skip-efm", action="store_true", help="run the EF baseline row only")
     ap.add_argument("--views", action="store_true",
                     help="also run 'EFM+views': efm(proposals=fit_view_proposals(...)) from affine view simulation")
     ap.add_argument("--pearl-refit", nargs="*", default=None, choices=["ste", "squared"],
@@ -125,8 +126,9 @@ def main(argv=None):
         for pr in (args.pearl_refit or [None]):
             sfx = "" if pr is None else f" [refit={pr}]"
             pk = {} if pr is None else {"pearl_kwargs": {"refit": pr}}
-            methods[f"EFM (efm2){sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2",
-                                                                     label_cost=beta, **kw, **pk))(pk)
+            if not args.skip_efm:
+                methods[f"EFM (efm2){sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="efm2",
+                                                                         label_cost=beta, **kw, **pk))(pk)
             if not args.only_efm:
                 methods[f"EF SBR=0.7{sfx}"] = (lambda pk: lambda s: efm(f1, f2, threshold=T, seed=s, variant="ef",
                                                                          sbr=0.7, label_cost=beta, **pk))(pk)
