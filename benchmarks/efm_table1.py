@@ -62,8 +62,8 @@ def grid_error(models, H, shape1, shape2, step=20.0):
     h2, w2 = shape2
     g = np.mgrid[step / 2:w1:step, step / 2:h1:step].reshape(2, -1).T
     q = apply_homography(H, g)
-    g = g[(q[:, 0] >= 0) & (q[:, 0] < w2) & (q[:, 1] >= 0) & (q[:, 1] < h2)]
-    q = apply_homography(H, g)
+    inside = (q[:, 0] >= 0) & (q[:, 0] < w2) & (q[:, 1] >= 0) & (q[:, 1] < h2)
+    g, q = g[inside], q[inside]
     with np.errstate(all="ignore"):
         return float(min(np.median(np.linalg.norm(apply_homography(G, g) - q, axis=1)) for G in models))
 

@@ -106,13 +106,19 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
     gray = load_gray(image)
     sift = cv2.SIFT_create(nfeatures=int(max_features), contrastThreshold=contrast_threshold)
     kps, desc = sift.detectAndCompute(gray, None)
+    return features_from_keypoints(kps, desc, gray.shape[:2])
+
+
+def features_from_keypoints(kps, desc, image_shape) -> Features:
+    """Features from OpenCV keypoints and descriptors: positions, L2-normalised float32
+    descriptors (an empty set of 128-d features when there are none)."""
     if desc is None or len(kps) == 0:
-        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), gray.shape[:2])
+        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), image_shape)
     xy = np.array([k.pt for k in kps], dtype=np.float64)
     desc = desc.astype(np.float32)
     norms = np.linalg.norm(desc, axis=1, keepdims=True)
     desc = desc / np.maximum(norms, 1e-12)
-    return Features(xy, desc, gray.shape[:2])
+    return Features(xy, desc, image_shape)
 
 
 _MATCH_METHODS = ("exact", "bf", "flann")

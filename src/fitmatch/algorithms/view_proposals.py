@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fitmatch.errors import InputError
-from fitmatch.features import Features, load_gray, match_ratio
+from fitmatch.features import Features, features_from_keypoints, load_gray, match_ratio
 from fitmatch.geometry.homography import apply_homography
 from fitmatch.validation import positive_float, positive_int
 
@@ -108,13 +108,9 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
         af = cv2.AffineFeature_create(sift)
         af.setViewParams(*_view_params(max_tilt, rotate_step))
         kps, desc = af.detectAndCompute(gray, None)
-    if desc is None or len(kps) == 0:
-        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), gray.shape[:2])
-    xy = np.array([k.pt for k in kps], dtype=np.float64)
-    desc = desc.astype(np.float32)
-    desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
-    order = np.lexsort(tuple(desc.T[::-1]) + (xy[:, 1], xy[:, 0]))
-    return Features(np.ascontiguousarray(xy[order]), np.ascontiguousarray(desc[order]), gray.shape[:2])
+    f = features_from_keypoints(kps, desc, gray.shape[:2])
+    order = np.lexsort(tuple(f.descriptors.T[::-1]) + (f.xy[:, 1], f.xy[:, 0]))
+    return Features(np.ascontiguousarray(f.xy[order]), np.ascontiguousarray(f.descriptors[order]), f.image_shape)
 
 
 def _view_params(max_tilt: float, rotate_step: float):
