@@ -51,6 +51,71 @@ class Features:
     def __len__(self) -> int:
         return len(self.xy)
 
+    @classmethod
+    def from_cv2(cls, keypoints, descriptors, image_shape: tuple[int, int] = (0, 0)) -> Features:
+        """Features from OpenCV's ``detectAndCompute`` output (any float or SIFT-like detector).
+
+        Parameters
+        ----------
+        keypoints : sequence of cv2.KeyPoint
+            As returned by ``detector.detect`` / ``detectAndCompute`` (their ``.pt``, pixels).
+        descriptors : ndarray (n, d) float, or (n, 128) uint8, or None
+            One row per keypoint (None only with no keypoints). Float rows (SIFT, SURF, KAZE,
+            RootSIFT, learned descriptors) and 128-byte uint8 rows (SIFT with
+            ``descriptorType=cv2.CV_8U``) are L2-normalised to float32 as :func:`detect` does, so
+            that the appearance penalty Q (descriptor angle below π/4) applies. Other uint8
+            widths are the packed bits of binary descriptors (ORB and BRIEF 32 bytes, AKAZE 61,
+            BRISK and FREAK 64), compared by Hamming distance, for which the angle test has no
+            meaning: they raise ``InputError``.
+        image_shape : tuple, default (0, 0)
+            (height, width) of the image, if known.
+
+        Returns
+        -------
+        Features
+
+        Raises
+        ------
+        InputError
+            Binary descriptors, a dtype other than float or uint8, a row count different from the
+            number of keypoints, non-finite values, or keypoints without ``.pt``.
+
+        Examples
+        --------
+        >>> import cv2, numpy as np
+        >>> from fitmatch import Features
+        >>> kps = [cv2.KeyPoint(10.0, 20.0, 3.0), cv2.KeyPoint(5.5, 1.0, 3.0)]
+        >>> f = Features.from_cv2(kps, np.array([[3, 4] + [0] * 126, [1] + [0] * 127], np.uint8))
+        >>> f.xy.tolist(), f.descriptors[0, :2].tolist(), f.descriptors.dtype.name
+        ([[10.0, 20.0], [5.5, 1.0]], [0.6000000238418579, 0.800000011920929], 'float32')
+        >>> Features.from_cv2(kps, np.zeros((2, 32), np.uint8))  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        fitmatch.errors.InputError: descriptors are binary (uint8, 32 bytes per row, e.g. ORB / BRIEF / AKAZE / BRISK): ...
+        """
+        try:
+            xy = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
+        except (AttributeError, TypeError, ValueError):
+            raise InputError("keypoints must be a sequence of cv2.KeyPoint (objects with .pt)") from None
+        n = len(xy)
+        if descriptors is None:
+            if n:
+                raise InputError(f"descriptors is None but there are {n} keypoints")
+            return cls(np.zeros((0, 2)), np.zeros((0, 128), np.float32), tuple(image_shape))
+        desc = np.asarray(descriptors)
+        if desc.ndim != 2 or len(desc) != n:
+            raise InputError(f"descriptors must be (n, d) with n = {n} keypoints, got shape {desc.shape}")
+        if desc.dtype == np.uint8 and desc.shape[1] != 128:
+            raise InputError(f"descriptors are binary (uint8, {desc.shape[1]} bytes per row, e.g. ORB / BRIEF / "
+                             "AKAZE / BRISK): Hamming descriptors have no angle for the appearance penalty Q; "
+                             "use a float descriptor (SIFT, SURF, KAZE, ...)")
+        if not (np.issubdtype(desc.dtype, np.floating) or desc.dtype == np.uint8):
+            raise InputError(f"descriptors must be float or uint8, got dtype {desc.dtype}")
+        if not np.all(np.isfinite(xy)) or not np.all(np.isfinite(desc)):
+            raise InputError("keypoints or descriptors contain non-finite values")
+        return features_from_keypoints(keypoints, desc, tuple(image_shape)) if n else \
+            cls(np.zeros((0, 2)), np.zeros((0, desc.shape[1]), np.float32), tuple(image_shape))
+
 
 def load_gray(image) -> np.ndarray:
     """A uint8 grey image from a path or an array (2-D grey, or 3-D BGR as OpenCV reads it)."""
