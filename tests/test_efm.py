@@ -191,7 +191,7 @@ def test_polish_skips_proposals_of_an_already_polished_plane(monkeypatch):
     """One plane: every ranked proposal maps the SBR points near the first polished model, so the
     stage polishes it once (two single_model_refine calls: loose radius, then T) and returns one
     model, instead of polishing each of the 30 ranked proposals to the same plane."""
-    import fitmatch.algorithms.efm_candidates as ec
+    import fitmatch.algorithms.efm.polish as ep
     from fitmatch.algorithms.efm import _Problem, polished_proposals
     from fitmatch.features import match_ratio
 
@@ -199,8 +199,8 @@ def test_polish_skips_proposals_of_an_already_polished_plane(monkeypatch):
     P = _Problem(f1, f2, 2.0, 60.0, 0.0, 0)
     m = match_ratio(f1, f2, 0.8)
     calls = []
-    real = ec.single_model_refine
-    monkeypatch.setattr(ec, "single_model_refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = ep.single_model_refine
+    monkeypatch.setattr(ep, "single_model_refine", lambda *a, **k: calls.append(1) or real(*a, **k))
     out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 100, 3, 4.0, np.random.default_rng(0))
     assert len(out) == 1 and len(calls) == 2
     # the polished model is the plane: its median transfer error on the true matches is small

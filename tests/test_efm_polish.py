@@ -4,8 +4,7 @@ exclusive (cascade) ranking, threshold continuation of the proposals."""
 import numpy as np
 import pytest
 
-import fitmatch.algorithms.efm_candidates as ec
-import fitmatch.problems.multi_homography as mh
+import fitmatch.algorithms.efm.polish as ep
 from fitmatch.algorithms.efm import _Problem, efm, polish_schedule, polished_proposals, synthetic_pair
 from fitmatch.algorithms.efm_candidates import pair_costs
 from fitmatch.errors import InputError
@@ -124,9 +123,9 @@ def test_graduated_radii_and_continuation_threshold_are_used(monkeypatch):
     P = _Problem(f1, f2, T, BETA, 0.0, 0)
     m = match_ratio(f1, f2, 0.8)
     radii, dlt = [], []
-    real_refine, real_dlt = ec.single_model_refine, mh.inlier_dlt_refine
-    monkeypatch.setattr(ec, "single_model_refine", lambda *a, **k: radii.append(a[5]) or real_refine(*a, **k))
-    monkeypatch.setattr(mh, "inlier_dlt_refine", lambda *a, **k: dlt.append(a[3]) or real_dlt(*a, **k))
+    real_refine, real_dlt = ep.single_model_refine, ep.inlier_dlt_refine
+    monkeypatch.setattr(ep, "single_model_refine", lambda *a, **k: radii.append(a[5]) or real_refine(*a, **k))
+    monkeypatch.setattr(ep, "inlier_dlt_refine", lambda *a, **k: dlt.append(a[3]) or real_dlt(*a, **k))
     out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 60, 1, 2.0, np.random.default_rng(0),
                              start_radius=8.0, sample_threshold=2.0)
     assert radii == [8.0, 4.0, 2.0, 1.0] and dlt == [2.0]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fitmatch.features import Features
 from fitmatch.geometry.homography import apply_homography
 
 
@@ -76,7 +77,6 @@ def planted_plane_features(seed: int = 0, n_planes: int = 2, per_plane: int = 60
     >>> bool(np.abs(err).max() < 5 * 0.3)                 # noise 0.3 px
     True
     """
-    from fitmatch.features import Features
 
     src, dst, lab, Hs = planted_planes(seed=seed, n_planes=n_planes, per_plane=per_plane, n_outliers=n_outliers,
                                        noise=noise, size=size)
@@ -150,3 +150,65 @@ def textured_plane_pair(seed: int = 0, shape: tuple[int, int] = (360, 480), tilt
     H = H / H[2, 2]
     img2 = cv2.warpPerspective(img1, H, (w, h), flags=cv2.INTER_LINEAR, borderValue=128)
     return img1, img2, H
+
+
+def synthetic_pair(n: int = 200, seed: int = 0, n_outliers_left: int = 20, n_outliers_right: int = 30,
+                   noise: float = 0.3, occluded: int = 10, H: np.ndarray | None = None, size: float = 600.0,
+                   dim: int = 32, descriptor_noise: float = 0.25, repeated: int = 0):
+    """Two feature sets related by a known homography, with planted outliers and occlusions.
+
+    ``n`` left inliers are mapped by ``H`` (plus Gaussian noise ``noise`` px per coordinate);
+    ``occluded`` of them lose their right partner; ``n_outliers_left/right`` random extra
+    features have random descriptors. Descriptors of true pairs are a shared random unit vector
+    perturbed by ``descriptor_noise``; ``repeated`` inliers share one descriptor (repetitive
+    texture, defeating the ratio test).
+
+    Returns
+    -------
+    f1, f2 : Features
+    H : ndarray (3, 3)
+    gt : ndarray (k, 2) int64
+        The true matches (indices into f1, f2).
+
+    Examples
+    --------
+    >>> f1, f2, H, gt = synthetic_pair(n=50, seed=0)
+    >>> len(f1), len(f2), len(gt)
+    (70, 70, 40)
+    """
+    rng = np.random.default_rng(seed)
+    if H is None:
+        H = np.array([[0.9, 0.08, 30.0], [-0.05, 1.05, 10.0], [1e-4, -5e-5, 1.0]])
+    p = rng.uniform(0, size, (n, 2))
+    q = apply_homography(H, p) + rng.normal(0, noise, (n, 2))
+    base = rng.normal(size=(n, dim))
+    if repeated:
+        base[:repeated] = base[0]
+    base /= np.linalg.norm(base, axis=1, keepdims=True)
+
+    def jitter(b):
+        x = b + rng.normal(0, descriptor_noise / np.sqrt(dim), b.shape)
+        return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+    d1, d2 = jitter(base), jitter(base)
+    keep = np.ones(n, bool)
+    keep[rng.choice(n, occluded, replace=False)] = False
+    o1 = rng.uniform(0, size, (n_outliers_left, 2))
+    o2 = rng.uniform(0, size, (n_outliers_right, 2))
+    od1 = rng.normal(size=(n_outliers_left, dim))
+    od2 = rng.normal(size=(n_outliers_right, dim))
+    od1 /= np.linalg.norm(od1, axis=1, keepdims=True)
+    od2 /= np.linalg.norm(od2, axis=1, keepdims=True)
+    xy1 = np.vstack([p, o1])
+    de1 = np.vstack([d1, od1])
+    xy2 = np.vstack([q[keep], o2])
+    de2 = np.vstack([d2[keep], od2])
+    perm1, perm2 = rng.permutation(len(xy1)), rng.permutation(len(xy2))
+    inv1, inv2 = np.argsort(perm1), np.argsort(perm2)
+    right_of = np.full(n, -1)
+    right_of[np.flatnonzero(keep)] = np.arange(keep.sum())
+    gt = np.array([[inv1[i], inv2[right_of[i]]] for i in range(n) if keep[i]], np.int64)
+    gt = gt[np.argsort(gt[:, 0])]
+    f1 = Features(xy1[perm1], de1[perm1].astype(np.float32), (int(size), int(size)))
+    f2 = Features(xy2[perm2], de2[perm2].astype(np.float32), (int(size), int(size)))
+    return f1, f2, H, gt

@@ -1,0 +1,396 @@
+"""The EFM driver: :func:`efm` (block coordinate descent over the steps, restarts)."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import numpy as np
+
+from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
+from fitmatch.algorithms.efm.polish import median_map_distance, overlap_points, polish_model, polish_schedule, polished_proposals
+from fitmatch.algorithms.efm.problem import Problem, State, clean_state
+from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
+from fitmatch.algorithms.efm.result import EFMResult
+from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
+                                          ste_refit_step)
+from fitmatch.errors import InputError
+from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.validation import positive_float, positive_int
+
+VARIANTS = ("efm1", "efm2", "ef", "noinit")
+DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
+MIN_FEATURES = 8
+
+
+def check_features(f, name):
+    if not isinstance(f, Features):
+        raise InputError(f"{name} must be fitmatch.Features (from fitmatch.detect), got {type(f).__name__}")
+    if len(f) < MIN_FEATURES:
+        raise InputError(f"{name} has {len(f)} features; at least {MIN_FEATURES} are needed")
+    if f.xy.ndim != 2 or f.xy.shape[1] != 2 or len(f.descriptors) != len(f.xy):
+        raise InputError(f"{name}: xy must be (n, 2) with one descriptor per point, got {f.xy.shape} "
+                         f"and {f.descriptors.shape}")
+    if not np.all(np.isfinite(f.xy)) or not np.all(np.isfinite(f.descriptors)):
+        raise InputError(f"{name} contains non-finite positions or descriptors")
+
+
+def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
+        seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
+        max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
+        polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
+        polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
+        ste_refit: bool = False, restarts: int | None = None, proposals=None, pearl_kwargs: dict | None = None,
+        progress=None) -> EFMResult:
+    """Joint fitting & matching of homographies between two sets of features.
+
+    Parameters
+    ----------
+    f1, f2 : Features
+        Features of image 1 (left) and image 2 (right), e.g. :func:`fitmatch.detect`. Bound the
+        work on large images at detection: ``fitmatch.detect(img, max_features=8000)`` keeps the
+        strongest 8000 (see docs/efm.md for the measured effect).
+    threshold : float, default 2.0
+        ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
+        error ``||Hp - q|| + ||H^-1 q - p||``.
+    label_cost : float or str, optional
+        ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if its
+        data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
+        scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
+        ``β = max(10·T, 0.3·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
+        of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
+        (``res.timings["label_cost"]``, 0.5–4 s on the shipped pairs): a further model must save at
+        least 30 % of what the strongest one does, so one large plane is not split (Graffiti 1→2:
+        β = 310), a weak scene gets a small β (CMP BruggeSquare: 33), and the floor keeps wrong
+        models out when nothing is found. Measured better than the earlier default
+        ``T · min(|F_l|, |F_r|) / 50`` (``"n/50"``, 109 on Graffiti at T = 2) or within 0.001 of it
+        in TPR and GQ on every shipped pair tested (docs/efm.md, "A scene-dependent β"). Other
+        strings: ``"n/50"``, ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is
+        used as β as given; lower values let E1 split one plane into several near-identical
+        models (measured in docs/efm.md); lower it for scenes with small planes.
+    smoothness : float, optional
+        ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
+        ``efm2``, ``ef``).
+    seed : int, default 0
+        Seeds every random choice; equal seeds give equal results.
+    variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
+    sbr : float, default 0.8
+        Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
+    n_proposals : int, default 300
+        Random proposals per PEARL run (and for ``noinit``).
+    max_iterations : int, default 10
+        Outer iterations of EFM1 (and of ``noinit``).
+    efm2_iterations : int, default 1
+        Outer iterations of EFM2 after EFM1 (the paper suggests one).
+    tol : float, default 1e-6
+        Relative decrease below which an outer loop stops.
+    max_candidates : int, default 0
+        At most this many candidate right features per left feature and model (0: all pairs
+        with ``D < T``). A candidate limit for very large images.
+    polish_proposals : int, default 3
+        On by default (measured in docs/efm.md: it lets EFM find the Graffiti 1→4 plane, whose
+        SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
+        EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
+        proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
+        matches (``polish_samples`` of them; inlier DLT at ``polish_radius · T`` with
+        ``polish_continuation``), ranked by their support among all features within
+        ``polish_radius · T`` (as a cascade with ``polish_exclusive``), and re-fitted by
+        alternating one-model assignment over all features and STE refits, at the outlier costs
+        of :func:`polish_schedule` (``polish_start``, halved down to ``polish_radius · T``, then
+        ``T``). This lets a plane whose
+        SBR support is too small to pay β in PEARL (wide viewpoint) enter through an LS-GAP add
+        move. LS-GAP accepts a proposal only if it lowers E1 (at the user's ``T`` and ``β``).
+        0 disables the stage (LS-GAP over PEARL's models only, the behaviour before this
+        parameter existed).
+    polish_radius : float, default 2.0
+        The looser radius of that stage, as a multiple of ``T`` (>= 1).
+    polish_samples : int, default 300
+        Minimal samples of the SBR matches drawn for that stage.
+    polish_start : float or None, default 8.0
+        Pixels. When above ``polish_radius · T`` (T < 4 px with the defaults), the loose
+        re-fitting of that stage is graduated: outlier costs ``polish_start``, halved while above
+        ``polish_radius · T``, then ``polish_radius · T`` and ``T`` (:func:`polish_schedule`;
+        T = 1: 8, 4, 2, 1 px; T = 2: 8, 4, 2). A proposal a few pixels off a plane over most
+        of its extent is pulled onto the plane by the wide radius before the radius tightens.
+        None: one loose stage at ``polish_radius · T`` (the behaviour before this parameter).
+    polish_exclusive : bool, default False
+        Rank that stage's proposals as a cascade: after each polished model, the SBR matches and
+        left features it explains (within ``polish_radius · T``) no longer count in the ranking
+        of the next one (:func:`polished_proposals`), so the next polished proposal is on a plane
+        the kept ones do not explain (without it, the few ranked proposals are often all on the
+        plane with most SBR matches). Off by default: on Merton at T = 2 it adds a third plane
+        (the roof) whose runs end at higher E2 in 5 of 10 seeds (mean +11.7, measured on branch
+        mertont1; docs/efm.md); it
+        helps when a plane has very few SBR matches (tests/test_efm_polish.py).
+    polish_continuation : bool, default True
+        Threshold continuation of that stage's proposals: the inlier DLT of its minimal samples
+        is fitted at ``polish_radius · T`` instead of ``T``. At small T the inliers of a sample
+        within T are a local patch, and a DLT on them extrapolates several pixels off the plane
+        (measured on Merton at T = 1: no proposal within 2 px of the second facade).
+    The three were measured together on Merton College I and Oxford Graffiti (docs/efm.md,
+    "Polish stage at small T"); the energy at the user's ``T`` and ``β`` stays the only judge,
+    since they only change which proposals LS-GAP may add.
+    ste_refit : bool, default False
+        After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
+        minimising their summed symmetric transfer error
+        (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`, analytic-Jacobian LM): the
+        exact data term of E1 / E2 for fixed matches and labels (PEARL's refit minimises squared
+        errors). Accepted only if the energy does not increase, like every step. Off by default:
+        measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
+        run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
+    restarts : int, optional
+        Independent runs of the whole method from the same initial SBR matching (computed once),
+        each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
+        ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
+        energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
+        its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
+        ``efm1`` / ``efm2`` (measured on Graffiti 1→2, 1→3, 1→4 over 50 seeds: lower final
+        energy at every pair, no split-wall local minimum at 1→2, TPR at 1→4 0.947 → 0.959, for
+        2.1–2.7× the time, 6–12 s per run; docs/efm.md), 1 for ``ef`` (the paper's EF baseline is
+        one PEARL run) and ``noinit`` (not measured). The time grows about linearly with it.
+    proposals : list of ndarray (3, 3) or ViewProposals, optional
+        Extra initial homographies (image 1 -> image 2) from another source, e.g.
+        :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide
+        viewpoints that the SBR matching misses: Graffiti 1→5 / 1→6, docs/efm.md "Wide
+        viewpoints"). Each is polished once on all features like the polish stage's proposals
+        (same schedule; ``res.timings["polish"]``; one that then maps the left features to within
+        ``polish_radius · T`` (median over those the earlier one maps into image 2) of an earlier
+        one is dropped as the same plane). They are searched in one extra run after the
+        ``restarts`` runs (random stream of restart number ``restarts``), where they are added to
+        the label set of EFM1's first LS-GAP (to the H-GAP proposals for ``noinit``); the other
+        runs, and β, are exactly those of a call without proposals, so the returned energy is
+        never higher than without them (``res.restart_energies`` has one more entry, the last).
+        An extra run rather than extra labels in every run: measured on Graffiti 1→3, the view
+        proposal entering every run's LS-GAP led all 10 seeds to a higher final energy
+        (6849.9 against 6848.3). The matched features and the energy are unchanged. Not accepted
+        with ``ef`` (PEARL on the SBR matching, by definition).
+    pearl_kwargs : dict, optional
+        Extra keyword arguments for :func:`fitmatch.pearl`.
+    progress : callable, optional
+        Called as ``progress(step_dict)`` after every step.
+
+    Returns
+    -------
+    EFMResult
+
+    Raises
+    ------
+    InputError
+        Non-Features input, fewer than 8 features in an image, descriptor sizes that differ,
+        ``threshold <= 0``, an unknown variant, too few initial matches for PEARL, or
+        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``).
+    """
+    check_features(f1, "f1")
+    check_features(f2, "f2")
+    if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
+        raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
+                         f"{f2.descriptors.shape[1]}")
+    T = positive_float(threshold, "threshold")
+    rule = label_cost if isinstance(label_cost, str) else ("support" if label_cost is None else None)
+    if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
+        parse_rule(rule)  # InputError for an unknown name, before any work
+        beta = 0.0
+    else:
+        beta = positive_float(label_cost, "label_cost", allow_zero=True)
+    lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
+    if variant not in VARIANTS:
+        raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
+        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+    n_proposals = positive_int(n_proposals, "n_proposals")
+    max_iterations = positive_int(max_iterations, "max_iterations")
+    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
+    max_candidates = positive_int(max_candidates, "max_candidates", minimum=0)
+    polish_proposals = positive_int(polish_proposals, "polish_proposals", minimum=0)
+    polish_samples = positive_int(polish_samples, "polish_samples")
+    polish_radius = positive_float(polish_radius, "polish_radius")
+    if polish_radius < 1:
+        raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
+    polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
+    polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
+    restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
+    seed = int(seed)
+    given = check_proposals(proposals)
+    if given and variant == "ef":
+        raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
+                         "or noinit")
+
+    P = Problem(f1, f2, T, beta, lam, max_candidates)
+    timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
+               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0}
+
+    @contextlib.contextmanager
+    def timed(key):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            timings[key] += time.perf_counter() - start
+
+    def run(restart, extra=()):
+        trace: list[dict] = []
+
+        def record(step, s, smooth, accepted=True):
+            e = P.energy(s, smooth)
+            e.update(step=step, accepted=accepted, n_models=len(s.models), restart=restart,
+                     n_matches=int(np.count_nonzero((s.label_left >= 0) & (s.match_left >= 0) & (P.rho(s) < T))),
+                     seconds=time.perf_counter() - t0)
+            trace.append(e)
+            if progress is not None:
+                progress(e)
+            return e["energy"]
+
+        def try_step(step, cur, new, cur_e, smooth):
+            new_e = P.energy(new, smooth)["energy"]
+            if new_e <= cur_e + 1e-9 * max(1.0, abs(cur_e)):
+                return new, record(step, new, smooth, True)
+            record(step + " (rejected)", cur, smooth, False)
+            return cur, cur_e
+
+        def rematch(step, cur, cur_e, smooth, models, solve):
+            """Candidates of ``models``, then ``solve(per_model)`` (a GAP-family step), kept if E does not rise."""
+            with timed("candidates"):
+                per_model = P.candidates(models)
+            with timed("assignment"):
+                new = solve(per_model)
+            return try_step(step, cur, new, cur_e, smooth)
+
+        empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
+        # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
+        # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
+        rng_seed = np.random.SeedSequence(seed) if restart == 0 else np.random.SeedSequence(seed, spawn_key=(restart,))
+        seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
+
+        if variant in ("efm1", "efm2", "ef"):
+            ml = np.full(P.n1, -1, np.int64)
+            ml[init[:, 0]] = init[:, 1]
+            cur = State(ml, np.full(P.n1, -1, np.int64), [])
+            smooth = variant == "ef"
+            cur_e = record("initial matching", cur, smooth)
+            with timed("pearl"):
+                new = pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
+                if not smooth:
+                    new = clean_state(new, P)
+            if smooth:  # EF is PEARL's result on the fixed matching, by definition
+                cur = new
+                cur_e = record("pearl", cur, smooth)
+            else:
+                cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
+            if variant in ("efm1", "efm2"):
+                polish_seed = next(seeds)
+                for it in range(max_iterations):
+                    start_e = cur_e
+                    label_set = list(cur.models)
+                    if it == 0:
+                        label_set += list(extra)
+                    if it == 0 and polish_proposals:
+                        with timed("polish"):
+                            label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
+                                                            polish_proposals, polish_radius * T,
+                                                            np.random.default_rng(polish_seed),
+                                                            start_radius=polish_start,
+                                                            exclusive=polish_exclusive,
+                                                            sample_threshold=polish_radius * T if polish_continuation else None)
+                    cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
+                                         lambda pm: ls_gap_step(P, cur, pm, label_set))
+                    if ste_refit and cur.models:
+                        with timed("refits"):
+                            new = clean_state(ste_refit_step(P, cur), P)
+                        cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
+                    with timed("pearl"):
+                        new = clean_state(pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
+                    cur, cur_e = try_step("pearl", cur, new, cur_e, False)
+                    if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+            if variant == "efm2":
+                cur_e = record("E2 of EFM1 result", cur, True)
+                for it in range(efm2_iterations):
+                    start_e = cur_e
+                    with timed("pearl"):
+                        new = pearl_step(P, cur, True, n_proposals, next(seeds), pearl_kwargs)
+                    cur, cur_e = try_step("pearl+potts", cur, new, cur_e, True)
+                    cur, cur_e = rematch("lc-gap", cur, cur_e, True, cur.models, lambda pm: lc_gap_step(P, cur, pm))
+                    if ste_refit and cur.models:
+                        with timed("refits"):
+                            new = ste_refit_step(P, cur)
+                        cur, cur_e = try_step("ste refit", cur, new, cur_e, True)
+                    if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+        else:  # noinit
+            with timed("proposals"):
+                props = random_match_proposals(f1, f2, n_proposals, seed=next(seeds)) + list(extra)
+            cur = empty
+            cur_e = record("empty", cur, False)
+            if not props:
+                raise InputError("no non-degenerate proposal could be sampled from the possible matches")
+            cur, cur_e = rematch("h-gap", cur, cur_e, False, props, lambda pm: h_gap_step(P, props, pm))
+            for it in range(max_iterations):
+                start_e = cur_e
+                with timed("refits"):
+                    new = ste_refit_step(P, cur, max_nfev=200)
+                cur, cur_e = try_step("lm refit", cur, new, cur_e, False)
+                cur, cur_e = rematch("gap", cur, cur_e, False, cur.models, lambda pm: gap_fixed_labels(P, cur, pm))
+                if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                    break
+
+        # the E1 -> E2 switch adds the (non-negative) smoothness term once; within each energy the
+        # trace must never increase
+        if variant != "ef":
+            assert_monotone(trace)
+        return trace, cur
+
+    t0 = time.perf_counter()
+    init = np.zeros((0, 2), np.int64)
+    if variant in ("efm1", "efm2", "ef"):
+        with timed("initial_matching"):
+            init = match_ratio(f1, f2, sbr)
+            # a pair with Q = inf can only go to the outlier model: not part of M
+            init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
+        if len(init) < 4:
+            raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
+                             "(raise sbr, or use variant='noinit')")
+    given_polished: list = []
+    if given:  # polished once (deterministic), shared by every restart
+        with timed("polish"):
+            radii = polish_schedule(T, polish_radius * T, polish_start)
+            for H in given:  # a proposal polished to within polish_radius·T of a kept one is the same plane
+                H = polish_model(P, H, radii)
+                if not any(median_map_distance(H, G, overlap_points(P, G)) < polish_radius * T
+                           for G in given_polished):
+                    given_polished.append(H)
+    if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
+        with timed("label_cost"):
+            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
+    # independent restarts from the same initial matching; the lowest final energy is kept (the
+    # first of equal ones)
+    trace, final, restart_energies = None, None, []
+    # the user's proposals get a run of their own (the restart after the last), so the other runs
+    # and hence the best of them are those of a call without proposals: the returned energy is
+    # never higher than without them
+    for r, extra in [(r, ()) for r in range(restarts)] + ([(restarts, given_polished)] if given_polished else []):
+        tr, st = run(r, extra)
+        restart_energies.append(float(tr[-1]["energy"]))
+        if trace is None or restart_energies[-1] < trace[-1]["energy"]:
+            trace, final = tr, st
+    rho = P.rho(final)
+    good = np.flatnonzero((final.label_left >= 0) & (final.match_left >= 0) & (rho < T))
+    final_lab = final.label_left[good]
+    used = np.unique(final_lab)
+    remap = {int(u): i for i, u in enumerate(used)}
+    matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
+        np.zeros((0, 2), np.int64)
+    labels = np.array([remap[int(x)] for x in final_lab], np.int64)
+    return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
+                     energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
+                     initial_matches=init, timings=timings, restart_energies=restart_energies)
+
+
+def assert_monotone(trace):
+    seg = []
+    for s in trace:
+        if s["step"] == "E2 of EFM1 result":
+            seg = []
+        seg.append(s["energy"])
+        if len(seg) > 1:
+            assert seg[-1] <= seg[-2] + 1e-9 * max(1.0, abs(seg[-2])), \
+                f"energy increased at step {s['step']!r}: {seg[-2]} -> {seg[-1]}"

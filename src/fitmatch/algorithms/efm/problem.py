@@ -1,0 +1,108 @@
+"""EFM's state (matching, labels, models) and problem (features, T, β, λ): the energies E1 / E2."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
+from fitmatch.features import Features
+
+
+@dataclass
+class State:
+    match_left: np.ndarray   # (n1,) right index or -1
+    label_left: np.ndarray   # (n1,) model index or -1 (φ)
+    models: list
+
+
+class Problem:
+    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
+        self.xy1, self.xy2 = f1.xy, f2.xy
+        # float64 once: the candidate costs take dot products of descriptor rows many times
+        self.d1 = np.asarray(f1.descriptors, np.float64)
+        self.d2 = np.asarray(f2.descriptors, np.float64)
+        self.n1, self.n2 = len(f1), len(f2)
+        self.T, self.beta, self.lam = T, beta, lam
+        self.max_candidates = max_candidates
+        self.tree2 = cKDTree(self.xy2)
+        self._edge_cache: dict = {}
+
+    def edges(self, s: State) -> np.ndarray:
+        """The neighbour graph N(M): Delaunay edges (m, 2) between the left features of M."""
+        matched = np.flatnonzero(s.match_left >= 0)
+        key = matched.tobytes()
+        if key not in self._edge_cache:
+            if len(self._edge_cache) > 8:
+                self._edge_cache.clear()
+            self._edge_cache[key] = matched[delaunay_edges(self.xy1[matched])] if len(matched) else \
+                np.zeros((0, 2), np.int64)
+        return self._edge_cache[key]
+
+    def rho(self, s: State) -> np.ndarray:
+        c = np.full(self.n1, self.T)
+        sel = np.flatnonzero((s.label_left >= 0) & (s.match_left >= 0))
+        for h in np.unique(s.label_left[sel]):
+            idx = sel[s.label_left[sel] == h]
+            d = pair_costs(s.models[h], self.xy1, self.xy2, self.d1, self.d2, idx, s.match_left[idx])
+            c[idx] = np.minimum(d, self.T)
+        return c
+
+    def energy(self, s: State, smooth: bool) -> dict:
+        data = float(self.rho(s).sum() + self.T * max(0, self.n2 - self.n1))
+        lab = float(self.beta * len(np.unique(s.label_left[s.label_left >= 0])))
+        sm = 0.0
+        if smooth and self.lam > 0:
+            e = self.edges(s)
+            sm = float(self.lam * np.count_nonzero(s.label_left[e[:, 0]] != s.label_left[e[:, 1]]))
+        return {"energy": data + sm + lab, "data": data, "smooth": sm, "label": lab}
+
+    def candidates(self, models):
+        return all_model_candidates(models, self.xy1, self.xy2, self.d1, self.d2, self.T,
+                                    max_per_left=self.max_candidates, tree2=self.tree2)
+
+
+def delaunay_edges(xy: np.ndarray) -> np.ndarray:
+    """Unique undirected edges ``(a, b)``, ``a < b``, of the Delaunay triangulation of ``xy``.
+
+    Fewer than 3 points (or all collinear) give the path through the points in x order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> delaunay_edges(np.array([[0., 0.], [1., 0.], [0., 1.]])).tolist()
+    [[0, 1], [0, 2], [1, 2]]
+    """
+    n = len(xy)
+    if n < 2:
+        return np.zeros((0, 2), np.int64)
+    try:
+        tri = Delaunay(xy)
+        s = tri.simplices
+        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [0, 2]]])
+    except Exception:  # collinear / too few points
+        o = np.argsort(xy[:, 0], kind="stable")
+        e = np.stack([o[:-1], o[1:]], axis=1)
+    e = np.sort(e, axis=1).astype(np.int64)
+    return np.unique(e, axis=0)
+
+
+def compact(s: State) -> State:
+    """Drop models no feature is labelled with; renumber labels."""
+    used = np.unique(s.label_left[s.label_left >= 0])
+    remap = np.full(len(s.models) + 1, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    lab = np.where(s.label_left >= 0, remap[np.maximum(s.label_left, 0)], -1)
+    return State(s.match_left.copy(), lab, [s.models[u] for u in used])
+
+
+def clean_state(s: State, P: Problem) -> State:
+    """Unmatched features (and matches no cheaper than T) go to φ in E1 (never raises E1)."""
+    rho = P.rho(s)
+    lab = s.label_left.copy()
+    ml = s.match_left.copy()
+    bad = (ml < 0) | (rho >= P.T)
+    lab[bad] = -1
+    return compact(State(ml, lab, s.models))

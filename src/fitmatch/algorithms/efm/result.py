@@ -1,0 +1,47 @@
+"""The result of :func:`fitmatch.efm`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EFMResult:
+    """Result of :func:`efm`.
+
+    Attributes
+    ----------
+    models : list of ndarray (3, 3)
+        Homographies image 1 -> image 2 (only models with at least one match).
+    matches : ndarray (k, 2) int64
+        ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
+    labels : ndarray (k,) int64
+        Model of each match (index into ``models``).
+    energy : float
+        Final energy (E2 for ``efm2`` / ``ef``, E1 otherwise).
+    energy_trace : list of dict
+        After every step: ``step`` (name), ``energy``, ``data``, ``smooth``, ``label``,
+        ``n_matches``, ``n_models``, ``accepted``, ``seconds`` (since the start of the call),
+        ``restart`` (the run it belongs to; only the kept run's trace is returned).
+    variant : str
+    initial_matches : ndarray (m, 2) int64
+        The SBR matching the run started from (empty for ``noinit``).
+    timings : dict
+        Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
+        refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
+        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
+    restart_energies : list of float
+        Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+    """
+
+    models: list
+    matches: np.ndarray
+    labels: np.ndarray
+    energy: float
+    energy_trace: list
+    variant: str
+    initial_matches: np.ndarray
+    timings: dict = field(default_factory=dict)
+    restart_energies: list = field(default_factory=list)
