@@ -35,13 +35,42 @@ def check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
+def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
+    """A user's initial matching as a (k, 2) int64 array sorted by left index (InputError otherwise).
+
+    Examples
+    --------
+    >>> check_initial_matches(([3, 1], [0, 2]), 5, 4).tolist()
+    [[1, 2], [3, 0]]
+    """
+    if isinstance(m, tuple) and len(m) == 2:
+        i, j = (np.asarray(x) for x in m)
+        if i.ndim != 1 or j.shape != i.shape:
+            raise InputError(f"initial_matches (i, j) must be two 1-D arrays of equal length, got shapes "
+                             f"{i.shape} and {j.shape}")
+        arr = np.stack([i, j], axis=1) if i.size else np.zeros((0, 2), np.int64)
+    else:
+        arr = np.asarray(m)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise InputError(f"initial_matches must be a tuple (i, j) or an (m, 2) array, got shape {arr.shape}")
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        if not (np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise InputError("initial_matches must hold integer feature indices")
+    arr = arr.astype(np.int64).reshape(-1, 2)
+    if len(arr) and (arr.min() < 0 or arr[:, 0].max() >= n1 or arr[:, 1].max() >= n2):
+        raise InputError(f"initial_matches indices must be in [0, {n1}) for f1 and [0, {n2}) for f2")
+    if len(np.unique(arr[:, 0])) != len(arr):
+        raise InputError("initial_matches repeats a left feature (a matching has each feature of f1 at most once)")
+    return arr[np.argsort(arr[:, 0], kind="stable")]
+
+
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
         seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
-        ste_refit: bool = False, restarts: int | None = None, proposals=None, pearl_kwargs: dict | None = None,
-        progress=None) -> EFMResult:
+        ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
+        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
     Parameters
@@ -164,6 +193,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         proposal entering every run's LS-GAP led all 10 seeds to a higher final energy
         (6849.9 against 6848.3). The matched features and the energy are unchanged. Not accepted
         with ``ef`` (PEARL on the SBR matching, by definition).
+    initial_matches : tuple (i, j) of int arrays, or ndarray (m, 2) int, optional
+        The initial matching ``M`` to start from instead of the SBR matching (``efm1``, ``efm2``,
+        ``ef``; ``sbr`` is then unused), e.g. another matcher's matches: feature ``i[k]`` of ``f1``
+        with feature ``j[k]`` of ``f2``. Every left index at most once. As for the SBR matching,
+        pairs whose appearance penalty Q is infinite (descriptor angle ≥ π/4) are dropped (they
+        could only go to the outlier model); at least 4 must remain. The label cost rule, PEARL's
+        first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -178,7 +214,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     InputError
         Non-Features input, fewer than 8 features in an image, descriptor sizes that differ,
         ``threshold <= 0``, an unknown variant, too few initial matches for PEARL, or
-        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``).
+        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``),
+        ``initial_matches`` that are malformed, out of range, repeat a left feature, or are given
+        with ``noinit``.
     """
     check_features(f1, "f1")
     check_features(f2, "f2")
@@ -210,6 +248,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
     restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
     seed = int(seed)
+    user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
+    if user_init is not None and variant == "noinit":
+        raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -343,10 +384,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     init = np.zeros((0, 2), np.int64)
     if variant in ("efm1", "efm2", "ef"):
         with timed("initial_matching"):
-            init = match_ratio(f1, f2, sbr)
+            init = match_ratio(f1, f2, sbr) if user_init is None else user_init
             # a pair with Q = inf can only go to the outlier model: not part of M
             init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
         if len(init) < 4:
+            if user_init is not None:
+                raise InputError(f"initial_matches has {len(init)} pairs that pass the appearance gate "
+                                 f"(of {len(user_init)}); at least 4 are needed")
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
     given_polished: list = []

@@ -27,7 +27,8 @@ class EFMResult:
         ``restart`` (the run it belongs to; only the kept run's trace is returned).
     variant : str
     initial_matches : ndarray (m, 2) int64
-        The SBR matching the run started from (empty for ``noinit``).
+        The initial matching the run started from: the SBR matching or the caller's
+        ``initial_matches`` (after the appearance gate; empty for ``noinit``).
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
         refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
