@@ -105,6 +105,8 @@ def main(argv=None):
                     help="also run 'EFM+views': efm(proposals=...) from affine view simulation "
                          "(fitmatch.view_proposals; detection once per pair, the fit per run)")
     ap.add_argument("--max-tilt", type=float, default=2.0, help="view simulation's largest tilt (--views)")
+    ap.add_argument("--final-refit", type=float, default=None,
+                    help="also score efm(final_refit=K) (its wide refit of the same runs' models: identical matches)")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -179,6 +181,18 @@ def main(argv=None):
                 proposals=fit_view_proposals(a1, a2, T, seed=s), **efm_kw)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
+        efm_results = {}
+        if args.final_refit and not args.skip_efm:
+            # efm(final_refit=K) runs the same energy minimisation and then re-fits the returned models:
+            # scored here from the EFM row's own runs instead of running them again
+            from dataclasses import replace
+
+            from fitmatch.algorithms.efm.polish import wide_refit
+            from fitmatch.algorithms.efm.problem import Problem
+
+            P_refit = Problem(f1, f2, T, 0.0, 0.0, 0)
+            methods[f"EFM ({args.variant}) final_refit={args.final_refit:g}"] = lambda s: replace(
+                efm_results[s], models=[wide_refit(P_refit, H, args.final_refit * T) for H in efm_results[s].models])
         for name, fn in methods.items():
             runs, secs, timings, runs5, energies = [], [], [], [], []
             for s in range(args.runs):
@@ -190,6 +204,8 @@ def main(argv=None):
                     secs.append(time.perf_counter() - t)
                     continue
                 secs.append(time.perf_counter() - t)
+                if name == f"EFM ({args.variant})":
+                    efm_results[s] = res
                 if isinstance(res, tuple):
                     models, matches = res
                 else:

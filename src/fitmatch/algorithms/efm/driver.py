@@ -8,7 +8,8 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
-from fitmatch.algorithms.efm.polish import median_map_distance, overlap_points, polish_model, polish_schedule, polished_proposals
+from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
+                                           polished_proposals, wide_refit)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
@@ -70,7 +71,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        final_refit: float | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies between two sets of features.
 
     Parameters
@@ -200,6 +201,15 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         pairs whose appearance penalty Q is infinite (descriptor angle ≥ π/4) are dropped (they
         could only go to the outlier model); at least 4 must remain. The label cost rule, PEARL's
         first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
+    final_refit : float, optional
+        Off by default (None). A multiple ``k`` of ``T``: after the run, every returned model is
+        re-estimated from a wider one-model matching (:func:`~fitmatch.algorithms.efm.polish.wide_refit`:
+        optimal one-to-one re-matching of all features at outlier cost ``k·T``, then a
+        least-squares refit on those matches). ``res.models`` are then these refits;
+        ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the energy minimisation
+        at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
+        truncated sample of its error; re-fitting on the wider set is measured more accurate on
+        the CMP hand-checked points (docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional
@@ -251,6 +261,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
+    final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -258,7 +269,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
 
     P = Problem(f1, f2, T, beta, lam, max_candidates)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
-               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0}
+               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0, "final_refit": 0.0}
 
     @contextlib.contextmanager
     def timed(key):
@@ -424,7 +435,12 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
         np.zeros((0, 2), np.int64)
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
-    return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
+    energy_models = [np.asarray(final.models[int(u)], float) for u in used]
+    models = energy_models
+    if final_refit is not None:
+        with timed("final_refit"):
+            models = [wide_refit(P, H, final_refit * T) for H in energy_models]
+    return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies)
 

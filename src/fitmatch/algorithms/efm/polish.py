@@ -7,7 +7,8 @@ import numpy as np
 from fitmatch.algorithms.efm.problem import Problem, delaunay_edges
 from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
 from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
-from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
+from fitmatch.problems.multi_homography import inlier_dlt_refine, refit_homography, sample_homographies, \
+    transfer_cost_matrix
 
 
 def polish_schedule(T: float, radius: float, start_radius: float | None = None) -> list:
@@ -148,6 +149,36 @@ def polish_model(P: Problem, H: np.ndarray, radii, *, loose_iterations: int = 10
         H = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, r, tree2=P.tree2, max_nfev=max_nfev,
                                 max_iterations=refine_iterations if r == radii[-1] else loose_iterations)[1]
     return np.asarray(H, float) / H[2, 2]
+
+
+def wide_refit(P: Problem, H: np.ndarray, radius: float, max_nfev: int = 200) -> np.ndarray:
+    """``H`` re-estimated from a wider one-model matching (the final refit of :func:`fitmatch.efm`).
+
+    The one-model re-matching of :func:`single_model_refine` from ``H`` at outlier cost ``radius``
+    (optimal one-to-one assignment over all features alternated with summed-STE refits), then a
+    least-squares refit (:func:`refit_homography`, squared symmetric transfer error) on its
+    matches. Deterministic; ``H`` itself when fewer than 4 matches are found. Normalised to
+    ``H[2, 2] = 1``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.efm.problem import Problem
+    >>> from fitmatch.datasets.synthetic import synthetic_pair
+    >>> from fitmatch.geometry.homography import apply_homography
+    >>> f1, f2, H, gt = synthetic_pair(n=150, seed=2, noise=0.8)
+    >>> P = Problem(f1, f2, 2.0, 20.0, 0.0, 0)
+    >>> start = np.array([[1., 0, 1.5], [0, 1, -1.0], [0, 0, 1]]) @ H      # 1.8 px off
+    >>> p = f1.xy[gt[:, 0]]
+    >>> bool(np.median(np.linalg.norm(apply_homography(wide_refit(P, start, 4.0), p) - apply_homography(H, p), axis=1)) < 0.3)
+    True
+    """
+    r = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2)
+    if r is None or len(r[2]) < 4:
+        return np.asarray(H, float) / H[2, 2]
+    _, Hk, li, ri = r
+    G = refit_homography(np.asarray(Hk, float), P.xy1[li], P.xy2[ri], max_nfev=max_nfev)
+    return np.asarray(G, float) / G[2, 2]
 
 
 def overlap_points(P: Problem, G: np.ndarray) -> np.ndarray:

@@ -14,7 +14,8 @@ class EFMResult:
     Attributes
     ----------
     models : list of ndarray (3, 3)
-        Homographies image 1 -> image 2 (only models with at least one match).
+        Homographies image 1 -> image 2 (only models with at least one match); with
+        ``final_refit`` their wide refits, else ``energy_models``.
     matches : ndarray (k, 2) int64
         ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
     labels : ndarray (k,) int64
@@ -32,9 +33,12 @@ class EFMResult:
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
         refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
-        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
+        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once);
+        ``final_refit``.
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+    energy_models : list of ndarray (3, 3)
+        The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
     """
 
     models: list
@@ -46,3 +50,4 @@ class EFMResult:
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
+    energy_models: list = field(default_factory=list)
