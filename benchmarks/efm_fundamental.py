@@ -1,0 +1,169 @@
+"""EFM with fundamental matrices on the 11 AdelaideRMF-F pairs: motions found, against sequential
+USAC_MAGSAC on SIFT ratio matches and PEARL-F on the labelled matches.
+
+Per pair (images + hand-labelled matches; each label k >= 1 is one rigid motion) and method, every
+returned fundamental matrix is scored on each motion's labelled matches by the Sampson distance
+(px); a motion's best model is the one with the lowest median. A motion is *found* when that median
+is <= 1 px and at least 60 % of the motion's labelled matches are within 2 px. Also: the matches
+the method assigns to that model ("matches"), and seconds per pair.
+
+Methods:
+
+* ``magsac``: OpenCV SIFT (all features), ratio 0.8, then sequential ``cv2.findFundamentalMat``
+  (USAC_MAGSAC, 1 px, confidence 0.999, 10 000 iterations): after each model its inliers are
+  removed; up to 6 models, stopping at a model with fewer than 15 inliers;
+* ``pearl``: ``fitmatch.pearl(src, dst, model="fundamental")`` on the labelled matches (given the
+  matches, as in the multi-model benchmarks);
+* ``efm``: ``fitmatch.efm(f1, f2, model="fundamental")`` on the same SIFT features (no labelled
+  matches used).
+
+    PYTHONPATH=src python benchmarks/efm_fundamental.py [--methods magsac pearl efm] [--seeds 1]
+        [--scenes ...] [--quick]
+
+Writes benchmarks/results/efm_fundamental.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SCENES = ["biscuit", "biscuitbook", "boardgame", "book", "breadcartoychips", "breadcube", "breadcubechips",
+          "breadtoycar", "carchipscube", "cubechips", "toycubecar"]
+
+
+def load(scene):
+    from fitmatch.datasets import require
+
+    d = require("adelaidermf_fundamental")
+    pts = np.loadtxt(d / f"{scene}_pts.txt")
+    return d / f"{scene}A.png", d / f"{scene}B.png", pts[:, [0, 1]], pts[:, [3, 4]], pts[:, 6].astype(int)
+
+
+def sequential_magsac(f1, f2, seed, threshold=1.0, max_models=6, min_inliers=15):
+    import cv2
+
+    from fitmatch.features import match_ratio
+
+    m = match_ratio(f1, f2, 0.8)
+    src, dst = f1.xy[m[:, 0]], f2.xy[m[:, 1]]
+    idx = np.arange(len(m))
+    models, labels = [], np.full(len(m), -1)
+    cv2.setRNGSeed(int(seed))
+    while len(models) < max_models and len(idx) >= max(min_inliers, 8):
+        F, mask = cv2.findFundamentalMat(src[idx], dst[idx], cv2.USAC_MAGSAC, threshold, 0.999, 10000)
+        if F is None or mask is None or F.shape != (3, 3):
+            break
+        inl = mask.ravel().astype(bool)
+        if inl.sum() < min_inliers:
+            break
+        labels[idx[inl]] = len(models)
+        models.append(F)
+        idx = idx[~inl]
+    keep = labels >= 0
+    return models, m[keep], labels[keep]
+
+
+def score(models, labels_of_matches, src, dst, gt):
+    """Per motion: best model's median Sampson error, fraction within 2 px, and its match count."""
+    from fitmatch.algorithms.efm_candidates import sampson_pair_distance
+
+    out = []
+    for k in sorted(set(gt[gt > 0].tolist())):
+        sel = gt == k
+        best = None
+        for h, F in enumerate(models):
+            e = sampson_pair_distance(np.asarray(F, float), src[sel], dst[sel])
+            med = float(np.median(e))
+            if best is None or med < best[0]:
+                best = (med, float(np.mean(e <= 2.0)), h)
+        if best is None:
+            out.append({"motion": k, "n": int(sel.sum()), "median": float("inf"), "within2": 0.0, "found": False,
+                        "matches": 0})
+            continue
+        med, w2, h = best
+        out.append({"motion": k, "n": int(sel.sum()), "median": med, "within2": w2, "model": h,
+                    "found": bool(med <= 1.0 and w2 >= 0.6), "matches": int(np.sum(labels_of_matches == h))})
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenes", nargs="*", default=SCENES)
+    ap.add_argument("--methods", nargs="*", default=["magsac", "pearl", "efm"])
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
+    ap.add_argument("--quick", action="store_true", help="3 scenes")
+    ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.scenes = ["biscuitbook", "breadcube", "cubechips"]
+    import os
+
+    from fitmatch.features import detect
+
+    rows = []
+    load_start = os.getloadavg()
+    for scene in args.scenes:
+        ia, ib, src, dst, gt = load(scene)
+        f1, f2 = detect(ia), detect(ib)
+        for method in args.methods:
+            for seed in range(args.seeds):
+                t = time.perf_counter()
+                extra = {}
+                if method == "magsac":
+                    models, matches, labels = sequential_magsac(f1, f2, seed)
+                elif method == "pearl":
+                    from fitmatch import pearl
+
+                    res = pearl(src, dst, model="fundamental", seed=seed)
+                    models, labels = list(res.models), np.asarray(res.labels)
+                    matches = None
+                elif method == "efm":
+                    from fitmatch import efm
+
+                    kw = {} if args.threshold is None else {"threshold": args.threshold}
+                    res = efm(f1, f2, model="fundamental", seed=seed, **kw)
+                    models, matches, labels = res.models, res.matches, res.labels
+                    extra = {"timings": res.timings, "candidate_stats": getattr(res, "candidate_stats", None)}
+                else:
+                    raise SystemExit(f"unknown method {method}")
+                sec = time.perf_counter() - t
+                per = score(models, labels, src, dst, gt)
+                row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "n_models": len(models),
+                       "n_features": [len(f1), len(f2)], "motions": per,
+                       "n_matches": int(len(labels)), **extra}
+                rows.append(row)
+                print(f"{scene:17s} {method:7s} s{seed} {sec:6.2f}s models {len(models)} found "
+                      f"{sum(m['found'] for m in per)}/{len(per)} | " +
+                      " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f} ({m['matches']})" for m in per),
+                      flush=True)
+    summary = {}
+    for method in args.methods:
+        rs = [r for r in rows if r["method"] == method]
+        mot = [m for r in rs for m in r["motions"]]
+        if not mot:
+            continue
+        summary[method] = {"motions_found": int(sum(m["found"] for m in mot)), "motions": len(mot),
+                           "fraction_found": float(np.mean([m["found"] for m in mot])),
+                           "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
+                           "seconds_max": float(np.max([r["seconds"] for r in rs])),
+                           "median_of_medians": float(np.median([m["median"] for m in mot]))}
+    print("method   found / motions   fraction   s/pair mean (max)")
+    for k, s in summary.items():
+        print(f"{k:8s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
+              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})")
+    out = {"command": " ".join(sys.argv), "loadavg_start": load_start, "loadavg_end": os.getloadavg(),
+           "rows": rows, "summary": summary}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=1, default=float))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
