@@ -29,7 +29,7 @@ def brute_force_move(D, h, e, w, f, alpha):
     return best
 
 
-@pytest.mark.parametrize("backend", ["numba", "ortools", "scipy"])
+@pytest.mark.parametrize("backend", ["numba", "bk", "ortools", "scipy"])
 def test_expansion_move_equals_best_binary_move(backend):
     rng = np.random.default_rng(123)
     checked = 0
@@ -70,7 +70,7 @@ def test_alpha_label_cost_blocks_small_gain():
     assert new.tolist() == [1, 1]
 
 
-@pytest.mark.parametrize("backend", ["numba", "ortools", "scipy"])
+@pytest.mark.parametrize("backend", ["numba", "bk", "ortools", "scipy"])
 def test_energy_monotone_and_local_optimum(backend):
     rng = np.random.default_rng(7)
     for _ in range(10):
@@ -113,7 +113,7 @@ def test_min_cut_matches_brute_force():
             v = sc[side].sum() + tc[~side].sum() + caps[(~side[tails]) & side[heads]].sum() if len(arcs) else \
                 sc[side].sum() + tc[~side].sum()
             best = min(best, v)
-        for backend in ("numba", "ortools", "scipy"):
+        for backend in ("numba", "bk", "ortools", "scipy"):
             _, value, tol = min_cut(n, tails, heads, caps, sc, tc, backend)
             assert value == pytest.approx(best, abs=1e-7 + 2 * tol)
 

@@ -25,8 +25,8 @@ An expansion move on label α lets every site keep its label (``x_p = 0``) or sw
 
 All pairwise terms are submodular, so the optimal move is a minimum s-t cut, solved by
 :func:`min_cut` with our numba Dinic (:mod:`fitmatch.engines.maxflow`, the default: fastest
-in ``benchmarks/graphcut_engines.py``), ``scipy.sparse.csgraph.maximum_flow`` (BSD) or
-OR-tools' ``SimpleMaxFlow`` (Apache-2.0). All need integer capacities: every move is scaled
+in ``benchmarks/graphcut_engines.py``) or Boykov–Kolmogorov, ``scipy.sparse.csgraph.maximum_flow``
+(BSD) or OR-tools' ``SimpleMaxFlow`` (Apache-2.0). All need integer capacities: every move is scaled
 to a fixed integer budget and rounded, and the move is then re-evaluated in floating point;
 a move is accepted only when its float energy is lower, and the engine asserts that the
 float energy of the cut never exceeds the current energy by more than the rounding bound.
@@ -39,14 +39,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from fitmatch.engines.maxflow import _build as _mf_build
-from fitmatch.engines.maxflow import _dinic as _mf_dinic
+from fitmatch.engines.maxflow import bk_source_side, dinic_source_side
 from fitmatch.errors import InputError, SolverError
 
-BACKENDS = ("numba", "ortools", "scipy")
+BACKENDS = ("numba", "dinic", "bk", "ortools", "scipy")
+
+# compiled max-flow of each compiled backend ("numba" is the default: Dinic, the faster of the
+# two on PEARL's expansion graphs in benchmarks/graphcut_engines.py)
+_COMPILED_MAXFLOW = {"numba": dinic_source_side, "dinic": dinic_source_side, "bk": bk_source_side}
 
 # integer budget (sum of all rounded capacities of one cut problem) per backend
-_CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**52), "numba": float(2**52)}
+_CAP_BUDGET = {"scipy": float(2**30), "ortools": float(2**52), "numba": float(2**52),
+               "dinic": float(2**52), "bk": float(2**52)}
 
 # numba backend: build each move's graph, cut it and compute the pruning bounds in compiled
 # kernels (True, default) or with the numpy construction + :func:`min_cut` (False; the code
@@ -75,9 +79,11 @@ def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.n
     source_caps, sink_caps : ndarray of float, shape (n_nodes,)
         Capacities of ``s -> node`` (cut when the node is on the sink side) and
         ``node -> t`` (cut when the node is on the source side), ``>= 0``.
-    backend : {"numba", "ortools", "scipy"}
-        Max-flow: our compiled Dinic (:mod:`fitmatch.engines.maxflow`, default, fastest
-        here), OR-tools ``SimpleMaxFlow`` or ``scipy.sparse.csgraph.maximum_flow``.
+    backend : {"numba", "dinic", "bk", "ortools", "scipy"}
+        Max-flow: our compiled Dinic (``"numba"``, the default, same as ``"dinic"``) or
+        Boykov–Kolmogorov (``"bk"``) from :mod:`fitmatch.engines.maxflow`, OR-tools
+        ``SimpleMaxFlow`` or ``scipy.sparse.csgraph.maximum_flow``. The compiled ones return
+        the same cut (the smallest source side).
 
     Returns
     -------
@@ -114,10 +120,8 @@ def min_cut(n_nodes: int, tails: np.ndarray, heads: np.ndarray, capacities: np.n
     scale = _CAP_BUDGET[backend] / total if total > 0 else 1.0
     icap = np.rint(all_c * scale).astype(np.int64)
     tolerance = 0.5 * len(all_c) / scale if total > 0 else 0.0
-    if backend == "numba":
-        from fitmatch.engines.maxflow import dinic_source_side
-
-        source_side = dinic_source_side(n_nodes + 2, all_t, all_h, icap, s, t)[1]
+    if backend in _COMPILED_MAXFLOW:
+        source_side = _COMPILED_MAXFLOW[backend](n_nodes + 2, all_t, all_h, icap, s, t)[1]
     elif backend == "ortools":
         source_side = _reach_ortools(n_nodes + 2, all_t, all_h, icap, s, t)
     else:
@@ -225,11 +229,11 @@ def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndar
     >>> new.tolist(), round(value, 6)
     ([0, 0, 1], 2.0)
     """
-    if backend == "numba" and _COMPILED:  # compiled graph construction + cut (same graph as below)
+    if backend in _COMPILED_MAXFLOW and _COMPILED:  # compiled graph construction (same graph as below)
         used = np.zeros(data_cost.shape[1], dtype=bool)
         used[labels] = True
         return _expansion_move_compiled(*_contiguous(data_cost, label_cost, edges, edge_weights, labels),
-                                        int(alpha), used)
+                                        int(alpha), used, _COMPILED_MAXFLOW[backend])
     N, L = data_cost.shape
     f = labels
     idx = np.arange(N)
@@ -466,10 +470,8 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         ``data_cost`` column sum plus label cost.
     max_sweeps : int
         Maximum number of sweeps over all labels (each label expanded once per sweep).
-    backend : {"numba", "ortools", "scipy"}
-        Max-flow: our compiled Dinic (:mod:`fitmatch.engines.maxflow`, default, fastest
-        here), OR-tools ``SimpleMaxFlow`` or ``scipy.sparse.csgraph.maximum_flow``.
-        Max-flow used for each move (identical results up to ties).
+    backend : {"numba", "dinic", "bk", "ortools", "scipy"}
+        Max-flow used for each move (see :func:`min_cut`; identical results up to ties).
     label_order : array_like of int, optional
         Order in which labels are expanded within a sweep (default ``0..L-1``); may be a
         subset, then only those labels are expanded.
@@ -789,7 +791,7 @@ def _apply_cut(side, tails, heads, caps, f, alpha):
     return new, value
 
 
-def _expansion_move_compiled(D, h, e, w, f, alpha, used):
+def _expansion_move_compiled(D, h, e, w, f, alpha, used, maxflow=dinic_source_side):
     n_nodes, tails, heads, caps, const = _move_graph(D, h, e, w, f, alpha, used)
     total = float(caps.sum())
     scale = _CAP_BUDGET["numba"] / total if total > 0 else 1.0
@@ -797,7 +799,6 @@ def _expansion_move_compiled(D, h, e, w, f, alpha, used):
     tol = 0.5 * len(caps) / scale if total > 0 else 0.0
     # max-flow kernels called from here, not from a compiled caller: numba's cache of a caller
     # does not notice edits of a callee in another module
-    start, to, res, rev = _mf_build(n_nodes + 2, tails, heads, icap)
-    side = _mf_dinic(n_nodes + 2, start, to, res, rev, n_nodes, n_nodes + 1)[1]
+    side = maxflow(n_nodes + 2, tails, heads, icap, n_nodes, n_nodes + 1)[1]
     new, value = _apply_cut(side, tails, heads, caps, f, alpha)
     return new, const + value, tol

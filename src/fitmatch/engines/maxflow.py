@@ -1,9 +1,22 @@
-"""A compiled (numba) max-flow / min-cut: Dinic's algorithm on integer capacities.
+"""Compiled (numba) max-flow / min-cut on integer capacities: Boykov–Kolmogorov and Dinic.
 
 Written because the per-cut cost of ``scipy.sparse.csgraph.maximum_flow`` and of OR-tools'
 ``SimpleMaxFlow`` (plus their Python-side graph building) dominated PEARL on AdelaideRMF
-(see ``benchmarks/graphcut_engines.py``). Tested against both on random graphs and against
-brute force in ``tests/test_graphcut.py``.
+(see ``benchmarks/graphcut_engines.py``). Both are tested against each other, scipy,
+OR-tools and brute force in ``tests/test_graphcut.py`` and ``tests/test_maxflow.py``.
+
+Boykov–Kolmogorov (:func:`bk_source_side`, "An experimental comparison of min-cut/max-flow
+algorithms for energy minimization in vision", PAMI 2004): two search trees, S grown from
+the source and T from the sink, over the residual graph; terminal arcs are kept as one
+signed residual per node (``> 0``: from s, ``< 0``: to t; a node with both has
+``min(s-cap, t-cap)`` pushed at once). Repeat { *grow* the trees from their active nodes
+(FIFO) until an arc joins S to T; *augment* the bottleneck along s -> ... -> t; *adopt*
+the orphans (nodes whose tree arc saturated): a new parent of the same tree whose path
+reaches the terminal, the nearest one first (distance and time-stamp marks), otherwise the
+node becomes free and its tree neighbours become active or orphans } until no active node
+is left. Then S is exactly the set of nodes reachable from s in the residual graph: the
+same (unique, smallest) source side as Dinic's. Fast on vision graphs, where most paths
+are short and most flow goes through terminal arcs.
 
 Dinic: repeat { BFS level graph from s on arcs with residual > 0; if t unreachable, stop;
 blocking flow by iterative DFS with current-arc pointers }. Capacities are int64 (the caller
@@ -31,8 +44,9 @@ def _build(n, tails, heads, caps):
     rev = np.empty(2 * m, np.int64)
     for k in range(m):
         u, v = tails[k], heads[k]
-        a, b = pos[u], pos[v]
+        a = pos[u]
         pos[u] += 1
+        b = pos[v]              # read after the increment: a self-loop needs two slots
         pos[v] += 1
         to[a], res[a], rev[a] = v, caps[k], b
         to[b], res[b], rev[b] = u, 0, a
@@ -119,6 +133,304 @@ def _dinic(n, start, to, res, rev, s, t):
                 queue[qt] = v
                 qt += 1
     return flow, side
+
+
+# parent-arc markers of the Boykov–Kolmogorov trees (arc indices are >= 0)
+_TERMINAL = -1
+_ORPHAN = -2
+_FREE = -3
+_BIG = np.iinfo(np.int64).max
+
+
+@njit(cache=True)
+def _bk(n, tails, heads, caps, s, t):
+    """Boykov–Kolmogorov max-flow: (flow value, source side mask of shape (n,))."""
+    m = len(tails)
+    # terminal residuals, inner arcs in CSR with sister arcs
+    src = np.zeros(n, np.int64)
+    snk = np.zeros(n, np.int64)
+    deg = np.zeros(n + 1, np.int64)
+    flow = 0
+    m_in = 0
+    for k in range(m):
+        u, v, c = tails[k], heads[k], caps[k]
+        if c <= 0 or u == v or u == t or v == s:
+            continue                      # never carries s-t flow
+        if u == s:
+            if v == t:
+                flow += c
+            else:
+                src[v] += c
+        elif v == t:
+            snk[u] += c
+        else:
+            deg[u + 1] += 1
+            deg[v + 1] += 1
+            m_in += 1
+    first = np.cumsum(deg)
+    pos = first[:-1].copy()
+    head = np.empty(2 * m_in, np.int64)
+    rcap = np.empty(2 * m_in, np.int64)
+    sister = np.empty(2 * m_in, np.int64)
+    for k in range(m):
+        u, v, c = tails[k], heads[k], caps[k]
+        if c <= 0 or u == v or u == t or v == s or u == s or v == t:
+            continue
+        a, b = pos[u], pos[v]
+        pos[u] += 1
+        pos[v] += 1
+        head[a], rcap[a], sister[a] = v, c, b
+        head[b], rcap[b], sister[b] = u, 0, a
+    tr = np.empty(n, np.int64)
+    for v in range(n):
+        both = min(src[v], snk[v])
+        flow += both
+        tr[v] = src[v] - snk[v]
+    # trees: parent[v] = arc from v to its parent (or a marker), sink_tree[v] = v in T
+    parent = np.full(n, _FREE, np.int64)
+    sink_tree = np.zeros(n, np.bool_)
+    ts = np.zeros(n, np.int64)
+    dist = np.zeros(n, np.int64)
+    active = np.empty(n, np.int64)          # FIFO ring of active nodes
+    in_active = np.zeros(n, np.bool_)
+    a_head = 0
+    a_size = 0
+    orphans = np.empty(n, np.int64)         # FIFO ring of orphans
+    o_head = 0
+    o_size = 0
+    for v in range(n):
+        if tr[v] != 0:
+            parent[v] = _TERMINAL
+            sink_tree[v] = tr[v] < 0
+            ts[v] = 0
+            dist[v] = 1
+            active[(a_head + a_size) % n] = v
+            a_size += 1
+            in_active[v] = True
+    time = 0
+    cur = -1                                 # node whose arcs are being grown from
+    cur_arc = 0                              # ... and the arc to resume at
+    while True:
+        # ---- growth: find an arc i -> j with i in S, j in T and residual > 0
+        join = -1
+        while True:
+            i = cur
+            a_from = cur_arc
+            if i >= 0 and parent[i] == _FREE:
+                i = -1
+            if i < 0:
+                while a_size > 0:
+                    v = active[a_head]
+                    a_head = (a_head + 1) % n
+                    a_size -= 1
+                    in_active[v] = False
+                    if parent[v] != _FREE:
+                        i = v
+                        break
+                if i < 0:
+                    break
+                a_from = first[i]
+            # resuming at a_from is exact: if an earlier neighbour of i left its tree since,
+            # the adoption that freed it made i active again (full rescan from the queue)
+            if not sink_tree[i]:
+                for a in range(a_from, first[i + 1]):
+                    if rcap[a] == 0:
+                        continue
+                    j = head[a]
+                    if parent[j] == _FREE:
+                        sink_tree[j] = False
+                        parent[j] = sister[a]
+                        ts[j] = ts[i]
+                        dist[j] = dist[i] + 1
+                        if not in_active[j]:
+                            active[(a_head + a_size) % n] = j
+                            a_size += 1
+                            in_active[j] = True
+                    elif sink_tree[j]:
+                        join = a
+                        break
+                    elif ts[j] <= ts[i] and dist[j] > dist[i]:
+                        parent[j] = sister[a]
+                        ts[j] = ts[i]
+                        dist[j] = dist[i] + 1
+            else:
+                for a in range(a_from, first[i + 1]):
+                    if rcap[sister[a]] == 0:
+                        continue
+                    j = head[a]
+                    if parent[j] == _FREE:
+                        sink_tree[j] = True
+                        parent[j] = sister[a]
+                        ts[j] = ts[i]
+                        dist[j] = dist[i] + 1
+                        if not in_active[j]:
+                            active[(a_head + a_size) % n] = j
+                            a_size += 1
+                            in_active[j] = True
+                    elif not sink_tree[j]:
+                        join = sister[a]
+                        break
+                    elif ts[j] <= ts[i] and dist[j] > dist[i]:
+                        parent[j] = sister[a]
+                        ts[j] = ts[i]
+                        dist[j] = dist[i] + 1
+            if join >= 0:
+                cur = i                      # more paths may start here: grow from i again
+                cur_arc = a
+                break
+            cur = -1
+        if join < 0:
+            break
+        time += 1
+        # ---- augmentation along s -> ... -> i -> j -> ... -> t
+        i = head[sister[join]]
+        j = head[join]
+        b = rcap[join]
+        v = i
+        while parent[v] != _TERMINAL:
+            a = parent[v]
+            if rcap[sister[a]] < b:
+                b = rcap[sister[a]]
+            v = head[a]
+        if tr[v] < b:
+            b = tr[v]
+        v = j
+        while parent[v] != _TERMINAL:
+            a = parent[v]
+            if rcap[a] < b:
+                b = rcap[a]
+            v = head[a]
+        if -tr[v] < b:
+            b = -tr[v]
+        rcap[join] -= b
+        rcap[sister[join]] += b
+        v = i
+        while parent[v] != _TERMINAL:
+            a = parent[v]
+            rcap[a] += b
+            rcap[sister[a]] -= b
+            u = head[a]
+            if rcap[sister[a]] == 0:
+                parent[v] = _ORPHAN
+                orphans[(o_head + o_size) % n] = v
+                o_size += 1
+            v = u
+        tr[v] -= b
+        if tr[v] == 0:
+            parent[v] = _ORPHAN
+            orphans[(o_head + o_size) % n] = v
+            o_size += 1
+        v = j
+        while parent[v] != _TERMINAL:
+            a = parent[v]
+            rcap[sister[a]] += b
+            rcap[a] -= b
+            u = head[a]
+            if rcap[a] == 0:
+                parent[v] = _ORPHAN
+                orphans[(o_head + o_size) % n] = v
+                o_size += 1
+            v = u
+        tr[v] += b
+        if tr[v] == 0:
+            parent[v] = _ORPHAN
+            orphans[(o_head + o_size) % n] = v
+            o_size += 1
+        flow += b
+        # ---- adoption
+        while o_size > 0:
+            i = orphans[o_head]
+            o_head = (o_head + 1) % n
+            o_size -= 1
+            in_t = sink_tree[i]
+            best_a = -1
+            best_d = _BIG
+            for a0 in range(first[i], first[i + 1]):
+                if in_t:
+                    if rcap[a0] == 0:
+                        continue
+                elif rcap[sister[a0]] == 0:
+                    continue
+                j = head[a0]
+                if parent[j] == _FREE or sink_tree[j] != in_t:
+                    continue
+                # distance of j to its tree's terminal (through valid parents only)
+                d = 0
+                v = j
+                while True:
+                    if ts[v] == time:
+                        d += dist[v]
+                        break
+                    pa = parent[v]
+                    d += 1
+                    if pa == _TERMINAL:
+                        ts[v] = time
+                        dist[v] = 1
+                        break
+                    if pa == _ORPHAN or pa == _FREE:
+                        d = _BIG
+                        break
+                    v = head[pa]
+                if d < _BIG:
+                    if d < best_d:
+                        best_a = a0
+                        best_d = d
+                    # mark the path for later searches
+                    v = j
+                    dd = d
+                    while ts[v] != time:
+                        ts[v] = time
+                        dist[v] = dd
+                        dd -= 1
+                        v = head[parent[v]]
+            if best_a >= 0:
+                parent[i] = best_a
+                ts[i] = time
+                dist[i] = best_d + 1
+                continue
+            # no parent: i becomes free; its tree neighbours become active or orphans
+            for a0 in range(first[i], first[i + 1]):
+                j = head[a0]
+                pj = parent[j]
+                if pj == _FREE or sink_tree[j] != in_t:
+                    continue
+                if (rcap[a0] > 0) if in_t else (rcap[sister[a0]] > 0):
+                    if not in_active[j]:
+                        active[(a_head + a_size) % n] = j
+                        a_size += 1
+                        in_active[j] = True
+                if pj >= 0 and head[pj] == i:
+                    parent[j] = _ORPHAN
+                    orphans[(o_head + o_size) % n] = j
+                    o_size += 1
+            parent[i] = _FREE
+    side = np.zeros(n, np.bool_)
+    for v in range(n):
+        if parent[v] != _FREE and not sink_tree[v]:
+            side[v] = True
+    side[s] = True
+    side[t] = False
+    return flow, side
+
+
+def bk_source_side(n: int, tails: np.ndarray, heads: np.ndarray, caps: np.ndarray, s: int, t: int):
+    """Maximum s-t flow value and the source side of a minimum cut, by Boykov–Kolmogorov.
+
+    Same arguments and result as :func:`dinic_source_side` (the source side is the set of
+    nodes reachable from s in the final residual graph: the same mask as Dinic's).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> flow, side = bk_source_side(4, np.array([0, 0, 1, 2]), np.array([1, 2, 3, 3]),
+    ...                             np.array([3, 2, 1, 5]), 0, 3)
+    >>> int(flow), side.tolist()
+    (3, [True, True, False, False])
+    """
+    tails = np.ascontiguousarray(tails, dtype=np.int64)
+    heads = np.ascontiguousarray(heads, dtype=np.int64)
+    caps = np.ascontiguousarray(caps, dtype=np.int64)
+    return _bk(int(n), tails, heads, caps, int(s), int(t))
 
 
 def dinic_source_side(n: int, tails: np.ndarray, heads: np.ndarray, caps: np.ndarray, s: int, t: int):
