@@ -276,13 +276,13 @@ def test_bad_updates():
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
 
 
-@pytest.mark.parametrize("mode", ["greedy", "arr", "dense"])
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap"])
 def test_cold_start_paths_equal_scipy(mode):
     """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
     row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
     dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
     from the resulting state stays exact."""
-    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3}[mode])
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4}[mode])
     for trial in range(60):
         nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
@@ -292,6 +292,7 @@ def test_cold_start_paths_equal_scipy(mode):
         a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
         a._cold_start = mode
         a._arr_pops = int(rng.integers(0, 6))           # ARR cut off anywhere
+        a._arr_window = float(rng.choice([0.0, 0.05, 0.5, 4.0]))
         got = a.solve()
         assert got == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (mode, trial)
         assert got == pytest.approx(sparse_mirror(nl, nr, pairs, T), abs=1e-8)
@@ -361,3 +362,72 @@ def test_edge_storage_invariants_under_growth():
         assert rows == cand and cols == cand
     cl, cr, cc = a.candidates()
     assert a.solve() == pytest.approx(SparseAssignment(n, n, cl, cr, cc, outlier_cost=0.8).solve(), abs=1e-9)
+
+
+def brute_force_balanced(nl, nr, pairs, T):
+    """Every partial matching of the candidate pairs, enumerated: min of matched D + T * (n - m)."""
+    n = max(nl, nr)
+    best = T * n
+    cand = [[(q, c) for (p2, q), c in pairs.items() if p2 == p and c < T] for p in range(nl)]
+
+    def rec(p, used, cost, m):
+        nonlocal best
+        if p == nl:
+            best = min(best, cost + T * (n - m))
+            return
+        rec(p + 1, used, cost, m)
+        for q, c in cand[p]:
+            if not used & (1 << q):
+                rec(p + 1, used | (1 << q), cost + c, m + 1)
+
+    rec(0, 0, 0.0, 0)
+    return best
+
+
+@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap"])
+def test_cold_paths_equal_brute_force_on_tiny_instances(mode):
+    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14}[mode])
+    for trial in range(80):
+        nl, nr = int(rng.integers(0, 6)), int(rng.integers(0, 6))
+        li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.2, 1.0))
+        if trial % 2:
+            c = np.round(c)                              # exact ties
+        pairs = as_pairs(li, ri, c)
+        a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a._cold_start = mode
+        a._arr_window = float(rng.choice([0.05, 1.0, 4.0]))
+        assert a.solve() == pytest.approx(brute_force_balanced(nl, nr, pairs, T), abs=1e-9)
+        assert a.dual_violation() <= 1e-9
+
+
+@pytest.mark.parametrize("k", [10, 20, 50])
+def test_denser_random_graphs_equal_scipy(k):
+    """k candidates below T per feature (the benchmark's denser families, smaller n): the default
+    cold path, a recycled update and the dual certificate agree with scipy's LAPJVsp."""
+    rng = np.random.default_rng(k)
+    n = 400
+    li = np.repeat(np.arange(n), k)
+    ri = rng.integers(0, n, n * k)
+    key = np.unique(li * n + ri)
+    li, ri = key // n, key % n
+    c = rng.uniform(0, 1, li.size)
+    pairs = as_pairs(li, ri, c)
+    a = SparseAssignment(n, n, li, ri, c, outlier_cost=1.0)
+    assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
+    assert a.dual_violation() <= 1e-9
+    q = rng.choice(n, k, replace=False)
+    cq = rng.uniform(0, 1, k)
+    a.update_left(3, q, cq)
+    for key2 in [kk for kk in pairs if kk[0] == 3]:
+        del pairs[key2]
+    pairs.update({(3, int(j)): float(v) for j, v in zip(q, cq)})
+    assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
+
+
+def test_absurd_sizes_refused_before_allocation():
+    from fitmatch.engines.assignment import MAX_FEATURES
+
+    with pytest.raises(InputError, match="n_left"):
+        SparseAssignment(10**12, 3, [], [], [], outlier_cost=1.0)
+    with pytest.raises(InputError, match="n_right"):
+        SparseAssignment(3, MAX_FEATURES + 1, [], [], [], outlier_cost=1.0)

@@ -40,15 +40,29 @@ from numba import njit
 from fitmatch.errors import InputError
 from fitmatch.validation import positive_float, positive_int
 
-__all__ = ["SparseAssignment", "check_candidates"]
+__all__ = ["MAX_FEATURES", "SparseAssignment", "check_candidates"]
+
+#: Largest ``n_left`` / ``n_right`` accepted: the solver keeps about 150 bytes of state per
+#: feature (flow, potentials, search work arrays), so 10**8 a side already needs ~30 GB.
+MAX_FEATURES = 10**8
 
 _INF = np.inf
 _ZERO = np.int64(0)   # heap selectors passed as typed ints, not literals (fewer compilations)
 _ONE = np.int64(1)
 # cold solves start with augmenting row reduction when the mean degree reaches this
 _ARR_MIN_DEGREE = 0
+# ... which runs pass after pass (at most _ARR_MAX_PASSES, at most _ARR_MAX_POPS row scans per
+# row) until a window of _ARR_WINDOW * n_left row scans frees no row: a shortest-path search
+# scans a fixed fraction of the graph, so rows that cost the reduction more than ~n_left scans
+# each are cheaper to augment
+_ARR_MAX_PASSES = 64
+_ARR_MAX_POPS = 1024
+_ARR_WINDOW = 4.0
 # ... and the shortest-path phase uses the heap-free column Dijkstra from this mean degree
+# (below it: the same column Dijkstra on a binary heap); dense graphs (long rows) get two
+# reduction passes of at most _ARR_DENSE_POPS row scans per row instead
 _DENSE_MIN_DEGREE = 64
+_ARR_DENSE_POPS = 8
 
 
 # ----------------------------------------------------------------------------------------
@@ -496,7 +510,8 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
 
 @njit(cache=True)
 def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
-              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, max_pops):
+              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, max_pops,
+              window=0, max_passes=2):
     """Jonker-Volgenant augmenting row reduction as a dual-feasible warm start.
 
     Columns start at price v(q) = pi(q) = 0 = pi(t).  A free row i scans its arcs (and the
@@ -504,7 +519,10 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
     c(i, q) - v(q); it takes the best column j1, lowering v(j1) by u2 - u1 so that
     u(i) = u2 = c(i, j1) - v(j1) is the minimum over all its options (pi(i) = -u(i)), and
     the row that held j1 becomes free again (processed at once if the price dropped, else
-    in the next pass; two passes, at most ``max_pops`` row scans).  Invariants (hence the
+    in the next pass; at most ``max_passes`` passes and ``max_pops`` row scans).  With
+    ``window > 0`` the reduction also stops once a window of ``window`` row scans has
+    reduced the number of free rows by less than one: its last rows then cost more scans
+    each than a shortest-path search (which they are left to).  Invariants (hence the
     same reduced-cost optimality as ``_greedy_init``): prices only decrease, so every
     matched row stays tight on its column and non-negative elsewhere; matched columns have
     v <= 0 = pi(t), free columns v = 0; u(i) <= T.  Rows still free at the end get
@@ -521,13 +539,24 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
         cur[p] = p
     ncur = nl
     pops = 0
-    for _pass in range(2):
+    n_free = nl                  # rows with row_to == -2
+    mark_pops = 0                # window checkpoint: pops and free rows then
+    mark_free = nl
+    stop = False
+    for _pass in range(max_passes):
+        if ncur == 0:
+            break
         k = 0
         nnext = 0
         while k < ncur:
             i = cur[k]
             k += 1
-            if pops >= max_pops:
+            if not stop and window > 0 and pops - mark_pops >= window:
+                if mark_free - n_free < 1:
+                    stop = True
+                mark_pops = pops
+                mark_free = n_free
+            if stop or pops >= max_pops:
                 nxt[nnext] = i
                 nnext += 1
                 continue
@@ -559,6 +588,7 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
                 row_to[i] = -1
                 match_cost[i] = T
                 pi[i] = -T
+                n_free -= 1
                 continue
             i0 = col_from[j1]
             if u1 < u2:
@@ -570,15 +600,18 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
                     row_to[i] = -1
                     match_cost[i] = T
                     pi[i] = -T
+                    n_free -= 1
                     continue
                 i0 = col_from[j1]
             row_to[i] = j1
+            n_free -= 1
             match_cost[i] = c1
             col_from[j1] = i
             col_sat[j1] = True
             pi[i] = pi[nl + j1] - c1
             if i0 >= 0:
                 row_to[i0] = -2
+                n_free += 1
                 if u1 < u2:
                     k -= 1
                     cur[k] = i0
@@ -612,7 +645,7 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
 @njit(cache=True)
 def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-               dist, pred, pred_cost, state, todo, settled):
+               dist, pred, pred_cost, state, todo, settled, use_heap, pos):
     """Cold shortest-path phase for dense graphs, run after ``_arr_init``.
 
     The only deficit is the sink t and t has no excess, so t's out-arcs are never used and
@@ -622,7 +655,10 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     (from its column), so it is scanned as soon as that column is settled; t is reached
     through a free column (arc q -> t) or a row's bypass.  Potentials
     pi(v) += min(d(v), D) - D with D = d(t), exactly as in ``_augment_one``; the sink's arc
-    heaps are rebuilt at the end.  Returns (augmentations, scanned nodes).
+    heaps are rebuilt at the end.  With ``use_heap`` the reached columns are kept in the
+    indexed binary heap (``todo`` as the heap, ``pos`` its index) instead: O(log n) per
+    relaxation, for sparse graphs where a search reaches many columns through few arcs each.
+    Returns (augmentations, scanned nodes).
     """
     t = nl + nr
     n_aug = 0
@@ -661,27 +697,38 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                         nd = di                # rounding: reduced costs are >= 0
                     if sw == 0:
                         state[w] = 1
-                        todo[ntodo] = w
-                        ntodo += 1
                         dist[w] = nd
                         pred[w] = i
                         pred_cost[w] = r_cost[k]
+                        if use_heap:
+                            ntodo = _heap_push(todo, pos, ntodo, dist, w)
+                        else:
+                            todo[ntodo] = w
+                            ntodo += 1
                     elif nd < dist[w]:
                         dist[w] = nd
                         pred[w] = i
                         pred_cost[w] = r_cost[k]
-            jmin = -1
-            dmin = _INF
-            for j in range(ntodo):
-                dw = dist[todo[j]]
-                if dw < dmin:
-                    dmin = dw
-                    jmin = j
-            if jmin < 0 or dmin >= best_t:
-                break
-            w = todo[jmin]
-            ntodo -= 1
-            todo[jmin] = todo[ntodo]
+                        if use_heap:
+                            ntodo = _heap_push(todo, pos, ntodo, dist, w)
+            if use_heap:
+                if ntodo == 0 or dist[todo[0]] >= best_t:
+                    break
+                w, ntodo = _heap_pop(todo, pos, ntodo, dist)
+                dmin = dist[w]
+            else:
+                jmin = -1
+                dmin = _INF
+                for j in range(ntodo):
+                    dw = dist[todo[j]]
+                    if dw < dmin:
+                        dmin = dw
+                        jmin = j
+                if jmin < 0 or dmin >= best_t:
+                    break
+                w = todo[jmin]
+                ntodo -= 1
+                todo[jmin] = todo[ntodo]
             state[w] = 2
             settled[nsettled] = w
             nsettled += 1
@@ -713,6 +760,8 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
             w = todo[j]
             state[w] = 0
             dist[w] = _INF
+            if use_heap:
+                pos[w] = -1
         # augment from t back to s: each column on the path passes to the row that reached it
         if t_via >= 0:
             q = row_to[t_via]
@@ -1259,6 +1308,12 @@ class SparseAssignment:
     outlier_cost : float
         ``T > 0``: the cost of a feature going to the outlier model (and of a dummy feature).
 
+    Raises
+    ------
+    InputError
+        Bad input, naming the argument; also ``n_left`` or ``n_right`` above
+        :data:`MAX_FEATURES` (refused before any allocation).
+
     Notes
     -----
     ``solve()`` returns the optimum of the paper's balanced problem,
@@ -1291,6 +1346,10 @@ class SparseAssignment:
     def __init__(self, n_left, n_right, left_idx, right_idx, cost, outlier_cost):
         nl = positive_int(n_left, "n_left", minimum=0)
         nr = positive_int(n_right, "n_right", minimum=0)
+        for name, v in (("n_left", nl), ("n_right", nr)):
+            if v > MAX_FEATURES:
+                raise InputError(f"{name} must be <= MAX_FEATURES = {MAX_FEATURES} (about 150 bytes "
+                                 f"of solver state per feature), got {v}")
         T = positive_float(outlier_cost, "outlier_cost")
         li, ri, c = check_candidates(nl, nr, left_idx, right_idx, cost)
         self.n_left, self.n_right, self.outlier_cost = nl, nr, T
@@ -1334,8 +1393,9 @@ class SparseAssignment:
         self.eager = True
         self._eager_stats = [0, 0]
         self._force_cold = False
-        self._arr_pops = 4
-        self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" (tests, benchmarks)
+        self._arr_pops = _ARR_MAX_POPS
+        self._arr_window = _ARR_WINDOW
+        self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" | "heap" (tests, benchmarks)
         self._avg_rec = None
         self._cost = None
         self.last_stats = {}
@@ -1549,13 +1609,26 @@ class SparseAssignment:
                 self._dcnt[0] = 0
                 pops = 0
                 if self._use_arr():
-                    pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
-                                     self._r_cost, *self._state_args()[:10], (2 * self._arr_pops if self._use_dense() else self._arr_pops) * nl + 64)
-                    if self._use_dense():
+                    mode = self._cold_start
+                    if mode == "arr":     # two passes, capped: then the general heap SSP
+                        pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                         self._r_cost, *self._state_args()[:10],
+                                         self._arr_pops * nl + 64, 0, 2)
+                    elif self._use_dense():   # rows are long: two capped passes
+                        pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                         self._r_cost, *self._state_args()[:10],
+                                         min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0, 2)
+                    else:                 # passes until a window of scans frees no row
+                        pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                                         self._r_cost, *self._state_args()[:10],
+                                         self._arr_pops * nl + 64,
+                                         max(1, int(self._arr_window * nl)), _ARR_MAX_PASSES)
+                    if mode != "arr":         # column Dijkstra: todo list (dense) or heap
                         pops += _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                            self._r_cost, *self._state_args()[:10], self._dist,
                                            self._pred, self._pred_cost, self._state,
-                                           self._heap, self._touched)[1]
+                                           self._heap, self._touched, not self._use_dense(),
+                                           self._pos)[1]
                 else:
                     _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                  self._r_cost, *self._state_args()[:10])
@@ -1603,7 +1676,7 @@ class SparseAssignment:
         mode = self._cold_start
         if mode == "auto":
             return self.n_edges >= _ARR_MIN_DEGREE * max(self.n_left, 1)
-        return mode in ("arr", "dense")
+        return mode in ("arr", "dense", "heap")
 
     def _use_dense(self) -> bool:
         """Heap-free column Dijkstra for the cold phase when rows have many arcs."""
