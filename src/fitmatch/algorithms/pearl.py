@@ -1,27 +1,25 @@
 """PEARL (Propose, Expand And Re-estimate Labels; Isack & Boykov IJCV 2012, Delong et al.)
-for several homographies, minimising energy (9) of Isack & Boykov (energy (6) when the
-smoothness is 0):
+for several models of one class (:mod:`fitmatch.models`: homographies, fundamental matrices),
+minimising energy (9) of Isack & Boykov (energy (6) when the smoothness is 0):
 
 .. math::
 
     E(f, θ) = \\sum_p D_p(θ_{f_p}) + λ \\sum_{(p,q) \\in \\mathcal{N}} [f_p \\ne f_q]
               + β \\sum_h δ_h(f),
 
-with ``D_p(θ_h)`` the symmetric transfer error (eq. 2 without Q, pixels, capped at
-``cap_factor * T``), ``D_p(φ) = T`` for the outlier label φ (no label cost), and N the
-Delaunay triangulation of the left points.
+with ``D_p(θ_h)`` the model class's cost in pixels (homography: symmetric transfer error, eq. 2
+without Q; fundamental matrix: Sampson distance), capped at ``cap_factor * T``, ``D_p(φ) = T``
+for the outlier label φ (no label cost), and N the Delaunay triangulation of the left points.
 
-1. *Propose*: ``n_proposals`` homographies from random minimal samples (4 matches, DLT),
-   spatially local by default (a match and 3 of its graph neighbours), degenerate
-   samples rejected; plus any ``initial_models``.
+1. *Propose*: ``n_proposals`` models from random minimal samples (the model's minimal solver:
+   4-point DLT, 7-point F), spatially local by default (a match and its graph neighbours),
+   degenerate samples rejected, each polished by inlier least squares; plus any
+   ``initial_models``.
 2. *Expand*: α-expansion with label costs (:func:`fitmatch.engines.graphcut.alpha_expansion`)
    starting from the current labelling (all outliers at first).
-3. *Re-estimate*: each used model by Levenberg–Marquardt on its matches (kept only when its
-   data term does not increase); unused labels dropped. ``refit="ste"`` (default) minimises the
-   summed symmetric transfer error ``Σ ||Hp − q|| + ||H⁻¹q − p||`` of the members — the data term
-   itself (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`); ``refit="squared"`` the
-   summed squared errors (:func:`~fitmatch.problems.multi_homography.refit_homography`, the
-   former behaviour). Measured in docs/efm.md ("PEARL's refit").
+3. *Re-estimate*: each used model by the model's refinement on its matches (Levenberg–Marquardt
+   on the summed data term; kept only when its data term does not increase); unused labels
+   dropped.
 4. Repeat 2–3 on the used models until the energy decrease falls below ``tol``.
 
 The energy is recorded after every step and never increases.
@@ -36,18 +34,17 @@ import numpy as np
 
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
-from fitmatch.geometry.ste_refine import refine_homography_ste
-from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refine, refit_homography,
-                                                sample_homographies, transfer_cost_matrix)
+from fitmatch.models import get_model
+from fitmatch.models.base import sample_models
+from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
 
-# Defaults (pixels), chosen on the AdelaideRMF homography scenes (see docs/pearl.md).
-DEFAULT_THRESHOLD = 20.0
-DEFAULT_LABEL_COST = 200.0
-DEFAULT_SMOOTHNESS = 1.0
-DEFAULT_N_PROPOSALS = 500
+# the homography defaults (pixels of symmetric transfer error), see HomographyModel
+DEFAULT_THRESHOLD = HomographyModel.threshold
+DEFAULT_LABEL_COST = HomographyModel.label_cost
+DEFAULT_SMOOTHNESS = HomographyModel.smoothness
+DEFAULT_N_PROPOSALS = HomographyModel.n_proposals
 DEFAULT_REFIT = "ste"
-_REFITS = ("ste", "squared")
 
 
 @dataclass(frozen=True)
@@ -57,7 +54,8 @@ class PearlResult:
     Attributes
     ----------
     models : list of ndarray (3, 3)
-        Homographies src -> dst, ``H[2, 2] == 1``.
+        Homographies src -> dst (``H[2, 2] == 1``), or fundamental matrices with
+        ``dst^T F src = 0`` (rank 2, unit Frobenius norm).
     labels : ndarray of int64, shape (N,)
         Index into ``models`` for each match, -1 for the outlier label.
     energy : float
@@ -74,6 +72,8 @@ class PearlResult:
         Proposals actually generated (degenerate samples excluded).
     edges : ndarray (E, 2)
         The neighbour graph used.
+    model : str
+        Name of the model class fitted.
     """
 
     models: list
@@ -85,6 +85,7 @@ class PearlResult:
     n_iterations: int = 0
     n_proposals: int = 0
     edges: np.ndarray = field(default=None, repr=False)
+    model: str = "homography"
 
     @property
     def data(self) -> float:
@@ -99,18 +100,10 @@ class PearlResult:
         return float(self.energy_trace[-1, 2])
 
 
-def _check_models(initial_models) -> list[np.ndarray]:
+def _check_models(model, initial_models) -> list[np.ndarray]:
     if initial_models is None:
         return []
-    out = []
-    for k, H in enumerate(initial_models):
-        M = np.array(H, dtype=np.float64, copy=True)
-        if M.shape != (3, 3) or not np.all(np.isfinite(M)):
-            raise InputError(f"initial_models[{k}] must be a finite 3x3 array, got shape {M.shape}")
-        if abs(np.linalg.det(M)) <= 1e-12 * np.abs(M).max() ** 3:
-            raise InputError(f"initial_models[{k}] is singular")
-        out.append(M / M[2, 2] if abs(M[2, 2]) > 1e-12 else M / np.linalg.norm(M))
-    return out
+    return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
 
 
 def _check_neighbors(neighbors, n: int) -> np.ndarray:
@@ -126,66 +119,68 @@ def _check_neighbors(neighbors, n: int) -> np.ndarray:
     return e[e[:, 0] != e[:, 1]]
 
 
-def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DEFAULT_LABEL_COST,
-          smoothness: float = DEFAULT_SMOOTHNESS, n_proposals: int = DEFAULT_N_PROPOSALS, seed=0,
-          initial_models=None, max_iterations: int = 10, neighbors=None, *, local_sampling: bool = True,
-          hops: int = 3, refine_proposals: int = 2, n_refresh: int = 0, cap_factor: float = 10.0, max_sweeps: int = 10,
-          tol: float = 1e-6, refit: str = DEFAULT_REFIT, refit_nfev: int = 50,
-          backend: str = "numba") -> PearlResult:
-    """Fit several homographies to matches by PEARL on energy (9) (energy (6) if λ = 0).
+def pearl(src, dst, threshold: float | None = None, label_cost: float | None = None,
+          smoothness: float | None = None, n_proposals: int | None = None, seed=0,
+          initial_models=None, max_iterations: int = 10, neighbors=None, *, model="homography",
+          local_sampling: bool = True, hops: int = 3, refine_proposals: int = 2, n_refresh: int = 0,
+          cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
+          refit_nfev: int = 50, backend: str = "numba") -> PearlResult:
+    """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
+    (energy (6) if λ = 0).
 
     Parameters
     ----------
     src, dst : array_like, shape (N, 2)
-        Matched points in image 1 and image 2 (pixels), N >= 4, finite.
-    threshold : float
-        T > 0: data cost of the outlier label, in symmetric-transfer-error pixels
-        (``||Hp - q|| + ||H^-1 q - p||``; about twice a one-way error). Default 20 (the
-        AdelaideRMF ground-truth planes have inlier symmetric errors up to 10-20 px; its
-        outliers are gross mismatches).
-    label_cost : float
-        β >= 0 paid per model used. Default 200 (a model must save at least β = 10 T
-        of outlier cost, i.e. explain 10+ matches well).
-    smoothness : float
-        λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1.
-    n_proposals : int
+        Matched points in image 1 and image 2 (pixels), finite; N >= 4 for homographies,
+        N >= 8 for fundamental matrices.
+    threshold : float, optional
+        T > 0: the data cost of the outlier label, in the model's cost unit (pixels). Default
+        per model class: homography 20 px of symmetric transfer error
+        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 3 px of
+        Sampson distance.
+    label_cost : float, optional
+        β >= 0 paid per model used. Default: homography 200, fundamental 40.
+    smoothness : float, optional
+        λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
+    n_proposals : int, optional
         Random minimal-sample proposals drawn initially. Default 500.
     seed : int, Generator or None
         Randomness (proposals and expansion order); identical seeds give identical results.
     initial_models : list of (3, 3) arrays, optional
-        Added to the first label set (before the proposals).
+        Added to the first label set (before the proposals); checked by the model class
+        (invertible homographies; rank >= 2 matrices, projected to rank 2, for F).
     max_iterations : int
         Maximum expand/re-estimate rounds. Default 10.
     neighbors : array_like of int, shape (E, 2), optional
         Neighbour graph overriding the Delaunay triangulation of ``src``.
+    model : {"homography", "fundamental"} or fitmatch.models.base.Model
+        The model class (:mod:`fitmatch.models`). Default ``"homography"``.
     local_sampling : bool
         Sample each proposal from a match and its graph neighbours within ``hops`` steps
         (default) rather than uniformly.
     hops : int
         Neighbourhood size for local sampling (graph steps). Default 3.
     refine_proposals : int
-        Polish each random proposal by this many rounds of DLT on its matches with
-        symmetric transfer error below T (:func:`~fitmatch.problems.multi_homography.inlier_dlt_refine`)
-        before the first expansion; 0 keeps the raw minimal-sample models. Default 2.
+        Polish each random proposal by this many rounds of linear least squares on its matches
+        with cost below T (the model's ``polish``: inlier DLT for H, inlier 8-point for F) before
+        the first expansion; 0 keeps the raw minimal-sample models. Default 2.
     n_refresh : int
         Fresh proposals (sampled and polished like the initial ones) added to the label set
-        at every iteration after the first. Default 0 (plain PEARL: later iterations only
-        re-assign matches among the surviving models).
+        at every iteration after the first. Default 0.
     cap_factor : float
         Model data costs are capped at ``cap_factor * T`` (keeps max-flow capacities bounded).
     max_sweeps : int
         Maximum α-expansion sweeps per expand step.
     tol : float
         Stop when an iteration lowers the energy by less than ``tol * max(1, |E|)``.
-    refit : {"ste", "squared"}
-        What the re-estimation step minimises over each model's members: ``"ste"`` (default) the
-        summed symmetric transfer error, PEARL's data term (Levenberg–Marquardt with the analytic
-        Jacobian, :func:`~fitmatch.geometry.ste_refine.refine_homography_ste`); ``"squared"`` the
-        summed squared transfer errors of both images
-        (:func:`~fitmatch.problems.multi_homography.refit_homography`). Either way a refit is kept
+    refit : {"ste", "squared"}, optional
+        Homographies only: what the re-estimation minimises over each model's members,
+        ``"ste"`` (default) the summed symmetric transfer error (the data term), ``"squared"``
+        the summed squared transfer errors (:class:`~fitmatch.models.homography.HomographyModel`).
+        Fundamental matrices are re-estimated on the summed Sampson distance. A refit is kept
         only when the members' data term does not increase.
     refit_nfev : int
-        Iteration budget of each refit (``max_nfev`` of the LM solver). Default 50.
+        Iteration budget of each refit. Default 50.
     backend : {"numba", "ortools", "scipy"}
         Max-flow used by the engine.
 
@@ -196,7 +191,8 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     Raises
     ------
     InputError
-        Fewer than 4 matches, non-finite values, mismatched shapes, T <= 0, negative costs.
+        Too few matches for the model class, non-finite values, mismatched shapes, T <= 0,
+        negative costs, an unknown model name.
 
     Examples
     --------
@@ -216,22 +212,28 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     src = as_points(src, "src")
     dst = as_points(dst, "dst")
     same_length(src, dst, "src", "dst")
+    M = get_model(model)
+    if refit is not None:
+        if refit not in REFITS:
+            raise InputError(f"refit must be one of {REFITS}, got {refit!r}")
+        if not isinstance(M, HomographyModel):
+            raise InputError(f"refit applies to model='homography' only, got model {M.name!r}")
+        if refit != M.refit:
+            M = HomographyModel(refit=refit, min_area=M.min_area)
     N = len(src)
-    if N < 4:
-        raise InputError(f"src/dst need at least 4 matches, got {N}")
-    T = positive_float(threshold, "threshold")
-    beta = positive_float(label_cost, "label_cost", allow_zero=True)
-    lam = positive_float(smoothness, "smoothness", allow_zero=True)
-    n_prop = positive_int(n_proposals, "n_proposals", minimum=0)
+    if N < M.min_matches:
+        raise InputError(f"src/dst need at least {M.min_matches} matches for model {M.name!r}, got {N}")
+    T = positive_float(M.threshold if threshold is None else threshold, "threshold")
+    beta = positive_float(M.label_cost if label_cost is None else label_cost, "label_cost", allow_zero=True)
+    lam = positive_float(M.smoothness if smoothness is None else smoothness, "smoothness", allow_zero=True)
+    n_prop = positive_int(M.n_proposals if n_proposals is None else n_proposals, "n_proposals", minimum=0)
     max_it = positive_int(max_iterations, "max_iterations")
     hops = positive_int(hops, "hops")
-    if refit not in _REFITS:
-        raise InputError(f"refit must be one of {_REFITS}, got {refit!r}")
     nfev = positive_int(refit_nfev, "refit_nfev")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
-    models0 = _check_models(initial_models)
+    models0 = _check_models(M, initial_models)
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
     if isinstance(seed, np.random.Generator):
@@ -241,14 +243,17 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
             rng = np.random.default_rng(seed)
         except (TypeError, ValueError) as exc:
             raise InputError(f"seed must be None, a non-negative integer or a numpy Generator, got {seed!r}") from exc
-    edges = delaunay_edges(src) if neighbors is None else _check_neighbors(neighbors, N)
+    edges = M.neighbourhood(src, dst) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
 
     t0 = time.perf_counter()
-    proposals = sample_homographies(src, dst, n_prop, rng, edges=edges, local=local_sampling, hops=hops)
     rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
-    if rounds:
-        proposals = inlier_dlt_refine(proposals, src, dst, T, iterations=rounds)
+
+    def propose(n):
+        props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops)
+        return M.polish(props, src, dst, T, iterations=rounds) if (rounds and props) else props
+
+    proposals = propose(n_prop)
     models = models0 + proposals
     n_generated = len(models) - len(models0)
     if not models:
@@ -256,7 +261,7 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
 
     def costs(ms):
         D = np.empty((N, len(ms) + 1))
-        D[:, :-1] = transfer_cost_matrix(ms, src, dst, cap=cap)
+        D[:, :-1] = M.costs(ms, src, dst, cap=cap)
         D[:, -1] = T
         h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
@@ -271,9 +276,7 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     for it in range(1, max_it + 1):
         E_start = E
         if it > 1 and n_ref:
-            fresh = sample_homographies(src, dst, n_ref, rng, edges=edges, local=local_sampling, hops=hops)
-            if rounds:
-                fresh = inlier_dlt_refine(fresh, src, dst, T, iterations=rounds)
+            fresh = propose(n_ref)
             if fresh:
                 n_generated += len(fresh)
                 outlier_before = labels == len(models)
@@ -295,12 +298,9 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         for k in used:
             members = labels == k
             H = models[k]
-            if refit == "ste":
-                H2 = refine_homography_ste(H, src[members], dst[members], max_nfev=nfev)
-            else:
-                H2 = refit_homography(H, src[members], dst[members], max_nfev=nfev)
+            H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            new = transfer_cost_matrix([H2], src[members], dst[members], cap=cap).sum()
+            new = M.costs([H2], src[members], dst[members], cap=cap).sum()
             new_models.append(H2 if new <= old else H)
         remap = np.full(len(models) + 1, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
@@ -323,4 +323,4 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
         raise AssertionError("PEARL energy trace is not monotone")
     return PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
                        energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
-                       n_proposals=n_generated, edges=edges)
+                       n_proposals=n_generated, edges=edges, model=M.name)

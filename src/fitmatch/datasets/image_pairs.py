@@ -1,4 +1,5 @@
-"""Two-view homography data: Oxford Graffiti, CMP homogr (Lebeda/Matas), AdelaideRMF, Keble.
+"""Two-view data: Oxford Graffiti, CMP homogr (Lebeda/Matas), AdelaideRMF (homography and
+fundamental-matrix sets), Keble.
 
 All coordinates are pixels of the stored images; every homography returned maps image A
 (the first image) to image B, OpenCV's convention, whatever the source file stores.
@@ -17,6 +18,8 @@ from fitmatch.errors import DataNotFoundError
 CMP_PAIRS = ("Boston", "BostonLib", "BruggeSquare", "BruggeTower", "LePoint1", "LePoint3", "boat", "graf")
 ADELAIDE_SCENES = ("barrsmith", "bonython", "elderhalla", "johnssona", "johnssonb", "ladysymon",
                    "library", "napiera", "nese", "oldclassicswing", "unihouse")
+ADELAIDE_F_SCENES = ("biscuit", "biscuitbook", "boardgame", "book", "breadcartoychips", "breadcube",
+                     "breadcubechips", "breadtoycar", "carchipscube", "cubechips", "toycubecar")
 GRAF_TARGETS = (2, 3, 4, 5, 6)
 
 
@@ -88,6 +91,17 @@ def adelaide(scene: str) -> ImagePair:
     pts = np.loadtxt(d / f"{scene}_pts.txt")
     img_stem = "johnssonb" if scene == "johnssona" else scene
     return ImagePair(name=scene, image_a=_existing(d, f"{img_stem}A"), image_b=_existing(d, f"{img_stem}B"),
+                     matches=pts[:, [0, 1, 3, 4]], labels=pts[:, 6].astype(np.int64))
+
+
+def adelaide_fundamental(scene: str) -> ImagePair:
+    """An AdelaideRMF fundamental-matrix (two-view motion) scene with its labelled matches
+    (``labels``: 0 = gross outlier, k >= 1 = the k-th rigid motion; see PROVENANCE.md)."""
+    if scene not in ADELAIDE_F_SCENES:
+        raise ValueError(f"scene must be one of {ADELAIDE_F_SCENES}, got {scene!r}")
+    d = require("adelaidermf_fundamental")
+    pts = np.loadtxt(d / f"{scene}_pts.txt")
+    return ImagePair(name=scene, image_a=_existing(d, f"{scene}A"), image_b=_existing(d, f"{scene}B"),
                      matches=pts[:, [0, 1, 3, 4]], labels=pts[:, 6].astype(np.int64))
 
 

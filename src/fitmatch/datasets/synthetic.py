@@ -212,3 +212,60 @@ def synthetic_pair(n: int = 200, seed: int = 0, n_outliers_left: int = 20, n_out
     f1 = Features(xy1[perm1], de1[perm1].astype(np.float32), (int(size), int(size)))
     f2 = Features(xy2[perm2], de2[perm2].astype(np.float32), (int(size), int(size)))
     return f1, f2, H, gt
+
+
+def planted_motions(seed: int = 0, n_motions: int = 3, per_motion: int = 60, n_outliers: int = 60,
+                    noise: float = 0.5, size: tuple[float, float] = (640.0, 480.0), focal: float = 600.0):
+    """Matches of a two-view scene with ``n_motions`` rigid objects, each moved by its own rotation and
+    translation between the views (one fundamental matrix each), plus gross outliers.
+
+    Camera 1 is ``K [I | 0]``; object k's 3-D points (a box 4-8 units in front of the camera, in its
+    own part of the image) are seen in view 2 by ``K [R_k | t_k]``, so that ``F_k = K^-T [t_k]_x R_k K^-1``.
+    Gaussian noise ``noise`` px is added to both images.
+
+    Returns
+    -------
+    src, dst : ndarray (N, 2)
+    labels : ndarray (N,) int
+        0 for the outliers, k >= 1 for motion k (AdelaideRMF's convention).
+    fundamentals : list of ndarray (3, 3)
+        ``dst^T F src = 0`` for the noise-free matches, unit Frobenius norm.
+
+    Examples
+    --------
+    >>> src, dst, labels, Fs = planted_motions(n_motions=2, per_motion=10, n_outliers=5, noise=0.0)
+    >>> p, q = np.c_[src, np.ones(len(src))], np.c_[dst, np.ones(len(dst))]
+    >>> r = np.einsum("ni,ij,nj->n", q[labels == 1], Fs[0], p[labels == 1])
+    >>> src.shape, bool(np.abs(r).max() < 1e-9)
+    ((25, 2), True)
+    """
+    rng = np.random.default_rng(seed)
+    w, h = size
+    K = np.array([[focal, 0.0, w / 2], [0.0, focal, h / 2], [0.0, 0.0, 1.0]])
+    Ki = np.linalg.inv(K)
+    src, dst, lab, Fs = [], [], [], []
+    for k in range(n_motions):
+        x0 = w * k / n_motions
+        uv = np.c_[rng.uniform(x0 + 20, x0 + w / n_motions - 20, per_motion), rng.uniform(20, h - 20, per_motion)]
+        depth = rng.uniform(4.0, 8.0, per_motion)
+        X = (np.c_[uv, np.ones(per_motion)] @ Ki.T) * depth[:, None]
+        ang = rng.normal(0, 0.08, 3)
+        th = np.linalg.norm(ang)
+        ax = ang / th
+        Ax = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
+        R = np.eye(3) + np.sin(th) * Ax + (1 - np.cos(th)) * Ax @ Ax
+        t = rng.normal(0, 1.0, 3) * np.array([1.0, 1.0, 0.3])
+        t = 0.6 * t / np.linalg.norm(t)
+        Y = X @ R.T + t
+        q = Y[:, :2] / Y[:, 2:] * focal + [w / 2, h / 2]
+        tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+        F = Ki.T @ tx @ R @ Ki
+        Fs.append(F / np.linalg.norm(F))
+        src.append(uv + rng.normal(0, noise, uv.shape))
+        dst.append(q + rng.normal(0, noise, q.shape))
+        lab.append(np.full(per_motion, k + 1))
+    src.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
+    dst.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
+    lab.append(np.zeros(n_outliers, dtype=np.int64))
+    perm = rng.permutation(n_motions * per_motion + n_outliers)
+    return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab).astype(np.int64)[perm], Fs

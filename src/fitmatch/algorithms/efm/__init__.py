@@ -58,11 +58,12 @@ from __future__ import annotations
 
 from fitmatch.algorithms.efm.driver import DEFAULT_RESTARTS, MIN_FEATURES, VARIANTS, efm
 from fitmatch.algorithms.efm.polish import polish_model, polish_schedule, polished_proposals
-from fitmatch.algorithms.efm.problem import Problem, State, delaunay_edges
+from fitmatch.algorithms.efm.problem import Problem, State
 from fitmatch.algorithms.efm.proposals import random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.efm.steps import triplets
 from fitmatch.datasets.synthetic import synthetic_pair
+from fitmatch.geometry.graph import delaunay_edges
 
 # the names of the single-module EFM, kept importable
 _Problem, _State, _triplets = Problem, State, triplets

@@ -39,14 +39,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fitmatch.algorithms.efm.polish import polish_model
-from fitmatch.algorithms.efm.problem import Problem, delaunay_edges
+from fitmatch.algorithms.efm.problem import Problem
+from fitmatch.geometry.graph import delaunay_edges
 from fitmatch.algorithms.efm.proposals import random_match_proposals
 from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
 from fitmatch.assignment import SparseAssignment
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
 from fitmatch.geometry.homography import apply_homography
-from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
+from fitmatch.models.homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
 from fitmatch.validation import positive_float, positive_int
 
 RULES = ("n/50", "support")  # and "support<F>", see parse_rule
@@ -162,7 +163,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
         return np.zeros(0)
     src, dst = xy1[init[:, 0]], xy2[init[:, 1]]
     rng = np.random.default_rng(seed)
-    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src))
+    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src, duplicates="qhull"))
     if not props:
         return np.zeros(0)
     props = inlier_dlt_refine(props, src, dst, T, iterations=2)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from fitmatch.algorithms.efm.problem import Problem, delaunay_edges
+from fitmatch.algorithms.efm.problem import Problem
+from fitmatch.geometry.graph import delaunay_edges
 from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
 from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
-from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
+from fitmatch.models.homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
 
 
 def polish_schedule(T: float, radius: float, start_radius: float | None = None) -> list:
@@ -90,7 +91,7 @@ def polished_proposals(P: Problem, src: np.ndarray, dst: np.ndarray, n_samples: 
     """
     if n_keep <= 0 or len(src) < 4:
         return []
-    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src))
+    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src, duplicates="qhull"))
     if not props:
         return []
     props = inlier_dlt_refine(props, src, dst, P.T if sample_threshold is None else sample_threshold, iterations=2)

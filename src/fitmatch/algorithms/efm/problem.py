@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import cKDTree
 
 from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
 from fitmatch.features import Features
+from fitmatch.geometry.graph import delaunay_edges
 
 
 @dataclass
@@ -37,7 +38,7 @@ class Problem:
         if key not in self._edge_cache:
             if len(self._edge_cache) > 8:
                 self._edge_cache.clear()
-            self._edge_cache[key] = matched[delaunay_edges(self.xy1[matched])] if len(matched) else \
+            self._edge_cache[key] = matched[delaunay_edges(self.xy1[matched], duplicates="qhull")] if len(matched) else \
                 np.zeros((0, 2), np.int64)
         return self._edge_cache[key]
 
@@ -62,31 +63,6 @@ class Problem:
     def candidates(self, models):
         return all_model_candidates(models, self.xy1, self.xy2, self.d1, self.d2, self.T,
                                     max_per_left=self.max_candidates, tree2=self.tree2)
-
-
-def delaunay_edges(xy: np.ndarray) -> np.ndarray:
-    """Unique undirected edges ``(a, b)``, ``a < b``, of the Delaunay triangulation of ``xy``.
-
-    Fewer than 3 points (or all collinear) give the path through the points in x order.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> delaunay_edges(np.array([[0., 0.], [1., 0.], [0., 1.]])).tolist()
-    [[0, 1], [0, 2], [1, 2]]
-    """
-    n = len(xy)
-    if n < 2:
-        return np.zeros((0, 2), np.int64)
-    try:
-        tri = Delaunay(xy)
-        s = tri.simplices
-        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [0, 2]]])
-    except Exception:  # collinear / too few points
-        o = np.argsort(xy[:, 0], kind="stable")
-        e = np.stack([o[:-1], o[1:]], axis=1)
-    e = np.sort(e, axis=1).astype(np.int64)
-    return np.unique(e, axis=0)
 
 
 def compact(s: State) -> State:

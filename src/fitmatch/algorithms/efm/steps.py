@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fitmatch.algorithms.efm.problem import Problem, State, compact, delaunay_edges
+from fitmatch.algorithms.efm.problem import Problem, State, compact
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.assignment import gap, h_gap, lc_gap, ls_gap
+from fitmatch.geometry.graph import delaunay_edges
 from fitmatch.geometry.ste_refine import refine_homography_ste
 
 
@@ -19,7 +20,7 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
     nb = None
     lam = P.lam if smooth else 0.0
     if lam > 0:  # the edges of N between two sites, renumbered to site order
-        nb = delaunay_edges(src)
+        nb = delaunay_edges(src, duplicates="qhull")
     kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
               initial_models=[np.asarray(H) for H in s.models] or None)
     if nb is not None:

@@ -1,0 +1,152 @@
+"""The model protocol that multi-model fitting (PEARL, EFM) sees a model class through.
+
+A model class is a subclass of :class:`Model`: the size of its minimal sample, a batched minimal
+solver, a batched cost matrix in pixels, a refinement from inliers, a batched inlier polish of
+proposals, a check of user-given models and the neighbour graph used for local sampling. The
+algorithms call nothing else, so a new model class is one module under ``fitmatch.models`` and
+one entry in :data:`fitmatch.models.MODELS`.
+
+Every model is a 3x3 array that maps (homography) or relates (fundamental matrix) points of
+image 1 (``src``) and image 2 (``dst``), in pixels, OpenCV's convention.
+
+EFM hooks. EFM (:func:`fitmatch.efm`) additionally needs, per model, the candidate pairs
+``(i, j)`` of left and right features whose cost is below a threshold, and the cost of given
+pairs (appearance penalty added by EFM). They belong here as two further methods,
+``candidates(models, xy1, xy2, threshold)`` and ``pair_costs(model, xy1, xy2, i, j)``; the
+homography versions are :func:`fitmatch.algorithms.efm_candidates.model_candidates` and
+:func:`~fitmatch.algorithms.efm_candidates.pair_costs` today.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from fitmatch.geometry.graph import delaunay_edges, neighbour_lists
+
+
+class Model(ABC):
+    """A geometric model class for multi-model fitting.
+
+    Attributes (class level)
+    ------------------------
+    name : str
+        The name :func:`fitmatch.pearl` accepts for it (``model="homography"``).
+    sample_size : int
+        Matches per minimal sample.
+    min_matches : int
+        Fewest matches a fit needs (the entry points raise ``InputError`` below it).
+    threshold, label_cost, smoothness : float
+        PEARL's defaults for this class: the outlier cost T (in the units of :meth:`costs`,
+        pixels), the cost β of each model used, the Potts weight λ per neighbour edge.
+    n_proposals : int
+        PEARL's default number of minimal-sample proposals.
+    """
+
+    name: str = ""
+    sample_size: int = 0
+    min_matches: int = 0
+    threshold: float = 1.0
+    label_cost: float = 0.0
+    smoothness: float = 0.0
+    n_proposals: int = 500
+
+    @abstractmethod
+    def solve_minimal(self, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Models of K minimal samples at once.
+
+        Parameters
+        ----------
+        src, dst : ndarray (K, sample_size, 2)
+
+        Returns
+        -------
+        models : ndarray (M, 3, 3)
+            Every valid model of every sample (none for a degenerate sample, several when the
+            solver has several solutions), grouped by sample in sample order.
+        sample : ndarray (M,) int
+            The sample each model comes from (non-decreasing).
+        """
+
+    @abstractmethod
+    def costs(self, models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
+        """Cost (pixels) of every match under every model, ``min(cost, cap)``, shape (N, L).
+        Non-finite costs become ``cap``."""
+
+    @abstractmethod
+    def refine(self, model: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 50) -> np.ndarray:
+        """The model re-estimated from its inliers ``src -> dst`` (a local optimiser started at
+        ``model``); ``model`` itself when there are too few matches or the optimiser fails. The
+        caller decides whether to keep it."""
+
+    @abstractmethod
+    def polish(self, models, src: np.ndarray, dst: np.ndarray, threshold: float, iterations: int = 2) -> list:
+        """Every model re-fitted (linear least squares) on the matches whose cost is below
+        ``threshold``, ``iterations`` times; a refit with fewer inliers is not taken (LO-RANSAC's
+        inner step for proposals)."""
+
+    @abstractmethod
+    def check(self, model, name: str) -> np.ndarray:
+        """A user-given model as a normalised 3x3 float array; ``InputError`` naming ``name`` if
+        it is not a valid model of this class."""
+
+    def neighbourhood(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """The neighbour graph (E, 2) of the matches (Potts term, local sampling): the Delaunay
+        triangulation of ``src``."""
+        return delaunay_edges(src)
+
+
+def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
+                  edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
+                  max_tries_factor: int = 20) -> list[np.ndarray]:
+    """Up to ``n`` proposals of ``model`` from random minimal samples of the matches.
+
+    Parameters
+    ----------
+    model : Model
+    src, dst : ndarray (N, 2)
+    n : int
+        Number of proposals wanted.
+    rng : numpy Generator
+    edges : ndarray (E, 2), optional
+        Neighbour graph for local sampling.
+    local : bool
+        True: a random match plus ``sample_size - 1`` distinct matches within ``hops`` graph
+        steps of it (a NAPSAC-like spatially local sample); sites with too few such neighbours
+        fall back to uniform sampling. False: distinct matches uniformly at random.
+    hops : int
+    max_tries_factor : int
+        At most ``n * max_tries_factor`` samples are drawn (degenerate ones give no model), so
+        fewer than ``n`` proposals may come back on degenerate data.
+
+    Returns
+    -------
+    list of (3, 3) ndarrays, in the order the samples were drawn
+    """
+    N = len(src)
+    s = model.sample_size
+    out: list[np.ndarray] = []
+    if N < s or n <= 0:
+        return out
+    nbrs = neighbour_lists(N, edges, hops) if (local and edges is not None and len(edges)) else None
+    tries = 0
+    while len(out) < n and tries < n * max_tries_factor:
+        K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
+        tries += K
+        idx = np.empty((K, s), dtype=np.int64)
+        for r in range(K):
+            if nbrs is not None:
+                i = int(rng.integers(N))
+                cand = nbrs[i]
+                if len(cand) >= s - 1:
+                    idx[r, 0] = i
+                    idx[r, 1:] = rng.choice(cand, s - 1, replace=False)
+                    continue
+            idx[r] = rng.choice(N, s, replace=False)
+        models, _ = model.solve_minimal(src[idx], dst[idx])
+        for M in models:
+            if len(out) == n:
+                break
+            out.append(M)
+    return out
