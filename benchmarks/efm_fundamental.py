@@ -71,14 +71,14 @@ def sequential_magsac(f1, f2, seed, threshold=1.0, max_models=6, min_inliers=15)
 
 def score(models, labels_of_matches, src, dst, gt):
     """Per motion: best model's median Sampson error, fraction within 2 px, and its match count."""
-    from fitmatch.algorithms.efm_candidates import sampson_pair_distance
+    from fitmatch.models.fundamental import sampson_distance
 
     out = []
     for k in sorted(set(gt[gt > 0].tolist())):
         sel = gt == k
         best = None
         for h, F in enumerate(models):
-            e = sampson_pair_distance(np.asarray(F, float), src[sel], dst[sel])
+            e = sampson_distance([np.asarray(F, float)], src[sel], dst[sel])[:, 0]
             med = float(np.median(e))
             if best is None or med < best[0]:
                 best = (med, float(np.mean(e <= 2.0)), h)
@@ -98,6 +98,9 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="*", default=["magsac", "pearl", "efm"])
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
+    ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
+    ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
+    ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
     args = ap.parse_args(argv)
@@ -128,9 +131,15 @@ def main(argv=None):
                     from fitmatch import efm
 
                     kw = {} if args.threshold is None else {"threshold": args.threshold}
+                    if args.label_cost is not None:
+                        kw["label_cost"] = args.label_cost
+                    if args.restarts is not None:
+                        kw["restarts"] = args.restarts
+                    if args.variant is not None:
+                        kw["variant"] = args.variant
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
-                    extra = {"timings": res.timings, "candidate_stats": getattr(res, "candidate_stats", None)}
+                    extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}
                 else:
                     raise SystemExit(f"unknown method {method}")
                 sec = time.perf_counter() - t

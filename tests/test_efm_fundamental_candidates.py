@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from fitmatch.algorithms.efm_candidates import fundamental_candidates, sampson_pair_distance
+from fitmatch.algorithms.efm_candidates import efm_model_candidates
+from fitmatch.models import get_model
+from fitmatch.models.fundamental import sampson_distance
+
+
+def sampson_pair_distance(F, a, b):
+    return sampson_distance([F], a, b)[:, 0]
 
 
 def _rank2(rng):
@@ -49,13 +55,13 @@ def test_epipolar_band_index_equals_brute_force(kind, seed):
     d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
     d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
     stats = {}
-    l, r, c = fundamental_candidates(F, xy1, xy2, d1, d2, 2.0, stats=stats)
+    (l, r, c), = efm_model_candidates(get_model("fundamental"), [F], xy1, xy2, d1, d2, 2.0, stats=stats)
     bl, br, bc = _brute(F, xy1, xy2, d1, d2, 2.0)
     assert len(bl) > 0
     np.testing.assert_array_equal(l, bl)
     np.testing.assert_array_equal(r, br)
     np.testing.assert_allclose(c, bc)
-    assert stats["band_pairs"] < 0.5 * len(xy1) * len(xy2)   # an index, not all pairs
+    assert stats["searched"] < 0.5 * len(xy1) * len(xy2)   # an index, not all pairs
 
 
 def test_sampson_is_harmonic_combination_of_line_distances():

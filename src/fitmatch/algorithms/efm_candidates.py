@@ -246,139 +246,79 @@ def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: i
 
 
 # --------------------------------------------------------------------------------------------
-# fundamental matrices: candidates in epipolar bands
+# other model classes (fitmatch.models): their candidate search, with the appearance gate
 # --------------------------------------------------------------------------------------------
-def sampson_pair_distance(F: np.ndarray, xy1: np.ndarray, xy2: np.ndarray) -> np.ndarray:
-    """Sampson distance (px) of the pairs ``(xy1[k], xy2[k])`` under ``F`` (``x2^T F x1 = 0``).
+def efm_pair_costs(model, theta: np.ndarray, xy1, xy2, desc1, desc2, left_idx, right_idx,
+                   max_angle: float = np.pi / 4) -> np.ndarray:
+    """``D_pq(θ)`` = the model class's cost of the pairs (px) + Q (``inf`` where Q is infinite).
 
-    ``r / sqrt((F x1)_1² + (F x1)_2² + (F^T x2)_1² + (F^T x2)_2²)`` with ``r = x2^T F x1``: the
-    first-order distance of the pair to the epipolar constraint in the 4-D space of both positions
-    (``inf`` where the denominator vanishes). Equivalently ``1/S² = 1/d1² + 1/d2²`` with ``d2`` the
-    distance of ``x2`` to the epipolar line ``F x1`` and ``d1`` that of ``x1`` to ``F^T x2``.
+    ``model`` is a :class:`fitmatch.models.base.Model`; homographies use :func:`pair_costs`
+    (eq. 2), other classes their ``costs`` (fundamental matrices: the Sampson distance).
 
     Examples
     --------
     >>> import numpy as np
-    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])      # pure x-translation: y1 = y2
-    >>> sampson_pair_distance(F, np.array([[3., 5.]]), np.array([[9., 7.]])).round(6).tolist()
-    [1.414214]
+    >>> from fitmatch.models import get_model
+    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])        # y1 = y2
+    >>> xy = np.array([[0., 0.], [9., 1.]]); d = np.array([[1., 0.], [0., 1.]])
+    >>> efm_pair_costs(get_model("fundamental"), F, xy, xy, d, d, [0, 0], [0, 1]).round(4).tolist()
+    [0.0, inf]
     """
-    x1 = np.c_[np.asarray(xy1, np.float64), np.ones(len(xy1))]
-    x2 = np.c_[np.asarray(xy2, np.float64), np.ones(len(xy2))]
-    l2 = x1 @ F.T            # epipolar lines in image 2, F x1
-    l1 = x2 @ F              # epipolar lines in image 1, F^T x2
-    r = np.einsum("ij,ij->i", x2, l2)
-    den = l2[:, 0] ** 2 + l2[:, 1] ** 2 + l1[:, 0] ** 2 + l1[:, 1] ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.abs(r) / np.sqrt(den)
+    left_idx = np.asarray(left_idx, np.int64)
+    right_idx = np.asarray(right_idx, np.int64)
+    if model.name == "homography":
+        return pair_costs(theta, xy1, xy2, desc1, desc2, left_idx, right_idx, max_angle)
+    if len(left_idx) == 0:
+        return _EMPTY_F.copy()
+    d = np.asarray(model.costs([theta], xy1[left_idx], xy2[right_idx]), np.float64)[:, 0].copy()
+    cos = np.einsum("ij,ij->i", np.asarray(desc1[left_idx], np.float64), np.asarray(desc2[right_idx], np.float64))
+    d[~(cos > np.cos(max_angle))] = np.inf
     d[~np.isfinite(d)] = np.inf
     return d
 
 
-def _band_pairs(lines: np.ndarray, pts: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
-    """All ``(i, j)`` with ``pts[j]`` within ``width`` (px) of ``lines[i]``, plus some farther ones.
+def efm_model_candidates(model, models, xy1, xy2, desc1, desc2, threshold, *, max_per_left: int = 0,
+                         tree2: cKDTree | None = None, stats: dict | None = None, max_angle: float = np.pi / 4):
+    """Per model of ``models``: all pairs with ``D_pq < threshold`` as ``(left_idx, right_idx, cost)``.
 
-    The lines ``a x + b y + c = 0`` of one fundamental matrix all pass through its epipole ``e``.
-    Points are indexed by their angle ``φ`` (mod π) around ``e`` in rings of radius ``[ρ_k, 2ρ_k)``;
-    a point of ring ``k`` within ``width`` of a line through ``e`` at angle ``θ`` has
-    ``|sin(φ − θ)| < width / ρ_k``, an angular window found by binary search in the ring's sorted
-    angles. An epipole at infinity (parallel lines) indexes the points by their offset along the
-    common normal. The result is a superset of the band; the caller filters it exactly.
-    """
-    m = len(pts)
-    if m == 0 or len(lines) == 0:
-        return _EMPTY_I.copy(), _EMPTY_I.copy()
-    # the common point of the lines: the right null vector of the stacked lines (their epipole)
-    _, _, vt = np.linalg.svd(lines / np.linalg.norm(lines, axis=1, keepdims=True), full_matrices=False)
-    e = vt[-1]
-    span = float(np.ptp(pts, axis=0).max()) + 1.0
-    centre = pts.mean(axis=0)
-    if abs(e[2]) < 1e-12 or np.linalg.norm(e[:2] / e[2] - centre) > 1e7 * span:
-        n = lines[:, :2] / np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
-        n = n * np.sign(n @ n[0])[:, None]   # one orientation for the common normal
-        nn = n.mean(axis=0)
-        nn /= np.linalg.norm(nn)
-        off = pts @ nn
-        order = np.argsort(off)
-        s = off[order]
-        c = lines[:, 2] / np.linalg.norm(lines[:, :2], axis=1) * np.sign(lines[:, :2] @ nn)
-        lo = np.searchsorted(s, -c - 2.0 * width, "left")
-        hi = np.searchsorted(s, -c + 2.0 * width, "right")
-        cnt = hi - lo
-        li = np.repeat(np.arange(len(lines)), cnt)
-        start = np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
-        return li, order[np.arange(len(li)) + start]
-    ep = e[:2] / e[2]
-    d = pts - ep
-    rad = np.hypot(d[:, 0], d[:, 1])
-    phi = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
-    # a line a x + b y + c = 0 through e has direction (-b, a)
-    theta = np.mod(np.arctan2(lines[:, 0], -lines[:, 1]), np.pi)
-    r0 = max(float(rad.min()), 1e-9)
-    ring = np.floor(np.log2(np.maximum(rad, r0) / r0)).astype(np.int64)
-    out_i, out_j = [], []
-    for k in np.unique(ring):
-        members = np.flatnonzero(ring == k)
-        rho = r0 * 2.0 ** k
-        w = np.pi / 2 if width >= rho else float(np.arcsin(width / rho))
-        order = members[np.argsort(phi[members])]
-        s = phi[order]
-        s2 = np.r_[s, s + np.pi]                 # angles mod π, unrolled once for windows that wrap
-        if w >= np.pi / 2:
-            lo = np.zeros(len(lines), np.int64)
-            cnt = np.full(len(lines), len(order), np.int64)
-        else:
-            a = np.mod(theta - w, np.pi)
-            lo = np.searchsorted(s2, a, "left")
-            hi = np.searchsorted(s2, a + 2.0 * w, "right")
-            cnt = np.minimum(hi - lo, len(order))
-        li = np.repeat(np.arange(len(lines)), cnt)
-        pos = np.arange(len(li)) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.repeat(lo, cnt)
-        out_i.append(li)
-        out_j.append(order[pos % len(order)])
-    return np.concatenate(out_i), np.concatenate(out_j)
-
-
-def fundamental_candidates(F: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.ndarray, desc2: np.ndarray,
-                           threshold: float, *, max_angle: float = np.pi / 4, stats: dict | None = None
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All pairs ``(p, q)`` with Sampson distance below ``threshold`` under ``F`` and ``Q(p, q) = 0``.
-
-    ``D_pq(F) = S_pq(F) + Q(p, q)``, the Sampson distance (:func:`sampson_pair_distance`, px) with
-    the appearance penalty. Since ``1/S² = 1/d1² + 1/d2²``, ``S < T`` needs ``d2 < √2·T`` (q near
-    the epipolar line of p) or ``d1 < √2·T`` (p near that of q): the pairs of both epipolar bands
-    are found by :func:`_band_pairs` (angular index around the epipole, no test of all pairs),
-    merged, and filtered exactly. ``stats`` (a dict, optional) receives ``band_pairs`` (pairs
-    tested) and ``kept`` (returned). Output sorted by ``(left, right)``, the layout of
-    :func:`model_candidates`.
+    Homographies: :func:`all_model_candidates` (k-d tree around ``H p``). Other classes: the model
+    class's ``candidates`` search (a superset of the pairs with cost below ``threshold``, e.g. the
+    epipolar bands of :meth:`fitmatch.models.fundamental.FundamentalModel.candidates`), then the
+    exact cost and the appearance gate. ``stats`` accumulates ``searched`` (pairs the search
+    returned) and ``kept`` (candidates returned).
 
     Examples
     --------
     >>> import numpy as np
-    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])      # y1 = y2
+    >>> from fitmatch.models import get_model
+    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])        # y1 = y2
     >>> xy1 = np.array([[0., 0.], [5., 10.]]); xy2 = np.array([[40., 0.5], [7., 30.]])
     >>> d = np.ones((2, 4)) / 2
-    >>> l, r, c = fundamental_candidates(F, xy1, xy2, d, d, 2.0)
-    >>> l.tolist(), r.tolist(), c.round(4).tolist()
-    ([0], [0], [0.3536])
+    >>> [(l.tolist(), r.tolist(), c.round(4).tolist()) for l, r, c in
+    ...  efm_model_candidates(get_model("fundamental"), [F], xy1, xy2, d, d, 2.0)]
+    [([0], [0], [0.3536])]
     """
-    n1, n2 = len(xy1), len(xy2)
-    if n1 == 0 or n2 == 0:
-        return _EMPTY_I.copy(), _EMPTY_I.copy(), _EMPTY_F.copy()
-    F = np.asarray(F, np.float64)
-    x1 = np.c_[np.asarray(xy1, np.float64), np.ones(n1)]
-    x2 = np.c_[np.asarray(xy2, np.float64), np.ones(n2)]
-    band = np.sqrt(2.0) * float(threshold)
-    ia, ja = _band_pairs(x1 @ F.T, np.asarray(xy2, np.float64), band)     # q near F p
-    jb, ib = _band_pairs(x2 @ F, np.asarray(xy1, np.float64), band)       # p near F^T q
-    key = np.unique(np.r_[ia * n2 + ja, ib * n2 + jb])
-    li, ri = key // n2, key % n2
-    c = sampson_pair_distance(F, xy1[li], xy2[ri])
-    keep = c < threshold
-    li, ri, c = li[keep], ri[keep], c[keep]
-    cos = np.einsum("ij,ij->i", np.asarray(desc1[li], np.float64), np.asarray(desc2[ri], np.float64))
-    ok = cos > np.cos(max_angle)
-    if stats is not None:
-        stats["band_pairs"] = stats.get("band_pairs", 0) + len(key)
-        stats["kept"] = stats.get("kept", 0) + int(ok.sum())
-    return li[ok], ri[ok], c[ok]
+    if model.name == "homography":
+        out = all_model_candidates(models, xy1, xy2, desc1, desc2, threshold, max_per_left=max_per_left, tree2=tree2)
+        if stats is not None:
+            stats["kept"] = stats.get("kept", 0) + sum(len(t[0]) for t in out)
+        return out
+    out = []
+    for theta in models:
+        li, ri = model.candidates(theta, xy1, xy2, threshold)
+        c = efm_pair_costs(model, theta, xy1, xy2, desc1, desc2, li, ri, max_angle)
+        keep = c < threshold
+        if stats is not None:
+            stats["searched"] = stats.get("searched", 0) + len(li)
+            stats["kept"] = stats.get("kept", 0) + int(keep.sum())
+        li, ri, c = li[keep], ri[keep], c[keep]
+        if max_per_left and len(li):
+            order = np.lexsort((c, li))
+            li, ri, c = li[order], ri[order], c[order]
+            start = np.r_[0, np.flatnonzero(np.diff(li)) + 1]
+            rank = np.arange(len(li)) - np.repeat(start, np.diff(np.r_[start, len(li)]))
+            sel = rank < max_per_left
+            li, ri, c = li[sel], ri[sel], c[sel]
+        order = np.lexsort((ri, li))
+        out.append((li[order], ri[order], c[order]))
+    return out

@@ -91,6 +91,13 @@ class Model(ABC):
         """A user-given model as a normalised 3x3 float array; ``InputError`` naming ``name`` if
         it is not a valid model of this class."""
 
+    def candidates(self, model: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, threshold: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """EFM hook: index pairs ``(i, j)`` of points ``xy1[i]``, ``xy2[j]`` that include every pair
+        whose cost under ``model`` is below ``threshold`` (a superset; the caller computes the
+        exact cost), found without testing all pairs."""
+        raise NotImplementedError(f"model class {self.name!r} has no candidate search for EFM")
+
     def neighbourhood(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """The neighbour graph (E, 2) of the matches (Potts term, local sampling): the Delaunay
         triangulation of ``src``."""

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from fitmatch.errors import InputError
+from fitmatch.geometry.epipolar import epipolar_band_pairs
 from fitmatch.geometry.homography import dlt_homography, normalizing_transform, symmetric_transfer_error
 from fitmatch.models.base import Model
 
@@ -427,6 +428,19 @@ class FundamentalModel(Model):
 
     def polish(self, models, src, dst, threshold, iterations=2):
         return inlier_eight_point_refine(models, src, dst, threshold, iterations=iterations)
+
+    def candidates(self, model, xy1, xy2, threshold):
+        """The pairs of the two epipolar bands of width ``√2·threshold``: ``1/S² = 1/d1² + 1/d2²``
+        (``S`` Sampson, ``d1``, ``d2`` the point-line distances in images 1, 2), so ``S < T``
+        needs ``d2 < √2·T`` or ``d1 < √2·T`` (:func:`fitmatch.geometry.epipolar.epipolar_band_pairs`)."""
+        F = np.asarray(model, np.float64)
+        xy1, xy2 = np.asarray(xy1, np.float64), np.asarray(xy2, np.float64)
+        n2 = len(xy2)
+        band = np.sqrt(2.0) * float(threshold)
+        ia, ja = epipolar_band_pairs(_homogeneous(xy1) @ F.T, xy2, band)     # q near F p
+        jb, ib = epipolar_band_pairs(_homogeneous(xy2) @ F, xy1, band)       # p near F^T q
+        key = np.unique(np.r_[ia * n2 + ja, ib * n2 + jb])
+        return key // max(n2, 1), key % max(n2, 1)
 
     def check(self, model, name):
         M = np.array(model, dtype=np.float64, copy=True)

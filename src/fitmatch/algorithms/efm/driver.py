@@ -17,9 +17,13 @@ from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_
                                           ste_refit_step)
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.models import get_model
 from fitmatch.validation import positive_float, positive_int
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
+# defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
+                "fundamental": {"threshold": 2.0, "label_cost": 100.0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -65,14 +69,14 @@ def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
     return arr[np.argsort(arr[:, 0], kind="stable")]
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
-        seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
+def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: float | str | None = None,
+        smoothness: float | None = None, seed: int = 0, variant: str = "efm2", *, model="homography", sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
         final_refit: float | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
-    """Joint fitting & matching of homographies between two sets of features.
+    """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
     ----------
@@ -80,9 +84,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         Features of image 1 (left) and image 2 (right), e.g. :func:`fitmatch.detect`. Bound the
         work on large images at detection: ``fitmatch.detect(img, max_features=8000)`` keeps the
         strongest 8000 (see docs/efm.md for the measured effect).
-    threshold : float, default 2.0
-        ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
-        error ``||Hp - q|| + ||H^-1 q - p||``.
+    threshold : float, optional
+        ``T`` in pixels: the outlier / dummy cost and so the largest accepted matching cost:
+        homographies the symmetric transfer error ``||Hp - q|| + ||H^-1 q - p||`` (default 2.0),
+        fundamental matrices the Sampson distance (default ``EFM_DEFAULTS["fundamental"]``).
     label_cost : float or str, optional
         ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if its
         data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
@@ -104,6 +109,17 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     seed : int, default 0
         Seeds every random choice; equal seeds give equal results.
     variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
+        (``noinit`` for homographies only.)
+    model : {"homography", "fundamental"} or fitmatch.models.base.Model, default "homography"
+        The model class fitted while matching. ``"fundamental"``: fundamental matrices
+        (``x2^T F x1 = 0``, rank 2) with the Sampson distance (px) in the matching term;
+        candidate pairs are those of the epipolar bands of each model
+        (:meth:`fitmatch.models.fundamental.FundamentalModel.candidates`, no test of all pairs)
+        with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
+        matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β, chosen by
+        leave-pairs-out on AdelaideRMF-F, docs/guide/joint-matching.md). The polish stage
+        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit``, label-cost rules (strings)
+        and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
     n_proposals : int, default 300
@@ -233,7 +249,23 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
-    T = positive_float(threshold, "threshold")
+    M = get_model(model, "model")
+    homography = M.name == "homography"
+    defaults = EFM_DEFAULTS.get(M.name, EFM_DEFAULTS["fundamental"])
+    T = positive_float(defaults["threshold"] if threshold is None else threshold, "threshold")
+    if not homography:
+        if isinstance(label_cost, str):
+            raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
+                             f"{M.name!r}")
+        for name, given_value in (("proposals", proposals), ("final_refit", final_refit)):
+            if given_value is not None:
+                raise InputError(f"{name} is for homographies only (model={M.name!r})")
+        if ste_refit:
+            raise InputError(f"ste_refit is for homographies only (model={M.name!r})")
+        if variant == "noinit":
+            raise InputError(f"variant 'noinit' is for homographies only (model={M.name!r})")
+        if label_cost is None:
+            label_cost = defaults["label_cost"]
     rule = label_cost if isinstance(label_cost, str) else ("support" if label_cost is None else None)
     if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
         parse_rule(rule)  # InputError for an unknown name, before any work
@@ -267,7 +299,9 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
                          "or noinit")
 
-    P = Problem(f1, f2, T, beta, lam, max_candidates)
+    if not homography:
+        polish_proposals = 0  # the polish stage samples and polishes homographies
+    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
                "refits": 0.0, "proposals": 0.0, "label_cost": 0.0, "final_refit": 0.0}
 
@@ -442,7 +476,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
             models = [wide_refit(P, H, final_refit * T) for H in energy_models]
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
-                     initial_matches=init, timings=timings, restart_energies=restart_energies)
+                     initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
+                     candidate_stats=dict(P.candidate_stats))
 
 
 def assert_monotone(trace):

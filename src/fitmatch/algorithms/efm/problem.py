@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fitmatch.algorithms.efm_candidates import all_model_candidates, pair_costs
+from fitmatch.algorithms.efm_candidates import efm_model_candidates, efm_pair_costs
 from fitmatch.features import Features
 from fitmatch.geometry.graph import delaunay_edges
+from fitmatch.models import get_model
 
 
 @dataclass
@@ -20,7 +21,9 @@ class State:
 
 
 class Problem:
-    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates):
+    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates, model="homography"):
+        self.model = get_model(model)
+        self.candidate_stats = {"calls": 0, "searched": 0, "kept": 0}
         self.xy1, self.xy2 = f1.xy, f2.xy
         # float64 once: the candidate costs take dot products of descriptor rows many times
         self.d1 = np.asarray(f1.descriptors, np.float64)
@@ -47,7 +50,7 @@ class Problem:
         sel = np.flatnonzero((s.label_left >= 0) & (s.match_left >= 0))
         for h in np.unique(s.label_left[sel]):
             idx = sel[s.label_left[sel] == h]
-            d = pair_costs(s.models[h], self.xy1, self.xy2, self.d1, self.d2, idx, s.match_left[idx])
+            d = efm_pair_costs(self.model, s.models[h], self.xy1, self.xy2, self.d1, self.d2, idx, s.match_left[idx])
             c[idx] = np.minimum(d, self.T)
         return c
 
@@ -61,8 +64,9 @@ class Problem:
         return {"energy": data + sm + lab, "data": data, "smooth": sm, "label": lab}
 
     def candidates(self, models):
-        return all_model_candidates(models, self.xy1, self.xy2, self.d1, self.d2, self.T,
-                                    max_per_left=self.max_candidates, tree2=self.tree2)
+        self.candidate_stats["calls"] += len(models)
+        return efm_model_candidates(self.model, models, self.xy1, self.xy2, self.d1, self.d2, self.T,
+                                    max_per_left=self.max_candidates, tree2=self.tree2, stats=self.candidate_stats)
 
 
 def compact(s: State) -> State:

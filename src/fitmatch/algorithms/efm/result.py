@@ -14,7 +14,8 @@ class EFMResult:
     Attributes
     ----------
     models : list of ndarray (3, 3)
-        Homographies image 1 -> image 2 (only models with at least one match); with
+        Homographies image 1 -> image 2, or fundamental matrices (``x2^T F x1 = 0``), only
+        models with at least one match; with
         ``final_refit`` their wide refits, else ``energy_models``.
     matches : ndarray (k, 2) int64
         ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
@@ -39,6 +40,12 @@ class EFMResult:
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
     energy_models : list of ndarray (3, 3)
         The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
+    model : str
+        The model class (``"homography"``, ``"fundamental"``).
+    candidate_stats : dict
+        Candidate searches over all restarts: ``calls`` (models searched), ``searched`` (pairs
+        the model class's index returned, fundamental matrices), ``kept`` (candidates with
+        ``D < T`` and Q = 0).
     """
 
     models: list
@@ -51,3 +58,5 @@ class EFMResult:
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
     energy_models: list = field(default_factory=list)
+    model: str = "homography"
+    candidate_stats: dict = field(default_factory=dict)

@@ -14,7 +14,7 @@ from fitmatch.geometry.ste_refine import refine_homography_ste
 
 def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, pearl_kwargs) -> State:
     sites = np.flatnonzero(s.match_left >= 0)
-    if len(sites) < 4:
+    if len(sites) < max(4, P.model.min_matches):
         return s
     src, dst = P.xy1[sites], P.xy2[s.match_left[sites]]
     nb = None
@@ -22,7 +22,7 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
     if lam > 0:  # the edges of N between two sites, renumbered to site order
         nb = delaunay_edges(src, duplicates="qhull")
     kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
-              initial_models=[np.asarray(H) for H in s.models] or None)
+              initial_models=[np.asarray(H) for H in s.models] or None, model=P.model)
     if nb is not None:
         kw["neighbors"] = nb
     kw.update(pearl_kwargs or {})
