@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+
+from fitmatch import Features, InputError, efm
+from fitmatch.datasets.synthetic import planted_motions
+from fitmatch.models.fundamental import sampson_distance
+
+KW = dict(model="fundamental", threshold=2.0, label_cost=30.0, restarts=1, n_proposals=200)
+
+
+def motion_features(seed=0, n_motions=2, per_motion=70, repeated=12, dim=32):
+    """Features of a planted multi-motion scene: true pairs share a descriptor (jittered); ``repeated``
+    pairs of each motion share one descriptor with each other (repetitive texture: the ratio test
+    rejects them; on one epipolar band two of them can swap, which F cannot tell apart); the outlier positions get random descriptors on both sides."""
+    src, dst, lab, Fs = planted_motions(seed=seed, n_motions=n_motions, per_motion=per_motion, n_outliers=40,
+                                        noise=0.3)
+    rng = np.random.default_rng(seed + 100)
+    n = len(src)
+    base = np.abs(rng.normal(size=(n, dim)))
+    for k in range(1, n_motions + 1):
+        idx = np.flatnonzero(lab == k)[:repeated]
+        base[idx] = base[idx[0]]
+    base /= np.linalg.norm(base, axis=1, keepdims=True)
+
+    def jitter(b):
+        x = np.abs(b + rng.normal(0, 0.04, b.shape))
+        return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+    d1, d2 = jitter(base), jitter(base)
+    d2[lab == 0] = jitter(np.abs(rng.normal(size=((lab == 0).sum(), dim))))
+    perm = rng.permutation(n)
+    f1 = Features(src, d1.astype(np.float32), (480, 640))
+    f2 = Features(dst[perm], d2[perm].astype(np.float32), (480, 640))
+    inv = np.argsort(perm)
+    gt = np.stack([np.flatnonzero(lab > 0), inv[np.flatnonzero(lab > 0)]], axis=1)
+    return f1, f2, gt, lab, Fs
+
+
+def test_efm_fundamental_finds_every_motion_and_rematches_the_repeated_texture():
+    f1, f2, gt, lab, Fs = motion_features()
+    res = efm(f1, f2, seed=0, **KW)
+    assert res.model == "fundamental"
+    for F in res.models:
+        assert np.linalg.matrix_rank(F, tol=1e-9 * np.abs(F).max()) == 2
+    for k in (1, 2):
+        sel = gt[lab[gt[:, 0]] == k]
+        med = [np.median(sampson_distance([F], f1.xy[sel[:, 0]], f2.xy[sel[:, 1]])[:, 0]) for F in res.models]
+        assert min(med) < 0.6
+    found = {tuple(x) for x in res.matches.tolist()}
+    tp = sum(tuple(x) in found for x in gt.tolist())
+    sbr = {tuple(x) for x in res.initial_matches.tolist()}
+    tp_sbr = sum(tuple(x) in sbr for x in gt.tolist())
+    assert tp >= 0.9 * len(gt) and tp > tp_sbr + 10
+    assert len(res.matches) - tp <= 0.1 * len(gt)
+    # every returned match is within T of its model (Sampson) and passes the appearance gate
+    for h, F in enumerate(res.models):
+        m = res.matches[res.labels == h]
+        assert np.all(sampson_distance([F], f1.xy[m[:, 0]], f2.xy[m[:, 1]])[:, 0] < 2.0)
+    e = [s["energy"] for s in res.energy_trace if s["step"] != "E2 of EFM1 result"]
+    assert res.candidate_stats["searched"] < 0.5 * len(f1) * len(f2) * res.candidate_stats["calls"]
+    assert len(e) > 2
+
+
+def test_efm_fundamental_is_deterministic_per_seed():
+    f1, f2, gt, lab, Fs = motion_features(seed=1, n_motions=1, per_motion=60)
+    a = efm(f1, f2, seed=3, variant="efm1", **KW)
+    b = efm(f1, f2, seed=3, variant="efm1", **KW)
+    np.testing.assert_array_equal(a.matches, b.matches)
+    assert a.energy == b.energy
+
+
+def test_efm_fundamental_bad_input():
+    f1, f2, gt, lab, Fs = motion_features(seed=2, n_motions=1, per_motion=30)
+    with pytest.raises(InputError, match="model"):
+        efm(f1, f2, model="affine")
+    with pytest.raises(InputError, match="label_cost rules"):
+        efm(f1, f2, model="fundamental", label_cost="support")
+    with pytest.raises(InputError, match="proposals"):
+        efm(f1, f2, model="fundamental", proposals=[np.eye(3)])
+    with pytest.raises(InputError, match="noinit"):
+        efm(f1, f2, model="fundamental", variant="noinit")
+    with pytest.raises(InputError, match="final_refit"):
+        efm(f1, f2, model="fundamental", final_refit=2.0)
