@@ -477,6 +477,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
+                     threshold=T, label_cost=float(P.beta), smoothness=float(lam),
                      candidate_stats=dict(P.candidate_stats))
 
 

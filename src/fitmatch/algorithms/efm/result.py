@@ -42,6 +42,8 @@ class EFMResult:
         The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
     model : str
         The model class (``"homography"``, ``"fundamental"``).
+    threshold, label_cost, smoothness : float
+        The T, β (the value a rule gave) and λ the energy was minimised with.
     candidate_stats : dict
         Candidate searches over all restarts: ``calls`` (models searched), ``searched`` (pairs
         the model class's index returned, fundamental matrices), ``kept`` (candidates with
@@ -60,3 +62,6 @@ class EFMResult:
     energy_models: list = field(default_factory=list)
     model: str = "homography"
     candidate_stats: dict = field(default_factory=dict)
+    threshold: float = float("nan")
+    label_cost: float = float("nan")
+    smoothness: float = float("nan")

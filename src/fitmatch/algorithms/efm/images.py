@@ -1,0 +1,181 @@
+"""EFM from two images with an automatic policy for the pairs where SIFT ratio matching fails.
+
+:func:`efm_images` detects SIFT and runs :func:`fitmatch.efm`; only when a stage returns no model
+does it try the next, more expensive one:
+
+1. ``"plain"``: EFM on the SIFT features (its default call);
+2. ``"views"``: homography proposals from affine view simulation
+   (:func:`fitmatch.view_proposals`, tilts up to ``max_tilt``) searched by EFM in one extra run
+   (``efm(..., proposals=...)``, the energy at the same T and β decides);
+3. ``"view model"``: the strongest homography of a wider view simulation (tilts up to
+   ``fallback_tilt``), polished on the plain SIFT features (EFM's polish schedule) with its optimal
+   one-model matching at T. This model is returned although its saving on the plain features
+   is below β (the energy alone would return nothing): the simulated views are independent
+   evidence (at least ``min_inliers`` ratio matches on the plane). ``res.policy`` says so.
+
+Each stage's seconds are in ``res.seconds``. Homographies only.
+
+Examples
+--------
+>>> from fitmatch.algorithms.efm.images import efm_images
+>>> from fitmatch.datasets.synthetic import textured_plane_pair
+>>> img1, img2, H = textured_plane_pair(seed=0)
+>>> r = efm_images(img1, img2, seed=0, restarts=1)
+>>> r.policy, len(r.result.models)
+('plain', 1)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from fitmatch.algorithms.efm.driver import efm
+from fitmatch.algorithms.efm.polish import polish_model, polish_schedule
+from fitmatch.algorithms.efm.problem import Problem, State
+from fitmatch.algorithms.efm.result import EFMResult
+from fitmatch.algorithms.efm_candidates import single_model_refine
+from fitmatch.algorithms.view_proposals import ViewProposals, detect_affine, fit_view_proposals
+from fitmatch.errors import InputError
+from fitmatch.features import Features, detect, load_gray
+from fitmatch.validation import positive_float, positive_int
+
+POLICIES = ("auto", "never", "always")
+
+
+@dataclass(frozen=True)
+class ImagePairResult:
+    """Result of :func:`efm_images`.
+
+    Attributes
+    ----------
+    result : EFMResult
+        The returned stage's result; its matches index ``f1`` / ``f2``.
+    f1, f2 : Features
+        The plain SIFT features of the two images.
+    policy : str
+        The stage that produced ``result``: ``"plain"``, ``"views"`` or ``"view model"``
+        (``"none"``: no stage found a model; ``result`` is then the last EFM run's).
+    view_proposals : ViewProposals or None
+        The view simulation of the last stage that ran one.
+    seconds : dict
+        Seconds per stage: ``detect``, ``plain``, ``views`` (view detection, fit and the EFM run
+        with proposals), ``view_model``; ``total``.
+    """
+
+    result: EFMResult
+    f1: Features
+    f2: Features
+    policy: str
+    view_proposals: ViewProposals | None = None
+    seconds: dict = field(default_factory=dict)
+
+
+def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray, polish_radius: float = 2.0,
+                      polish_start: float = 8.0) -> EFMResult:
+    """``res`` replaced by one homography ``H`` polished on ``f1``/``f2`` and its optimal one-model
+    matching at ``res.threshold`` (stage 3 of :func:`efm_images`); ``res`` itself when that matching
+    has fewer than 4 matches. The energy is E1 of that state at ``res``'s T and β."""
+    T = res.threshold
+    P = Problem(f1, f2, T, res.label_cost, res.smoothness, 0)
+    H = polish_model(P, np.asarray(H, float), polish_schedule(T, polish_radius * T, polish_start))
+    best = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, T, tree2=P.tree2)
+    if best is None or len(best[2]) < 4:
+        return res
+    _, H, left, right = best
+    H = np.asarray(H, float) / H[2, 2]
+    ml = np.full(P.n1, -1, np.int64)
+    ml[left] = right
+    lab = np.where(ml >= 0, 0, -1)
+    state = State(ml, lab, [H])
+    rho = P.rho(state)
+    good = np.flatnonzero((ml >= 0) & (rho < T))
+    lab[~np.isin(np.arange(P.n1), good)] = -1
+    e = P.energy(State(ml, lab, [H]), False)
+    matches = np.stack([good, ml[good]], axis=1).astype(np.int64)
+    return replace(res, models=[H], energy_models=[H], matches=matches, labels=np.zeros(len(good), np.int64),
+                   energy=e["energy"], energy_trace=list(res.energy_trace) + [{**e, "step": "view model",
+                                                                              "accepted": True}])
+
+
+def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_features: int = 8000,
+               views: str = "auto", max_tilt: float = 2.0, fallback_tilt: float = 4.0, view_features: int = 4000,
+               min_inliers: int = 25, **efm_kwargs) -> ImagePairResult:
+    """Detect SIFT in two images and run EFM, escalating to view simulation only when needed.
+
+    Parameters
+    ----------
+    image1, image2 : path or ndarray
+    threshold : float, default 2.0
+        EFM's T (px).
+    seed : int, default 0
+    max_features : int, default 8000
+        Strongest SIFT features kept per image (0: all), as the CLI.
+    views : {"auto", "never", "always"}, default "auto"
+        ``"auto"``: the stages of the module docstring, each only when the previous returned no
+        model; ``"never"``: stage 1 only; ``"always"``: stage 2 without stage 1.
+    max_tilt : float, default 2.0
+        Largest simulated tilt of stage 2 (:func:`fitmatch.detect_affine`).
+    fallback_tilt : float, default 4.0
+        Largest simulated tilt of stage 3 (ASIFT's range); 0 disables stage 3.
+    view_features : int, default 4000
+        SIFT ``nfeatures`` per simulated view.
+    min_inliers : int, default 25
+        Ratio matches a view model needs (:func:`fitmatch.algorithms.view_proposals.fit_view_proposals`).
+    **efm_kwargs
+        Passed to :func:`fitmatch.efm` (homographies; not ``proposals``).
+
+    Returns
+    -------
+    ImagePairResult
+    """
+    if views not in POLICIES:
+        raise InputError(f"views must be one of {POLICIES}, got {views!r}")
+    if "proposals" in efm_kwargs or efm_kwargs.get("model", "homography") != "homography":
+        raise InputError("efm_images fits homographies and makes its own proposals (no proposals=, model=)")
+    T = positive_float(threshold, "threshold")
+    max_tilt = positive_float(max_tilt, "max_tilt")
+    fallback_tilt = positive_float(fallback_tilt, "fallback_tilt", allow_zero=True)
+    view_features = positive_int(view_features, "view_features", minimum=0)
+    sec = {}
+    t0 = time.perf_counter()
+    g1, g2 = load_gray(image1), load_gray(image2)
+    f1, f2 = detect(g1, max_features), detect(g2, max_features)
+    sec["detect"] = time.perf_counter() - t0
+    res, vp, policy = None, None, "none"
+    if views != "always":
+        t = time.perf_counter()
+        res = efm(f1, f2, threshold=T, seed=seed, **efm_kwargs)
+        sec["plain"] = time.perf_counter() - t
+        if res.models or views == "never":
+            policy = "plain" if res.models else "none"
+    if policy == "none" and views != "never":
+        t = time.perf_counter()
+        a1, a2 = detect_affine(g1, max_tilt, max_features=view_features), detect_affine(g2, max_tilt,
+                                                                                     max_features=view_features)
+        vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
+        if vp.models:
+            res = efm(f1, f2, threshold=T, seed=seed, proposals=vp, **efm_kwargs)
+        sec["views"] = time.perf_counter() - t
+        if res is not None and res.models:
+            policy = "views"
+        elif fallback_tilt > 0 and views == "auto":
+            t = time.perf_counter()
+            if fallback_tilt > max_tilt:
+                a1 = detect_affine(g1, fallback_tilt, max_features=view_features)
+                a2 = detect_affine(g2, fallback_tilt, max_features=view_features)
+                vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
+            if vp.models:
+                res = view_model_result(res, f1, f2, vp.models[0])
+                if res.models:
+                    policy = "view model"
+            sec["view_model"] = time.perf_counter() - t
+    if res is None:  # views="always" with no view model: the plain run after all
+        t = time.perf_counter()
+        res = efm(f1, f2, threshold=T, seed=seed, **efm_kwargs)
+        sec["plain"] = time.perf_counter() - t
+        policy = "plain" if res.models else "none"
+    sec["total"] = time.perf_counter() - t0
+    return ImagePairResult(result=res, f1=f1, f2=f2, policy=policy, view_proposals=vp, seconds=sec)
