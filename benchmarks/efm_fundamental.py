@@ -100,6 +100,7 @@ def main(argv=None):
     ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
     ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
     ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
+    ap.add_argument("--smoothness", type=float, default=None, help="efm's λ; default: efm's default")
     ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
@@ -133,6 +134,8 @@ def main(argv=None):
                     kw = {} if args.threshold is None else {"threshold": args.threshold}
                     if args.label_cost is not None:
                         kw["label_cost"] = args.label_cost
+                    if args.smoothness is not None:
+                        kw["smoothness"] = args.smoothness
                     if args.restarts is not None:
                         kw["restarts"] = args.restarts
                     if args.variant is not None:

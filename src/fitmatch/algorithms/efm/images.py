@@ -88,11 +88,10 @@ def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray,
     H = np.asarray(H, float) / H[2, 2]
     ml = np.full(P.n1, -1, np.int64)
     ml[left] = right
-    lab = np.where(ml >= 0, 0, -1)
-    state = State(ml, lab, [H])
-    rho = P.rho(state)
+    rho = P.rho(State(ml, np.where(ml >= 0, 0, -1), [H]))
     good = np.flatnonzero((ml >= 0) & (rho < T))
-    lab[~np.isin(np.arange(P.n1), good)] = -1
+    lab = np.full(P.n1, -1, np.int64)
+    lab[good] = 0
     e = P.energy(State(ml, lab, [H]), False)
     matches = np.stack([good, ml[good]], axis=1).astype(np.int64)
     return replace(res, models=[H], energy_models=[H], matches=matches, labels=np.zeros(len(good), np.int64),

@@ -1,0 +1,66 @@
+"""Choose EFM-F's (T, β) on AdelaideRMF-F by leave-one-pair-out, from runs of
+benchmarks/efm_fundamental.py (one JSON per setting, ``--threshold T --label-cost B``).
+
+In-sample: the setting with most motions found over all pairs (ties: lower mean seconds). Leave-one-
+pair-out: for each pair, the setting with most motions found on the *other* pairs (same tie rule),
+scored on the held-out pair; the sum over pairs is the cross-validated count.
+
+    PYTHONPATH=src python benchmarks/efm_fundamental_select.py benchmarks/results/efm_fundamental_grid/*.json
+
+Writes benchmarks/results/efm_fundamental_select.json.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None):
+    paths = sys.argv[1:] if argv is None else argv
+    settings = {}
+    for p in paths:
+        d = json.loads(Path(p).read_text())
+        cmd = d["command"]
+        T = re.search(r"--threshold (\S+)", cmd)
+        B = re.search(r"--label-cost (\S+)", cmd)
+        L = re.search(r"--smoothness (\S+)", cmd)
+        key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "")
+        rows = [r for r in d["rows"] if r["method"] == "efm"]
+        settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"])
+                         for r in rows}
+    scenes = sorted(set.intersection(*(set(v) for v in settings.values())))
+    total_motions = sum(next(iter(settings.values()))[s][1] for s in scenes)
+
+    def rank(key, pool):
+        found = sum(settings[key][s][0] for s in pool)
+        sec = np.mean([settings[key][s][2] for s in pool])
+        return (-found, sec)
+
+    print(f"{'setting':22s} found / {total_motions}   s/pair mean")
+    for k in settings:
+        print(f"{k:22s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][2] for s in scenes]):.2f}")
+    best = min(settings, key=lambda k: rank(k, scenes))
+    lpo, lpo_found = [], 0
+    for s in scenes:
+        others = [o for o in scenes if o != s]
+        k = min(settings, key=lambda key: rank(key, others))
+        lpo.append({"held_out": s, "setting": k, "found": settings[k][s][0], "motions": settings[k][s][1]})
+        lpo_found += settings[k][s][0]
+    print(f"in-sample best: {best}: {sum(settings[best][s][0] for s in scenes)} / {total_motions}")
+    print(f"leave-one-pair-out: {lpo_found} / {total_motions} (settings chosen: "
+          f"{sorted(set(x['setting'] for x in lpo))})")
+    out = {"command": " ".join(["benchmarks/efm_fundamental_select.py"] + [str(p) for p in paths]),
+           "settings": {k: {s: list(v) for s, v in d.items()} for k, d in settings.items()},
+           "in_sample_best": best, "in_sample_found": sum(settings[best][s][0] for s in scenes),
+           "leave_one_pair_out": lpo, "lpo_found": lpo_found, "motions": total_motions}
+    Path("benchmarks/results/efm_fundamental_select.json").write_text(json.dumps(out, indent=1))
+    print("wrote benchmarks/results/efm_fundamental_select.json")
+
+
+if __name__ == "__main__":
+    main()
