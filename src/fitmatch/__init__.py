@@ -29,6 +29,7 @@ _EXPORTS = {
     "find_homography": "fitmatch.algorithms.robust_homography",
     "pearl": "fitmatch.algorithms.pearl",
     "efm": "fitmatch.algorithms.efm",
+    "efm_images": "fitmatch.algorithms.efm.images",
     "detect": "fitmatch.features",
     "view_proposals": "fitmatch.algorithms.view_proposals",
     "detect_affine": "fitmatch.algorithms.view_proposals",

@@ -23,7 +23,7 @@ from fitmatch.validation import positive_float, positive_int
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
-                "fundamental": {"threshold": 2.0, "label_cost": 100.0}}
+                "fundamental": {"threshold": 2.0, "label_cost": 20.0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -189,7 +189,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
-        its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
+        its own energy trace. All final energies are in ``restart_energies``. Default (fundamental matrices: 1): 3 for
         ``efm1`` / ``efm2`` (measured on Graffiti 1→2, 1→3, 1→4 over 50 seeds: lower final
         energy at every pair, no split-wall local minimum at 1→2, TPR at 1→4 0.947 → 0.959, for
         2.1–2.7× the time, 6–12 s per run; docs/efm.md), 1 for ``ef`` (the paper's EF baseline is
@@ -288,7 +288,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
     polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
-    restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
+    if restarts is None:  # fundamental matrices: one run (the time budget of 10 s per pair; measured in the guide)
+        restarts = DEFAULT_RESTARTS.get(variant, 1) if homography else 1
+    else:
+        restarts = positive_int(restarts, "restarts")
     seed = int(seed)
     user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
     if user_init is not None and variant == "noinit":
