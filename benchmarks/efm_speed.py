@@ -1,6 +1,5 @@
-"""Per-run time of EFM (default call) on Oxford Graffiti 1->2, with its time split, and the effect
-of the per-state ρ cache (``Problem.rho`` against the uncached ``Problem._rho``, same process,
-alternating, so machine load affects both alike).
+"""Per-run time of EFM (default call) on Oxford Graffiti 1->2, with its time split (``res.timings``)
+and the machine's load average beside each run.
 
     PYTHONPATH=src python benchmarks/efm_speed.py [--reps 2] [--pair 2]
 
@@ -17,7 +16,6 @@ import time
 from pathlib import Path
 
 from fitmatch import efm
-from fitmatch.algorithms.efm import problem as pm
 from fitmatch.datasets.image_pairs import oxford_graf
 from fitmatch.features import detect
 
@@ -31,22 +29,16 @@ def main(argv=None):
     p = oxford_graf(args.pair)
     f1, f2 = detect(p.image_a), detect(p.image_b)
     efm(f1, f2, seed=1)  # compilation and caches
-    cached = pm.Problem.rho
     rows = []
-    try:
-        for _ in range(args.reps):
-            for mode in ("cached", "uncached"):
-                pm.Problem.rho = cached if mode == "cached" else pm.Problem._rho
-                t = time.perf_counter()
-                r = efm(f1, f2, seed=0)
-                s = time.perf_counter() - t
-                rows.append({"mode": mode, "seconds": s, "loadavg": os.getloadavg()[0], "timings": r.timings,
-                             "energy": r.energy, "n_matches": len(r.matches)})
-                print(f"{mode:9s} {s:6.2f} s (load {os.getloadavg()[0]:.1f})  " +
-                      " ".join(f"{k} {v:.2f}" for k, v in r.timings.items() if v) + f"  E {r.energy:.3f} #m {len(r.matches)}",
-                      flush=True)
-    finally:
-        pm.Problem.rho = cached
+    for _ in range(args.reps):
+        t = time.perf_counter()
+        r = efm(f1, f2, seed=0)
+        s = time.perf_counter() - t
+        rows.append({"seconds": s, "loadavg": os.getloadavg()[0], "timings": r.timings, "energy": r.energy,
+                     "n_matches": len(r.matches)})
+        print(f"{s:6.2f} s (load {os.getloadavg()[0]:.1f})  " +
+              " ".join(f"{k} {v:.2f}" for k, v in r.timings.items() if v) + f"  E {r.energy:.3f} #m {len(r.matches)}",
+              flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"command": " ".join(sys.argv), "n_features": [len(f1), len(f2)],
                                           "rows": rows}, indent=1, default=float))

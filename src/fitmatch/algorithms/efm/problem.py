@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -18,9 +18,6 @@ class State:
     match_left: np.ndarray   # (n1,) right index or -1
     label_left: np.ndarray   # (n1,) model index or -1 (φ)
     models: list
-    # ρ of this state per problem (states are not modified after construction; the driver evaluates
-    # the energy of a state several times: its acceptance test, its trace record, n_matches)
-    cache: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 class Problem:
@@ -49,16 +46,6 @@ class Problem:
         return self._edge_cache[key]
 
     def rho(self, s: State) -> np.ndarray:
-        key = (id(self), self.T)
-        hit = s.cache.get("rho")
-        if hit is not None and hit[0] == key:
-            return hit[1]
-        c = self._rho(s)
-        c.setflags(write=False)
-        s.cache["rho"] = (key, c)
-        return c
-
-    def _rho(self, s: State) -> np.ndarray:
         c = np.full(self.n1, self.T)
         sel = np.flatnonzero((s.label_left >= 0) & (s.match_left >= 0))
         for h in np.unique(s.label_left[sel]):
