@@ -1,7 +1,8 @@
 """Choose EFM-F's (T, β) on AdelaideRMF-F by leave-one-pair-out, from runs of
 benchmarks/efm_fundamental.py (one JSON per setting, ``--threshold T --label-cost B``).
 
-In-sample: the setting with most motions found over all pairs (ties: lower mean seconds). Leave-one-
+In-sample: the setting with most motions found over all pairs (ties: fewer models returned per pair,
+then lower β; seconds are not used, they depend on the machine's load during each run). Leave-one-
 pair-out: for each pair, the setting with most motions found on the *other* pairs (same tie rule),
 scored on the held-out pair; the sum over pairs is the cross-validated count.
 
@@ -22,7 +23,7 @@ import numpy as np
 
 def main(argv=None):
     paths = sys.argv[1:] if argv is None else argv
-    settings = {}
+    settings, beta_of = {}, {}
     for p in paths:
         d = json.loads(Path(p).read_text())
         cmd = d["command"]
@@ -31,19 +32,21 @@ def main(argv=None):
         L = re.search(r"--smoothness (\S+)", cmd)
         key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "")
         rows = [r for r in d["rows"] if r["method"] == "efm"]
-        settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"])
-                         for r in rows}
+        settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
+                                      r["n_models"]) for r in rows}
+        beta_of[key] = float(B.group(1)) if B else float("inf")
     scenes = sorted(set.intersection(*(set(v) for v in settings.values())))
     total_motions = sum(next(iter(settings.values()))[s][1] for s in scenes)
 
     def rank(key, pool):
         found = sum(settings[key][s][0] for s in pool)
-        sec = np.mean([settings[key][s][2] for s in pool])
-        return (-found, sec)
+        models = np.mean([settings[key][s][3] for s in pool])
+        return (-found, models, beta_of[key])
 
-    print(f"{'setting':22s} found / {total_motions}   s/pair mean")
+    print(f"{'setting':22s} found / {total_motions}   models/pair   s/pair mean (load-dependent)")
     for k in settings:
-        print(f"{k:22s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][2] for s in scenes]):.2f}")
+        print(f"{k:22s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
+              f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}")
     best = min(settings, key=lambda k: rank(k, scenes))
     lpo, lpo_found = [], 0
     for s in scenes:

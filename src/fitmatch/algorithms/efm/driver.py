@@ -23,7 +23,7 @@ from fitmatch.validation import positive_float, positive_int
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
-                "fundamental": {"threshold": 2.0, "label_cost": 20.0}}
+                "fundamental": {"threshold": 2.0, "label_cost": 30.0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
