@@ -126,7 +126,11 @@ def model_candidates(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.
     ri = sdm["j"].astype(np.int64)
     c = pair_costs(H, xy1, xy2, desc1, desc2, li, ri, max_angle)
     keep = c < threshold
-    li, ri, c = li[keep], ri[keep], c[keep]
+    return _sorted_capped(li[keep], ri[keep], c[keep], max_per_left)
+
+
+def _sorted_capped(li, ri, c, max_per_left):
+    """Candidates sorted by (left, right), at most ``max_per_left`` cheapest per left feature (0: all)."""
     if max_per_left and len(li):
         order = np.lexsort((c, li))
         li, ri, c = li[order], ri[order], c[order]
@@ -311,14 +315,5 @@ def efm_model_candidates(model, models, xy1, xy2, desc1, desc2, threshold, *, ma
         if stats is not None:
             stats["searched"] = stats.get("searched", 0) + len(li)
             stats["kept"] = stats.get("kept", 0) + int(keep.sum())
-        li, ri, c = li[keep], ri[keep], c[keep]
-        if max_per_left and len(li):
-            order = np.lexsort((c, li))
-            li, ri, c = li[order], ri[order], c[order]
-            start = np.r_[0, np.flatnonzero(np.diff(li)) + 1]
-            rank = np.arange(len(li)) - np.repeat(start, np.diff(np.r_[start, len(li)]))
-            sel = rank < max_per_left
-            li, ri, c = li[sel], ri[sel], c[sel]
-        order = np.lexsort((ri, li))
-        out.append((li[order], ri[order], c[order]))
+        out.append(_sorted_capped(li[keep], ri[keep], c[keep], max_per_left))
     return out
