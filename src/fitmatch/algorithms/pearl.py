@@ -122,7 +122,8 @@ def _check_neighbors(neighbors, n: int) -> np.ndarray:
 def pearl(src, dst, threshold: float | None = None, label_cost: float | None = None,
           smoothness: float | None = None, n_proposals: int | None = None, seed=0,
           initial_models=None, max_iterations: int = 10, neighbors=None, *, model="homography",
-          local_sampling: bool = True, hops: int = 3, refine_proposals: int = 2, n_refresh: int = 0,
+          local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
+          n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int = 50, backend: str = "numba") -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
@@ -158,12 +159,14 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     local_sampling : bool
         Sample each proposal from a match and its graph neighbours within ``hops`` steps
         (default) rather than uniformly.
-    hops : int
-        Neighbourhood size for local sampling (graph steps). Default 3.
+    hops : int, optional
+        Neighbourhood size for local sampling (graph steps). Default per model class: 3.
     refine_proposals : int
         Polish each random proposal by this many rounds of linear least squares on its matches
-        with cost below T (the model's ``polish``: inlier DLT for H, inlier 8-point for F) before
-        the first expansion; 0 keeps the raw minimal-sample models. Default 2.
+        with cost below ``polish_radius * T`` (the model's ``polish``: inlier DLT for H, inlier
+        8-point for F) before the first expansion; 0 keeps the raw minimal-sample models. Default 2.
+    polish_radius : float, optional
+        The inlier threshold of that polish as a multiple of T. Default per model class: 1.
     n_refresh : int
         Fresh proposals (sampled and polished like the initial ones) added to the label set
         at every iteration after the first. Default 0.
@@ -228,7 +231,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     lam = positive_float(M.smoothness if smoothness is None else smoothness, "smoothness", allow_zero=True)
     n_prop = positive_int(M.n_proposals if n_proposals is None else n_proposals, "n_proposals", minimum=0)
     max_it = positive_int(max_iterations, "max_iterations")
-    hops = positive_int(hops, "hops")
+    hops = positive_int(M.hops if hops is None else hops, "hops")
+    polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(refit_nfev, "refit_nfev")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
@@ -251,7 +255,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
 
     def propose(n):
         props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops)
-        return M.polish(props, src, dst, T, iterations=rounds) if (rounds and props) else props
+        return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
 
     proposals = propose(n_prop)
     models = models0 + proposals

@@ -42,6 +42,10 @@ class Model(ABC):
         pixels), the cost β of each model used, the Potts weight λ per neighbour edge.
     n_proposals : int
         PEARL's default number of minimal-sample proposals.
+    hops : int
+        PEARL's default neighbourhood (graph steps) of local sampling.
+    polish_radius : float
+        PEARL's default inlier threshold of the proposal polish, as a multiple of T.
     """
 
     name: str = ""
@@ -51,6 +55,8 @@ class Model(ABC):
     label_cost: float = 0.0
     smoothness: float = 0.0
     n_proposals: int = 500
+    hops: int = 3
+    polish_radius: float = 1.0
 
     @abstractmethod
     def solve_minimal(self, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
