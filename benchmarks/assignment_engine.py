@@ -10,16 +10,21 @@ Instances (n features a side):
 * ``random``: 20 uniformly random candidates per left feature, D ~ U(0, 1), T = 0.3 (an
   expander-like graph, the hard case for recycling).
 * ``dense``: all n^2 pairs, D ~ U(0, 1), T = 0.5 (n = 500, 1000).
+* ``random10`` / ``random20`` / ``random50``: k = 10 / 20 / 50 uniformly random candidates per
+  left feature, D ~ U(0, 1), T = 1 (every candidate below T; n = 5000).
 
 scipy is given the *equivalent* problems: ``min_weight_full_bipartite_matching`` (LAPJVsp) on
 the sparse 2n x 2n mirror construction (rows L + R', columns R + L'; p-q at D, p-p' and
 q'-q at T/2, q'-p' mirror at 0, all shifted by +1 so that zero costs stay explicit) and
 ``linear_sum_assignment`` on the dense square matrix with dummies and T entries.
 Recycled: after replacing the candidate lists of m left features (geometric: the left point
-moves by N(0, 2 px), new distances to the same 20 gated points; random: 20 new random
+moves by N(0, 2 px), new distances to the same 20 gated points; random: K new random
 candidates), time of the ``update_left`` (m = 1) or ``update_left_many`` call + ``solve()``,
 median over repetitions; the ratio
-is cold time / recycled time in the same run.  All costs agree to 1e-6 (asserted).
+is cold time / recycled time in the same run.  ``prev ms``: the previous default cold start
+(two capped passes of augmenting row reduction, then the general heap Dijkstra), same instance,
+same run.  All costs agree to 1e-6 (asserted).  The load average is recorded beside the
+timings (the machine may be shared).
 """
 
 from __future__ import annotations
@@ -65,6 +70,21 @@ def dense(n, rng):
     return dict(li=li, ri=ri, c=rng.uniform(0, 1, n * n), T=0.5)
 
 
+def random_below(n, rng, k):
+    """k random candidates per left feature, all below T = 1."""
+    li = np.repeat(np.arange(n), k)
+    ri = rng.integers(0, n, n * k)
+    key = np.unique(li * n + ri)
+    li, ri = key // n, key % n
+    return dict(li=li, ri=ri, c=rng.uniform(0, 1, li.size), T=1.0, k=k)
+
+
+FAMILIES = {"geometric": geometric, "random": random_graph, "dense": dense,
+            "random10": lambda n, rng: random_below(n, rng, 10),
+            "random20": lambda n, rng: random_below(n, rng, 20),
+            "random50": lambda n, rng: random_below(n, rng, 50)}
+
+
 def timeit(fn, reps):
     best = []
     out = None
@@ -104,6 +124,7 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
     """Median time of update + solve for m features; ``side="right"``: m right features get
     K new random candidates each (``update_right`` / ``update_right_many``)."""
     n = a.n_left
+    k = inst.get("k", K)
     times = []
     for _ in range(reps):
         rows = rng.choice(n, m, replace=False)
@@ -116,7 +137,7 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
                 q = inst["gate"][p]
                 new.append((q, np.linalg.norm(inst["xr"][q] - xp, axis=1)))
         else:
-            new = [(rng.choice(n, K, replace=False), rng.uniform(0, 1, K)) for _ in rows]
+            new = [(rng.choice(n, k, replace=False), rng.uniform(0, 1, k)) for _ in rows]
         ptr = np.concatenate([[0], np.cumsum([len(q) for q, _ in new])])
         cols = np.concatenate([q for q, _ in new])
         costs = np.concatenate([cq for _, cq in new])
@@ -133,9 +154,11 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="n = 500, 1000 only; fewer repetitions")
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
-                                                  "assignment_engine.json"))
+    ap.add_argument("--out", default=None, help="JSON path (default results/assignment_engine[_quick].json)")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = os.path.join(os.path.dirname(__file__), "results",
+                                "assignment_engine_quick.json" if args.quick else "assignment_engine.json")
     rng = np.random.default_rng(0)
     sizes = [500, 1000] if args.quick else [500, 1000, 2000, 5000]
     dense_sizes = [500] if args.quick else [500, 1000]
@@ -144,28 +167,37 @@ def main(argv=None):
     SparseAssignment(2, 2, [0, 1], [1, 0], [0.1, 0.2], outlier_cost=1.0).solve()
     compile_s = time.perf_counter() - t0
     rows = []
+    big = 1000 if args.quick else 5000
     plan = [("geometric", n) for n in sizes] + [("random", n) for n in sizes] + \
-           [("dense", n) for n in dense_sizes]
+           [("dense", n) for n in dense_sizes] + [(f"random{k}", big) for k in (10, 20, 50)]
     for kind, n in plan:
-        inst = {"geometric": geometric, "random": random_graph, "dense": dense}[kind](n, rng)
+        inst = FAMILIES[kind](n, rng)
         li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]
         t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
         a.solve()
-        t_cold, cost = timeit(lambda: a.solve(cold=True), 1 if kind == "dense" and n > 500 else reps)
-        # the previous cold start (row-reduction greedy + heap Dijkstra), same instance, same run
-        a._cold_start = "greedy"
-        t_greedy, c_greedy = timeit(lambda: a.solve(cold=True), 1 if kind == "dense" else reps)
-        a._cold_start = "auto"
-        assert abs(c_greedy - cost) < 1e-9 * max(1, cost)
+        # ours, the previous default and scipy interleaved, best of reps each (load is shared)
+        run_sp = scipy_sparse(n, li, ri, c, T)
+        t_cold = t_prev = t_sp = np.inf
+        default_pops = a._arr_pops
+        for _ in range(1 if kind == "dense" and n > 500 else reps):
+            t, cost = timeit(lambda: a.solve(cold=True), 1)
+            t_cold = min(t_cold, t)
+            a._cold_start, a._arr_pops = ("dense" if a._use_dense() else "arr"), 4
+            t, c_prev = timeit(lambda: a.solve(cold=True), 1)
+            t_prev = min(t_prev, t)
+            a._cold_start, a._arr_pops = "auto", default_pops
+            assert abs(c_prev - cost) < 1e-9 * max(1, cost)
+            t, c_sp = timeit(run_sp, 1)
+            t_sp = min(t_sp, t)
+            assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
         a.solve(cold=True)
         row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build, cold_s=t_cold,
                    cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
                    edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)
-                   / max(a.n_edges, 1), cold_greedy_s=t_greedy,
-                   cold_path="dense" if a._use_dense() else "arr")
-        t_sp, c_sp = timeit(scipy_sparse(n, li, ri, c, T), 1 if n >= 2000 else reps)
-        assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
-        row.update(scipy_sparse_s=t_sp, ratio_vs_scipy_sparse=t_cold / t_sp)
+                   / max(a.n_edges, 1), cold_prev_s=t_prev,
+                   cold_path="dense" if a._use_dense() else "heap", load=os.getloadavg()[0])
+        row.update(scipy_sparse_s=t_sp, ratio_vs_scipy_sparse=t_cold / t_sp,
+                   ratio_prev_vs_scipy_sparse=t_prev / t_sp)
         if n <= 2000:
             t_lsa, c_lsa = timeit(scipy_dense(n, li, ri, c, T), 1)
             assert abs(c_lsa - cost) < 1e-6 * max(1, cost)
@@ -183,7 +215,7 @@ def main(argv=None):
         print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()}),
               file=sys.stderr)
 
-    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'old ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
+    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'prev ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
            f"{'LSA ms':>8} {'x LSA':>6} {'rec1 ms':>8} {'x1':>6} {'rec10':>7} {'x10':>6} "
            f"{'rec100':>7} {'x100':>6} {'B/edge':>6}")
     print(hdr)
@@ -191,17 +223,18 @@ def main(argv=None):
     for r in rows:
         def f(k, scale=1e3, w=8, d=2):
             return f"{r[k] * scale:{w}.{d}f}" if k in r else " " * (w - 1) + "-"
-        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_greedy_s')} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
+        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_prev_s')} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
               f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('scipy_lsa_s')} {f('ratio_vs_lsa', 1, 6)} "
               f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('recycled_10_s', 1e3, 7)} "
               f"{f('speedup_10', 1, 6, 0)} {f('recycled_100_s', 1e3, 7)} {f('speedup_100', 1, 6, 1)} "
               f"{r['bytes_per_edge']:6.1f}")
-    print(f"(old ms: previous cold start, greedy + heap Dijkstra; cold ms: current default; "
+    print(f"(prev ms: previous default cold start; cold ms: current default; "
           f"x sp / x LSA: our cold time / scipy's, lower is better; x1..x100: cold / recycled; "
           f"first call incl. numba compile/cache load {compile_s:.2f} s)")
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:
-        json.dump(dict(quick=args.quick, first_call_s=compile_s, rows=rows), fh, indent=1)
+        json.dump(dict(quick=args.quick, first_call_s=compile_s, load_after=os.getloadavg(), rows=rows), fh,
+                  indent=1)
 
 
 if __name__ == "__main__":

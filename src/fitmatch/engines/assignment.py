@@ -1589,10 +1589,12 @@ class SparseAssignment:
         was_cold = cold or not self._solved
         first = not self._solved
         budget = np.iinfo(np.int64).max
+        sources = None
         if not was_cold and fallback:
             if getattr(self, "_cold_scanned", None) is not None:
                 budget = self._repair_budget()
-            pending = int((self._row_to == -2).sum()) + max(int(self._t_bal[0]), 0)
+            sources = np.flatnonzero(self._row_to == -2)
+            pending = sources.shape[0] + max(int(self._t_bal[0]), 0)
             if self._force_cold or pending > max(32, nl // 4):
                 was_cold = True       # a quarter of the rows changed: starting over is cheaper
         total = 0
@@ -1634,7 +1636,12 @@ class SparseAssignment:
                                  self._r_cost, *self._state_args()[:10])
                 self._solved = True
                 budget = np.iinfo(np.int64).max
-            sources = np.flatnonzero(self._row_to == -2).astype(np.int64)
+            if was_cold or sources is None:
+                sources = np.flatnonzero(self._row_to == -2)
+            if sources.shape[0] == 0 and self._t_bal[0] <= 0:
+                n_aug = scanned = 0           # nothing to re-augment (e.g. eager updates did it)
+                did_fallback = did_fallback or (was_cold and not (cold or first))
+                break
             n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
                                       self._r_cost, *self._state_args(), self._dist, self._pred,
                                       self._pred_cost, self._state, self._heap, self._pos,
@@ -1653,8 +1660,8 @@ class SparseAssignment:
             self._cold_scanned = int(scanned) + int(pops) // 4
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
-        matched = self._row_to >= 0
-        m = int(matched.sum())
+        matched = np.flatnonzero(self._row_to >= 0)      # same terms, same order as a mask
+        m = matched.shape[0]
         self._cost = float(self._match_cost[matched].sum() + T * (max(nl, nr) - m))
         ea, es = self._eager_stats
         self._eager_stats = [0, 0]
