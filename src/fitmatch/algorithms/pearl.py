@@ -125,7 +125,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
-          refit_nfev: int = 50, backend: str = "numba") -> PearlResult:
+          refit_nfev: int = 50, backend: str = "bk") -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -184,8 +184,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         only when the members' data term does not increase.
     refit_nfev : int
         Iteration budget of each refit. Default 50.
-    backend : {"numba", "ortools", "scipy"}
-        Max-flow used by the engine.
+    backend : {"bk", "numba", "dinic", "ortools", "scipy"}
+        Max-flow used by the engine (:func:`fitmatch.engines.graphcut.alpha_expansion`). Default
+        ``"bk"`` (Boykov–Kolmogorov); every backend computes a minimum cut.
 
     Returns
     -------
