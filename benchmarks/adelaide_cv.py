@@ -1,0 +1,248 @@
+"""PEARL on AdelaideRMF-H (11 scenes) and AdelaideRMF-F (11 pairs): defaults by leave-one-scene-out
+cross-validation, in-sample and cross-validated misclassification, time per scene against
+sequential OpenCV USAC_MAGSAC on the same scene, figures per scene.
+
+Per model class, every configuration of a small grid (threshold T, label cost β, smoothness λ and,
+for F, the polish radius) is run on every scene with seeds 0..S-1. In-sample: the configuration
+with the lowest mean (over scenes) of the per-scene mean misclassification, scored on all scenes.
+Cross-validated: for each scene, the configuration chosen on the other scenes, scored on the held-out
+scene; mean and median over scenes. Misclassification: best one-to-one matching of predicted to
+ground-truth labels, outliers a class (fitmatch.evaluation.misclassification).
+
+Peer, same process and scenes: sequential OpenCV USAC_MAGSAC (threshold 1 px, at most 6 models, a
+model kept while it has at least ``min_inliers`` inliers), time per scene and misclassification.
+
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model homography --seeds 3
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --quick
+    # figures and the peer from the saved grid:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from fitmatch.algorithms.pearl import pearl
+from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
+from fitmatch.evaluation.misclassification import misclassification
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+GRIDS = {
+    "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
+    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0],
+                        polish_radius=[1.0, 3.0]),
+}
+ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
+    "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),
+                   ("CONSAC", 5.2), ("MultiLink", 5.5), ("Progressive-X", 6.5)],
+    "fundamental": [("consensus clustering, Barath et al. CVPR 2023", 5.0), ("LNR (learned)", 5.75),
+                    ("MultiLink", 8.6), ("PARSAC", 8.73), ("Progressive-X", 10.7), ("Multi-X", 17.1),
+                    ("PEARL as run by others", 29.5)],
+}
+
+
+def scenes(model, quick):
+    if model == "homography":
+        names = ("barrsmith", "nese", "johnssona") if quick else ADELAIDE_SCENES
+        return {n: adelaide(n) for n in names}
+    names = ("biscuit", "breadcube", "toycubecar") if quick else ADELAIDE_F_SCENES
+    return {n: adelaide_fundamental(n) for n in names}
+
+
+def grid(model, quick):
+    g = GRIDS[model]
+    if quick:
+        g = {k: v[:2] if k in ("threshold", "label_cost") else v[:1] for k, v in g.items()}
+    keys = list(g)
+    return [dict(zip(keys, vals)) for vals in itertools.product(*(g[k] for k in keys))]
+
+
+def sequential_usac(src, dst, model, threshold=1.0, max_models=6, min_inliers=None, seed=0):
+    """Labels (-1 outlier) from OpenCV USAC_MAGSAC run again and again on the matches not yet explained."""
+    cv2.setRNGSeed(seed)
+    n = len(src)
+    s = 4 if model == "homography" else 7
+    min_inliers = 2 * s if min_inliers is None else min_inliers
+    labels = np.full(n, -1, np.int64)
+    left = np.arange(n)
+    for k in range(max_models):
+        if len(left) < max(min_inliers, 8):
+            break
+        a, b = src[left].astype(np.float64), dst[left].astype(np.float64)
+        if model == "homography":
+            M, mask = cv2.findHomography(a, b, cv2.USAC_MAGSAC, threshold, maxIters=10000, confidence=0.999)
+        else:
+            M, mask = cv2.findFundamentalMat(a, b, cv2.USAC_MAGSAC, threshold, 0.999, 10000)
+        if M is None or mask is None:
+            break
+        inl = mask.ravel().astype(bool)
+        if inl.sum() < min_inliers:
+            break
+        labels[left[inl]] = k
+        left = left[~inl]
+    return labels
+
+
+def run_grid(model, data, configs, seeds):
+    rows = []
+    for ci, cfg in enumerate(configs):
+        t0 = time.perf_counter()
+        for name, pair in data.items():
+            src, dst = pair.matches[:, :2], pair.matches[:, 2:]
+            for seed in range(seeds):
+                t = time.perf_counter()
+                r = pearl(src, dst, model=model, seed=seed, **cfg)
+                rows.append(dict(config=ci, scene=name, seed=seed, seconds=time.perf_counter() - t,
+                                 error=100.0 * misclassification(r.labels, pair.labels), n_models=len(r.models)))
+        err = np.mean([r["error"] for r in rows if r["config"] == ci])
+        print(f"  config {ci + 1}/{len(configs)} {cfg}: mean error {err:.2f}% ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
+    return rows
+
+
+def per_scene_means(rows, n_configs, names):
+    E = np.full((n_configs, len(names)), np.nan)
+    for ci in range(n_configs):
+        for j, n in enumerate(names):
+            E[ci, j] = np.mean([r["error"] for r in rows if r["config"] == ci and r["scene"] == n])
+    return E
+
+
+def cross_validate(E):
+    """In-sample choice and leave-one-scene-out errors from the (configs, scenes) matrix of mean errors."""
+    best = int(np.argmin(E.mean(axis=1)))
+    cv, chosen = [], []
+    for j in range(E.shape[1]):
+        others = np.delete(E, j, axis=1).mean(axis=1)
+        c = int(np.argmin(others))
+        chosen.append(c)
+        cv.append(float(E[c, j]))
+    return best, np.asarray(cv), chosen
+
+
+def peer(model, data, seeds):
+    out = {}
+    for name, pair in data.items():
+        src, dst = pair.matches[:, :2], pair.matches[:, 2:]
+        errs, secs = [], []
+        for seed in range(seeds):
+            t = time.perf_counter()
+            lab = sequential_usac(src, dst, model, seed=seed)
+            secs.append(time.perf_counter() - t)
+            errs.append(100.0 * misclassification(lab, pair.labels))
+        out[name] = dict(error=float(np.mean(errs)), seconds=float(np.mean(secs)))
+    return out
+
+
+def timing(model, data, cfg, seeds):
+    """PEARL with ``cfg`` and the peer interleaved per scene and seed (same load)."""
+    out = {}
+    for name, pair in data.items():
+        src, dst = pair.matches[:, :2], pair.matches[:, 2:]
+        tp, to = [], []
+        for seed in range(seeds):
+            t = time.perf_counter()
+            pearl(src, dst, model=model, seed=seed, **cfg)
+            tp.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            sequential_usac(src, dst, model, seed=seed)
+            to.append(time.perf_counter() - t)
+        out[name] = dict(pearl=float(np.median(tp)), opencv=float(np.median(to)),
+                         ratio=float(np.median(tp) / np.median(to)))
+    return out
+
+
+def figures(model, data, cfg):
+    from fitmatch.plotting.multimodel import plot_labels
+
+    paths = []
+    for name, pair in data.items():
+        r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=0, **cfg)
+        err = 100.0 * misclassification(r.labels, pair.labels)
+        p = plot_labels(pair.matches[:, :2], pair.matches[:, 2:], r.labels,
+                        RESULTS / f"adelaide_{model[0].upper()}_{name}_labels.png", pair.image_a, pair.image_b,
+                        title=f"{name} ({model}): {len(r.models)} models (GT {int(pair.labels.max())}), "
+                              f"misclassification {err:.1f}% (seed 0, defaults)", dpi=50)
+        paths.append(str(Path(p).relative_to(RESULTS.parent.parent)))
+    return paths
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", choices=("homography", "fundamental"), required=True)
+    ap.add_argument("--seeds", type=int, default=3, help="seeds per scene and configuration")
+    ap.add_argument("--timing-seeds", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="3 scenes, 4 configurations, 1 seed")
+    ap.add_argument("--report-only", action="store_true", help="reuse the saved grid rows")
+    ap.add_argument("--no-figures", action="store_true")
+    args = ap.parse_args()
+    seeds = 1 if args.quick else args.seeds
+    data = scenes(args.model, args.quick)
+    names = list(data)
+    configs = grid(args.model, args.quick)
+    tag = f"{args.model}{'_quick' if args.quick else ''}"
+    raw = RESULTS / f"adelaide_cv_{tag}_rows.json"
+    load0 = os.getloadavg()
+    if args.report_only and raw.exists():
+        rows = json.loads(raw.read_text())["rows"]
+    else:
+        # warm up the compiled kernels
+        first = data[names[0]]
+        pearl(first.matches[:, :2], first.matches[:, 2:], model=args.model, seed=99, n_proposals=20)
+        t0 = time.perf_counter()
+        rows = run_grid(args.model, data, configs, seeds)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        raw.write_text(json.dumps(dict(configs=configs, seeds=seeds, rows=rows,
+                                       wall_seconds=time.perf_counter() - t0)) + "\n")
+    E = per_scene_means(rows, len(configs), names)
+    best, cv, chosen = cross_validate(E)
+    peer_res = peer(args.model, data, seeds)
+    tseeds = 1 if args.quick else args.timing_seeds
+    tim = timing(args.model, data, configs[best], tseeds)
+    load1 = os.getloadavg()
+    lines = [f"| scene | N | GT models | in-sample % | CV % (config chosen without the scene) | "
+             f"OpenCV seq. USAC_MAGSAC % | PEARL s | OpenCV s | ratio |", "|---|---|---|---|---|---|---|---|---|"]
+    for j, n in enumerate(names):
+        t = tim[n]
+        lines.append(f"| {n} | {len(data[n].labels)} | {int(data[n].labels.max())} | {E[best, j]:.2f} | {cv[j]:.2f} "
+                     f"({'same' if chosen[j] == best else configs[chosen[j]]}) | {peer_res[n]['error']:.2f} | "
+                     f"{t['pearl']:.3f} | {t['opencv']:.3f} | {t['ratio']:.1f} |")
+    ratios = [tim[n]["ratio"] for n in names]
+    lines.append(f"| **mean** | | | **{E[best].mean():.2f}** | **{cv.mean():.2f}** | "
+                 f"{np.mean([peer_res[n]['error'] for n in names]):.2f} | "
+                 f"{np.mean([tim[n]['pearl'] for n in names]):.3f} | {np.mean([tim[n]['opencv'] for n in names]):.3f} | "
+                 f"{np.median(ratios):.1f} (median) |")
+    lines.append(f"| **median** | | | {np.median(E[best]):.2f} | {np.median(cv):.2f} | "
+                 f"{np.median([peer_res[n]['error'] for n in names]):.2f} | | | |")
+    for a, v in ANCHORS[args.model]:
+        lines.append(f"| anchor (19 pairs, published): {a} | | | {v} | | | | | |")
+    tab = "\n".join(lines)
+    print(f"\nchosen on all scenes: {configs[best]} ({seeds} seeds per scene and configuration, "
+          f"{len(configs)} configurations)\n")
+    print(tab)
+    figs = [] if (args.quick or args.no_figures) else figures(args.model, data, configs[best])
+    out = dict(model=args.model, seeds=seeds, timing_seeds=tseeds, configs=configs, chosen_in_sample=configs[best],
+               chosen_per_held_out_scene={n: configs[c] for n, c in zip(names, chosen)},
+               in_sample={n: float(E[best, j]) for j, n in enumerate(names)},
+               cross_validated={n: float(cv[j]) for j, n in enumerate(names)},
+               in_sample_mean=float(E[best].mean()), in_sample_median=float(np.median(E[best])),
+               cv_mean=float(cv.mean()), cv_median=float(np.median(cv)), per_config_mean=E.mean(axis=1).tolist(),
+               opencv=peer_res, timing=tim, loadavg_before=load0, loadavg_after=load1, anchors=ANCHORS[args.model],
+               table_markdown=tab, figures=figs)
+    fn = RESULTS / f"adelaide_cv_{tag}.json"
+    fn.write_text(json.dumps(out, indent=1, ensure_ascii=False) + "\n")
+    print(f"wrote {fn} (load average {load0} -> {load1})")
+
+
+if __name__ == "__main__":
+    main()
