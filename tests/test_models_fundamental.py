@@ -154,3 +154,28 @@ def test_pearl_bad_input_names_the_argument():
         fitmatch.pearl(src, dst, model="fundamental", refit="ste")
     with pytest.raises(InputError, match=r"initial_models\[0\]"):
         fitmatch.pearl(src, dst, model="fundamental", initial_models=[np.zeros((3, 3))])
+
+
+def test_cli_fit_fundamentals(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from fitmatch.cli import main
+    from fitmatch.cli.fit import HELP_DEFAULTS_F
+
+    m = FundamentalModel
+    assert HELP_DEFAULTS_F == {"threshold": m.threshold, "label_cost": m.label_cost, "smoothness": m.smoothness,
+                               "n_proposals": m.n_proposals}
+    src, dst, lab, _ = planted_motions(seed=0, n_motions=2, per_motion=100, n_outliers=20, noise=0.3)
+    f = tmp_path / "m.txt"
+    np.savetxt(f, np.c_[src, dst])
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(main, ["fit", "fundamentals", str(f), "--threshold", "3", "--label-cost", "40",
+                                  "--smoothness", "0.3", "--proposals", "300", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert data["model"] == "fundamental" and len(data["models"]) == 2
+    assert misclassification(np.array(data["labels"]), lab) <= 0.03
+    r = CliRunner().invoke(main, ["fit", "fundamentals", str(f), "--threshold", "-1"])
+    assert r.exit_code != 0 and "threshold" in r.output

@@ -412,6 +412,7 @@ class FundamentalModel(Model):
     label_cost = 40.0
     smoothness = 1.0
     n_proposals = 500
+    polish_radius = 3.0
 
     def __init__(self, collinear_tol: float = 1e-3):
         self.collinear_tol = float(collinear_tol)
