@@ -39,8 +39,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRIDS = {
     "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
-    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0],
-                        polish_radius=[1.0, 3.0]),
+    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0]),
 }
 ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
     "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),

@@ -48,8 +48,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     ----------
     f1, f2 : Features
         Features of image 1 (left) and image 2 (right), e.g. :func:`fitmatch.detect`. Bound the
-        work on large images at detection: ``fitmatch.detect(img, max_features=8000)`` keeps the
-        strongest 8000 (see docs/efm.md for the measured effect).
+        work on large images at detection: ``fitmatch.detect(img, max_features=8000)``.
     threshold : float, default 2.0
         ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
         error ``||Hp - q|| + ||H^-1 q - p||``.
@@ -59,18 +58,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
         ``β = max(10·T, 0.3·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
         of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
-        (``res.timings["label_cost"]``, 0.5–4 s on the shipped pairs): a further model must save at
-        least 30 % of what the strongest one does, so one large plane is not split (Graffiti 1→2:
-        β = 310), a weak scene gets a small β (CMP BruggeSquare: 33), and the floor keeps wrong
-        models out when nothing is found. Measured better than the earlier default
-        ``T · min(|F_l|, |F_r|) / 50`` (``"n/50"``, 109 on Graffiti at T = 2) or within 0.001 of it
-        in TPR and GQ on every shipped pair tested (docs/efm.md, "A scene-dependent β"). Other
-        strings: ``"n/50"``, ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is
-        used as β as given; lower values let E1 split one plane into several near-identical
-        models (measured in docs/efm.md); lower it for scenes with small planes.
+        (``res.timings["label_cost"]``): a further model must save at least 30 % of what the
+        strongest one does. Other strings: ``"n/50"`` (``T · min(|F_l|, |F_r|) / 50``),
+        ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is used as β as given;
+        low values let E1 split one plane into several near-identical models.
     smoothness : float, optional
-        ``λ`` (default ``T / 4``, 0.5 at T = 2), the Potts weight on the Delaunay graph N(M) of the matched left features (E2;
-        ``efm2``, ``ef``).
+        ``λ`` (default ``T / 4``), the Potts weight on the Delaunay graph N(M) of the matched left
+        features (E2; ``efm2``, ``ef``).
     seed : int, default 0
         Seeds every random choice; equal seeds give equal results.
     variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
@@ -88,82 +82,55 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
     polish_proposals : int, default 3
-        On by default (measured in docs/efm.md: it lets EFM find the Graffiti 1→4 plane, whose
-        SBR inliers cannot pay β, and costs ≈ 1–3 s per run with the analytic-Jacobian refit).
         EFM1's first LS-GAP searches the label set of the models PEARL kept *plus* this many
-        proposals polished on all features (:func:`polished_proposals`): sampled from the SBR
-        matches (``polish_samples`` of them; inlier DLT at ``polish_radius · T`` with
-        ``polish_continuation``), ranked by their support among all features within
-        ``polish_radius · T`` (as a cascade with ``polish_exclusive``), and re-fitted by
-        alternating one-model assignment over all features and STE refits, at the outlier costs
-        of :func:`polish_schedule` (``polish_start``, halved down to ``polish_radius · T``, then
-        ``T``). This lets a plane whose
-        SBR support is too small to pay β in PEARL (wide viewpoint) enter through an LS-GAP add
-        move. LS-GAP accepts a proposal only if it lowers E1 (at the user's ``T`` and ``β``).
-        0 disables the stage (LS-GAP over PEARL's models only, the behaviour before this
-        parameter existed).
+        proposals polished on all features (:func:`~fitmatch.algorithms.efm.polish.polished_proposals`):
+        sampled from the SBR matches (``polish_samples`` of them; inlier DLT at
+        ``polish_radius · T`` with ``polish_continuation``), ranked by their support among all
+        features within ``polish_radius · T`` (as a cascade with ``polish_exclusive``), and
+        re-fitted by alternating one-model assignment over all features and STE refits, at the
+        outlier costs of :func:`~fitmatch.algorithms.efm.polish.polish_schedule`. A plane whose
+        SBR support is too small to pay β in PEARL can so enter through an LS-GAP add move, which
+        is accepted only if it lowers E1. 0 disables the stage.
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int, default 300
         Minimal samples of the SBR matches drawn for that stage.
     polish_start : float or None, default 8.0
-        Pixels. When above ``polish_radius · T`` (T < 4 px with the defaults), the loose
-        re-fitting of that stage is graduated: outlier costs ``polish_start``, halved while above
-        ``polish_radius · T``, then ``polish_radius · T`` and ``T`` (:func:`polish_schedule`;
-        T = 1: 8, 4, 2, 1 px; T = 2: 8, 4, 2). A proposal a few pixels off a plane over most
-        of its extent is pulled onto the plane by the wide radius before the radius tightens.
-        None: one loose stage at ``polish_radius · T`` (the behaviour before this parameter).
+        Pixels. When above ``polish_radius · T``, the loose re-fitting of that stage is
+        graduated: outlier costs ``polish_start``, halved while above ``polish_radius · T``, then
+        ``polish_radius · T`` and ``T`` (T = 1: 8, 4, 2, 1 px; T = 2: 8, 4, 2). None: one loose
+        stage at ``polish_radius · T``.
     polish_exclusive : bool, default False
         Rank that stage's proposals as a cascade: after each polished model, the SBR matches and
         left features it explains (within ``polish_radius · T``) no longer count in the ranking
-        of the next one (:func:`polished_proposals`), so the next polished proposal is on a plane
-        the kept ones do not explain (without it, the few ranked proposals are often all on the
-        plane with most SBR matches). Off by default: on Merton at T = 2 it adds a third plane
-        (the roof) whose runs end at higher E2 in 5 of 10 seeds (mean +11.7, measured on branch
-        mertont1; docs/efm.md); it
-        helps when a plane has very few SBR matches (tests/test_efm_polish.py).
+        of the next one, so the next polished proposal is on a plane the kept ones do not explain.
     polish_continuation : bool, default True
         Threshold continuation of that stage's proposals: the inlier DLT of its minimal samples
-        is fitted at ``polish_radius · T`` instead of ``T``. At small T the inliers of a sample
-        within T are a local patch, and a DLT on them extrapolates several pixels off the plane
-        (measured on Merton at T = 1: no proposal within 2 px of the second facade).
-    The three were measured together on Merton College I and Oxford Graffiti (docs/efm.md,
-    "Polish stage at small T"); the energy at the user's ``T`` and ``β`` stays the only judge,
-    since they only change which proposals LS-GAP may add.
+        is fitted at ``polish_radius · T`` instead of ``T``.
     ste_refit : bool, default False
         After every LS-GAP (EFM1) and LC-GAP (EFM2) step, refit each model on its matches by
         minimising their summed symmetric transfer error
-        (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`, analytic-Jacobian LM): the
-        exact data term of E1 / E2 for fixed matches and labels (PEARL's refit minimises squared
-        errors). Accepted only if the energy does not increase, like every step. Off by default:
-        measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
-        run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
+        (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`): the exact data term of
+        E1 / E2 for fixed matches and labels. Accepted only if the energy does not increase.
     restarts : int, optional
         Independent runs of the whole method from the same initial SBR matching (computed once),
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
         its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
-        ``efm1`` / ``efm2`` (measured on Graffiti 1→2, 1→3, 1→4 over 50 seeds: lower final
-        energy at every pair, no split-wall local minimum at 1→2, TPR at 1→4 0.947 → 0.959, for
-        2.1–2.7× the time, 6–12 s per run; docs/efm.md), 1 for ``ef`` (the paper's EF baseline is
-        one PEARL run) and ``noinit`` (not measured). The time grows about linearly with it.
+        ``efm1`` / ``efm2``, 1 for ``ef`` (the paper's EF baseline is one PEARL run) and
+        ``noinit``. The time grows about linearly with it.
     proposals : list of ndarray (3, 3) or ViewProposals, optional
         Extra initial homographies (image 1 -> image 2) from another source, e.g.
         :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide
-        viewpoints that the SBR matching misses: Graffiti 1→5 / 1→6, docs/efm.md "Wide
-        viewpoints"). Each is polished once on all features like the polish stage's proposals
-        (same schedule; ``res.timings["polish"]``; one that then maps the left features to within
-        ``polish_radius · T`` (median over those the earlier one maps into image 2) of an earlier
-        one is dropped as the same plane). They are searched in one extra run after the
-        ``restarts`` runs (random stream of restart number ``restarts``), where they are added to
-        the label set of EFM1's first LS-GAP (to the H-GAP proposals for ``noinit``); the other
-        runs, and β, are exactly those of a call without proposals, so the returned energy is
-        never higher than without them (``res.restart_energies`` has one more entry, the last).
-        An extra run rather than extra labels in every run: measured on Graffiti 1→3, the view
-        proposal entering every run's LS-GAP led all 10 seeds to a higher final energy
-        (6849.9 against 6848.3). The matched features and the energy are unchanged. Not accepted
-        with ``ef`` (PEARL on the SBR matching, by definition).
+        viewpoints that the SBR matching misses). Each is polished once on all features like the
+        polish stage's proposals (``res.timings["polish"]``; one that then maps the left features
+        to within ``polish_radius · T`` (median) of an earlier one is dropped as the same plane).
+        They are searched in one extra run after the ``restarts`` runs (random stream of restart
+        number ``restarts``), where they are added to the label set of EFM1's first LS-GAP (to
+        the H-GAP proposals for ``noinit``); the other runs, and β, are exactly those of a call
+        without proposals, so the returned energy is never higher than without them
+        (``res.restart_energies`` has one more entry, the last). Not accepted with ``ef``.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl`.
     progress : callable, optional

@@ -18,9 +18,9 @@ the exact saving of each displaced model; with ``refine`` the displaced models a
 by the section-4 alternation (what EFM's search does to a proposal), which gives the saving a
 *wrong* model can reach once optimised.
 
-:func:`label_cost_rule` turns these into β by a named rule (``"n/50"``: EFM's default, ``"chance"``:
-above the refined chance level). Which rule is better on which scene is measured in docs/efm.md
-("A scene-dependent β").
+:func:`label_cost_rule` turns savings into β by a named rule: ``"support"`` (EFM's default,
+:func:`support_label_cost`: a fraction of the saving of the strongest single model found before
+the search, with a floor) or ``"n/50"`` (``T·min(|F_l|, |F_r|)/50``).
 
 Examples
 --------
@@ -193,18 +193,9 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     best of 3 distinct polished SBR proposals, computed before EFM's search). A further model
     pays β only if it saves at least ``fraction`` of what the strongest one saves, so scenes
     with a large plane keep a large β (the split pieces of a large plane save little relative to
-    it) and scenes whose best plane is weak get a small one. The floor keeps junk models out when
-    no real plane is found (an empty SBR matching gives the floor): at T = 2, polished wrong
-    models saved at most 17 on the shipped pairs whose plane the search cannot reach (Graffiti
-    1→5 / 1→6, CMP LePoint1 / LePoint3), so 10·T = 20. Both constants are measured, not derived
-    (docs/efm.md, "A scene-dependent β"): 0.3 is better than ``n/50`` or within 0.001 of it
-    in TPR and GQ on every measured pair (Graffiti 1→2 … 1→4, Merton 001→002, CMP Boston /
-    BostonLib / boat / BruggeTower, AdelaideRMF oldclassicswing / unihouse / johnssona /
-    barrsmith; Graffiti 1→2 loses its split second model, FP 100 → 2); 0.45 loses
-    AdelaideRMF unihouse's second plane in 2 of 3 runs and CMP BruggeTower's second plane; 0.2
-    splits Boston and Merton. The split of Boston into two buildings gains ≈ 0.44·S_max, so
-    below that the energy prefers it and only the search keeps Boston in one model (as with
-    ``n/50``, 0.26·S_max there).
+    it) and scenes whose best plane is weak get a small one. The floor (``floor·T``, 20 at
+    T = 2) keeps wrong models out when no real plane is found (an empty SBR matching gives the
+    floor). Both constants are empirical; their measurements are in the project's results log.
 
     Examples
     --------
