@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fitmatch.errors import InputError
 from fitmatch.features import Features
 from fitmatch.geometry.homography import apply_homography
+from fitmatch.validation import positive_int
 
 
 def planted_planes(seed: int = 0, n_planes: int = 3, per_plane: int = 80, n_outliers: int = 80,
@@ -269,3 +271,48 @@ def planted_motions(seed: int = 0, n_motions: int = 3, per_motion: int = 60, n_o
     lab.append(np.zeros(n_outliers, dtype=np.int64))
     perm = rng.permutation(n_motions * per_motion + n_outliers)
     return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab).astype(np.int64)[perm], Fs
+
+
+def planted_homography(n: int = 200, outlier_fraction: float = 0.3, noise: float = 0.5, seed: int = 0,
+                   size: float = 640.0):
+    """A planted two-view homography problem (for tests, examples and benchmarks).
+
+    Inliers: ``dst = H src + N(0, noise^2)`` clipped to ``+-3 noise`` per coordinate (so
+    every inlier is within 1.5 px of H for the default noise); outliers: uniform in the
+    image and at least 20 px from where H sends their src.
+
+    Returns
+    -------
+    src, dst : ndarray (n, 2)
+    H : ndarray (3, 3)
+    is_inlier : ndarray of bool (n,)
+
+    Examples
+    --------
+    >>> src, dst, H, is_in = planted_homography(50, 0.2, seed=0)
+    >>> src.shape, int((~is_in).sum())
+    ((50, 2), 10)
+    """
+    rng = np.random.default_rng(seed)
+    n = positive_int(n, "n", minimum=4)
+    if not 0 <= outlier_fraction < 1:
+        raise InputError(f"outlier_fraction must be in [0, 1), got {outlier_fraction!r}")
+    a = rng.uniform(-0.25, 0.25)
+    c, s = np.cos(a), np.sin(a)
+    sc = rng.uniform(0.8, 1.2)
+    H = np.array([[sc * c, -sc * s, rng.uniform(-40, 40)], [sc * s, sc * c, rng.uniform(-40, 40)],
+                  [rng.uniform(-3e-4, 3e-4), rng.uniform(-3e-4, 3e-4), 1.0]])
+    src = rng.uniform(0, size, (n, 2))
+    dst = apply_homography(H, src) + np.clip(rng.normal(0, noise, (n, 2)), -3 * noise, 3 * noise)
+    n_out = int(round(outlier_fraction * n))
+    out = rng.choice(n, n_out, replace=False)
+    is_in = np.ones(n, bool)
+    is_in[out] = False
+    Hs = apply_homography(H, src[out])
+    cand = rng.uniform(0, size, (n_out, 2))
+    bad = np.linalg.norm(cand - Hs, axis=1) < 20
+    while bad.any():
+        cand[bad] = rng.uniform(0, size, (int(bad.sum()), 2))
+        bad = np.linalg.norm(cand - Hs, axis=1) < 20
+    dst[out] = cand
+    return src, dst, H, is_in
