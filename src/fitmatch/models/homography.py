@@ -198,29 +198,9 @@ def batched_minimal_dlt(a: np.ndarray, b: np.ndarray, min_area: float = 1e-3):
 def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
                         edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
                         max_tries_factor: int = 20) -> list[np.ndarray]:
-    """Up to ``n`` homography proposals from random minimal samples (4 matches -> DLT).
-
-    Parameters
-    ----------
-    src, dst : ndarray, shape (N, 2)
-    n : int
-        Number of proposals wanted.
-    rng : numpy Generator
-    edges : ndarray (E, 2), optional
-        Neighbour graph for local sampling.
-    local : bool
-        True: a random match plus 3 distinct matches within ``hops`` graph steps of it (a
-        NAPSAC-like spatially local sample); sites with fewer than 3 such neighbours fall
-        back to uniform sampling. False: 4 distinct matches uniformly at random.
-    hops : int
-    max_tries_factor : int
-        At most ``n * max_tries_factor`` samples are drawn (degenerate ones rejected, see
-        :func:`minimal_sample_homography`), so fewer than ``n`` proposals may come back on
-        degenerate data.
-
-    Returns
-    -------
-    list of (3, 3) ndarrays
+    """Up to ``n`` homography proposals from random minimal samples (4 matches -> DLT, degenerate
+    samples rejected): :func:`fitmatch.models.base.sample_models` with the default
+    :class:`HomographyModel` (same arguments).
 
     Examples
     --------
