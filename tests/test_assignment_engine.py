@@ -431,3 +431,22 @@ def test_absurd_sizes_refused_before_allocation():
         SparseAssignment(10**12, 3, [], [], [], outlier_cost=1.0)
     with pytest.raises(InputError, match="n_right"):
         SparseAssignment(3, MAX_FEATURES + 1, [], [], [], outlier_cost=1.0)
+
+
+def test_pair_order_equals_lexsort_and_finds_the_same_duplicate():
+    from fitmatch.engines.assignment import _counting_order, _pair_order
+
+    rng = np.random.default_rng(21)
+    for _ in range(50):
+        nl, nr = int(rng.integers(1, 30)), int(rng.integers(1, 30))
+        m = int(rng.integers(0, 60))
+        li, ri = rng.integers(0, nl, m), rng.integers(0, nr, m)
+        order, dup = _pair_order(li, ri, nl, nr)
+        assert np.array_equal(order, np.lexsort((ri, li)))
+        assert np.array_equal(_counting_order(ri, nr), np.argsort(ri, kind="stable"))
+        key = li * nr + ri
+        o = np.argsort(key, kind="stable")
+        d = np.flatnonzero(key[o][1:] == key[o][:-1])
+        assert (dup < 0) == (d.size == 0)
+        if d.size:
+            assert order[dup] == o[d[0] + 1]

@@ -1192,6 +1192,43 @@ def _validate_csr(ptr, idx, cost, upper, T):
 # edge storage
 # ----------------------------------------------------------------------------------------
 
+@njit(cache=True)
+def _counting_order(keys, n_keys):
+    """Stable order of ``keys`` (ints in [0, n_keys)) by counting sort: O(len + n_keys)."""
+    cnt = np.zeros(n_keys + 1, np.int64)
+    for i in range(keys.shape[0]):
+        cnt[keys[i] + 1] += 1
+    for k in range(n_keys):
+        cnt[k + 1] += cnt[k]
+    order = np.empty(keys.shape[0], np.int64)
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        order[cnt[k]] = i
+        cnt[k] += 1
+    return order
+
+
+@njit(cache=True)
+def _pair_order(li, ri, nl, nr):
+    """Stable row-major order of the pairs (by left index, then right index; the order of
+    ``np.lexsort((ri, li))``) by two counting sorts, and the position in that order of the
+    first pair equal to its predecessor (-1: no duplicate)."""
+    o1 = _counting_order(ri, nr)
+    lo = np.empty(o1.shape[0], np.int64)
+    for i in range(o1.shape[0]):
+        lo[i] = li[o1[i]]
+    o2 = _counting_order(lo, nl)
+    order = np.empty(o1.shape[0], np.int64)
+    for i in range(o1.shape[0]):
+        order[i] = o1[o2[i]]
+    dup = -1
+    for i in range(1, order.shape[0]):
+        if li[order[i]] == li[order[i - 1]] and ri[order[i]] == ri[order[i - 1]]:
+            dup = i
+            break
+    return order, dup
+
+
 def _packed(owner, idx, cost, n):
     """Adjacency lists in one array with 2 free slots per list: ``owner`` (sorted; each list
     in the given order) -> ``(idx int32, cost float64 or None, start, len, cap, used size)``;
@@ -1279,11 +1316,9 @@ def check_candidates(n_left: int, n_right: int, left_idx, right_idx, cost,
                          f"got {li.shape[0]} and {ri.shape[0]}")
     c = _as_cost_array(cost, names[2], li.shape[0])
     if li.size:
-        key = li * max(n_right, 1) + ri
-        order = np.argsort(key, kind="stable")
-        dup = np.flatnonzero(key[order][1:] == key[order][:-1])
-        if dup.size:
-            j = order[dup[0] + 1]
+        order, dup = _pair_order(li, ri, n_left, n_right)
+        if dup >= 0:
+            j = order[dup]
             raise InputError(f"duplicate candidate pair ({int(li[j])}, {int(ri[j])}) "
                              f"in {names[0]}/{names[1]} at position {int(j)}")
     return li, ri, c
@@ -1353,15 +1388,15 @@ class SparseAssignment:
         T = positive_float(outlier_cost, "outlier_cost")
         li, ri, c = check_candidates(nl, nr, left_idx, right_idx, cost)
         self.n_left, self.n_right, self.outlier_cost = nl, nr, T
-        keep = c < T
+        keep = np.flatnonzero(c < T)
         li, ri, c = li[keep], ri[keep], c[keep]
         # row-major storage with per-row capacity (slack regions, relocated when they grow)
-        order = np.lexsort((ri, li))
+        order = _pair_order(li, ri, nl, nr)[0]       # = np.lexsort((ri, li)), in O(E + n)
         li, ri, c = li[order], ri[order], c[order]
         self._r_col, self._r_cost, self._r_start, self._r_len, self._r_cap, size = _packed(li, ri, c, nl)
         self._r_top = np.array([size], dtype=np.int64)
         # column-major adjacency (row ids only), for update_right
-        corder = np.argsort(ri, kind="stable")
+        corder = _counting_order(ri, nr)             # = np.argsort(ri, kind="stable")
         self._c_row, _, self._c_start, self._c_len, self._c_cap, csize = _packed(ri[corder], li[corder], None, nr)
         self._c_top = np.array([csize], dtype=np.int64)
         # flow state, potentials and Dijkstra work arrays
