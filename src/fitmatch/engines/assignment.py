@@ -1644,7 +1644,7 @@ class SparseAssignment:
                 self._hsz[:] = 0
                 self._tpos[:] = -1
                 self._dcnt[0] = 0
-                pops = 0
+                pops = cold_ssp = 0
                 if self._use_arr():
                     mode = self._cold_start
                     if mode == "arr":     # two passes, capped: then the general heap SSP
@@ -1661,7 +1661,7 @@ class SparseAssignment:
                                          self._arr_pops * nl + 64,
                                          max(1, int(self._arr_window * nl)), _ARR_MAX_PASSES)
                     if mode != "arr":         # column Dijkstra: todo list (dense) or heap
-                        pops += _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
+                        cold_ssp = _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                            self._r_cost, *self._state_args()[:10], self._dist,
                                            self._pred, self._pred_cost, self._state,
                                            self._heap, self._touched, not self._use_dense(),
@@ -1692,7 +1692,7 @@ class SparseAssignment:
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
             # a warm-start row scan is a plain loop, ~1/4 of a heap Dijkstra node scan
-            self._cold_scanned = int(scanned) + int(pops) // 4
+            self._cold_scanned = int(scanned) + int(cold_ssp) + int(pops) // 4
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
         matched = np.flatnonzero(self._row_to >= 0)      # same terms, same order as a mask
