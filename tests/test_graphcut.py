@@ -212,36 +212,6 @@ def test_gain_bound_is_a_lower_bound():
                 assert sum(energy_parts(D, h, e, w, g)) - E0 >= bound - 1e-9
 
 
-def test_numba_maxflow_value_matches_scipy_and_ortools():
-    import scipy.sparse as sp
-    from ortools.graph.python import max_flow
-    from scipy.sparse.csgraph import maximum_flow
-
-    from fitmatch.engines.maxflow import dinic_source_side
-
-    rng = np.random.default_rng(17)
-    for trial in range(25):
-        n = int(rng.integers(3, 60))
-        m = int(rng.integers(1, 5 * n))
-        tails, heads = rng.integers(0, n, m), rng.integers(0, n, m)
-        keep = tails != heads
-        tails, heads = tails[keep], heads[keep]
-        caps = rng.integers(0, 1000, len(tails))
-        s, t = 0, n - 1
-        flow, side = dinic_source_side(n, tails, heads, caps, s, t)
-        C = sp.csr_array((caps.astype(np.int32), (tails, heads)), shape=(n, n))
-        C.sum_duplicates()
-        assert flow == maximum_flow(C, s, t).flow_value
-        smf = max_flow.SimpleMaxFlow()
-        smf.add_arcs_with_capacity(tails, heads, caps)
-        smf.add_arc_with_capacity(t, s, 0)
-        smf.solve(s, t)
-        assert flow == smf.optimal_flow()
-        # the returned side is a cut of exactly that value
-        assert side[s] and not side[t]
-        assert caps[side[tails] & ~side[heads]].sum() == flow
-
-
 def test_vectorised_bounds_equal_scalar_bound():
     from fitmatch.engines.graphcut import _cut_weight, _gain_bounds, move_gain_bound
 

@@ -60,7 +60,8 @@ def test_bk_matches_brute_force_min_cut():
         assert flow == best == cut_value(side, tails, heads, caps)
 
 
-def test_bk_flow_value_matches_scipy_and_ortools():
+@pytest.mark.parametrize("maxflow", [dinic_source_side, bk_source_side], ids=["dinic", "bk"])
+def test_flow_value_matches_scipy_and_ortools(maxflow):
     import scipy.sparse as sp
     from ortools.graph.python import max_flow
     from scipy.sparse.csgraph import maximum_flow
@@ -72,7 +73,8 @@ def test_bk_flow_value_matches_scipy_and_ortools():
         if len(tails) == 0:
             continue
         s, t = 0, n - 1
-        flow, _ = bk_source_side(n, tails, heads, caps, s, t)
+        flow, side = maxflow(n, tails, heads, caps, s, t)
+        assert side[s] and not side[t] and cut_value(side, tails, heads, caps) == flow
         C = sp.csr_array((caps.astype(np.int32), (tails, heads)), shape=(n, n))
         C.sum_duplicates()
         assert flow == maximum_flow(C, s, t).flow_value

@@ -142,14 +142,52 @@ _FREE = -3
 _BIG = np.iinfo(np.int64).max
 
 
+@njit(cache=True, inline="always")
+def _bottleneck(v, in_t, parent, head, sister, rcap, tr):
+    """Smallest residual on v's tree path to its terminal (flow runs towards t)."""
+    b = _BIG
+    while parent[v] != _TERMINAL:
+        a = parent[v]
+        r = rcap[a] if in_t else rcap[sister[a]]
+        if r < b:
+            b = r
+        v = head[a]
+    r = -tr[v] if in_t else tr[v]
+    return r if r < b else b
+
+
+@njit(cache=True, inline="always")
+def _push(v, in_t, b, parent, head, sister, rcap, tr, orphans, o_head, o_size, n):
+    """Send b along v's tree path; nodes whose tree arc saturates become orphans."""
+    while parent[v] != _TERMINAL:
+        a = parent[v]
+        fwd = a if in_t else sister[a]       # the arc carrying the flow
+        rcap[fwd] -= b
+        rcap[sister[fwd]] += b
+        u = head[a]
+        if rcap[fwd] == 0:
+            parent[v] = _ORPHAN
+            orphans[(o_head + o_size) % n] = v
+            o_size += 1
+        v = u
+    tr[v] += b if in_t else -b
+    if tr[v] == 0:
+        parent[v] = _ORPHAN
+        orphans[(o_head + o_size) % n] = v
+        o_size += 1
+    return o_size
+
+
 @njit(cache=True)
 def _bk(n, tails, heads, caps, s, t):
     """Boykov–Kolmogorov max-flow: (flow value, source side mask of shape (n,))."""
     m = len(tails)
-    # terminal residuals, inner arcs in CSR with sister arcs
+    # terminal residuals per node; inner arcs in CSR with sister arcs (Dinic's layout)
     src = np.zeros(n, np.int64)
     snk = np.zeros(n, np.int64)
-    deg = np.zeros(n + 1, np.int64)
+    it = np.empty(m, np.int64)
+    ih = np.empty(m, np.int64)
+    ic = np.empty(m, np.int64)
     flow = 0
     m_in = 0
     for k in range(m):
@@ -164,23 +202,9 @@ def _bk(n, tails, heads, caps, s, t):
         elif v == t:
             snk[u] += c
         else:
-            deg[u + 1] += 1
-            deg[v + 1] += 1
+            it[m_in], ih[m_in], ic[m_in] = u, v, c
             m_in += 1
-    first = np.cumsum(deg)
-    pos = first[:-1].copy()
-    head = np.empty(2 * m_in, np.int64)
-    rcap = np.empty(2 * m_in, np.int64)
-    sister = np.empty(2 * m_in, np.int64)
-    for k in range(m):
-        u, v, c = tails[k], heads[k], caps[k]
-        if c <= 0 or u == v or u == t or v == s or u == s or v == t:
-            continue
-        a, b = pos[u], pos[v]
-        pos[u] += 1
-        pos[v] += 1
-        head[a], rcap[a], sister[a] = v, c, b
-        head[b], rcap[b], sister[b] = u, 0, a
+    first, head, rcap, sister = _build(n, it[:m_in], ih[:m_in], ic[:m_in])
     tr = np.empty(n, np.int64)
     for v in range(n):
         both = min(src[v], snk[v])
@@ -232,48 +256,28 @@ def _bk(n, tails, heads, caps, s, t):
                 a_from = first[i]
             # resuming at a_from is exact: if an earlier neighbour of i left its tree since,
             # the adoption that freed it made i active again (full rescan from the queue)
-            if not sink_tree[i]:
-                for a in range(a_from, first[i + 1]):
-                    if rcap[a] == 0:
-                        continue
-                    j = head[a]
-                    if parent[j] == _FREE:
-                        sink_tree[j] = False
-                        parent[j] = sister[a]
-                        ts[j] = ts[i]
-                        dist[j] = dist[i] + 1
-                        if not in_active[j]:
-                            active[(a_head + a_size) % n] = j
-                            a_size += 1
-                            in_active[j] = True
-                    elif sink_tree[j]:
-                        join = a
-                        break
-                    elif ts[j] <= ts[i] and dist[j] > dist[i]:
-                        parent[j] = sister[a]
-                        ts[j] = ts[i]
-                        dist[j] = dist[i] + 1
-            else:
-                for a in range(a_from, first[i + 1]):
-                    if rcap[sister[a]] == 0:
-                        continue
-                    j = head[a]
-                    if parent[j] == _FREE:
-                        sink_tree[j] = True
-                        parent[j] = sister[a]
-                        ts[j] = ts[i]
-                        dist[j] = dist[i] + 1
-                        if not in_active[j]:
-                            active[(a_head + a_size) % n] = j
-                            a_size += 1
-                            in_active[j] = True
-                    elif not sink_tree[j]:
-                        join = sister[a]
-                        break
-                    elif ts[j] <= ts[i] and dist[j] > dist[i]:
-                        parent[j] = sister[a]
-                        ts[j] = ts[i]
-                        dist[j] = dist[i] + 1
+            in_t = sink_tree[i]
+            for a in range(a_from, first[i + 1]):
+                # residual in the tree's direction: i -> j for S, j -> i for T
+                if (rcap[sister[a]] if in_t else rcap[a]) == 0:
+                    continue
+                j = head[a]
+                if parent[j] == _FREE:
+                    sink_tree[j] = in_t
+                    parent[j] = sister[a]
+                    ts[j] = ts[i]
+                    dist[j] = dist[i] + 1
+                    if not in_active[j]:
+                        active[(a_head + a_size) % n] = j
+                        a_size += 1
+                        in_active[j] = True
+                elif sink_tree[j] != in_t:
+                    join = sister[a] if in_t else a     # the arc S -> T
+                    break
+                elif ts[j] <= ts[i] and dist[j] > dist[i]:
+                    parent[j] = sister[a]
+                    ts[j] = ts[i]
+                    dist[j] = dist[i] + 1
             if join >= 0:
                 cur = i                      # more paths may start here: grow from i again
                 cur_arc = a
@@ -285,57 +289,12 @@ def _bk(n, tails, heads, caps, s, t):
         # ---- augmentation along s -> ... -> i -> j -> ... -> t
         i = head[sister[join]]
         j = head[join]
-        b = rcap[join]
-        v = i
-        while parent[v] != _TERMINAL:
-            a = parent[v]
-            if rcap[sister[a]] < b:
-                b = rcap[sister[a]]
-            v = head[a]
-        if tr[v] < b:
-            b = tr[v]
-        v = j
-        while parent[v] != _TERMINAL:
-            a = parent[v]
-            if rcap[a] < b:
-                b = rcap[a]
-            v = head[a]
-        if -tr[v] < b:
-            b = -tr[v]
+        b = min(rcap[join], _bottleneck(i, False, parent, head, sister, rcap, tr),
+                _bottleneck(j, True, parent, head, sister, rcap, tr))
         rcap[join] -= b
         rcap[sister[join]] += b
-        v = i
-        while parent[v] != _TERMINAL:
-            a = parent[v]
-            rcap[a] += b
-            rcap[sister[a]] -= b
-            u = head[a]
-            if rcap[sister[a]] == 0:
-                parent[v] = _ORPHAN
-                orphans[(o_head + o_size) % n] = v
-                o_size += 1
-            v = u
-        tr[v] -= b
-        if tr[v] == 0:
-            parent[v] = _ORPHAN
-            orphans[(o_head + o_size) % n] = v
-            o_size += 1
-        v = j
-        while parent[v] != _TERMINAL:
-            a = parent[v]
-            rcap[sister[a]] += b
-            rcap[a] -= b
-            u = head[a]
-            if rcap[a] == 0:
-                parent[v] = _ORPHAN
-                orphans[(o_head + o_size) % n] = v
-                o_size += 1
-            v = u
-        tr[v] += b
-        if tr[v] == 0:
-            parent[v] = _ORPHAN
-            orphans[(o_head + o_size) % n] = v
-            o_size += 1
+        o_size = _push(i, False, b, parent, head, sister, rcap, tr, orphans, o_head, o_size, n)
+        o_size = _push(j, True, b, parent, head, sister, rcap, tr, orphans, o_head, o_size, n)
         flow += b
         # ---- adoption
         while o_size > 0:
@@ -421,16 +380,18 @@ def bk_source_side(n: int, tails: np.ndarray, heads: np.ndarray, caps: np.ndarra
 
     Examples
     --------
+    A path s=0 -> 1 -> 2=t with a bypass 0 -> 2: the arc 1 -> 2 (capacity 1) is cut.
+
     >>> import numpy as np
-    >>> flow, side = bk_source_side(4, np.array([0, 0, 1, 2]), np.array([1, 2, 3, 3]),
-    ...                             np.array([3, 2, 1, 5]), 0, 3)
+    >>> flow, side = bk_source_side(3, np.array([0, 1, 0]), np.array([1, 2, 2]), np.array([4, 1, 2]), 0, 2)
     >>> int(flow), side.tolist()
-    (3, [True, True, False, False])
+    (3, [True, True, False])
     """
-    tails = np.ascontiguousarray(tails, dtype=np.int64)
-    heads = np.ascontiguousarray(heads, dtype=np.int64)
-    caps = np.ascontiguousarray(caps, dtype=np.int64)
-    return _bk(int(n), tails, heads, caps, int(s), int(t))
+    return _bk(int(n), *_int64_arcs(tails, heads, caps), int(s), int(t))
+
+
+def _int64_arcs(tails, heads, caps):
+    return tuple(np.ascontiguousarray(x, dtype=np.int64) for x in (tails, heads, caps))
 
 
 def dinic_source_side(n: int, tails: np.ndarray, heads: np.ndarray, caps: np.ndarray, s: int, t: int):
@@ -453,9 +414,6 @@ def dinic_source_side(n: int, tails: np.ndarray, heads: np.ndarray, caps: np.nda
     >>> int(flow), side.tolist()
     (3, [True, True, False, False])
     """
-    tails = np.ascontiguousarray(tails, dtype=np.int64)
-    heads = np.ascontiguousarray(heads, dtype=np.int64)
-    caps = np.ascontiguousarray(caps, dtype=np.int64)
-    start, to, res, rev = _build(n, tails, heads, caps)
+    start, to, res, rev = _build(n, *_int64_arcs(tails, heads, caps))
     flow, side = _dinic(n, start, to, res, rev, s, t)
     return flow, side
