@@ -22,7 +22,10 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
     if lam > 0:  # the edges of N between two sites, renumbered to site order
         nb = delaunay_edges(src, duplicates="qhull")
     kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
-              initial_models=[np.asarray(H) for H in s.models] or None, model=P.model)
+              initial_models=[np.asarray(H) for H in s.models] or None, model=P.model,
+              # proposals polished on their inliers within T itself (EFM's T is the matching threshold;
+              # PEARL's wider per-class default for F is tuned for its own T on given matches)
+              polish_radius=1.0)
     if nb is not None:
         kw["neighbors"] = nb
     kw.update(pearl_kwargs or {})
