@@ -3,13 +3,9 @@ import numpy as np
 import pytest
 
 from fitmatch import Features, InputError
+from test_features import textured
+
 from fitmatch.features import detect, match_ratio
-
-
-def textured(seed=0, shape=(240, 320)):
-    rng = np.random.default_rng(seed)
-    img = (rng.random((shape[0] // 8, shape[1] // 8)) * 255).astype(np.uint8)
-    return cv2.resize(img, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
 
 
 def test_from_cv2_float_sift_equals_detect():
