@@ -13,6 +13,13 @@ next LP's optimum is 0 and w attains it (slacks >= 0, so 0 is a lower bound), he
 is not solved and the run stops; ``KSlackResult.certified`` records it. ``rounds`` holds
 only the LPs actually solved and ``n_lps == len(rounds)``, so L1 counts 1 LP, as in the paper.
 ``k=1`` is the 1-slack method (2)/(8), ``k=N`` (or ``"all"``) the L1 method (3).
+
+Cones: ``cost="squared"`` (a problem whose residual is affine in w, e.g. :class:`~fitmatch.LineFit`)
+replaces (10b) by ``f_i(w)^2 <= eps^2 + s_i``, and a problem with cone rows (``norm="l2"``:
+the Euclidean reprojection error) brings its own second-order cones; each round is then an
+SOCP solved by :class:`fitmatch.engines.socp.KSlackSOCP` (Clarabel), the rest of Algorithm 1
+unchanged. With ``eps=0`` the first round's optimum is Nguyen and Welsch's
+``max_pi min_w sum_i pi_i f_i(w)^2`` (section 4 of the paper; docs/guide/socp.md).
 """
 
 from __future__ import annotations
@@ -24,10 +31,12 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import scipy.sparse as sp
 
 from fitmatch.engines.lp import KSlackLP
+from fitmatch.engines.socp import KSlackSOCP
 from fitmatch.errors import InputError, SolverError
-from fitmatch.problems.base import LinearResidualProblem
+from fitmatch.problems.base import ConeRows, LinearResidualProblem
 from fitmatch.validation import positive_float
 
 
@@ -170,12 +179,51 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
     return pos[slack[pos] >= sk * (1.0 - tie_rtol)]
 
 
+def conic_form(problem: LinearResidualProblem, cost: str = "linear", eps: float | None = None):
+    """``(cones, eps)`` of K-slack on ``problem``: the cone rows of the round's SOCP, or None
+    for the LP (10), and the tolerance the final check uses.
+
+    ``cost="squared"``: one rotated cone ``||F_i w + g_i||^2 <= eps^2 + s_i`` per datum from
+    ``problem.affine_residuals()``; ``cost="linear"``: ``problem.cone_rows()`` (None for LP
+    problems).
+
+    Examples
+    --------
+    >>> import numpy as np, fitmatch
+    >>> prob = fitmatch.LineFit(np.arange(4.), np.arange(4.), 0.5)
+    >>> cones, e = conic_form(prob, "squared")
+    >>> cones.power, cones.k.tolist(), e
+    (2, [0.25, 0.25, 0.25, 0.25], 0.5)
+    >>> conic_form(prob)
+    (None, 0.5)
+    """
+    if cost not in ("linear", "squared"):
+        raise InputError(f"cost must be 'linear' or 'squared', got {cost!r}")
+    if cost == "linear":
+        if eps is not None:
+            raise InputError("eps is only an option of cost='squared' (the problem holds its own eps)")
+        return problem.cone_rows(), float(problem.eps)
+    aff = problem.affine_residuals()
+    if aff is None or problem.cone_rows() is not None:
+        raise InputError(f"cost='squared' needs a problem whose residual is affine in w; "
+                         f"{type(problem).__name__} has none")
+    e = float(problem.eps) if eps is None else positive_float(eps, "eps", allow_zero=True)
+    F, g, start = aff
+    F = sp.csr_matrix(F, dtype=np.float64)
+    n = len(start) - 1
+    cones = ConeRows(F=F, g=np.asarray(g, np.float64), start=np.asarray(start, np.int64),
+                     h=sp.csr_matrix((n, F.shape[1])), k=np.full(n, e * e), owner=np.arange(n, dtype=np.int64),
+                     power=2)
+    return cones, e
+
+
 def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: float = 1e-7,
            tie_rtol: float = 1e-6, warm: bool = True, verify: str = "raise", verify_rtol: float = 1e-4,
            max_rounds: int | None = None, threads: int = 1, solver_options: dict | None = None,
            keep_w: bool = False, working_set="auto", seed: int = 0, early_stop: bool = True,
-           progress: Callable[[KSlackRound, np.ndarray], None] | None = None) -> KSlackResult:
-    """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) per round.
+           progress: Callable[[KSlackRound, np.ndarray], None] | None = None, cost: str = "linear",
+           eps: float | None = None) -> KSlackResult:
+    """Remove outliers from ``problem`` by K-slack (Alg. 1): one LP (10) (or SOCP) per round.
 
     Parameters
     ----------
@@ -185,10 +233,11 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         K >= 1 (an int up to N), a fraction in (0, 1] of the initial N (rounded up), or
         "all" (= N, the L1 method). Fixed for the run, capped at the data left.
     backend : {"auto", "highs-simplex", "highs-ipm", "clarabel"}
-        LP solver (see :mod:`fitmatch.engines.lp`).
+        LP solver (see :mod:`fitmatch.engines.lp`). Cone programs (``cost="squared"`` or a
+        problem with cone rows) always use Clarabel ("auto" or "clarabel").
     tol : float
-        A slack counts as positive above ``tol`` (the LP's own units); the run stops when
-        no slack is positive.
+        A slack counts as positive above ``tol`` (the LP's own units; squared units with
+        ``cost="squared"``); the run stops when no slack is positive.
     tie_rtol : float
         Slacks >= ``s^K (1 - tie_rtol)`` tie with ``s^K`` and join O.
     warm : bool
@@ -216,6 +265,15 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         Store every round's solution vector in ``rounds[i].w``.
     progress : callable, optional
         Called as ``progress(round_record, alive)`` after every LP (alive: bool (N,)).
+    cost : {"linear", "squared"}
+        "linear": the problem's own rows (LP (10); SOCP for a problem with cone rows such as
+        ``norm="l2"``). "squared": ``f_i(w)^2 <= eps^2 + s_i`` in (10b), one rotated cone per
+        datum, for problems whose residual is affine in w (``problem.affine_residuals()``).
+    eps : float, optional
+        ``cost="squared"`` only: the tolerance (>= 0, default ``problem.eps``). ``eps=0`` is the
+        paper's setting of the equivalence with the least-squares max-min (12): then only an
+        exactly interpolated subset has a zero optimum, so Algorithm 1 removes data until the
+        rest fit exactly.
 
     Returns
     -------
@@ -224,7 +282,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     Raises
     ------
     InputError
-        Bad ``k``, ``tol``, ``backend`` or ``verify``.
+        Bad ``k``, ``tol``, ``backend``, ``verify``, ``cost`` or ``eps``; ``cost="squared"``
+        on a problem without an affine residual.
     SolverError
         The LP solver failed, or the final model does not fit its inliers within eps.
 
@@ -252,12 +311,22 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         working_set = n >= 1000 and 4 * kk <= n
     elif not isinstance(working_set, (bool, np.bool_)):
         raise InputError(f"working_set must be True, False or 'auto', got {working_set!r}")
-    rows = problem.rows()
+    cones, eps_used = conic_form(problem, cost, eps)
     lb, ub = problem.var_bounds()
-    lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                  threads=threads, solver_options=solver_options,
-                  working_set=working_set, seed=seed, blocks=problem.local_blocks())
-    lp.block_guess = getattr(problem, "local_guess", None)
+    if cones is not None:
+        if backend not in ("auto", "clarabel"):
+            raise InputError(f"backend must be 'auto' or 'clarabel' for a cone program, got {backend!r}")
+        if working_set is True:
+            raise InputError("working_set=True is not available for cone programs (cost='squared', norm='l2')")
+        working_set = False
+        lp = KSlackSOCP(cones, n, k=kk, rows=None if cost == "squared" else problem.rows(), lb=lb, ub=ub,
+                        threads=threads, solver_options=solver_options)
+    else:
+        rows = problem.rows()
+        lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
+                      threads=threads, solver_options=solver_options,
+                      working_set=working_set, seed=seed, blocks=problem.local_blocks())
+        lp.block_guess = getattr(problem, "local_guess", None)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False
@@ -303,10 +372,11 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     model = problem.model_from_vector(w_final)
     res = np.asarray(problem.residuals(model), dtype=np.float64)
     worst = float(res[alive].max()) if alive.any() else 0.0
-    limit = problem.eps * (1.0 + verify_rtol)
+    # squared cost: the run ends with f_i^2 <= eps^2 + tol for every datum left
+    limit = (eps_used if cost == "linear" else math.sqrt(eps_used ** 2 + tol)) * (1.0 + verify_rtol)
     if verify != "off" and not worst <= limit:
         bad = np.flatnonzero(alive & ~(res <= limit))
-        msg = (f"kslack: the final model does not fit {len(bad)} returned inlier(s) within eps={problem.eps} "
+        msg = (f"kslack: the final model does not fit {len(bad)} returned inlier(s) within eps={eps_used} "
                f"(worst residual {worst:.6g}, e.g. datum {int(bad[0])}); the LP solution is inaccurate")
         if verify == "raise":
             raise SolverError(msg)

@@ -49,8 +49,8 @@ import scipy.sparse as sp
 from fitmatch.engines.working_set import BlockWorkingSet, RowWorkingSet
 from fitmatch.errors import InputError, SolverError
 
-__all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "LPSolution", "KSlackLP",
-           "RowWorkingSet", "BlockWorkingSet"]
+__all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "csr_row_entries", "clarabel_settings",
+           "LPSolution", "KSlackLP", "RowWorkingSet", "BlockWorkingSet"]
 
 BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
 
@@ -72,6 +72,49 @@ def choose_backend(n_rows: int) -> str:
     ('highs-simplex', 'clarabel')
     """
     return "highs-simplex" if n_rows <= AUTO_SIMPLEX_MAX_ROWS else "clarabel"
+
+
+def csr_row_entries(A: sp.csr_matrix, rows: np.ndarray):
+    """(position in ``rows``, column, value) of every stored entry of the rows ``rows`` of the
+    CSR matrix ``A``, straight from its arrays (no scipy fancy indexing).
+
+    Examples
+    --------
+    >>> A = sp.csr_matrix(np.array([[1., 0., 2.], [0., 3., 0.]]))
+    >>> [a.tolist() for a in csr_row_entries(A, np.array([1, 0]))]
+    [[0, 1, 1], [1, 0, 2], [3.0, 1.0, 2.0]]
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    st = A.indptr[rows].astype(np.int64)
+    cnt = A.indptr[rows + 1].astype(np.int64) - st
+    rep = np.repeat(st - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
+    e = rep + np.arange(cnt.sum(), dtype=np.int64)
+    return np.repeat(np.arange(len(rows), dtype=np.int64), cnt), A.indices[e].astype(np.int64), A.data[e]
+
+
+def clarabel_settings(threads: int = 1, solver_options: dict | None = None):
+    """Clarabel settings of the K-slack engines: quiet, tolerances 1e-9, 1000 iterations,
+    then any ``solver_options`` that name a Clarabel setting."""
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_threads = int(threads)
+    settings.tol_gap_abs = 1e-9
+    settings.tol_gap_rel = 1e-9
+    settings.tol_feas = 1e-9
+    # Clarabel's default of 200 iterations is too few for the largest SfM LPs (Alcatraz,
+    # 1 017 708 rows: 296 iterations; failed after 20 min with the default)
+    settings.max_iter = 1000
+    for name, value in (solver_options or {}).items():
+        if hasattr(settings, name):
+            setattr(settings, name, value)
+    return settings
+
+
+def clarabel_solved(status) -> bool:
+    """Whether a Clarabel status counts as solved (Solved or AlmostSolved)."""
+    return str(status) in ("Solved", "AlmostSolved", "SolverStatus.Solved", "SolverStatus.AlmostSolved")
 
 
 @dataclass(frozen=True)
@@ -302,14 +345,8 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
         return np.maximum(self.row_max(w, data), 0.0)
 
     def _row_entries(self, rows: np.ndarray):
-        """(local row position, column, value) of every stored entry of the grouped rows
-        ``rows``, straight from the CSR arrays (no scipy fancy indexing)."""
-        A = self._A
-        st = A.indptr[rows].astype(np.int64)
-        cnt = A.indptr[rows + 1].astype(np.int64) - st
-        rep = np.repeat(st - np.r_[0, np.cumsum(cnt)[:-1]], cnt)
-        e = rep + np.arange(cnt.sum(), dtype=np.int64)
-        return np.repeat(np.arange(len(rows), dtype=np.int64), cnt), A.indices[e].astype(np.int64), A.data[e]
+        """(local row position, column, value) of every stored entry of the grouped rows ``rows``."""
+        return csr_row_entries(self._A, rows)
 
 
     def _lp_arrays(self, data: np.ndarray):
@@ -514,27 +551,15 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
         G.sort_indices()
         hvec = np.concatenate(rhs)
         P = sp.csc_matrix((nv, nv))
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        settings.max_threads = self.threads
-        settings.tol_gap_abs = 1e-9
-        settings.tol_gap_rel = 1e-9
-        settings.tol_feas = 1e-9
-        # Clarabel's default of 200 iterations is too few for the largest SfM LPs (Alcatraz,
-        # 1 017 708 rows: 296 iterations; failed after 20 min with the default)
-        settings.max_iter = 1000
-        for name, value in self.solver_options.items():
-            if hasattr(settings, name):
-                setattr(settings, name, value)
+        settings = clarabel_settings(self.threads, self.solver_options)
         solver = clarabel.DefaultSolver(P, np.asarray(cost, float), G, hvec,
                                         [clarabel.NonnegativeConeT(G.shape[0])], settings)
         update = time.perf_counter() - t0
         t1 = time.perf_counter()
         sol = solver.solve()
         seconds = time.perf_counter() - t1
-        status = str(sol.status)
-        if status not in ("Solved", "AlmostSolved", "SolverStatus.Solved", "SolverStatus.AlmostSolved"):
-            raise SolverError(f"Clarabel did not solve the {what}: status {status!r}")
+        if not clarabel_solved(sol.status):
+            raise SolverError(f"Clarabel did not solve the {what}: status {str(sol.status)!r}")
         x_all[keep] = np.asarray(sol.x)
         return x_all, float(sol.obj_val), int(sol.iterations), seconds, update
 
@@ -547,6 +572,11 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
         return x[: self.n_vars].copy(), float(x[-1]), obj, seconds, build + update, iters, False
 
     # ------------------------------------------------------------------ public
+    @staticmethod
+    def auto_backend(n_rows: int) -> str:
+        """:func:`choose_backend` (the working sets call it through the engine)."""
+        return choose_backend(n_rows)
+
     def backend_for_next_solve(self) -> str:
         if self.backend != "auto":
             return self.backend

@@ -19,7 +19,7 @@ picks one per problem:
 
 They are mixins of :class:`~fitmatch.engines.lp.KSlackLP` and use its row storage and solvers
 (``rows_of``, ``row_max``, ``_row_entries``, ``_solve_on``, ``_new_highs``,
-``_clarabel_solve``); their options are attributes of the engine (``ws_*``, documented in
+``_clarabel_solve``, ``auto_backend``); their options are attributes of the engine (``ws_*``, documented in
 :class:`~fitmatch.engines.lp.KSlackLP`). Exactness is tested against independent scipy builds
 of the full LP (``tests/test_lp_engine.py``, ``tests/test_lp_blocks.py``).
 
@@ -72,8 +72,6 @@ class RowWorkingSet:
         ``(w, alpha, objective, seconds, update_seconds, iterations, warm, n_inner, n_active,
         n_start, backend)`` (``backend``: the one of the last pass, ``"auto"`` may change it
         as W grows)."""
-        from fitmatch.engines.lp import choose_backend
-
         # Working set W: (10) on W is a relaxation of (10) on all data; its optimum is
         # optimal for all data when no datum j outside W has A_j w - b_j > alpha (then
         # s_j = max(0, .) <= alpha, beta_j = 0 extends it at the same cost).
@@ -128,7 +126,7 @@ class RowWorkingSet:
                     viol = np.r_[viol, near[g2[near] > 0]]
             self._active = np.sort(np.r_[self._active, rest[viol]])
             if self.backend == "auto" and backend != "highs-simplex" and self._h is None:
-                backend = choose_backend(int(self._counts[self._active].sum()))
+                backend = self.auto_backend(int(self._counts[self._active].sum()))
         n_active = len(self._active)
         self._last_w = w.copy()
         return w, alpha, obj, seconds, update, iters, warm, n_inner, n_active, n_start, backend

@@ -44,6 +44,51 @@ class ResidualRows:
                              f"owner {self.owner.shape[0]}")
 
 
+@dataclass(frozen=True)
+class ConeRows:
+    """Second-order cone rows of all data of a problem: for every cone ``c``::
+
+        || F[start[c]:start[c+1]] @ w + g[start[c]:start[c+1]] ||_2 ** power
+            <= h[c] @ w + k[c] + s[owner[c]]
+
+    ``power=1`` is a second-order cone (e.g. the Euclidean reprojection error times the depth),
+    ``power=2`` a rotated cone (a squared residual). With ``s = 0`` a datum's cones say exactly
+    that it fits within the tolerance, as its linear rows do in :class:`ResidualRows`.
+
+    Attributes
+    ----------
+    F : scipy.sparse.csr_matrix, shape (P, d)
+    g : ndarray, shape (P,)
+    start : ndarray of int64, shape (C + 1,)
+        Cone c owns the rows ``start[c]:start[c+1]`` of ``F`` and ``g`` (at least one).
+    h : scipy.sparse.csr_matrix, shape (C, d)
+    k : ndarray, shape (C,)
+    owner : ndarray of int64, shape (C,)
+        The datum each cone belongs to.
+    power : int
+        1 or 2 (all cones).
+    """
+
+    F: sp.csr_matrix
+    g: np.ndarray
+    start: np.ndarray
+    h: sp.csr_matrix
+    k: np.ndarray
+    owner: np.ndarray
+    power: int = 1
+
+    def __post_init__(self):
+        C = self.owner.shape[0]
+        if (self.start.shape != (C + 1,) or self.F.shape[0] != self.g.shape[0]
+                or int(self.start[-1]) != self.F.shape[0] or self.h.shape[0] != C or self.k.shape != (C,)):
+            raise ValueError(f"ConeRows: inconsistent shapes (F {self.F.shape}, g {self.g.shape}, "
+                             f"start {self.start.shape}, h {self.h.shape}, k {self.k.shape}, owner {C})")
+        if np.any(np.diff(self.start) < 1):
+            raise ValueError("ConeRows: every cone needs at least one row")
+        if self.power not in (1, 2):
+            raise ValueError(f"ConeRows: power must be 1 or 2, got {self.power!r}")
+
+
 class LinearResidualProblem(ABC):
     """A fitting problem whose per-datum feasibility is a set of linear rows.
 
@@ -57,6 +102,22 @@ class LinearResidualProblem(ABC):
     @abstractmethod
     def rows(self) -> ResidualRows:
         """All residual rows of all data (built once; callers select rows by owner)."""
+
+    def cone_rows(self) -> ConeRows | None:
+        """Second-order cone rows (e.g. ``norm="l2"``), or None (default: linear rows only).
+
+        When a problem returns cones, :meth:`rows` holds only the linear rows that go with
+        them (e.g. the depth range), and K-slack solves a second-order cone program
+        (:mod:`fitmatch.engines.socp`) instead of the LP.
+        """
+        return None
+
+    def affine_residuals(self) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray] | None:
+        """``(F, g, start)`` when ``f_i(w) = ||F_i w + g_i||_2`` (rows ``start[i]:start[i+1]``
+        of datum i), i.e. the residual is affine in w (default: None). Enables
+        ``kslack(..., cost="squared")``.
+        """
+        return None
 
     def var_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds on ``w`` (default: free)."""

@@ -65,6 +65,12 @@ class LineFit(LinearResidualProblem):
         owner = np.r_[np.arange(n), np.arange(n)].astype(np.int64)
         return ResidualRows(A=A, b=b, owner=owner)
 
+    def affine_residuals(self):
+        """``(X, -y, 0..N)``: ``f_i(w) = |x_i^T w - y_i|`` is affine in w (one row per datum),
+        so ``kslack(..., cost="squared")`` applies."""
+        n = self.n_data
+        return sp.csr_matrix(self.X), -self.y.copy(), np.arange(n + 1, dtype=np.int64)
+
     def model_from_vector(self, w: np.ndarray) -> np.ndarray:
         """The coefficient vector itself, shape (d,)."""
         return np.asarray(w, dtype=np.float64).copy()
