@@ -87,7 +87,8 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
         The model returned with ``inliers`` (e.g. ``res.model`` of :func:`fitmatch.kslack`).
     inliers : bool array (M,)
     backend : str
-        LP backend for the triangulations (block-diagonal or small LPs: simplex).
+        LP backend for the triangulations (block-diagonal or small LPs: simplex); with
+        ``problem.norm == "l2"`` the triangulations are cone programs and use Clarabel.
     batch : bool
         Triangulate all removed points in one stacked L1 run (default) instead of one run each.
 
@@ -104,6 +105,9 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
     """
     from fitmatch.algorithms.kslack import kslack
 
+    norm = getattr(problem, "norm", "linf")
+    if norm == "l2":
+        backend = "clarabel"
     inl = np.asarray(inliers, bool).copy()
     before = inl.copy()
     eps = problem.eps
@@ -142,7 +146,7 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
         lens = np.array([len(ix) for ix in idx_all])
         idx_cat = np.concatenate(idx_all)
         local_pt = np.repeat(np.arange(len(removed_pts)), lens)
-        tri = Triangulation(np.column_stack([local_pt, problem.obs[idx_cat, 1:]]), Ps, eps, problem.depth)
+        tri = Triangulation(np.column_stack([local_pt, problem.obs[idx_cat, 1:]]), Ps, eps, problem.depth, norm=norm)
         try:
             r = kslack(tri, k="all", backend=backend, verify="off")
         except SolverError:
@@ -157,7 +161,7 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
     elif len(removed_pts):
         for i in removed_pts:
             idx = order[starts[i]:starts[i + 1]]
-            tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth)
+            tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth, norm=norm)
             try:
                 r = kslack(tri, k="all", backend=backend, verify="off")
             except SolverError:

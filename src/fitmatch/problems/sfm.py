@@ -27,14 +27,39 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.problems.base import LinearResidualProblem, ResidualRows
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows
 from fitmatch.validation import as_float_array, positive_float
 
-__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
+__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL",
+           "NORMS", "check_norm", "reprojection_error"]
 
 #: relative tolerance on the depth range when classifying a model's observations
 #: (an LP solution meets its rows to ~1e-7 absolute): depth in [d1 - tol d2, d2 (1 + tol)].
 DEPTH_RTOL = 1e-6
+
+#: Reprojection error norms: "linf" ``max(|dx|, |dy|)`` (the paper's, linear rows) and "l2"
+#: ``sqrt(dx^2 + dy^2)`` (one second-order cone per observation).
+NORMS = ("linf", "l2")
+
+
+def check_norm(norm) -> str:
+    """``norm`` validated against :data:`NORMS`."""
+    if norm not in NORMS:
+        raise InputError(f"norm must be 'linf' or 'l2', got {norm!r}")
+    return norm
+
+
+def reprojection_error(diff: np.ndarray, norm: str) -> np.ndarray:
+    """Per-row error of (M, 2) pixel differences in ``norm`` (inf where not finite).
+
+    Examples
+    --------
+    >>> reprojection_error(np.array([[3., -4.]]), "linf").tolist(), reprojection_error(np.array([[3., -4.]]), "l2").tolist()
+    ([4.0], [5.0])
+    """
+    with np.errstate(invalid="ignore"):
+        err = np.max(np.abs(diff), axis=1) if norm == "linf" else np.sqrt(np.sum(diff * diff, axis=1))
+    return np.where(np.isfinite(err), err, np.inf)
 
 
 @dataclass(frozen=True)
@@ -48,8 +73,9 @@ class SfMModel:
     translations : ndarray (C, 3)
         Camera translations (``x ~ K (R X + t)``); the gauge camera's is 0.
     errors : ndarray (M,)
-        Reprojection error ``max(|dx|, |dy|)`` in pixels of every observation (all of them,
-        in the caller's order, whether inlier or not).
+        Reprojection error in pixels of every observation in the problem's norm
+        (``max(|dx|, |dy|)`` for "linf", Euclidean for "l2"; all observations, in the
+        caller's order, whether inlier or not).
     depths : ndarray (M,)
         ``(R X + t)[2]`` of every observation.
     """
@@ -140,9 +166,15 @@ class KnownRotationSfM(LinearResidualProblem):
     K, R : arrays (C, 3, 3)
         Upper-triangular calibrations (any ``K[2, 2] > 0``; scaled to 1) and rotations.
     eps : float
-        Tolerance on ``max(|dx|, |dy|)`` in pixels.
+        Tolerance on the reprojection error in pixels (``max(|dx|, |dy|)``, or the Euclidean
+        error with ``norm="l2"``).
     depth : (float, float)
         Depth range ``d1 < d2`` of every observed point, eq. (17); ``d1 > 0``.
+    norm : {"linf", "l2"}
+        "linf" (default, the paper's): four linear rows per observation. "l2": the Euclidean
+        error, one second-order cone per observation ``||(n_x, n_y)|| <= eps * depth + s``
+        (``n`` the numerators of the linf rows; :meth:`cone_rows`); :meth:`rows` then holds
+        only the two depth rows and K-slack solves an SOCP per round (Clarabel).
     n_points : int, optional
         Number of points (default ``max(obs[:, 0]) + 1``); a point without observations gets
         NaN coordinates in the model.
@@ -180,7 +212,8 @@ class KnownRotationSfM(LinearResidualProblem):
     """
 
     def __init__(self, obs, K, R, eps, depth=(0.1, 100.0), *, n_points: int | None = None, gauge: int = 0,
-                 row_scale: str = "focal"):
+                 row_scale: str = "focal", norm: str = "linf"):
+        self.norm = check_norm(norm)
         self.K, self.R = check_cameras(K, R)
         C = self.K.shape[0]
         self.obs, self.n_points = check_observations(obs, C, n_points)
@@ -217,6 +250,7 @@ class KnownRotationSfM(LinearResidualProblem):
         self.n_vars = n_pt_vars + 3 * len(others)
         self.n_data = int(self.obs.shape[0])
         self._rows = None
+        self._cones = None
         self._guess_G = self._guess_GG = None     # local_guess's per-observation constants
 
     # ----------------------------------------------------------------- rows
@@ -224,6 +258,16 @@ class KnownRotationSfM(LinearResidualProblem):
         if self._rows is None:
             self._rows = self._build_rows()
         return self._rows
+
+    def cone_rows(self) -> ConeRows | None:
+        """``norm="l2"``: per observation the cone ``||(n_x, n_y)||_2 <= eps (r_3 . X + t_3) + s``
+        with ``n_x = [(K R)_1 - x r_3] . X + [k_1 - x e_3] . t`` (and y): Euclidean error
+        ``<= eps`` at ``s = 0`` (times ``f_ref / f_j`` with ``row_scale="focal"``). None for "linf"."""
+        if self.norm != "l2":
+            return None
+        if self._cones is None:
+            self._rows = self._build_rows()
+        return self._cones
 
     def _build_rows(self) -> ResidualRows:
         M = self.n_data
@@ -249,21 +293,42 @@ class KnownRotationSfM(LinearResidualProblem):
             AX = AX * sc[:, :, None]
             At = At * sc[:, :, None]
             b = b * sc.ravel()
-        row = np.arange(6 * M).reshape(M, 6)
+        if self.norm == "l2":
+            sc = self.focal_row_scales().reshape(M, 6)[:, 0] if self.row_scale == "focal" else np.ones(M)
+            self._cones = self._build_cones(np.stack([gx, gy], axis=1), np.stack([hx, hy], axis=1), r3, sc)
+            AX, At, b = AX[:, 4:], At[:, 4:], b.reshape(M, 6)[:, 4:].ravel()
+        nr = AX.shape[1]
+        A = self._point_camera_matrix(AX, At)
+        owner = np.repeat(np.arange(M, dtype=np.int64), nr)
+        return ResidualRows(A=A, b=b, owner=owner)
+
+    def _point_camera_matrix(self, AX: np.ndarray, At: np.ndarray) -> sp.csr_matrix:
+        """Sparse (M r, n_vars) matrix of per-observation rows with point coefficients ``AX``
+        and translation coefficients ``At`` (both (M, r, 3))."""
+        M, nr = AX.shape[:2]
+        row = np.arange(nr * M).reshape(M, nr)
         pc = self.point_col[self.point]
         cc = self.cam_col[self.camera]
         rX = np.repeat(row[:, :, None], 3, axis=2)
-        cX = np.broadcast_to((pc[:, None] + np.arange(3))[:, None, :], (M, 6, 3))
+        cX = np.broadcast_to((pc[:, None] + np.arange(3))[:, None, :], (M, nr, 3))
         has_t = cc >= 0
         rt = rX[has_t]
-        ct = np.broadcast_to((cc[has_t, None] + np.arange(3))[:, None, :], (int(has_t.sum()), 6, 3))
+        ct = np.broadcast_to((cc[has_t, None] + np.arange(3))[:, None, :], (int(has_t.sum()), nr, 3))
         rows_ = np.concatenate([rX.ravel(), rt.ravel()])
         cols_ = np.concatenate([cX.ravel(), ct.ravel()])
         vals = np.concatenate([AX.ravel(), At[has_t].ravel()])
         keep = vals != 0
-        A = sp.csr_matrix((vals[keep], (rows_[keep], cols_[keep])), shape=(6 * M, self.n_vars))
-        owner = np.repeat(np.arange(M, dtype=np.int64), 6)
-        return ResidualRows(A=A, b=b, owner=owner)
+        return sp.csr_matrix((vals[keep], (rows_[keep], cols_[keep])), shape=(nr * M, self.n_vars))
+
+    def _build_cones(self, GX: np.ndarray, Ht: np.ndarray, r3: np.ndarray, sc: np.ndarray) -> ConeRows:
+        """One cone per observation: numerator rows ``GX . X + Ht . t`` ((M, 2, 3) each) against
+        ``eps`` x depth, all scaled by ``sc`` (M,)."""
+        M = self.n_data
+        e3 = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (M, 3))
+        F = self._point_camera_matrix(GX * sc[:, None, None], Ht * sc[:, None, None])
+        h = self._point_camera_matrix((self.eps * sc[:, None] * r3)[:, None, :], (self.eps * sc[:, None] * e3)[:, None, :])
+        return ConeRows(F=F, g=np.zeros(2 * M), start=2 * np.arange(M + 1, dtype=np.int64), h=h, k=np.zeros(M),
+                        owner=np.arange(M, dtype=np.int64), power=1)
 
     def focal_row_scales(self) -> np.ndarray:
         """Per-row factors of ``row_scale="focal"`` (6 per observation): ``f_ref / f_j`` on the
@@ -307,14 +372,13 @@ class KnownRotationSfM(LinearResidualProblem):
         return SfMModel(points=X, translations=T, errors=errors, depths=depths)
 
     def reprojection(self, points: np.ndarray, translations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-observation ``max(|dx|, |dy|)`` (px) and depth for given points and translations."""
+        """Per-observation reprojection error (px, the problem's norm) and depth for given
+        points and translations."""
         cam = np.einsum("mij,mj->mi", self.R[self.camera], points[self.point]) + translations[self.camera]
         h = np.einsum("mij,mj->mi", self.K[self.camera], cam)
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = h[:, :2] / h[:, 2:3]
-            err = np.max(np.abs(uv - self.obs[:, 2:4]), axis=1)
-        err = np.where(np.isfinite(err), err, np.inf)
-        return err, cam[:, 2]
+        return reprojection_error(uv - self.obs[:, 2:4], self.norm), cam[:, 2]
 
     def residuals(self, model: SfMModel) -> np.ndarray:
         """``model.errors``, with ``inf`` where the depth leaves ``[d1, d2]`` (rel. tol DEPTH_RTOL)."""

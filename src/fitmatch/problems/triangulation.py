@@ -18,8 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.problems.base import LinearResidualProblem, ResidualRows
-from fitmatch.problems.sfm import DEPTH_RTOL
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows
+from fitmatch.problems.sfm import DEPTH_RTOL, check_norm, reprojection_error
 from fitmatch.validation import as_float_array, positive_float
 
 __all__ = ["Triangulation", "TriangulationModel"]
@@ -34,7 +34,8 @@ class TriangulationModel:
     points : ndarray (P, 3)
         One row per point (P = 1 for a single-point problem); NaN for points without data.
     errors : ndarray (M,)
-        ``max(|dx|, |dy|)`` (px) of every observation.
+        Reprojection error (px) of every observation in the problem's norm
+        (``max(|dx|, |dy|)`` or Euclidean).
     depths : ndarray (M,)
     """
 
@@ -59,9 +60,14 @@ class Triangulation(LinearResidualProblem):
         Pixel cameras ``K [R | t]``; each is rescaled to ``|P[2, :3]| = 1`` (its sign is kept:
         points in front must have ``P[2] . [X; 1] > 0``).
     eps : float
-        Tolerance on ``max(|dx|, |dy|)`` in pixels.
+        Tolerance on the reprojection error in pixels (``max(|dx|, |dy|)``; Euclidean with
+        ``norm="l2"``).
     depth : (float, float)
         Depth range ``0 <= d1 < d2`` (``d2`` may be inf: then no upper row).
+    norm : {"linf", "l2"}
+        "linf" (default): four linear rows per observation. "l2": one second-order cone
+        ``||(p_1 - x p_3, p_2 - y p_3) . [X; 1]|| <= eps p_3 . [X; 1] + s`` per observation
+        (:meth:`cone_rows`; :meth:`rows` then holds only the depth rows).
 
     Examples
     --------
@@ -76,7 +82,8 @@ class Triangulation(LinearResidualProblem):
     True
     """
 
-    def __init__(self, obs, cameras, eps, depth=(0.1, 100.0)):
+    def __init__(self, obs, cameras, eps, depth=(0.1, 100.0), norm: str = "linf"):
+        self.norm = check_norm(norm)
         P = as_float_array(cameras, "cameras", ndim=3)
         if P.shape[1:] != (3, 4) or P.shape[0] == 0:
             raise InputError(f"cameras must have shape (C, 3, 4) with C >= 1, got {P.shape}")
@@ -137,9 +144,12 @@ class Triangulation(LinearResidualProblem):
         gx = Pc[:, 0] - x[:, None] * p3     # (M, 4): coefficients on [X; 1]
         gy = Pc[:, 1] - y[:, None] * p3
         e = self.eps
-        blocks = [gx - e * p3, -gx - e * p3, gy - e * p3, -gy - e * p3, -p3]
         d1, d2 = self.depth
-        consts = [0.0, 0.0, 0.0, 0.0, -d1]
+        if self.norm == "l2":
+            blocks, consts = [-p3], [-d1]
+        else:
+            blocks = [gx - e * p3, -gx - e * p3, gy - e * p3, -gy - e * p3, -p3]
+            consts = [0.0, 0.0, 0.0, 0.0, -d1]
         if np.isfinite(d2):
             blocks.append(p3)
             consts.append(d2)
@@ -152,6 +162,22 @@ class Triangulation(LinearResidualProblem):
         A = sp.csr_matrix((G[:, :, :3].ravel(), (rows_, cols_)), shape=(M * r, self.n_vars))
         return ResidualRows(A=A, b=b, owner=np.repeat(np.arange(M, dtype=np.int64), r))
 
+    def cone_rows(self) -> ConeRows | None:
+        """``norm="l2"``: one cone per observation (see the class docstring); None for "linf"."""
+        if self.norm != "l2":
+            return None
+        M = self.n_data
+        Pc = self.cameras[self.camera]
+        p3 = Pc[:, 2]
+        G = np.stack([Pc[:, 0] - self.obs[:, 2:3] * p3, Pc[:, 1] - self.obs[:, 3:4] * p3], axis=1)   # (M, 2, 4)
+        cols = self.point_col[self.point][:, None] + np.arange(3)                                      # (M, 3)
+        F = sp.csr_matrix((G[:, :, :3].ravel(), (np.repeat(np.arange(2 * M), 3), np.repeat(cols, 2, axis=0).ravel())),
+                          shape=(2 * M, self.n_vars))
+        h = sp.csr_matrix(((self.eps * p3[:, :3]).ravel(), (np.repeat(np.arange(M), 3), cols.ravel())),
+                          shape=(M, self.n_vars))
+        return ConeRows(F=F, g=G[:, :, 3].ravel(), start=2 * np.arange(M + 1, dtype=np.int64), h=h,
+                        k=self.eps * p3[:, 3], owner=np.arange(M, dtype=np.int64), power=1)
+
     def model_from_vector(self, w) -> TriangulationModel:
         w = np.asarray(w, dtype=np.float64)
         if w.shape != (self.n_vars,):
@@ -163,12 +189,12 @@ class Triangulation(LinearResidualProblem):
         return TriangulationModel(points=X, errors=err, depths=dep)
 
     def reprojection(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-observation ``max(|dx|, |dy|)`` and depth for points (P, 3)."""
+        """Per-observation reprojection error (the problem's norm) and depth for points (P, 3)."""
         Xh = np.c_[points, np.ones(len(points))][self.point]
         h = np.einsum("mij,mj->mi", self.cameras[self.camera], Xh)
         with np.errstate(divide="ignore", invalid="ignore"):
-            err = np.max(np.abs(h[:, :2] / h[:, 2:3] - self.obs[:, 2:4]), axis=1)
-        return np.where(np.isfinite(err), err, np.inf), h[:, 2]
+            uv = h[:, :2] / h[:, 2:3]
+        return reprojection_error(uv - self.obs[:, 2:4], self.norm), h[:, 2]
 
     def residuals(self, model: TriangulationModel) -> np.ndarray:
         d1, d2 = self.depth
