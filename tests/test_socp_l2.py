@@ -150,3 +150,40 @@ def test_norm_input_errors():
     with pytest.raises(fitmatch.InputError, match="working_set"):
         fitmatch.kslack(prob, working_set=True)
     assert fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0).cone_rows() is None
+
+
+def homography_soc_feasible(src, dst, gamma):
+    """Some H (h33 = 1, pixels) with ||((h1 - x' h3) u, (h2 - y' h3) u)|| <= gamma h3 u for all data?"""
+    G, h, cones = [], [], []
+    for (x, y), (xp, yp) in zip(src, dst):
+        u = np.array([x, y, 1.0])
+        # w = (h11 h12 h13 h21 h22 h23 h31 h32); h3 u = h31 x + h32 y + 1
+        d = np.r_[np.zeros(6), x, y]
+        nx = np.r_[u, np.zeros(3), -xp * x, -xp * y]
+        ny = np.r_[np.zeros(3), u, -yp * x, -yp * y]
+        G += [-gamma * d, -nx, -ny]
+        h += [gamma, -xp, -yp]
+        cones.append(clarabel.SecondOrderConeT(3))
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    sol = clarabel.DefaultSolver(sp.csc_matrix((8, 8)), np.zeros(8), sp.csc_matrix(np.array(G)), np.array(h),
+                                 cones, s).solve()
+    return str(sol.status) in ("Solved", "SolverStatus.Solved", "AlmostSolved", "SolverStatus.AlmostSolved")
+
+
+def test_homography_l2_guarantee_and_threshold_equals_soc_bisection():
+    from fitmatch.geometry.homography import apply_homography
+
+    rng = np.random.default_rng(7)
+    H = np.array([[1.1, 0.05, 20.0], [-0.03, 0.95, -10.0], [1e-4, -5e-5, 1.0]])
+    src = rng.uniform(0, 500, (40, 2))
+    dst = apply_homography(H, src) + rng.uniform(-1, 1, (40, 2))
+    dst[:6] += rng.uniform(20, 60, (6, 2))
+    res = fitmatch.kslack(fitmatch.Homography(src, dst, 2.0, norm="l2"), k=0.1)
+    e = np.linalg.norm(apply_homography(res.model, src) - dst, axis=1)
+    assert np.all(e[res.inliers] <= 2.0 * (1 + 1e-4)) and not res.inliers[:6].any()
+    lo, hi = 0.0, 10.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if homography_soc_feasible(src[6:], dst[6:], mid) else (mid, hi)
+    kslack_threshold_check(lambda eps: fitmatch.Homography(src[6:], dst[6:], eps, norm="l2"), hi)

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.geometry.homography import apply_homography, is_degenerate_sample, normalizing_transform
-from fitmatch.problems.base import LinearResidualProblem, ResidualRows
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
 from fitmatch.validation import as_points, positive_float, same_length
 
 #: Default depth margin ``delta`` of the cheirality row (16) (see the module docstring).
@@ -61,6 +61,10 @@ class Homography(LinearResidualProblem):
         Depth margin ``delta`` of the cheirality row (16), in (0, 1): an LP inlier must have
         depth ratio ``(H x_i)_3 / (H c)_3 >= min_depth`` (``c`` the centroid of ``src``; see
         the module docstring for why and for the value).
+    norm : {"linf", "l2"}
+        "linf" (default): the max-abs error (13), four linear rows. "l2": the Euclidean transfer
+        error, one second-order cone ``||((h_1 - p h_3)^T u, (h_2 - q h_3)^T u)|| <= eps' h_3^T u + s_i``
+        per datum (:meth:`cone_rows`; :meth:`rows` then holds only the cheirality row (16)).
 
     Raises
     ------
@@ -81,7 +85,8 @@ class Homography(LinearResidualProblem):
     True
     """
 
-    def __init__(self, src, dst, eps: float, min_depth: float = DEFAULT_MIN_DEPTH):
+    def __init__(self, src, dst, eps: float, min_depth: float = DEFAULT_MIN_DEPTH, norm: str = "linf"):
+        self.norm = check_norm(norm)
         src = as_points(src, "src")
         dst = as_points(dst, "dst")
         same_length(src, dst, "src", "dst")
@@ -122,10 +127,30 @@ class Homography(LinearResidualProblem):
             # (16) -(h31 x + h32 y + 1) <= -delta + s  <=>  -(h31 x + h32 y) - s <= 1 - delta
             (np.c_[z, z, z, z, z, z, -x, -y], (1.0 - self.min_depth) * one),
         ]
-        A = np.stack([blk for blk, _ in blocks], axis=1).reshape(5 * n, 8)
-        b = np.stack([rhs for _, rhs in blocks], axis=1).reshape(5 * n)
-        owner = np.repeat(np.arange(n, dtype=np.int64), 5)
+        if self.norm == "l2":
+            blocks = blocks[4:]        # the cones replace (15)
+        r = len(blocks)
+        A = np.stack([blk for blk, _ in blocks], axis=1).reshape(r * n, 8)
+        b = np.stack([rhs for _, rhs in blocks], axis=1).reshape(r * n)
+        owner = np.repeat(np.arange(n, dtype=np.int64), r)
         return ResidualRows(A=sp.csr_matrix(A), b=b, owner=owner)
+
+    def cone_rows(self) -> ConeRows | None:
+        """``norm="l2"``: one cone per datum (see the class docstring), in normalised
+        coordinates (the Euclidean error scales by ``s2`` exactly as the max-abs one); None for "linf"."""
+        if self.norm != "l2":
+            return None
+        n = self.n_data
+        x, y = self.src_n[:, 0], self.src_n[:, 1]
+        p, q = self.dst_n[:, 0], self.dst_n[:, 1]
+        z, one = np.zeros(n), np.ones(n)
+        Fx = np.c_[x, y, one, z, z, z, -p * x, -p * y]
+        Fy = np.c_[z, z, z, x, y, one, -q * x, -q * y]
+        F = np.stack([Fx, Fy], axis=1).reshape(2 * n, 8)
+        h = self.eps_n * np.c_[z, z, z, z, z, z, x, y]
+        return ConeRows(F=sp.csr_matrix(F), g=np.stack([-p, -q], axis=1).ravel(),
+                        start=2 * np.arange(n + 1, dtype=np.int64), h=sp.csr_matrix(h),
+                        k=np.full(n, self.eps_n), owner=np.arange(n, dtype=np.int64), power=1)
 
     def model_from_vector(self, w: np.ndarray) -> np.ndarray:
         """The pixel homography ``T2^-1 Hn T1`` scaled to ``H[2, 2] == 1``."""
@@ -136,7 +161,7 @@ class Homography(LinearResidualProblem):
         return H / H[2, 2]
 
     def residuals(self, model) -> np.ndarray:
-        """Max-abs transfer error (13) in pixels; ``inf`` where cheirality fails (the point is
+        """Transfer error in pixels (max-abs (13), or Euclidean with ``norm="l2"``); ``inf`` where cheirality fails (the point is
         not strictly on the same side of H's vanishing line as the centroid of ``src``).
 
         The LP rows are stricter by the depth margin: a datum with zero slack has depth
@@ -148,6 +173,6 @@ class Homography(LinearResidualProblem):
             raise InputError(f"model must be a finite 3x3 matrix, got shape {H.shape}")
         depth = np.c_[self.src, np.ones(self.n_data)] @ H[2]
         ref = self._centroid @ H[2]
-        r = np.abs(apply_homography(H, self.src) - self.dst).max(axis=1)
+        r = reprojection_error(apply_homography(H, self.src) - self.dst, self.norm)
         r[~(depth * np.sign(ref) > 0)] = np.inf
         return r

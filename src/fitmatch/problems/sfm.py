@@ -27,39 +27,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
 from fitmatch.validation import as_float_array, positive_float
 
-__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL",
-           "NORMS", "check_norm", "reprojection_error"]
+__all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
 #: relative tolerance on the depth range when classifying a model's observations
 #: (an LP solution meets its rows to ~1e-7 absolute): depth in [d1 - tol d2, d2 (1 + tol)].
 DEPTH_RTOL = 1e-6
-
-#: Reprojection error norms: "linf" ``max(|dx|, |dy|)`` (the paper's, linear rows) and "l2"
-#: ``sqrt(dx^2 + dy^2)`` (one second-order cone per observation).
-NORMS = ("linf", "l2")
-
-
-def check_norm(norm) -> str:
-    """``norm`` validated against :data:`NORMS`."""
-    if norm not in NORMS:
-        raise InputError(f"norm must be 'linf' or 'l2', got {norm!r}")
-    return norm
-
-
-def reprojection_error(diff: np.ndarray, norm: str) -> np.ndarray:
-    """Per-row error of (M, 2) pixel differences in ``norm`` (inf where not finite).
-
-    Examples
-    --------
-    >>> reprojection_error(np.array([[3., -4.]]), "linf").tolist(), reprojection_error(np.array([[3., -4.]]), "l2").tolist()
-    ([4.0], [5.0])
-    """
-    with np.errstate(invalid="ignore"):
-        err = np.max(np.abs(diff), axis=1) if norm == "linf" else np.sqrt(np.sum(diff * diff, axis=1))
-    return np.where(np.isfinite(err), err, np.inf)
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows
-from fitmatch.problems.sfm import DEPTH_RTOL, check_norm, reprojection_error
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
+from fitmatch.problems.sfm import DEPTH_RTOL
 from fitmatch.validation import as_float_array, positive_float
 
 __all__ = ["Triangulation", "TriangulationModel"]
