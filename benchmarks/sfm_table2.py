@@ -3,6 +3,11 @@ K-slack (k = ceil(10% N)) with eps = 2 px, depth [0.1, 100].
 
     PYTHONPATH=src python benchmarks/sfm_table2.py [--quick] [--sets dino,house2,...]
         [--methods l1,1slack,kslack] [--budget 300] [--backend clarabel] [--sweep] [--plots]
+        [--norm linf|l2]
+
+``--norm l2``: the Euclidean reprojection error, one second-order cone per observation
+(``KnownRotationSfM(..., norm="l2")``, an SOCP per round, Clarabel, no working set); results go
+to benchmarks/results/sfm_table2_l2.json unless --out says otherwise, and "LPs" counts SOCPs.
 
 Columns: LPs, removed observations (points), CPU s (K-slack wall time, LPs included; ratio =
 this total / the wall time of the first (cold, no working set) LP of the L1 run, problem build
@@ -17,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import sys
 import time
@@ -62,8 +68,8 @@ def peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto", solver_options=None):
-    prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0))
+def run_one(d, method, backend, budget, k=None, verbose=True, ws="auto", solver_options=None, norm="linf"):
+    prob = KnownRotationSfM(d.obs, d.K, d.R, 2.0, (0.1, 100.0), norm=norm)
     t0 = time.perf_counter()
     log = []
 
@@ -118,14 +124,15 @@ def main(argv=None):
                     help='JSON dict for the LP engine, e.g. \'{"max_iter": 1000}\' (Clarabel settings)')
     ap.add_argument("--sweep", action="store_true", help="K sweep (Fig. 8) on the first set")
     ap.add_argument("--plots", action="store_true", help="3-D scatter PNG per set (K-slack)")
-    ap.add_argument("--out", default=str(OUT / "sfm_table2.json"))
+    ap.add_argument("--out", default=None, help="default results/sfm_table2.json (linf), sfm_table2_l2.json (l2)")
+    ap.add_argument("--norm", default="linf", choices=["linf", "l2"], help="reprojection error norm")
     ap.add_argument("--table-only", action="store_true", help="print the table of the JSON and exit")
     ap.add_argument("--working-set", default="auto", choices=["auto", "on", "off"],
                     help="kslack(working_set=...): auto (block working set for K <= N/4), on, off")
     a = ap.parse_args(argv)
     sets = ["house", "merton1"] if a.quick else a.sets.split(",")
     methods = ["l1", "kslack"] if a.quick else a.methods.split(",")
-    out_path = Path(a.out)
+    out_path = Path(a.out) if a.out else OUT / ("sfm_table2.json" if a.norm == "linf" else "sfm_table2_l2.json")
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results.setdefault("runs", {})
     if a.table_only:
@@ -137,11 +144,12 @@ def main(argv=None):
             be = a.backend_1slack if (m == "1slack" and a.backend_1slack) else a.backend
             ws = {"auto": "auto", "on": True, "off": False}[a.working_set]
             opts = json.loads(a.solver_options) if a.solver_options else None
-            r = run_one(d, m, be, a.budget, ws=ws, solver_options=opts)
+            r = run_one(d, m, be, a.budget, ws=ws, solver_options=opts, norm=a.norm)
             if opts:
                 r["solver_options"] = opts
             pts = r.pop("_points", None)
-            r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras)
+            r.update(dataset=name, n_obs=d.n_obs, n_points=d.n_points, n_cameras=d.n_cameras, norm=a.norm,
+                     load_avg=os.getloadavg())
             results["runs"][f"{name}/{m}"] = r
             print(fmt(name, m, r), flush=True)
             out_path.parent.mkdir(parents=True, exist_ok=True)
@@ -155,7 +163,7 @@ def main(argv=None):
         sweep = []
         for frac in (1 / d.n_obs, 0.01, 0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0):
             k = 1 if frac == 1 / d.n_obs else ("all" if frac == 1.0 else frac)
-            r = run_one(d, "kslack", a.backend, a.budget, k=k, verbose=False)
+            r = run_one(d, "kslack", a.backend, a.budget, k=k, verbose=False, norm=a.norm)
             r.pop("_points", None)
             r["k_fraction"] = frac
             sweep.append(r)
