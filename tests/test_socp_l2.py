@@ -148,7 +148,7 @@ def test_norm_input_errors():
     with pytest.raises(fitmatch.InputError, match="backend"):
         fitmatch.kslack(prob, backend="highs-simplex")
     with pytest.raises(fitmatch.InputError, match="working_set"):
-        fitmatch.kslack(prob, working_set=True)
+        fitmatch.kslack(fitmatch.LineFit(np.arange(5.), np.arange(5.), 0.1), cost="squared", working_set=True)
     assert fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0).cone_rows() is None
 
 
@@ -187,3 +187,25 @@ def test_homography_l2_guarantee_and_threshold_equals_soc_bisection():
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if homography_soc_feasible(src[6:], dst[6:], mid) else (mid, hi)
     kslack_threshold_check(lambda eps: fitmatch.Homography(src[6:], dst[6:], eps, norm="l2"), hi)
+
+
+@pytest.mark.parametrize("seed,k", [(0, 0.1), (1, 3), (2, 0.05)])
+def test_sfm_l2_block_working_set_is_exact(seed, k):
+    """Every round's optimum with the block working set equals the full SOCP's on the same data
+    (the working-set run's own data left after each round)."""
+    from fitmatch.engines.socp import KSlackSOCP
+
+    scene, _ = synthetic_scene(6, 60, noise=0.4, outlier_fraction=0.12, seed=seed, views=(3, 6))
+    prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.5, DEPTH, norm="l2")
+    rounds = []
+    res = fitmatch.kslack(prob, k=k, working_set=True, progress=lambda r, alive: rounds.append(r))
+    alive = np.ones(prob.n_data, bool)
+    kk = res.k
+    for r in rounds:
+        full = KSlackSOCP(prob.cone_rows(), prob.n_data, k=min(kk, int(alive.sum())), rows=prob.rows())
+        full.remove(np.flatnonzero(~alive))
+        assert r.objective == pytest.approx(full.solve().objective, rel=1e-5, abs=1e-6)
+        alive[r.removed] = False
+    assert any(r.n_inner > 1 or r.n_start < r.n_data for r in rounds)   # the working set was used
+    e = np.linalg.norm(pixel_residuals(prob, res.model.points, res.model.translations), axis=1)
+    assert np.all(e[res.inliers] <= 1.5 * (1 + 1e-4))

@@ -256,6 +256,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md). When the
         problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
         the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
+        Cone programs: only the block working set (``norm="l2"`` SfM), same "auto" rule.
     seed : int
         Seed of the initial working set.
     early_stop : bool
@@ -316,11 +317,15 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     if cones is not None:
         if backend not in ("auto", "clarabel"):
             raise InputError(f"backend must be 'auto' or 'clarabel' for a cone program, got {backend!r}")
-        if working_set is True:
-            raise InputError("working_set=True is not available for cone programs (cost='squared', norm='l2')")
-        working_set = False
+        blocks = problem.local_blocks() if cost == "linear" else None
+        if blocks is None and working_set is True:
+            raise InputError("working_set=True for a cone program needs a problem with local variable blocks "
+                             "(e.g. KnownRotationSfM)")
+        working_set = bool(working_set) and blocks is not None
         lp = KSlackSOCP(cones, n, k=kk, rows=None if cost == "squared" else problem.rows(), lb=lb, ub=ub,
-                        threads=threads, solver_options=solver_options)
+                        threads=threads, solver_options=solver_options, working_set=working_set, seed=seed,
+                        blocks=blocks if working_set else None)
+        lp.block_guess = getattr(problem, "local_guess", None)
     else:
         rows = problem.rows()
         lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,

@@ -327,6 +327,10 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
         local = np.repeat(np.arange(len(data), dtype=np.int64), self._counts[np.asarray(data, np.int64)])
         return self._A[rows], self._b[rows], local
 
+    def coefficient_structure(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(datum, column)`` of every stored coefficient of the rows (for the block check)."""
+        return np.repeat(self._owner, np.diff(self._A.indptr)), self._A.indices
+
     def row_max(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
         """``max_r A[r] w - b[r]`` per datum of ``data`` (negative: strictly inside)."""
         data = np.asarray(data, dtype=np.int64)

@@ -16,7 +16,10 @@ written for Clarabel as the second-order cone ``||(2 (F_c w + g_c), t - 1)|| <= 
 ``t = h_c . w + k_c + s`` (equivalent to ``||F_c w + g_c||^2 <= t``).
 
 Every solve builds the conic program ``G x + z = h, z in K`` directly from the sparse arrays
-and runs Clarabel's interior point from scratch (it has no warm start). The engine knows
+and runs Clarabel's interior point from scratch (it has no warm start). The slacks are
+eliminated: with ``alpha, beta >= 0``, "``v <= s_i``, ``s_i >= 0``, ``s_i <= alpha + beta_i``" has a
+solution ``s_i`` exactly when ``v <= alpha + beta_i``, so every cone and row takes
+``alpha + beta_i`` in place of ``s_i`` (variables ``(w, beta, alpha)``; the same optimum). The engine knows
 nothing of what the cones mean. Slacks are reported tight, as by the LP engine:
 ``s_i = max(0, its largest cone or row violation)`` at the returned ``w``.
 
@@ -44,6 +47,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.engines.lp import LPSolution, clarabel_settings, clarabel_solved, csr_row_entries
+from fitmatch.engines.working_set import BlockWorkingSet
 from fitmatch.errors import InputError, SolverError
 
 __all__ = ["KSlackSOCP", "BACKEND"]
@@ -56,7 +60,7 @@ def _field(obj, name):
     return obj[name] if isinstance(obj, dict) else getattr(obj, name)
 
 
-class KSlackSOCP:
+class KSlackSOCP(BlockWorkingSet):
     """Problem (10) with cone rows over a set of data, with removal (cold re-solves).
 
     Parameters
@@ -75,6 +79,14 @@ class KSlackSOCP:
     threads : int
     solver_options : dict, optional
         Clarabel settings (attribute name -> value).
+    working_set : bool
+        With ``blocks``: the block working set of :class:`fitmatch.engines.working_set.BlockWorkingSet`
+        (exact: the same optimum), its completions by :meth:`complete_blocks` (an SOCP per
+        batch of blocks) after the problem's ``block_guess`` (attribute, optional).
+    seed : int
+        Seed of the first working set.
+    blocks : (var_block, data_block), optional
+        Local variable blocks (e.g. SfM points), as for :class:`fitmatch.engines.lp.KSlackLP`.
 
     Raises
     ------
@@ -83,7 +95,7 @@ class KSlackSOCP:
     """
 
     def __init__(self, cones, n_data: int, k: int, rows=None, lb=None, ub=None, threads: int = 1,
-                 solver_options: dict | None = None):
+                 solver_options: dict | None = None, working_set: bool = False, seed: int = 0, blocks=None):
         F = sp.csr_matrix(_field(cones, "F"), dtype=np.float64)
         g = np.asarray(_field(cones, "g"), dtype=np.float64).ravel()
         start = np.asarray(_field(cones, "start"), dtype=np.int64).ravel()
@@ -131,8 +143,19 @@ class KSlackSOCP:
         self.threads = int(threads)
         self.solver_options = dict(solver_options or {})
         self.alive = np.ones(n_data, dtype=bool)
-        self.block_guess = None     # accepted for the algorithms' sake; unused (no working set)
         self.n_solves = 0
+        self.seed = int(seed)
+        self.ws_tol = 1e-9
+        self._last_w = None
+        self._init_block_working_set()
+        # the completions are interior-point solutions already: no separate central pass
+        self.ws_final_central = False
+        self.working_set = False
+        if blocks is not None:
+            self.set_blocks(*blocks)
+            self.working_set = bool(working_set)
+        elif working_set:
+            raise InputError("working_set=True needs local variable blocks (blocks=...)")
 
     @staticmethod
     def _check_k(k) -> int:
@@ -179,69 +202,74 @@ class KSlackSOCP:
     def tight_slacks(self, w: np.ndarray, data: np.ndarray) -> np.ndarray:
         return np.maximum(self.row_max(w, data), 0.0)
 
-    def reported_w(self, w: np.ndarray) -> np.ndarray:
-        return np.array(w, dtype=np.float64)
-
     # ------------------------------------------------------------------ build and solve
-    def conic_arrays(self, data: np.ndarray):
-        """``(G csc, h, cone dims)`` of (10) over ``data`` for Clarabel (``G x + z = h``):
-        a nonnegative block of ``n_nonneg`` rows, then one second-order cone per cone."""
-        data = np.asarray(data, dtype=np.int64)
-        n, d = len(data), self.n_vars
-        pos = np.full(self.n_data, -1, dtype=np.int64)
-        pos[data] = np.arange(n)
-        nv = d + 2 * n + 1
-        scol = d + pos                       # s column of each datum (valid where pos >= 0)
+    def coefficient_structure(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(datum, column)`` of every stored coefficient of the cones and rows (block check)."""
+        fo = np.repeat(self.cone_owner, np.diff(self.start))
+        return (np.concatenate([np.repeat(fo, np.diff(self.F.indptr)), np.repeat(self.cone_owner, np.diff(self.H.indptr)),
+                                np.repeat(self.row_owner, np.diff(self.A.indptr))]),
+                np.concatenate([self.F.indices, self.H.indices, self.A.indices]).astype(np.int64))
+
+    def _assemble(self, keep, colmap, slack, g, kc, b, nv, pre=()):
+        """``(G csc, h, n_nonneg, cone dims)`` for Clarabel (``G x + z = h``) of the cones and rows
+        of the data ``keep`` (bool, (n_data,)): variable ``c`` of w is column ``colmap[c]`` (-1:
+        constant, already folded into ``g``, ``kc``, ``b``); datum i's slack is the sum of the
+        columns ``slack[j][i]``; ``pre``: extra nonnegative rows ``(I, J, V, h)`` first."""
         I, J, V, hv = [], [], [], []
-        # linear rows: A w - s <= b
-        rsel = np.flatnonzero(pos[self.row_owner] >= 0)
+        m = 0
+        for (pi, pj, pv, ph) in pre:
+            I.append(m + pi)
+            J.append(pj)
+            V.append(pv)
+            hv.append(ph)
+            m += len(ph)
+        # linear rows: A w - slack <= b
+        rsel = np.flatnonzero(keep[self.row_owner])
         R = len(rsel)
         if R:
             re, ce, ve = csr_row_entries(self.A, rsel)
-            I += [re, np.arange(R)]
-            J += [ce, scol[self.row_owner[rsel]]]
-            V += [ve, -np.ones(R)]
-            hv.append(self.b[rsel])
-        ln = np.arange(n)
-        # link s - beta - alpha <= 0; -s <= 0; -beta <= 0; -alpha <= 0
-        I += [R + ln, R + ln, R + ln, R + n + ln, R + 2 * n + ln, np.array([R + 3 * n])]
-        J += [d + ln, d + n + ln, np.full(n, d + 2 * n), d + ln, d + n + ln, np.array([d + 2 * n])]
-        V += [np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n), -np.ones(1)]
-        hv.append(np.zeros(3 * n + 1))
-        m = R + 3 * n + 1
-        for bound, sign in ((self.lb, -1.0), (self.ub, 1.0)):
-            fin = np.flatnonzero(np.isfinite(bound))
-            if len(fin):
-                I.append(m + np.arange(len(fin)))
-                J.append(fin)
-                V.append(np.full(len(fin), sign))
-                hv.append(sign * bound[fin])
-                m += len(fin)
+            ok = colmap[ce] >= 0
+            I.append(m + re[ok])
+            J.append(colmap[ce[ok]])
+            V.append(ve[ok])
+            for col in slack:
+                I.append(m + np.arange(R))
+                J.append(col[self.row_owner[rsel]])
+                V.append(-np.ones(R))
+            hv.append(b[rsel])
+            m += R
         n_nonneg = m
         # cones
-        csel = np.flatnonzero(pos[self.cone_owner] >= 0)
+        csel = np.flatnonzero(keep[self.cone_owner])
         p = self.start[csel + 1] - self.start[csel]
-        extra = 2 if self.power == 2 else 1
-        dims = p + extra
-        off = m + np.r_[0, np.cumsum(dims)[:-1]]
-        sc = scol[self.cone_owner[csel]]
+        dims = p + (2 if self.power == 2 else 1)
+        off = m + np.r_[0, np.cumsum(dims)[:-1]].astype(np.int64)
+        within = np.arange(p.sum()) - np.repeat(np.r_[0, np.cumsum(p)[:-1]], p)
+        frows = np.repeat(self.start[csel], p) + within
+        frow_at = np.repeat(off + 1, p) + within
         he, hc, hval = csr_row_entries(self.H, csel)
-        frows = np.repeat(self.start[csel], p) + (np.arange(p.sum()) - np.repeat(np.r_[0, np.cumsum(p)[:-1]], p))
         fe, fc, fval = csr_row_entries(self.F, frows)
-        frow_off = np.repeat(off + 1, p) + (np.arange(p.sum()) - np.repeat(np.r_[0, np.cumsum(p)[:-1]], p))
         zs = 2.0 if self.power == 2 else 1.0
-        t_rows = [off] if self.power == 1 else [off, off + 1 + p]
-        t_consts = [self.kc[csel]] if self.power == 1 else [self.kc[csel] + 1.0, self.kc[csel] - 1.0]
+        if self.power == 1:
+            t_rows, t_consts = [off], [kc[csel]]
+        else:
+            t_rows, t_consts = [off, off + 1 + p], [kc[csel] + 1.0, kc[csel] - 1.0]
         hcone = np.zeros(int(dims.sum()))
+        okh = colmap[hc] >= 0
         for tr, tc in zip(t_rows, t_consts):
-            I += [tr[he], tr]
-            J += [hc, sc]
-            V += [-hval, -np.ones(len(csel))]
+            I.append(tr[he[okh]])
+            J.append(colmap[hc[okh]])
+            V.append(-hval[okh])
+            for col in slack:
+                I.append(tr)
+                J.append(col[self.cone_owner[csel]])
+                V.append(-np.ones(len(csel)))
             hcone[tr - m] = tc
-        I.append(frow_off[fe])
-        J.append(fc)
-        V.append(-zs * fval)
-        hcone[frow_off - m] = zs * self.g[frows]
+        okf = colmap[fc] >= 0
+        I.append(frow_at[fe[okf]])
+        J.append(colmap[fc[okf]])
+        V.append(-zs * fval[okf])
+        hcone[frow_at - m] = zs * g[frows]
         hv.append(hcone)
         mt = m + int(dims.sum())
         G = sp.csc_matrix((np.concatenate(V), (np.concatenate(I), np.concatenate(J))), shape=(mt, nv))
@@ -249,37 +277,109 @@ class KSlackSOCP:
         G.sort_indices()
         return G, np.concatenate(hv), n_nonneg, dims
 
+    def _clarabel(self, G, hvec, n_nonneg, dims, cost, what):
+        import clarabel
+
+        cones = ([clarabel.NonnegativeConeT(n_nonneg)] if n_nonneg else []) + \
+            [clarabel.SecondOrderConeT(int(q)) for q in dims]
+        settings = clarabel_settings(self.threads, self.solver_options)
+        nv = G.shape[1]
+        solver = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), np.asarray(cost, float), G, hvec, cones, settings)
+        t1 = time.perf_counter()
+        sol = solver.solve()
+        seconds = time.perf_counter() - t1
+        if not clarabel_solved(sol.status):
+            raise SolverError(f"Clarabel did not solve the {what}: status {str(sol.status)!r}")
+        return np.asarray(sol.x), float(sol.obj_val), int(sol.iterations), seconds
+
+    def _solve_on(self, data: np.ndarray, backend: str = BACKEND):
+        """(10) with cones over ``data``; returns ``(w, alpha, objective, seconds, setup seconds,
+        iterations, warm=False)``. Variables of w in no cone or row of ``data`` are left out (0)."""
+        t0 = time.perf_counter()
+        data = np.asarray(data, dtype=np.int64)
+        n, d = len(data), self.n_vars
+        keep = np.zeros(self.n_data, dtype=bool)
+        keep[data] = True
+        used = np.zeros(d, dtype=bool)
+        fo = np.repeat(self.cone_owner, np.diff(self.start))
+        for M, own in ((self.F, fo), (self.H, self.cone_owner), (self.A, self.row_owner)):
+            used[M.indices[np.repeat(keep[own], np.diff(M.indptr))]] = True
+        used |= np.isfinite(self.lb) | np.isfinite(self.ub)
+        colmap = np.full(d, -1, dtype=np.int64)
+        colmap[used] = np.arange(int(used.sum()))
+        nu = int(used.sum())
+        pos = np.full(self.n_data, -1, dtype=np.int64)
+        pos[data] = np.arange(n)
+        beta, acol = nu + pos, nu + n
+        pre = [(np.arange(n + 1), nu + np.arange(n + 1), -np.ones(n + 1), np.zeros(n + 1))]   # beta, alpha >= 0
+        for bound, sign in ((self.lb, -1.0), (self.ub, 1.0)):
+            fin = np.flatnonzero(np.isfinite(bound))
+            if len(fin):
+                pre.append((np.arange(len(fin)), colmap[fin], np.full(len(fin), sign), sign * bound[fin]))
+        G, hvec, n_nonneg, dims = self._assemble(keep, colmap, [beta, np.full(self.n_data, acol)], self.g, self.kc,
+                                                 self.b, nu + n + 1, pre)
+        cost = np.r_[np.zeros(nu), np.ones(n), float(self.k)]
+        update = time.perf_counter() - t0
+        x, obj, iters, seconds = self._clarabel(G, hvec, n_nonneg, dims, cost,
+                                                f"K-slack SOCP (n_data={n}, k={self.k})")
+        w = np.zeros(d)
+        w[used] = x[:nu]
+        return w, float(x[acol]), obj, seconds, update, iters, False
+
+    def complete_blocks(self, w: np.ndarray, blocks: np.ndarray, data: np.ndarray) -> np.ndarray:
+        """Values of the variables of ``blocks`` minimising, per block, the largest violation
+        (cone or row) of its ``data``, the other variables fixed: one block-diagonal SOCP
+        ``min sum_p z_p`` with ``z`` free (Clarabel). Returns a copy of ``w`` with them set."""
+        w = np.array(w, dtype=np.float64)
+        blocks = np.unique(np.asarray(blocks, dtype=np.int64))
+        blocks = blocks[blocks >= 0]
+        data = np.asarray(data, dtype=np.int64)
+        db = self._db[data]
+        inb = np.zeros(self.n_blocks, dtype=bool)
+        inb[blocks] = True
+        data = data[(db >= 0) & inb[np.maximum(db, 0)]]
+        if len(data) == 0:
+            return w
+        blocks = np.unique(self._db[data])
+        var = self._block_vars(blocks)
+        colmap = np.full(self.n_vars, -1, dtype=np.int64)
+        colmap[var] = np.arange(len(var))
+        w0 = w.copy()
+        w0[var] = 0.0
+        keep = np.zeros(self.n_data, dtype=bool)
+        keep[data] = True
+        zcol = np.full(self.n_data, -1, dtype=np.int64)
+        zcol[data] = len(var) + np.searchsorted(blocks, self._db[data])
+        pre = []
+        for bound, sign in ((self.lb, -1.0), (self.ub, 1.0)):
+            fin = var[np.isfinite(bound[var])]
+            if len(fin):
+                pre.append((np.arange(len(fin)), colmap[fin], np.full(len(fin), sign), sign * bound[fin]))
+        G, hvec, n_nonneg, dims = self._assemble(keep, colmap, [zcol], self.F @ w0 + self.g, self.kc + self.H @ w0,
+                                                 self.b - self.A @ w0, len(var) + len(blocks), pre)
+        cost = np.r_[np.zeros(len(var)), np.ones(len(blocks))]
+        x = self._clarabel(G, hvec, n_nonneg, dims, cost, "block completion SOCP")[0]
+        w[var] = x[:len(var)]
+        return w
+
     def solve(self) -> LPSolution:
-        """Solve (10) with its cones over the alive data (Clarabel, cold).
+        """Solve (10) with its cones over the alive data (Clarabel, cold; exactly, also with the
+        block working set).
 
         Raises
         ------
         SolverError
             Clarabel reports anything but solved (or almost solved).
         """
-        import clarabel
-
         if self.n_alive == 0:
             raise InputError("no data left to solve the K-slack SOCP on")
-        t0 = time.perf_counter()
         data = np.flatnonzero(self.alive)
-        n, d = len(data), self.n_vars
-        G, hvec, n_nonneg, dims = self.conic_arrays(data)
-        cost = np.r_[np.zeros(d + n), np.ones(n), float(self.k)]
-        cones = [clarabel.NonnegativeConeT(n_nonneg)] + [clarabel.SecondOrderConeT(int(q)) for q in dims]
-        settings = clarabel_settings(self.threads, self.solver_options)
-        solver = clarabel.DefaultSolver(sp.csc_matrix((G.shape[1], G.shape[1])), cost, G, hvec, cones, settings)
-        update = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        sol = solver.solve()
-        seconds = time.perf_counter() - t1
-        if not clarabel_solved(sol.status):
-            raise SolverError(f"Clarabel did not solve the K-slack SOCP: status {str(sol.status)!r} "
-                              f"(n_data={n}, k={self.k})")
-        x = np.asarray(sol.x)
-        w = x[:d].copy()
+        if self.working_set:
+            w, alpha, obj, seconds, update, iters, _, n_inner, n_active, n_start = self._solve_blocks(data, BACKEND)
+        else:
+            w, alpha, obj, seconds, update, iters, _ = self._solve_on(data)
+            n_inner, n_active, n_start = 1, len(data), len(data)
         self.n_solves += 1
-        return LPSolution(data=data, slack=self.tight_slacks(w, data), w=w, alpha=float(x[d + 2 * n]),
-                          objective=float(sol.obj_val), k=self.k, backend=BACKEND, warm=False,
-                          seconds=seconds, update_seconds=update, iterations=int(sol.iterations),
-                          n_inner=1, n_active=n, n_start=n)
+        return LPSolution(data=data, slack=self.tight_slacks(w, data), w=w, alpha=alpha, objective=obj, k=self.k,
+                          backend=BACKEND, warm=False, seconds=seconds, update_seconds=update, iterations=iters,
+                          n_inner=n_inner, n_active=n_active, n_start=n_start)

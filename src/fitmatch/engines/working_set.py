@@ -19,7 +19,9 @@ picks one per problem:
 
 They are mixins of :class:`~fitmatch.engines.lp.KSlackLP` and use its row storage and solvers
 (``rows_of``, ``row_max``, ``_row_entries``, ``_solve_on``, ``_new_highs``,
-``_clarabel_solve``, ``auto_backend``); their options are attributes of the engine (``ws_*``, documented in
+``_clarabel_solve``, ``auto_backend``, ``coefficient_structure``). The block working set also
+serves the cone engine :class:`fitmatch.engines.socp.KSlackSOCP`, which provides ``row_max``,
+``_solve_on`` and ``coefficient_structure`` for its cones and its own ``complete_blocks``. Their options are attributes of the engine (``ws_*``, documented in
 :class:`~fitmatch.engines.lp.KSlackLP`). Exactness is tested against independent scipy builds
 of the full LP (``tests/test_lp_engine.py``, ``tests/test_lp_blocks.py``).
 
@@ -191,13 +193,13 @@ class BlockWorkingSet:
         if (len(vb) and vb.min() < -1) or (len(db) and db.min() < -1):
             raise InputError("var_block and data_block must be >= -1 (-1: global)")
         B = int(max(vb.max(initial=-1), db.max(initial=-1))) + 1
-        rows_owner = np.repeat(self._owner, np.diff(self._A.indptr))
-        colblk = vb[self._A.indices]
+        rows_owner, cols = self.coefficient_structure()
+        colblk = vb[cols]
         bad = np.flatnonzero((colblk >= 0) & (colblk != db[rows_owner]))
         if len(bad):
             i = int(rows_owner[bad[0]])
             raise InputError(f"datum {i} (data_block {int(db[i])}) has a row on variable "
-                             f"{int(self._A.indices[bad[0]])} of block {int(colblk[bad[0]])}")
+                             f"{int(cols[bad[0]])} of block {int(colblk[bad[0]])}")
         self._vb, self._db, self.n_blocks = vb, db, B
         loc = np.flatnonzero(vb >= 0)
         order = loc[np.argsort(vb[loc], kind="stable")]
