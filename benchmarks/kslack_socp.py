@@ -8,6 +8,8 @@ Welsch (``fitmatch.evaluation.maxmin_ls.nguyen_welsch_sdp``, Clarabel's PSD cone
 one 3x3 LMI) and the LP (10) with the same solver (``KSlackLP`` backend "clarabel") and with the
 HiGHS simplex; median of ``--repeats``; build time included; growth exponent = least-squares
 slope of log(seconds) on log(N) over N >= 200. The SOCP and SDP optima are compared.
+Part 1b: the same at N = --dim-n as the dimension d of w grows (design [x_1..x_{d-1}, 1]);
+exponents in d over d >= 5.
 
 Part 2, Algorithm 1 to the end on N = 200 (same data): cost "linear" (the LP), "squared" with
 eps > 0 (``f^2 <= eps^2 + s``) and "squared" with eps = 0 (the paper's equivalence setting):
@@ -82,8 +84,8 @@ def one_round(n, repeats, d=2):
             "rel_diff": abs(v_socp - v_sdp) / max(abs(v_sdp), 1e-12), "lp_value": v_lp}
 
 
-def exponent(rows, key, n_min=200):
-    pts = [(math.log(r["n"]), math.log(r[key])) for r in rows if r["n"] >= n_min]
+def exponent(rows, key, n_min=200, by="n"):
+    pts = [(math.log(r[by]), math.log(r[key])) for r in rows if r[by] >= n_min]
     if len(pts) < 2:
         return None
     a = np.array(pts)
@@ -137,11 +139,13 @@ def main(argv=None):
     table(drows, ["n", "d", "k", "socp_s", "sdp_s", "lp_clarabel_s", "lp_simplex_s", "sdp_over_socp", "rel_diff"],
           {"socp_s": "{:.4f}", "sdp_s": "{:.4f}", "lp_clarabel_s": "{:.4f}", "lp_simplex_s": "{:.4f}",
            "sdp_over_socp": "{:.2f}", "rel_diff": "{:.1e}"})
+    dexps = {key: exponent(drows, key, 5, by="d") for key in ("socp_s", "sdp_s", "lp_clarabel_s", "lp_simplex_s")}
+    print("growth exponents in d (d >= 5):", {k: (round(v, 2) if v is not None else None) for k, v in dexps.items()})
     runs = full_runs()
     table(runs, ["variant", "rounds", "removed", "outliers_caught", "outliers", "inliers_lost", "max_kept_residual",
                  "seconds"], {"max_kept_residual": "{:.4g}", "seconds": "{:.3f}"})
     save("kslack_socp" + ("_quick" if a.quick else ""),
-         {"one_round": rows, "growth_exponents": exps, "dim_sweep": drows, "algorithm1": runs, "noise": NOISE, "eps": EPS,
+         {"one_round": rows, "growth_exponents": exps, "dim_sweep": drows, "growth_exponents_d": dexps, "algorithm1": runs, "noise": NOISE, "eps": EPS,
           "load_before": load_before, "load_after": os.getloadavg(), "command": " ".join(sys.argv)})
 
 
