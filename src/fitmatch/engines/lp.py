@@ -50,7 +50,7 @@ from fitmatch.engines.working_set import BlockWorkingSet, RowWorkingSet
 from fitmatch.errors import InputError, SolverError
 
 __all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "csr_row_entries", "clarabel_settings",
-           "LPSolution", "KSlackLP", "RowWorkingSet", "BlockWorkingSet"]
+           "LPSolution", "AliveData", "KSlackLP", "RowWorkingSet", "BlockWorkingSet"]
 
 BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
 
@@ -174,7 +174,34 @@ class LPSolution:
         return float(np.sort(self.slack)[::-1][:kk].sum())
 
 
-class KSlackLP(RowWorkingSet, BlockWorkingSet):
+class AliveData:
+    """What the K-slack engines share: K (``check_k``), the alive data (``alive``, ``n_alive``)
+    and :meth:`remove`. Subclasses set ``n_data``, ``alive`` and ``k``."""
+
+    @staticmethod
+    def check_k(k) -> int:
+        """``k`` as an int >= 1 (InputError otherwise)."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) < 1:
+            raise InputError(f"k must be an integer >= 1, got {k!r}")
+        return int(k)
+
+    @property
+    def n_alive(self) -> int:
+        return int(self.alive.sum())
+
+    def remove(self, data) -> None:
+        """Remove data (original indices); the solver's model is updated at the next solve."""
+        data = np.unique(np.asarray(data, dtype=np.int64))
+        if len(data) == 0:
+            return
+        if data.min() < 0 or data.max() >= self.n_data:
+            raise InputError(f"data to remove must lie in 0..{self.n_data - 1}")
+        if not np.all(self.alive[data]):
+            raise InputError(f"datum {int(data[~self.alive[data]][0])} was already removed")
+        self.alive[data] = False
+
+
+class KSlackLP(AliveData, RowWorkingSet, BlockWorkingSet):
     """Problem (10) over a set of data, with removal and warm re-solve.
 
     The two working-set schemes (``working_set=True``; the row working set, and the block
@@ -263,7 +290,7 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
             raise InputError(f"every datum needs a row; datum {int(np.argmin(counts))} has none")
         if backend != "auto" and backend not in BACKENDS:
             raise InputError(f"backend must be 'auto' or one of {BACKENDS}, got {backend!r}")
-        self.k = self._check_k(k)
+        self.k = self.check_k(k)
         order = np.argsort(owner, kind="stable")
         self._A = A[order]                      # rows grouped by datum, data ascending
         self._b = b[order]
@@ -295,21 +322,13 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
             self.set_blocks(*blocks)
 
     # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _check_k(k) -> int:
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) < 1:
-            raise InputError(f"k must be an integer >= 1, got {k!r}")
-        return int(k)
 
     def set_k(self, k: int) -> None:
         """Change K (the model's cost of alpha)."""
-        self.k = self._check_k(k)
+        self.k = self.check_k(k)
         if self._h is not None:
             self._h.changeColCost(int(self._alpha_col), float(self.k))
 
-    @property
-    def n_alive(self) -> int:
-        return int(self.alive.sum())
 
     def rows_of(self, data: np.ndarray) -> np.ndarray:
         """Indices (into the grouped row arrays) of all rows of ``data``."""
@@ -625,14 +644,3 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
         return LPSolution(data=data, slack=slack, w=w, alpha=alpha, objective=obj, k=self.k,
                           backend=backend, warm=bool(warm), seconds=seconds, update_seconds=update,
                           iterations=iters, n_inner=n_inner, n_active=n_active, n_start=n_start)
-
-    def remove(self, data) -> None:
-        """Remove data (original indices) from the LP; the live model is updated lazily."""
-        data = np.unique(np.asarray(data, dtype=np.int64))
-        if len(data) == 0:
-            return
-        if data.min() < 0 or data.max() >= self.n_data:
-            raise InputError(f"data to remove must lie in 0..{self.n_data - 1}")
-        if not np.all(self.alive[data]):
-            raise InputError(f"datum {int(data[~self.alive[data]][0])} was already removed")
-        self.alive[data] = False

@@ -46,7 +46,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from fitmatch.engines.lp import LPSolution, clarabel_settings, clarabel_solved, csr_row_entries
+from fitmatch.engines.lp import AliveData, LPSolution, clarabel_settings, clarabel_solved, csr_row_entries
 from fitmatch.engines.working_set import BlockWorkingSet
 from fitmatch.errors import InputError, SolverError
 
@@ -60,7 +60,7 @@ def _field(obj, name):
     return obj[name] if isinstance(obj, dict) else getattr(obj, name)
 
 
-class KSlackSOCP(BlockWorkingSet):
+class KSlackSOCP(AliveData, BlockWorkingSet):
     """Problem (10) with cone rows over a set of data, with removal (cold re-solves).
 
     Parameters
@@ -135,7 +135,7 @@ class KSlackSOCP(BlockWorkingSet):
         self.F, self.g, self.start, self.H, self.kc, self.cone_owner, self.power = F, g, start, H, kc, cown, power
         self.A, self.b, self.row_owner = A, b, rown
         self.n_data, self.n_vars = int(n_data), int(d)
-        self.k = self._check_k(k)
+        self.k = self.check_k(k)
         self.lb = np.full(d, -np.inf) if lb is None else np.asarray(lb, float).copy()
         self.ub = np.full(d, np.inf) if ub is None else np.asarray(ub, float).copy()
         if self.lb.shape != (d,) or self.ub.shape != (d,) or np.any(self.lb > self.ub):
@@ -157,29 +157,8 @@ class KSlackSOCP(BlockWorkingSet):
         elif working_set:
             raise InputError("working_set=True needs local variable blocks (blocks=...)")
 
-    @staticmethod
-    def _check_k(k) -> int:
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) < 1:
-            raise InputError(f"k must be an integer >= 1, got {k!r}")
-        return int(k)
-
     def set_k(self, k: int) -> None:
-        self.k = self._check_k(k)
-
-    @property
-    def n_alive(self) -> int:
-        return int(self.alive.sum())
-
-    def remove(self, data) -> None:
-        """Remove data (original indices)."""
-        data = np.unique(np.asarray(data, dtype=np.int64))
-        if len(data) == 0:
-            return
-        if data.min() < 0 or data.max() >= self.n_data:
-            raise InputError(f"data to remove must lie in 0..{self.n_data - 1}")
-        if not np.all(self.alive[data]):
-            raise InputError(f"datum {int(data[~self.alive[data]][0])} was already removed")
-        self.alive[data] = False
+        self.k = self.check_k(k)
 
     # ------------------------------------------------------------------ violations
     def cone_violations(self, w: np.ndarray) -> np.ndarray:
