@@ -96,3 +96,22 @@ def test_squared_cost_input_errors():
     src = np.array([[0., 0.], [1., 0.], [0., 1.], [1., 1.], [.5, .2]])
     with pytest.raises(fitmatch.InputError, match="affine"):
         fitmatch.kslack(fitmatch.Homography(src, src, 0.1), cost="squared")
+
+
+def test_engine_input_errors_and_linear_rows():
+    import scipy.sparse as sp
+
+    cones = dict(F=sp.csr_matrix(np.eye(2)), g=np.zeros(2), start=np.array([0, 1, 2]), h=sp.csr_matrix((2, 2)),
+                 k=np.zeros(2), owner=np.array([0, 1]), power=1)
+    with pytest.raises(fitmatch.InputError, match="needs a cone or a row"):
+        KSlackSOCP(cones, 3, k=1)
+    with pytest.raises(fitmatch.InputError, match="power"):
+        KSlackSOCP({**cones, "power": 3}, 2, k=1)
+    with pytest.raises(fitmatch.InputError, match="k must"):
+        KSlackSOCP(cones, 2, k=0)
+    # |w_0| <= s_0, |w_1| <= s_1, and a linear row w_0 + w_1 - s_2 <= -2 for datum 2:
+    # K = 1 minimises the largest slack: w = (-2/3, -2/3), every slack 2/3
+    rows = dict(A=sp.csr_matrix(np.array([[1.0, 1.0]])), b=np.array([-2.0]), owner=np.array([2]))
+    sol = KSlackSOCP({**cones, "owner": np.array([0, 1])}, 3, k=1, rows=rows).solve()
+    assert sol.objective == pytest.approx(2 / 3, rel=1e-6)
+    assert np.allclose(sol.slack, 2 / 3, rtol=1e-5)
