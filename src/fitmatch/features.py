@@ -28,10 +28,11 @@ import numpy as np
 from numba import njit
 
 from fitmatch.errors import InputError
+from fitmatch.results import Result
 
 
 @dataclass(frozen=True)
-class Features:
+class Features(Result):
     """Keypoints of one image.
 
     Attributes

@@ -61,6 +61,7 @@ from fitmatch.features import Features, appearance_ok, match_ratio, nearest_desc
 from fitmatch.geometry.homography import dlt_homography, is_degenerate_sample
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.validation import positive_float, positive_int
+from fitmatch.results import Result
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
@@ -68,7 +69,7 @@ MIN_FEATURES = 8
 
 
 @dataclass(frozen=True)
-class EFMResult:
+class EFMResult(Result):
     """Result of :func:`efm`.
 
     Attributes

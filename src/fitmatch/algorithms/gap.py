@@ -30,6 +30,7 @@ from numba import njit
 from fitmatch.engines.assignment import SparseAssignment, _as_cost_array, _as_index_array
 from fitmatch.errors import InputError
 from fitmatch.validation import positive_float, positive_int
+from fitmatch.results import Result
 
 __all__ = ["GAPResult", "Move", "gap", "ls_gap", "h_gap", "lc_gap"]
 
@@ -39,7 +40,7 @@ __all__ = ["GAPResult", "Move", "gap", "ls_gap", "h_gap", "lc_gap"]
 # ----------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Move:
+class Move(Result):
     """One accepted local-search move: ``kind`` in {'add', 'delete', 'swap'}; ``added`` /
     ``removed`` model ids (-1 when none); ``energy`` after the move; ``evaluation`` is the
     index of the GAP instance that was accepted."""
@@ -52,7 +53,7 @@ class Move:
 
 
 @dataclass(frozen=True)
-class GAPResult:
+class GAPResult(Result):
     """Matching with each match's model.
 
     Attributes

@@ -29,10 +29,11 @@ from fitmatch.engines.lp import KSlackLP
 from fitmatch.errors import InputError, SolverError
 from fitmatch.problems.base import LinearResidualProblem
 from fitmatch.validation import positive_float
+from fitmatch.results import Result
 
 
 @dataclass(frozen=True)
-class KSlackRound:
+class KSlackRound(Result):
     """One LP of Algorithm 1.
 
     Attributes
@@ -81,7 +82,7 @@ class KSlackRound:
 
 
 @dataclass(frozen=True)
-class KSlackResult:
+class KSlackResult(Result):
     """Outcome of :func:`kslack`.
 
     Attributes

@@ -40,6 +40,7 @@ from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refine, refit_homography,
                                                 sample_homographies, transfer_cost_matrix)
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
+from fitmatch.results import Result
 
 # Defaults (pixels), chosen on the AdelaideRMF homography scenes (see docs/pearl.md).
 DEFAULT_THRESHOLD = 20.0
@@ -51,7 +52,7 @@ _REFITS = ("ste", "squared")
 
 
 @dataclass(frozen=True)
-class PearlResult:
+class PearlResult(Result):
     """Result of :func:`pearl`.
 
     Attributes

@@ -25,6 +25,7 @@ import numpy as np
 from fitmatch.errors import SolverError
 from fitmatch.problems.sfm import KnownRotationSfM, SfMModel
 from fitmatch.problems.triangulation import Triangulation
+from fitmatch.results import Result
 
 __all__ = ["Restoration", "restore_inliers", "rms"]
 
@@ -44,7 +45,7 @@ def pixel_residuals(problem: KnownRotationSfM, points: np.ndarray, translations:
 
 
 @dataclass(frozen=True)
-class Restoration:
+class Restoration(Result):
     """Outcome of :func:`restore_inliers`.
 
     Attributes
@@ -77,7 +78,7 @@ class Restoration:
 
 
 def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, backend: str = "highs-simplex",
-                    batch: bool = True) -> Restoration:
+                    batch: bool = True, progress=None) -> Restoration:
     """Restore removed observations that the known cameras explain within eps.
 
     Parameters
@@ -90,6 +91,10 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
         LP backend for the triangulations (block-diagonal or small LPs: simplex).
     batch : bool
         Triangulate all removed points in one stacked L1 run (default) instead of one run each.
+    progress : callable, optional
+        Called as ``progress(done, total, message)``: with ``batch``, after every LP of the
+        stacked run (``total`` None: the number of LPs is not known in advance); otherwise
+        after every removed point (``total`` = removed points).
 
     Examples
     --------
@@ -143,8 +148,13 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
         idx_cat = np.concatenate(idx_all)
         local_pt = np.repeat(np.arange(len(removed_pts)), lens)
         tri = Triangulation(np.column_stack([local_pt, problem.obs[idx_cat, 1:]]), Ps, eps, problem.depth)
+        cb = None
+        if progress is not None:
+            def cb(rec, alive):
+                progress(rec.index + 1, None, f"triangulating {len(removed_pts)} removed points: LP {rec.index + 1}, "
+                                              f"{int(alive.sum())} observations left")
         try:
-            r = kslack(tri, k="all", backend=backend, verify="off")
+            r = kslack(tri, k="all", backend=backend, verify="off", progress=cb)
         except SolverError:
             r = None  # every removed point lost all its observations
         if r is not None:
@@ -155,7 +165,9 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
                 if alive_cnt[j] >= 2:  # the per-point run would have ended with this point alive
                     accept(i, idx_all[j], r.model.points[j], tri_res[off[j]:off[j + 1]])
     elif len(removed_pts):
-        for i in removed_pts:
+        for n_done, i in enumerate(removed_pts):
+            if progress is not None:
+                progress(n_done, len(removed_pts), f"triangulating removed point {n_done + 1}")
             idx = order[starts[i]:starts[i + 1]]
             tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth)
             try:

@@ -50,6 +50,7 @@ from fitmatch.geometry.homography import (
     normalizing_transform,
 )
 from fitmatch.validation import as_float_array, as_points, positive_float, positive_int, same_length
+from fitmatch.results import Result
 
 #: Defaults of :func:`find_homography`, set by ``benchmarks/robust_homography.py --sweep``.
 DEFAULT_K = 0.1
@@ -65,7 +66,7 @@ REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
 
 # --------------------------------------------------------------------------- results
 @dataclass(frozen=True)
-class StageInfo:
+class StageInfo(Result):
     """What one stage did.
 
     Attributes
@@ -90,7 +91,7 @@ class StageInfo:
 
 
 @dataclass(frozen=True)
-class RobustHomographyInfo:
+class RobustHomographyInfo(Result):
     """The third return value of :func:`find_homography`.
 
     Attributes
@@ -133,7 +134,7 @@ class RobustHomographyInfo:
 
 
 @dataclass(frozen=True)
-class StageResult:
+class StageResult(Result):
     """Result of one stage called on its own.
 
     Attributes

@@ -12,8 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from fitmatch.algorithms.kslack import kslack
 from fitmatch.algorithms.restoration import Restoration, pixel_residuals, restore_inliers, rms
 from fitmatch.problems.sfm import KnownRotationSfM, SfMModel, refine as refine_model
+from fitmatch.results import Result
 
 __all__ = ["SfMRun", "kslack_sfm", "DEFAULT_SFM_BACKEND"]
 
@@ -23,7 +25,7 @@ DEFAULT_SFM_BACKEND = "clarabel"
 
 
 @dataclass(frozen=True)
-class SfMRun:
+class SfMRun(Result):
     """Result of :func:`kslack_sfm`.
 
     Attributes
@@ -80,10 +82,15 @@ class SfMRun:
 
 
 def kslack_sfm(problem: KnownRotationSfM, k=0.1, *, restore: bool = False, refine: bool = False,
-               backend: str = DEFAULT_SFM_BACKEND, **kslack_kwargs) -> SfMRun:
+               backend: str = DEFAULT_SFM_BACKEND, stage_progress=None, **kslack_kwargs) -> SfMRun:
     """K-slack on ``problem``, then optionally restore inliers and refine.
 
     ``kslack_kwargs`` go to :func:`fitmatch.kslack` (``progress``, ``max_rounds``, ``tol``, ...).
+    ``stage_progress``, when given, reports the steps after K-slack: it is called as
+    ``stage_progress(stage, done, total, message)`` with ``stage`` ``"restore"`` (see the
+    ``progress`` of :func:`~fitmatch.algorithms.restoration.restore_inliers`) or ``"refine"``
+    (``done`` residual evaluations of at most ``total``), and once more with ``done == total``
+    when a stage ends.
 
     Examples
     --------
@@ -97,8 +104,6 @@ def kslack_sfm(problem: KnownRotationSfM, k=0.1, *, restore: bool = False, refin
     """
     import time
 
-    from fitmatch.algorithms.kslack import kslack
-
     res = kslack(problem, k=k, backend=backend, **kslack_kwargs)
     inl = res.inliers.copy()
     lp_model = res.model
@@ -108,14 +113,22 @@ def kslack_sfm(problem: KnownRotationSfM, k=0.1, *, restore: bool = False, refin
     t0 = time.perf_counter()
     restoration = None
     model = lp_model
+    say = stage_progress
     if restore:
-        restoration = restore_inliers(problem, lp_model, inl)
+        cb = None if say is None else (lambda done, total, msg: say("restore", done, total, msg))
+        restoration = restore_inliers(problem, lp_model, inl, progress=cb)
         inl = restoration.inliers
         model = restoration.model
+        if say is not None:
+            n_back = int(restoration.inliers.sum() - res.inliers.sum())
+            say("restore", 1, 1, f"restored {n_back} observations, {restoration.restored_points} points")
     rms_ref = None
     if refine:
-        model = refine_model(problem, model, inl)
+        cb = None if say is None else (lambda done, total, r: say("refine", done, total, f"RMS {r:.3f} px"))
+        model = refine_model(problem, model, inl, progress=cb)
         rms_ref = rms(pixel_residuals(problem, model.points, model.translations)[inl])
+        if say is not None:
+            say("refine", 1, 1, f"RMS {rms_ref:.3f} px")
     used = sorted({r.backend for r in res.rounds})
     return SfMRun(result=res, inliers=inl, model=model, lp_model=lp_model, removed_obs=removed_obs,
                   removed_points=removed_pts, rms_lp=rms_lp, rms_refined=rms_ref, restoration=restoration,

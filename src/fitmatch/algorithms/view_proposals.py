@@ -34,10 +34,11 @@ from fitmatch.errors import InputError
 from fitmatch.features import Features, features_from_keypoints, load_gray, match_ratio
 from fitmatch.geometry.homography import apply_homography
 from fitmatch.validation import positive_float, positive_int
+from fitmatch.results import Result
 
 
 @dataclass
-class ViewProposals:
+class ViewProposals(Result):
     """Result of :func:`view_proposals`.
 
     Attributes

@@ -27,10 +27,11 @@ import numpy as np
 
 from fitmatch.errors import InputError
 from fitmatch.geometry.homography import symmetric_transfer_error
+from fitmatch.results import Result
 
 
 @dataclass(frozen=True)
-class ROC:
+class ROC(Result):
     """ROC attributes of one matching (section 5)."""
 
     P: int

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
 from fitmatch.validation import as_float_array, positive_float
+from fitmatch.results import Result
 
 __all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
@@ -38,7 +39,7 @@ DEPTH_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
-class SfMModel:
+class SfMModel(Result):
     """A known-rotation reconstruction.
 
     Attributes
@@ -401,9 +402,13 @@ class KnownRotationSfM(LinearResidualProblem):
         return np.nonzero(self._observed & (counts == 0))[0]
 
 
-def refine(problem: KnownRotationSfM, model: SfMModel, inliers, *, max_nfev: int = 50) -> SfMModel:
+def refine(problem: KnownRotationSfM, model: SfMModel, inliers, *, max_nfev: int = 50,
+           progress=None) -> SfMModel:
     """Least squares on the pixel reprojection error of the ``inliers`` over points and
     translations, rotations and calibrations fixed (the model a user would keep).
+
+    ``progress``, when given, is called after every residual evaluation as
+    ``progress(n_evaluations, max_nfev, rms_px)``.
 
     Starts from ``model``; the gauge camera keeps ``t = 0``; points or cameras without inlier
     observations keep their values. Uses scipy's ``least_squares`` (trust region, LSMR) with the
@@ -454,11 +459,17 @@ def refine(problem: KnownRotationSfM, model: SfMModel, inliers, *, max_nfev: int
         T[cams] = z[3 * len(pts):].reshape(-1, 3)
         return X, T
 
+    n_eval = [0]
+
     def fun(z):
         X, T = unpack(z)
         cam = np.einsum("mij,mj->mi", Rm, X[p]) + T[c]
         h = np.einsum("mij,mj->mi", Km, cam)
-        return (h[:, :2] / h[:, 2:3] - uv).ravel()
+        r = (h[:, :2] / h[:, 2:3] - uv).ravel()
+        if progress is not None:
+            n_eval[0] += 1
+            progress(n_eval[0], max_nfev, float(np.sqrt(2 * np.mean(r ** 2))))
+        return r
 
     def jac(z):
         X, T = unpack(z)

@@ -21,12 +21,13 @@ from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
 from fitmatch.problems.sfm import DEPTH_RTOL
 from fitmatch.validation import as_float_array, positive_float
+from fitmatch.results import Result
 
 __all__ = ["Triangulation", "TriangulationModel"]
 
 
 @dataclass(frozen=True)
-class TriangulationModel:
+class TriangulationModel(Result):
     """Triangulated point(s).
 
     Attributes
