@@ -95,6 +95,10 @@ class EFMResult(Result):
         ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+    parameters : dict
+        The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
+        ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
+        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``.
     """
 
     models: list
@@ -106,6 +110,7 @@ class EFMResult(Result):
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
+    parameters: dict = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------------------------
@@ -912,7 +917,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
     return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
-                     initial_matches=init, timings=timings, restart_energies=restart_energies)
+                     initial_matches=init, timings=timings, restart_energies=restart_energies,
+                     parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
+                                 "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
+                                 "max_candidates": max_candidates, "restarts": restarts, "seed": seed})
 
 
 def _assert_monotone(trace):

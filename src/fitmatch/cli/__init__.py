@@ -2,7 +2,9 @@
 
 Each top-level command lives in its own module of this package and is imported only
 when it runs (so ``fitmatch --help`` stays fast). A command whose module does not
-exist yet is simply not listed.
+exist yet is simply not listed. Every command follows the convention of
+:mod:`fitmatch.cli.common` (``--out``, ``--plot``, ``--quiet``, ``--seed``; one ``Error:``
+line and exit code 2 for a bad input).
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import importlib
 import importlib.util
 
 import click
+
+from fitmatch.cli.common import FitmatchGroup
 
 # command name -> (module, attribute)
 COMMANDS = {
@@ -24,7 +28,7 @@ COMMANDS = {
 }
 
 
-class LazyGroup(click.Group):
+class LazyGroup(FitmatchGroup):
     def list_commands(self, ctx):
         return sorted(name for name, (mod, _) in COMMANDS.items() if importlib.util.find_spec(mod) is not None)
 

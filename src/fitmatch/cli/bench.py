@@ -2,9 +2,23 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import click
+
+from fitmatch.cli.common import fail
+
+#: what `fitmatch bench` needs beyond the core install (the `dask` extra of pyproject.toml)
+INSTALL_HINT = "pip install 'fitmatch[dask]'"
+
+
+def check_bench_dependencies(scheduler=None) -> None:
+    """Fail with one line naming the extra when pandas is missing (the results table needs it, also
+    with ``--scheduler inprocess``); a missing Dask is reported by the runner when a cluster is needed."""
+    if importlib.util.find_spec("pandas") is None:
+        fail(f"fitmatch bench needs pandas for its results table, which is not installed: {INSTALL_HINT} "
+             f"(Dask distributed and pandas)")
 
 
 @click.command("bench")
@@ -27,17 +41,20 @@ import click
               help="Run only the tasks whose '<label> <method> <dataset> <param>=<value> ...' contains "
                    "this text (e.g. 'T=2.0').")
 @click.option("--list", "list_only", is_flag=True, help="Print the expanded tasks and exit.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@click.option("--quiet", "-q", "quiet", is_flag=True, help="No progress bar.")
+@click.option("--no-progress", is_flag=True, hidden=True, help="Same as --quiet.")
 def bench(grids, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_tasks, max_seeds, select,
-          list_only, no_progress):
-    """Run every task of each GRID (dataset x method x parameters x seeds); resumable."""
-    from fitmatch.bench.grid import load_grid
-    from fitmatch.errors import InputError
+          list_only, quiet, no_progress):
+    """Run every task of each GRID (dataset x method x parameters x seeds); resumable.
 
-    try:
-        loaded = [load_grid(g) for g in grids]
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+    Needs the dask extra (pip install 'fitmatch[dask]'). Seeds come from each GRID; --out is a folder.
+    """
+    from fitmatch.bench.grid import load_grid
+
+    no_progress = no_progress or quiet
+    if not list_only:
+        check_bench_dependencies(scheduler)
+    loaded = [load_grid(g) for g in grids]
     failed = 0
     for g in loaded:
         if len(loaded) == 1 and out:
@@ -54,22 +71,18 @@ def _one(g, out, scheduler, n_workers, fresh, no_retry_failed, data_root, max_ta
          no_progress) -> int:
     from fitmatch.bench.grid import expand
     from fitmatch.bench.runner import run_grid
-    from fitmatch.errors import InputError
 
-    try:
-        if list_only:
-            from fitmatch.bench.tasks import get_task
+    if list_only:
+        from fitmatch.bench.tasks import get_task
 
-            for t in expand(g, max_seeds):
-                miss = get_task(t.method).missing()
-                flag = f"  [pending: needs fitmatch.{', fitmatch.'.join(miss)}]" if miss else ""
-                click.echo(f"{t.task_id}  {t.method:22s} {t.dataset_name():28s} seed={t.seed} {t.params}{flag}")
-            return 0
-        s = run_grid(g, out, scheduler=scheduler, n_workers=n_workers, resume=not fresh,
-                     retry_failed=not no_retry_failed, progress=not no_progress, data_root=data_root,
-                     max_tasks=max_tasks, max_seeds=max_seeds, select=select)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+        for t in expand(g, max_seeds):
+            miss = get_task(t.method).missing()
+            flag = f"  [pending: needs fitmatch.{', fitmatch.'.join(miss)}]" if miss else ""
+            click.echo(f"{t.task_id}  {t.method:22s} {t.dataset_name():28s} seed={t.seed} {t.params}{flag}")
+        return 0
+    s = run_grid(g, out, scheduler=scheduler, n_workers=n_workers, resume=not fresh,
+                 retry_failed=not no_retry_failed, progress=not no_progress, data_root=data_root,
+                 max_tasks=max_tasks, max_seeds=max_seeds, select=select)
     click.echo(f"{g.name}: {s.n_tasks} tasks, {s.n_ok} ran ok, {s.n_failed} failed, {s.n_skipped} already done "
                f"[{s.executor}, {s.wall_s:.1f} s] -> {out}"
                + (f"; {s.n_pending} pending (algorithm not in this checkout)" if s.n_pending else ""))

@@ -1,63 +1,261 @@
-"""Helpers shared by the CLI commands: reading match files, writing JSON, progress."""
+"""The convention shared by every command: options, errors, output, progress.
+
+* positional inputs; ``--out FILE`` for the JSON document (stdout when absent),
+  ``--plot FILE`` for the PNG, ``--quiet`` (no progress or messages on stderr), ``--seed``;
+* every bad input ends the command with one ``Error: ...`` line on stderr and exit code 2
+  (a solver failure: exit code 1), never a traceback;
+* the JSON document: ``{"fitmatch": VERSION, "command": ..., "input": {...},
+  "parameters": {...}, <command summary keys>, "result": <result.to_dict()>}``
+  (see ``docs/guide/cli.md``).
+"""
 
 from __future__ import annotations
 
-import json
 import sys
+import time
 from pathlib import Path
 
 import click
-import numpy as np
+
+from fitmatch.errors import DataNotFoundError, InputError, SolverError
+from fitmatch.io import check_output_path, read_matches as _io_read_matches, write_json as _io_write_json
+
+__all__ = ["CLIError", "fail", "standard_options", "Reporter", "emit", "document", "read_matches",
+           "write_json", "check_outputs", "FitmatchGroup"]
 
 
-def read_matches(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read ``x1 y1 x2 y2`` columns from a text file (whitespace or comma separated,
-    ``#`` comments) or an ``.npz`` with ``src``/``dst`` or ``matches`` arrays."""
-    path = Path(path)
-    if not path.is_file():
-        raise click.BadParameter(f"{str(path)!r} does not exist", param_hint="MATCHES")
-    if path.suffix == ".npz":
-        with np.load(path) as z:
-            if "src" in z and "dst" in z:
-                return np.asarray(z["src"], float), np.asarray(z["dst"], float)
-            if "matches" in z:
-                m = np.asarray(z["matches"], float)
-            else:
-                raise click.BadParameter(f"{path}: .npz needs 'src' and 'dst' or 'matches'", param_hint="MATCHES")
-    else:
-        text = path.read_text().replace(",", " ")
-        rows = [ln.split() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+class CLIError(click.ClickException):
+    """One ``Error: ...`` line on stderr, exit code 2 (bad input) or 1 (solver failure)."""
+
+    def __init__(self, message: str, exit_code: int = 2):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+    def show(self, file=None):
+        click.echo(f"Error: {self.format_message()}", err=True)
+
+
+def fail(message: str, exit_code: int = 2):
+    """Stop the command with ``Error: message`` (exit code 2 by default)."""
+    raise CLIError(message, exit_code)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+class FitmatchGroup(click.Group):
+    """A group whose commands report every bad input as one ``Error:`` line (exit 2)."""
+
+    def invoke(self, ctx):
         try:
-            m = np.array(rows, dtype=float)
-        except ValueError as exc:
-            raise click.BadParameter(f"{path}: not a numeric table ({exc})", param_hint="MATCHES") from exc
-    if m.ndim != 2 or m.shape[1] < 4:
-        raise click.BadParameter(f"{path}: need at least 4 columns x1 y1 x2 y2, got shape {m.shape}",
-                                 param_hint="MATCHES")
-    return m[:, 0:2].copy(), m[:, 2:4].copy()
+            return super().invoke(ctx)
+        except (click.ClickException, click.exceptions.Exit, click.Abort, KeyboardInterrupt, SystemExit):
+            raise
+        except (InputError, DataNotFoundError) as exc:
+            raise CLIError(_one_line(exc)) from None
+        except SolverError as exc:
+            raise CLIError(f"solver failed: {_one_line(exc)}", exit_code=1) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            name = getattr(exc, "filename", None)
+            what = getattr(exc, "strerror", None) or str(exc)
+            raise CLIError(f"{name!r}: {what}" if name else _one_line(what)) from None
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as exc:
+            # click's own parsing errors (bad numbers, missing arguments): one line too
+            hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            click.echo(f"Error: {_one_line(exc.format_message())}{hint}", err=True)
+            rv = 2
+        except click.ClickException as exc:
+            exc.show()
+            rv = exc.exit_code
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            rv = 1
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
-def to_jsonable(obj):
-    """Convert numpy scalars/arrays (recursively) to plain Python for json."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj
+FitmatchGroup.group_class = FitmatchGroup
 
 
-def write_json(data, out: str | None) -> None:
+def out_option(f):
+    return click.option("--out", "out", default=None, metavar="FILE",
+                        help="Write the JSON result to FILE (default: stdout).")(f)
+
+
+def plot_option(f):
+    return click.option("--plot", "plot", default=None, metavar="FILE", help="Write a PNG figure to FILE.")(f)
+
+
+def quiet_option(f):
+    return click.option("--quiet", "-q", "quiet", is_flag=True,
+                        help="No progress or messages on stderr (errors still show).")(f)
+
+
+def seed_option(help_text: str = "Seed of the random choices (runs are reproducible from it).", default: int = 0):
+    return click.option("--seed", "seed", type=click.IntRange(min=0), default=default, show_default=True,
+                        help=help_text)
+
+
+def standard_options(*, plot: bool = True, seed_help: str | None = None):
+    """``--out``, ``--plot`` (when ``plot``), ``--quiet``, ``--seed`` in that order."""
+
+    def deco(f):
+        f = seed_option(seed_help or "Seed of the random choices (runs are reproducible from it).")(f)
+        f = quiet_option(f)
+        if plot:
+            f = plot_option(f)
+        return out_option(f)
+
+    return deco
+
+
+def check_outputs(out=None, plot=None, png_name: str = "--plot"):
+    """Fail before any work when ``--out`` / ``--plot`` cannot be written."""
+    if out not in (None, "-"):
+        check_output_path(out, "--out")
+    if plot is not None:
+        check_output_path(plot, png_name)
+        if Path(plot).suffix.lower() not in (".png", ""):
+            pass  # matplotlib picks the format from the suffix; PNG is what the commands document
+
+
+def read_matches(source, name: str = "MATCHES"):
+    """:func:`fitmatch.io.read_matches` (its InputError becomes the command's Error line)."""
+    return _io_read_matches(source, name=name)
+
+
+def write_json(data, out: str | None, quiet: bool = False) -> None:
     """Write ``data`` as JSON to the file ``out``, or to stdout when ``out`` is None or '-'."""
-    text = json.dumps(to_jsonable(data), indent=2)
     if out in (None, "-"):
-        sys.stdout.write(text + "\n")
+        sys.stdout.write(_io_write_json(data))
+        sys.stdout.flush()
     else:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(text + "\n")
-        click.echo(f"wrote {out}", err=True)
+        _io_write_json(data, out)
+        if not quiet:
+            click.echo(f"wrote {out}", err=True)
+
+
+def document(command: str, inputs: dict, parameters: dict, result=None, **summary) -> dict:
+    """The JSON document of a command (see the module docstring)."""
+    import fitmatch
+
+    doc = {"fitmatch": fitmatch.__version__, "command": command, "input": inputs, "parameters": parameters}
+    doc.update(summary)
+    if result is not None:
+        doc["result"] = result.to_dict() if hasattr(result, "to_dict") else result
+    return doc
+
+
+def emit(doc: dict, out, quiet: bool) -> None:
+    """Write the document (stdout or ``--out``)."""
+    write_json(doc, out, quiet)
+
+
+class Reporter:
+    """Messages and progress bars on stderr (rich), all silent with ``--quiet``."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self._console = None
+        self.t0 = time.perf_counter()
+
+    @property
+    def console(self):
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(stderr=True, highlight=False)
+        return self._console
+
+    def say(self, msg: str) -> None:
+        if not self.quiet:
+            self.console.print(msg, markup=False)
+
+    def progress(self, label: str):
+        """A rich progress context: ``with rep.progress("K-slack") as bar: bar(done, total, text)``."""
+        return _Bar(self, label)
+
+
+class _Bar:
+    def __init__(self, rep: Reporter, label: str):
+        self.rep = rep
+        self.label = label
+        self._prog = None
+        self._task = None
+
+    def __enter__(self):
+        if not self.rep.quiet:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._prog = Progress(TextColumn("[bold]{task.fields[label]}"), BarColumn(),
+                                  TextColumn("{task.description}"), TimeElapsedColumn(), console=self.rep.console,
+                                  transient=False)
+            self._prog.__enter__()
+            self._task = self._prog.add_task("", total=None, label=self.label)
+        return self
+
+    def __call__(self, done=None, total=None, text: str = "") -> None:
+        if self._prog is not None:
+            self._prog.update(self._task, completed=done, total=total, description=text)
+
+    def stage(self, label: str, done=None, total=None, text: str = "") -> None:
+        """Report on a named stage; a new stage gets its own line."""
+        if self._prog is None:
+            return
+        if label != self.label:
+            self._prog.update(self._task, completed=1, total=1)
+            self.label = label
+            self._task = self._prog.add_task("", total=None, label=label)
+        self(done, total, text)
+
+    def __exit__(self, *exc):
+        if self._prog is not None:
+            t = self._prog.tasks[-1] if self._prog.tasks else None
+            if t is not None and t.total is None:
+                self._prog.update(self._task, completed=1, total=1)
+            self._prog.__exit__(*exc)
+        return False
+
+
+def parse_k(text: str):
+    """``--k``: ``"10%"`` -> 0.1, ``"0.1"`` -> 0.1, ``"25"`` -> 25, ``"all"`` -> "all".
+
+    Examples
+    --------
+    >>> parse_k("10%"), parse_k("25"), parse_k("0.2"), parse_k("all")
+    (0.1, 25, 0.2, 'all')
+    """
+    t = str(text).strip().lower()
+    if t in ("all", "n"):
+        return "all"
+    try:
+        if t.endswith("%"):
+            v = float(t[:-1]) / 100.0
+        elif t.isdigit():
+            return int(t) if int(t) >= 1 else fail(f"--k {text!r}: must be >= 1")
+        else:
+            v = float(t)
+    except ValueError:
+        fail(f"--k {text!r}: expected an int, a fraction, a percentage or 'all'")
+    if not 0 < v <= 1:
+        fail(f"--k {text!r}: a fraction must be in (0, 1] (a percentage in (0%, 100%])")
+    return v
+
+
+def parse_perturb(text):
+    """``--perturb FRACTION:PIXELS`` -> (fraction, pixels), or None."""
+    if text is None:
+        return None
+    try:
+        frac, px = (float(v) for v in text.split(":"))
+    except ValueError:
+        fail(f"--perturb {text!r}: expected FRACTION:PIXELS, e.g. 0.15:5")
+    if not (0 <= frac <= 1 and px >= 0):
+        fail(f"--perturb {text!r}: FRACTION must be in [0, 1] and PIXELS >= 0")
+    return frac, px

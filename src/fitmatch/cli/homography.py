@@ -4,70 +4,92 @@ from __future__ import annotations
 
 import click
 
-from fitmatch.cli.common import read_matches, write_json
+from fitmatch.cli.common import Reporter, check_outputs, document, emit, fail, read_matches, standard_options
 
 
 @click.command("homography")
-@click.argument("images", nargs=-1, type=click.Path(exists=True, dir_okay=False))
-@click.option("--matches", "matches_file", type=click.Path(), default=None,
-              help="Text (x1 y1 x2 y2 per row) or .npz match file instead of two images.")
+@click.argument("inputs", nargs=-1, metavar="IMG1 IMG2 | MATCHES | DATASET | IMG1 IMG2 MATCHES")
+@click.option("--matches", "matches_file", default=None, hidden=True, help="Same as giving MATCHES.")
 @click.option("--eps", type=float, default=2.0, show_default=True, help="Inlier tolerance (px).")
 @click.option("--k", "k", type=float, default=None, help="K-slack K as a fraction of the pre-filtered matches "
               "(default: fitmatch's, chosen by the benchmark).")
 @click.option("--refine", type=click.Choice(["robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
               help="Final fit on the restored inliers (default: fitmatch's).")
 @click.option("--ratio", type=float, default=0.8, show_default=True, help="SIFT ratio test (images only).")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
-              help="PNG with the inlier matches (and the mosaic when images are given).")
-@click.option("--out", "out", type=click.Path(dir_okay=False), default=None, help="JSON file (default stdout).")
 @click.option("--indices/--no-indices", default=True, show_default=True, help="List inlier indices in the JSON.")
-def homography(images, matches_file, eps, k, refine, ratio, seed, plot, out, indices):
-    """Estimate H (IMG1 -> IMG2, pixels) robustly: USAC pre-filter, K-slack, restoration.
+@standard_options(seed_help="Seed of the USAC pre-filter.")
+def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, quiet, seed):
+    """Estimate H (image 1 -> image 2, pixels) robustly: USAC pre-filter, K-slack, restoration.
 
     \b
-    fitmatch homography IMG1 IMG2 [--plot out.png]
-    fitmatch homography --matches FILE [--plot out.png]
+    fitmatch homography IMG1 IMG2 --plot mosaic.png        SIFT + ratio test, then H
+    fitmatch homography MATCHES --out h.json               a match file (x1 y1 x2 y2 ...)
+    fitmatch homography cmp:graf                           a data set (graffiti:3, adelaide:NAME)
+    fitmatch homography IMG1 IMG2 MATCHES --plot p.png     a match file, images for the plot
     """
     import numpy as np
 
     import fitmatch
-    from fitmatch.errors import InputError
+    from fitmatch.io import is_dataset_name, read_pair
 
-    if matches_file is None and len(images) != 2:
-        raise click.UsageError("give two images IMG1 IMG2, or --matches FILE")
-    if matches_file is not None and images and len(images) != 2:
-        raise click.UsageError("with --matches, images are optional (exactly two, for the plot)")
+    check_outputs(out, plot)
+    rep = Reporter(quiet)
+    inputs = list(inputs) + ([matches_file] if matches_file is not None else [])
     img_a = img_b = None
-    if images:
-        img_a, img_b = images
-    if matches_file is not None:
-        src, dst = read_matches(matches_file)
-        source = {"matches_file": str(matches_file)}
-    else:
+    H_true = None
+    source = {}
+    if len(inputs) == 1 and is_dataset_name(inputs[0]):
+        pair = read_pair(inputs[0])
+        img_a, img_b, H_true = pair.image_a, pair.image_b, pair.H
+        source = {"dataset": inputs[0]}
+        if pair.matches is not None:
+            m = read_matches(inputs[0])
+            src, dst = m.src, m.dst
+        else:
+            inputs = [str(img_a), str(img_b)]
+    if len(inputs) == 2:
         from fitmatch.features import sift_matches
 
+        img_a, img_b = inputs
+        rep.say(f"SIFT on {img_a} and {img_b} ...")
         src, dst = sift_matches(img_a, img_b, ratio=ratio)
-        source = {"image_1": str(img_a), "image_2": str(img_b), "ratio": ratio}
+        source.update({"image_1": str(img_a), "image_2": str(img_b), "ratio": ratio})
+    elif len(inputs) in (1, 3) and not source:
+        m = read_matches(inputs[-1])
+        src, dst = m.src, m.dst
+        source = {"matches": inputs[-1]}
+        if len(inputs) == 3:
+            img_a, img_b = inputs[:2]
+            source.update({"image_1": img_a, "image_2": img_b})
+    elif not source:
+        fail("give two images IMG1 IMG2, a match file MATCHES, a data set, or IMG1 IMG2 MATCHES "
+             f"(got {len(inputs)} inputs)")
     kw = {}
     if k is not None:
         kw["k"] = int(k) if k >= 1 and float(k).is_integer() else k
     if refine is not None:
         kw["refine"] = refine
-    try:
-        H, mask, info = fitmatch.find_homography(src, dst, eps=eps, seed=seed, **kw)
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from exc
-    result = {**source, "n_matches": int(len(src)), "n_inliers": int(mask.sum()), "H": H,
-              "info": info.as_dict()}
+    rep.say(f"{len(src)} matches; pre-filter, K-slack, restoration ...")
+    H, mask, info = fitmatch.find_homography(src, dst, eps=eps, seed=seed, **kw)
+    rep.say(f"{int(mask.sum())}/{len(src)} inliers, max residual {info.max_residual:.2f} px, {info.seconds:.2f} s")
+    summary = {**source, "n_matches": int(len(src)), "n_inliers": int(mask.sum()), "H": H, "info": info.as_dict()}
+    if H_true is not None:
+        from fitmatch.features import load_gray
+        from fitmatch.geometry.homography import apply_homography
+
+        h, w = load_gray(img_a).shape
+        grid = np.stack(np.meshgrid(np.linspace(0, w - 1, 15), np.linspace(0, h - 1, 15)), -1).reshape(-1, 2)
+        summary["grid_error_px"] = float(np.linalg.norm(apply_homography(H, grid) - apply_homography(H_true, grid),
+                                                        axis=1).max())
+        rep.say(f"max error to the ground-truth H over image 1: {summary['grid_error_px']:.2f} px")
     if indices:
-        result["inliers"] = np.flatnonzero(mask)
+        summary["inliers"] = np.flatnonzero(mask)
     if plot:
         from fitmatch.plotting.homography import plot_homography
 
         plot_homography(plot, src, dst, mask, H, img_a, img_b,
                         title=f"{int(mask.sum())}/{len(src)} inliers, eps {eps:g} px, "
                               f"max residual {info.max_residual:.2f} px")
-        click.echo(f"wrote {plot}", err=True)
-        result["plot"] = str(plot)
-    write_json(result, out)
+        rep.say(f"wrote {plot}")
+        summary["plot"] = str(plot)
+    emit(document("homography", source, {"eps": eps, **info.params, "seed": seed}, info, **summary), out, quiet)

@@ -1,9 +1,10 @@
 """``fitmatch kslack``: K-slack outlier removal from the command line.
 
-``fitmatch kslack homography MATCHES --eps 2 --k 10%`` and ``fitmatch kslack line DATA``;
-JSON (inlier indices, model, per-round log) to stdout or ``--out``, ``--plot`` for a PNG,
-a progress display on stderr while the rounds run. An ``sfm`` subcommand is added when
-``fitmatch.cli.kslack_sfm`` exists.
+``fitmatch kslack homography MATCHES --eps 2 --k 10%``, ``fitmatch kslack line DATA`` and
+``fitmatch kslack sfm DATASET`` (in :mod:`fitmatch.cli.kslack_sfm`, loaded when it runs).
+MATCHES is a match file or a data-set name (:func:`fitmatch.io.read_matches`). The JSON
+document (``"result"``: the :class:`~fitmatch.algorithms.kslack.KSlackResult`) goes to stdout
+or ``--out``, ``--plot`` writes a PNG, a progress display runs on stderr (not with ``--quiet``).
 """
 
 from __future__ import annotations
@@ -15,62 +16,31 @@ from pathlib import Path
 import click
 import numpy as np
 
-from fitmatch.cli.common import read_matches, write_json
+from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, fail, parse_k,
+                                 read_matches, standard_options)
+
+__all__ = ["kslack", "run_with_progress", "result_json"]
+
+_SEED_HELP = "Recorded in the JSON (K-slack itself makes no random choice)."
 
 
-def parse_k(text: str):
-    """``"10%"`` -> 0.1, ``"0.1"`` -> 0.1, ``"25"`` -> 25, ``"all"`` -> "all".
-
-    Examples
-    --------
-    >>> parse_k("10%"), parse_k("25"), parse_k("0.2"), parse_k("all")
-    (0.1, 25, 0.2, 'all')
-    """
-    t = str(text).strip().lower()
-    try:
-        if t in ("all", "n"):
-            return "all"
-        if t.endswith("%"):
-            return float(t[:-1]) / 100.0
-        if t.isdigit():
-            return int(t)
-        return float(t)
-    except ValueError:
-        raise click.BadParameter(f"{text!r}: expected an int, a fraction, a percentage or 'all'",
-                                 param_hint="--k") from None
-
-
-def run_with_progress(problem, k, backend, quiet: bool):
-    """kslack() with a rich progress display on stderr."""
+def run_with_progress(problem, k, backend, quiet: bool, **kwargs):
+    """:func:`fitmatch.kslack` with a rich progress display on stderr (none when ``quiet``)."""
     import fitmatch
-    from fitmatch.errors import FitmatchError
 
-    if quiet:
-        try:
-            return fitmatch.kslack(problem, k=k, backend=backend)
-        except FitmatchError as exc:
-            raise click.ClickException(str(exc)) from exc
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
+    rep = Reporter(quiet)
     n = problem.n_data
-    with Progress(TextColumn("[bold]K-slack"), BarColumn(), TextColumn("{task.description}"),
-                  TimeElapsedColumn(), console=Console(stderr=True), transient=False) as bar:
-        task = bar.add_task("round 0", total=n)
-
+    with rep.progress("K-slack") as bar:
         def cb(rec, alive):
-            bar.update(task, completed=n - int(alive.sum()),
-                       description=f"LP {rec.index + 1}: objective {rec.objective:.4g}, removed {len(rec.removed)}, "
-                                   f"{int(alive.sum())} left ({rec.backend}, {rec.seconds:.2f} s)")
+            bar(n - int(alive.sum()), n, f"LP {rec.index + 1}: objective {rec.objective:.4g}, removed "
+                                        f"{len(rec.removed)}, {int(alive.sum())} left ({rec.backend}, "
+                                        f"{rec.seconds:.2f} s)")
 
-        try:
-            return fitmatch.kslack(problem, k=k, backend=backend, progress=cb)
-        except FitmatchError as exc:
-            raise click.ClickException(str(exc)) from exc
+        return fitmatch.kslack(problem, k=k, backend=backend, progress=None if quiet else cb, **kwargs)
 
 
 def result_json(res, extra=None):
-    """The JSON document the CLI writes."""
+    """The summary keys of the K-slack documents (indices rather than masks)."""
     out = dict(
         n_data=int(res.inliers.size), k=int(res.k), n_lps=int(res.n_lps),
         inliers=np.flatnonzero(res.inliers), removed=np.flatnonzero(~res.inliers),
@@ -83,24 +53,19 @@ def result_json(res, extra=None):
     return out
 
 
-_common = [
-    click.option("--eps", type=float, required=True, help="Tolerance (pixels for homography)."),
-    click.option("--k", "k_text", default="10%", show_default=True, help="K: int, fraction, N%, or 'all'."),
-    click.option("--backend", type=click.Choice(["auto", "highs-simplex", "highs-ipm", "clarabel"]),
-                 default="auto", show_default=True),
-    click.option("--out", default=None, help="JSON output file (default stdout)."),
-    click.option("--plot", default=None, type=click.Path(dir_okay=False), help="Write a PNG here."),
-    click.option("--quiet", is_flag=True, help="No progress display."),
-]
+_BACKENDS = ["auto", "highs-simplex", "highs-ipm", "clarabel"]
 
 
 def _options(f):
-    for opt in reversed(_common):
-        f = opt(f)
-    return f
+    f = standard_options(seed_help=_SEED_HELP)(f)
+    f = click.option("--backend", type=click.Choice(_BACKENDS), default="auto", show_default=True,
+                     help="LP solver.")(f)
+    f = click.option("--k", "k_text", default="10%", show_default=True,
+                     help="K: an int, a fraction, N%, or 'all' (the L1 method).")(f)
+    return click.option("--eps", type=float, required=True, help="Tolerance (pixels for a homography).")(f)
 
 
-class _KSlackGroup(click.Group):
+class _KSlackGroup(FitmatchGroup):
     def list_commands(self, ctx):
         names = super().list_commands(ctx)
         if importlib.util.find_spec("fitmatch.cli.kslack_sfm") is not None:
@@ -120,53 +85,63 @@ def kslack():
 
 
 @kslack.command()
-@click.argument("matches", type=click.Path(dir_okay=False))
+@click.argument("matches")
 @_options
-def homography(matches, eps, k_text, backend, out, plot, quiet):
-    """Homography from MATCHES (text or .npz, columns x1 y1 x2 y2); H maps image 1 to image 2."""
-    import fitmatch
-    from fitmatch.errors import InputError
+def homography(matches, eps, k_text, backend, out, plot, quiet, seed):
+    """Homography from MATCHES (a match file or a data set such as adelaide:barrsmith); H maps image 1 to 2.
 
-    src, dst = read_matches(matches)
-    try:
-        prob = fitmatch.Homography(src, dst, eps)
-    except InputError as exc:
-        raise click.BadParameter(str(exc)) from exc
-    res = run_with_progress(prob, parse_k(k_text), backend, quiet)
+    \b
+    fitmatch kslack homography matches.txt --eps 2 --k 10% --out result.json --plot inliers.png
+    """
+    import fitmatch
+
+    check_outputs(out, plot)
+    k = parse_k(k_text)
+    m = read_matches(matches)
+    res = run_with_progress(fitmatch.Homography(m.src, m.dst, eps), k, backend, quiet)
     if plot:
         from fitmatch.plotting.kslack import match_plot
 
-        match_plot(src, dst, res.inliers, plot, title=f"K-slack: kept {res.inliers.sum()} of {len(src)}")
-    write_json(result_json(res, {"problem": "homography", "eps": eps}), out)
+        match_plot(m.src, m.dst, res.inliers, plot, title=f"K-slack: kept {res.inliers.sum()} of {len(m)}")
+        Reporter(quiet).say(f"wrote {plot}")
+    extra = {"problem": "homography", "eps": eps}
+    if m.labels is not None:
+        extra["labels"] = m.label_counts()
+        extra["kept_per_label"] = {int(v): int((res.inliers & (m.labels == v)).sum()) for v in np.unique(m.labels)}
+    emit(document("kslack homography", {"matches": matches, "n_matches": len(m)},
+                  {"eps": eps, "k": k_text, "backend": backend, "seed": seed}, res, **result_json(res, extra)),
+         out, quiet)
 
 
 @kslack.command()
-@click.argument("data", type=click.Path(dir_okay=False))
+@click.argument("data")
 @_options
-def line(data, eps, k_text, backend, out, plot, quiet):
+def line(data, eps, k_text, backend, out, plot, quiet, seed):
     """Linear fit y ~ X w from DATA (text: columns x1 .. xd y; one x column gets an intercept)."""
     import fitmatch
     from fitmatch.errors import InputError
 
+    check_outputs(out, plot)
+    k = parse_k(k_text)
     path = Path(data)
+    what = f"DATA {data!r}"
     if not path.is_file():
-        raise click.BadParameter(f"{data!r} does not exist", param_hint="DATA")
+        fail(f"{what}: no such file")
     try:
         m = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
-    except ValueError as exc:
-        raise click.BadParameter(f"{data}: not a numeric table ({exc})", param_hint="DATA") from exc
-    if m.shape[1] < 2:
-        raise click.BadParameter(f"{data}: need at least 2 columns (x .. y), got {m.shape[1]}", param_hint="DATA")
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"{what}: not a numeric table ({type(exc).__name__})") from None
+    if m.shape[1] < 2 or m.shape[0] == 0:
+        fail(f"{what}: need at least 2 columns (x .. y) and one row, got shape {m.shape}")
     x = m[:, 0] if m.shape[1] == 2 else m[:, :-1]
-    try:
-        prob = fitmatch.LineFit(x, m[:, -1], eps)
-    except InputError as exc:
-        raise click.BadParameter(str(exc)) from exc
-    res = run_with_progress(prob, parse_k(k_text), backend, quiet)
+    if plot and m.shape[1] != 2:
+        fail("--plot needs a single x column")
+    res = run_with_progress(fitmatch.LineFit(x, m[:, -1], eps), k, backend, quiet)
     if plot:
-        if m.shape[1] != 2:
-            raise click.BadParameter("--plot needs a single x column", param_hint="--plot")
         from fitmatch.plotting.kslack import line_panels
 
         line_panels(m[:, 0], m[:, 1], [(f"K={res.k}", res.model, np.flatnonzero(~res.inliers), res)], plot, eps=eps)
-    write_json(result_json(res, {"problem": "line", "eps": eps}), out)
+        Reporter(quiet).say(f"wrote {plot}")
+    emit(document("kslack line", {"data": data, "n_data": len(m)},
+                  {"eps": eps, "k": k_text, "backend": backend, "seed": seed}, res,
+                  **result_json(res, {"problem": "line", "eps": eps})), out, quiet)

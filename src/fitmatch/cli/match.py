@@ -6,12 +6,11 @@ import time
 
 import click
 
-from fitmatch.cli.common import write_json
+from fitmatch.cli.common import Reporter, check_outputs, document, emit, fail, standard_options
 
 
 @click.command()
-@click.argument("img1", type=click.Path(dir_okay=False))
-@click.argument("img2", type=click.Path(dir_okay=False))
+@click.argument("inputs", nargs=-1, metavar="IMG1 IMG2 | DATASET")
 @click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True)
 @click.option("--threshold", type=float, default=2.0, show_default=True,
               help="T: outlier cost / largest symmetric transfer error (pixels).")
@@ -20,96 +19,98 @@ from fitmatch.cli.common import write_json
 @click.option("--smoothness", type=float, default=None, show_default="T / 4", help="lambda: Potts weight (E2).")
 @click.option("--sbr", type=float, default=0.8, show_default=True, help="Ratio of the initial SIFT matching.")
 @click.option("--proposals", "n_proposals", type=int, default=300, show_default=True)
-@click.option("--max-features", type=int, default=8000, show_default=True,
+@click.option("--max-features", type=click.IntRange(min=0), default=8000, show_default=True,
               help="Keep at most this many strongest SIFT features per image (0: all).")
-@click.option("--max-candidates", type=int, default=0, show_default=True,
+@click.option("--max-candidates", type=click.IntRange(min=0), default=0, show_default=True,
               help="Candidate right features per left feature and model (0: all with D < T).")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--restarts", type=int, default=None, show_default="3 for efm1/efm2, 1 otherwise",
+@click.option("--restarts", type=click.IntRange(min=1), default=None, show_default="3 for efm1/efm2, 1 otherwise",
               help="Independent seeded runs; the lowest final energy is kept.")
 @click.option("--views", is_flag=True,
               help="Add homography proposals from affine view simulation (ASIFT-style, fitmatch.view_proposals): "
                    "for viewpoint changes past ~50 degrees (Oxford Graffiti 1->5, 1->6); +3-5 s on Graffiti.")
 @click.option("--max-tilt", type=float, default=2.0, show_default=True, help="Largest simulated tilt (--views).")
-@click.option("--json", "json_out", type=str, default=None, help="Write the result as JSON here ('-': stdout).")
-@click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG of the matches by model.")
-@click.option("--quiet", is_flag=True, help="No progress lines.")
-def match(img1, img2, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
-          seed, json_out, plot, quiet, restarts=None, views=False, max_tilt=2.0):
-    """Detect SIFT in IMG1 and IMG2 and jointly fit homographies and match features (EFM).
+@click.option("--json", "json_out", default=None, hidden=True, help="Same as --out.")
+@standard_options()
+def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
+          restarts, views, max_tilt, json_out, out, plot, quiet, seed):
+    """Detect SIFT in IMG1 and IMG2 (or a data set's pair, e.g. graffiti:3) and jointly fit homographies
+    and match features (EFM).
 
-    Example: fitmatch match img1.png img2.png --variant efm2 --json out.json --plot out.png
+    \b
+    fitmatch match img1.png img2.png --variant efm2 --out out.json --plot out.png
+    fitmatch match graffiti:5 --views --out graf15.json
     """
     from fitmatch.algorithms.efm import efm
-    from fitmatch.errors import InputError
     from fitmatch.features import detect
+    from fitmatch.io import is_dataset_name, read_pair
 
-    def say(msg):
-        if not quiet:
-            click.echo(msg, err=True)
-
+    out = out if out is not None else (None if json_out in (None, "-") else json_out)
+    check_outputs(out, plot)
+    rep = Reporter(quiet)
+    source = {}
+    if len(inputs) == 1 and is_dataset_name(inputs[0]):
+        pair = read_pair(inputs[0])
+        img1, img2 = str(pair.image_a), str(pair.image_b)
+        source["dataset"] = inputs[0]
+    elif len(inputs) == 2:
+        img1, img2 = inputs
+    else:
+        fail(f"give two images IMG1 IMG2 or a data set such as graffiti:3 (got {len(inputs)} inputs)")
+    source.update({"image_1": img1, "image_2": img2})
     if not threshold > 0:
-        raise click.BadParameter(f"must be > 0, got {threshold}", param_hint="--threshold")
+        fail(f"--threshold must be > 0, got {threshold}")
     if label_cost is not None:
         from fitmatch.algorithms.label_cost import parse_rule
+
         try:
             label_cost = float(label_cost)
         except ValueError:
-            try:
-                parse_rule(label_cost)
-            except InputError as exc:
-                raise click.BadParameter(str(exc), param_hint="--label-cost") from exc
+            parse_rule(label_cost)  # InputError -> one Error line naming the rule
     t0 = time.perf_counter()
-    try:
+    with rep.progress("SIFT") as bar:
+        bar(0, 2, img1)
         f1 = detect(img1, max_features)
+        bar(1, 2, img2)
         f2 = detect(img2, max_features)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+        bar(2, 2, f"{len(f1)} / {len(f2)} features")
     t_feat = time.perf_counter() - t0
-    say(f"features: {len(f1)} / {len(f2)} ({t_feat:.1f} s)")
     vp, t_views = None, 0.0
     if views:
         from fitmatch.algorithms.view_proposals import view_proposals
 
         t1 = time.perf_counter()
-        try:
+        with rep.progress("view proposals") as bar:
+            bar(None, None, f"affine view simulation up to tilt {max_tilt:g}")
             vp = view_proposals(img1, img2, threshold, max_tilt=max_tilt, seed=seed, max_features=max_features)
-        except InputError as exc:
-            raise click.UsageError(str(exc)) from exc
         t_views = time.perf_counter() - t1
-        say(f"view proposals: {len(vp.models)} homographies (inliers {vp.inliers}) from {vp.n_features[0]} / "
-            f"{vp.n_features[1]} simulated-view features ({t_views:.1f} s)")
+        rep.say(f"view proposals: {len(vp.models)} homographies (inliers {vp.inliers}) from {vp.n_features[0]} / "
+                f"{vp.n_features[1]} simulated-view features ({t_views:.1f} s)")
 
-    def progress(s):
-        say(f"  [{s['seconds']:6.1f} s] run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  "
-            f"models {s['n_models']:3d}  "
-            f"matches {s['n_matches']:6d}")
+    with rep.progress(variant.upper()) as bar:
+        def progress(s):
+            bar(None, None, f"run {s['restart']} {s['step']:<22s} energy {s['energy']:12.2f}  "
+                            f"models {s['n_models']:3d}  matches {s['n_matches']:6d}")
 
-    try:
         res = efm(f1, f2, threshold=threshold, label_cost=label_cost, smoothness=smoothness, seed=seed,
                   variant=variant, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
-                  restarts=restarts, proposals=vp, progress=progress)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+                  restarts=restarts, proposals=vp, progress=None if quiet else progress)
     counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
-    click.echo(f"{variant}: {len(res.matches)} matches, {len(res.models)} homographies {counts}, "
-               f"energy {res.energy:.2f} (best of {len(res.restart_energies)} runs), {time.perf_counter() - t0:.1f} s")
-    if json_out is not None:
-        write_json({"variant": variant, "image_1": img1, "image_2": img2, "n_features": [len(f1), len(f2)],
-                    "parameters": {"threshold": threshold, "label_cost": label_cost, "smoothness": smoothness,
-                                   "sbr": sbr, "n_proposals": n_proposals, "max_features": max_features,
-                                   "max_candidates": max_candidates, "seed": seed, "restarts": restarts,
-                                   "views": views, "max_tilt": max_tilt},
-                    "view_proposals": None if vp is None else {"models": vp.models, "inliers": vp.inliers,
-                                                               "n_features": list(vp.n_features)},
-                    "models": res.models, "matches": res.matches, "labels": res.labels,
-                    "xy1": f1.xy[res.matches[:, 0]], "xy2": f2.xy[res.matches[:, 1]],
-                    "energy": res.energy, "restart_energies": res.restart_energies,
-                    "energy_trace": res.energy_trace,
-                    "timings": {"features": t_feat, "view_proposals": t_views, **res.timings}}, json_out)
+    used = dict(res.parameters)
+    rep.say(f"{variant}: {len(res.matches)} matches, {len(res.models)} homographies {counts}, "
+            f"energy {res.energy:.2f} (best of {len(res.restart_energies)} runs), beta {used.get('label_cost', 0):.1f}"
+            f", {time.perf_counter() - t0:.1f} s")
+    parameters = {**used, "variant": variant, "max_features": max_features, "views": views, "max_tilt": max_tilt}
     if plot is not None:
         from fitmatch.plotting.matches import plot_matches
 
         plot_matches(img1, img2, f1.xy, f2.xy, res.matches, res.labels,
                      title=f"{variant}: {len(res.matches)} matches, {len(res.models)} models", out=plot)
-        say(f"wrote {plot}")
+        rep.say(f"wrote {plot}")
+    emit(document("match", source, parameters, res, variant=variant, image_1=img1, image_2=img2,
+                  n_features=[len(f1), len(f2)],
+                  view_proposals=None if vp is None else {"models": vp.models, "inliers": vp.inliers,
+                                                          "n_features": list(vp.n_features)},
+                  models=res.models, matches=res.matches, labels=res.labels, inliers_per_model=counts,
+                  xy1=f1.xy[res.matches[:, 0]], xy2=f2.xy[res.matches[:, 1]], energy=res.energy,
+                  restart_energies=res.restart_energies, energy_trace=res.energy_trace,
+                  timings={"features": t_feat, "view_proposals": t_views, **res.timings}), out, quiet)

@@ -9,13 +9,13 @@ import click
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--out", "out", type=click.Path(file_okay=False), default="fitmatch-report", show_default=True,
               help="Folder for index.html and its PNGs.")
-def report(results, out):
+@click.option("--quiet", "-q", "quiet", is_flag=True, help="No message on stderr.")
+def report(results, out, quiet):
     """Write one HTML page (+ PNGs) of every results folder in or under RESULTS."""
     from fitmatch.bench.report import build_report
-    from fitmatch.errors import InputError
+    from fitmatch.cli.bench import check_bench_dependencies
 
-    try:
-        page = build_report(list(results), out)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
-    click.echo(f"wrote {page}")
+    check_bench_dependencies("inprocess")
+    page = build_report(list(results), out)
+    if not quiet:
+        click.echo(f"wrote {page}", err=True)
