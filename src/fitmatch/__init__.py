@@ -41,7 +41,13 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS) + ["__version__"]
 
 
+# public submodules, imported on first attribute access (``fitmatch.io.read_matches``)
+_SUBMODULES = ("io", "results")
+
+
 def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"fitmatch.{name}")
     try:
         module = _EXPORTS[name]
     except KeyError:
@@ -52,4 +58,4 @@ def __getattr__(name: str):
 
 
 def __dir__():
-    return __all__
+    return __all__ + list(_SUBMODULES)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -311,8 +311,14 @@ def check_output_path(path, name: str = "--out") -> Path:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{what}: cannot create the folder ({exc.strerror})") from None
-    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise InputError(f"{what}: not writable")
+    existed = p.exists()
+    try:  # the definitive test: open for appending (created files are removed again)
+        with open(p, "a"):
+            pass
+    except OSError as exc:
+        raise InputError(f"{what}: not writable ({exc.strerror})") from None
+    if not existed:
+        p.unlink()
     return p
 
 
@@ -329,8 +335,11 @@ def check_output_dir(path, name: str = "--export") -> Path:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{what}: cannot create the folder ({exc.strerror})") from None
-    if not os.access(p, os.W_OK):
-        raise InputError(f"{what}: not writable")
+    try:
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as exc:
+        raise InputError(f"{what}: not writable ({exc.strerror})") from None
     return p
 
 
@@ -398,7 +407,10 @@ def write_colmap(directory, K, R, translations, points, obs, inliers=None, *, im
         Created if missing; ``cameras.txt``, ``images.txt``, ``points3D.txt`` and
         ``points.ply`` are written into it (existing files overwritten).
     K, R : ndarray (C, 3, 3)
-        Calibrations (zero skew) and rotations world -> camera.
+        Calibrations and rotations world -> camera. COLMAP has no skew parameter: a camera
+        with skew is written as ``PINHOLE`` without it, and its observations are mapped by
+        ``K0 K^-1`` (``K0``: K without the skew), the pixels the same rays have under ``K0``;
+        COLMAP's reprojection errors are then those of that frame.
     translations : ndarray (C, 3)
     points : ndarray (P, 3)
         NaN rows (points without observations) are skipped.
@@ -418,7 +430,8 @@ def write_colmap(directory, K, R, translations, points, obs, inliers=None, *, im
     dict
         ``n_images``, ``n_points``, ``n_observations``, ``mean_reprojection_error`` (px: the
         mean over points of each point's mean Euclidean reprojection error, COLMAP's figure),
-        ``mean_observation_error`` (px, mean over the written observations) and ``files``.
+        ``mean_observation_error`` (px, mean over the written observations), ``n_skewed``
+        (cameras whose skew was moved into the observations) and ``files``.
 
     Examples
     --------
@@ -461,11 +474,20 @@ def write_colmap(directory, K, R, translations, points, obs, inliers=None, *, im
     else:
         w, h = (int(v) for v in image_size)
     d = check_output_dir(directory, "directory")
+    # COLMAP has no skew: a camera with K[0, 1] != 0 is written as PINHOLE (fx, fy, cx, cy) and its
+    # observations are mapped by A = K0 K^-1 (K0 = K without the skew), the image of the same
+    # rays under K0; reprojection errors are then measured in that frame (A e for a pixel error e)
+    Kn = K / K[:, 2:3, 2:3]
+    K0 = Kn.copy()
+    K0[:, 0, 1] = 0.0
+    A = np.einsum("cij,cjk->cik", K0, np.linalg.inv(Kn))[:, :2, :]
+    uvw = np.c_[obs[:, 2:4], np.ones(len(obs))]
+    xy = np.einsum("mij,mj->mi", A[cam], uvw)  # observations in the written frame
     # cameras: one PINHOLE camera per image (fx fy cx cy)
     cam_lines = ["# Camera list with one line of data per camera:",
                  "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]", f"# Number of cameras: {C}"]
     for c in range(C):
-        k = K[c] / K[c][2, 2]
+        k = K0[c]
         cam_lines.append(f"{c + 1} PINHOLE {w} {h} {k[0, 0]:.17g} {k[1, 1]:.17g} {k[0, 2] + 0.5:.17g} "
                          f"{k[1, 2] + 0.5:.17g}")
     # point ids 1..; 2-D point index of each kept observation within its image
@@ -483,13 +505,13 @@ def write_colmap(directory, K, R, translations, points, obs, inliers=None, *, im
         t = T[c]
         img_lines.append(f"{c + 1} {q[0]:.17g} {q[1]:.17g} {q[2]:.17g} {q[3]:.17g} {t[0]:.17g} {t[1]:.17g} "
                          f"{t[2]:.17g} {c + 1} {names[c]}")
-        img_lines.append(" ".join(f"{obs[m, 2] + 0.5:.17g} {obs[m, 3] + 0.5:.17g} {pid[pt[m]]}" for m in rows))
+        img_lines.append(" ".join(f"{xy[m, 0] + 0.5:.17g} {xy[m, 1] + 0.5:.17g} {pid[pt[m]]}" for m in rows))
     # reprojection error of the written observations (Euclidean, px)
     rows = np.flatnonzero(keep)
     Xc = np.einsum("mij,mj->mi", R[cam[rows]], X[pt[rows]]) + T[cam[rows]]
-    hx = np.einsum("mij,mj->mi", K[cam[rows]], Xc)
+    hx = np.einsum("mij,mj->mi", K0[cam[rows]], Xc)
     with np.errstate(divide="ignore", invalid="ignore"):
-        err = np.linalg.norm(hx[:, :2] / hx[:, 2:3] - obs[rows, 2:4], axis=1)
+        err = np.linalg.norm(hx[:, :2] / hx[:, 2:3] - xy[rows], axis=1)
     pt_err = np.zeros(len(X))
     np.add.at(pt_err, pt[rows], err)
     pt_err = pt_err / np.maximum(np.bincount(pt[rows], minlength=len(X)), 1)
@@ -511,5 +533,6 @@ def write_colmap(directory, K, R, translations, points, obs, inliers=None, *, im
     files["points.ply"] = str(write_ply(d / "points.ply", X[kept_pts]))
     return {"n_images": C, "n_points": int(len(kept_pts)), "n_observations": int(len(rows)),
             "mean_reprojection_error": float(pt_err[kept_pts].mean()) if len(kept_pts) else float("nan"),
-            "mean_observation_error": float(err.mean()) if len(err) else float("nan"), "files": files}
+            "mean_observation_error": float(err.mean()) if len(err) else float("nan"),
+            "n_skewed": int(np.sum(np.abs(Kn[:, 0, 1]) > 1e-9 * np.abs(Kn[:, 0, 0]))), "files": files}
 

@@ -175,7 +175,7 @@ class Reporter:
 
     def say(self, msg: str) -> None:
         if not self.quiet:
-            self.console.print(msg, markup=False)
+            self.console.print(msg, markup=False, soft_wrap=True)
 
     def progress(self, label: str):
         """A rich progress context: ``with rep.progress("K-slack") as bar: bar(done, total, text)``."""
@@ -259,3 +259,18 @@ def parse_perturb(text):
     if not (0 <= frac <= 1 and px >= 0):
         fail(f"--perturb {text!r}: FRACTION must be in [0, 1] and PIXELS >= 0")
     return frac, px
+
+
+def require_homography_matches(m, name: str = "MATCHES") -> None:
+    """One wording, for every command, of the match sets no homography can be fitted to:
+    fewer than 4 matches, or all points of one image collinear or coincident."""
+    import numpy as np
+
+    what = f"{name} {m.source!r}"
+    if len(m) < 4:
+        fail(f"{what}: a homography needs at least 4 matches, the file has {len(m)}")
+    for side, pts in (("image 1", m.src), ("image 2", m.dst)):
+        c = pts - pts.mean(axis=0)
+        s = np.linalg.svd(c, compute_uv=False)
+        if s[-1] <= 1e-9 * max(s[0], 1.0):
+            fail(f"{what}: the points of {side} are all collinear or coincident, no homography is determined")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 import numpy as np
 
-from fitmatch.cli.common import FitmatchGroup, Reporter, check_outputs, document, emit, read_matches, standard_options
+from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, read_matches,
+                                 require_homography_matches, standard_options)
 
 # shown in --help without importing the algorithm (kept equal to pearl's defaults by a test)
 HELP_DEFAULTS = {"threshold": 20.0, "label_cost": 200.0, "smoothness": 1.0, "n_proposals": 500}
@@ -41,6 +42,7 @@ def homographies(matches, threshold, label_cost, smoothness, n_proposals, json_o
     check_outputs(out, plot)
     rep = Reporter(quiet)
     m = read_matches(matches)
+    require_homography_matches(m)
     kw = dict(threshold=P.DEFAULT_THRESHOLD if threshold is None else threshold,
               label_cost=P.DEFAULT_LABEL_COST if label_cost is None else label_cost,
               smoothness=P.DEFAULT_SMOOTHNESS if smoothness is None else smoothness,

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from fitmatch.cli.common import Reporter, check_outputs, document, emit, fail, read_matches, standard_options
+from fitmatch.cli.common import (Reporter, check_outputs, document, emit, fail, read_matches,
+                                 require_homography_matches, standard_options)
 
 
 @click.command("homography")
@@ -44,6 +45,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
         source = {"dataset": inputs[0]}
         if pair.matches is not None:
             m = read_matches(inputs[0])
+            require_homography_matches(m)
             src, dst = m.src, m.dst
         else:
             inputs = [str(img_a), str(img_b)]
@@ -56,6 +58,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
         source.update({"image_1": str(img_a), "image_2": str(img_b), "ratio": ratio})
     elif len(inputs) in (1, 3) and not source:
         m = read_matches(inputs[-1])
+        require_homography_matches(m)
         src, dst = m.src, m.dst
         source = {"matches": inputs[-1]}
         if len(inputs) == 3:

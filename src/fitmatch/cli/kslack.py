@@ -17,7 +17,7 @@ import click
 import numpy as np
 
 from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, fail, parse_k,
-                                 read_matches, standard_options)
+                                 read_matches, require_homography_matches, standard_options)
 
 __all__ = ["kslack", "run_with_progress", "result_json"]
 
@@ -98,6 +98,7 @@ def homography(matches, eps, k_text, backend, out, plot, quiet, seed):
     check_outputs(out, plot)
     k = parse_k(k_text)
     m = read_matches(matches)
+    require_homography_matches(m)
     res = run_with_progress(fitmatch.Homography(m.src, m.dst, eps), k, backend, quiet)
     if plot:
         from fitmatch.plotting.kslack import match_plot
