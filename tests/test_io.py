@@ -78,13 +78,13 @@ def test_bad_files_and_names(tmp_path):
     np.savez(tmp_path / "s.npz", src=np.zeros((3, 2)), dst=np.zeros((4, 2)))
     with pytest.raises(InputError, match="must both be"):
         read_matches(tmp_path / "s.npz")
-    with pytest.raises(InputError, match="no such file"):
+    with pytest.raises(InputError, match="does not exist"):
         read_matches(tmp_path / "missing.txt")
     with pytest.raises(InputError, match="is a folder"):
         read_matches(tmp_path)
     with pytest.raises(InputError, match="AdelaideRMF scene must be one of"):
         read_matches("adelaide:nope")
-    with pytest.raises(InputError, match="DATA 'x.txt': no such file"):
+    with pytest.raises(InputError, match="DATA 'x.txt': does not exist"):
         read_matches("x.txt", name="DATA")
 
 

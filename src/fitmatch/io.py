@@ -34,7 +34,7 @@ import numpy as np
 
 from fitmatch.errors import InputError
 
-__all__ = ["Matches", "read_matches", "read_pair", "is_dataset_name", "check_output_path", "write_json",
+__all__ = ["Matches", "read_matches", "read_pair", "check_image", "is_dataset_name", "check_output_path", "write_json",
            "read_json", "to_jsonable", "write_colmap", "write_ply", "PAIR_SETS"]
 
 #: data-set prefixes of :func:`read_pair` -> canonical set name
@@ -131,6 +131,29 @@ def read_pair(name: str):
     return ip.oxford_graf(int(item))
 
 
+def check_image(path, name: str = "IMAGE") -> Path:
+    """``path`` when it names a file OpenCV can read as an image (by its header), else InputError.
+
+    Examples
+    --------
+    >>> check_image("no-such.png", "IMG1")
+    Traceback (most recent call last):
+    ...
+    fitmatch.errors.InputError: IMG1 'no-such.png': does not exist
+    """
+    import cv2
+
+    p = Path(path)
+    what = f"{name} {str(path)!r}"
+    if not p.exists():
+        raise InputError(f"{what}: does not exist")
+    if not p.is_file():
+        raise InputError(f"{what}: is a folder, not an image")
+    if not cv2.haveImageReader(str(p)):
+        raise InputError(f"{what}: not an image OpenCV can read")
+    return p
+
+
 def _looks_like_image(path: Path) -> bool:
     try:
         with open(path, "rb") as fh:
@@ -198,7 +221,7 @@ def read_matches(source, *, name: str = "MATCHES") -> Matches:
     >>> read_matches(path + ".png")
     Traceback (most recent call last):
     ...
-    fitmatch.errors.InputError: MATCHES '....txt.png': no such file
+    fitmatch.errors.InputError: MATCHES '....txt.png': does not exist
     """
     text = str(source)
     what = f"{name} {text!r}"
@@ -211,7 +234,7 @@ def read_matches(source, *, name: str = "MATCHES") -> Matches:
                        pair.labels, text, pair.image_a, pair.image_b, pair.H)
     path = Path(text)
     if not path.exists():
-        raise InputError(f"{what}: no such file")
+        raise InputError(f"{what}: does not exist")
     if path.is_dir():
         raise InputError(f"{what}: is a folder, not a match file")
     if _looks_like_image(path):
@@ -362,7 +385,7 @@ def read_json(path) -> dict:
     """The JSON document in ``path`` (InputError when missing or not JSON)."""
     p = Path(path)
     if not p.is_file():
-        raise InputError(f"JSON {str(path)!r}: no such file")
+        raise InputError(f"JSON {str(path)!r}: does not exist")
     try:
         return json.loads(p.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:

@@ -42,7 +42,8 @@ import numpy as np
 
 from fitmatch.errors import InputError
 
-__all__ = ["Result", "to_dict", "from_dict", "json_schema", "save", "load", "registered_types", "SCHEMA_VERSION"]
+__all__ = ["Result", "to_dict", "from_dict", "json_schema", "save", "load", "registered_types", "result_class",
+           "SCHEMA_VERSION"]
 
 #: version of the layout written by ``to_dict`` (bumped when a field changes meaning)
 SCHEMA_VERSION = 1
@@ -226,6 +227,21 @@ def json_schema(cls: type) -> dict:
     >>> s["properties"]["type"], s["properties"]["n_lps"], "inliers" in s["required"]
     ({'const': 'KSlackResult'}, {'type': 'integer'}, True)
     """
+    out = _object_schema(cls)
+    defs, todo = {}, [r for r in _refs(out)]
+    while todo:
+        name = todo.pop()
+        if name in defs or name == cls.__name__:
+            continue
+        defs[name] = _object_schema(_REGISTRY[name])
+        todo.extend(_refs(defs[name]))
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **out}
+    if defs:
+        out["$defs"] = defs
+    return out
+
+
+def _object_schema(cls: type) -> dict:
     props = {"type": {"const": cls.__name__}}
     required = ["type"]
     for f in dataclasses.fields(cls):
@@ -234,13 +250,29 @@ def json_schema(cls: type) -> dict:
         if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             required.append(f.name)
     doc = (cls.__doc__ or "").strip().splitlines()
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": cls.__name__,
-            "description": doc[0] if doc else "", "type": "object", "properties": props, "required": required}
+    return {"title": cls.__name__, "description": doc[0] if doc else "", "type": "object", "properties": props,
+            "required": required}
+
+
+def _refs(schema) -> list[str]:
+    if isinstance(schema, dict):
+        own = [schema["$ref"].rsplit("/", 1)[1]] if "$ref" in schema else []
+        return own + [r for v in schema.values() for r in _refs(v)]
+    if isinstance(schema, list):
+        return [r for v in schema for r in _refs(v)]
+    return []
 
 
 def registered_types() -> list[str]:
     """Names of the result classes imported so far."""
     return sorted(_REGISTRY)
+
+
+def result_class(name: str) -> type:
+    """The result class registered under ``name`` (InputError when none is)."""
+    if name not in _REGISTRY:
+        raise InputError(f"name must be one of the result classes {sorted(_REGISTRY)}, got {name!r}")
+    return _REGISTRY[name]
 
 
 def save(result, path) -> Path:

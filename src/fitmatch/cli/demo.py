@@ -164,15 +164,21 @@ def run_multimodel_demo(out_dir: Path, seed: int = 0):
 @click.command()
 @click.option("--out", "out_dir", default="fitmatch-demo", show_default=True, type=click.Path(file_okay=False),
               help="Folder for the PNGs.")
-@click.option("--seed", default=0, show_default=True, help="Seed of the generated data.")
-def demo(out_dir, seed):
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the generated data.")
+@click.option("--quiet", "-q", "quiet", is_flag=True, help="No progress messages on stderr (the tables still print).")
+def demo(out_dir, seed, quiet):
     """Both methods on generated data: K-slack (line, homography), find_homography, PEARL, EFM."""
     from rich.console import Console
     from rich.table import Table
 
+    from fitmatch.cli.common import Reporter
+    from fitmatch.io import check_output_dir
+
+    check_output_dir(out_dir, "--out")
     t = time.perf_counter()
     console = Console(width=120)
-    console.print("running K-slack on generated line and homography data ...")
+    rep = Reporter(quiet)
+    rep.say("running K-slack on generated line and homography data ...")
     rows = run_demo(Path(out_dir), seed)
     table = Table(title="fitmatch demo: K-slack outlier removal")
     for col in ("case", "K", "#LPs", "|O| 1st LP", "removed", "outlier recall", "precision", "model error", "s"):
@@ -183,7 +189,7 @@ def demo(out_dir, seed):
     console.print(table)
     console.print("model error: line = max |w - (0.6, 0.2)|; homography = max transfer error (px) to the true H "
                   "on a 9x7 grid over image 1")
-    console.print("running PEARL and EFM on generated multi-plane matches and a synthetic feature pair ...")
+    rep.say("running PEARL and EFM on generated multi-plane matches and a synthetic feature pair ...")
     mm = run_multimodel_demo(Path(out_dir), seed)
     table = Table(title="fitmatch demo: multi-model fitting and joint fitting & matching")
     for col in ("data", "method", "models", "quality", "s"):

@@ -31,7 +31,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
     import numpy as np
 
     import fitmatch
-    from fitmatch.io import is_dataset_name, read_pair
+    from fitmatch.io import check_image, is_dataset_name, read_pair
 
     check_outputs(out, plot)
     rep = Reporter(quiet)
@@ -52,7 +52,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
     if len(inputs) == 2:
         from fitmatch.features import sift_matches
 
-        img_a, img_b = inputs
+        img_a, img_b = (str(check_image(p, n)) for p, n in zip(inputs, ("IMG1", "IMG2")))
         rep.say(f"SIFT on {img_a} and {img_b} ...")
         src, dst = sift_matches(img_a, img_b, ratio=ratio)
         source.update({"image_1": str(img_a), "image_2": str(img_b), "ratio": ratio})
@@ -62,7 +62,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
         src, dst = m.src, m.dst
         source = {"matches": inputs[-1]}
         if len(inputs) == 3:
-            img_a, img_b = inputs[:2]
+            img_a, img_b = (str(check_image(p, n)) for p, n in zip(inputs[:2], ("IMG1", "IMG2")))
             source.update({"image_1": img_a, "image_2": img_b})
     elif not source:
         fail("give two images IMG1 IMG2, a match file MATCHES, a data set, or IMG1 IMG2 MATCHES "

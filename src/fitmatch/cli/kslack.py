@@ -127,7 +127,7 @@ def line(data, eps, k_text, backend, out, plot, quiet, seed):
     path = Path(data)
     what = f"DATA {data!r}"
     if not path.is_file():
-        fail(f"{what}: no such file")
+        fail(f"{what}: does not exist")
     try:
         m = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
     except (ValueError, UnicodeDecodeError) as exc:

@@ -42,7 +42,7 @@ def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, 
     """
     from fitmatch.algorithms.efm import efm
     from fitmatch.features import detect
-    from fitmatch.io import is_dataset_name, read_pair
+    from fitmatch.io import check_image, is_dataset_name, read_pair
 
     out = out if out is not None else (None if json_out in (None, "-") else json_out)
     check_outputs(out, plot)
@@ -53,7 +53,7 @@ def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, 
         img1, img2 = str(pair.image_a), str(pair.image_b)
         source["dataset"] = inputs[0]
     elif len(inputs) == 2:
-        img1, img2 = inputs
+        img1, img2 = (str(check_image(p, n)) for p, n in zip(inputs, ("IMG1", "IMG2")))
     else:
         fail(f"give two images IMG1 IMG2 or a data set such as graffiti:3 (got {len(inputs)} inputs)")
     source.update({"image_1": img1, "image_2": img2})
