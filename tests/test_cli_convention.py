@@ -213,3 +213,16 @@ def test_real_process_error_line(files):
                        capture_output=True, text=True, env=env, timeout=120)
     assert p.returncode == 2 and p.stdout == ""
     assert p.stderr.count("\n") == 1 and p.stderr.startswith("Error: MATCHES") and "Traceback" not in p.stderr
+
+
+def test_schema_command_lists_every_command_result():
+    from fitmatch.cli.schema import COMMAND_RESULTS
+
+    r = CliRunner().invoke(main, ["schema"])
+    assert r.exit_code == 0
+    listed = {ln.split()[0] for ln in r.stdout.splitlines()}
+    assert set(COMMAND_RESULTS.values()) <= listed
+    r = CliRunner().invoke(main, ["schema", "PearlResult"])
+    s = json.loads(r.stdout)
+    assert s["title"] == "PearlResult" and {"models", "labels", "energy"} <= set(s["required"])
+    assert "TYPE 'Nope'" in _bad(["schema", "Nope"])

@@ -25,6 +25,7 @@ COMMANDS = {
     "match": ("fitmatch.cli.match", "match"),
     "bench": ("fitmatch.cli.bench", "bench"),
     "report": ("fitmatch.cli.report", "report"),
+    "schema": ("fitmatch.cli.schema", "schema"),
 }
 
 

@@ -81,7 +81,7 @@ class _KSlackGroup(FitmatchGroup):
 
 @click.group(cls=_KSlackGroup)
 def kslack():
-    """K-slack outlier removal (Yu et al. 2011): one LP per round until the data fit within eps."""
+    """K-slack outlier removal: one LP per round until the data fit within eps (Yu et al., CVPR 2011)."""
 
 
 @kslack.command()

@@ -1,0 +1,41 @@
+"""``fitmatch schema [TYPE]``: the JSON Schema of a result type (the ``"result"`` of a command's JSON)."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+COMMAND_RESULTS = {"kslack homography": "KSlackResult", "kslack line": "KSlackResult", "kslack sfm": "SfMRun",
+                   "homography": "RobustHomographyInfo", "fit homographies": "PearlResult", "match": "EFMResult"}
+
+
+def _load_result_types() -> list[str]:
+    """Import every public entry point (and the SfM path) so that their result classes are registered."""
+    import fitmatch
+    import fitmatch.algorithms.sfm  # noqa: F401  (kslack_sfm's SfMRun)
+    from fitmatch.results import registered_types
+
+    for name in fitmatch.__all__:
+        getattr(fitmatch, name)
+    return registered_types()
+
+
+@click.command("schema")
+@click.argument("type_name", metavar="[TYPE]", required=False)
+def schema(type_name):
+    """Print the JSON Schema of result TYPE (e.g. KSlackResult), or list the types and the commands using them."""
+    from fitmatch.cli.common import fail
+    from fitmatch.results import json_schema, result_class
+
+    types = _load_result_types()
+    if type_name is None:
+        users = {}
+        for cmd, t in COMMAND_RESULTS.items():
+            users.setdefault(t, []).append(cmd)
+        for t in types:
+            click.echo(f"{t:22s} {', '.join(users.get(t, []))}".rstrip())
+        return
+    if type_name not in types:
+        fail(f"TYPE {type_name!r}: must be one of {types}")
+    click.echo(json.dumps(json_schema(result_class(type_name)), indent=2))
