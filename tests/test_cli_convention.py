@@ -16,8 +16,9 @@ from click.testing import CliRunner
 from fitmatch.cli import main
 from fitmatch.cli.demo import synthetic_homography
 
-# commands whose --out is a folder (they write several files) and that take their seeds from elsewhere
-FOLDER_COMMANDS = {"demo", "bench", "report"}
+# commands whose --out is a folder (they write several files) and that take their seeds from elsewhere,
+# and `schema`, which computes nothing
+FOLDER_COMMANDS = {"demo", "bench", "report", "schema"}
 
 
 def _leaf_commands():

@@ -25,7 +25,6 @@ Data-set names (they need ``FITMATCH_DATA``, see :mod:`fitmatch.datasets`):
 from __future__ import annotations
 
 import json
-import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fitmatch.errors import InputError
+from fitmatch.results import to_jsonable
 
 __all__ = ["Matches", "read_matches", "read_pair", "check_image", "is_dataset_name", "check_output_path", "write_json",
            "read_json", "to_jsonable", "write_colmap", "write_ply", "PAIR_SETS"]
@@ -287,31 +287,17 @@ def read_matches(source, *, name: str = "MATCHES") -> Matches:
 
 
 # --------------------------------------------------------------------------- JSON
-def to_jsonable(obj):
-    """Plain Python (dict, list, float, int, str, bool, None) for numpy values, recursively.
-
-    Non-finite floats become ``None`` (NaN) or the strings ``"inf"`` / ``"-inf"``.
-
-    Examples
-    --------
-    >>> to_jsonable({"a": np.arange(2), "b": np.float32(0.5), "c": float("inf")})
-    {'a': [0, 1], 'b': 0.5, 'c': 'inf'}
-    """
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if hasattr(obj, "to_dict"):
-        return to_jsonable(obj.to_dict())
-    return obj
+def _make_folder(folder: Path, what: str) -> None:
+    """Create ``folder`` (and its parents); InputError when one of them is a regular file."""
+    for a in [folder, *folder.parents]:
+        if a.exists():
+            if not a.is_dir():
+                raise InputError(f"{what}: {str(a)!r} is a file, not a folder")
+            break
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{what}: cannot create the folder ({exc.strerror})") from None
 
 
 def check_output_path(path, name: str = "--out") -> Path:
@@ -325,15 +311,7 @@ def check_output_path(path, name: str = "--out") -> Path:
     if p.is_dir():
         raise InputError(f"{what}: is a folder, expected a file name")
     parent = p.parent if str(p.parent) else Path(".")
-    for a in [parent, *parent.parents]:
-        if a.exists():
-            if not a.is_dir():
-                raise InputError(f"{what}: {str(a)!r} is a file, not a folder")
-            break
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{what}: cannot create the folder ({exc.strerror})") from None
+    _make_folder(parent, what)
     existed = p.exists()
     try:  # the definitive test: open for appending (created files are removed again)
         with open(p, "a"):
@@ -349,15 +327,7 @@ def check_output_dir(path, name: str = "--export") -> Path:
     """``path`` as a folder that exists (created) and is writable, else InputError."""
     p = Path(path)
     what = f"{name} {str(path)!r}"
-    for a in [p, *p.parents]:
-        if a.exists():
-            if not a.is_dir():
-                raise InputError(f"{what}: {str(a)!r} is a file, not a folder")
-            break
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{what}: cannot create the folder ({exc.strerror})") from None
+    _make_folder(p, what)
     try:
         with tempfile.TemporaryFile(dir=p):
             pass

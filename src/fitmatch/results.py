@@ -42,7 +42,7 @@ import numpy as np
 
 from fitmatch.errors import InputError
 
-__all__ = ["Result", "to_dict", "from_dict", "json_schema", "save", "load", "registered_types", "result_class",
+__all__ = ["Result", "to_dict", "from_dict", "to_jsonable", "json_schema", "save", "load", "registered_types", "result_class",
            "SCHEMA_VERSION"]
 
 #: version of the layout written by ``to_dict`` (bumped when a field changes meaning)
@@ -51,24 +51,35 @@ SCHEMA_VERSION = 1
 _REGISTRY: dict[str, type] = {}
 
 
-def _plain(value):
-    """JSON-ready value: arrays -> lists, results -> dicts, non-finite floats -> null / "inf"."""
+def to_jsonable(value):
+    """Plain Python (dict, list, float, int, str, bool, None) for numpy values and results, recursively.
+
+    Arrays become (nested) lists, results their ``to_dict()``, NaN ``None`` and infinities the
+    strings ``"inf"`` / ``"-inf"`` (strict JSON).
+
+    Examples
+    --------
+    >>> to_jsonable({"a": np.arange(2), "b": np.float32(0.5), "c": float("inf")})
+    {'a': [0, 1], 'b': 0.5, 'c': 'inf'}
+    """
     if isinstance(value, Result):
         return value.to_dict()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [to_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist()) if value.dtype.kind in "fc" else value.tolist()
+        return to_jsonable(value.tolist()) if value.dtype.kind in "fc" else value.tolist()
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if hasattr(value, "to_dict"):
+        return to_jsonable(value.to_dict())
     return value
 
 
@@ -158,7 +169,7 @@ def to_dict(result) -> dict:
         raise InputError(f"result must be a result dataclass instance, got {type(result).__name__}")
     out = {"type": type(result).__name__}
     for f in dataclasses.fields(result):
-        out[f.name] = _plain(getattr(result, f.name))
+        out[f.name] = to_jsonable(getattr(result, f.name))
     return out
 
 
@@ -276,11 +287,11 @@ def result_class(name: str) -> type:
 
 
 def save(result, path) -> Path:
-    """Write ``result.to_dict()`` (or a dict) as JSON to ``path``."""
-    from fitmatch.io import write_json
-
-    write_json(result.to_dict() if isinstance(result, Result) else result, path)
-    return Path(path)
+    """Write ``result.to_dict()`` (or a dict) as JSON to ``path`` (folders created)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(to_jsonable(result), indent=2) + "\n")
+    return p
 
 
 def load(path) -> Any:
@@ -289,9 +300,13 @@ def load(path) -> Any:
     The module defining the result's class must have been imported (it is when the function
     that returns it was called; otherwise import it first, e.g. ``fitmatch.KSlackResult``).
     """
-    from fitmatch.io import read_json
-
-    doc = read_json(path)
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"path {str(path)!r}: does not exist")
+    try:
+        doc = json.loads(p.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"path {str(path)!r}: not a JSON document ({exc})") from None
     if isinstance(doc, dict) and "type" not in doc and isinstance(doc.get("result"), dict):
         doc = doc["result"]
     return from_dict(doc)

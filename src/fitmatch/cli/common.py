@@ -18,10 +18,13 @@ from pathlib import Path
 import click
 
 from fitmatch.errors import DataNotFoundError, InputError, SolverError
-from fitmatch.io import check_output_path, read_matches as _io_read_matches, write_json as _io_write_json
+from fitmatch.io import check_output_path, read_matches
+from fitmatch.io import write_json as write_json_text
+from fitmatch.results import to_jsonable
 
 __all__ = ["CLIError", "fail", "standard_options", "Reporter", "emit", "document", "read_matches",
-           "write_json", "check_outputs", "FitmatchGroup"]
+           "write_json", "check_outputs", "FitmatchGroup", "parse_k", "parse_perturb", "require_homography_matches",
+           "to_jsonable"]
 
 
 class CLIError(click.ClickException):
@@ -115,28 +118,21 @@ def standard_options(*, plot: bool = True, seed_help: str | None = None):
     return deco
 
 
-def check_outputs(out=None, plot=None, png_name: str = "--plot"):
+def check_outputs(out=None, plot=None):
     """Fail before any work when ``--out`` / ``--plot`` cannot be written."""
     if out not in (None, "-"):
         check_output_path(out, "--out")
     if plot is not None:
-        check_output_path(plot, png_name)
-        if Path(plot).suffix.lower() not in (".png", ""):
-            pass  # matplotlib picks the format from the suffix; PNG is what the commands document
-
-
-def read_matches(source, name: str = "MATCHES"):
-    """:func:`fitmatch.io.read_matches` (its InputError becomes the command's Error line)."""
-    return _io_read_matches(source, name=name)
+        check_output_path(plot, "--plot")
 
 
 def write_json(data, out: str | None, quiet: bool = False) -> None:
     """Write ``data`` as JSON to the file ``out``, or to stdout when ``out`` is None or '-'."""
     if out in (None, "-"):
-        sys.stdout.write(_io_write_json(data))
+        sys.stdout.write(write_json_text(data))
         sys.stdout.flush()
     else:
-        _io_write_json(data, out)
+        write_json_text(data, out)
         if not quiet:
             click.echo(f"wrote {out}", err=True)
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import json
-
 import click
+
+from fitmatch.cli.common import check_outputs, fail, out_option, quiet_option, write_json
 
 COMMAND_RESULTS = {"kslack homography": "KSlackResult", "kslack line": "KSlackResult", "kslack sfm": "SfMRun",
                    "homography": "RobustHomographyInfo", "fit homographies": "PearlResult", "match": "EFMResult"}
@@ -23,9 +23,10 @@ def _load_result_types() -> list[str]:
 
 @click.command("schema")
 @click.argument("type_name", metavar="[TYPE]", required=False)
-def schema(type_name):
+@out_option
+@quiet_option
+def schema(type_name, out, quiet):
     """Print the JSON Schema of result TYPE (e.g. KSlackResult), or list the types and the commands using them."""
-    from fitmatch.cli.common import fail
     from fitmatch.results import json_schema, result_class
 
     types = _load_result_types()
@@ -38,4 +39,5 @@ def schema(type_name):
         return
     if type_name not in types:
         fail(f"TYPE {type_name!r}: must be one of {types}")
-    click.echo(json.dumps(json_schema(result_class(type_name)), indent=2))
+    check_outputs(out)
+    write_json(json_schema(result_class(type_name)), out, quiet)
