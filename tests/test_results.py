@@ -64,7 +64,7 @@ def _validate(d):
 
 @pytest.fixture(scope="module")
 def results():
-    from fitmatch.algorithms.efm import synthetic_pair
+    from fitmatch.datasets.synthetic import synthetic_pair
     from fitmatch.algorithms.sfm import kslack_sfm
     from fitmatch.cli.demo import synthetic_homography
     from fitmatch.datasets.sfm import synthetic_scene

@@ -127,7 +127,7 @@ def run_demo(out_dir: Path, seed: int = 0):
 def run_multimodel_demo(out_dir: Path, seed: int = 0):
     """PEARL on planted planes and EFM vs ratio matching on a synthetic pair; returns rows."""
     import fitmatch
-    from fitmatch.algorithms.efm import synthetic_pair
+    from fitmatch.datasets.synthetic import synthetic_pair
     from fitmatch.datasets.synthetic import planted_planes
     from fitmatch.evaluation.misclassification import misclassification
     from fitmatch.evaluation.roc import roc_attributes
