@@ -227,3 +227,19 @@ def test_schema_command_lists_every_command_result():
     s = json.loads(r.stdout)
     assert s["title"] == "PearlResult" and {"models", "labels", "energy"} <= set(s["required"])
     assert "TYPE 'Nope'" in _bad(["schema", "Nope"])
+
+
+def test_unexpected_errors_are_one_line_with_exit_1(monkeypatch, files):
+    import fitmatch
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(fitmatch, "find_homography", boom)
+    monkeypatch.delenv("FITMATCH_DEBUG", raising=False)
+    r = CliRunner().invoke(main, ["homography", f"{files}/m.txt", "--quiet"])
+    assert r.exit_code == 1 and r.stderr.strip().splitlines() == [
+        "Error: unexpected ZeroDivisionError: a bug (FITMATCH_DEBUG=1 shows the traceback; please report it)"]
+    monkeypatch.setenv("FITMATCH_DEBUG", "1")
+    r = CliRunner().invoke(main, ["homography", f"{files}/m.txt", "--quiet"])
+    assert isinstance(r.exception, ZeroDivisionError)

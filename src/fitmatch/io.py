@@ -15,11 +15,9 @@ message from every command of the CLI.
 
 Data-set names (they need ``FITMATCH_DATA``, see :mod:`fitmatch.datasets`):
 
-==========================  ==============================================================
-``adelaide:SCENE``          AdelaideRMF homography scene, labelled matches (0 = outlier)
-``cmp:PAIR``                CMP homogr pair (``homogr:PAIR`` too), tentative matches, H
-``graffiti:N``              Oxford Graffiti 1 -> N (N = 2..6; ``graf:N``), images and H only
-==========================  ==============================================================
+* ``adelaide:SCENE``: an AdelaideRMF homography scene, labelled matches (0 = outlier), images;
+* ``cmp:PAIR`` (or ``homogr:PAIR``): a CMP homogr pair, tentative matches, images, ground-truth H;
+* ``graffiti:N`` (or ``graf:N``): Oxford Graffiti 1 -> N (N = 2..6), images and H only.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 * positional inputs; ``--out FILE`` for the JSON document (stdout when absent),
   ``--plot FILE`` for the PNG, ``--quiet`` (no progress or messages on stderr), ``--seed``;
 * every bad input ends the command with one ``Error: ...`` line on stderr and exit code 2
-  (a solver failure: exit code 1), never a traceback;
+  (a solver failure or an unexpected error: exit code 1), never a traceback (set
+  ``FITMATCH_DEBUG=1`` to see the traceback of an unexpected error);
 * the JSON document: ``{"fitmatch": VERSION, "command": ..., "input": {...},
   "parameters": {...}, <command summary keys>, "result": <result.to_dict()>}``
   (see ``docs/guide/cli.md``).
@@ -11,6 +12,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -63,6 +65,11 @@ class FitmatchGroup(click.Group):
             name = getattr(exc, "filename", None)
             what = getattr(exc, "strerror", None) or str(exc)
             raise CLIError(f"{name!r}: {what}" if name else _one_line(what)) from None
+        except Exception as exc:  # a bug, not a bad input: still one line, the traceback on request
+            if os.environ.get("FITMATCH_DEBUG"):
+                raise
+            raise CLIError(f"unexpected {type(exc).__name__}: {_one_line(exc)} (FITMATCH_DEBUG=1 shows the "
+                           f"traceback; please report it)", exit_code=1) from None
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
