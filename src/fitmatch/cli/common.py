@@ -174,6 +174,8 @@ class Reporter:
             from rich.console import Console
 
             self._console = Console(stderr=True, highlight=False)
+            if not self._console.is_terminal:  # a log file: lines as long as the messages need
+                self._console = Console(stderr=True, highlight=False, width=160)
         return self._console
 
     def say(self, msg: str) -> None:
@@ -195,10 +197,13 @@ class _Bar:
     def __enter__(self):
         if not self.rep.quiet:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+            from rich.table import Column
 
-            self._prog = Progress(TextColumn("[bold]{task.fields[label]}"), BarColumn(),
-                                  TextColumn("{task.description}"), TimeElapsedColumn(), console=self.rep.console,
-                                  transient=False)
+            self._prog = Progress(TextColumn("[bold]{task.fields[label]}", table_column=Column(no_wrap=True,
+                                                                                                min_width=15)),
+                                  BarColumn(bar_width=20), TextColumn("{task.description}",
+                                                                      table_column=Column(ratio=1, no_wrap=True)),
+                                  TimeElapsedColumn(), console=self.rep.console, transient=False, expand=True)
             self._prog.__enter__()
             self._task = self._prog.add_task("", total=None, label=self.label)
         return self

@@ -53,8 +53,9 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
         from fitmatch.features import sift_matches
 
         img_a, img_b = (str(check_image(p, n)) for p, n in zip(inputs, ("IMG1", "IMG2")))
-        rep.say(f"SIFT on {img_a} and {img_b} ...")
-        src, dst = sift_matches(img_a, img_b, ratio=ratio)
+        with rep.progress("SIFT") as bar:
+            bar(None, None, f"{img_a} and {img_b}, ratio {ratio:g}")
+            src, dst = sift_matches(img_a, img_b, ratio=ratio)
         source.update({"image_1": str(img_a), "image_2": str(img_b), "ratio": ratio})
     elif len(inputs) in (1, 3) and not source:
         m = read_matches(inputs[-1])
@@ -72,8 +73,9 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
         kw["k"] = int(k) if k >= 1 and float(k).is_integer() else k
     if refine is not None:
         kw["refine"] = refine
-    rep.say(f"{len(src)} matches; pre-filter, K-slack, restoration ...")
-    H, mask, info = fitmatch.find_homography(src, dst, eps=eps, seed=seed, **kw)
+    with rep.progress("find_homography") as bar:
+        bar(None, None, f"{len(src)} matches: USAC pre-filter, K-slack, restoration")
+        H, mask, info = fitmatch.find_homography(src, dst, eps=eps, seed=seed, **kw)
     rep.say(f"{int(mask.sum())}/{len(src)} inliers, max residual {info.max_residual:.2f} px, {info.seconds:.2f} s")
     summary = {**source, "n_matches": int(len(src)), "n_inliers": int(mask.sum()), "H": H, "info": info.as_dict()}
     if H_true is not None:
