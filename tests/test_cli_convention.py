@@ -98,6 +98,9 @@ def test_bad_inputs_give_one_error_line(files):
         "negative --max-features": (["match", "a.png", "b.png", "--max-features", "-1"], "--max-features"),
         "line DATA not numeric": (["kslack", "line", f"{d}/img.png", "--eps", "1"], "DATA"),
     }
+    if os.path.isdir("/proc/self"):  # a folder nobody can create files in, root included
+        cases["unwritable --out"] = (["kslack", "line", f"{d}/line.txt", "--eps", "1", "--out", "/proc/x.json"],
+                                     "not writable")
     for what, (args, needle) in cases.items():
         line = _bad(args)
         assert needle in line, (what, line)
