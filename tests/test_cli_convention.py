@@ -198,15 +198,22 @@ def test_sfm_stage_progress_is_called():
     assert ref and all(1 <= c[1] <= c[2] for c in ref) and run.rms_refined is not None
 
 
-def test_bench_without_pandas_names_the_extra(monkeypatch, files, tmp_path):
+def test_bench_without_the_dask_extra_names_it(monkeypatch, tmp_path):
     import importlib.util
 
+    grid = tmp_path / "g.toml"
+    grid.write_text("[grid]\nname='cli'\nseeds=3\n[[experiment]]\nmethod='debug.sleep'\ndatasets=['none']\n")
+    # no Dask: a local cluster is refused with the install command; --scheduler inprocess still runs
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    line = _bad(["bench", str(grid), "--out", str(tmp_path / "o"), "--quiet"])
+    assert "pip install 'fitmatch[dask]'" in line and "inprocess" in line
+    r = CliRunner().invoke(main, ["bench", str(grid), "--out", str(tmp_path / "o"), "--scheduler", "inprocess", "-q"])
+    assert r.exit_code == 0 and "3 ran ok" in r.output
+    # no pandas (the results table): refused before any work, also in process
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pandas" else real(name, *a))
-    grid = tmp_path / "g.toml"
-    grid.write_text('[[experiment]]\nmethod = "kslack_line"\ndataset = { name = "line" }\n')
-    line = _bad(["bench", str(grid), "--scheduler", "inprocess", "--out", str(tmp_path / "o")])
-    assert "pip install 'fitmatch[dask]'" in line
+    line = _bad(["bench", str(grid), "--scheduler", "inprocess", "--out", str(tmp_path / "o2")])
+    assert "pip install 'fitmatch[dask]'" in line and not (tmp_path / "o2").exists()
 
 
 def test_real_process_error_line(files):
