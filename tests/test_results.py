@@ -80,12 +80,26 @@ def results():
     scene, _ = synthetic_scene(4, 20, noise=0.3, outlier_fraction=0.1, seed=1)
     prob = fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0)
     run = kslack_sfm(prob, k=0.1, restore=True, refine=True, backend="highs-simplex")
+    from fitmatch.algorithms.gap import ls_gap
+    from fitmatch.algorithms.robust_homography import StageResult
+    from fitmatch.algorithms.view_proposals import ViewProposals
+    from fitmatch.evaluation.roc import roc_attributes
+
+    Ps = scene.projection_matrices()
+    tri = fitmatch.kslack(fitmatch.Triangulation(scene.obs[scene.obs[:, 0] == 0][:, 1:], Ps, 1.0), k="all",
+                          backend="highs-simplex")
+    g = ls_gap(3, 3, [0, 1, 2, 2], [0, 1, 2, 0], [0, 0, 1, 1], [0.1, 0.2, 0.3, 0.5], 1.0, 0.2,
+               n_models=2)
     return {"KSlackResult": ks, "RobustHomographyInfo": info, "PearlResult": pr, "EFMResult": er, "SfMRun": run,
-            "Features": f1}
+            "Features": f1, "TriangulationModel": tri.model, "GAPResult": g,
+            "ROC": roc_attributes(er.matches, er.matches[:5], len(f1), len(f2)),
+            "ViewProposals": ViewProposals(models=[np.eye(3)], inliers=[12], n_features=(40, 50), n_matches=30),
+            "StageResult": StageResult(H=None, mask=np.ones(4, bool), info=info.stages[0])}
 
 
 @pytest.mark.parametrize("name", ["KSlackResult", "RobustHomographyInfo", "PearlResult", "EFMResult", "SfMRun",
-                                  "Features"])
+                                  "Features", "TriangulationModel", "GAPResult", "ROC", "ViewProposals",
+                                  "StageResult"])
 def test_round_trip_through_json(results, name, tmp_path):
     res = results[name]
     d = json.loads(json.dumps(res.to_dict(), allow_nan=False))  # strict JSON: no NaN / Infinity tokens
