@@ -253,3 +253,21 @@ def test_unexpected_errors_are_one_line_with_exit_1(monkeypatch, files):
     monkeypatch.setenv("FITMATCH_DEBUG", "1")
     r = CliRunner().invoke(main, ["homography", f"{files}/m.txt", "--quiet"])
     assert isinstance(r.exception, ZeroDivisionError)
+
+
+def test_homography_input_forms(files, tmp_path):
+    """MATCHES alone, IMG1 IMG2 MATCHES (images for the plot): the same H; --matches kept as an alias."""
+    import cv2
+
+    d = str(files)
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    cv2.imwrite(str(a), np.full((480, 640), 128, np.uint8))
+    cv2.imwrite(str(b), np.full((480, 640), 128, np.uint8))
+    docs = []
+    for args in ([f"{d}/m7.txt"], [str(a), str(b), f"{d}/m7.txt"], ["--matches", f"{d}/m7.txt"]):
+        r = CliRunner().invoke(main, ["homography", *args, "-q", "--plot", str(tmp_path / "p.png")])
+        assert r.exit_code == 0, r.output
+        docs.append(json.loads(r.stdout))
+    assert docs[0]["H"] == docs[1]["H"] == docs[2]["H"] and docs[1]["input"]["image_1"] == str(a)
+    assert docs[0]["result"]["type"] == "RobustHomographyInfo" and docs[0]["parameters"]["eps"] == 2.0
+    assert "IMG2" in _bad(["homography", str(a), f"{d}/m7.txt", f"{d}/m7.txt"])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import click
-import numpy as np
 
 from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, read_matches,
                                  require_homography_matches, standard_options)
