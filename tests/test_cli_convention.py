@@ -271,3 +271,13 @@ def test_homography_input_forms(files, tmp_path):
     assert docs[0]["H"] == docs[1]["H"] == docs[2]["H"] and docs[1]["input"]["image_1"] == str(a)
     assert docs[0]["result"]["type"] == "RobustHomographyInfo" and docs[0]["parameters"]["eps"] == 2.0
     assert "IMG2" in _bad(["homography", str(a), f"{d}/m7.txt", f"{d}/m7.txt"])
+
+
+def test_group_alone_shows_help_and_version_works():
+    r = CliRunner().invoke(main, [])
+    assert "Usage:" in r.output and "kslack" in r.output and "Error" not in r.output
+    r = CliRunner().invoke(main, ["kslack"])
+    assert "homography" in r.output and "sfm" in r.output and "Error" not in r.output
+    r = CliRunner().invoke(main, ["--version"])
+    assert r.exit_code == 0 and "0.1.0" in r.output
+    assert "No such command 'nope'" in _bad(["nope"])

@@ -48,6 +48,10 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+# click >= 8.2 reports a group called without a subcommand as this UsageError (it shows the help)
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 class FitmatchGroup(click.Group):
     """A group whose commands report every bad input as one ``Error:`` line (exit 2)."""
 
@@ -73,6 +77,9 @@ class FitmatchGroup(click.Group):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except _NO_ARGS_IS_HELP as exc:  # `fitmatch` or `fitmatch kslack` alone: the help text
+            exc.show()
+            rv = exc.exit_code
         except click.UsageError as exc:
             # click's own parsing errors (bad numbers, missing arguments): one line too
             hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
