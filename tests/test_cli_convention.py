@@ -90,6 +90,7 @@ def test_bad_inputs_give_one_error_line(files):
         "negative seed": (["fit", "homographies", f"{d}/m.txt", "--seed", "-3"], "--seed"),
         "float seed": (["homography", f"{d}/m.txt", "--seed", "1.5"], "--seed"),
         "too few matches": (["homography", f"{d}/few.txt"], "at least 4 matches"),
+        "too few for F": (["fit", "fundamentals", f"{d}/few.txt"], "at least 8 matches"),
         "unknown data set": (["kslack", "homography", "adelaide:nope", "--eps", "2"], "AdelaideRMF scene"),
         "unknown sfm set": (["kslack", "sfm", "nonexistent-set"], "DATASET"),
         "bad --perturb": (["kslack", "sfm", "dino", "--perturb", "x"], "FRACTION:PIXELS"),

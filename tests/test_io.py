@@ -109,6 +109,10 @@ def test_dataset_names_match_the_loaders(data_dir):
     # the shipped 7-column file gives the same matches and labels as the data-set name
     f = read_matches(data_dir / "adelaidermf_homography" / "barrsmith_pts.txt")
     assert np.array_equal(f.src, m.src) and np.array_equal(f.dst, m.dst) and np.array_equal(f.labels, m.labels)
+    from fitmatch.datasets.image_pairs import adelaide_fundamental
+
+    f2 = read_matches("adelaidef:breadcube")
+    assert np.array_equal(f2.labels, adelaide_fundamental("breadcube").labels) and f2.image_2 is not None
     c = read_matches("cmp:graf")
     assert np.array_equal(c.dst, cmp_homogr("graf").matches[:, 2:]) and c.H is not None
     with pytest.raises(InputError, match="ships images but no matches"):

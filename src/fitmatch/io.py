@@ -16,6 +16,7 @@ message from every command of the CLI.
 Data-set names (they need ``FITMATCH_DATA``, see :mod:`fitmatch.datasets`):
 
 * ``adelaide:SCENE``: an AdelaideRMF homography scene, labelled matches (0 = outlier), images;
+* ``adelaidef:SCENE``: an AdelaideRMF fundamental-matrix (two-view motion) scene, likewise;
 * ``cmp:PAIR`` (or ``homogr:PAIR``): a CMP homogr pair, tentative matches, images, ground-truth H;
 * ``graffiti:N`` (or ``graf:N``): Oxford Graffiti 1 -> N (N = 2..6), images and H only.
 """
@@ -36,8 +37,8 @@ __all__ = ["Matches", "read_matches", "read_pair", "check_image", "is_dataset_na
            "read_json", "to_jsonable", "write_colmap", "write_ply", "PAIR_SETS"]
 
 #: data-set prefixes of :func:`read_pair` -> canonical set name
-PAIR_SETS = {"adelaide": "adelaide", "adelaidermf": "adelaide", "cmp": "cmp", "homogr": "cmp",
-             "graffiti": "graffiti", "graf": "graffiti"}
+PAIR_SETS = {"adelaide": "adelaide", "adelaidermf": "adelaide", "adelaidef": "adelaidef", "cmp": "cmp",
+             "homogr": "cmp", "graffiti": "graffiti", "graf": "graffiti"}
 
 _IMAGE_MAGIC = (b"\x89PNG", b"\xff\xd8\xff", b"GIF8", b"BM", b"II*\x00", b"MM\x00*", b"P5", b"P6")
 
@@ -95,7 +96,7 @@ def is_dataset_name(text) -> bool:
 
 
 def read_pair(name: str):
-    """The two-view data set ``name`` (``adelaide:SCENE``, ``cmp:PAIR``, ``graffiti:N``).
+    """The two-view data set ``name`` (``adelaide:SCENE``, ``adelaidef:SCENE``, ``cmp:PAIR``, ``graffiti:N``).
 
     Returns
     -------
@@ -120,6 +121,11 @@ def read_pair(name: str):
         if item not in ip.ADELAIDE_SCENES:
             raise InputError(f"dataset {text!r}: AdelaideRMF scene must be one of {list(ip.ADELAIDE_SCENES)}")
         return ip.adelaide(item)
+    if kind == "adelaidef":
+        if item not in ip.ADELAIDE_F_SCENES:
+            raise InputError(f"dataset {text!r}: AdelaideRMF fundamental scene must be one of "
+                             f"{list(ip.ADELAIDE_F_SCENES)}")
+        return ip.adelaide_fundamental(item)
     if kind == "cmp":
         if item not in ip.CMP_PAIRS:
             raise InputError(f"dataset {text!r}: CMP homogr pair must be one of {list(ip.CMP_PAIRS)}")
