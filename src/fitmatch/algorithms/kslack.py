@@ -38,10 +38,11 @@ from fitmatch.engines.socp import KSlackSOCP
 from fitmatch.errors import InputError, SolverError
 from fitmatch.problems.base import ConeRows, LinearResidualProblem
 from fitmatch.validation import positive_float
+from fitmatch.results import Result
 
 
 @dataclass(frozen=True)
-class KSlackRound:
+class KSlackRound(Result):
     """One LP of Algorithm 1.
 
     Attributes
@@ -90,7 +91,7 @@ class KSlackRound:
 
 
 @dataclass(frozen=True)
-class KSlackResult:
+class KSlackResult(Result):
     """Outcome of :func:`kslack`.
 
     Attributes
