@@ -38,6 +38,7 @@ from fitmatch.models import get_model
 from fitmatch.models.base import sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.validation import as_points, positive_float, positive_int, same_length
+from fitmatch.results import Result
 
 # the homography defaults (pixels of symmetric transfer error), see HomographyModel
 DEFAULT_THRESHOLD = HomographyModel.threshold
@@ -48,7 +49,7 @@ DEFAULT_REFIT = "ste"
 
 
 @dataclass(frozen=True)
-class PearlResult:
+class PearlResult(Result):
     """Result of :func:`pearl`.
 
     Attributes

@@ -446,8 +446,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
-                     threshold=T, label_cost=float(P.beta), smoothness=float(lam),
-                     candidate_stats=dict(P.candidate_stats))
+                     candidate_stats=dict(P.candidate_stats),
+                     parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
+                                 "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
+                                 "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
+                                 "model": M.name, "final_refit": final_refit})
 
 
 def assert_monotone(trace):

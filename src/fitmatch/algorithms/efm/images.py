@@ -76,10 +76,10 @@ class ImagePairResult:
 def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray, polish_radius: float = 2.0,
                       polish_start: float = 8.0) -> EFMResult:
     """``res`` replaced by one homography ``H`` polished on ``f1``/``f2`` and its optimal one-model
-    matching at ``res.threshold`` (stage 3 of :func:`efm_images`); ``res`` itself when that matching
-    has fewer than 4 matches. The energy is E1 of that state at ``res``'s T and β."""
-    T = res.threshold
-    P = Problem(f1, f2, T, res.label_cost, res.smoothness, 0)
+    matching at T (``res.parameters``; stage 3 of :func:`efm_images`); ``res`` itself when that
+    matching has fewer than 4 matches. The energy is E1 of that state at ``res``'s T and β."""
+    T = res.parameters["threshold"]
+    P = Problem(f1, f2, T, res.parameters["label_cost"], res.parameters["smoothness"], 0)
     H = polish_model(P, np.asarray(H, float), polish_schedule(T, polish_radius * T, polish_start))
     best = single_model_refine(H, P.xy1, P.xy2, P.d1, P.d2, T, tree2=P.tree2)
     if best is None or len(best[2]) < 4:

@@ -6,9 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fitmatch.results import Result
+
 
 @dataclass(frozen=True)
-class EFMResult:
+class EFMResult(Result):
     """Result of :func:`efm`.
 
     Attributes
@@ -42,12 +44,14 @@ class EFMResult:
         The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
     model : str
         The model class (``"homography"``, ``"fundamental"``).
-    threshold, label_cost, smoothness : float
-        The T, β (the value a rule gave) and λ the energy was minimised with.
     candidate_stats : dict
         Candidate searches over all restarts: ``calls`` (models searched), ``searched`` (pairs
         the model class's index returned, fundamental matrices), ``kept`` (candidates with
         ``D < T`` and Q = 0).
+    parameters : dict
+        The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
+        ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
+        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``.
     """
 
     models: list
@@ -62,6 +66,4 @@ class EFMResult:
     energy_models: list = field(default_factory=list)
     model: str = "homography"
     candidate_stats: dict = field(default_factory=dict)
-    threshold: float = float("nan")
-    label_cost: float = float("nan")
-    smoothness: float = float("nan")
+    parameters: dict = field(default_factory=dict)
