@@ -1615,8 +1615,9 @@ class SparseAssignment:
         fallback : bool
             When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
             are pending, or once the shortest-path searches have scanned more nodes than the
-            last cold solve's work (its scanned nodes + a quarter of its warm-start row
-            scans, plus ``(n_left + n_right) / 4``): recycling many changed features
+            last cold solve's work in units of a recycling search's scanned node (a
+            warm-start row scan counts 1/6, a node of the cold column Dijkstra 1/2: their
+            measured costs relative to it), plus ``(n_left + n_right) / 8``: recycling many changed features
             can cost more than starting over.  Both routes are exact;
             ``last_stats['cold']`` / ``['fallback']`` tell which one ran.
         """
@@ -1691,8 +1692,10 @@ class SparseAssignment:
             from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
-            # a warm-start row scan is a plain loop, ~1/4 of a heap Dijkstra node scan
-            self._cold_scanned = int(scanned) + int(cold_ssp) + int(pops) // 4
+            # in units of a node of the recycling (general heap) Dijkstra: a row-reduction scan
+            # costs ~1/6 of one, a node of the cold column Dijkstra ~1/2 (measured: ~0.3 / 1.1 /
+            # 1.3-2.4 us on the geometric, random and random20 families, n = 5000)
+            self._cold_scanned = int(scanned) + int(cold_ssp) // 2 + int(pops) // 6
         # keep potentials small: a constant shift changes no reduced cost
         self._pi -= self._pi[nl + nr]
         matched = np.flatnonzero(self._row_to >= 0)      # same terms, same order as a mask
@@ -1710,8 +1713,8 @@ class SparseAssignment:
 
     def _repair_budget(self) -> int:
         """Scanned nodes after which recycling is deemed dearer than a cold solve: the
-        last cold solve's work (in scanned-node units) plus (n_left + n_right) / 4."""
-        return self._cold_scanned + (self.n_left + self.n_right) // 4
+        last cold solve's work (in scanned-node units) plus (n_left + n_right) / 8."""
+        return self._cold_scanned + (self.n_left + self.n_right) // 8
 
     def _use_arr(self) -> bool:
         """Cold start by augmenting row reduction (dense-ish graphs) or plain greedy."""
