@@ -1,47 +1,148 @@
-"""Per-run time of EFM (default call) on Oxford Graffiti 1->2, with its time split (``res.timings``)
-and the machine's load average beside each run.
+"""Per-run time of EFM (default call, seed 0) with its time split (``res.timings``), against a
+baseline revision of the library measured in the same run (interleaved), with the load average
+beside each run.
 
-    PYTHONPATH=src python benchmarks/efm_speed.py [--reps 2] [--pair 2]
+    PYTHONPATH=src python benchmarks/efm_speed.py [--scenes graf2 graf3 graf4 merton] [--reps 3]
+                                                  [--baseline REV] [--quick]
 
-Writes benchmarks/results/efm_speed.json.
+Scenes: ``grafK`` is Oxford Graffiti 1->K, ``merton`` Merton College I views 1, 2 (all SIFT
+features). With ``--baseline REV`` (a git revision) the ``src/`` of ``REV`` is exported to a
+temporary folder and every scene is run alternately by a worker process on that tree and one on
+the working tree (each warmed up by one run with seed 1 first), so the ratio new / old is
+measured under the same machine load; the outputs of the two trees (energy trace, models,
+matches) are compared for bit identity. Writes benchmarks/results/efm_speed.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from fitmatch import efm
-from fitmatch.datasets.image_pairs import oxford_graf
-from fitmatch.features import detect
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_scene(name):
+    from fitmatch.features import detect
+
+    if name.startswith("graf"):
+        from fitmatch.datasets.image_pairs import oxford_graf
+
+        p = oxford_graf(int(name[4:]))
+        return detect(p.image_a), detect(p.image_b)
+    if name == "merton":
+        from fitmatch.evaluation.multi_model import merton_scene
+
+        s = merton_scene((1, 2))
+        return s.f1, s.f2
+    raise SystemExit(f"unknown scene {name!r}")
+
+
+def digest(r) -> str:
+    """Hash of the run's exact outputs: energy trace, models, matches, labels, β."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    h.update(np.asarray([t["energy"] for t in r.energy_trace], np.float64).tobytes())
+    for M in r.models:
+        h.update(np.asarray(M, np.float64).tobytes())
+    h.update(np.asarray(r.matches, np.int64).tobytes())
+    h.update(np.asarray(r.labels, np.int64).tobytes())
+    h.update(np.float64(r.parameters["label_cost"]).tobytes())
+    return h.hexdigest()[:16]
+
+
+def worker(scene):
+    """Load ``scene``, warm up, then one timed run per line read from stdin (JSON per run on stdout)."""
+    from fitmatch import efm
+
+    f1, f2 = load_scene(scene)
+    efm(f1, f2, seed=1)  # compilation and caches
+    print(json.dumps({"ready": True, "n_features": [len(f1), len(f2)]}), flush=True)
+    for _ in sys.stdin:
+        t = time.perf_counter()
+        r = efm(f1, f2, seed=0)
+        s = time.perf_counter() - t
+        print(json.dumps({"seconds": s, "loadavg": os.getloadavg()[0], "timings": r.timings,
+                          "energy": r.energy, "n_matches": len(r.matches), "digest": digest(r)}), flush=True)
+
+
+class Worker:
+    def __init__(self, src, scene):
+        env = dict(os.environ, PYTHONPATH=str(src))
+        self.p = subprocess.Popen([sys.executable, __file__, "--worker", scene], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        self.info = json.loads(self.p.stdout.readline())
+
+    def run(self):
+        self.p.stdin.write("run\n")
+        self.p.stdin.flush()
+        return json.loads(self.p.stdout.readline())
+
+    def close(self):
+        self.p.stdin.close()
+        self.p.wait()
+
+
+def export_src(rev, folder):
+    tar = subprocess.run(["git", "archive", rev, "src"], cwd=ROOT, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", folder], input=tar, check=True)
+    return Path(folder) / "src"
+
+
+def split(row):
+    t = row["timings"]
+    return " ".join(f"{k} {v:.2f}" for k, v in t.items() if v >= 0.005)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--pair", type=int, default=2)
-    ap.add_argument("--reps", type=int, default=2)
+    ap.add_argument("--scenes", nargs="+", default=["graf2", "graf3", "graf4", "merton"])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--baseline", default=None, help="git revision to compare with (interleaved)")
+    ap.add_argument("--quick", action="store_true", help="graf2 only, 1 repetition")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="benchmarks/results/efm_speed.json")
     args = ap.parse_args(argv)
-    p = oxford_graf(args.pair)
-    f1, f2 = detect(p.image_a), detect(p.image_b)
-    efm(f1, f2, seed=1)  # compilation and caches
-    rows = []
-    for _ in range(args.reps):
-        t = time.perf_counter()
-        r = efm(f1, f2, seed=0)
-        s = time.perf_counter() - t
-        rows.append({"seconds": s, "loadavg": os.getloadavg()[0], "timings": r.timings, "energy": r.energy,
-                     "n_matches": len(r.matches)})
-        print(f"{s:6.2f} s (load {os.getloadavg()[0]:.1f})  " +
-              " ".join(f"{k} {v:.2f}" for k, v in r.timings.items() if v) + f"  E {r.energy:.3f} #m {len(r.matches)}",
-              flush=True)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"command": " ".join(sys.argv), "n_features": [len(f1), len(f2)],
-                                          "rows": rows}, indent=1, default=float))
+    if args.worker:
+        return worker(args.worker)
+    if args.quick:
+        args.scenes, args.reps = ["graf2"], 1
+    report = {"command": " ".join(sys.argv), "baseline": args.baseline, "scenes": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"new": ROOT / "src"}
+        if args.baseline:
+            trees = {"old": export_src(args.baseline, tmp), **trees}
+        for scene in args.scenes:
+            workers = {k: Worker(src, scene) for k, src in trees.items()}
+            rows = {k: [] for k in trees}
+            for _ in range(args.reps):
+                for k, w in workers.items():
+                    row = w.run()
+                    rows[k].append(row)
+                    print(f"{scene:7s} {k}: {row['seconds']:6.2f} s (load {row['loadavg']:4.1f})  {split(row)}  "
+                          f"E {row['energy']:.3f} #m {row['n_matches']} [{row['digest']}]", flush=True)
+            for w in workers.values():
+                w.close()
+            med = {k: statistics.median(r["seconds"] for r in v) for k, v in rows.items()}
+            entry = {"n_features": workers["new"].info["n_features"], "rows": rows, "median_seconds": med}
+            if "old" in rows:
+                entry["ratio_new_old"] = statistics.median(n["seconds"] / o["seconds"]
+                                                           for n, o in zip(rows["new"], rows["old"]))
+                entry["identical"] = all(n["digest"] == o["digest"] for n, o in zip(rows["new"], rows["old"]))
+                print(f"{scene}: median old {med['old']:.2f} s, new {med['new']:.2f} s, new/old "
+                      f"{entry['ratio_new_old']:.2f}, outputs identical: {entry['identical']}", flush=True)
+            report["scenes"][scene] = entry
+    out = ROOT / args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=1, default=float))
     print(f"wrote {args.out}")
 
 

@@ -32,12 +32,64 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from fitmatch.geometry.homography import apply_homography
 
 _EMPTY_I = np.zeros(0, np.int64)
 _EMPTY_F = np.zeros(0, np.float64)
+# |cos - cos(max_angle)| below which the gate kernel's dot product is redone as before (einsum),
+# far above the rounding difference of two summation orders of 128 unit-vector products (~1e-14)
+_GATE_BAND = 1e-9
+
+
+@njit(cache=True, nogil=True)
+def _gate_kernel(desc1, desc2, left_idx, right_idx, cos_min, band, ok, near):  # pragma: no cover - compiled
+    d = desc1.shape[1]
+    d4 = d - d % 4
+    for k in range(len(left_idx)):
+        u, v = desc1[left_idx[k]], desc2[right_idx[k]]
+        s0 = s1 = s2 = s3 = 0.0
+        for j in range(0, d4, 4):  # four independent sums (instruction-level parallelism)
+            s0 += u[j] * v[j]
+            s1 += u[j + 1] * v[j + 1]
+            s2 += u[j + 2] * v[j + 2]
+            s3 += u[j + 3] * v[j + 3]
+        for j in range(d4, d):
+            s0 += u[j] * v[j]
+        s = (s0 + s1) + (s2 + s3)
+        ok[k] = s > cos_min
+        near[k] = abs(s - cos_min) <= band
+
+
+def appearance_gate(desc1: np.ndarray, desc2: np.ndarray, left_idx: np.ndarray, right_idx: np.ndarray,
+                    max_angle: float = np.pi / 4) -> np.ndarray:
+    """``cos(angle) > cos(max_angle)`` of the descriptor pairs ``(left_idx[k], right_idx[k])`` (Q = 0).
+
+    The dot products are taken in a compiled loop without gathering the descriptor rows; the
+    few within ``1e-9`` of the gate are recomputed by ``einsum`` over the gathered rows, so the
+    decision is exactly that of ``einsum("ij,ij->i", desc1[left_idx], desc2[right_idx]) > cos``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.array([[1., 0.], [0., 1.], [np.sqrt(.5), np.sqrt(.5)]])
+    >>> appearance_gate(d, d, np.array([0, 0, 2]), np.array([0, 1, 0])).tolist()
+    [True, False, False]
+    """
+    d1 = np.ascontiguousarray(desc1, np.float64)
+    d2 = np.ascontiguousarray(desc2, np.float64)
+    left_idx = np.ascontiguousarray(left_idx, np.int64)
+    right_idx = np.ascontiguousarray(right_idx, np.int64)
+    cos_min = np.cos(max_angle)
+    ok = np.empty(len(left_idx), np.bool_)
+    near = np.empty(len(left_idx), np.bool_)
+    _gate_kernel(d1, d2, left_idx, right_idx, cos_min, _GATE_BAND, ok, near)
+    if near.any():
+        k = np.flatnonzero(near)
+        ok[k] = np.einsum("ij,ij->i", d1[left_idx[k]], d2[right_idx[k]]) > cos_min
+    return ok
 
 
 def pair_costs(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.ndarray, desc2: np.ndarray,
@@ -63,8 +115,7 @@ def pair_costs(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.ndarra
     fwd = np.linalg.norm(apply_homography(H, p) - q, axis=1)
     bwd = np.linalg.norm(apply_homography(Hinv, q) - p, axis=1)
     d = fwd + bwd
-    cos = np.einsum("ij,ij->i", np.asarray(desc1[left_idx], np.float64), np.asarray(desc2[right_idx], np.float64))
-    d[~(cos > np.cos(max_angle))] = np.inf
+    d[~appearance_gate(desc1, desc2, left_idx, right_idx, max_angle)] = np.inf
     d[~np.isfinite(d)] = np.inf
     return d
 
@@ -275,8 +326,7 @@ def efm_pair_costs(model, theta: np.ndarray, xy1, xy2, desc1, desc2, left_idx, r
     if len(left_idx) == 0:
         return _EMPTY_F.copy()
     d = np.asarray(model.costs([theta], xy1[left_idx], xy2[right_idx]), np.float64)[:, 0].copy()
-    cos = np.einsum("ij,ij->i", np.asarray(desc1[left_idx], np.float64), np.asarray(desc2[right_idx], np.float64))
-    d[~(cos > np.cos(max_angle))] = np.inf
+    d[~appearance_gate(desc1, desc2, left_idx, right_idx, max_angle)] = np.inf
     d[~np.isfinite(d)] = np.inf
     return d
 
