@@ -92,6 +92,8 @@ class Worker:
 
 
 def export_src(rev, folder):
+    if (Path(rev) / "fitmatch").is_dir():  # a src/ folder given as is
+        return Path(rev)
     tar = subprocess.run(["git", "archive", rev, "src"], cwd=ROOT, check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", folder], input=tar, check=True)
     return Path(folder) / "src"
@@ -106,7 +108,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="+", default=["graf2", "graf3", "graf4", "merton"])
     ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--baseline", default=None, help="git revision to compare with (interleaved)")
+    ap.add_argument("--baseline", default=None, help="git revision (or a src/ folder) to compare with (interleaved)")
     ap.add_argument("--quick", action="store_true", help="graf2 only, 1 repetition")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="benchmarks/results/efm_speed.json")

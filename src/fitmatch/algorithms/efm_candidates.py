@@ -63,6 +63,76 @@ def _gate_kernel(desc1, desc2, left_idx, right_idx, cos_min, band, ok, near):  #
         near[k] = abs(s - cos_min) <= band
 
 
+@njit(cache=True, nogil=True)
+def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_min, band):  # pragma: no cover - compiled
+    """The pairs of :func:`model_candidates`: right features within ``r`` of ``H p`` (x-sorted
+    search), then ``D = ||Hp - q|| + ||H^-1 q - p|| < r`` and the gate as in :func:`pair_costs`
+    (``hp``, ``gp``: the projections of all left / right features, computed by the caller)."""
+    cap = max(16, 4 * len(rows))
+    li = np.empty(cap, np.int64)
+    ri = np.empty(cap, np.int64)
+    cc = np.empty(cap, np.float64)
+    near = np.empty(cap, np.bool_)
+    n = 0
+    n_near = 0
+    r2 = r * r
+    dim = desc1.shape[1]
+    d4 = dim - dim % 4
+    buf = np.empty(len(order2), np.int64)
+    for k in range(len(rows)):
+        i = rows[k]
+        hx, hy = hp[k, 0], hp[k, 1]
+        lo = np.searchsorted(xs2, hx - r, "left")
+        hi = np.searchsorted(xs2, hx + r, "right")
+        m = 0
+        for t in range(lo, hi):
+            j = order2[t]
+            dx = hx - xy2[j, 0]
+            dy = hy - xy2[j, 1]
+            if dx * dx + dy * dy <= r2:
+                buf[m] = j
+                m += 1
+        n_near += m
+        if m == 0:
+            continue
+        js = np.sort(buf[:m])
+        px, py = xy1[i, 0], xy1[i, 1]
+        for t in range(m):
+            j = js[t]
+            dx = hx - xy2[j, 0]
+            dy = hy - xy2[j, 1]
+            ex = gp[j, 0] - px
+            ey = gp[j, 1] - py
+            c = np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
+            if not (c < r):   # NaN / inf / too far: never kept
+                continue
+            u, v = desc1[i], desc2[j]
+            s0 = s1 = s2 = s3 = 0.0
+            for q in range(0, d4, 4):
+                s0 += u[q] * v[q]
+                s1 += u[q + 1] * v[q + 1]
+                s2 += u[q + 2] * v[q + 2]
+                s3 += u[q + 3] * v[q + 3]
+            for q in range(d4, dim):
+                s0 += u[q] * v[q]
+            s = (s0 + s1) + (s2 + s3)
+            nr = abs(s - cos_min) <= band
+            if not (s > cos_min) and not nr:
+                continue
+            if n == cap:
+                cap *= 2
+                li2 = np.empty(cap, np.int64); li2[:n] = li[:n]; li = li2
+                ri2 = np.empty(cap, np.int64); ri2[:n] = ri[:n]; ri = ri2
+                cc2 = np.empty(cap, np.float64); cc2[:n] = cc[:n]; cc = cc2
+                nn2 = np.empty(cap, np.bool_); nn2[:n] = near[:n]; near = nn2
+            li[n] = i
+            ri[n] = j
+            cc[n] = c
+            near[n] = nr
+            n += 1
+    return li[:n], ri[:n], cc[:n], near[:n], n_near
+
+
 def appearance_gate(desc1: np.ndarray, desc2: np.ndarray, left_idx: np.ndarray, right_idx: np.ndarray,
                     max_angle: float = np.pi / 4) -> np.ndarray:
     """``cos(angle) > cos(max_angle)`` of the descriptor pairs ``(left_idx[k], right_idx[k])`` (Q = 0).
@@ -171,6 +241,10 @@ def model_candidates(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.
     rows, hp = rows[ok], hp[ok]
     if len(rows) == 0:
         return _EMPTY_I.copy(), _EMPTY_I.copy(), _EMPTY_F.copy()
+    if not max_per_left and len(rows) >= 2 and len(xy2) >= 2:
+        fast = _fused_candidates(H, rows, hp, xy1, xy2, desc1, desc2, float(threshold), max_angle)
+        if fast is not None:
+            return fast
     tree1 = cKDTree(hp)
     sdm = tree1.sparse_distance_matrix(tree2, float(threshold), output_type="ndarray")
     li = rows[sdm["i"].astype(np.int64)]
@@ -178,6 +252,35 @@ def model_candidates(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.
     c = pair_costs(H, xy1, xy2, desc1, desc2, li, ri, max_angle)
     keep = c < threshold
     return _sorted_capped(li[keep], ri[keep], c[keep], max_per_left)
+
+
+def _fused_candidates(H, rows, hp, xy1, xy2, desc1, desc2, threshold, max_angle):
+    """:func:`model_candidates` (no cap) in one compiled pass; ``None`` where it would not give
+    bitwise the same costs as the k-d tree search + :func:`pair_costs` (a single pair within
+    ``threshold`` of ``H p``: numpy projects one point by another code path than a batch)."""
+    try:
+        Hinv = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return _EMPTY_I.copy(), _EMPTY_I.copy(), _EMPTY_F.copy()
+    xy1 = np.ascontiguousarray(xy1, np.float64)
+    xy2 = np.ascontiguousarray(xy2, np.float64)
+    gp = apply_homography(Hinv, xy2)
+    order2 = np.argsort(xy2[:, 0], kind="stable")
+    xs2 = np.ascontiguousarray(xy2[order2, 0])
+    d1 = np.ascontiguousarray(desc1, np.float64)
+    d2 = np.ascontiguousarray(desc2, np.float64)
+    cos_min = np.cos(max_angle)
+    li, ri, c, near, n_near = _candidate_kernel(np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(hp, np.float64),
+                                                xy1, xy2, gp, order2, xs2, d1, d2, threshold, cos_min, _GATE_BAND)
+    if n_near == 1:
+        return None
+    if near.any():  # on the gate: decided by einsum over the gathered rows, as in pair_costs
+        k = np.flatnonzero(near)
+        keep = np.ones(len(li), bool)
+        keep[k[~(np.einsum("ij,ij->i", d1[li[k]], d2[ri[k]]) > cos_min)]] = False
+        li, ri, c = li[keep], ri[keep], c[keep]
+    order = np.lexsort((ri, li))
+    return li[order], ri[order], c[order]
 
 
 def _sorted_capped(li, ri, c, max_per_left):
