@@ -1,4 +1,4 @@
-"""Benchmark: fitmatch.find_homography vs K-slack alone vs OpenCV USAC (MAGSAC, ACCURATE).
+"""Benchmark: fitmatch.find_homography against OpenCV USAC, PoseLib, pycolmap and pymagsac.
 
 Data: the 8 CMP homogr pairs shipped in ``shared/data/homogr_lebeda_matas`` and Oxford
 Graffiti img1 -> img2..img6. Matches: OpenCV SIFT + Lowe ratio 0.8
@@ -12,11 +12,21 @@ Error of an estimate H (maps image A -> image B, pixels):
   to those that ``H_gt`` maps inside image 2 (the visible overlap).
 A failure is an error > 10 px (or no H at all).
 
+Every method gets the same matches and the same 2 px threshold, single-threaded; peers
+(``pip install -e ".[bench]"``) are skipped when not installed. Time per call: the median
+of ``--repeat`` calls after one warm-up call, all methods measured in the same run (the
+machine's ``uptime`` load is recorded beside them).
+
+``--cv``: a grid of find_homography configurations on all pairs; defaults chosen by
+leave-one-pair-out cross-validation (for each held-out pair, the configuration with the
+lowest median error on the other pairs, ties broken by the mean of min(error, 10 px));
+the cross-validated error of each pair is that of its own selection.
+
 Run::
 
-    PYTHONPATH=src python benchmarks/robust_homography.py          # all methods, all pairs
-    PYTHONPATH=src python benchmarks/robust_homography.py --quick  # 3 pairs
-    PYTHONPATH=src python benchmarks/robust_homography.py --sweep  # also the parameter sweeps
+    PYTHONPATH=src python benchmarks/robust_homography.py               # all methods, all pairs
+    PYTHONPATH=src python benchmarks/robust_homography.py --quick       # 3 pairs, 1 repeat
+    PYTHONPATH=src python benchmarks/robust_homography.py --cv          # + grid and cross-validation
     PYTHONPATH=src python benchmarks/robust_homography.py --shipped-matches  # CMP's own matches
 """
 
@@ -106,10 +116,52 @@ def m_cv2(flag_name: str, eps: float = EPS):
     flag = getattr(cv2, flag_name)
 
     def run(src, dst):
-        H, mask = cv2.findHomography(src.astype(np.float64), dst.astype(np.float64), flag, eps)
+        H, mask = cv2.findHomography(src, dst, flag, eps)
         if H is None:
             return None, np.zeros(len(src), bool), {}
         return H / H[2, 2], mask.ravel().astype(bool), {}
+
+    return run
+
+
+def m_poselib(eps: float = EPS):
+    import poselib
+
+    def run(src, dst):
+        H, info = poselib.estimate_homography(src, dst, {"max_reproj_error": eps, "seed": 0}, {})
+        return H / H[2, 2], np.asarray(info["inliers"], bool), {}
+
+    return run
+
+
+def m_pycolmap(eps: float = EPS):
+    import pycolmap
+
+    opt = pycolmap.RANSACOptions()
+    opt.max_error = eps
+    opt.random_seed = 0
+
+    def run(src, dst):
+        r = pycolmap.estimate_homography_matrix(src, dst, opt)
+        if r is None:
+            return None, np.zeros(len(src), bool), {}
+        return r["H"] / r["H"][2, 2], np.asarray(r["inlier_mask"], bool).ravel(), {}
+
+    return run
+
+
+def m_pymagsac(eps: float = EPS):
+    """MAGSAC++ (pymagsac), uniform sampler, ``sigma_th`` = eps."""
+    import pymagsac
+
+    def run(src, dst):
+        c = np.ascontiguousarray(np.c_[src, dst])
+        w1, h1 = src.max(axis=0) + 1
+        w2, h2 = dst.max(axis=0) + 1
+        H, mask = pymagsac.findHomography(c, float(w1), float(h1), float(w2), float(h2), np.zeros(0), 0, True, eps)
+        if H is None or not np.all(np.isfinite(H)) or np.abs(H).sum() == 0:
+            return None, np.zeros(len(src), bool), {}
+        return H / H[2, 2], np.asarray(mask, bool).ravel(), {}
 
     return run
 
@@ -134,129 +186,230 @@ def m_find(eps: float = EPS, **kw):
     return run
 
 
-def m_no_kslack(eps: float = EPS):
-    """Ablation: find_homography's stages 1 and 3 only (pre-filter -> restoration)."""
-    from fitmatch.algorithms import robust_homography as rh
+#: Ablations of find_homography: one stage or option changed against the defaults.
+ABLATIONS = {
+    "fh_no_search": {"search_hypotheses": 0, "search_keep": 1},
+    "fh_keep1": {"search_keep": 1},
+    "fh_refine_sigma": {"refine": "sigma"},
+    "fh_refine_cauchy": {"refine": "robust-lsq"},
+    "fh_refine_lsq": {"refine": "lsq"},
+    "fh_refine_none": {"refine": "none"},
+    "fh_kslack_test": {"inlier_test": "kslack"},
+    "fh_with_check": {"fallback_ratio": 0.8},
+    "fh_with_kslack": {"k": 0.1},
+}
+#: Peers: (name, factory, module that must import).
+PEERS = (("USAC_MAGSAC", lambda: m_cv2("USAC_MAGSAC"), "cv2"), ("USAC_ACCURATE", lambda: m_cv2("USAC_ACCURATE"), "cv2"),
+         ("PoseLib", m_poselib, "poselib"), ("pycolmap", m_pycolmap, "pycolmap"),
+         ("pymagsac++", m_pymagsac, "pymagsac"))
 
-    def run(src, dst):
-        p = rh.prefilter(src, dst, eps)
-        if p.H is None:
-            return None, np.zeros(len(src), bool), {}
-        r = rh.restore(src, dst, p.H, eps)
-        return r.H, r.mask, {}
 
-    return run
+def available_methods(only=None, ablations=True, kslack_alone=False):
+    import importlib
 
-
-def available_methods(only=None):
-    meths = {"MAGSAC": m_cv2("USAC_MAGSAC"), "ACCURATE": m_cv2("USAC_ACCURATE")}
-    try:
-        import fitmatch
-
-        fitmatch.kslack  # noqa: B018  (raises AttributeError/ImportError until issue 2 lands)
+    meths = {"find_homography": m_find()}
+    for name, make, mod in PEERS:
+        try:
+            importlib.import_module(mod)
+        except ImportError:
+            print(f"[skip] {name}: {mod} not installed (pip install -e '.[bench]')")
+            continue
+        meths[name] = make()
+    if ablations:
+        meths.update({name: m_find(**kw) for name, kw in ABLATIONS.items()})
+    if kslack_alone:
         meths["kslack_alone"] = m_kslack(0.1)
-        meths["find_homography"] = m_find()
-        meths["no_kslack"] = m_no_kslack()
-    except (ImportError, AttributeError) as exc:
-        print(f"[skip] fitmatch.kslack not available ({exc}); only OpenCV baselines run")
     if only:
         meths = {k: v for k, v in meths.items() if k in only}
     return meths
 
 
+def load_average() -> list:
+    try:
+        return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+    except OSError:
+        return [float("nan")] * 3
+
+
 # --------------------------------------------------------------------------- run
-def run_methods(methods: dict, data, verbose=True, shipped=False):
-    rows = []
+def load_pairs(data, shipped=False):
+    out = []
     for name, pair, kind in data:
         if shipped:  # the CMP dataset's own tentative correspondences instead of our SIFT
             src, dst = pair.matches[:, :2].copy(), pair.matches[:, 2:].copy()
         else:
             src, dst = cached_matches(name, pair)
-        err = make_error_fn(pair, kind)
+        out.append((name, np.ascontiguousarray(src, np.float64), np.ascontiguousarray(dst, np.float64),
+                    make_error_fn(pair, kind)))
+    return out
+
+
+def run_methods(methods: dict, loaded, verbose=True, repeat: int = 1):
+    """One row per (pair, method): error, inliers, median seconds of ``repeat`` calls (after a warm-up)."""
+    rows = []
+    for name, src, dst, err in loaded:
         for mname, fn in methods.items():
-            t0 = time.perf_counter()
-            try:
-                H, mask, extra = fn(src, dst)
-                note = ""
-            except Exception as exc:  # a method that raises counts as a failure, reported
-                H, mask, extra, note = None, np.zeros(len(src), bool), {}, f"{type(exc).__name__}: {exc}"
-            sec = time.perf_counter() - t0
+            secs = []
+            note = ""
+            for r in range(repeat + (1 if repeat > 1 else 0)):
+                t0 = time.perf_counter()
+                try:
+                    H, mask, extra = fn(src, dst)
+                except Exception as exc:  # a method that raises counts as a failure, reported
+                    H, mask, extra, note = None, np.zeros(len(src), bool), {}, f"{type(exc).__name__}: {exc}"
+                sec = time.perf_counter() - t0
+                if repeat == 1 or r > 0:
+                    secs.append(sec)
+            sec = float(np.median(secs))
             e = err(H)
             row = {"pair": name, "method": mname, "n_matches": int(len(src)), "error_px": e,
-                   "inliers": int(mask.sum()), "seconds": sec, "failed": bool(not e <= FAIL_PX)}
+                   "inliers": int(np.asarray(mask).sum()), "seconds": sec, "failed": bool(not e <= FAIL_PX)}
             if "n_lps" in extra:
                 row["n_lps"] = int(extra["n_lps"])
             if "info" in extra:
-                row["info"] = extra["info"]
+                row["path"] = extra["info"]["path"]
+                row["sigma_px"] = extra["info"]["sigma"]
             if note:
                 row["note"] = note
             rows.append(row)
             if verbose:
-                print(f"  {name:12s} {mname:16s} err {e:9.3f}  inl {row['inliers']:5d}/{len(src):5d}  {sec:7.3f}s {note}",
-                      flush=True)
+                print(f"  {name:12s} {mname:18s} err {e:9.3f}  inl {row['inliers']:5d}/{len(src):5d}  "
+                      f"{1000 * sec:8.2f} ms {note}", flush=True)
     return rows
 
 
-def summarize(rows, reference: str = "MAGSAC"):
-    """Per method: median error, failures, median time; and against ``reference`` (MAGSAC):
-    median/mean error on the pairs the reference solves, pairs won/lost there, and pairs
-    the reference solves but the method fails."""
+PEER_NAMES = tuple(name for name, _, _ in PEERS)
+
+
+def summarize(rows, time_reference: str = "PoseLib"):
+    """Per method: median / capped-mean error, failures, median time, time against ``time_reference``
+    (median over pairs of the per-pair ratio), and the pairs some peer solves (< 10 px) but it fails."""
     by = {(r["pair"], r["method"]): r for r in rows}
-    ref_ok = [p for (p, m), r in by.items() if m == reference and not r["failed"]]
+    pairs = list(dict.fromkeys(r["pair"] for r in rows))
+    peers = [m for m in dict.fromkeys(r["method"] for r in rows) if m in PEER_NAMES]
     out = {}
     for m in dict.fromkeys(r["method"] for r in rows):
-        rs = [r for r in rows if r["method"] == m]
+        rs = [by[(p, m)] for p in pairs if (p, m) in by]
         errs = np.array([r["error_px"] for r in rs])
-        s = {"median_error_px": float(np.median(errs)), "failures": int(sum(r["failed"] for r in rs)),
-             "median_seconds": float(np.median([r["seconds"] for r in rs])), "n_pairs": len(rs)}
-        mine = [by[(p, m)] for p in ref_ok if (p, m) in by]
-        if mine:
-            e = np.array([r["error_px"] for r in mine])
-            ref = np.array([by[(r["pair"], reference)]["error_px"] for r in mine])
-            s.update({f"median_error_on_{reference}_solved_px": float(np.median(e)),
-                      f"mean_error_on_{reference}_solved_px": float(np.mean(e)),
-                      f"better_than_{reference}": [r["pair"] for r, a, b in zip(mine, e, ref) if a < b],
-                      f"worse_than_{reference}": [r["pair"] for r, a, b in zip(mine, e, ref) if a > b],
-                      f"fails_where_{reference}_succeeds": [r["pair"] for r in mine if r["failed"]]})
+        s = {"median_error_px": float(np.median(errs)),
+             "mean_capped_error_px": float(np.mean(np.minimum(errs, FAIL_PX))),
+             "failures": int(sum(r["failed"] for r in rs)), "n_pairs": len(rs),
+             "median_seconds": float(np.median([r["seconds"] for r in rs]))}
+        if all((r["pair"], time_reference) in by for r in rs):
+            ratios = [r["seconds"] / by[(r["pair"], time_reference)]["seconds"] for r in rs]
+            s[f"median_time_ratio_to_{time_reference}"] = float(np.median(ratios))
+        s["fails_where_a_peer_succeeds"] = [
+            r["pair"] for r in rs if r["failed"] and any(not by[(r["pair"], q)]["failed"] for q in peers if (r["pair"], q) in by)]
         out[m] = s
+    if peers:
+        best = min(peers, key=lambda q: out[q]["median_error_px"])
+        out["_best_peer"] = {"method": best, "median_error_px": out[best]["median_error_px"]}
     return out
 
 
-def table(rows, summary) -> str:
-    methods = list(summary)
+def markdown_table(rows, summary, methods=None) -> str:
+    methods = methods or [m for m in summary if not m.startswith("_")]
     names = list(dict.fromkeys(r["pair"] for r in rows))
     by = {(r["pair"], r["method"]): r for r in rows}
-    head = f"{'pair':12s} {'N':>5s} | " + " | ".join(f"{m[:16]:>16s} err/inl/s" for m in methods)
-    lines = [head, "-" * len(head)]
+    lines = ["| pair | N | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
     for n in names:
         cells = []
         for m in methods:
             r = by.get((n, m))
-            e = "fail" if r is None else ("inf" if not np.isfinite(r["error_px"]) else f"{r['error_px']:.2f}")
-            mark = "*" if r is not None and r["failed"] else " "
-            cells.append(f"{e:>9s}{mark}{r['inliers']:5d} {r['seconds']:6.3f}s" if r else " " * 26)
-        lines.append(f"{n:12s} {by[(n, methods[0])]['n_matches']:5d} | " + " | ".join(cells))
-    lines.append("-" * len(head))
-    for m, s in summary.items():
-        lines.append(f"{m:16s} median error {s['median_error_px']:.3f} px, failures (>10 px) "
-                     f"{s['failures']}/{s['n_pairs']}, median time {s['median_seconds']:.3f} s")
-    for m, s in summary.items():
-        if "median_error_on_MAGSAC_solved_px" in s and m != "MAGSAC":
-            lines.append(f"{m:16s} on the {len(s['better_than_MAGSAC']) + len(s['worse_than_MAGSAC'])} pairs MAGSAC "
-                         f"solves: median {s['median_error_on_MAGSAC_solved_px']:.3f} px, mean "
-                         f"{s['mean_error_on_MAGSAC_solved_px']:.3f} px; better on {len(s['better_than_MAGSAC'])}, "
-                         f"worse on {s['worse_than_MAGSAC']}; fails where MAGSAC succeeds: "
-                         f"{s['fails_where_MAGSAC_succeeds']}")
+            if r is None:
+                cells.append("")
+                continue
+            e = "inf" if not np.isfinite(r["error_px"]) else f"{r['error_px']:.2f}"
+            cells.append(f"{e}{'*' if r['failed'] else ''} / {1000 * r['seconds']:.1f}")
+        lines.append(f"| {n} | {by[(n, methods[0])]['n_matches']} | " + " | ".join(cells) + " |")
+    ref = next((k[len("median_time_ratio_to_"):] for k in summary[methods[0]] if k.startswith("median_time_ratio_to_")), None)
+    lines.append("| **median error (px)** | | " + " | ".join(f"**{summary[m]['median_error_px']:.3f}**" for m in methods) + " |")
+    lines.append("| mean of min(error, 10) | | " + " | ".join(f"{summary[m]['mean_capped_error_px']:.3f}" for m in methods) + " |")
+    lines.append("| failures (> 10 px) | | " + " | ".join(f"{summary[m]['failures']}/{summary[m]['n_pairs']}" for m in methods) + " |")
+    lines.append("| median ms per call | | " + " | ".join(f"{1000 * summary[m]['median_seconds']:.2f}" for m in methods) + " |")
+    if ref:
+        key = f"median_time_ratio_to_{ref}"
+        lines.append(f"| median time / {ref} | | " + " | ".join(
+            f"{summary[m][key]:.2f}" if key in summary[m] else "" for m in methods) + " |")
+    lines.append("| fails where a peer succeeds | | " + " | ".join(
+        ", ".join(summary[m]["fails_where_a_peer_succeeds"]) or "none" for m in methods) + " |")
     return "\n".join(lines)
 
 
+# --------------------------------------------------------------------------- cross-validation
+#: The configurations cross-validated (every other parameter at its default).
+CV_GRID = {
+    "search_hypotheses": (0, 100, 300),
+    "search_sample": (8, 16),
+    "search_threshold": (0.5, 1.0),
+    "search_keep": (1, 3),
+    "refine": ("ml", "sigma"),
+    "prefilter_factor": (2.0, 5.0),
+}
+
+
+def cv_configs():
+    import itertools
+
+    keys = list(CV_GRID)
+    out = []
+    for vals in itertools.product(*(CV_GRID[k] for k in keys)):
+        kw = dict(zip(keys, vals))
+        if kw["search_hypotheses"] == 0 and (kw["search_sample"], kw["search_threshold"], kw["search_keep"]) != (16, 1.0, 1):
+            continue  # no samples: sample size, threshold and kept hypotheses play no part
+        out.append(kw)
+    return out
+
+
+def _select(E, cols):
+    """Row of E (configs x pairs) with the lowest median over ``cols``; ties: lowest capped mean."""
+    sub = E[:, cols]
+    med = np.median(sub, axis=1)
+    cap = np.mean(np.minimum(sub, FAIL_PX), axis=1)
+    order = np.lexsort((cap, np.round(med, 9)))
+    return int(order[0])
+
+
+def cross_validate(loaded):
+    configs = cv_configs()
+    names = [n for n, *_ in loaded]
+    E = np.empty((len(configs), len(loaded)))
+    for c, kw in enumerate(configs):
+        rows = run_methods({"cfg": m_find(**kw)}, loaded, verbose=False)
+        E[c] = [r["error_px"] for r in rows]
+        print(f"  cfg {c:3d} {kw}  median {np.median(E[c]):.3f}", flush=True)
+    P = len(loaded)
+    best_in = _select(E, list(range(P)))
+    cv_err, chosen = [], []
+    for p in range(P):
+        c = _select(E, [q for q in range(P) if q != p])
+        chosen.append(c)
+        cv_err.append(float(E[c, p]))
+    cv_err = np.array(cv_err)
+    return {
+        "grid": CV_GRID, "configs": configs, "pairs": names, "errors": E.tolist(),
+        "selection": "lowest median error over the training pairs, ties by mean of min(error, 10 px)",
+        "in_sample": {"config": configs[best_in], "errors": dict(zip(names, E[best_in].tolist())),
+                      "median_error_px": float(np.median(E[best_in])),
+                      "mean_capped_error_px": float(np.mean(np.minimum(E[best_in], FAIL_PX)))},
+        "cross_validated": {"errors": dict(zip(names, cv_err.tolist())),
+                            "chosen": {n: configs[c] for n, c in zip(names, chosen)},
+                            "median_error_px": float(np.median(cv_err)),
+                            "mean_capped_error_px": float(np.mean(np.minimum(cv_err, FAIL_PX))),
+                            "failures": int((cv_err > FAIL_PX).sum())},
+    }
+
+
+# --------------------------------------------------------------------------- main
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="3 pairs only")
+    ap.add_argument("--quick", action="store_true", help="3 pairs, 1 repeat, no ablations")
     ap.add_argument("--methods", nargs="*", default=None, help="subset of method names")
-    ap.add_argument("--sweep", action="store_true", help="also sweep the find_homography parameters")
+    ap.add_argument("--repeat", type=int, default=None, help="timed calls per pair and method (default 5; quick 1)")
+    ap.add_argument("--cv", action="store_true", help="also the configuration grid and leave-one-pair-out CV")
+    ap.add_argument("--kslack-alone", action="store_true", help="also K-slack on all matches (slow)")
     ap.add_argument("--shipped-matches", action="store_true",
-                    help="CMP pairs only, on the dataset's own tentative matches (a hold-out check of the defaults)")
+                    help="CMP pairs only, on the dataset's own tentative matches")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/robust_homography[_quick].json)")
     args = ap.parse_args(argv)
 
@@ -266,52 +419,44 @@ def main(argv=None):
     data = pairs(args.quick)
     if args.shipped_matches:
         data = [d for d in data if d[2] == "cmp"]
-    methods = available_methods(args.methods)
-    print(f"{len(data)} pairs, eps = {EPS} px, methods: {', '.join(methods)}")
-    rows = run_methods(methods, data, shipped=args.shipped_matches)
+    loaded = load_pairs(data, shipped=args.shipped_matches)
+    repeat = args.repeat or (1 if args.quick else 5)
+    methods = available_methods(args.methods, ablations=not args.quick, kslack_alone=args.kslack_alone)
+    print(f"{len(data)} pairs, eps = {EPS} px, {repeat} timed calls, methods: {', '.join(methods)}")
+    load_before = load_average()
+    rows = run_methods(methods, loaded, repeat=repeat)
+    load_after = load_average()
     summary = summarize(rows)
+    main_methods = [m for m in ("find_homography",) + PEER_NAMES if m in summary]
     print()
-    print(table(rows, summary))
-    result = {"eps_px": EPS, "fail_px": FAIL_PX, "ratio": 0.8, "quick": args.quick,
+    print(markdown_table(rows, summary, main_methods))
+    abl = [m for m in summary if m.startswith("fh_") or m == "kslack_alone"]
+    if abl:
+        print()
+        print(markdown_table(rows, summary, ["find_homography"] + abl))
+    print(f"\nload average (1, 5, 15 min) before {load_before}, after {load_after}")
+    result = {"eps_px": EPS, "fail_px": FAIL_PX, "ratio": 0.8, "quick": args.quick, "repeat": repeat,
               "matches": "CMP shipped tentative" if args.shipped_matches else "OpenCV SIFT, ratio 0.8",
               "error_definition": {"cmp": "mean ||H a - b|| on gt_points (CMP flag 1)",
                                    "graf": "mean ||H p - H_gt p|| on a 20x20 grid of image 1 inside image 2 under H_gt"},
-              "rows": rows, "summary": summary}
+              "load_average_before": load_before, "load_average_after": load_after,
+              "ablations": ABLATIONS, "rows": rows, "summary": summary}
+    if args.cv:
+        print("\ncross-validation grid:")
+        cvr = cross_validate(loaded)
+        result["cv"] = cvr
+        ins, cvd = cvr["in_sample"], cvr["cross_validated"]
+        print(f"in-sample choice {ins['config']}: median {ins['median_error_px']:.3f} px, "
+              f"capped mean {ins['mean_capped_error_px']:.3f}")
+        print(f"leave-one-pair-out: median {cvd['median_error_px']:.3f} px, capped mean "
+              f"{cvd['mean_capped_error_px']:.3f}, failures {cvd['failures']}")
+        for n in cvr["pairs"]:
+            print(f"  {n:12s} in-sample {ins['errors'][n]:8.3f}  CV {cvd['errors'][n]:8.3f}  chosen {cvd['chosen'][n]}")
     RESULTS.mkdir(parents=True, exist_ok=True)
     stem = "robust_homography" + ("_shipped" if args.shipped_matches else "") + ("_quick" if args.quick else "")
     out = Path(args.out) if args.out else RESULTS / f"{stem}.json"
     out.write_text(json.dumps(result, indent=1, default=float) + "\n")
     print(f"wrote {out}")
-    if args.sweep:
-        sw = {"eps_px": EPS, "pairs": [d[0] for d in data], "sweep": sweep(data)}
-        sout = out.with_name(out.stem + "_sweep.json")
-        sout.write_text(json.dumps(sw, indent=1, default=float) + "\n")
-        print(f"wrote {sout}")
-
-
-def sweep(data):
-    """Parameter sweeps that set find_homography's defaults (each a full run over ``data``)."""
-    out = {}
-    grids = {
-        "k": [{"k": k} for k in (1, 0.02, 0.05, 0.1, 0.2, 0.4)],
-        "prefilter_factor": [{"prefilter_factor": f} for f in (1.0, 2.0, 3.0, 5.0, 8.0, 15.0)],
-        "prefilter_method": [{"prefilter_method": m} for m in ("magsac", "accurate", "default")],
-        "refine": [{"refine": r} for r in ("none", "linf", "lsq", "linf+lsq", "robust-lsq")],
-        "cauchy_scale": [{"cauchy_scale": c} for c in (0.125, 0.25, 0.375, 0.5)],
-        "restore_rounds": [{"restore_rounds": r} for r in (1, 2, 3)],
-        "fallback_ratio": [{"fallback_ratio": r} for r in (0.0, 0.5, 0.8, 0.95)],
-    }
-    for gname, grid in grids.items():
-        out[gname] = []
-        for kw in grid:
-            print(f"sweep {kw}")
-            rows = run_methods({f"find_homography{kw}": m_find(**kw)}, data, verbose=False)
-            s = next(iter(summarize(rows, reference="").values()))
-            s["params"] = kw
-            s["errors"] = {r["pair"]: r["error_px"] for r in rows}
-            print(f"   median {s['median_error_px']:.3f} px  failures {s['failures']}  median {s['median_seconds']:.3f} s")
-            out[gname].append(s)
-    return out
 
 
 if __name__ == "__main__":

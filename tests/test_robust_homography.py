@@ -35,15 +35,20 @@ def test_planted_homography_recovered(frac):
     assert not mask[~is_in].any()
     assert mask[is_in].mean() > 0.95
     assert info.n_inliers == mask.sum()
-    assert [s.name for s in info.stages] == ["prefilter", "kslack", "restore", "check"]
-    assert info.path == "kslack"
-    assert info.stages[1].n_lps >= 1 and info.n_lps == sum(s.n_lps for s in info.stages)
+    assert [s.name for s in info.stages] == ["prefilter", "kslack", "search", "restore"]
+    assert info.path in ("search", "prefilter") and info.stages[1].note == "not run (k=None)"
+    assert info.n_lps == sum(s.n_lps for s in info.stages) == 0
+    # the optional K-slack stage and the consensus check still run when asked for
+    Hk, mk, ik = fitmatch.find_homography(src, dst, eps=EPS, k=0.1, fallback_ratio=0.8)
+    assert [s.name for s in ik.stages] == ["prefilter", "kslack", "search", "restore", "check"]
+    assert ik.stages[1].n_lps >= 1 and ik.n_lps == sum(s.n_lps for s in ik.stages)
+    assert grid_error(Hk, H_true) < 1.0 and not mk[~is_in].any()
 
 
 def test_returned_inliers_within_eps_under_problem_residual():
     src, dst, H_true, is_in = rh.synthetic_pair(200, outlier_fraction=0.5, noise=0.8, seed=5)
     for refine in rh.REFINE_METHODS:
-        H, mask, info = fitmatch.find_homography(src, dst, eps=EPS, refine=refine)
+        H, mask, info = fitmatch.find_homography(src, dst, eps=EPS, refine=refine, inlier_test="kslack")
         # the Homography problem's own residual (an independent implementation of (13))
         r = fitmatch.Homography(src, dst, EPS).residuals(H)
         assert np.array_equal(mask, r <= EPS), refine
@@ -71,7 +76,7 @@ def test_indices_refer_to_original_order():
     # USAC samples differently after a permutation, so H may move by sampling noise only
     assert grid_error(Hp, H) < 0.3
     assert (maskp == mask[perm]).mean() > 0.98
-    assert np.array_equal(mask, rh.homography_residuals(H, src, dst) <= EPS)
+    assert np.array_equal(mask, rh.inlier_residuals(H, src, dst) <= EPS)
 
 
 # --------------------------------------------------------------------------- stages alone
@@ -163,12 +168,12 @@ def test_restore_reports_inliers_of_its_final_fit():
     H0 = H_true.copy()
     H0[0, 2] += 1.2  # a slightly wrong model: some true inliers are outside eps of it
     before = rh.homography_residuals(H0, src, dst) <= EPS
-    r = rh.restore(src, dst, H0, EPS, refine="linf")
+    r = rh.restore(src, dst, H0, EPS, refine="linf", inlier_test="kslack")
     after = rh.homography_residuals(r.H, src, dst) <= EPS
     assert np.array_equal(r.mask, after)
     assert (r.mask | ~before).all()          # the L-inf fit of the re-admitted set keeps all of it
     assert r.mask.sum() > before.sum()
-    r0 = rh.restore(src, dst, H0, EPS, refine="none")
+    r0 = rh.restore(src, dst, H0, EPS, refine="none", inlier_test="kslack")
     assert np.array_equal(r0.mask, before) and np.array_equal(r0.H, H0)
 
 
@@ -267,21 +272,79 @@ def test_robust_lsq_lowers_the_cauchy_cost_and_resists_a_contaminant():
         rh.lsq_homography(src, dst, loss="l1")
 
 
-def test_consensus_check_returns_prefilter_path_when_kslack_removed_the_wrong_data(monkeypatch):
+def test_search_and_consensus_check_reject_a_wrong_kslack_model(monkeypatch):
     src, dst, H_true, is_in = rh.synthetic_pair(150, outlier_fraction=0.4, seed=14)
     real = rh.kslack_stage
+    Hbad = H_true.copy()
+    Hbad[0, 2] += 30.0  # a model 30 px off: only junk (if anything) is within eps of it
 
     def wrong_kslack(src_, dst_, eps, *, k, mask):
         r = real(src_, dst_, eps, k=k, mask=mask)
-        Hbad = H_true.copy()
-        Hbad[0, 2] += 30.0  # a model 30 px off: only junk (if anything) is within eps of it
         return rh.StageResult(Hbad, r.mask, r.info)
 
     monkeypatch.setattr(rh, "kslack_stage", wrong_kslack)
-    H, mask, info = rh.find_homography(src, dst)
+    # the consensus search scores the K-slack model against USAC's: the wrong one loses
+    H, mask, info = rh.find_homography(src, dst, k=0.1)
+    assert info.path != "kslack" and grid_error(H, H_true) < 1.0 and not mask[~is_in].any()
+    # with the search forced onto the wrong model, the consensus check returns USAC's restoration
+    real_search = rh.search_stage
+
+    def wrong_search(*a, **kw):
+        r = real_search(*a, **kw)
+        return rh.StageResult(Hbad, r.mask, r.info, ((Hbad, 0),))
+
+    monkeypatch.setattr(rh, "search_stage", wrong_search)
+    H, mask, info = rh.find_homography(src, dst, k=0.1, fallback_ratio=0.8)
     assert info.path == "usac" and "returned" in info.stages[-1].note
     assert grid_error(H, H_true) < 1.0 and not mask[~is_in].any()
-    H0, mask0, info0 = rh.find_homography(src, dst, fallback_ratio=0)
+    H0, mask0, info0 = rh.find_homography(src, dst, k=0.1, fallback_ratio=0)
     assert info0.path == "kslack" and grid_error(H0, H_true) > 10
     with pytest.raises(InputError, match="fallback_ratio"):
         rh.find_homography(src, dst, fallback_ratio=1.5)
+
+
+# --------------------------------------------------------------------------- OpenCV habits
+def test_opencv_layouts_dtypes_and_lists_give_the_same_result():
+    src, dst, H_true, is_in = rh.synthetic_pair(150, outlier_fraction=0.3, seed=21)
+    src32, dst32 = src.astype(np.float32), dst.astype(np.float32)
+    H, mask, info = fitmatch.find_homography(src32.astype(np.float64), dst32.astype(np.float64))
+    Hc, maskc, _ = fitmatch.find_homography(src32.reshape(-1, 1, 2), dst32.reshape(-1, 1, 2))
+    assert maskc.shape == (150, 1) and maskc.dtype == np.uint8 and set(np.unique(maskc)) <= {0, 1}
+    assert np.array_equal(Hc, H) and np.array_equal(maskc.ravel().astype(bool), mask)
+    Hl, maskl, _ = fitmatch.find_homography(src32.tolist(), dst32.tolist())
+    assert np.array_equal(Hl, H) and maskl.dtype == bool and maskl.shape == (150,)
+    Hn, maskn, _ = fitmatch.find_homography(src32.reshape(-1, 1, 2).tolist(), dst32.reshape(-1, 1, 2).tolist())
+    assert np.array_equal(Hn, H) and np.array_equal(maskn, mask)
+
+
+def test_mask_is_opencvs_reprojection_test_or_the_kslack_test():
+    import cv2
+
+    src, dst, H_true, is_in = rh.synthetic_pair(200, outlier_fraction=0.3, noise=0.9, seed=22)
+    for test in rh.INLIER_TESTS:
+        H, mask, info = fitmatch.find_homography(src, dst, inlier_test=test)
+        if test == "reprojection":
+            # OpenCV's definition, through OpenCV's own transform: ||H src - dst|| <= eps
+            proj = cv2.perspectiveTransform(src.reshape(-1, 1, 2), H).reshape(-1, 2)
+            ref = np.linalg.norm(proj - dst, axis=1) <= EPS
+        else:
+            ref = fitmatch.Homography(src, dst, EPS).residuals(H) <= EPS
+        assert np.array_equal(mask, ref), test
+        assert info.max_residual <= EPS and info.params["inlier_test"] == test
+    # the two tests differ: max(|dx|, |dy|) <= eps admits matches up to sqrt(2) eps away
+    H, mask_r, _ = fitmatch.find_homography(src, dst)
+    r = np.abs(apply_homography(H, src) - dst)
+    between = (r.max(axis=1) <= EPS) & (np.linalg.norm(r, axis=1) > EPS)
+    assert not mask_r[between].any()
+    with pytest.raises(InputError, match="inlier_test"):
+        fitmatch.find_homography(src, dst, inlier_test="l1")
+
+
+def test_noise_scale_is_reported():
+    src, dst, H_true, is_in = rh.synthetic_pair(400, outlier_fraction=0.3, noise=0.4, seed=23)
+    H, mask, info = fitmatch.find_homography(src, dst)
+    # Gaussian noise (0.4 px, clipped at 3 sigma) in image 2 only: for an H close to a similarity
+    # of scale ~1 the Sampson distance is about the image-2 error over sqrt(1 + scale^2) ~ sqrt(2),
+    # so the reported 4-d noise scale is about 0.4 / sqrt(2) = 0.28 px
+    assert 0.2 < info.sigma < 0.4
+    assert grid_error(H, H_true) < 0.3

@@ -1,25 +1,27 @@
-"""A robust homography estimator: pre-filter, K-slack refinement, restoration.
+"""A robust homography estimator: pre-filter, consensus search, maximum-likelihood fit.
 
-:func:`find_homography` is OpenCV-shaped (``H`` maps ``src`` to ``dst``, pixels) and runs
-three stages, each also callable on its own:
+:func:`find_homography` is OpenCV-shaped (``H`` maps ``src`` to ``dst``, pixels, OpenCV's
+array layouts and mask) and runs these stages, each also callable on its own:
 
 1. :func:`prefilter` -- a crude consensus step (OpenCV's USAC) at a *loose* threshold,
-   ``prefilter_factor * eps``, that only removes gross outliers. Section 2.3 of the
-   K-slack paper: K-slack is best used after such a filter, because fed with heavily
-   contaminated data it can remove the wrong matches.
-2. :func:`kslack_stage` -- K-slack (:func:`fitmatch.kslack` on
-   :class:`fitmatch.Homography`) on the survivors, ``K`` a fraction of them.
-3. :func:`restore` -- re-admit every original match within ``eps`` of the stage-2 model
-   and fit again on that set: a (Cauchy-weighted, by default) least-squares polish of the
-   symmetric transfer error (:func:`lsq_homography`) and/or the L-infinity optimal model
-   by bisection on the 1-slack LP (:func:`linf_homography`).
-4. A consensus check: the same restoration from USAC's model at ``eps``; returned instead
-   when the K-slack path ends with far fewer inliers (``fallback_ratio``).
+   ``prefilter_factor * eps``, that only removes gross outliers.
+2. :func:`kslack_stage` (optional, ``k=...``; off by default) -- K-slack
+   (:func:`fitmatch.kslack` on :class:`fitmatch.Homography`) on the survivors. Section 2.3 of
+   the K-slack paper: K-slack is best used after such a filter.
+3. :func:`search_stage` -- the model of lowest truncated-quadratic (MSAC) cost at ``eps``
+   among the stage-1/2 models and normalised-DLT fits of random samples of the survivors
+   (compiled).
+4. :func:`restore` -- re-admit every original match within ``eps`` of that model and fit
+   again on that set: by default the maximum-likelihood (Gold Standard) homography under
+   Gaussian noise in both images, by the Sampson approximation
+   (:mod:`fitmatch.geometry.homography_ml`, compiled Levenberg-Marquardt); also MAGSAC++'s
+   sigma-consensus polish, least squares, the L-infinity optimal model.
+5. Optionally (``fallback_ratio > 0``) a consensus check: the same restoration from USAC's
+   model at eps, returned instead when the main path ends with far fewer inliers.
 
-Inlier test everywhere: the K-slack residual (13) of the paper,
-``max(|x' - x|, |y' - y|)`` of ``H src`` against ``dst`` in pixels of image 2, with
-cheirality (same side of H's vanishing line as the centroid of ``src``), exactly
-:meth:`fitmatch.Homography.residuals`; a match is an inlier when it is ``<= eps``.
+Inlier test (``inlier_test``): by default OpenCV's, the one-way reprojection error
+``||H src - dst|| <= eps``; ``"kslack"`` uses the K-slack residual (13) of the paper,
+``max(|x' - x|, |y' - y|)`` with cheirality (:meth:`fitmatch.Homography.residuals`).
 
 Examples
 --------
@@ -41,6 +43,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from fitmatch.algorithms.kslack import kslack, resolve_k
+from fitmatch.engines.lp import KSlackLP
 from fitmatch.errors import InputError, SolverError
 from fitmatch.geometry.homography import (
     apply_homography,
@@ -48,19 +52,40 @@ from fitmatch.geometry.homography import (
     is_degenerate_sample,
     normalize_scale,
     normalizing_transform,
+    transfer_error,
 )
+from fitmatch.geometry.homography_ml import (
+    MAGSAC_K,
+    consensus_search,
+    msac_score,
+    refine_homography,
+    robust_sigma,
+    sampson_distances,
+    sigma_consensus_homography,
+)
+from fitmatch.problems.homography import Homography
 from fitmatch.validation import as_float_array, as_points, positive_float, positive_int, same_length
 
-#: Defaults of :func:`find_homography`, set by ``benchmarks/robust_homography.py --sweep``.
-DEFAULT_K = 0.1
+#: Defaults of :func:`find_homography`, chosen by leave-pairs-out cross-validation in
+#: ``benchmarks/robust_homography.py --cv``.
+DEFAULT_K = None
 DEFAULT_PREFILTER_FACTOR = 5.0
-DEFAULT_REFINE = "robust-lsq"
-#: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps (benchmark sweep).
+DEFAULT_SEARCH_HYPOTHESES = 300
+DEFAULT_SEARCH_SAMPLE = 16
+DEFAULT_SEARCH_THRESHOLD = 1.0
+DEFAULT_SEARCH_KEEP = 3
+DEFAULT_REFINE = "ml"
+DEFAULT_RESTORE_ROUNDS = 3
+#: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps.
 DEFAULT_CAUCHY_SCALE = 0.125
-#: find_homography's consensus check (see its ``fallback_ratio``).
-DEFAULT_FALLBACK_RATIO = 0.8
+#: ``refine="sigma"``: residual (fraction of eps) where MAGSAC++ weights vanish.
+DEFAULT_SIGMA_CUT = 0.5
+#: find_homography's consensus check (see its ``fallback_ratio``); 0 = off.
+DEFAULT_FALLBACK_RATIO = 0.0
+DEFAULT_INLIER_TEST = "reprojection"
 PREFILTER_METHODS = ("magsac", "accurate", "default")
-REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
+REFINE_METHODS = ("ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none")
+INLIER_TESTS = ("reprojection", "kslack")
 
 
 # --------------------------------------------------------------------------- results
@@ -71,7 +96,7 @@ class StageInfo:
     Attributes
     ----------
     name : str
-        ``"prefilter"``, ``"kslack"`` or ``"restore"``.
+        ``"prefilter"``, ``"kslack"``, ``"search"``, ``"restore"`` or ``"check"``.
     n_in, n_out : int
         Matches the stage received and kept.
     seconds : float
@@ -96,22 +121,25 @@ class RobustHomographyInfo:
     Attributes
     ----------
     stages : tuple of StageInfo
-        ``prefilter``, ``kslack``, ``restore`` and, with ``fallback_ratio > 0``, ``check``
-        (USAC at eps and the restoration from its model), in order.
+        ``prefilter``, ``kslack`` (``note`` "not run (k=None)" when skipped), ``search``,
+        ``restore`` and, with ``fallback_ratio > 0``, ``check`` (USAC at eps and the
+        restoration from its model), in order.
     n_lps : int
         LPs solved in all stages.
     n_inliers : int
     max_residual : float
-        Largest K-slack residual (max-abs transfer error, px) over the returned inliers;
-        ``<= eps`` by construction.
+        Largest inlier-test residual (px) over the returned inliers; ``<= eps`` by construction.
     rms_residual : float
         RMS one-way transfer error ``||H src - dst||`` (px) over the returned inliers.
     seconds : float
         Total wall time.
     path : str
-        ``"kslack"``: H comes from restoring the K-slack model; ``"prefilter"``: from
-        restoring the pre-filter's model (K-slack could not run); ``"usac"``: from
-        restoring USAC's model at eps (the consensus check of ``fallback_ratio`` chose it).
+        Where the restored model came from: ``"search"`` a sample of the consensus search,
+        ``"prefilter"`` the pre-filter's model, ``"kslack"`` the K-slack model, ``"usac"``
+        USAC's model at eps (the consensus check of ``fallback_ratio`` chose it).
+    sigma : float
+        Robust noise scale (px): ``sqrt(median(d^2) / (2 ln 2))`` over the inliers' Sampson
+        distances ``d`` to H (:func:`fitmatch.geometry.homography_ml.robust_sigma`).
     params : dict
         The parameters used (eps, k, prefilter_factor, refine, ...).
     """
@@ -122,7 +150,8 @@ class RobustHomographyInfo:
     max_residual: float
     rms_residual: float
     seconds: float
-    path: str = "kslack"
+    path: str = "search"
+    sigma: float = float("nan")
     params: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -143,11 +172,15 @@ class StageResult:
     mask : ndarray of bool, shape (N,)
         Matches the stage keeps, over the caller's original data.
     info : StageInfo
+    candidates : tuple of (H, origin)
+        :func:`search_stage` only: its ``n_best`` models, best first, with where each came
+        from (index into its ``starts``, -1 for a sample).
     """
 
     H: np.ndarray | None
     mask: np.ndarray
     info: StageInfo
+    candidates: tuple = ()
 
 
 # --------------------------------------------------------------------------- helpers
@@ -329,15 +362,13 @@ def kslack_stage(src, dst, eps: float = 2.0, *, k=DEFAULT_K, mask=None) -> Stage
     >>> bool(r.mask[is_in].mean() > 0.8), r.info.n_lps >= 1
     (True, True)
     """
-    import fitmatch
-
     src, dst, eps = _check_pairs(src, dst, eps)
     sel = _check_mask(mask, len(src))
     idx = np.flatnonzero(sel)
     if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k > len(idx) >= 1:
         k = len(idx)  # an absolute K larger than the survivors: all of them (L1)
     t0 = time.perf_counter()
-    res = fitmatch.kslack(fitmatch.Homography(src[idx], dst[idx], eps), k=k)
+    res = kslack(Homography(src[idx], dst[idx], eps), k=k)
     out = np.zeros(len(src), bool)
     out[idx[np.asarray(res.inliers, bool)]] = True
     info = StageInfo("kslack", len(idx), int(out.sum()), time.perf_counter() - t0, int(res.n_lps))
@@ -350,9 +381,6 @@ def _one_slack_lp(src, dst, t):
 
     Returns ``(objective, H)``; objective 0 <=> some H fits every datum within t.
     """
-    from fitmatch.engines.lp import KSlackLP
-    from fitmatch.problems.homography import Homography
-
     prob = Homography(src, dst, t)
     rows = prob.rows()
     lb, ub = prob.var_bounds()
@@ -482,8 +510,46 @@ def lsq_homography(src, dst, H0=None, *, loss: str = "linear", f_scale: float = 
     return H if np.all(np.isfinite(H)) else H0
 
 
-def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = 1,
-            cauchy_scale: float = DEFAULT_CAUCHY_SCALE) -> StageResult:
+def inlier_residuals(H: np.ndarray, src: np.ndarray, dst: np.ndarray, test: str = DEFAULT_INLIER_TEST) -> np.ndarray:
+    """The residual an inlier test compares with eps (px).
+
+    ``test="reprojection"``: OpenCV's, the one-way reprojection error ``||H src - dst||``
+    (``inf`` where H sends a point to infinity). ``test="kslack"``: the K-slack residual (13)
+    with cheirality, :func:`homography_residuals`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> H = np.array([[1., 0, 1], [0, 1, 0], [0, 0, 1]])
+    >>> src, dst = np.array([[0., 0], [1, 1]]), np.array([[1.6, 0.8], [2, 1]])
+    >>> inlier_residuals(H, src, dst).tolist(), inlier_residuals(H, src, dst, "kslack").tolist()
+    ([1.0, 0.0], [0.8, 0.0])
+    """
+    _choice(test, "inlier_test", INLIER_TESTS)
+    if test == "kslack":
+        return homography_residuals(H, src, dst)
+    return transfer_error(H, src, dst)
+
+
+def _fit(src, dst, H, refine, eps, cauchy_scale, sigma_cut):
+    """One refit of H on the inlier set (src, dst); returns (H, n_lps)."""
+    n_lps = 0
+    if "linf" in refine:
+        H, _, n_lps = linf_homography(src, dst, H)
+    if refine == "ml":
+        H = refine_homography(src, dst, H, cost="sampson")
+    elif refine == "sigma":
+        H = sigma_consensus_homography(src, dst, H, sigma_cut * eps / MAGSAC_K, cost="transfer")
+    elif refine == "robust-lsq":
+        H = lsq_homography(src, dst, H, loss="cauchy", f_scale=cauchy_scale * eps)
+    elif "lsq" in refine:
+        H = lsq_homography(src, dst, H)
+    return H, n_lps
+
+
+def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = DEFAULT_RESTORE_ROUNDS,
+            cauchy_scale: float = DEFAULT_CAUCHY_SCALE, sigma_cut: float = DEFAULT_SIGMA_CUT,
+            inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
     """Stage 3: re-admit every match within ``eps`` of ``H``, fit on that set, report its inliers.
 
     Parameters
@@ -491,42 +557,52 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     src, dst : array_like, shape (N, 2)
         All original matches.
     H : ndarray (3, 3)
-        A model, e.g. from :func:`kslack_stage`.
+        A model, e.g. from :func:`search_stage` or :func:`kslack_stage`.
     eps : float, default 2.0
-    refine : {"robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "robust-lsq"
-        The final fit on the re-admitted set: ``"lsq"`` least-squares polish of the
-        symmetric transfer error (:func:`lsq_homography`); ``"robust-lsq"`` the same with a
-        Cauchy loss of scale ``cauchy_scale * eps`` (matches near the tolerance count less);
-        ``"linf"`` the L-infinity optimal model by the 1-slack LP (:func:`linf_homography`);
-        ``"linf+lsq"`` the first then the polish; ``"none"`` no refit (``H`` kept).
-    rounds : int, default 1
+    refine : {"ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+        The final fit on the re-admitted set: ``"ml"`` the maximum-likelihood (Gold Standard)
+        homography under Gaussian noise in both images, by the Sampson approximation
+        (:func:`fitmatch.geometry.homography_ml.refine_homography`); ``"sigma"`` MAGSAC++'s
+        sigma-consensus polish (weights vanish at ``sigma_cut * eps``;
+        :func:`~fitmatch.geometry.homography_ml.sigma_consensus_homography`); ``"lsq"`` least
+        squares of the symmetric transfer error (:func:`lsq_homography`); ``"robust-lsq"`` the
+        same with a Cauchy loss of scale ``cauchy_scale * eps``; ``"linf"`` the L-infinity
+        optimal model by the 1-slack LP (:func:`linf_homography`); ``"linf+lsq"`` the first
+        then the polish; ``"none"`` no refit (``H`` kept).
+    rounds : int, default 3
         Re-admit + fit rounds (each re-admits within eps of the previous fit); stops
         earlier when the re-admitted set repeats.
     cauchy_scale : float, default 0.125
         Scale of the Cauchy loss of ``"robust-lsq"``, as a fraction of eps.
+    sigma_cut : float, default 0.5
+        ``"sigma"``: residual (as a fraction of eps) beyond which MAGSAC++ weights are 0.
+    inlier_test : {"reprojection", "kslack"}, default "reprojection"
+        See :func:`inlier_residuals`.
 
     Returns
     -------
     StageResult
         ``H`` the final fit, ``mask`` the matches within eps of it (so every reported
-        inlier fits the returned H; with ``"linf"`` every re-admitted match stays in).
+        inlier fits the returned H).
 
     Examples
     --------
     >>> import numpy as np
     >>> from fitmatch.algorithms.robust_homography import restore, synthetic_pair
     >>> src, dst, H_true, is_in = synthetic_pair(100, outlier_fraction=0.3, seed=3)
-    >>> r = restore(src, dst, H_true + 1e-6, eps=2.0, refine="lsq")
+    >>> r = restore(src, dst, H_true + 1e-6, eps=2.0)
     >>> bool(r.mask[is_in].mean() > 0.95), int(r.mask[~is_in].sum()) <= 2
     (True, True)
     """
     src, dst, eps = _check_pairs(src, dst, eps)
     H = _check_H(H)
     _choice(refine, "refine", REFINE_METHODS)
+    _choice(inlier_test, "inlier_test", INLIER_TESTS)
     rounds = positive_int(rounds, "rounds")
     cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
+    sigma_cut = positive_float(sigma_cut, "sigma_cut")
     t0 = time.perf_counter()
-    mask = homography_residuals(H, src, dst) <= eps
+    mask = inlier_residuals(H, src, dst, inlier_test) <= eps
     n_lps, note = 0, ""
     seen = set()
     for _ in range(rounds if refine != "none" else 0):
@@ -534,64 +610,141 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
             note = f"only {int(mask.sum())} (or degenerate) matches within eps: no refit"
             break
         seen.add(mask.tobytes())
-        if "linf" in refine:
-            H, _, n = linf_homography(src[mask], dst[mask], H)
-            n_lps += n
-        if refine == "robust-lsq":
-            H = lsq_homography(src[mask], dst[mask], H, loss="cauchy", f_scale=cauchy_scale * eps)
-        elif "lsq" in refine:
-            H = lsq_homography(src[mask], dst[mask], H)
-        mask = homography_residuals(H, src, dst) <= eps
+        H, n = _fit(src[mask], dst[mask], H, refine, eps, cauchy_scale, sigma_cut)
+        n_lps += n
+        mask = inlier_residuals(H, src, dst, inlier_test) <= eps
         if mask.tobytes() in seen:
             break
     info = StageInfo("restore", len(src), int(mask.sum()), time.perf_counter() - t0, n_lps, note)
     return StageResult(H, mask, info)
 
 
+def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold: float = DEFAULT_SEARCH_THRESHOLD,
+                 n_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES, sample_size: int = DEFAULT_SEARCH_SAMPLE,
+                 n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
+    """Local consensus search: the model of lowest MSAC cost among ``starts`` and DLT fits of samples of ``pool``.
+
+    The truncated quadratic cost ``sum_i min(r_i^2, (threshold * eps)^2)`` (``r_i`` the
+    reprojection error) is the negative log-likelihood of a Gaussian-inlier / uniform-outlier
+    model up to constants; its minimiser is sought among the given models (e.g. USAC's) and
+    ``n_hypotheses`` normalised-DLT fits of random ``sample_size``-subsets of ``pool`` (e.g. the
+    pre-filter's survivors, mostly inliers). See
+    :func:`fitmatch.geometry.homography_ml.consensus_search` (compiled).
+
+    Returns
+    -------
+    StageResult
+        ``H`` the winner, ``mask`` the matches within eps of it; ``info.note`` says whether a
+        start (``"start i"``) or a sample won; ``candidates`` the ``n_best`` best models.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.robust_homography import search_stage, synthetic_pair
+    >>> src, dst, H_true, is_in = synthetic_pair(150, outlier_fraction=0.3, seed=1)
+    >>> r = search_stage(src, dst, 2.0, starts=[np.eye(3)])
+    >>> bool(r.mask[is_in].mean() > 0.9), r.info.note
+    (True, 'a sample won')
+    """
+    src, dst, eps = _check_pairs(src, dst, eps)
+    threshold = positive_float(threshold, "threshold")
+    n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
+    sample_size = positive_int(sample_size, "sample_size", minimum=4)
+    n_best = positive_int(n_best, "n_best")
+    sel = _check_mask(pool, len(src), "pool")
+    t0 = time.perf_counter()
+    Hs, _, origins = consensus_search(src, dst, threshold * eps, pool=sel,
+                                      starts=[_check_H(h, "starts") for h in starts], n_hypotheses=n_hypotheses,
+                                      sample_size=sample_size, seed=seed, n_best=max(2, n_best))
+    Hs, origins = Hs[:n_best], origins[:n_best]
+    if not Hs:
+        H, mask, note = None, np.zeros(len(src), bool), "no model"
+    else:
+        H = Hs[0]
+        mask = inlier_residuals(H, src, dst, inlier_test) <= eps
+        note = "a sample won" if origins[0] == -1 else f"start {origins[0]}"
+    info = StageInfo("search", int(sel.sum()), int(mask.sum()), time.perf_counter() - t0, 0, note)
+    return StageResult(H, mask, info, tuple(zip(Hs, origins)))
+
+
 # --------------------------------------------------------------------------- all stages
+def _opencv_layout(a) -> bool:
+    return isinstance(a, np.ndarray) and a.ndim == 3 and a.shape[1:] == (1, 2)
+
+
+def _flatten_points(a):
+    """OpenCV's (N, 1, 2) layout (array or nested list) to (N, 2); anything else unchanged."""
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError):
+        return a
+    return arr.reshape(-1, 2) if arr.ndim == 3 and arr.shape[1:] == (1, 2) else a
+
+
 def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
-                    prefilter_method: str = "magsac", refine: str = DEFAULT_REFINE,
-                    cauchy_scale: float = DEFAULT_CAUCHY_SCALE, seed: int = 0,
-                    restore_rounds: int = 1, fallback_ratio: float = DEFAULT_FALLBACK_RATIO):
-    """Robust homography from putative matches: USAC pre-filter, K-slack, restoration.
+                    prefilter_method: str = "magsac", search_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES,
+                    search_sample: int = DEFAULT_SEARCH_SAMPLE, search_threshold: float = DEFAULT_SEARCH_THRESHOLD,
+                    search_keep: int = DEFAULT_SEARCH_KEEP, refine: str = DEFAULT_REFINE, cauchy_scale: float = DEFAULT_CAUCHY_SCALE,
+                    sigma_cut: float = DEFAULT_SIGMA_CUT, seed: int = 0, restore_rounds: int = DEFAULT_RESTORE_ROUNDS,
+                    fallback_ratio: float = DEFAULT_FALLBACK_RATIO, inlier_test: str = DEFAULT_INLIER_TEST):
+    """Robust homography from putative matches: USAC pre-filter, consensus search, ML fit.
 
     Parameters
     ----------
-    src, dst : array_like, shape (N, 2)
-        Matched pixel positions in image 1 and image 2 (N >= 4); not modified.
+    src, dst : array_like, shape (N, 2) or (N, 1, 2)
+        Matched pixel positions in image 1 and image 2 (N >= 4), any real dtype, arrays or
+        nested lists (OpenCV's ``(N, 1, 2)`` layout too); not modified.
     eps : float, default 2.0
-        Inlier tolerance (px) on the K-slack residual ``max(|dx|, |dy|)`` in image 2.
-    k : float in (0, 1], int or "all", default 0.1
-        K of the K-slack stage, as a fraction of the matches that survive the pre-filter.
+        Inlier tolerance (px); what it bounds is set by ``inlier_test``.
+    k : float in (0, 1], int, "all" or None, default None
+        K of the optional K-slack stage (a fraction of the matches that survive the
+        pre-filter); None skips it (its model then is no candidate of the search).
     prefilter_factor : float, default 5.0
         The pre-filter keeps matches within ``prefilter_factor * eps`` of USAC's model.
     prefilter_method : {"magsac", "accurate", "default"}, default "magsac"
-    refine : {"robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "robust-lsq"
-        The final fit on the restored inliers (see :func:`restore`).
+    search_hypotheses : int, default 300
+        Random samples of the pre-filter's survivors tried by the consensus search
+        (:func:`search_stage`); 0 scores the pre-filter's (and K-slack's) model only.
+    search_sample : int, default 16
+        Size of each sample (normalised DLT fit).
+    search_threshold : float, default 1.0
+        Truncation of the search's MSAC cost, as a multiple of eps.
+    search_keep : int, default 3
+        The search's best models that are each restored and refitted; the refitted model of
+        lowest MSAC cost is returned (local optimisation of the best hypotheses).
+    refine : {"ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+        The final fit on the restored inliers (see :func:`restore`); ``"ml"`` is the
+        Gold Standard (Sampson) fit.
     cauchy_scale : float, default 0.125
         Cauchy scale of ``"robust-lsq"`` as a fraction of eps.
+    sigma_cut : float, default 0.5
+        ``"sigma"``: where MAGSAC++ weights vanish, as a fraction of eps.
     seed : int, default 0
-        Seeds the pre-filter's sampler; the result is a deterministic function of the
-        inputs and the seed.
-    restore_rounds : int, default 1
+        Seeds the pre-filter's and the search's samplers; the result is a deterministic
+        function of the inputs and the seed.
+    restore_rounds : int, default 3
         Re-admit + fit rounds of the restoration (see :func:`restore`).
-    fallback_ratio : float in [0, 1], default 0.8
-        Consensus check against K-slack removing the wrong data (its paper, sec. 2.3): the
-        restoration is also run from USAC's model at the tight threshold ``eps``, and that
-        result is returned instead when the K-slack path ends with fewer than
-        ``fallback_ratio`` times its inliers (``info.path`` says which). When K-slack
-        could not run, whichever of the two restorations has more inliers is returned.
-        0 disables the check.
+    fallback_ratio : float in [0, 1], default 0
+        Consensus check (K-slack paper, sec. 2.3): the restoration is also run from USAC's
+        model at the tight threshold ``eps``, and that result is returned instead when the main
+        path ends with fewer than ``fallback_ratio`` times its inliers (``info.path ==
+        "usac"``). 0 disables the check.
+    inlier_test : {"reprojection", "kslack"}, default "reprojection"
+        ``"reprojection"``: OpenCV's mask, one-way reprojection error ``||H src - dst|| <=
+        eps``; ``"kslack"``: the K-slack residual (13) ``max(|dx|, |dy|) <= eps`` with
+        cheirality (:func:`homography_residuals`). Used by every stage after the pre-filter.
 
     Returns
     -------
     H : ndarray (3, 3)
         Maps src to dst, ``H[2, 2] == 1``.
-    mask : ndarray of bool, shape (N,)
-        Inliers: matches whose residual under ``H`` is ``<= eps`` (original order). May
-        hold fewer than 4 (even 0) matches when nothing fits: check ``info.n_inliers``.
+    mask : ndarray
+        Inliers (original order): residual under ``H`` (``inlier_test``) ``<= eps``. Shape
+        ``(N, 1)`` uint8 (1 = inlier) like ``cv2.findHomography`` when ``src`` came in OpenCV's
+        ``(N, 1, 2)`` layout, else ``(N,)`` bool. May hold fewer than 4 (even 0) matches when
+        nothing fits: check ``info.n_inliers``.
     info : RobustHomographyInfo
-        Per-stage counts, seconds and LPs, final max and RMS residual.
+        Per-stage counts, seconds and LPs, final max and RMS residual, noise scale.
 
     Raises
     ------
@@ -604,20 +757,28 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     >>> from fitmatch.algorithms.robust_homography import synthetic_pair
     >>> src, dst, H_true, is_in = synthetic_pair(120, outlier_fraction=0.6, seed=4)
     >>> H, mask, info = fitmatch.find_homography(src, dst)
-    >>> [s.name for s in info.stages], info.path
-    (['prefilter', 'kslack', 'restore', 'check'], 'kslack')
-    >>> bool((mask == is_in).mean() > 0.95)
-    True
+    >>> [s.name for s in info.stages], info.path in ("search", "prefilter")
+    (['prefilter', 'kslack', 'search', 'restore'], True)
+    >>> bool((mask == is_in).mean() > 0.95), 0.3 < info.sigma < 0.6
+    (True, True)
+    >>> H2, mask2, _ = fitmatch.find_homography(src.reshape(-1, 1, 2).astype("float32"), dst.reshape(-1, 1, 2))
+    >>> mask2.shape, mask2.dtype.name
+    ((120, 1), 'uint8')
     """
     t0 = time.perf_counter()
-    src, dst, eps = _check_pairs(src, dst, eps)
+    cv_layout = _opencv_layout(src)
+    src, dst, eps = _check_pairs(_flatten_points(src), _flatten_points(dst), eps)
     _choice(refine, "refine", REFINE_METHODS)
+    _choice(inlier_test, "inlier_test", INLIER_TESTS)
     fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
     if fallback_ratio > 1:
         raise InputError(f"fallback_ratio must be in [0, 1], got {fallback_ratio!r}")
-    from fitmatch.algorithms.kslack import resolve_k
-
-    resolve_k(k, len(src))  # validate k now (a fraction refers to the pre-filter's survivors)
+    if k is not None:
+        resolve_k(k, len(src))  # validate k now (a fraction refers to the pre-filter's survivors)
+    search_hypotheses = positive_int(search_hypotheses, "search_hypotheses", minimum=0)
+    search_sample = positive_int(search_sample, "search_sample", minimum=4)
+    search_threshold = positive_float(search_threshold, "search_threshold")
+    search_keep = positive_int(search_keep, "search_keep")
     stages = []
 
     s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
@@ -625,7 +786,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
 
     survivors = s1.mask
     H2, note = None, ""
-    if survivors.sum() >= 4 and not is_degenerate_sample(src[survivors]) and not is_degenerate_sample(dst[survivors]):
+    if k is None:
+        stages.append(StageInfo("kslack", int(survivors.sum()), 0, 0.0, 0, "not run (k=None)"))
+    elif survivors.sum() >= 4 and not is_degenerate_sample(src[survivors]) and not is_degenerate_sample(dst[survivors]):
         try:
             s2 = kslack_stage(src, dst, eps, k=k, mask=survivors)
             stages.append(s2.info)
@@ -640,37 +803,50 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         note = f"{int(survivors.sum())} (or degenerate) survivors: K-slack not run"
         stages.append(StageInfo("kslack", int(survivors.sum()), 0, 0.0, 0, note))
 
-    if H2 is None:
-        if s1.H is None:
-            raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
-        H2 = s1.H
-    s3 = restore(src, dst, H2, eps, refine=refine, rounds=restore_rounds,
-                 cauchy_scale=cauchy_scale)
-    info3 = s3.info
-    if note:
-        info3 = StageInfo(info3.name, info3.n_in, info3.n_out, info3.seconds, info3.n_lps,
-                          (info3.note + "; " if info3.note else "") + f"started from the pre-filter model ({note})")
+    starts = [h for h in (H2, s1.H) if h is not None]
+    names = ["kslack", "prefilter"] if H2 is not None else ["prefilter"]
+    if not starts:
+        raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
+    s_search = search_stage(src, dst, eps, starts=starts, pool=survivors, threshold=search_threshold,
+                            n_hypotheses=search_hypotheses, sample_size=search_sample, n_best=search_keep,
+                            seed=seed, inlier_test=inlier_test)
+    stages.append(s_search.info)
+    cands = list(s_search.candidates) or [(starts[0], 0)]
+    # local optimisation of the best hypotheses: restore + refit each, keep the lowest MSAC cost
+    t3 = time.perf_counter()
+    best, lps = None, 0
+    for j, (Hc, origin) in enumerate(cands):
+        r = restore(src, dst, Hc, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale,
+                    sigma_cut=sigma_cut, inlier_test=inlier_test)
+        lps += r.info.n_lps
+        cost = msac_score(r.H, src, dst, search_threshold * eps)
+        if best is None or cost < best[0]:
+            best = (cost, j, origin, r)
+    _, j, origin, s3 = best
+    path = "search" if origin == -1 else names[origin]
+    info3 = StageInfo("restore", len(src), s3.info.n_out, time.perf_counter() - t3,
+                      lps,
+                      "; ".join(x for x in (s3.info.note, f"{len(cands)} candidates refitted, #{j} kept" if len(cands) > 1 else "",
+                                            f"K-slack gave no model ({note})" if note else "") if x))
     stages.append(info3)
 
-    H, mask, path = s3.H, s3.mask, ("prefilter" if note else "kslack")
+    H, mask = s3.H, s3.mask
     if fallback_ratio > 0:
         # the alternative: USAC at the tight threshold eps itself, then the same restoration
         t4 = time.perf_counter()
         s0 = prefilter(src, dst, eps, factor=1.0, method=prefilter_method, seed=seed)
         H0 = s0.H if s0.H is not None else s1.H
         if H0 is not None:
-            s4 = restore(src, dst, H0, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale)
-            if note:  # no K-slack result to prefer: the larger consensus wins
-                take = s4.mask.sum() > s3.mask.sum()
-                why = f"{int(s4.mask.sum())} > {int(s3.mask.sum())} inliers of the loose pre-filter's model"
-            else:
-                take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
-                why = f"K-slack path kept {int(s3.mask.sum())} < {fallback_ratio:g} x {int(s4.mask.sum())}"
+            s4 = restore(src, dst, H0, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale,
+                         sigma_cut=sigma_cut, inlier_test=inlier_test)
+            take = s3.mask.sum() < fallback_ratio * s4.mask.sum()
+            why = f"main path kept {int(s3.mask.sum())} < {fallback_ratio:g} x {int(s4.mask.sum())}"
             stages.append(StageInfo("check", len(src), s4.info.n_out, time.perf_counter() - t4, s4.info.n_lps,
                                     f"{why}: the restoration from USAC at eps is returned" if take else ""))
             if take:
                 H, mask, path = s4.H, s4.mask, "usac"
-    res = homography_residuals(H, src, dst)
+    res = inlier_residuals(H, src, dst, inlier_test)
+    sigma = robust_sigma(sampson_distances(H, src[mask], dst[mask])) if mask.sum() else float("nan")
     info = RobustHomographyInfo(
         stages=tuple(stages),
         n_lps=int(sum(s.n_lps for s in stages)),
@@ -679,10 +855,15 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         rms_residual=_rms(H, src[mask], dst[mask]),
         seconds=time.perf_counter() - t0,
         path=path,
+        sigma=sigma,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
-                "refine": refine, "cauchy_scale": cauchy_scale, "seed": seed, "restore_rounds": restore_rounds,
-                "fallback_ratio": fallback_ratio},
+                "search_hypotheses": search_hypotheses, "search_sample": search_sample,
+                "search_threshold": search_threshold, "search_keep": search_keep, "refine": refine, "cauchy_scale": cauchy_scale,
+                "sigma_cut": sigma_cut, "seed": seed, "restore_rounds": restore_rounds,
+                "fallback_ratio": fallback_ratio, "inlier_test": inlier_test},
     )
+    if cv_layout:
+        return H, mask.astype(np.uint8).reshape(-1, 1), info
     return H, mask, info
 
 

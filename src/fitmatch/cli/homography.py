@@ -12,9 +12,9 @@ from fitmatch.cli.common import read_matches, write_json
 @click.option("--matches", "matches_file", type=click.Path(), default=None,
               help="Text (x1 y1 x2 y2 per row) or .npz match file instead of two images.")
 @click.option("--eps", type=float, default=2.0, show_default=True, help="Inlier tolerance (px).")
-@click.option("--k", "k", type=float, default=None, help="K-slack K as a fraction of the pre-filtered matches "
-              "(default: fitmatch's, chosen by the benchmark).")
-@click.option("--refine", type=click.Choice(["robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
+@click.option("--k", "k", type=float, default=None, help="Run the K-slack stage with this K, a fraction of the "
+              "pre-filtered matches (default: no K-slack stage).")
+@click.option("--refine", type=click.Choice(["ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
               help="Final fit on the restored inliers (default: fitmatch's).")
 @click.option("--ratio", type=float, default=0.8, show_default=True, help="SIFT ratio test (images only).")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -23,7 +23,7 @@ from fitmatch.cli.common import read_matches, write_json
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None, help="JSON file (default stdout).")
 @click.option("--indices/--no-indices", default=True, show_default=True, help="List inlier indices in the JSON.")
 def homography(images, matches_file, eps, k, refine, ratio, seed, plot, out, indices):
-    """Estimate H (IMG1 -> IMG2, pixels) robustly: USAC pre-filter, K-slack, restoration.
+    """Estimate H (IMG1 -> IMG2, pixels) robustly: USAC pre-filter, consensus search, ML fit.
 
     \b
     fitmatch homography IMG1 IMG2 [--plot out.png]
