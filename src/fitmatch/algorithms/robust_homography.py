@@ -45,6 +45,7 @@ import numpy as np
 
 from fitmatch.algorithms.kslack import kslack, resolve_k
 from fitmatch.engines.lp import KSlackLP
+from fitmatch.engines.small_lp import OPTIMAL, minmax_lp
 from fitmatch.errors import InputError, SolverError
 from fitmatch.geometry.homography import (
     apply_homography,
@@ -379,17 +380,26 @@ def kslack_stage(src, dst, eps: float = 2.0, *, k=DEFAULT_K, mask=None) -> Stage
 def _one_slack_lp(src, dst, t):
     """One 1-slack LP (problem (10) with K = 1) of :class:`fitmatch.Homography` at tolerance t.
 
-    Returns ``(objective, H)``; objective 0 <=> some H fits every datum within t.
+    Returns ``(objective, H)``; objective 0 <=> some H fits every datum within t. With K = 1
+    the LP is ``min_w max(0, max_r A_r w - b_r)``: solved by the compiled min-max LP
+    (:func:`fitmatch.engines.small_lp.minmax_lp`, 8 unknowns), whose certified optimum ``z``
+    gives the objective ``max(0, z)``; the general K-slack LP engine only when it cannot
+    certify one.
     """
     prob = Homography(src, dst, t)
     rows = prob.rows()
-    lb, ub = prob.var_bounds()
-    sol = KSlackLP(rows.A, rows.b, rows.owner, prob.n_data, k=1, lb=lb, ub=ub, threads=1).solve()
+    x, z, status, _ = minmax_lp(rows.A.toarray(), rows.b, np.array([0, len(rows.b)]))
+    if status[0] == OPTIMAL:
+        obj, w = max(0.0, float(z[0])), x[0]
+    else:
+        lb, ub = prob.var_bounds()
+        sol = KSlackLP(rows.A, rows.b, rows.owner, prob.n_data, k=1, lb=lb, ub=ub, threads=1).solve()
+        obj, w = float(sol.objective), sol.w
     try:
-        H = prob.model_from_vector(sol.w)
+        H = prob.model_from_vector(w)
     except InputError:
         H = None
-    return float(sol.objective), H
+    return obj, H
 
 
 def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
