@@ -188,8 +188,8 @@ def m_find(eps: float = EPS, **kw):
 
 #: Ablations of find_homography: one stage or option changed against the defaults.
 ABLATIONS = {
-    "fh_no_search": {"search_hypotheses": 0, "search_keep": 1},
-    "fh_keep1": {"search_keep": 1},
+    "fh_no_search": {"search_hypotheses": 0},
+    "fh_keep3": {"search_keep": 3},
     "fh_refine_sigma": {"refine": "sigma"},
     "fh_refine_cauchy": {"refine": "robust-lsq"},
     "fh_refine_lsq": {"refine": "lsq"},
@@ -348,6 +348,11 @@ CV_GRID = {
 }
 
 
+#: find_homography's defaults, in the grid's terms.
+DEFAULT_CFG = {"search_hypotheses": 300, "search_sample": 16, "search_threshold": 0.5, "search_keep": 1,
+               "refine": "ml", "prefilter_factor": 2.0}
+
+
 def cv_configs():
     import itertools
 
@@ -370,9 +375,12 @@ def _select(E, cols):
     return int(order[0])
 
 
-def cross_validate(loaded):
+def cross_validate(loaded, groups=None):
+    """Leave-one-pair-out CV over ``loaded`` items; items with the same ``groups`` entry (the same
+    image pair with other matches) leave together."""
     configs = cv_configs()
     names = [n for n, *_ in loaded]
+    groups = list(groups or names)
     E = np.empty((len(configs), len(loaded)))
     for c, kw in enumerate(configs):
         rows = run_methods({"cfg": m_find(**kw)}, loaded, verbose=False)
@@ -380,23 +388,32 @@ def cross_validate(loaded):
         print(f"  cfg {c:3d} {kw}  median {np.median(E[c]):.3f}", flush=True)
     P = len(loaded)
     best_in = _select(E, list(range(P)))
-    cv_err, chosen = [], []
-    for p in range(P):
-        c = _select(E, [q for q in range(P) if q != p])
-        chosen.append(c)
-        cv_err.append(float(E[c, p]))
-    cv_err = np.array(cv_err)
+    cv_err, chosen = np.empty(P), [None] * P
+    for g in dict.fromkeys(groups):
+        test = [q for q in range(P) if groups[q] == g]
+        c = _select(E, [q for q in range(P) if groups[q] != g])
+        for q in test:
+            cv_err[q], chosen[q] = E[c, q], c
+
+    def stats(errs, idx):
+        e = np.asarray(errs)[idx]
+        return {"median_error_px": float(np.median(e)), "mean_capped_error_px": float(np.mean(np.minimum(e, FAIL_PX))),
+                "failures": int((e > FAIL_PX).sum()), "n": len(idx)}
+
+    subsets = {"all": list(range(P))}
+    for tag in dict.fromkeys(n.split("/")[1] if "/" in n else "sift" for n in names):
+        subsets[tag] = [i for i, n in enumerate(names) if (n.split("/")[1] if "/" in n else "sift") == tag]
     return {
-        "grid": CV_GRID, "configs": configs, "pairs": names, "errors": E.tolist(),
-        "selection": "lowest median error over the training pairs, ties by mean of min(error, 10 px)",
+        "grid": CV_GRID, "configs": configs, "pairs": names, "groups": groups, "errors": E.tolist(),
+        "selection": "lowest median error over the training items, ties by mean of min(error, 10 px); "
+                     "all items of the held-out image pair leave together",
         "in_sample": {"config": configs[best_in], "errors": dict(zip(names, E[best_in].tolist())),
-                      "median_error_px": float(np.median(E[best_in])),
-                      "mean_capped_error_px": float(np.mean(np.minimum(E[best_in], FAIL_PX)))},
+                      **{k: stats(E[best_in], v) for k, v in subsets.items()}},
         "cross_validated": {"errors": dict(zip(names, cv_err.tolist())),
                             "chosen": {n: configs[c] for n, c in zip(names, chosen)},
-                            "median_error_px": float(np.median(cv_err)),
-                            "mean_capped_error_px": float(np.mean(np.minimum(cv_err, FAIL_PX))),
-                            "failures": int((cv_err > FAIL_PX).sum())},
+                            **{k: stats(cv_err, v) for k, v in subsets.items()}},
+        "default_config_errors": {kw_name: dict(zip(names, E[configs.index(kw)].tolist()))
+                                  for kw_name, kw in (("default", DEFAULT_CFG),) if kw in configs},
     }
 
 
@@ -442,16 +459,19 @@ def main(argv=None):
               "load_average_before": load_before, "load_average_after": load_after,
               "ablations": ABLATIONS, "rows": rows, "summary": summary}
     if args.cv:
-        print("\ncross-validation grid:")
-        cvr = cross_validate(loaded)
+        print("\ncross-validation grid (SIFT matches and, for the CMP pairs, the dataset's own matches):")
+        items = loaded if args.shipped_matches else loaded + [
+            (f"{n}/cmp-matches", *rest) for n, *rest in load_pairs([d for d in data if d[2] == "cmp"], shipped=True)]
+        cvr = cross_validate(items, groups=[n.split("/")[0] for n, *_ in items])
         result["cv"] = cvr
         ins, cvd = cvr["in_sample"], cvr["cross_validated"]
-        print(f"in-sample choice {ins['config']}: median {ins['median_error_px']:.3f} px, "
-              f"capped mean {ins['mean_capped_error_px']:.3f}")
-        print(f"leave-one-pair-out: median {cvd['median_error_px']:.3f} px, capped mean "
-              f"{cvd['mean_capped_error_px']:.3f}, failures {cvd['failures']}")
+        print(f"in-sample choice {ins['config']}")
+        for tag in (k for k in ins if isinstance(ins[k], dict) and "median_error_px" in ins[k]):
+            print(f"  {tag:12s} in-sample median {ins[tag]['median_error_px']:.3f} px (capped mean "
+                  f"{ins[tag]['mean_capped_error_px']:.3f}) | leave-one-pair-out median {cvd[tag]['median_error_px']:.3f} px "
+                  f"(capped mean {cvd[tag]['mean_capped_error_px']:.3f}, failures {cvd[tag]['failures']}/{cvd[tag]['n']})")
         for n in cvr["pairs"]:
-            print(f"  {n:12s} in-sample {ins['errors'][n]:8.3f}  CV {cvd['errors'][n]:8.3f}  chosen {cvd['chosen'][n]}")
+            print(f"  {n:24s} in-sample {ins['errors'][n]:8.3f}  CV {cvd['errors'][n]:8.3f}  chosen {cvd['chosen'][n]}")
     RESULTS.mkdir(parents=True, exist_ok=True)
     stem = "robust_homography" + ("_shipped" if args.shipped_matches else "") + ("_quick" if args.quick else "")
     out = Path(args.out) if args.out else RESULTS / f"{stem}.json"

@@ -70,11 +70,11 @@ from fitmatch.validation import as_float_array, as_points, positive_float, posit
 #: Defaults of :func:`find_homography`, chosen by leave-pairs-out cross-validation in
 #: ``benchmarks/robust_homography.py --cv``.
 DEFAULT_K = None
-DEFAULT_PREFILTER_FACTOR = 5.0
+DEFAULT_PREFILTER_FACTOR = 2.0
 DEFAULT_SEARCH_HYPOTHESES = 300
 DEFAULT_SEARCH_SAMPLE = 16
-DEFAULT_SEARCH_THRESHOLD = 1.0
-DEFAULT_SEARCH_KEEP = 3
+DEFAULT_SEARCH_THRESHOLD = 0.5
+DEFAULT_SEARCH_KEEP = 1
 DEFAULT_REFINE = "ml"
 DEFAULT_RESTORE_ROUNDS = 3
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps.
@@ -288,8 +288,8 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
         Matched pixel positions in image 1 and image 2.
     eps : float, default 2.0
         The final inlier tolerance (px); the filter keeps matches within ``factor * eps``.
-    factor : float, default 5.0
-        Looseness of the filter (benchmark sweep in ``benchmarks/robust_homography.py``).
+    factor : float, default 2.0
+        Looseness of the filter.
     method : {"magsac", "accurate", "default"}, default "magsac"
         USAC configuration (as ``cv2.USAC_MAGSAC`` / ``USAC_ACCURATE`` / ``USAC_DEFAULT``).
     seed : int, default 0
@@ -709,7 +709,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     k : float in (0, 1], int, "all" or None, default None
         K of the optional K-slack stage (a fraction of the matches that survive the
         pre-filter); None skips it (its model then is no candidate of the search).
-    prefilter_factor : float, default 5.0
+    prefilter_factor : float, default 2.0
         The pre-filter keeps matches within ``prefilter_factor * eps`` of USAC's model.
     prefilter_method : {"magsac", "accurate", "default"}, default "magsac"
     search_hypotheses : int, default 300
@@ -717,9 +717,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         (:func:`search_stage`); 0 scores the pre-filter's (and K-slack's) model only.
     search_sample : int, default 16
         Size of each sample (normalised DLT fit).
-    search_threshold : float, default 1.0
+    search_threshold : float, default 0.5
         Truncation of the search's MSAC cost, as a multiple of eps.
-    search_keep : int, default 3
+    search_keep : int, default 1
         The search's best models that are each restored and refitted; the refitted model of
         lowest MSAC cost is returned (local optimisation of the best hypotheses).
     refine : {"ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"

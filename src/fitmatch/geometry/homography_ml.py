@@ -711,7 +711,8 @@ def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypo
     >>> src = rng.uniform(0, 400, (100, 2)); dst = src + [5.0, -3.0] + rng.normal(0, 0.3, (100, 2))
     >>> dst[:30] = rng.uniform(0, 400, (30, 2))                       # 30 % outliers
     >>> H, cost, origin = consensus_search(src, dst, 2.0, starts=[np.eye(3)], n_hypotheses=100)
-    >>> bool(np.allclose(H[:2, 2], [5, -3], atol=0.5)), origin
+    >>> from fitmatch.geometry.homography import apply_homography
+    >>> bool(np.abs(apply_homography(H, src[30:]) - src[30:] - [5, -3]).max() < 1.0), origin
     (True, -1)
     """
     src, dst = _pts(src, "src"), _pts(dst, "dst")
