@@ -24,7 +24,7 @@ the cross-validated error of each pair is that of its own selection.
 
 Run::
 
-    PYTHONPATH=src python benchmarks/robust_homography.py               # all methods, all pairs
+    PYTHONPATH=src python benchmarks/robust_homography.py               # -> results/robust_homography_peers.json
     PYTHONPATH=src python benchmarks/robust_homography.py --quick       # 3 pairs, 1 repeat
     PYTHONPATH=src python benchmarks/robust_homography.py --cv          # + grid and cross-validation
     PYTHONPATH=src python benchmarks/robust_homography.py --shipped-matches  # CMP's own matches
@@ -427,7 +427,8 @@ def main(argv=None):
     ap.add_argument("--kslack-alone", action="store_true", help="also K-slack on all matches (slow)")
     ap.add_argument("--shipped-matches", action="store_true",
                     help="CMP pairs only, on the dataset's own tentative matches")
-    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/robust_homography[_quick].json)")
+    ap.add_argument("--out", default=None,
+                    help="JSON path (default benchmarks/results/robust_homography_peers[_shipped][_quick].json)")
     args = ap.parse_args(argv)
 
     import cv2
@@ -473,7 +474,7 @@ def main(argv=None):
         for n in cvr["pairs"]:
             print(f"  {n:24s} in-sample {ins['errors'][n]:8.3f}  CV {cvd['errors'][n]:8.3f}  chosen {cvd['chosen'][n]}")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    stem = "robust_homography" + ("_shipped" if args.shipped_matches else "") + ("_quick" if args.quick else "")
+    stem = "robust_homography_peers" + ("_shipped" if args.shipped_matches else "") + ("_quick" if args.quick else "")
     out = Path(args.out) if args.out else RESULTS / f"{stem}.json"
     out.write_text(json.dumps(result, indent=1, default=float) + "\n")
     print(f"wrote {out}")

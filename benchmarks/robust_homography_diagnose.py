@@ -2,7 +2,8 @@
 
 For each pair given (default: those where the benchmark has us behind MAGSAC) print both
 errors, how the two inlier sets differ, how many ground-truth inliers (within 2 px of the
-reference H) each holds, and our least-squares fits on MAGSAC's own inlier set.
+reference H) each holds, and least-squares and Gold Standard (Sampson) fits on MAGSAC's own
+inlier set and on ours.
 
     PYTHONPATH=src python benchmarks/robust_homography_diagnose.py
     PYTHONPATH=src python benchmarks/robust_homography_diagnose.py --shipped Boston BostonLib LePoint1
@@ -24,6 +25,7 @@ def main(argv=None):
 
     import fitmatch
     from fitmatch.algorithms import robust_homography as R
+    from fitmatch.geometry.homography_ml import refine_homography
 
     ap = argparse.ArgumentParser()
     ap.add_argument("pairs", nargs="*", default=["boat", "graf1-4"])
@@ -49,6 +51,8 @@ def main(argv=None):
                                  ("LS on ours", m, "linear")):
             Hx = R.lsq_homography(src[sel], dst[sel], H, loss=loss, f_scale=R.DEFAULT_CAUCHY_SCALE * 2.0)
             print(f"    {label:32s} {err(Hx):.3f} px")
+        for label, sel in (("ML (Sampson) on MAGSAC's inliers", mm), ("ML (Sampson) on ours", m)):
+            print(f"    {label:32s} {err(refine_homography(src[sel], dst[sel], H)):.3f} px")
 
 
 if __name__ == "__main__":
