@@ -59,6 +59,17 @@ MAGSAC_K = 3.64
 
 # --------------------------------------------------------------------------- compiled core
 @njit(cache=True)
+def _matmul3(A, B, out):
+    """out = A @ B for 3x3 arrays (out distinct from A and B)."""
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += A[i, k] * B[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
 def _to_pixel_H(p, T1, T2i, H):
     """H = T2^-1 Hn(p) T1 with Hn = [p, 1] reshaped 3x3."""
     Hn = np.empty((3, 3))
@@ -66,18 +77,8 @@ def _to_pixel_H(p, T1, T2i, H):
         Hn[i // 3, i % 3] = p[i]
     Hn[2, 2] = 1.0
     M = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += Hn[i, k] * T1[k, j]
-            M[i, j] = s
-    for i in range(3):
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += T2i[i, k] * M[k, j]
-            H[i, j] = s
+    _matmul3(Hn, T1, M)
+    _matmul3(T2i, M, H)
 
 
 @njit(cache=True)
@@ -171,17 +172,13 @@ def _residuals(H, src, dst, sw, cost, out):
             A = j11 * j11 + j12 * j12 + w3 * w3
             B = j11 * j21 + j12 * j22
             C = j21 * j21 + j22 * j22 + w3 * w3
-            if not A > 0.0:
+            t = C - B * B / A if A > 0.0 else 0.0      # Cholesky of J J^T: l11^2 = A, l22^2 = t
+            if not t > 0.0:
                 out[i, 0] = big
                 out[i, 1] = big
                 continue
             l11 = np.sqrt(A)
             l21 = B / l11
-            t = C - l21 * l21
-            if not t > 0.0:
-                out[i, 0] = big
-                out[i, 1] = big
-                continue
             l22 = np.sqrt(t)
             r1 = e1 / l11
             r2 = (e2 - l21 * r1) / l22
@@ -565,22 +562,15 @@ def _dlt_sample(src, dst, idx, H):
         u = (dst[idx[i], 0] - dx) * s2
         v = (dst[idx[i], 1] - dy) * s2
         for row in range(2):
+            # row 0: (x, y, 1, 0, 0, 0, -u x, -u y) h = u;  row 1: (0, 0, 0, x, y, 1, -v x, -v y) h = v
+            t = u if row == 0 else v
             for j in range(8):
                 r[j] = 0.0
-            if row == 0:
-                r[0] = x
-                r[1] = y
-                r[2] = 1.0
-                r[6] = -u * x
-                r[7] = -u * y
-                t = u
-            else:
-                r[3] = x
-                r[4] = y
-                r[5] = 1.0
-                r[6] = -v * x
-                r[7] = -v * y
-                t = v
+            r[3 * row] = x
+            r[3 * row + 1] = y
+            r[3 * row + 2] = 1.0
+            r[6] = -t * x
+            r[7] = -t * y
             for a in range(8):
                 rhs[a] += r[a] * t
                 for b in range(a, 8):
