@@ -191,6 +191,7 @@ ABLATIONS = {
     "fh_no_search": {"search_hypotheses": 0},
     "fh_keep3": {"search_keep": 3},
     "fh_refine_sigma": {"refine": "sigma"},
+    "fh_refine_symmetric": {"refine": "symmetric"},
     "fh_refine_cauchy": {"refine": "robust-lsq"},
     "fh_refine_lsq": {"refine": "lsq"},
     "fh_refine_none": {"refine": "none"},
@@ -343,7 +344,7 @@ CV_GRID = {
     "search_sample": (8, 16),
     "search_threshold": (0.5, 1.0),
     "search_keep": (1, 3),
-    "refine": ("ml", "sigma"),
+    "refine": ("ml", "symmetric", "sigma"),
     "prefilter_factor": (2.0, 5.0),
 }
 

@@ -163,3 +163,18 @@ def test_consensus_search_lowers_the_msac_cost_of_its_starts_and_is_deterministi
     H0, c0, o0 = hm.consensus_search(src, dst, 2.0, starts=[bad, H_TRUE], n_hypotheses=0)
     assert o0 == 1 and np.allclose(H0, H_TRUE)
     assert hm.consensus_search(src, dst, 2.0, n_hypotheses=0) == (None, float("inf"), -2)
+
+
+def test_symmetric_fit_matches_the_scipy_symmetric_transfer_fit():
+    from fitmatch.algorithms.robust_homography import lsq_homography
+
+    src, dst = noisy_pair(70, sigma=0.7, seed=9)
+    H = hm.refine_homography(src, dst, cost="symmetric")
+    Hs = lsq_homography(src, dst)                     # scipy least_squares on the same cost
+
+    def cost(M):
+        return (np.sum((apply_homography(M, src) - dst) ** 2)
+                + np.sum((apply_homography(np.linalg.inv(M), dst) - src) ** 2))
+
+    assert grid_error(H, Hs) < 1e-3
+    assert cost(H) <= cost(Hs) * (1 + 1e-7)

@@ -85,7 +85,7 @@ DEFAULT_SIGMA_CUT = 0.5
 DEFAULT_FALLBACK_RATIO = 0.0
 DEFAULT_INLIER_TEST = "reprojection"
 PREFILTER_METHODS = ("magsac", "accurate", "default")
-REFINE_METHODS = ("ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none")
+REFINE_METHODS = ("ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none")
 INLIER_TESTS = ("reprojection", "kslack")
 
 
@@ -548,6 +548,8 @@ def _fit(src, dst, H, refine, eps, cauchy_scale, sigma_cut):
         H, _, n_lps = linf_homography(src, dst, H)
     if refine == "ml":
         H = refine_homography(src, dst, H, cost="sampson")
+    elif refine == "symmetric":
+        H = refine_homography(src, dst, H, cost="symmetric")
     elif refine == "sigma":
         H = sigma_consensus_homography(src, dst, H, sigma_cut * eps / MAGSAC_K, cost="transfer")
     elif refine == "robust-lsq":
@@ -569,10 +571,11 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     H : ndarray (3, 3)
         A model, e.g. from :func:`search_stage` or :func:`kslack_stage`.
     eps : float, default 2.0
-    refine : {"ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
         The final fit on the re-admitted set: ``"ml"`` the maximum-likelihood (Gold Standard)
         homography under Gaussian noise in both images, by the Sampson approximation
-        (:func:`fitmatch.geometry.homography_ml.refine_homography`); ``"sigma"`` MAGSAC++'s
+        (:func:`fitmatch.geometry.homography_ml.refine_homography`); ``"symmetric"`` least
+        squares of the symmetric transfer error by the same compiled solver; ``"sigma"`` MAGSAC++'s
         sigma-consensus polish (weights vanish at ``sigma_cut * eps``;
         :func:`~fitmatch.geometry.homography_ml.sigma_consensus_homography`); ``"lsq"`` least
         squares of the symmetric transfer error (:func:`lsq_homography`); ``"robust-lsq"`` the
@@ -722,7 +725,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     search_keep : int, default 1
         The search's best models that are each restored and refitted; the refitted model of
         lowest MSAC cost is returned (local optimisation of the best hypotheses).
-    refine : {"ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
         The final fit on the restored inliers (see :func:`restore`); ``"ml"`` is the
         Gold Standard (Sampson) fit.
     cauchy_scale : float, default 0.125

@@ -14,7 +14,7 @@ from fitmatch.cli.common import read_matches, write_json
 @click.option("--eps", type=float, default=2.0, show_default=True, help="Inlier tolerance (px).")
 @click.option("--k", "k", type=float, default=None, help="Run the K-slack stage with this K, a fraction of the "
               "pre-filtered matches (default: no K-slack stage).")
-@click.option("--refine", type=click.Choice(["ml", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
+@click.option("--refine", type=click.Choice(["ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
               help="Final fit on the restored inliers (default: fitmatch's).")
 @click.option("--ratio", type=float, default=0.8, show_default=True, help="SIFT ratio test (images only).")
 @click.option("--seed", type=int, default=0, show_default=True)
