@@ -1,68 +1,110 @@
-"""``fitmatch fit``: multi-model fitting of pre-matched points."""
+"""``fitmatch fit``: multi-model fitting of pre-matched points (PEARL): homographies or fundamental matrices."""
 
 from __future__ import annotations
 
 import click
 
-from fitmatch.cli.common import read_matches, write_json
+from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, fail, read_matches,
+                                 require_homography_matches, standard_options)
 
-# shown in --help without importing the algorithm (kept equal to pearl's defaults by a test)
+# shown in --help without importing the algorithm (kept equal to the models' defaults by tests)
 HELP_DEFAULTS = {"threshold": 20.0, "label_cost": 200.0, "smoothness": 1.0, "n_proposals": 500}
+HELP_DEFAULTS_F = {"threshold": 3.0, "label_cost": 40.0, "smoothness": 1.0, "n_proposals": 500}
 
 
-@click.group()
+@click.group(cls=FitmatchGroup)
 def fit():
     """Fit several models to matches (PEARL: propose, expand, re-estimate labels)."""
 
 
+def _options(defaults, unit):
+    def wrap(f):
+        f = click.option("--json", "json_out", default=None, hidden=True, help="Same as --out.")(f)
+        f = standard_options()(f)
+        f = click.option("--proposals", "n_proposals", type=int, default=None, show_default=str(defaults["n_proposals"]),
+                         help="Number of random minimal-sample proposals.")(f)
+        f = click.option("--smoothness", type=float, default=None, show_default=str(defaults["smoothness"]),
+                         help="lambda: Potts weight per Delaunay edge.")(f)
+        f = click.option("--label-cost", type=float, default=None, show_default=str(defaults["label_cost"]),
+                         help="beta: cost per model used.")(f)
+        f = click.option("--threshold", type=float, default=None, show_default=str(defaults["threshold"]),
+                         help=f"T: outlier cost in {unit} pixels.")(f)
+        return click.argument("matches")(f)
+
+    return wrap
+
+
 @fit.command("homographies")
-@click.argument("matches", type=click.Path(dir_okay=False))
-@click.option("--threshold", type=float, default=None, show_default=str(HELP_DEFAULTS["threshold"]),
-              help="T: outlier cost in symmetric-transfer-error pixels.")
-@click.option("--label-cost", type=float, default=None, show_default=str(HELP_DEFAULTS["label_cost"]),
-              help="beta: cost per model used.")
-@click.option("--smoothness", type=float, default=None, show_default=str(HELP_DEFAULTS["smoothness"]),
-              help="lambda: Potts weight per Delaunay edge.")
-@click.option("--proposals", "n_proposals", type=int, default=None, show_default=str(HELP_DEFAULTS["n_proposals"]),
-              help="Number of random minimal-sample proposals.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--json", "json_out", type=str, default=None, is_flag=False, flag_value="-",
-              help="Write the result as JSON to this file ('-' or no value: stdout).")
-@click.option("--plot", type=click.Path(dir_okay=False), default=None,
-              help="Write a PNG of the matches coloured by model.")
-def homographies(matches, threshold, label_cost, smoothness, n_proposals, seed, json_out, plot):
-    """Fit homographies to MATCHES (columns x1 y1 x2 y2 ...; .txt/.csv or .npz) with PEARL.
+@_options(HELP_DEFAULTS, "symmetric-transfer-error")
+def homographies(matches, threshold, label_cost, smoothness, n_proposals, out, plot, quiet, seed, json_out):
+    """Fit homographies to MATCHES (a match file or a data set such as adelaide:barrsmith) with PEARL.
 
-    Example: fitmatch fit homographies matches.txt --threshold 20 --label-cost 200 --json out.json
+    \b
+    fitmatch fit homographies adelaide:barrsmith --out fit.json --plot labels.png
+    fitmatch fit homographies matches.txt --threshold 20 --label-cost 200 --smoothness 1
     """
-    from fitmatch.algorithms import pearl as P
-    from fitmatch.errors import InputError
+    _fit("homography", "fit homographies", matches, threshold, label_cost, smoothness, n_proposals, out, plot,
+         quiet, seed, json_out)
 
-    src, dst = read_matches(matches)
-    kw = dict(threshold=P.DEFAULT_THRESHOLD if threshold is None else threshold,
-              label_cost=P.DEFAULT_LABEL_COST if label_cost is None else label_cost,
-              smoothness=P.DEFAULT_SMOOTHNESS if smoothness is None else smoothness,
-              n_proposals=P.DEFAULT_N_PROPOSALS if n_proposals is None else n_proposals, seed=seed)
-    try:
-        res = P.pearl(src, dst, **kw)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+
+@fit.command("fundamentals")
+@_options(HELP_DEFAULTS_F, "Sampson-distance")
+def fundamentals(matches, threshold, label_cost, smoothness, n_proposals, out, plot, quiet, seed, json_out):
+    """Fit fundamental matrices (two-view motions, dst^T F src = 0) to MATCHES with PEARL.
+
+    \b
+    fitmatch fit fundamentals adelaidef:breadcube --out fit.json --plot motions.png
+    """
+    _fit("fundamental", "fit fundamentals", matches, threshold, label_cost, smoothness, n_proposals, out, plot,
+         quiet, seed, json_out)
+
+
+def model_plural(model: str) -> str:
+    """``"homography"`` -> ``"homographies"``, ``"fundamental"`` -> ``"fundamental matrices"``."""
+    return "homographies" if model == "homography" else "fundamental matrices"
+
+
+def _fit(model, command, matches, threshold, label_cost, smoothness, n_proposals, out, plot, quiet, seed, json_out):
+    from fitmatch.algorithms import pearl as P
+    from fitmatch.models import get_model
+
+    out = out if out is not None else (None if json_out in (None, "-") else json_out)
+    check_outputs(out, plot)
+    rep = Reporter(quiet)
+    M = get_model(model)
+    m = read_matches(matches)
+    if model == "homography":
+        require_homography_matches(m)
+    elif len(m) < M.min_matches:
+        fail(f"MATCHES {m.source!r}: a fit of {model_plural(model)} needs at least {M.min_matches} matches, "
+             f"the file has {len(m)}")
+    kw = dict(threshold=M.threshold if threshold is None else threshold,
+              label_cost=M.label_cost if label_cost is None else label_cost,
+              smoothness=M.smoothness if smoothness is None else smoothness,
+              n_proposals=M.n_proposals if n_proposals is None else n_proposals, seed=seed)
+    what = model_plural(model)
+    rep.say(f"{matches}: {len(m)} matches" + (f", labels {m.label_counts()}" if m.labels is not None else ""))
+    with rep.progress("PEARL") as bar:
+        bar(None, None, f"{what}: {kw['n_proposals']} proposals, alpha-expansion")
+        res = P.pearl(m.src, m.dst, model=model, **kw)
     counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
-    if json_out is None:
-        click.echo(f"{len(src)} matches -> {len(res.models)} homographies, "
-                   f"{int((res.labels < 0).sum())} outliers; energy {res.energy:.3f} "
-                   f"(data {res.data:.3f}, smooth {res.smooth:.3f}, label {res.label:.3f}), "
-                   f"{res.n_iterations} iterations")
-        for k, (H, c) in enumerate(zip(res.models, counts)):
-            click.echo(f"  model {k}: {c} matches, H = {[[round(v, 6) for v in row] for row in H.tolist()]}")
-    else:
-        write_json({"parameters": kw, "n_matches": len(src), "models": res.models, "labels": res.labels,
-                    "inliers_per_model": counts, "energy": res.energy,
-                    "energy_parts": {"data": res.data, "smooth": res.smooth, "label": res.label},
-                    "energy_trace": res.energy_trace, "steps": res.steps, "times": res.times,
-                    "n_iterations": res.n_iterations}, json_out)
+    rep.say(f"{len(m)} matches -> {len(res.models)} {what} {counts}, {int((res.labels < 0).sum())} outliers; "
+            f"energy {res.energy:.3f} (data {res.data:.3f}, smooth {res.smooth:.3f}, label {res.label:.3f}), "
+            f"{res.n_iterations} iterations")
+    summary = dict(model=model, n_matches=len(m), models=res.models, labels=res.labels, inliers_per_model=counts,
+                   energy=res.energy, energy_parts={"data": res.data, "smooth": res.smooth, "label": res.label},
+                   energy_trace=res.energy_trace, steps=res.steps, times=res.times, n_iterations=res.n_iterations)
+    if m.labels is not None:
+        from fitmatch.evaluation.misclassification import misclassification
+
+        summary["input_labels"] = m.label_counts()
+        summary["misclassification"] = float(misclassification(res.labels, m.labels))
+        rep.say(f"misclassification against the file's labels: {100 * summary['misclassification']:.1f}%")
     if plot:
         from fitmatch.plotting.multimodel import plot_labels
 
-        plot_labels(src, dst, res.labels, plot, title=f"{len(res.models)} homographies")
-        click.echo(f"wrote {plot}", err=True)
+        plot_labels(m.src, m.dst, res.labels, plot, image_a=m.image_1, image_b=m.image_2,
+                    title=f"{len(res.models)} {what}")
+        rep.say(f"wrote {plot}")
+    emit(document(command, {"matches": matches, "n_matches": len(m)}, {"model": model, **kw}, res, **summary),
+         out, quiet)
