@@ -39,7 +39,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRIDS = {
     "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
-    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0]),
+    "fundamental": dict(threshold=[2.0, 3.0, 4.0, 6.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0, 3.0]),
 }
 ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
     "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),
@@ -92,10 +92,20 @@ def sequential_usac(src, dst, model, threshold=1.0, max_models=6, min_inliers=No
     return labels
 
 
-def run_grid(model, data, configs, seeds):
+def run_grid(model, data, configs, seeds, previous=None):
+    """Every configuration on every scene and seed; rows of ``previous`` (an earlier grid file with
+    the same seeds) are reused for the configurations it has."""
     rows = []
+    old = {}
+    if previous is not None and previous.get("seeds") == seeds:
+        for r in previous["rows"]:
+            old.setdefault(json.dumps(previous["configs"][r["config"]], sort_keys=True), []).append(r)
     for ci, cfg in enumerate(configs):
         t0 = time.perf_counter()
+        key = json.dumps(cfg, sort_keys=True)
+        if key in old and {r["scene"] for r in old[key]} >= set(data):
+            rows += [dict(r, config=ci) for r in old[key] if r["scene"] in data]
+            continue
         for name, pair in data.items():
             src, dst = pair.matches[:, :2], pair.matches[:, 2:]
             for seed in range(seeds):
@@ -199,7 +209,7 @@ def main():
         first = data[names[0]]
         pearl(first.matches[:, :2], first.matches[:, 2:], model=args.model, seed=99, n_proposals=20)
         t0 = time.perf_counter()
-        rows = run_grid(args.model, data, configs, seeds)
+        rows = run_grid(args.model, data, configs, seeds, json.loads(raw.read_text()) if raw.exists() else None)
         RESULTS.mkdir(parents=True, exist_ok=True)
         raw.write_text(json.dumps(dict(configs=configs, seeds=seeds, rows=rows,
                                        wall_seconds=time.perf_counter() - t0)) + "\n")
