@@ -137,14 +137,16 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     threshold : float, optional
         T > 0: the data cost of the outlier label, in the model's cost unit (pixels). Default
         per model class: homography 20 px of symmetric transfer error
-        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 3 px of
+        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 4 px of
         Sampson distance.
     label_cost : float, optional
-        β >= 0 paid per model used. Default: homography 200, fundamental 40.
+        β >= 0 paid per model used. Default: homography 200, fundamental 40 (10·T for both).
     smoothness : float, optional
         λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
     n_proposals : int, optional
         Random minimal-sample proposals drawn initially. Default 500.
+        T, β and λ defaults were chosen by leave-one-scene-out cross-validation on the shipped
+        AdelaideRMF-H and -F scenes (docs/guide/multi-model.md).
     seed : int, Generator or None
         Randomness (proposals and expansion order); identical seeds give identical results.
     initial_models : list of (3, 3) arrays, optional

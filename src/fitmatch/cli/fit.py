@@ -8,7 +8,7 @@ from fitmatch.cli.common import read_matches, write_json
 
 # shown in --help without importing the algorithm (kept equal to pearl's defaults by a test)
 HELP_DEFAULTS = {"threshold": 20.0, "label_cost": 200.0, "smoothness": 1.0, "n_proposals": 500}
-HELP_DEFAULTS_F = {"threshold": 3.0, "label_cost": 40.0, "smoothness": 1.0, "n_proposals": 500}
+HELP_DEFAULTS_F = {"threshold": 4.0, "label_cost": 40.0, "smoothness": 1.0, "n_proposals": 500}
 
 
 @click.group()

@@ -398,6 +398,11 @@ class FundamentalModel(Model):
     collinear_tol : float
         Degeneracy test of a 7-match sample (see :func:`seven_point`).
 
+    Notes
+    -----
+    PEARL's defaults: T = 4 px of Sampson distance, β = 40 (10·T), λ = 1 per Delaunay edge, 500
+    proposals, each polished on its matches within 3·T.
+
     Examples
     --------
     >>> m = FundamentalModel()
@@ -408,7 +413,7 @@ class FundamentalModel(Model):
     name = "fundamental"
     sample_size = 7
     min_matches = 8
-    threshold = 3.0
+    threshold = 4.0
     label_cost = 40.0
     smoothness = 1.0
     n_proposals = 500
