@@ -349,7 +349,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
     return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
-                     initial_matches=init, timings=timings, restart_energies=restart_energies)
+                     initial_matches=init, timings=timings, restart_energies=restart_energies,
+                     parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
+                                 "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
+                                 "max_candidates": max_candidates, "restarts": restarts, "seed": seed})
 
 
 def assert_monotone(trace):

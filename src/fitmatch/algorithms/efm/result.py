@@ -6,9 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fitmatch.results import Result
+
 
 @dataclass(frozen=True)
-class EFMResult:
+class EFMResult(Result):
     """Result of :func:`efm`.
 
     Attributes
@@ -34,6 +36,10 @@ class EFMResult:
         ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+    parameters : dict
+        The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
+        ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
+        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``.
     """
 
     models: list
@@ -45,3 +51,4 @@ class EFMResult:
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
+    parameters: dict = field(default_factory=dict)
