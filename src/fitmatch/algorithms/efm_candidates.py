@@ -34,7 +34,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from fitmatch.assignment import SparseAssignment
 from fitmatch.geometry.homography import apply_homography
+from fitmatch.geometry.ste_refine import refine_homography_ste
 
 _EMPTY_I = np.zeros(0, np.int64)
 _EMPTY_F = np.zeros(0, np.float64)
@@ -220,9 +222,6 @@ def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: i
     >>> l.tolist() == r.tolist() == [0, 1, 2, 3, 4]
     True
     """
-    from fitmatch.assignment import SparseAssignment
-    from fitmatch.geometry.ste_refine import refine_homography_ste
-
     if tree2 is None:
         tree2 = cKDTree(xy2)
     H = np.asarray(H0, np.float64)
