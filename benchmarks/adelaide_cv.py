@@ -17,6 +17,8 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --quick
     # figures and the peer from the saved grid:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
+    # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep polish_radius=1,2,3 --sweep-seeds 10
 """
 
 from __future__ import annotations
@@ -186,6 +188,30 @@ def figures(model, data, cfg):
     return paths
 
 
+def sweep(model, data, base, param, values, seeds):
+    """Leave-one-scene-out choice of ``param`` among ``values`` with the rest of ``base`` fixed."""
+    names = list(data)
+    E = np.zeros((len(values), len(names)))
+    S = np.zeros_like(E)
+    for i, v in enumerate(values):
+        for j, n in enumerate(names):
+            pair = data[n]
+            errs, secs = [], []
+            for seed in range(seeds):
+                t = time.perf_counter()
+                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **{**base, param: v})
+                secs.append(time.perf_counter() - t)
+                errs.append(100.0 * misclassification(r.labels, pair.labels))
+            E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
+        print(f"  {param}={v}: mean {E[i].mean():.2f}% median {np.median(E[i]):.2f}% {S[i].mean():.3f} s", flush=True)
+    best, cv, chosen = cross_validate(E)
+    return dict(model=model, base=base, param=param, values=values, seeds=seeds, per_scene=E.tolist(),
+                seconds=S.tolist(), chosen_in_sample=values[best], in_sample_mean=float(E[best].mean()),
+                in_sample_median=float(np.median(E[best])), cv=cv.tolist(), cv_mean=float(cv.mean()),
+                cv_median=float(np.median(cv)), chosen_per_held_out_scene={n: values[c] for n, c in zip(names, chosen)},
+                scenes=names, loadavg=os.getloadavg())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", choices=("homography", "fundamental"), required=True)
@@ -194,6 +220,9 @@ def main():
     ap.add_argument("--quick", action="store_true", help="3 scenes, 4 configurations, 1 seed")
     ap.add_argument("--report-only", action="store_true", help="reuse the saved grid rows")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--sweep", default=None, help="PARAM=V1,V2,...: leave-one-scene-out over one more parameter, "
+                                                  "the others at the saved grid's in-sample choice")
+    ap.add_argument("--sweep-seeds", type=int, default=10)
     args = ap.parse_args()
     seeds = 1 if args.quick else args.seeds
     data = scenes(args.model, args.quick)
@@ -201,6 +230,17 @@ def main():
     configs = grid(args.model, args.quick)
     tag = f"{args.model}{'_quick' if args.quick else ''}"
     raw = RESULTS / f"adelaide_cv_{tag}_rows.json"
+    if args.sweep:
+        param, vals = args.sweep.split("=")
+        base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]
+        base = {k: v for k, v in base.items() if k != param}
+        res = sweep(args.model, data, base, param, [float(v) for v in vals.split(",")], args.sweep_seeds)
+        fn = RESULTS / f"adelaide_cv_{tag}_sweep_{param}.json"
+        fn.write_text(json.dumps(res, indent=1) + "\n")
+        print(f"{param}: chosen {res['chosen_in_sample']} in-sample mean {res['in_sample_mean']:.2f}% "
+              f"(median {res['in_sample_median']:.2f}%), CV mean {res['cv_mean']:.2f}% (median {res['cv_median']:.2f}%); "
+              f"wrote {fn}")
+        return
     load0 = os.getloadavg()
     if args.report_only and raw.exists():
         rows = json.loads(raw.read_text())["rows"]

@@ -401,7 +401,7 @@ class FundamentalModel(Model):
     Notes
     -----
     PEARL's defaults: T = 4 px of Sampson distance, β = 40 (10·T), λ = 1 per Delaunay edge, 500
-    proposals, each polished on its matches within 3·T.
+    proposals, each polished on its matches within 2·T.
 
     Examples
     --------
@@ -417,7 +417,7 @@ class FundamentalModel(Model):
     label_cost = 40.0
     smoothness = 1.0
     n_proposals = 500
-    polish_radius = 3.0
+    polish_radius = 2.0
 
     def __init__(self, collinear_tol: float = 1e-3):
         self.collinear_tol = float(collinear_tol)
