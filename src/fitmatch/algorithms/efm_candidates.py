@@ -128,7 +128,11 @@ def model_candidates(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.
     ri = sdm["j"].astype(np.int64)
     c = pair_costs(H, xy1, xy2, desc1, desc2, li, ri, max_angle)
     keep = c < threshold
-    li, ri, c = li[keep], ri[keep], c[keep]
+    return _sorted_capped(li[keep], ri[keep], c[keep], max_per_left)
+
+
+def _sorted_capped(li, ri, c, max_per_left):
+    """Candidates sorted by (left, right), at most ``max_per_left`` cheapest per left feature (0: all)."""
     if max_per_left and len(li):
         order = np.lexsort((c, li))
         li, ri, c = li[order], ri[order], c[order]
@@ -242,3 +246,73 @@ def single_model_refine(H0, xy1, xy2, desc1, desc2, threshold, max_iterations: i
             break
         H = H_new
     return best
+
+
+# --------------------------------------------------------------------------------------------
+# other model classes (fitmatch.models): their candidate search, with the appearance gate
+# --------------------------------------------------------------------------------------------
+def efm_pair_costs(model, theta: np.ndarray, xy1, xy2, desc1, desc2, left_idx, right_idx,
+                   max_angle: float = np.pi / 4) -> np.ndarray:
+    """``D_pq(θ)`` = the model class's cost of the pairs (px) + Q (``inf`` where Q is infinite).
+
+    ``model`` is a :class:`fitmatch.models.base.Model`; homographies use :func:`pair_costs`
+    (eq. 2), other classes their ``costs`` (fundamental matrices: the Sampson distance).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.models import get_model
+    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])        # y1 = y2
+    >>> xy = np.array([[0., 0.], [9., 1.]]); d = np.array([[1., 0.], [0., 1.]])
+    >>> efm_pair_costs(get_model("fundamental"), F, xy, xy, d, d, [0, 0], [0, 1]).round(4).tolist()
+    [0.0, inf]
+    """
+    left_idx = np.asarray(left_idx, np.int64)
+    right_idx = np.asarray(right_idx, np.int64)
+    if model.name == "homography":
+        return pair_costs(theta, xy1, xy2, desc1, desc2, left_idx, right_idx, max_angle)
+    if len(left_idx) == 0:
+        return _EMPTY_F.copy()
+    d = np.asarray(model.costs([theta], xy1[left_idx], xy2[right_idx]), np.float64)[:, 0].copy()
+    cos = np.einsum("ij,ij->i", np.asarray(desc1[left_idx], np.float64), np.asarray(desc2[right_idx], np.float64))
+    d[~(cos > np.cos(max_angle))] = np.inf
+    d[~np.isfinite(d)] = np.inf
+    return d
+
+
+def efm_model_candidates(model, models, xy1, xy2, desc1, desc2, threshold, *, max_per_left: int = 0,
+                         tree2: cKDTree | None = None, stats: dict | None = None, max_angle: float = np.pi / 4):
+    """Per model of ``models``: all pairs with ``D_pq < threshold`` as ``(left_idx, right_idx, cost)``.
+
+    Homographies: :func:`all_model_candidates` (k-d tree around ``H p``). Other classes: the model
+    class's ``candidates`` search (a superset of the pairs with cost below ``threshold``, e.g. the
+    epipolar bands of :meth:`fitmatch.models.fundamental.FundamentalModel.candidates`), then the
+    exact cost and the appearance gate. ``stats`` accumulates ``searched`` (pairs the search
+    returned) and ``kept`` (candidates returned).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.models import get_model
+    >>> F = np.array([[0., 0, 0], [0, 0, -1], [0, 1, 0]])        # y1 = y2
+    >>> xy1 = np.array([[0., 0.], [5., 10.]]); xy2 = np.array([[40., 0.5], [7., 30.]])
+    >>> d = np.ones((2, 4)) / 2
+    >>> [(l.tolist(), r.tolist(), c.round(4).tolist()) for l, r, c in
+    ...  efm_model_candidates(get_model("fundamental"), [F], xy1, xy2, d, d, 2.0)]
+    [([0], [0], [0.3536])]
+    """
+    if model.name == "homography":
+        out = all_model_candidates(models, xy1, xy2, desc1, desc2, threshold, max_per_left=max_per_left, tree2=tree2)
+        if stats is not None:
+            stats["kept"] = stats.get("kept", 0) + sum(len(t[0]) for t in out)
+        return out
+    out = []
+    for theta in models:
+        li, ri = model.candidates(theta, xy1, xy2, threshold)
+        c = efm_pair_costs(model, theta, xy1, xy2, desc1, desc2, li, ri, max_angle)
+        keep = c < threshold
+        if stats is not None:
+            stats["searched"] = stats.get("searched", 0) + len(li)
+            stats["kept"] = stats.get("kept", 0) + int(keep.sum())
+        out.append(_sorted_capped(li[keep], ri[keep], c[keep], max_per_left))
+    return out
