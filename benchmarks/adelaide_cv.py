@@ -17,6 +17,8 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --quick
     # figures and the peer from the saved grid:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
+    # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep polish_radius=1,2,3 --sweep-seeds 10
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRIDS = {
     "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
-    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0]),
+    "fundamental": dict(threshold=[2.0, 3.0, 4.0, 6.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0, 3.0]),
 }
 ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
     "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),
@@ -92,10 +94,20 @@ def sequential_usac(src, dst, model, threshold=1.0, max_models=6, min_inliers=No
     return labels
 
 
-def run_grid(model, data, configs, seeds):
+def run_grid(model, data, configs, seeds, previous=None):
+    """Every configuration on every scene and seed; rows of ``previous`` (an earlier grid file with
+    the same seeds) are reused for the configurations it has."""
     rows = []
+    old = {}
+    if previous is not None and previous.get("seeds") == seeds:
+        for r in previous["rows"]:
+            old.setdefault(json.dumps(previous["configs"][r["config"]], sort_keys=True), []).append(r)
     for ci, cfg in enumerate(configs):
         t0 = time.perf_counter()
+        key = json.dumps(cfg, sort_keys=True)
+        if key in old and {r["scene"] for r in old[key]} >= set(data):
+            rows += [dict(r, config=ci) for r in old[key] if r["scene"] in data]
+            continue
         for name, pair in data.items():
             src, dst = pair.matches[:, :2], pair.matches[:, 2:]
             for seed in range(seeds):
@@ -176,6 +188,30 @@ def figures(model, data, cfg):
     return paths
 
 
+def sweep(model, data, base, param, values, seeds):
+    """Leave-one-scene-out choice of ``param`` among ``values`` with the rest of ``base`` fixed."""
+    names = list(data)
+    E = np.zeros((len(values), len(names)))
+    S = np.zeros_like(E)
+    for i, v in enumerate(values):
+        for j, n in enumerate(names):
+            pair = data[n]
+            errs, secs = [], []
+            for seed in range(seeds):
+                t = time.perf_counter()
+                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **{**base, param: v})
+                secs.append(time.perf_counter() - t)
+                errs.append(100.0 * misclassification(r.labels, pair.labels))
+            E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
+        print(f"  {param}={v}: mean {E[i].mean():.2f}% median {np.median(E[i]):.2f}% {S[i].mean():.3f} s", flush=True)
+    best, cv, chosen = cross_validate(E)
+    return dict(model=model, base=base, param=param, values=values, seeds=seeds, per_scene=E.tolist(),
+                seconds=S.tolist(), chosen_in_sample=values[best], in_sample_mean=float(E[best].mean()),
+                in_sample_median=float(np.median(E[best])), cv=cv.tolist(), cv_mean=float(cv.mean()),
+                cv_median=float(np.median(cv)), chosen_per_held_out_scene={n: values[c] for n, c in zip(names, chosen)},
+                scenes=names, loadavg=os.getloadavg())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", choices=("homography", "fundamental"), required=True)
@@ -184,6 +220,9 @@ def main():
     ap.add_argument("--quick", action="store_true", help="3 scenes, 4 configurations, 1 seed")
     ap.add_argument("--report-only", action="store_true", help="reuse the saved grid rows")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--sweep", default=None, help="PARAM=V1,V2,...: leave-one-scene-out over one more parameter, "
+                                                  "the others at the saved grid's in-sample choice")
+    ap.add_argument("--sweep-seeds", type=int, default=10)
     args = ap.parse_args()
     seeds = 1 if args.quick else args.seeds
     data = scenes(args.model, args.quick)
@@ -191,6 +230,17 @@ def main():
     configs = grid(args.model, args.quick)
     tag = f"{args.model}{'_quick' if args.quick else ''}"
     raw = RESULTS / f"adelaide_cv_{tag}_rows.json"
+    if args.sweep:
+        param, vals = args.sweep.split("=")
+        base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]
+        base = {k: v for k, v in base.items() if k != param}
+        res = sweep(args.model, data, base, param, [float(v) for v in vals.split(",")], args.sweep_seeds)
+        fn = RESULTS / f"adelaide_cv_{tag}_sweep_{param}.json"
+        fn.write_text(json.dumps(res, indent=1) + "\n")
+        print(f"{param}: chosen {res['chosen_in_sample']} in-sample mean {res['in_sample_mean']:.2f}% "
+              f"(median {res['in_sample_median']:.2f}%), CV mean {res['cv_mean']:.2f}% (median {res['cv_median']:.2f}%); "
+              f"wrote {fn}")
+        return
     load0 = os.getloadavg()
     if args.report_only and raw.exists():
         rows = json.loads(raw.read_text())["rows"]
@@ -199,7 +249,7 @@ def main():
         first = data[names[0]]
         pearl(first.matches[:, :2], first.matches[:, 2:], model=args.model, seed=99, n_proposals=20)
         t0 = time.perf_counter()
-        rows = run_grid(args.model, data, configs, seeds)
+        rows = run_grid(args.model, data, configs, seeds, json.loads(raw.read_text()) if raw.exists() else None)
         RESULTS.mkdir(parents=True, exist_ok=True)
         raw.write_text(json.dumps(dict(configs=configs, seeds=seeds, rows=rows,
                                        wall_seconds=time.perf_counter() - t0)) + "\n")
