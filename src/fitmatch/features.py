@@ -28,18 +28,23 @@ import numpy as np
 from numba import njit
 
 from fitmatch.errors import InputError
+from fitmatch.validation import (as_float_array, as_points, check_bool, check_choice, fraction, positive_int,
+                                 real_in_range, same_length)
 
 
 @dataclass(frozen=True)
 class Features:
     """Keypoints of one image.
 
+    Built from arrays or lists; the fields are validated copies (``InputError`` naming the
+    field on a bad shape, length or a non-finite value).
+
     Attributes
     ----------
     xy : ndarray (n, 2) float64
         Pixel positions (x right, y down).
-    descriptors : ndarray (n, d) float32
-        L2-normalised descriptors (SIFT: d = 128).
+    descriptors : ndarray (n, d) float32 (or float64 if given so)
+        L2-normalised descriptors (SIFT: d = 128); d >= 1.
     image_shape : tuple
         (height, width) of the image they came from.
     """
@@ -48,34 +53,101 @@ class Features:
     descriptors: np.ndarray
     image_shape: tuple[int, int] = (0, 0)
 
+    def __post_init__(self):
+        xy = as_points(self.xy, "Features.xy")
+        d = self.descriptors
+        keep64 = isinstance(d, np.ndarray) and d.dtype == np.float64
+        d = as_float_array(d, "Features.descriptors", ndim=2)
+        if d.shape[1] < 1:
+            raise InputError(f"Features.descriptors must have shape (n, d) with d >= 1, got {d.shape}")
+        same_length(xy, d, "Features.xy", "Features.descriptors")
+        try:
+            shape = tuple(int(v) for v in self.image_shape)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"Features.image_shape must be (height, width), got {self.image_shape!r}") from exc
+        if len(shape) != 2 or min(shape) < 0:
+            raise InputError(f"Features.image_shape must be (height, width) >= 0, got {self.image_shape!r}")
+        object.__setattr__(self, "xy", xy)
+        object.__setattr__(self, "descriptors", d if keep64 else d.astype(np.float32))
+        object.__setattr__(self, "image_shape", shape)
+
     def __len__(self) -> int:
         return len(self.xy)
 
 
-def load_gray(image) -> np.ndarray:
-    """A uint8 grey image from a path or an array (2-D grey, or 3-D BGR as OpenCV reads it)."""
+def as_gray_uint8(image, name: str = "image") -> np.ndarray:
+    """The 8-bit grey image SIFT is run on, from any supported image array.
+
+    Depth first, then colour, so that every type of the same picture gives the same grey image:
+
+    * ``uint8``: as is; ``uint16``: the high byte (``v >> 8``, as ``cv2.imread`` reduces 16-bit
+      files; 12-bit data stored in uint16 must be shifted up first, ``img << 4``);
+    * other integer types: values must lie in 0..255;
+    * float: finite, in [0, 1] (scaled by 255) or else in [0, 255]; rounded to the nearest level;
+    * shapes (H, W), (H, W, 1), (H, W, 3) BGR, (H, W, 4) BGRA (OpenCV's channel order; alpha is
+      ignored), converted with ``cv2.cvtColor``.
+
+    Raises ``InputError`` (naming ``name``) for other dtypes (bool, complex, object), NaN/inf,
+    values outside those ranges, other shapes, or an empty image.
+    """
+    import cv2
+
+    arr = np.asarray(image)
+    if arr.dtype.kind not in "uif":
+        raise InputError(f"{name} must be an integer or float image array, got dtype {arr.dtype}")
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
+    if not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
+        raise InputError(f"{name} must have shape (H, W), (H, W, 1), (H, W, 3) BGR or (H, W, 4) BGRA, "
+                         f"got {arr.shape}")
+    if arr.size == 0:
+        raise InputError(f"{name} is empty (shape {arr.shape})")
+    if arr.dtype == np.uint8:
+        u8 = arr
+    elif arr.dtype == np.uint16:
+        u8 = (arr >> 8).astype(np.uint8)
+    elif arr.dtype.kind in "ui":
+        lo, hi = int(arr.min()), int(arr.max())
+        if lo < 0 or hi > 255:
+            raise InputError(f"{name} of dtype {arr.dtype} must hold values in 0..255 (uint16 is taken "
+                             f"as 16-bit), got {lo}..{hi}")
+        u8 = arr.astype(np.uint8)
+    else:
+        a = arr.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{name} contains NaN or inf values")
+        lo, hi = float(a.min()), float(a.max())
+        if lo < 0 or hi > 255:
+            raise InputError(f"a float {name} must hold values in [0, 1] or [0, 255], got {lo:g}..{hi:g}")
+        u8 = np.rint(a * 255.0 if hi <= 1.0 else a).astype(np.uint8)
+    if u8.ndim == 3:
+        u8 = cv2.cvtColor(np.ascontiguousarray(u8), cv2.COLOR_BGR2GRAY if u8.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    return np.ascontiguousarray(u8)
+
+
+def load_gray(image, name: str = "image") -> np.ndarray:
+    """A uint8 grey image from a path or an array (see :func:`as_gray_uint8`).
+
+    A path is read with ``cv2.imread(path)`` (OpenCV's default: 8-bit BGR) and converted like an
+    array, so ``detect(path)`` and ``detect(cv2.imread(path))`` see the same grey image.
+    """
     import cv2
 
     if isinstance(image, (str, Path)):
         path = Path(image)
         if not path.is_file():
-            raise InputError(f"image {str(path)!r} does not exist")
-        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            raise InputError(f"{name} {str(path)!r} does not exist")
+        img = cv2.imread(str(path))
         if img is None:
-            raise InputError(f"image {str(path)!r} could not be read as an image")
-        return img
-    arr = np.asarray(image)
-    if arr.size == 0:
-        raise InputError(f"image is empty (shape {arr.shape})")
-    if arr.ndim == 3 and arr.shape[2] in (3, 4):
-        arr = cv2.cvtColor(arr.astype(np.uint8), cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    elif arr.ndim != 2:
-        raise InputError(f"image must be 2-D grey or 3-D colour, got shape {arr.shape}")
-    if arr.dtype != np.uint8:
-        if np.issubdtype(arr.dtype, np.floating) and arr.max() <= 1.0:
-            arr = arr * 255.0
-        arr = np.clip(arr, 0, 255).astype(np.uint8)
-    return arr
+            raise InputError(f"{name} {str(path)!r} could not be read as an image")
+        return as_gray_uint8(img, name)
+    return as_gray_uint8(image, name)
+
+
+def sift_params(max_features, contrast_threshold) -> tuple[int, float]:
+    """Validated SIFT parameters: ``max_features`` an int >= 0, ``contrast_threshold`` in [0, 1]."""
+    return (positive_int(max_features, "max_features", minimum=0),
+            real_in_range(contrast_threshold, "contrast_threshold", low=0.0, high=1.0))
 
 
 def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Features:
@@ -84,27 +156,32 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
     Parameters
     ----------
     image : path or ndarray
-        Grey or BGR image.
-    max_features : int, default 0
+        A path (read as ``cv2.imread`` does) or an image array: uint8, uint16 (16-bit), other
+        integers in 0..255, float in [0, 1] or [0, 255]; grey (H, W) / (H, W, 1), BGR or BGRA
+        (see :func:`as_gray_uint8`). The same picture gives the same features in every form.
+    max_features : int >= 0, default 0
         Keep at most this many strongest keypoints (0: all), OpenCV's ``nfeatures``. The feature
         cap that bounds EFM on large photographs (the CLI uses 8000; time, memory and accuracy
         against the cap are measured in docs/efm.md, "Scaling with the number of features").
-    contrast_threshold : float, default 0.04
+    contrast_threshold : float in [0, 1], default 0.04
         OpenCV SIFT's contrast threshold.
 
     Returns
     -------
     Features
+        Possibly empty (a blank or tiny image has no keypoints).
 
     Raises
     ------
     InputError
-        Unreadable or empty image.
+        Unreadable or empty image, unsupported dtype or shape, NaN/inf or out-of-range values,
+        bad ``max_features`` / ``contrast_threshold``.
     """
     import cv2
 
+    nfeatures, contrast = sift_params(max_features, contrast_threshold)
     gray = load_gray(image)
-    sift = cv2.SIFT_create(nfeatures=int(max_features), contrastThreshold=contrast_threshold)
+    sift = cv2.SIFT_create(nfeatures=nfeatures, contrastThreshold=contrast)
     kps, desc = sift.detectAndCompute(gray, None)
     return features_from_keypoints(kps, desc, gray.shape[:2])
 
@@ -317,10 +394,12 @@ def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = F
     >>> match_ratio(f, f).tolist()
     [[0, 0], [1, 1], [2, 2]]
     """
-    if not isinstance(ratio, (int, float, np.floating)) or not 0 < ratio <= 1:
-        raise InputError(f"ratio must be in (0, 1], got {ratio!r}")
-    if method not in _MATCH_METHODS:
-        raise InputError(f"method must be one of {_MATCH_METHODS}, got {method!r}")
+    ratio = fraction(ratio, "ratio")
+    check_choice(method, "method", _MATCH_METHODS)
+    mutual = check_bool(mutual, "mutual")
+    for f, nm in ((f1, "f1"), (f2, "f2")):
+        if not isinstance(f, Features):
+            raise InputError(f"{nm} must be a Features (fitmatch.detect's result), got {type(f).__name__}")
     if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
         raise InputError(f"descriptor sizes differ: {f1.descriptors.shape[1]} and {f2.descriptors.shape[1]}")
     if len(f1) == 0 or len(f2) < 2:
@@ -356,6 +435,7 @@ def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = F
 
 def sift_matches(image_a, image_b, ratio: float = 0.8, max_features: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Detect SIFT in two images and ratio-match: ``(src, dst)`` (k, 2) pixel arrays."""
+    ratio = fraction(ratio, "ratio")
     fa, fb = detect(image_a, max_features), detect(image_b, max_features)
     m = match_ratio(fa, fb, ratio)
     return fa.xy[m[:, 0]], fb.xy[m[:, 1]]

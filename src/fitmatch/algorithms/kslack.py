@@ -25,10 +25,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from fitmatch.engines.lp import KSlackLP
+from fitmatch.engines.lp import BACKENDS, KSlackLP, check_solver_options
 from fitmatch.errors import InputError, SolverError
-from fitmatch.problems.base import LinearResidualProblem
-from fitmatch.validation import positive_float
+from fitmatch.problems.base import LinearResidualProblem, canonical_data_order
+from fitmatch.validation import (check_bool, check_choice, check_seed, check_threads, optional_callable,
+                                 positive_float, positive_int)
 
 
 @dataclass(frozen=True)
@@ -245,19 +246,36 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     verify_rtol = positive_float(verify_rtol, "verify_rtol", allow_zero=True)
     if verify not in ("raise", "warn", "off"):
         raise InputError(f"verify must be 'raise', 'warn' or 'off', got {verify!r}")
-    if max_rounds is None:
-        max_rounds = n + 1
+    max_rounds = n + 1 if max_rounds is None else positive_int(max_rounds, "max_rounds")
+    threads = check_threads(threads)
+    seed = check_seed(seed)
+    progress = optional_callable(progress, "progress")
+    warm, keep_w, early_stop = (check_bool(v, nm) for v, nm in ((warm, "warm"), (keep_w, "keep_w"),
+                                                                 (early_stop, "early_stop")))
+    if backend != "auto":
+        check_choice(backend, "backend", BACKENDS)
+    solver_options = check_solver_options(solver_options, backend)
     t_start = time.perf_counter()
-    if working_set == "auto":
+    if isinstance(working_set, str) and working_set == "auto":
         working_set = n >= 1000 and 4 * kk <= n
     elif not isinstance(working_set, (bool, np.bool_)):
         raise InputError(f"working_set must be True, False or 'auto', got {working_set!r}")
     rows = problem.rows()
     lb, ub = problem.var_bounds()
-    lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                  threads=threads, solver_options=solver_options,
-                  working_set=working_set, seed=seed, blocks=problem.local_blocks())
-    lp.block_guess = getattr(problem, "local_guess", None)
+    # the LP sees the data in a canonical order (a function of their rows only): the same data in
+    # another order give the same LP, hence the same simplex vertex and the same inliers.
+    # LP datum j is the caller's datum order[j]; rank maps back.
+    order = canonical_data_order(rows, n)
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    blocks = problem.local_blocks()
+    if blocks is not None:
+        blocks = (blocks[0], np.asarray(blocks[1])[order])
+    lp = KSlackLP(rows.A, rows.b, rank[np.asarray(rows.owner, dtype=np.int64)], n, k=kk, lb=lb, ub=ub,
+                  backend=backend, warm=warm, threads=threads, solver_options=solver_options,
+                  working_set=working_set, seed=seed, blocks=blocks)
+    guess = getattr(problem, "local_guess", None)
+    lp.block_guess = None if guess is None else (lambda w, blk, alive_lp: guess(w, blk, alive_lp[rank]))
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False
@@ -269,7 +287,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
             lp.set_k(k_eff)
         sol = lp.solve()
         opos = potential_outlier_set(sol.slack, k_eff, tol, tie_rtol)
-        O = sol.data[opos]
+        O = np.sort(order[sol.data[opos]])
         dependent = np.zeros(0, dtype=np.int64)
         if len(O):
             alive[O] = False
@@ -295,8 +313,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         if not alive.any():
             raise SolverError("kslack removed every datum; no model fits any subset within eps "
                               "(check eps and the data)")
-        lp.remove(removed)
-        if early_stop and float(lp.row_max(sol.w, np.flatnonzero(alive)).max()) <= tol:
+        lp.remove(rank[removed])
+        if early_stop and float(lp.row_max(sol.w, rank[np.flatnonzero(alive)]).max()) <= tol:
             certified = True  # the next LP's optimum is 0 and sol.w attains it
             break
     w_final = lp.reported_w(sol.w)      # the block working set's central completion (else sol.w)

@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fitmatch.errors import InputError
-from fitmatch.features import Features, features_from_keypoints, load_gray, match_ratio
+from fitmatch.features import Features, features_from_keypoints, load_gray, match_ratio, sift_params
 from fitmatch.geometry.homography import apply_homography
-from fitmatch.validation import positive_float, positive_int
+from fitmatch.validation import check_seed, check_work, fraction, positive_float, positive_int, real_in_range
 
 
 @dataclass
@@ -78,30 +78,39 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     Parameters
     ----------
     image : path or ndarray
-    max_tilt : float, default 2.0
+        As :func:`fitmatch.detect`.
+    max_tilt : float in [1, 16], default 2.0
         Largest simulated tilt (below √2: no simulation, plain SIFT). Tilt 2 simulates a
         60° latitude. The views number ``1 + Σ_t ceil(180 t / rotate_step)`` over the tilts
         (10 at 2, 18 at 2√2), and the time and feature count grow about with them (Graffiti
-        img1: 19 975 features in ≈ 1.3 s at 2).
-    rotate_step : float, default 72.0
-        Longitude step at tilt 1 (degrees), OpenCV's ``rotateStepBase``.
-    max_features : int, default 0
+        img1: 19 975 features in ≈ 1.3 s at 2). Tilts above a quarter of the image's shorter
+        side are not simulated (those views would be a few pixels wide).
+    rotate_step : float in (0, 180], default 72.0
+        Longitude step at tilt 1 (degrees), OpenCV's ``rotateStepBase``. Together with
+        ``max_tilt`` it sets the number of views, at most ``MAX_VIEWS`` (128): a call asking
+        for more is refused up front.
+    max_features : int >= 0, default 0
         SIFT's ``nfeatures`` per view (0: all).
-    contrast_threshold : float, default 0.04
+    contrast_threshold : float in [0, 1], default 0.04
 
     Returns
     -------
     Features
         L2-normalised descriptors, as :func:`fitmatch.detect`.
+
+    Raises
+    ------
+    InputError
+        A bad image (as :func:`fitmatch.detect`), a parameter out of its range, or more than
+        ``MAX_VIEWS`` views.
     """
     import cv2
 
-    max_tilt = positive_float(max_tilt, "max_tilt")
-    if max_tilt < 1:
-        raise InputError(f"max_tilt must be >= 1, got {max_tilt!r}")
-    rotate_step = positive_float(rotate_step, "rotate_step")
+    max_tilt, rotate_step = check_view_params(max_tilt, rotate_step)
+    nfeatures, contrast = sift_params(max_features, contrast_threshold)
     gray = load_gray(image)
-    sift = cv2.SIFT_create(nfeatures=int(max_features), contrastThreshold=contrast_threshold)
+    sift = cv2.SIFT_create(nfeatures=nfeatures, contrastThreshold=contrast)
+    max_tilt = min(max_tilt, min(gray.shape) / 4.0)
     if max_tilt < np.sqrt(2.0) - 1e-9:   # no tilted view: plain SIFT
         kps, desc = sift.detectAndCompute(gray, None)
     else:
@@ -111,6 +120,27 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     f = features_from_keypoints(kps, desc, gray.shape[:2])
     order = np.lexsort(tuple(f.descriptors.T[::-1]) + (f.xy[:, 1], f.xy[:, 0]))
     return Features(np.ascontiguousarray(f.xy[order]), np.ascontiguousarray(f.descriptors[order]), f.image_shape)
+
+
+#: Most simulated views :func:`detect_affine` accepts (ASIFT's own setting, tilts up to 4√2 at
+#: a 72° step, has 42; the time grows about linearly with the views).
+MAX_VIEWS = 128
+#: Largest ``max_tilt`` accepted (an 86° latitude).
+MAX_TILT = 16.0
+
+
+def check_view_params(max_tilt, rotate_step) -> tuple[float, float]:
+    """Validated ``(max_tilt, rotate_step)``; refuses a view count above ``MAX_VIEWS``."""
+    max_tilt = real_in_range(max_tilt, "max_tilt", low=1.0, high=MAX_TILT)
+    rotate_step = real_in_range(rotate_step, "rotate_step", low=0.0, high=180.0, low_open=True)
+    n_views = 1.0
+    t = np.sqrt(2.0)
+    while t <= max_tilt * (1 + 1e-9):
+        n_views += np.ceil(180.0 * t / rotate_step - 1e-9)
+        t *= np.sqrt(2.0)
+    check_work(n_views, MAX_VIEWS, "the number of simulated views (set by max_tilt and rotate_step)",
+               "raise rotate_step or lower max_tilt")
+    return max_tilt, rotate_step
 
 
 def _view_params(max_tilt: float, rotate_step: float):
@@ -165,9 +195,12 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     -------
     ViewProposals
     """
+    check_view_params(max_tilt, 72.0)
+    sift_params(max_features, 0.04)
+    _check_fit_args(threshold, sbr, max_models, min_inliers, fit_threshold, 3.0, seed)
     timings = {}
     t0 = time.perf_counter()
-    g1, g2 = load_gray(image1), load_gray(image2)
+    g1, g2 = load_gray(image1, "image1"), load_gray(image2, "image2")
     a1 = detect_affine(g1, max_tilt, max_features=max_features)
     a2 = detect_affine(g2, max_tilt, max_features=max_features)
     timings["detect"] = time.perf_counter() - t0
@@ -177,6 +210,15 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     return out
 
 
+def _check_fit_args(threshold, sbr, max_models, min_inliers, fit_threshold, clear_factor, seed):
+    """Validated (fit threshold, sbr, max_models, min_inliers, clear_factor, seed)."""
+    T = positive_float(threshold, "threshold")
+    thr = 2.0 * T if fit_threshold is None else positive_float(fit_threshold, "fit_threshold")
+    return (thr, fraction(sbr, "sbr"), positive_int(max_models, "max_models", minimum=0),
+            positive_int(min_inliers, "min_inliers", minimum=4), positive_float(clear_factor, "clear_factor"),
+            check_seed(seed))
+
+
 def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sbr: float = 0.8, max_models: int = 3,
                        min_inliers: int = 25, fit_threshold: float | None = None, clear_factor: float = 3.0,
                        seed: int = 0) -> ViewProposals:
@@ -184,13 +226,11 @@ def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sb
     (:func:`detect_affine`), e.g. to fit with several seeds after one detection."""
     import cv2
 
-    T = positive_float(threshold, "threshold")
-    max_models = positive_int(max_models, "max_models", minimum=0)
-    min_inliers = positive_int(min_inliers, "min_inliers", minimum=4)
-    thr = 2.0 * T if fit_threshold is None else positive_float(fit_threshold, "fit_threshold")
-    clear_factor = positive_float(clear_factor, "clear_factor")
-    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
-        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+    for f, nm in ((a1, "a1"), (a2, "a2")):
+        if not isinstance(f, Features):
+            raise InputError(f"{nm} must be a Features (detect_affine's result), got {type(f).__name__}")
+    thr, sbr, max_models, min_inliers, clear_factor, seed = _check_fit_args(
+        threshold, sbr, max_models, min_inliers, fit_threshold, clear_factor, seed)
     timings = {}
     t0 = time.perf_counter()
     m = match_ratio(a1, a2, sbr) if len(a1) and len(a2) >= 2 else np.zeros((0, 2), np.int64)
@@ -206,7 +246,7 @@ def fit_view_proposals(a1: Features, a2: Features, threshold: float = 2.0, *, sb
     params.threshold = float(thr)
     params.confidence = 0.999
     params.maxIterations = 10000
-    params.randomGeneratorState = int(seed) % (2 ** 31)
+    params.randomGeneratorState = seed % (2 ** 31)
     while len(out.models) < max_models and len(src) >= max(min_inliers, 4):
         H, mask = cv2.findHomography(src, dst, params=params)
         if H is None or mask is None:

@@ -48,8 +48,9 @@ import scipy.sparse as sp
 
 from fitmatch.engines.working_set import BlockWorkingSet, RowWorkingSet
 from fitmatch.errors import InputError, SolverError
+from fitmatch.validation import check_seed, check_threads
 
-__all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "LPSolution", "KSlackLP",
+__all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "check_solver_options", "LPSolution", "KSlackLP",
            "RowWorkingSet", "BlockWorkingSet"]
 
 BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
@@ -72,6 +73,56 @@ def choose_backend(n_rows: int) -> str:
     ('highs-simplex', 'clarabel')
     """
     return "highs-simplex" if n_rows <= AUTO_SIMPLEX_MAX_ROWS else "clarabel"
+
+
+def check_solver_options(options, backend: str) -> dict:
+    """A validated copy of ``solver_options`` for ``backend``.
+
+    Every key must be ``"warm_strategy"`` or an option of a backend the run may use (HiGHS
+    option names for the HiGHS backends, Clarabel ``DefaultSettings`` attributes for
+    ``"clarabel"``, either for ``"auto"``) and every value must be accepted by that backend;
+    otherwise ``InputError`` names the key.
+
+    Examples
+    --------
+    >>> check_solver_options({"time_limit": 10.0}, "highs-simplex")
+    {'time_limit': 10.0}
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise InputError(f"solver_options must be a dict or None, got {type(options).__name__}")
+    use_highs = backend in ("auto", "highs-simplex", "highs-ipm")
+    use_clarabel = backend in ("auto", "clarabel")
+    for name, value in options.items():
+        if name == "warm_strategy":
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) <= 4:
+                raise InputError(f"solver_options['warm_strategy'] must be a HiGHS simplex_strategy 0..4, got {value!r}")
+            continue
+        ok = False
+        if use_highs and isinstance(name, str):
+            import highspy
+
+            h = highspy._core._Highs()
+            h.setOptionValue("output_flag", False)
+            try:
+                ok = h.setOptionValue(name, value) == highspy.HighsStatus.kOk
+            except (TypeError, ValueError, OverflowError):
+                ok = False
+        if not ok and use_clarabel and isinstance(name, str) and not name.startswith("_"):
+            import clarabel
+
+            settings = clarabel.DefaultSettings()
+            if hasattr(settings, name):
+                try:
+                    setattr(settings, name, value)
+                    ok = True
+                except (TypeError, ValueError, OverflowError):
+                    ok = False
+        if not ok:
+            raise InputError(f"solver_options[{name!r}] = {value!r} is not an option (or not a valid value) "
+                             f"of backend {backend!r}")
+    return dict(options)
 
 
 @dataclass(frozen=True)
@@ -235,12 +286,12 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
             raise InputError(f"lb and ub must have shape ({d},) with lb <= ub")
         self.backend = backend
         self.warm = bool(warm)
-        self.threads = int(threads)
-        self.solver_options = dict(solver_options or {})
+        self.threads = check_threads(threads)
+        self.solver_options = check_solver_options(solver_options, backend)
         self.alive = np.ones(n_data, dtype=bool)
         self.working_set = bool(working_set)
         self.ws_tol = 1e-9
-        self.seed = int(seed)
+        self.seed = check_seed(seed)
         self._last_w = None       # last working-set solution (ranks the kept data; both schemes)
         self._h = None            # live HiGHS model
         self._model_data = None   # data in the live model

@@ -44,6 +44,40 @@ class ResidualRows:
                              f"owner {self.owner.shape[0]}")
 
 
+def canonical_data_order(rows: ResidualRows, n_data: int) -> np.ndarray:
+    """A permutation of the data that depends only on the values of their rows.
+
+    ``order[j]`` is the datum placed j-th. The key of a datum is its number of rows and three
+    fixed pseudo-random projections of its rows ``[A_r, b_r]`` (in the order the problem lists
+    them), so the same data given in another order get the same canonical order (data with
+    identical rows keep their relative order). An LP engine fed the data in this order sees
+    the same LP whatever order the caller used, and a simplex solver then returns the same
+    vertex: :func:`fitmatch.kslack` solves in this order.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> A = sp.csr_matrix(np.array([[1., 0.], [0., 1.], [1., 1.]]))
+    >>> r1 = ResidualRows(A, np.zeros(3), np.array([0, 1, 2]))
+    >>> r2 = ResidualRows(A[[2, 0, 1]], np.zeros(3), np.array([0, 1, 2]))   # data 2, 0, 1
+    >>> o1, o2 = canonical_data_order(r1, 3), canonical_data_order(r2, 3)
+    >>> [0, 1, 2][o1[0]] == [2, 0, 1][o2[0]]
+    True
+    """
+    owner = np.asarray(rows.owner, dtype=np.int64)
+    R, d = rows.A.shape
+    G = np.random.default_rng(20110620).standard_normal((d + 1, 3))
+    F = rows.A @ G[:d] + np.outer(rows.b, G[d])           # (R, 3) row projections
+    grouped = np.argsort(owner, kind="stable")
+    start = np.r_[0, np.cumsum(np.bincount(owner, minlength=n_data))]
+    pos = np.empty(R, dtype=np.int64)
+    pos[grouped] = np.arange(R) - start[owner[grouped]]  # position of each row within its datum
+    weight = 1.0 + 0.6180339887 * pos
+    keys = [np.bincount(owner, weights=F[:, c] * weight, minlength=n_data) for c in range(3)]
+    counts = np.bincount(owner, minlength=n_data).astype(np.float64)
+    return np.lexsort((np.arange(n_data), keys[2], keys[1], keys[0], counts)).astype(np.int64)
+
+
 class LinearResidualProblem(ABC):
     """A fitting problem whose per-datum feasibility is a set of linear rows.
 
