@@ -19,10 +19,11 @@ def test_rows_encode_residual(seed):
     y = rng.normal(size=12)
     prob = fitmatch.LineFit(X, y, 0.3)
     rows = prob.rows()
-    w = rng.normal(size=3)
+    w = rng.normal(size=3)   # LP coordinates; the rows are in units of y / y_scale
     lp = KSlackLP(rows.A, rows.b, rows.owner, 12, k=1)
     slack = lp.tight_slacks(w, np.arange(12))
-    np.testing.assert_allclose(slack, np.maximum(prob.residuals(w) - 0.3, 0), atol=1e-12)
+    model = prob.model_from_vector(w)
+    np.testing.assert_allclose(slack * prob.y_scale, np.maximum(prob.residuals(model) - 0.3, 0), atol=1e-12)
 
 
 def test_1d_x_gets_intercept_and_inputs_untouched():

@@ -235,11 +235,11 @@ def test_triangulation_rows_exact_point_and_linf_optimum():
     X = scene.points[0]
     prob = Triangulation(rows[:, 1:], Ps, eps=0.5)
     r = prob.rows()
-    v = (r.A @ X - r.b).reshape(len(rows), 6)
+    v = (r.A @ prob.vector_from_points(X) - r.b).reshape(len(rows), 6)
     assert v.max() <= 1e-9  # the truth fits within the planted noise
     # rows = projection constraints at a random X
     Z = X + np.array([0.3, -0.2, 0.1])
-    v = (r.A @ Z - r.b).reshape(len(rows), 6)
+    v = (r.A @ prob.vector_from_points(Z) - r.b).reshape(len(rows), 6)
     for k, (c, x, y) in enumerate(rows[:, 1:]):
         h = Ps[int(c)] @ np.r_[Z, 1.0]
         assert np.isclose(max(v[k, :2]), abs(h[0] - x * h[2]) - 0.5 * h[2])
@@ -254,7 +254,7 @@ def test_triangulation_rows_exact_point_and_linf_optimum():
                       b_ub=rr.b, bounds=[(None, None)] * 3 + [(0, None)], method="highs")
         lo, hi = (lo, mid) if res.fun <= 1e-10 else (mid, hi)
         if res.fun <= 1e-10:
-            best = res.x[:3]
+            best = p.model_from_vector(res.x[:3]).point
     assert prob.reprojection(best[None])[0].max() <= hi + 1e-6
     rng = np.random.default_rng(0)
     for _ in range(200):
@@ -266,7 +266,8 @@ def test_triangulation_rows_exact_point_and_linf_optimum():
 def test_triangulation_multi_point_and_bad_input():
     scene, Ps, _ = _tri_setup()
     prob = Triangulation(scene.obs, Ps, eps=0.5)
-    model = prob.model_from_vector(scene.points.ravel())
+    model = prob.model_from_vector(prob.vector_from_points(scene.points))
+    assert np.allclose(model.points, scene.points)
     assert model.points.shape == (3, 3) and np.all(prob.residuals(model) <= 0.5 + 1e-9)
     with pytest.raises(InputError, match="at least 2"):
         Triangulation(scene.obs[:1, 1:], Ps, 1.0)

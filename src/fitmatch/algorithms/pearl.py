@@ -39,7 +39,8 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.problems.multi_homography import (delaunay_edges, inlier_dlt_refine, refit_homography,
                                                 sample_homographies, transfer_cost_matrix)
-from fitmatch.validation import as_points, positive_float, positive_int, same_length
+from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
+                                 same_length)
 
 # Defaults (pixels), chosen on the AdelaideRMF homography scenes (see docs/pearl.md).
 DEFAULT_THRESHOLD = 20.0
@@ -98,6 +99,9 @@ class PearlResult:
     def label(self) -> float:
         return float(self.energy_trace[-1, 2])
 
+
+#: Largest data-cost matrix (entries, float64) :func:`pearl` builds: 0.8 GB.
+MAX_COST_ENTRIES = 1e8
 
 def _check_models(initial_models) -> list[np.ndarray]:
     if initial_models is None:
@@ -234,13 +238,18 @@ def pearl(src, dst, threshold: float = DEFAULT_THRESHOLD, label_cost: float = DE
     models0 = _check_models(initial_models)
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
+    tol = positive_float(tol, "tol", allow_zero=True)
+    local_sampling = check_bool(local_sampling, "local_sampling")
+    max_sweeps = positive_int(max_sweeps, "max_sweeps")
+    positive_int(refine_proposals, "refine_proposals", minimum=0)
+    positive_int(n_refresh, "n_refresh", minimum=0)
+    check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
+               "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
+               "lower n_proposals")
     if isinstance(seed, np.random.Generator):
         rng = seed
     else:
-        try:
-            rng = np.random.default_rng(seed)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"seed must be None, a non-negative integer or a numpy Generator, got {seed!r}") from exc
+        rng = np.random.default_rng(None if seed is None else check_seed(seed))
     edges = delaunay_edges(src) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
 

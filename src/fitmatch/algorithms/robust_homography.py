@@ -49,7 +49,8 @@ from fitmatch.geometry.homography import (
     normalize_scale,
     normalizing_transform,
 )
-from fitmatch.validation import as_float_array, as_points, positive_float, positive_int, same_length
+from fitmatch.validation import (as_float_array, as_points, check_seed, positive_float, positive_int, real_in_range,
+                                 same_length)
 
 #: Defaults of :func:`find_homography`, set by ``benchmarks/robust_homography.py --sweep``.
 DEFAULT_K = 0.1
@@ -283,11 +284,9 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
     src, dst, eps = _check_pairs(src, dst, eps)
     factor = positive_float(factor, "factor")
     _choice(method, "method", PREFILTER_METHODS)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InputError(f"seed must be an integer, got {seed!r}")
+    seed = check_seed(seed)
     max_iters = positive_int(max_iters, "max_iters")
-    if not 0 < confidence < 1:
-        raise InputError(f"confidence must be in (0, 1), got {confidence!r}")
+    confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
     thr = factor * eps
     t0 = time.perf_counter()
     params = _usac_params(method, thr, int(seed), max_iters, confidence)
@@ -612,6 +611,12 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     t0 = time.perf_counter()
     src, dst, eps = _check_pairs(src, dst, eps)
     _choice(refine, "refine", REFINE_METHODS)
+    # every argument checked here under the caller's name (the stages name theirs differently)
+    positive_float(prefilter_factor, "prefilter_factor")
+    _choice(prefilter_method, "prefilter_method", PREFILTER_METHODS)
+    seed = check_seed(seed)
+    positive_int(restore_rounds, "restore_rounds")
+    positive_float(cauchy_scale, "cauchy_scale")
     fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
     if fallback_ratio > 1:
         raise InputError(f"fallback_ratio must be in [0, 1], got {fallback_ratio!r}")

@@ -6,6 +6,8 @@ Conventions follow OpenCV: ``H`` is 3x3 and maps points of image 1 (``src``) to 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fitmatch.errors import InputError
@@ -31,8 +33,10 @@ def normalizing_transform(points: np.ndarray) -> np.ndarray:
     >>> np.allclose(apply_homography(T, np.array([[1., 1.]])), 0)
     True
     """
-    c = points.mean(axis=0)
-    d = np.sqrt(((points - c) ** 2).sum(axis=1)).mean()
+    # correctly rounded sums (math.fsum): the same transform for the points in any order
+    n = len(points)
+    c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
+    d = math.fsum(np.sqrt(((points - c) ** 2).sum(axis=1))) / n
     s = np.sqrt(2.0) / d if d > 0 else 1.0
     return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
 

@@ -90,7 +90,7 @@ class Homography(LinearResidualProblem):
         if not self.min_depth < 1.0:
             raise InputError(f"min_depth must lie in (0, 1) (a depth ratio to the centroid's), got {min_depth!r}")
         if len(src) < 4:
-            raise InputError(f"too few data: a homography needs at least 4 correspondences, got {len(src)}")
+            raise InputError(f"too few data in src/dst: a homography needs at least 4 correspondences, got {len(src)}")
         if is_degenerate_sample(src):
             raise InputError("src is degenerate: all points collinear or coincident, H is not determined")
         if is_degenerate_sample(dst):

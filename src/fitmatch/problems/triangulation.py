@@ -7,11 +7,15 @@ With a camera ``P`` (3x4, pixels, scaled so that ``|P[2, :3]| = 1`` and points i
 
 and the depth range ``d1 <= p_3 . [X; 1] <= d2`` gives two more rows on the same slack, exactly
 as in :mod:`fitmatch.problems.sfm` with the translations known. Several points can be
-triangulated at once (the LP is then block diagonal); each point needs >= 2 observations.
+triangulated at once (the LP is then block diagonal); each point needs >= 2 observations from
+cameras at >= 2 different centres (else ``InputError``: the point is not determined). The LP's
+unknowns are the points relative to the mean camera centre (added back by ``model_from_vector``),
+so a scene far from the origin fits as well as a centred one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,7 +76,7 @@ class Triangulation(LinearResidualProblem):
     >>> prob = Triangulation([[0, *uv[0]], [1, *uv[1]]], np.stack([P0, P1]), eps=1e-3)
     >>> prob.n_data, prob.n_vars, prob.rows().A.shape
     (2, 3, (12, 3))
-    >>> bool(np.all(prob.residuals(prob.model_from_vector(X)) < 1e-12))
+    >>> bool(np.all(prob.residuals(prob.model_from_vector(prob.vector_from_points(X))) < 1e-12))
     True
     """
 
@@ -110,6 +114,29 @@ class Triangulation(LinearResidualProblem):
             i = int(np.nonzero((counts > 0) & (counts < 2))[0][0])
             raise InputError(f"point {i} has only 1 observation; triangulation needs >= 2")
         self._observed = counts > 0
+        # a point seen only from one camera centre (one camera, or cameras at the same place) lies
+        # anywhere on a ray: not determined
+        centre = np.linalg.svd(self.cameras)[2][:, -1]                     # (C, 4) right null vectors
+        centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+        first = np.full(self.n_points, -1, np.int64)
+        first[self.point[::-1]] = self.camera[::-1]                       # each point's first camera
+        same = 1.0 - np.abs(np.einsum("mi,mi->m", centre[self.camera], centre[first[self.point]])) <= 1e-12
+        moved = np.bincount(self.point, weights=~same, minlength=self.n_points)
+        bad = np.nonzero(self._observed & (moved == 0))[0]
+        if len(bad):
+            raise InputError(f"point {int(bad[0])} is observed from one camera centre only (camera "
+                             f"{int(first[bad[0]])}): its depth along the ray is not determined; obs needs "
+                             "observations from >= 2 cameras at different centres")
+        # the LP works in a world frame translated to the mean finite camera centre, so a scene far
+        # from the origin fits as well as a centred one
+        finite = np.abs(centre[:, 3]) > 1e-12
+        c = np.zeros(3)
+        if finite.any():
+            C = centre[finite, :3] / centre[finite, 3:4]
+            c = np.array([math.fsum(C[:, j]) / len(C) for j in range(3)])
+        self._origin = c
+        self._cameras_lp = self.cameras.copy()
+        self._cameras_lp[:, :, 3] += self.cameras[:, :, :3] @ c
         self.eps = positive_float(eps, "eps")
         try:
             d1, d2 = (float(v) for v in depth)
@@ -131,7 +158,7 @@ class Triangulation(LinearResidualProblem):
 
     def _build(self) -> ResidualRows:
         M = self.n_data
-        Pc = self.cameras[self.camera]
+        Pc = self._cameras_lp[self.camera]
         x, y = self.obs[:, 2], self.obs[:, 3]
         p3 = Pc[:, 2]
         gx = Pc[:, 0] - x[:, None] * p3     # (M, 4): coefficients on [X; 1]
@@ -158,9 +185,17 @@ class Triangulation(LinearResidualProblem):
             raise InputError(f"w must have shape ({self.n_vars},), got {w.shape}")
         X = np.full((self.n_points, 3), np.nan)
         obs_pts = np.nonzero(self._observed)[0]
-        X[obs_pts] = w[self.point_col[obs_pts][:, None] + np.arange(3)]
+        X[obs_pts] = w[self.point_col[obs_pts][:, None] + np.arange(3)] + self._origin
         err, dep = self.reprojection(X)
         return TriangulationModel(points=X, errors=err, depths=dep)
+
+    def vector_from_points(self, points) -> np.ndarray:
+        """The LP vector ``w`` of world points (P, 3) (or (3,) for one point): the inverse of
+        :meth:`model_from_vector` (points relative to the mean camera centre)."""
+        X = as_float_array(points, "points", ndim=(1, 2)).reshape(-1, 3)
+        if len(X) != self.n_points:
+            raise InputError(f"points must hold {self.n_points} points, got {len(X)}")
+        return (X[self._observed] - self._origin).ravel()
 
     def reprojection(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-observation ``max(|dx|, |dy|)`` and depth for points (P, 3)."""

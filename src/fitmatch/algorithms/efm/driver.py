@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import time
 
 import numpy as np
@@ -12,11 +13,13 @@ from fitmatch.algorithms.efm.polish import median_map_distance, overlap_points, 
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
+from fitmatch.algorithms.pearl import pearl
 from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
                                           ste_refit_step)
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
-from fitmatch.validation import positive_float, positive_int
+from fitmatch.validation import (check_bool, check_choice, check_keys, check_seed, fraction, optional_callable,
+                                 positive_float, positive_int)
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
@@ -33,6 +36,10 @@ def check_features(f, name):
                          f"and {f.descriptors.shape}")
     if not np.all(np.isfinite(f.xy)) or not np.all(np.isfinite(f.descriptors)):
         raise InputError(f"{name} contains non-finite positions or descriptors")
+
+
+#: The keys ``efm(pearl_kwargs=...)`` accepts: :func:`fitmatch.pearl`'s parameters but the data.
+PEARL_KEYWORDS = tuple(p for p in inspect.signature(pearl).parameters if p not in ("src", "dst"))
 
 
 def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
@@ -165,7 +172,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         (6849.9 against 6848.3). The matched features and the energy are unchanged. Not accepted
         with ``ef`` (PEARL on the SBR matching, by definition).
     pearl_kwargs : dict, optional
-        Extra keyword arguments for :func:`fitmatch.pearl`.
+        Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
+        ``src`` / ``dst``; an unknown key is an ``InputError``).
     progress : callable, optional
         Called as ``progress(step_dict)`` after every step.
 
@@ -193,10 +201,12 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     else:
         beta = positive_float(label_cost, "label_cost", allow_zero=True)
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
-    if variant not in VARIANTS:
-        raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
-        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
+    check_choice(variant, "variant", VARIANTS)
+    sbr = fraction(sbr, "sbr")
+    tol = positive_float(tol, "tol", allow_zero=True)
+    progress = optional_callable(progress, "progress")
+    pearl_kwargs = check_keys(pearl_kwargs, "pearl_kwargs", PEARL_KEYWORDS)
+    ste_refit = check_bool(ste_refit, "ste_refit")
     n_proposals = positive_int(n_proposals, "n_proposals")
     max_iterations = positive_int(max_iterations, "max_iterations")
     efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
@@ -207,9 +217,10 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
-    polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
+    polish_exclusive = check_bool(polish_exclusive, "polish_exclusive")
+    polish_continuation = check_bool(polish_continuation, "polish_continuation")
     restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
-    seed = int(seed)
+    seed = check_seed(seed)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
