@@ -98,7 +98,8 @@ class KSlackResult:
     k : int
         The K of the run (before capping at the data left).
     max_inlier_residual : float
-        ``max(problem.residuals(model)[inliers])``, checked to be <= eps.
+        ``max(problem.vector_residuals(w)[inliers])`` (``problem.residuals(model)`` evaluated in
+        the problem's normalised frame), checked to be <= eps.
     seconds : float
         Wall time of the whole run.
     certified : bool
@@ -319,7 +320,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
             break
     w_final = lp.reported_w(sol.w)      # the block working set's central completion (else sol.w)
     model = problem.model_from_vector(w_final)
-    res = np.asarray(problem.residuals(model), dtype=np.float64)
+    res = np.asarray(problem.vector_residuals(w_final), dtype=np.float64)
     worst = float(res[alive].max()) if alive.any() else 0.0
     limit = problem.eps * (1.0 + verify_rtol)
     if verify != "off" and not worst <= limit:

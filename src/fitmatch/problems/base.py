@@ -119,6 +119,12 @@ class LinearResidualProblem(ABC):
         """
         return np.zeros(0, dtype=np.int64)
 
+    def vector_residuals(self, w: np.ndarray) -> np.ndarray:
+        """``residuals(model_from_vector(w))``; a problem that normalises its coordinates may
+        evaluate it in its own frame, free of the rounding of the user-facing model.
+        :func:`fitmatch.kslack` checks its result with this."""
+        return np.asarray(self.residuals(self.model_from_vector(w)), dtype=np.float64)
+
     @abstractmethod
     def residuals(self, model: Any) -> np.ndarray:
         """Per-datum residual f_i(model), shape (N,), in the units of ``eps``.

@@ -135,6 +135,20 @@ class Homography(LinearResidualProblem):
             raise InputError("the homography sends the origin of image 1 to infinity; H[2,2] cannot be 1")
         return H / H[2, 2]
 
+    def vector_residuals(self, w: np.ndarray) -> np.ndarray:
+        """:meth:`residuals` of the LP vector ``w``, evaluated in the normalised frame (pixels).
+
+        The same values as ``residuals(model_from_vector(w))`` up to rounding, but exact to
+        float64 precision for pixel coordinates far from the origin, where the pixel ``H``
+        itself carries a rounding error (at an offset of 1e8 px about 1e-3 px).
+        """
+        Hn = np.r_[np.asarray(w, dtype=np.float64), 1.0].reshape(3, 3)
+        depth = np.c_[self.src_n, np.ones(self.n_data)] @ Hn[2]
+        ref = np.r_[self.T1[:2, :2] @ self._centroid[:2] + self.T1[:2, 2], 1.0] @ Hn[2]
+        r = np.abs(apply_homography(Hn, self.src_n) - self.dst_n).max(axis=1) / self.T2[0, 0]
+        r[~(depth * np.sign(ref) > 0)] = np.inf
+        return r
+
     def residuals(self, model) -> np.ndarray:
         """Max-abs transfer error (13) in pixels; ``inf`` where cheirality fails (the point is
         not strictly on the same side of H's vanishing line as the centroid of ``src``).

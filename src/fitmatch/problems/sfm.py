@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
-from fitmatch.validation import as_float_array, positive_float
+from fitmatch.validation import as_float_array, positive_float, positive_int
 
 __all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
@@ -192,9 +192,7 @@ class KnownRotationSfM(LinearResidualProblem):
         if not (np.isfinite(d1) and np.isfinite(d2) and 0 < d1 < d2):
             raise InputError(f"depth must satisfy 0 < d1 < d2 < inf, got {depth!r}")
         self.depth = (d1, d2)
-        if isinstance(gauge, bool) or int(gauge) != gauge or not 0 <= gauge < C:
-            raise InputError(f"gauge must be a camera index in [0, {C}), got {gauge!r}")
-        self.gauge = int(gauge)
+        self.gauge = positive_int(gauge, "gauge", minimum=0, maximum=C - 1)
         if row_scale not in ("focal", "pixel"):
             raise InputError(f"row_scale must be 'focal' or 'pixel', got {row_scale!r}")
         self.row_scale = row_scale
@@ -206,6 +204,15 @@ class KnownRotationSfM(LinearResidualProblem):
         if len(single):
             raise InputError(f"point {int(single[0])} has only 1 observation in obs ({len(single)} such points); "
                              "every observed point needs >= 2")
+        # a point seen from one camera only lies anywhere on its ray: not determined
+        first = np.full(self.n_points, -1, np.int64)
+        first[self.point[::-1]] = self.camera[::-1]
+        other = np.bincount(self.point, weights=self.camera != first[self.point], minlength=self.n_points)
+        one_cam = np.nonzero((counts > 0) & (other == 0))[0]
+        if len(one_cam):
+            raise InputError(f"point {int(one_cam[0])} is observed by camera {int(first[one_cam[0]])} only "
+                             f"({len(one_cam)} such points in obs): its depth is not determined; every observed "
+                             "point needs observations in >= 2 cameras")
         self._observed = counts > 0
         # variable layout: 3 per observed point (in point order), then 3 per non-gauge camera
         self.point_col = np.full(self.n_points, -1, np.int64)

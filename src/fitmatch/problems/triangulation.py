@@ -116,11 +116,17 @@ class Triangulation(LinearResidualProblem):
         self._observed = counts > 0
         # a point seen only from one camera centre (one camera, or cameras at the same place) lies
         # anywhere on a ray: not determined
-        centre = np.linalg.svd(self.cameras)[2][:, -1]                     # (C, 4) right null vectors
-        centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+        M3 = self.cameras[:, :, :3]
+        finite = np.abs(np.linalg.det(M3)) > 1e-12 * np.abs(M3).max(axis=(1, 2)) ** 3
+        C = np.full((len(P), 3), np.nan)          # centres of finite cameras; NaN at infinity
+        if finite.any():
+            C[finite] = -np.linalg.solve(M3[finite], self.cameras[finite, :, 3:4])[:, :, 0]
         first = np.full(self.n_points, -1, np.int64)
         first[self.point[::-1]] = self.camera[::-1]                       # each point's first camera
-        same = 1.0 - np.abs(np.einsum("mi,mi->m", centre[self.camera], centre[first[self.point]])) <= 1e-12
+        Ci, Cf = C[self.camera], C[first[self.point]]
+        tol = 1e-9 * (1.0 + np.maximum(np.abs(Ci).max(axis=1), np.abs(Cf).max(axis=1)))
+        with np.errstate(invalid="ignore"):
+            same = (self.camera == first[self.point]) | (np.abs(Ci - Cf).max(axis=1) <= tol)
         moved = np.bincount(self.point, weights=~same, minlength=self.n_points)
         bad = np.nonzero(self._observed & (moved == 0))[0]
         if len(bad):
@@ -129,11 +135,9 @@ class Triangulation(LinearResidualProblem):
                              "observations from >= 2 cameras at different centres")
         # the LP works in a world frame translated to the mean finite camera centre, so a scene far
         # from the origin fits as well as a centred one
-        finite = np.abs(centre[:, 3]) > 1e-12
         c = np.zeros(3)
         if finite.any():
-            C = centre[finite, :3] / centre[finite, 3:4]
-            c = np.array([math.fsum(C[:, j]) / len(C) for j in range(3)])
+            c = np.array([math.fsum(C[finite, j]) / int(finite.sum()) for j in range(3)])
         self._origin = c
         self._cameras_lp = self.cameras.copy()
         self._cameras_lp[:, :, 3] += self.cameras[:, :, :3] @ c

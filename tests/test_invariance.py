@@ -1,0 +1,187 @@
+"""Invariances a user relies on (hypothesis): permutation of the data, translation and scaling of
+the coordinates, swapping the two images, float32 against float64 input.
+
+The K-slack LP is solved on the data in a canonical order (``canonical_data_order``) and every
+problem normalises its coordinates, so these hold *exactly* (the same inlier set) for the default
+simplex backend, not only up to the LP's optimum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import fitmatch
+from fitmatch.datasets.sfm import synthetic_scene
+from fitmatch.geometry.homography import apply_homography
+
+from _kslack_helpers import homography_data, line_data
+
+SETTINGS = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+seeds = st.integers(0, 10_000)
+
+
+def _inliers(problem, **kw):
+    """The inlier mask, or the SolverError's message (the same data must fail the same way)."""
+    try:
+        return fitmatch.kslack(problem, **kw).inliers
+    except fitmatch.SolverError as exc:
+        return str(exc)
+
+
+def _same(a, b, perm=None):
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return np.array_equal(a if perm is None else a[perm], b)
+
+
+# ------------------------------------------------------------------ permutation, every problem class
+@SETTINGS
+@given(seed=seeds, k=st.sampled_from([1, 0.1, 0.3]))
+def test_linefit_permutation(seed, k):
+    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    perm = np.random.default_rng(seed + 1).permutation(len(x))
+    a = _inliers(fitmatch.LineFit(x, y, 0.05), k=k)
+    b = _inliers(fitmatch.LineFit(x[perm], y[perm], 0.05), k=k)
+    assert _same(a, b, perm)
+
+
+@SETTINGS
+@given(seed=seeds, k=st.sampled_from([1, 0.1, 0.3]))
+def test_homography_permutation(seed, k):
+    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
+    perm = np.random.default_rng(seed + 1).permutation(len(src))
+    a = _inliers(fitmatch.Homography(src, dst, 1.0), k=k)
+    b = _inliers(fitmatch.Homography(src[perm], dst[perm], 1.0), k=k)
+    assert _same(a, b, perm)
+
+
+def _sfm_scene(seed):
+    scene, _ = synthetic_scene(4, 25, outlier_fraction=0.15, seed=seed)
+    return scene
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=seeds)
+def test_sfm_permutation(seed):
+    scene = _sfm_scene(seed)
+    perm = np.random.default_rng(seed + 1).permutation(len(scene.obs))
+    a = _inliers(fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0), k=0.1)
+    b = _inliers(fitmatch.KnownRotationSfM(scene.obs[perm], scene.K, scene.R, 1.0), k=0.1)
+    assert _same(a, b, perm)
+
+
+def test_sfm_permutation_with_working_set():
+    scene, _ = synthetic_scene(5, 120, outlier_fraction=0.1, seed=3)
+    perm = np.random.default_rng(4).permutation(len(scene.obs))
+    kw = dict(k=0.05, working_set=True)
+    a = _inliers(fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0), **kw)
+    b = _inliers(fitmatch.KnownRotationSfM(scene.obs[perm], scene.K, scene.R, 1.0), **kw)
+    assert _same(a, b, perm)
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=seeds)
+def test_triangulation_permutation_and_offset(seed):
+    scene = _sfm_scene(seed)
+    Ps = scene.projection_matrices()
+    obs = scene.obs
+    perm = np.random.default_rng(seed + 1).permutation(len(obs))
+    a = fitmatch.kslack(fitmatch.Triangulation(obs, Ps, 1.0, depth=(0.1, 100.0)), k=0.1)
+    b = fitmatch.kslack(fitmatch.Triangulation(obs[perm], Ps, 1.0, depth=(0.1, 100.0)), k=0.1)
+    assert np.array_equal(a.inliers[perm], b.inliers)
+    # the same scene moved 1e6 away (camera centres C -> C + o: P = [M | p4 - M o])
+    o = np.array([1e6, -2e6, 5e5])
+    Pm = Ps.copy()
+    Pm[:, :, 3] -= Ps[:, :, :3] @ o
+    c = fitmatch.kslack(fitmatch.Triangulation(obs, Pm, 1.0, depth=(0.1, 100.0)), k=0.1)
+    assert np.array_equal(a.inliers, c.inliers)
+    assert c.model.errors[c.inliers].max() <= 1.0 + 1e-6   # (the L-inf point is not unique: no point test)
+
+
+# ------------------------------------------------------------------ translation and scale
+@SETTINGS
+@given(seed=seeds, offset=st.sampled_from([0.0, 1e3, -1e6, 1e8]), log2s=st.integers(-10, 10))
+def test_linefit_translation_and_scale(seed, offset, log2s):
+    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    s = 2.0 ** log2s
+    a = _inliers(fitmatch.LineFit(x, y, 0.05), k=0.1)
+    b = _inliers(fitmatch.LineFit(s * x + offset, s * y + offset, 0.05 * s), k=0.1)
+    assert _same(a, b)
+
+
+@SETTINGS
+@given(seed=seeds, offset=st.sampled_from([0.0, 1e3, 1e6, 1e8]), log2s=st.integers(-6, 6))
+def test_homography_translation_and_scale(seed, offset, log2s):
+    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
+    s = 2.0 ** log2s
+    a = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1)
+    b = _inliers(fitmatch.Homography(s * src + offset, s * dst - offset, 1.0 * s), k=0.1)
+    assert _same(a, b)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=seeds, scale=st.floats(1e-3, 1e4), rel_offset=st.floats(-1e5, 1e5))
+def test_homography_any_similarity_keeps_planted_split(seed, scale, rel_offset):
+    """Any scale and translation (not only powers of two): the same inliers (the normalised LP
+    differs only by rounding)."""
+    offset = scale * rel_offset   # up to 1e5 times the spread of the data
+    src, dst, out = homography_data(40, 0.3, 1.0, seed, noise=0.3)
+    ref = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1)
+    res = _inliers(fitmatch.Homography(scale * src + offset, scale * dst + offset, 1.0 * scale), k=0.1)
+    assert _same(res, ref)
+
+
+# ------------------------------------------------------------------ swapping the two images
+@settings(max_examples=6, deadline=None)
+@given(seed=seeds)
+def test_swapped_images_give_the_inverse_homography(seed):
+    src, dst, out = homography_data(60, 0.3, 1.0, seed, noise=0.2)
+    H, mask, _ = fitmatch.find_homography(src, dst, 1.0)
+    Hs, mask_s, _ = fitmatch.find_homography(dst, src, 1.0)
+    assert np.array_equal(mask[~out], mask_s[~out]) and not mask[out].any() and not mask_s[out].any()
+    Hinv = np.linalg.inv(H)
+    Hinv /= Hinv[2, 2]
+    pts = src[~out]
+    # the two estimates map image 2 back to image 1 alike (within the noise)
+    assert np.abs(apply_homography(Hs, dst[~out]) - apply_homography(Hinv, dst[~out])).max() < 1.0
+    assert np.abs(apply_homography(Hs, apply_homography(H, pts)) - pts).max() < 1.0
+
+
+# ------------------------------------------------------------------ float32 against float64
+@SETTINGS
+@given(seed=seeds)
+def test_float32_input_is_its_float64_value(seed):
+    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
+    s32, d32 = src.astype(np.float32), dst.astype(np.float32)
+    a = fitmatch.kslack(fitmatch.Homography(s32, d32, np.float32(1.0)), k=0.1)
+    b = fitmatch.kslack(fitmatch.Homography(s32.astype(np.float64), d32.astype(np.float64), 1.0), k=0.1)
+    assert np.array_equal(a.inliers, b.inliers) and np.array_equal(a.model, b.model)
+    x, y, _ = line_data(30, 0.2, 0.05, seed)
+    a = fitmatch.kslack(fitmatch.LineFit(x.astype(np.float32), y.astype(np.float32), 0.05), k=0.1)
+    b = fitmatch.kslack(fitmatch.LineFit(x.astype(np.float32).astype(float), y.astype(np.float32).astype(float), 0.05),
+                        k=0.1)
+    assert np.array_equal(a.inliers, b.inliers)
+
+
+def test_float32_image_detects_like_uint8():
+    from fitmatch.datasets.synthetic import textured_plane_pair
+
+    img, _, _ = textured_plane_pair(seed=1, shape=(120, 160))
+    ref = fitmatch.detect(img)
+    for im in (img.astype(np.float32) / 255, img.astype(np.float64) / 255):
+        f = fitmatch.detect(im)
+        assert np.array_equal(f.xy, ref.xy) and np.array_equal(f.descriptors, ref.descriptors)
+
+
+@pytest.mark.parametrize("backend", ["highs-simplex", "clarabel"])
+def test_permutation_invariance_per_backend(backend):
+    """Documented: the simplex (default below 1500 rows) is exactly order-invariant; so is Clarabel
+    (the same LP in the same order)."""
+    src, dst, _ = homography_data(50, 0.4, 1.0, 11)
+    perm = np.random.default_rng(12).permutation(len(src))
+    a = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1, backend=backend)
+    b = _inliers(fitmatch.Homography(src[perm], dst[perm], 1.0), k=0.1, backend=backend)
+    assert _same(a, b, perm)
