@@ -29,7 +29,10 @@ from fitmatch.engines.lp import BACKENDS, KSlackLP, check_solver_options
 from fitmatch.errors import InputError, SolverError
 from fitmatch.problems.base import LinearResidualProblem, canonical_data_order
 from fitmatch.validation import (check_bool, check_choice, check_seed, check_threads, optional_callable,
-                                 positive_float, positive_int)
+                                 positive_float, positive_int, real_in_range)
+
+#: Largest accepted ``tol`` (a numerical zero of the slacks, in the LP's normalised units).
+MAX_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -188,28 +191,31 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         "all" (= N, the L1 method). Fixed for the run, capped at the data left.
     backend : {"auto", "highs-simplex", "highs-ipm", "clarabel"}
         LP solver (see :mod:`fitmatch.engines.lp`).
-    tol : float
-        A slack counts as positive above ``tol`` (the LP's own units); the run stops when
-        no slack is positive.
-    tie_rtol : float
+    tol : float in (0, 1e-3]
+        A slack counts as positive above ``tol`` (the LP's own, normalised units: a numerical
+        zero, not a tolerance of the fit); the run stops when no slack is positive.
+    tie_rtol : float in [0, 1)
         Slacks >= ``s^K (1 - tie_rtol)`` tie with ``s^K`` and join O.
     warm : bool
         Re-solve from the kept basis (HiGHS) after each removal.
     verify : {"raise", "warn", "off"}
         Check at the end that the model fits every inlier: residual <= eps (1 + verify_rtol).
-    max_rounds : int, optional
+    max_rounds : int >= 1, optional
         Stop (with SolverError) after this many LPs; default N + 1.
-    threads : int
-        Solver threads.
+    threads : int in 1..1024
+        Solver threads. HiGHS fixes its thread count at the first solve of a process, so
+        a later call asking for another count with a HiGHS backend is an ``InputError``.
     solver_options : dict, optional
-        Passed to the LP engine (HiGHS option names, or Clarabel settings).
+        Passed to the LP engine (HiGHS option names, or Clarabel settings); an unknown key or
+        a value the backend refuses is an ``InputError``
+        (:func:`~fitmatch.engines.lp.check_solver_options`).
     working_set : bool or "auto"
         Solve every LP on a working set grown until it is exact (see
         :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
         "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md). When the
         problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
         the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
-    seed : int
+    seed : int in 0..2**63-1
         Seed of the initial working set.
     early_stop : bool
         Skip the final LP when the current w already fits every datum left within ``tol``
@@ -223,10 +229,18 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     -------
     KSlackResult
 
+    Order invariance: the LP is solved on the data in a canonical order
+    (:func:`~fitmatch.problems.base.canonical_data_order`, a function of the data's rows only),
+    so the same data given in any order give the same inliers (mapped back to the caller's
+    order) with every backend; the problems normalise their coordinates, so a translation or a
+    power-of-two scaling of the input gives the same LP as well (tests/test_invariance.py).
+
     Raises
     ------
     InputError
-        Bad ``k``, ``tol``, ``backend`` or ``verify``.
+        Any argument outside its documented type or range (``k``, ``tol``, ``tie_rtol``,
+        ``backend``, ``verify``, ``max_rounds``, ``threads``, ``seed``, ``solver_options``,
+        ``progress``, the bools), naming it.
     SolverError
         The LP solver failed, or the final model does not fit its inliers within eps.
 
@@ -242,8 +256,8 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
     n = int(problem.n_data)
     kk = resolve_k(k, n)
-    tol = positive_float(tol, "tol")
-    tie_rtol = positive_float(tie_rtol, "tie_rtol", allow_zero=True)
+    tol = real_in_range(tol, "tol", low=0.0, high=MAX_TOL, low_open=True)
+    tie_rtol = real_in_range(tie_rtol, "tie_rtol", low=0.0, high=1.0, high_open=True)
     verify_rtol = positive_float(verify_rtol, "verify_rtol", allow_zero=True)
     if verify not in ("raise", "warn", "off"):
         raise InputError(f"verify must be 'raise', 'warn' or 'off', got {verify!r}")

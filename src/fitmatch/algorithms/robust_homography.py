@@ -195,10 +195,12 @@ def _check_mask(mask, n, name="mask"):
     return m.copy()
 
 
-def _check_H(H, name="H"):
+def _check_H(H, name="H", src=None, dst=None):
     H = as_float_array(H, name, shape=(3, 3))
-    if not np.linalg.cond(H) < 1e15:
-        raise InputError(f"{name} is singular (condition number {np.linalg.cond(H):.3g})")
+    # conditioning in the data's normalised frames when given (translation and scale invariant)
+    Hc = H if src is None else normalizing_transform(dst) @ H @ np.linalg.inv(normalizing_transform(src))
+    if not np.linalg.cond(Hc) < 1e15:
+        raise InputError(f"{name} is singular (condition number {np.linalg.cond(Hc):.3g})")
     return normalize_scale(H)
 
 
@@ -400,7 +402,7 @@ def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
     tol = positive_float(tol, "tol")
     if H0 is None:
         H0 = dlt_homography(src, dst)
-    H0 = _check_H(H0, "H0")
+    H0 = _check_H(H0, "H0", src, dst)
     best_H, hi = H0, float(homography_residuals(H0, src, dst).max())
     lo, n_lps = 0.0, 0
     if not np.isfinite(hi):
@@ -449,7 +451,7 @@ def lsq_homography(src, dst, H0=None, *, loss: str = "linear", f_scale: float = 
     src, dst, _ = _check_pairs(src, dst, 1.0)
     _choice(loss, "loss", ("linear", "cauchy", "huber", "soft_l1"))
     f_scale = positive_float(f_scale, "f_scale")
-    H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0")
+    H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0", src, dst)
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
     T1i, T2i = np.linalg.inv(T1), np.linalg.inv(T2)
     Hn0 = T2 @ H0 @ T1i
@@ -520,7 +522,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     (True, True)
     """
     src, dst, eps = _check_pairs(src, dst, eps)
-    H = _check_H(H)
+    H = _check_H(H, "H", src, dst)
     _choice(refine, "refine", REFINE_METHODS)
     rounds = positive_int(rounds, "rounds")
     cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")

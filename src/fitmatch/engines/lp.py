@@ -388,6 +388,14 @@ class KSlackLP(RowWorkingSet, BlockWorkingSet):
     def _new_highs(self):
         import highspy
 
+        # HiGHS fixes its global thread scheduler at the first solve of the process; a solve asking
+        # for another thread count would fail with status 'Not Set' (and resetting the scheduler
+        # under a concurrent solve is unsafe), so it is refused here with the reason
+        running = int(highspy.Highs.getThreadSchedulerNumThreads())
+        if running and running != self.threads:
+            raise InputError(f"threads={self.threads}, but HiGHS's thread scheduler in this process already "
+                             f"runs {running} thread(s) (HiGHS fixes it at its first solve): use one threads "
+                             "value per process for the HiGHS backends")
         h = highspy._core._Highs()   # the core class: same API, no banner on stdout
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", self.threads)
