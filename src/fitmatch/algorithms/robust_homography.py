@@ -36,6 +36,7 @@ True
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -208,6 +209,11 @@ def _choice(value, name, allowed):
     if value not in allowed:
         raise InputError(f"{name} must be one of {allowed}, got {value!r}")
     return value
+
+
+def _centroid(p: np.ndarray) -> np.ndarray:
+    """The mean point, correctly rounded (the same for the points in any order)."""
+    return np.array([math.fsum(p[:, 0]), math.fsum(p[:, 1])]) / len(p)
 
 
 def _rms(H, src, dst):
@@ -591,6 +597,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     mask : ndarray of bool, shape (N,)
         Inliers: matches whose residual under ``H`` is ``<= eps`` (original order). May
         hold fewer than 4 (even 0) matches when nothing fits: check ``info.n_inliers``.
+        Every stage runs on coordinates centred on each image's centroid, so a translation of
+        the input changes nothing but ``H``'s translation (residuals recomputed from ``H`` in
+        pixels far from the origin carry float64 rounding, about 1e-8 px per px of offset).
     info : RobustHomographyInfo
         Per-stage counts, seconds and LPs, final max and RMS residual.
 
@@ -626,6 +635,10 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
 
     resolve_k(k, len(src))  # validate k now (a fraction refers to the pre-filter's survivors)
     stages = []
+    # every stage runs on centred coordinates (USAC works in float32: 8 px steps at 1e8 px);
+    # the returned H is moved back to the caller's pixels (a translation changes nothing else)
+    c1, c2 = _centroid(src), _centroid(dst)
+    src, dst = src - c1, dst - c2
 
     s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
     stages.append(s1.info)
@@ -678,12 +691,15 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
             if take:
                 H, mask, path = s4.H, s4.mask, "usac"
     res = homography_residuals(H, src, dst)
+    rms = _rms(H, src[mask], dst[mask])
+    H = normalize_scale(np.array([[1.0, 0.0, c2[0]], [0.0, 1.0, c2[1]], [0.0, 0.0, 1.0]]) @ H
+                        @ np.array([[1.0, 0.0, -c1[0]], [0.0, 1.0, -c1[1]], [0.0, 0.0, 1.0]]))
     info = RobustHomographyInfo(
         stages=tuple(stages),
         n_lps=int(sum(s.n_lps for s in stages)),
         n_inliers=int(mask.sum()),
         max_residual=float(res[mask].max()) if mask.any() else float("nan"),
-        rms_residual=_rms(H, src[mask], dst[mask]),
+        rms_residual=rms,
         seconds=time.perf_counter() - t0,
         path=path,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,

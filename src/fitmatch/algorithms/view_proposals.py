@@ -171,13 +171,13 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     Parameters
     ----------
     image1, image2 : path or ndarray
-    threshold : float, default 2.0
+    threshold : float > 0, default 2.0
         EFM's T (px); sets the default fitting threshold.
-    max_tilt : float, default 2.0
-        See :func:`detect_affine`.
-    sbr : float, default 0.8
-    max_models : int, default 3
-    min_inliers : int, default 25
+    max_tilt : float in [1, 16], default 2.0
+        See :func:`detect_affine` (at most ``MAX_VIEWS`` views).
+    sbr : float in (0, 1], default 0.8
+    max_models : int >= 0, default 3
+    min_inliers : int >= 4, default 25
         A model with fewer simulated-view inliers ends the sequence (wrong models with 15 were
         fitted on Graffiti 1→5 after the plane was cleared).
     fit_threshold : float, optional
@@ -194,6 +194,13 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     Returns
     -------
     ViewProposals
+        Possibly without models (too few matches, e.g. on tiny or blank images).
+
+    Raises
+    ------
+    InputError
+        A bad image (as :func:`fitmatch.detect`, naming ``image1`` / ``image2``) or a parameter
+        out of its range, before any detection.
     """
     check_view_params(max_tilt, 72.0)
     sift_params(max_features, 0.04)

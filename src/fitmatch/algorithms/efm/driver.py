@@ -38,6 +38,11 @@ def check_features(f, name):
         raise InputError(f"{name} contains non-finite positions or descriptors")
 
 
+#: Upper bounds of the work-setting parameters (a larger value is a typo, refused up front).
+MAX_PROPOSALS = 100_000
+MAX_ITERATIONS = 1000
+MAX_RESTARTS = 100
+
 #: The keys ``efm(pearl_kwargs=...)`` accepts: :func:`fitmatch.pearl`'s parameters but the data.
 PEARL_KEYWORDS = tuple(p for p in inspect.signature(pearl).parameters if p not in ("src", "dst"))
 
@@ -83,11 +88,11 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
-    n_proposals : int, default 300
+    n_proposals : int in 1..100000, default 300
         Random proposals per PEARL run (and for ``noinit``).
-    max_iterations : int, default 10
+    max_iterations : int in 1..1000, default 10
         Outer iterations of EFM1 (and of ``noinit``).
-    efm2_iterations : int, default 1
+    efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
     tol : float, default 1e-6
         Relative decrease below which an outer loop stops.
@@ -111,7 +116,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         parameter existed).
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
-    polish_samples : int, default 300
+    polish_samples : int in 1..100000, default 300
         Minimal samples of the SBR matches drawn for that stage.
     polish_start : float or None, default 8.0
         Pixels. When above ``polish_radius · T`` (T < 4 px with the defaults), the loose
@@ -145,7 +150,7 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         errors). Accepted only if the energy does not increase, like every step. Off by default:
         measured on Graffiti 1→4 (6 seeds) it lowered the final energy by ≤ 0.1 and changed no
         run's TPR by more than 0.005, for +0.5 s per run (docs/efm.md).
-    restarts : int, optional
+    restarts : int in 1..100, optional
         Independent runs of the whole method from the same initial SBR matching (computed once),
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
@@ -207,19 +212,20 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     progress = optional_callable(progress, "progress")
     pearl_kwargs = check_keys(pearl_kwargs, "pearl_kwargs", PEARL_KEYWORDS)
     ste_refit = check_bool(ste_refit, "ste_refit")
-    n_proposals = positive_int(n_proposals, "n_proposals")
-    max_iterations = positive_int(max_iterations, "max_iterations")
-    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
+    n_proposals = positive_int(n_proposals, "n_proposals", maximum=MAX_PROPOSALS)
+    max_iterations = positive_int(max_iterations, "max_iterations", maximum=MAX_ITERATIONS)
+    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0, maximum=MAX_ITERATIONS)
     max_candidates = positive_int(max_candidates, "max_candidates", minimum=0)
     polish_proposals = positive_int(polish_proposals, "polish_proposals", minimum=0)
-    polish_samples = positive_int(polish_samples, "polish_samples")
+    polish_samples = positive_int(polish_samples, "polish_samples", maximum=MAX_PROPOSALS)
     polish_radius = positive_float(polish_radius, "polish_radius")
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
     polish_exclusive = check_bool(polish_exclusive, "polish_exclusive")
     polish_continuation = check_bool(polish_continuation, "polish_continuation")
-    restarts = DEFAULT_RESTARTS.get(variant, 1) if restarts is None else positive_int(restarts, "restarts")
+    restarts = (DEFAULT_RESTARTS.get(variant, 1) if restarts is None
+                else positive_int(restarts, "restarts", maximum=MAX_RESTARTS))
     seed = check_seed(seed)
     given = check_proposals(proposals)
     if given and variant == "ef":
