@@ -38,24 +38,23 @@ def _same(a, b, perm=None):
 
 
 # ------------------------------------------------------------------ permutation, every problem class
-@SETTINGS
-@given(seed=seeds, k=st.sampled_from([1, 0.1, 0.3]))
-def test_linefit_permutation(seed, k):
+def _line_problem(seed, perm=None):
     x, y, _ = line_data(40, 0.3, 0.05, seed)
-    perm = np.random.default_rng(seed + 1).permutation(len(x))
-    a = _inliers(fitmatch.LineFit(x, y, 0.05), k=k)
-    b = _inliers(fitmatch.LineFit(x[perm], y[perm], 0.05), k=k)
-    assert _same(a, b, perm)
+    p = slice(None) if perm is None else perm
+    return fitmatch.LineFit(x[p], y[p], 0.05)
+
+
+def _homography_problem(seed, perm=None):
+    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
+    p = slice(None) if perm is None else perm
+    return fitmatch.Homography(src[p], dst[p], 1.0)
 
 
 @SETTINGS
-@given(seed=seeds, k=st.sampled_from([1, 0.1, 0.3]))
-def test_homography_permutation(seed, k):
-    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
-    perm = np.random.default_rng(seed + 1).permutation(len(src))
-    a = _inliers(fitmatch.Homography(src, dst, 1.0), k=k)
-    b = _inliers(fitmatch.Homography(src[perm], dst[perm], 1.0), k=k)
-    assert _same(a, b, perm)
+@given(seed=seeds, k=st.sampled_from([1, 0.1, 0.3]), build=st.sampled_from([_line_problem, _homography_problem]))
+def test_line_and_homography_permutation(seed, k, build):
+    perm = np.random.default_rng(seed + 1).permutation(40)
+    assert _same(_inliers(build(seed), k=k), _inliers(build(seed, perm), k=k), perm)
 
 
 def _sfm_scene(seed):

@@ -77,6 +77,19 @@ def to_gauge(points, translations, R, gauge: int = 0) -> tuple[np.ndarray, np.nd
     return X + c, T - np.einsum("cij,j->ci", np.asarray(R, float), c)
 
 
+def first_camera(point: np.ndarray, camera: np.ndarray, n_points: int) -> np.ndarray:
+    """The camera of each point's first observation (-1 for points without any).
+
+    Examples
+    --------
+    >>> first_camera(np.array([1, 0, 1]), np.array([4, 5, 6]), 3).tolist()
+    [5, 4, -1]
+    """
+    first = np.full(n_points, -1, np.int64)
+    first[point[::-1]] = camera[::-1]
+    return first
+
+
 def check_cameras(K, R, *, name_K: str = "K", name_R: str = "R") -> tuple[np.ndarray, np.ndarray]:
     """Validated copies of (C, 3, 3) calibrations (scaled to ``K[2, 2] = 1``) and rotations."""
     K = as_float_array(K, name_K, ndim=3)
@@ -205,8 +218,7 @@ class KnownRotationSfM(LinearResidualProblem):
             raise InputError(f"point {int(single[0])} has only 1 observation in obs ({len(single)} such points); "
                              "every observed point needs >= 2")
         # a point seen from one camera only lies anywhere on its ray: not determined
-        first = np.full(self.n_points, -1, np.int64)
-        first[self.point[::-1]] = self.camera[::-1]
+        first = first_camera(self.point, self.camera, self.n_points)
         other = np.bincount(self.point, weights=self.camera != first[self.point], minlength=self.n_points)
         one_cam = np.nonzero((counts > 0) & (other == 0))[0]
         if len(one_cam):

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
-from fitmatch.problems.sfm import DEPTH_RTOL
+from fitmatch.problems.sfm import DEPTH_RTOL, first_camera
 from fitmatch.validation import as_float_array, positive_float
 
 __all__ = ["Triangulation", "TriangulationModel"]
@@ -121,8 +121,7 @@ class Triangulation(LinearResidualProblem):
         C = np.full((len(P), 3), np.nan)          # centres of finite cameras; NaN at infinity
         if finite.any():
             C[finite] = -np.linalg.solve(M3[finite], self.cameras[finite, :, 3:4])[:, :, 0]
-        first = np.full(self.n_points, -1, np.int64)
-        first[self.point[::-1]] = self.camera[::-1]                       # each point's first camera
+        first = first_camera(self.point, self.camera, self.n_points)
         Ci, Cf = C[self.camera], C[first[self.point]]
         tol = 1e-9 * (1.0 + np.maximum(np.abs(Ci).max(axis=1), np.abs(Cf).max(axis=1)))
         with np.errstate(invalid="ignore"):
