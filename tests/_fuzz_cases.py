@@ -315,7 +315,10 @@ def _data_cases():
             (entry, {a: SRC[:, :1]}, a), (entry, {a: SRC[:3], b: DST[:3]}, a), (entry, {a: SRC[:10]}, a),
             (entry, {a: [["a", "b"]] * 30}, a), (entry, {a: np.zeros((0, 2)), b: np.zeros((0, 2))}, a),
             (entry, {a: ro}, None), (entry, {a: SRC.astype(np.float32)}, None), (entry, {a: SRC.tolist()}, None),
-            (entry, {a: np.asfortranarray(SRC)}, None), (entry, {a: SRC + 1e6, b: DST + 1e6}, None),
+            (entry, {a: np.asfortranarray(SRC)}, None),
+            # far from the origin: fitted, except by pearl, whose minimal-sample degeneracy test
+            # judges the pixel H (documented; refused naming src/dst)
+            (entry, {a: SRC + 1e6, b: DST + 1e6}, "src" if entry is _pearl else None),
         ]
     cases += [(_homography, {"src": collinear}, "src"), (_find_homography, {"dst": collinear}, "dst")]
     cases += [
@@ -325,6 +328,8 @@ def _data_cases():
         (_triangulation, {"obs": np.array([[0, 0.1, 0.1], [0, 0.1, 0.1], [0, 0.1, 0.1]])}, "obs"),
         (_triangulation, {"obs": TRI_OBS[:1]}, "obs"), (_triangulation, {"cameras": TRI_P[:, :2]}, "cameras"),
         (_triangulation, {"obs": TRI_OBS + [[9, 0, 0]]}, "obs"),
+        (_triangulation, {"obs": np.c_[[1e12] * 4, TRI_OBS]}, "points"),
+        (_sfm_problem, {"obs": SFM.obs + [[1e12, 0, 0, 0]]}, "points"),
         (_sfm_problem, {"obs": SFM.obs[:, :3]}, "obs"), (_sfm_problem, {"K": SFM.K[:1]}, "K"),
         (_detect, {"image": IMG1.astype(np.uint16) * 257}, None), (_detect, {"image": IMG1 / 255.0}, None),
         (_detect, {"image": np.dstack([IMG1] * 3)}, None), (_detect, {"image": np.dstack([IMG1] * 4)}, None),

@@ -51,11 +51,16 @@ def efm_cases():
 
 
 def efm_real_cases():
+    import cv2
+
     from fitmatch.datasets.image_pairs import adelaide
     from fitmatch.features import detect
 
     pair = adelaide("oldclassicswing")
-    f1, f2 = detect(pair.image_a, max_features=700), detect(pair.image_b, max_features=700)
+    # the images as recorded: decoded to grey by cv2.imread(IMREAD_GRAYSCALE) (libpng's weights;
+    # detect(path) now reads as cv2.imread(path) and converts with cvtColor, as for arrays)
+    grey = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in (pair.image_a, pair.image_b)]
+    f1, f2 = detect(grey[0], max_features=700), detect(grey[1], max_features=700)
     yield "efm_oldclassicswing", f1, f2, dict(threshold=2.0, seed=0, variant="efm2", restarts=1, n_proposals=100,
                                              polish_samples=100, max_iterations=3)
 

@@ -149,8 +149,12 @@ def test_merton_T1_the_default_stage_polishes_both_facades_where_the_old_one_doe
     from fitmatch.datasets.merton import merton_planes
     from fitmatch.features import appearance_ok, detect
 
+    import cv2
+
     s = merton_planes((1, 2))
-    f1, f2 = detect(s.image_a, 0), detect(s.image_b, 0)
+    # grey as measured in docs/efm.md: cv2.imread(IMREAD_GRAYSCALE) (detect(path) now converts
+    # the colour image with cvtColor, as for arrays)
+    f1, f2 = (detect(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), 0) for p in (s.image_a, s.image_b))
     regions = s.region_masks(f1.xy, f2.xy)
     m = match_ratio(f1, f2, 0.8)
     m = m[appearance_ok(f1.descriptors[m[:, 0]], f2.descriptors[m[:, 1]])]

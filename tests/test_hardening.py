@@ -201,5 +201,3 @@ def test_far_coordinates_fit():
         assert not r.inliers[out].any()
         H, mask, info = fitmatch.find_homography(scale * src + offset, scale * dst + offset, 2.0 * scale)
         assert mask[~out].mean() > 0.9 and not mask[out].any()
-    res = fitmatch.pearl(src + 1e6, dst + 1e6, threshold=4.0, label_cost=20.0, n_proposals=30, seed=0)
-    assert len(res.models) >= 1

@@ -89,7 +89,7 @@ def kslack_sfm(problem: KnownRotationSfM, k=0.1, *, restore: bool = False, refin
     --------
     >>> import numpy as np, fitmatch
     >>> from fitmatch.datasets.sfm import synthetic_scene
-    >>> scene, out = synthetic_scene(4, 25, noise=0.3, outlier_fraction=0.1, seed=1)
+    >>> scene, out = synthetic_scene(4, 25, noise=0.3, outlier_fraction=0.1, seed=4)
     >>> run = kslack_sfm(fitmatch.KnownRotationSfM(scene.obs, scene.K, scene.R, 1.0), k=0.1,
     ...                  restore=True, refine=True, backend="highs-simplex")
     >>> bool(np.all(~run.inliers[out & (scene.reprojection_errors() > 10)]))

@@ -13,12 +13,14 @@ import numpy as np
 from fitmatch.errors import InputError
 
 
-def normalizing_transform(points: np.ndarray) -> np.ndarray:
+def normalizing_transform(points: np.ndarray, exact: bool = False) -> np.ndarray:
     """Hartley's similarity T (3x3): centroid to 0, mean distance to the origin sqrt(2).
 
     Parameters
     ----------
     points : ndarray, shape (N, 2)
+    exact : bool, default False
+        Correctly rounded means (``math.fsum``): the same T for the points in any order.
 
     Returns
     -------
@@ -33,10 +35,13 @@ def normalizing_transform(points: np.ndarray) -> np.ndarray:
     >>> np.allclose(apply_homography(T, np.array([[1., 1.]])), 0)
     True
     """
-    # correctly rounded sums (math.fsum): the same transform for the points in any order
-    n = len(points)
-    c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
-    d = math.fsum(np.sqrt(((points - c) ** 2).sum(axis=1))) / n
+    if exact:  # correctly rounded sums (math.fsum): the same transform for the points in any order
+        n = len(points)
+        c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
+        d = math.fsum(np.sqrt(((points - c) ** 2).sum(axis=1))) / n
+    else:
+        c = points.mean(axis=0)
+        d = np.sqrt(((points - c) ** 2).sum(axis=1)).mean()
     s = np.sqrt(2.0) / d if d > 0 else 1.0
     return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
 

@@ -99,8 +99,8 @@ class Homography(LinearResidualProblem):
         self.dst = dst
         self.n_data = len(src)
         self.n_vars = 8
-        self.T1 = normalizing_transform(src)
-        self.T2 = normalizing_transform(dst)
+        self.T1 = normalizing_transform(src, exact=True)   # exact: order-invariant rows
+        self.T2 = normalizing_transform(dst, exact=True)
         self.src_n = src * self.T1[0, 0] + self.T1[:2, 2]
         self.dst_n = dst * self.T2[0, 0] + self.T2[:2, 2]
         self.eps_n = self.eps * self.T2[0, 0]

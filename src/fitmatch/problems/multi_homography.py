@@ -248,9 +248,7 @@ def _batched_minimal_dlt(a: np.ndarray, b: np.ndarray, min_area: float = 1e-3):
         H = H / scale[:, None, None]
         w = a[..., 0] * H[:, 2, 0, None] + a[..., 1] * H[:, 2, 1, None] + H[:, 2, 2, None]
         ok &= np.all(w > 0, axis=1) | np.all(w < 0, axis=1)
-        # singularity judged on the normalised H (a pixel H far from the origin is ill-conditioned
-        # without being singular)
-        svH = np.linalg.svd(Hn, compute_uv=False)
+        svH = np.linalg.svd(H, compute_uv=False)
         ok &= np.all(np.isfinite(H).reshape(K, -1), axis=1) & (svH[:, -1] > 1e-8 * svH[:, 0])
     return H, ok
 

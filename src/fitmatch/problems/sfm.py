@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
-from fitmatch.validation import as_float_array, positive_float, positive_int
+from fitmatch.validation import as_float_array, check_work, positive_float, positive_int
 
 __all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
@@ -77,6 +77,11 @@ def to_gauge(points, translations, R, gauge: int = 0) -> tuple[np.ndarray, np.nd
     return X + c, T - np.einsum("cij,j->ci", np.asarray(R, float), c)
 
 
+#: Largest number of points (largest point index + 1) an observation array may name: per-point
+#: arrays of that length are allocated.
+MAX_POINTS = 1e8
+
+
 def first_camera(point: np.ndarray, camera: np.ndarray, n_points: int) -> np.ndarray:
     """The camera of each point's first observation (-1 for points without any).
 
@@ -122,6 +127,8 @@ def check_observations(obs, n_cameras: int, n_points: int | None, name: str = "o
     if len(bad):
         raise InputError(f"{name}[{bad[0]}] has point/camera index {obs[bad[0], :2].tolist()}: "
                          "indices must be non-negative integers")
+    check_work(float(obs[:, 0].max()) + 1, MAX_POINTS, f"the number of points (largest point index + 1 in {name})",
+               "number the points 0..P-1")
     cam = obs[:, 1].astype(np.int64)
     bad = np.nonzero(cam >= n_cameras)[0]
     if len(bad):

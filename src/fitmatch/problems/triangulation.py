@@ -23,8 +23,8 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
-from fitmatch.problems.sfm import DEPTH_RTOL, first_camera
-from fitmatch.validation import as_float_array, positive_float
+from fitmatch.problems.sfm import DEPTH_RTOL, MAX_POINTS, first_camera
+from fitmatch.validation import as_float_array, check_work, positive_float
 
 __all__ = ["Triangulation", "TriangulationModel"]
 
@@ -102,6 +102,8 @@ class Triangulation(LinearResidualProblem):
         bad = np.nonzero(np.any((idx != np.round(idx)) | (idx < 0), axis=1))[0]
         if len(bad):
             raise InputError(f"obs[{bad[0]}] has a non-integer or negative index {idx[bad[0]].tolist()}")
+        check_work(float(o[:, 0].max()) + 1, MAX_POINTS, "the number of points (largest point index + 1 in obs)",
+                   "number the points 0..P-1")
         self.point = o[:, 0].astype(np.int64)
         self.camera = o[:, 1].astype(np.int64)
         bad = np.nonzero(self.camera >= len(P))[0]

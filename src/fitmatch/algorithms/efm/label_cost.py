@@ -47,7 +47,7 @@ from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
 from fitmatch.geometry.homography import apply_homography
 from fitmatch.problems.multi_homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
-from fitmatch.validation import positive_float, positive_int
+from fitmatch.validation import fraction, positive_float, positive_int
 
 RULES = ("n/50", "support")  # and "support<F>", see parse_rule
 
@@ -126,9 +126,7 @@ def chance_savings(f1: Features, f2: Features, threshold: float, *, n_samples: i
 
 def _sbr_matches(f1, f2, sbr, matches):
     if matches is None:
-        if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
-            raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
-        m = match_ratio(f1, f2, sbr)
+        m = match_ratio(f1, f2, fraction(sbr, "sbr"))
     else:
         m = np.asarray(matches)
         if m.ndim != 2 or m.shape[1] != 2 or (len(m) and not np.issubdtype(m.dtype, np.integer)):
