@@ -296,7 +296,8 @@ PARAMS = [
 ACCEPT_SKIP = {("_homography", "min_depth", "1"), ("_detect_affine", "max_tilt", "np.float32(0.5)"),
                ("_detect_affine", "rotate_step", "np.float32(0.5)"), ("_detect_affine", "rotate_step", "3")}
 # refused values a parameter takes on purpose (documented): k=1 is an int K, "all" a string, ...
-REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")}
+REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")} | {
+    ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")}  # None: the model's default
 
 
 def _data_cases():
@@ -349,7 +350,8 @@ def _data_cases():
         (_features, {"descriptors": F1.descriptors + 1j}, "descriptors"),
         (_efm, {"f1": "not features"}, "f1"), (_efm, {"pearl_kwargs": {"bogus": 1}}, "pearl_kwargs"),
         (_efm, {"pearl_kwargs": {"max_sweeps": 2}}, None),
-        (_pearl, {"n_proposals": 10 ** 9}, "n_proposals"),
+        (_pearl, {"n_proposals": 10 ** 9}, "n_proposals"), (_pearl, {"model": "bogus"}, "model"),
+        (_pearl, {"model": "fundamental", "threshold": 2.0}, None), (_pearl, {"model": 5}, "model"),
         (_kslack_line, {"solver_options": {"bogus_option": 1}}, "solver_options"),
         (_kslack_line, {"solver_options": {"time_limit": 30.0}}, None),
         (_kslack_line, {"solver_options": {"time_limit": "x"}}, "solver_options"),

@@ -184,3 +184,43 @@ def test_permutation_invariance_per_backend(backend):
     a = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1, backend=backend)
     b = _inliers(fitmatch.Homography(src[perm], dst[perm], 1.0), k=0.1, backend=backend)
     assert _same(a, b, perm)
+
+
+def _two_view(seed):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform([-1, -1, 4], [1, 1, 6], (60, 3))
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    a = rng.uniform(0.1, 0.3)
+    R2 = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+    def proj(R, t):
+        h = (X @ R.T + t) @ K.T
+        return h[:, :2] / h[:, 2:]
+
+    src = proj(np.eye(3), np.zeros(3)) + rng.normal(0, 0.2, (60, 2))
+    dst = proj(R2, np.array([-1.0, 0.1, 0.2])) + rng.normal(0, 0.2, (60, 2))
+    dst[:10] = rng.uniform(0, 640, (10, 2))
+    return src, dst
+
+
+def _unit(F):
+    F = np.asarray(F) / np.linalg.norm(F)
+    return F * np.sign(F.ravel()[np.argmax(np.abs(F))])
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=seeds)
+def test_swapped_images_give_the_transposed_fundamental_matrix(seed):
+    from fitmatch.models.fundamental import eight_point, sampson_distance, seven_point
+
+    src, dst = _two_view(seed)
+    F, G = eight_point(src, dst), eight_point(dst, src)
+    np.testing.assert_allclose(_unit(G), _unit(F).T, atol=1e-9)
+    np.testing.assert_allclose(sampson_distance([F], src, dst), sampson_distance([F.T], dst, src), atol=1e-9)
+    A, _ = seven_point(src[10:17][None], dst[10:17][None])     # (solutions, their sample index)
+    B, _ = seven_point(dst[10:17][None], src[10:17][None])
+    fa = [_unit(M).T for M in np.asarray(A).reshape(-1, 3, 3)]
+    fb = [_unit(M) for M in np.asarray(B).reshape(-1, 3, 3)]
+    assert len(fa) == len(fb) and all(min(np.abs(a - b).max() for b in fb) < 1e-6 for a in fa)
+    # (PEARL's multi-model search on swapped images is not compared: its energies agree to rounding,
+    # which can steer the discrete moves to another local optimum)
