@@ -28,12 +28,13 @@ import numpy as np
 from numba import njit
 
 from fitmatch.errors import InputError
+from fitmatch.results import Result
 from fitmatch.validation import (as_float_array, as_points, check_bool, check_choice, fraction, positive_int,
                                  real_in_range, same_length)
 
 
 @dataclass(frozen=True)
-class Features:
+class Features(Result):
     """Keypoints of one image.
 
     Built from arrays or lists; the fields are validated copies (``InputError`` naming the

@@ -28,6 +28,7 @@ import numpy as np
 from fitmatch.engines.lp import BACKENDS, KSlackLP, check_solver_options
 from fitmatch.errors import InputError, SolverError
 from fitmatch.problems.base import LinearResidualProblem, canonical_data_order
+from fitmatch.results import Result
 from fitmatch.validation import (check_bool, check_choice, check_seed, check_threads, optional_callable,
                                  positive_float, positive_int, real_in_range)
 
@@ -36,7 +37,7 @@ MAX_TOL = 1e-3
 
 
 @dataclass(frozen=True)
-class KSlackRound:
+class KSlackRound(Result):
     """One LP of Algorithm 1.
 
     Attributes
@@ -85,7 +86,7 @@ class KSlackRound:
 
 
 @dataclass(frozen=True)
-class KSlackResult:
+class KSlackResult(Result):
     """Outcome of :func:`kslack`.
 
     Attributes

@@ -37,6 +37,7 @@ from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.models.base import sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
+from fitmatch.results import Result
 from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
                                  same_length)
 
@@ -49,7 +50,7 @@ DEFAULT_REFIT = "ste"
 
 
 @dataclass(frozen=True)
-class PearlResult:
+class PearlResult(Result):
     """Result of :func:`pearl`.
 
     Attributes

@@ -51,6 +51,7 @@ from fitmatch.geometry.homography import (
     normalizing_transform,
 )
 from fitmatch.datasets.synthetic import planted_homography as synthetic_pair  # the test data of its examples
+from fitmatch.results import Result
 from fitmatch.validation import (as_float_array, as_points, check_seed, positive_float, positive_int, real_in_range,
                                  same_length)
 
@@ -68,7 +69,7 @@ REFINE_METHODS = ("robust-lsq", "lsq", "linf", "linf+lsq", "none")
 
 # --------------------------------------------------------------------------- results
 @dataclass(frozen=True)
-class StageInfo:
+class StageInfo(Result):
     """What one stage did.
 
     Attributes
@@ -93,7 +94,7 @@ class StageInfo:
 
 
 @dataclass(frozen=True)
-class RobustHomographyInfo:
+class RobustHomographyInfo(Result):
     """The third return value of :func:`find_homography`.
 
     Attributes
@@ -136,7 +137,7 @@ class RobustHomographyInfo:
 
 
 @dataclass(frozen=True)
-class StageResult:
+class StageResult(Result):
     """Result of one stage called on its own.
 
     Attributes

@@ -33,11 +33,12 @@ import numpy as np
 from fitmatch.errors import InputError
 from fitmatch.features import Features, features_from_keypoints, load_gray, match_ratio, sift_params
 from fitmatch.geometry.homography import apply_homography
+from fitmatch.results import Result
 from fitmatch.validation import check_seed, check_work, fraction, positive_float, positive_int, real_in_range
 
 
 @dataclass
-class ViewProposals:
+class ViewProposals(Result):
     """Result of :func:`view_proposals`.
 
     Attributes

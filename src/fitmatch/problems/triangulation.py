@@ -24,13 +24,14 @@ import scipy.sparse as sp
 from fitmatch.errors import InputError
 from fitmatch.problems.base import LinearResidualProblem, ResidualRows
 from fitmatch.problems.sfm import DEPTH_RTOL, MAX_POINTS, first_camera
+from fitmatch.results import Result
 from fitmatch.validation import as_float_array, check_work, positive_float
 
 __all__ = ["Triangulation", "TriangulationModel"]
 
 
 @dataclass(frozen=True)
-class TriangulationModel:
+class TriangulationModel(Result):
     """Triangulated point(s).
 
     Attributes
