@@ -24,7 +24,7 @@ import numpy as np
 
 from fitmatch.errors import SolverError
 from fitmatch.problems.sfm import KnownRotationSfM, SfMModel
-from fitmatch.problems.triangulation import Triangulation
+from fitmatch.problems.triangulation import Triangulation, undetermined_points
 from fitmatch.results import Result
 
 __all__ = ["Restoration", "restore_inliers", "rms"]
@@ -126,6 +126,9 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
     n_kept = int(cand.sum())
     # 2. removed points: triangulate from all original observations, cameras fixed
     Ps = np.einsum("cij,cjk->cik", problem.K, np.concatenate([problem.R, T[:, :, None]], axis=2))
+    # points whose cameras all sit at one centre in this model (e.g. a camera whose translation the
+    # inliers left at the gauge's) cannot be triangulated: they stay removed
+    removed_pts = np.setdiff1d(removed_pts, undetermined_points(problem.point, problem.camera, Ps))
     n_obs_rp = 0
     n_pts = 0
     order = np.argsort(problem.point, kind="stable")

@@ -27,7 +27,42 @@ from fitmatch.problems.sfm import DEPTH_RTOL, MAX_POINTS, first_camera
 from fitmatch.results import Result
 from fitmatch.validation import as_float_array, check_work, positive_float
 
-__all__ = ["Triangulation", "TriangulationModel"]
+__all__ = ["Triangulation", "TriangulationModel", "undetermined_points"]
+
+
+def _one_centre_points(point, camera, cameras, n_points):
+    """(points seen from one camera centre only, camera centres (NaN at infinity), finite mask)."""
+    cameras = np.asarray(cameras, dtype=np.float64)
+    M3 = cameras[:, :, :3]
+    finite = np.abs(np.linalg.det(M3)) > 1e-12 * np.abs(M3).max(axis=(1, 2)) ** 3
+    C = np.full((len(cameras), 3), np.nan)
+    if finite.any():
+        C[finite] = -np.linalg.solve(M3[finite], cameras[finite, :, 3:4])[:, :, 0]
+    first = first_camera(point, camera, n_points)
+    Ci, Cf = C[camera], C[first[point]]
+    tol = 1e-9 * (1.0 + np.maximum(np.abs(Ci).max(axis=1), np.abs(Cf).max(axis=1)))
+    with np.errstate(invalid="ignore"):
+        same = (camera == first[point]) | (np.abs(Ci - Cf).max(axis=1) <= tol)
+    moved = np.bincount(point, weights=~same, minlength=n_points)
+    seen = np.bincount(point, minlength=n_points) > 0
+    return np.nonzero(seen & (moved == 0))[0], C, finite
+
+
+def undetermined_points(point, camera, cameras) -> np.ndarray:
+    """Ids of the points whose observations all come from one camera centre (one camera, or
+    cameras at the same place): their depth along the ray is not determined, and
+    :class:`Triangulation` refuses them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.stack([np.c_[np.eye(3), [0., 0., 5.]], np.c_[np.eye(3), [-1., 0., 5.]]])
+    >>> undetermined_points(np.array([0, 0, 1, 1]), np.array([0, 0, 0, 1]), P).tolist()
+    [0]
+    """
+    point = np.asarray(point, dtype=np.int64)
+    n = int(point.max()) + 1 if len(point) else 0
+    return _one_centre_points(point, np.asarray(camera, dtype=np.int64), cameras, n)[0]
 
 
 @dataclass(frozen=True)
@@ -119,22 +154,12 @@ class Triangulation(LinearResidualProblem):
         self._observed = counts > 0
         # a point seen only from one camera centre (one camera, or cameras at the same place) lies
         # anywhere on a ray: not determined
-        M3 = self.cameras[:, :, :3]
-        finite = np.abs(np.linalg.det(M3)) > 1e-12 * np.abs(M3).max(axis=(1, 2)) ** 3
-        C = np.full((len(P), 3), np.nan)          # centres of finite cameras; NaN at infinity
-        if finite.any():
-            C[finite] = -np.linalg.solve(M3[finite], self.cameras[finite, :, 3:4])[:, :, 0]
-        first = first_camera(self.point, self.camera, self.n_points)
-        Ci, Cf = C[self.camera], C[first[self.point]]
-        tol = 1e-9 * (1.0 + np.maximum(np.abs(Ci).max(axis=1), np.abs(Cf).max(axis=1)))
-        with np.errstate(invalid="ignore"):
-            same = (self.camera == first[self.point]) | (np.abs(Ci - Cf).max(axis=1) <= tol)
-        moved = np.bincount(self.point, weights=~same, minlength=self.n_points)
-        bad = np.nonzero(self._observed & (moved == 0))[0]
+        bad, C, finite = _one_centre_points(self.point, self.camera, self.cameras, self.n_points)
         if len(bad):
             raise InputError(f"point {int(bad[0])} is observed from one camera centre only (camera "
-                             f"{int(first[bad[0]])}): its depth along the ray is not determined; obs needs "
-                             "observations from >= 2 cameras at different centres")
+                             f"{int(first_camera(self.point, self.camera, self.n_points)[bad[0]])}): its depth "
+                             "along the ray is not determined; obs needs observations from >= 2 cameras at "
+                             "different centres")
         # the LP works in a world frame translated to the mean finite camera centre, so a scene far
         # from the origin fits as well as a centred one
         c = np.zeros(3)
