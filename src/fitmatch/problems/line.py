@@ -95,6 +95,13 @@ class LineFit(LinearResidualProblem):
         owner = np.r_[np.arange(n), np.arange(n)].astype(np.int64)
         return ResidualRows(A=A, b=b, owner=owner)
 
+    def affine_residuals(self):
+        """``(X, -y, 0..N)``: ``f_i(w) = |x_i^T w - y_i|`` is affine in w (one row per datum),
+        so ``kslack(..., cost="squared")`` applies."""
+        n = self.n_data   # of the LP vector w (normalised coordinates), in the units of y
+        return (sp.csr_matrix(self.y_scale * self._Xn), -self.y_scale * self._yn,
+                np.arange(n + 1, dtype=np.int64))
+
     def model_from_vector(self, w: np.ndarray) -> np.ndarray:
         """The coefficients in the caller's units, shape (d,): ``(slope, intercept)`` for a 1-D ``x``."""
         w = np.asarray(w, dtype=np.float64)
