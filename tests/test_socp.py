@@ -68,7 +68,7 @@ def test_squared_kslack_removes_planted_outliers_and_fits_eps():
     X, y, out = planted(80, 2, 4, frac=0.15, noise=0.01)
     res = fitmatch.kslack(fitmatch.LineFit(X, y, 0.04), k=0.1, cost="squared")
     assert not res.inliers[out].any()
-    r = np.abs(X @ res.w - y)
+    r = np.abs(X @ res.model - y)   # res.w is in the problem's normalised coordinates
     assert np.all(r[res.inliers] <= 0.04 * (1 + 1e-4) + 1e-3)
     assert res.max_inlier_residual == pytest.approx(r[res.inliers].max())
     assert {ro.backend for ro in res.rounds} == {"clarabel-socp"}
