@@ -101,10 +101,20 @@ def test_triangulation_permutation_and_offset(seed):
 
 
 # ------------------------------------------------------------------ translation and scale
+def _grid(a):
+    """On the grid of multiples of 2^-10: sums, means over 2^k data and shifts by multiples of
+    2^10 are then exact in float64, so a translated copy is the same data, moved."""
+    return np.round(np.asarray(a) * 1024.0) / 1024.0
+
+
+OFFSETS = st.sampled_from([0.0, 1024.0, -2.0 ** 20, 2.0 ** 27])   # 2^27 ~ 1.3e8
+
+
 @SETTINGS
-@given(seed=seeds, offset=st.sampled_from([0.0, 1e3, -1e6, 1e8]), log2s=st.integers(-10, 10))
+@given(seed=seeds, offset=OFFSETS, log2s=st.integers(-10, 10))
 def test_linefit_translation_and_scale(seed, offset, log2s):
-    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    x, y, _ = line_data(64, 0.3, 0.05, seed)
+    x, y = _grid(x), _grid(y)
     s = 2.0 ** log2s
     a = _inliers(fitmatch.LineFit(x, y, 0.05), k=0.1)
     b = _inliers(fitmatch.LineFit(s * x + offset, s * y + offset, 0.05 * s), k=0.1)
@@ -112,9 +122,10 @@ def test_linefit_translation_and_scale(seed, offset, log2s):
 
 
 @SETTINGS
-@given(seed=seeds, offset=st.sampled_from([0.0, 1e3, 1e6, 1e8]), log2s=st.integers(-6, 6))
+@given(seed=seeds, offset=OFFSETS, log2s=st.integers(-6, 6))
 def test_homography_translation_and_scale(seed, offset, log2s):
-    src, dst, _ = homography_data(40, 0.4, 1.0, seed)
+    src, dst, _ = homography_data(64, 0.4, 1.0, seed)
+    src, dst = _grid(src), _grid(dst)
     s = 2.0 ** log2s
     a = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1)
     b = _inliers(fitmatch.Homography(s * src + offset, s * dst - offset, 1.0 * s), k=0.1)
@@ -124,13 +135,17 @@ def test_homography_translation_and_scale(seed, offset, log2s):
 @settings(max_examples=6, deadline=None)
 @given(seed=seeds, scale=st.floats(1e-3, 1e4), rel_offset=st.floats(-1e5, 1e5))
 def test_homography_any_similarity_keeps_planted_split(seed, scale, rel_offset):
-    """Any scale and translation (not only powers of two): the same inliers (the normalised LP
-    differs only by rounding)."""
+    """Any scale and translation: the input itself is rounded (x * scale + offset is not exactly
+    x moved), so the LP differs in its last bits and a degenerate LP may pick another vertex;
+    the planted outliers still go and the inlier sets agree on almost every datum."""
     offset = scale * rel_offset   # up to 1e5 times the spread of the data
     src, dst, out = homography_data(40, 0.3, 1.0, seed, noise=0.3)
     ref = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1)
     res = _inliers(fitmatch.Homography(scale * src + offset, scale * dst + offset, 1.0 * scale), k=0.1)
-    assert _same(res, ref)
+    if isinstance(ref, str) or isinstance(res, str):
+        assert _same(res, ref)
+    else:
+        assert not res[out].any() and (res == ref).mean() >= 0.9
 
 
 # ------------------------------------------------------------------ swapping the two images

@@ -293,8 +293,9 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     Order invariance: the LP is solved on the data in a canonical order
     (:func:`~fitmatch.problems.base.canonical_data_order`, a function of the data's rows only),
     so the same data given in any order give the same inliers (mapped back to the caller's
-    order) with every LP backend; the problems normalise their coordinates, so a translation or
-    a power-of-two scaling of the input gives the same LP as well (tests/test_invariance.py).
+    order) with every LP backend. The problems normalise their coordinates: a power-of-two
+    scaling, or a translation that moves the data exactly, gives the same LP bit for bit; other
+    similarities the same LP up to rounding (tests/test_invariance.py).
     Cone programs (``norm="l2"``, ``cost="squared"``) are solved in the caller's order.
 
     Raises

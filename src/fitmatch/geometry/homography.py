@@ -46,6 +46,25 @@ def normalizing_transform(points: np.ndarray, exact: bool = False) -> np.ndarray
     return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
 
 
+def hartley_normalize(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points normalised as ``(p - c) * s`` and their transform T (:func:`normalizing_transform`
+    with ``exact=True``): centring first, so that a translation of points on a floating-point
+    grid gives the same normalised points, bit for bit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[0., 0.], [2., 0.], [0., 2.], [2., 2.]])
+    >>> a, _ = hartley_normalize(p); b, _ = hartley_normalize(p + 1024.0)
+    >>> bool(np.array_equal(a, b))
+    True
+    """
+    T = normalizing_transform(points, exact=True)
+    n = len(points)
+    c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
+    return (points - c) * T[0, 0], T
+
+
 def apply_homography(H: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Map (N, 2) points through H; points sent to infinity come back as ``inf``.
 

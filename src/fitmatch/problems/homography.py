@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.geometry.homography import apply_homography, is_degenerate_sample, normalizing_transform
+from fitmatch.geometry.homography import apply_homography, hartley_normalize, is_degenerate_sample
 from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
 from fitmatch.validation import as_points, positive_float, same_length
 
@@ -104,10 +104,10 @@ class Homography(LinearResidualProblem):
         self.dst = dst
         self.n_data = len(src)
         self.n_vars = 8
-        self.T1 = normalizing_transform(src, exact=True)   # exact: order-invariant rows
-        self.T2 = normalizing_transform(dst, exact=True)
-        self.src_n = src * self.T1[0, 0] + self.T1[:2, 2]
-        self.dst_n = dst * self.T2[0, 0] + self.T2[:2, 2]
+        # exact (fsum) and centred first: the rows do not depend on the order of the data, and a
+        # translation of grid data changes them in no bit
+        self.src_n, self.T1 = hartley_normalize(src)
+        self.dst_n, self.T2 = hartley_normalize(dst)
         self.eps_n = self.eps * self.T2[0, 0]
         self._centroid = np.r_[src.mean(axis=0), 1.0]
 
