@@ -9,7 +9,8 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
-from fitmatch.algorithms.efm.polish import median_map_distance, overlap_points, polish_model, polish_schedule, polished_proposals
+from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
+                                           polished_proposals, wide_refit)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
@@ -18,10 +19,14 @@ from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_
                                           ste_refit_step)
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
+from fitmatch.models import get_model
 from fitmatch.validation import (check_bool, check_choice, check_keys, check_seed, fraction, optional_callable,
                                  positive_float, positive_int)
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
+# defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
+                "fundamental": {"threshold": 2.0, "label_cost": 30.0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -47,23 +52,53 @@ MAX_RESTARTS = 100
 PEARL_KEYWORDS = tuple(p for p in inspect.signature(pearl).parameters if p not in ("src", "dst"))
 
 
-def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | str | None = None, smoothness: float | None = None,
-        seed: int = 0, variant: str = "efm2", *, sbr: float = 0.8, n_proposals: int = 300,
+def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
+    """A user's initial matching as a (k, 2) int64 array sorted by left index (InputError otherwise).
+
+    Examples
+    --------
+    >>> check_initial_matches(([3, 1], [0, 2]), 5, 4).tolist()
+    [[1, 2], [3, 0]]
+    """
+    if isinstance(m, tuple) and len(m) == 2:
+        i, j = (np.asarray(x) for x in m)
+        if i.ndim != 1 or j.shape != i.shape:
+            raise InputError(f"initial_matches (i, j) must be two 1-D arrays of equal length, got shapes "
+                             f"{i.shape} and {j.shape}")
+        arr = np.stack([i, j], axis=1) if i.size else np.zeros((0, 2), np.int64)
+    else:
+        arr = np.asarray(m)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise InputError(f"initial_matches must be a tuple (i, j) or an (m, 2) array, got shape {arr.shape}")
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        if not (np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise InputError("initial_matches must hold integer feature indices")
+    arr = arr.astype(np.int64).reshape(-1, 2)
+    if len(arr) and (arr.min() < 0 or arr[:, 0].max() >= n1 or arr[:, 1].max() >= n2):
+        raise InputError(f"initial_matches indices must be in [0, {n1}) for f1 and [0, {n2}) for f2")
+    if len(np.unique(arr[:, 0])) != len(arr):
+        raise InputError("initial_matches repeats a left feature (a matching has each feature of f1 at most once)")
+    return arr[np.argsort(arr[:, 0], kind="stable")]
+
+
+def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: float | str | None = None,
+        smoothness: float | None = None, seed: int = 0, variant: str = "efm2", *, model="homography", sbr: float = 0.8, n_proposals: int = 300,
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
-        ste_refit: bool = False, restarts: int | None = None, proposals=None, pearl_kwargs: dict | None = None,
-        progress=None) -> EFMResult:
-    """Joint fitting & matching of homographies between two sets of features.
+        ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
+        final_refit: float | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+    """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
     ----------
     f1, f2 : Features
         Features of image 1 (left) and image 2 (right), e.g. :func:`fitmatch.detect`. Bound the
         work on large images at detection: ``fitmatch.detect(img, max_features=8000)``.
-    threshold : float, default 2.0
-        ``T`` in pixels: the outlier / dummy cost and so the largest accepted symmetric transfer
-        error ``||Hp - q|| + ||H^-1 q - p||``.
+    threshold : float, optional
+        ``T`` in pixels: the outlier / dummy cost and so the largest accepted matching cost:
+        homographies the symmetric transfer error ``||Hp - q|| + ||H^-1 q - p||`` (default 2.0),
+        fundamental matrices the Sampson distance (default ``EFM_DEFAULTS["fundamental"]``).
     label_cost : float or str, optional
         ``β``, the cost of each model used (in the units of D, pixels). A model is kept only if its
         data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
@@ -80,6 +115,17 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     seed : int, default 0
         Seeds every random choice; equal seeds give equal results.
     variant : {"efm2", "efm1", "ef", "noinit"}, default "efm2"
+        (``noinit`` for homographies only.)
+    model : {"homography", "fundamental"} or fitmatch.models.base.Model, default "homography"
+        The model class fitted while matching. ``"fundamental"``: fundamental matrices
+        (``x2^T F x1 = 0``, rank 2) with the Sampson distance (px) in the matching term;
+        candidate pairs are those of the epipolar bands of each model
+        (:meth:`fitmatch.models.fundamental.FundamentalModel.candidates`, no test of all pairs)
+        with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
+        matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β; how they were chosen:
+        docs/guide/joint-matching.md). The polish stage
+        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit``, label-cost rules (strings)
+        and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
     n_proposals : int in 1..100000, default 300
@@ -130,8 +176,8 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
         its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
-        ``efm1`` / ``efm2``, 1 for ``ef`` (the paper's EF baseline is one PEARL run) and
-        ``noinit``. The time grows about linearly with it.
+        ``efm1`` / ``efm2`` with homographies, 1 for ``ef`` (the paper's EF baseline is one PEARL
+        run), ``noinit`` and fundamental matrices. The time grows about linearly with it.
     proposals : list of ndarray (3, 3) or ViewProposals, optional
         Extra initial homographies (image 1 -> image 2) from another source, e.g.
         :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide
@@ -143,6 +189,21 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
         the H-GAP proposals for ``noinit``); the other runs, and β, are exactly those of a call
         without proposals, so the returned energy is never higher than without them
         (``res.restart_energies`` has one more entry, the last). Not accepted with ``ef``.
+    initial_matches : tuple (i, j) of int arrays, or ndarray (m, 2) int, optional
+        The initial matching ``M`` to start from instead of the SBR matching (``efm1``, ``efm2``,
+        ``ef``; ``sbr`` is then unused), e.g. another matcher's matches: feature ``i[k]`` of ``f1``
+        with feature ``j[k]`` of ``f2``. Every left index at most once. As for the SBR matching,
+        pairs whose appearance penalty Q is infinite (descriptor angle ≥ π/4) are dropped (they
+        could only go to the outlier model); at least 4 must remain. The label cost rule, PEARL's
+        first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
+    final_refit : float, optional
+        Off by default (None). A multiple ``k`` of ``T``: after the run, every returned model is
+        re-estimated from a wider one-model matching (:func:`~fitmatch.algorithms.efm.polish.wide_refit`:
+        optimal one-to-one re-matching of all features at outlier cost ``k·T``, then a
+        least-squares refit on those matches). ``res.models`` are then these refits;
+        ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the energy minimisation
+        at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
+        truncated sample of its error; the refit uses the wider set (docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -158,14 +219,32 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     InputError
         Non-Features input, fewer than 8 features in an image, descriptor sizes that differ,
         ``threshold <= 0``, an unknown variant, too few initial matches for PEARL, or
-        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``).
+        ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``),
+        ``initial_matches`` that are malformed, out of range, repeat a left feature, or are given
+        with ``noinit``.
     """
     check_features(f1, "f1")
     check_features(f2, "f2")
     if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
         raise InputError(f"descriptor sizes differ: f1 has {f1.descriptors.shape[1]}, f2 has "
                          f"{f2.descriptors.shape[1]}")
-    T = positive_float(threshold, "threshold")
+    M = get_model(model, "model")
+    homography = M.name == "homography"
+    defaults = EFM_DEFAULTS.get(M.name, EFM_DEFAULTS["fundamental"])
+    T = positive_float(defaults["threshold"] if threshold is None else threshold, "threshold")
+    if not homography:
+        if isinstance(label_cost, str):
+            raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
+                             f"{M.name!r}")
+        for name, given_value in (("proposals", proposals), ("final_refit", final_refit)):
+            if given_value is not None:
+                raise InputError(f"{name} is for homographies only (model={M.name!r})")
+        if ste_refit:
+            raise InputError(f"ste_refit is for homographies only (model={M.name!r})")
+        if variant == "noinit":
+            raise InputError(f"variant 'noinit' is for homographies only (model={M.name!r})")
+        if label_cost is None:
+            label_cost = defaults["label_cost"]
     rule = label_cost if isinstance(label_cost, str) else ("support" if label_cost is None else None)
     if rule is not None:  # a named, scene-dependent rule (fitmatch.algorithms.label_cost): set below
         parse_rule(rule)  # InputError for an unknown name, before any work
@@ -191,17 +270,25 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
     polish_exclusive = check_bool(polish_exclusive, "polish_exclusive")
     polish_continuation = check_bool(polish_continuation, "polish_continuation")
-    restarts = (DEFAULT_RESTARTS.get(variant, 1) if restarts is None
-                else positive_int(restarts, "restarts", maximum=MAX_RESTARTS))
+    if restarts is None:  # fundamental matrices: one run (the time budget of 10 s per pair; measured in the guide)
+        restarts = DEFAULT_RESTARTS.get(variant, 1) if homography else 1
+    else:
+        restarts = positive_int(restarts, "restarts", maximum=MAX_RESTARTS)
     seed = check_seed(seed)
+    user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
+    if user_init is not None and variant == "noinit":
+        raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
+    final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
                          "or noinit")
 
-    P = Problem(f1, f2, T, beta, lam, max_candidates)
+    if not homography:
+        polish_proposals = 0  # the polish stage samples and polishes homographies
+    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
-               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0}
+               "refits": 0.0, "proposals": 0.0, "label_cost": 0.0, "final_refit": 0.0}
 
     @contextlib.contextmanager
     def timed(key):
@@ -327,10 +414,13 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     init = np.zeros((0, 2), np.int64)
     if variant in ("efm1", "efm2", "ef"):
         with timed("initial_matching"):
-            init = match_ratio(f1, f2, sbr)
+            init = match_ratio(f1, f2, sbr) if user_init is None else user_init
             # a pair with Q = inf can only go to the outlier model: not part of M
             init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
         if len(init) < 4:
+            if user_init is not None:
+                raise InputError(f"initial_matches has {len(init)} pairs that pass the appearance gate "
+                                 f"(of {len(user_init)}); at least 4 are needed")
             raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
                              "(raise sbr, or use variant='noinit')")
     given_polished: list = []
@@ -364,12 +454,19 @@ def efm(f1: Features, f2: Features, threshold: float = 2.0, label_cost: float | 
     matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
         np.zeros((0, 2), np.int64)
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
-    return EFMResult(models=[final.models[int(u)] for u in used], matches=matches, labels=labels,
+    energy_models = [np.asarray(final.models[int(u)], float) for u in used]
+    models = energy_models
+    if final_refit is not None:
+        with timed("final_refit"):
+            models = [wide_refit(P, H, final_refit * T) for H in energy_models]
+    return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
-                     initial_matches=init, timings=timings, restart_energies=restart_energies,
+                     initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
+                     candidate_stats=dict(P.candidate_stats),
                      parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
-                                 "max_candidates": max_candidates, "restarts": restarts, "seed": seed})
+                                 "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
+                                 "model": M.name, "final_refit": final_refit})
 
 
 def assert_monotone(trace):
