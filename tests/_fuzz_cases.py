@@ -297,7 +297,8 @@ ACCEPT_SKIP = {("_homography", "min_depth", "1"), ("_detect_affine", "max_tilt",
                ("_detect_affine", "rotate_step", "np.float32(0.5)"), ("_detect_affine", "rotate_step", "3")}
 # refused values a parameter takes on purpose (documented): k=1 is an int K, "all" a string, ...
 REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")} | {
-    ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")}  # None: the model's default
+    ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")} | {
+    ("_efm", "threshold", "None")}  # None: the model class's default
 
 
 def _data_cases():

@@ -600,8 +600,8 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         Inliers: matches whose residual under ``H`` is ``<= eps`` (original order). May
         hold fewer than 4 (even 0) matches when nothing fits: check ``info.n_inliers``.
         Every stage runs on coordinates centred on each image's centroid, so a translation of
-        the input changes nothing but ``H``'s translation (residuals recomputed from ``H`` in
-        pixels far from the origin carry float64 rounding, about 1e-8 px per px of offset).
+        the input changes nothing but ``H``'s translation; the mask is that of the returned
+        ``H`` in the caller's pixels (a datum at a residual of exactly eps may flip by rounding).
     info : RobustHomographyInfo
         Per-stage counts, seconds and LPs, final max and RMS residual.
 
@@ -640,6 +640,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     # every stage runs on centred coordinates (USAC works in float32: 8 px steps at 1e8 px);
     # the returned H is moved back to the caller's pixels (a translation changes nothing else)
     c1, c2 = _centroid(src), _centroid(dst)
+    src0, dst0 = src, dst
     src, dst = src - c1, dst - c2
 
     s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
@@ -692,10 +693,12 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
                                     f"{why}: the restoration from USAC at eps is returned" if take else ""))
             if take:
                 H, mask, path = s4.H, s4.mask, "usac"
-    res = homography_residuals(H, src, dst)
-    rms = _rms(H, src[mask], dst[mask])
     H = normalize_scale(np.array([[1.0, 0.0, c2[0]], [0.0, 1.0, c2[1]], [0.0, 0.0, 1.0]]) @ H
                         @ np.array([[1.0, 0.0, -c1[0]], [0.0, 1.0, -c1[1]], [0.0, 0.0, 1.0]]))
+    # the mask and residuals of the returned pixel H (a datum exactly at eps can flip by rounding)
+    res = homography_residuals(H, src0, dst0)
+    mask = res <= eps
+    rms = _rms(H, src0[mask], dst0[mask])
     info = RobustHomographyInfo(
         stages=tuple(stages),
         n_lps=int(sum(s.n_lps for s in stages)),
