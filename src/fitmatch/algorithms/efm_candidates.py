@@ -47,20 +47,25 @@ _GATE_BAND = 1e-9
 
 
 @njit(cache=True, nogil=True)
-def _gate_kernel(desc1, desc2, left_idx, right_idx, cos_min, band, ok, near):  # pragma: no cover - compiled
-    d = desc1.shape[1]
+def _dot(u, v):  # pragma: no cover - compiled
+    """``u · v`` in four independent sums (instruction-level parallelism)."""
+    d = len(u)
     d4 = d - d % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for j in range(0, d4, 4):
+        s0 += u[j] * v[j]
+        s1 += u[j + 1] * v[j + 1]
+        s2 += u[j + 2] * v[j + 2]
+        s3 += u[j + 3] * v[j + 3]
+    for j in range(d4, d):
+        s0 += u[j] * v[j]
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True, nogil=True)
+def _gate_kernel(desc1, desc2, left_idx, right_idx, cos_min, band, ok, near):  # pragma: no cover - compiled
     for k in range(len(left_idx)):
-        u, v = desc1[left_idx[k]], desc2[right_idx[k]]
-        s0 = s1 = s2 = s3 = 0.0
-        for j in range(0, d4, 4):  # four independent sums (instruction-level parallelism)
-            s0 += u[j] * v[j]
-            s1 += u[j + 1] * v[j + 1]
-            s2 += u[j + 2] * v[j + 2]
-            s3 += u[j + 3] * v[j + 3]
-        for j in range(d4, d):
-            s0 += u[j] * v[j]
-        s = (s0 + s1) + (s2 + s3)
+        s = _dot(desc1[left_idx[k]], desc2[right_idx[k]])
         ok[k] = s > cos_min
         near[k] = abs(s - cos_min) <= band
 
@@ -78,8 +83,6 @@ def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_
     n = 0
     n_near = 0
     r2 = r * r
-    dim = desc1.shape[1]
-    d4 = dim - dim % 4
     buf = np.empty(len(order2), np.int64)
     for k in range(len(rows)):
         i = rows[k]
@@ -108,16 +111,7 @@ def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_
             c = np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
             if not (c < r):   # NaN / inf / too far: never kept
                 continue
-            u, v = desc1[i], desc2[j]
-            s0 = s1 = s2 = s3 = 0.0
-            for q in range(0, d4, 4):
-                s0 += u[q] * v[q]
-                s1 += u[q + 1] * v[q + 1]
-                s2 += u[q + 2] * v[q + 2]
-                s3 += u[q + 3] * v[q + 3]
-            for q in range(d4, dim):
-                s0 += u[q] * v[q]
-            s = (s0 + s1) + (s2 + s3)
+            s = _dot(desc1[i], desc2[j])
             nr = abs(s - cos_min) <= band
             if not (s > cos_min) and not nr:
                 continue
