@@ -238,3 +238,11 @@ def test_match_ratio_exact_equals_bfmatcher_on_real_sift(data_dir):
     assert len(diff) <= 0.002 * len(f1)
     assert len(ex) > 100
     np.testing.assert_array_equal(ex, reference_ratio_matches(f1.descriptors, f2.descriptors, 0.8))
+
+
+def test_load_gray_float_colour_scaled_before_conversion():
+    rng = np.random.default_rng(0)
+    u8 = rng.integers(0, 256, (6, 7, 3), dtype=np.uint8)
+    grey = load_gray(u8 / 255.0)   # a float colour image in [0, 1] (matplotlib's imread)
+    assert grey.dtype == np.uint8 and grey.max() > 100
+    assert np.abs(grey.astype(int) - load_gray(u8)).max() <= 1

@@ -53,7 +53,13 @@ class Features:
 
 
 def load_gray(image) -> np.ndarray:
-    """A uint8 grey image from a path or an array (2-D grey, or 3-D BGR as OpenCV reads it)."""
+    """A uint8 grey image from a path or an array (2-D grey, or 3-D BGR as OpenCV reads it).
+
+    Examples
+    --------
+    >>> load_gray(np.full((2, 3, 3), 0.5)).tolist()    # float colour in [0, 1] -> uint8 grey
+    [[127, 127, 127], [127, 127, 127]]
+    """
     import cv2
 
     if isinstance(image, (str, Path)):
@@ -67,14 +73,14 @@ def load_gray(image) -> np.ndarray:
     arr = np.asarray(image)
     if arr.size == 0:
         raise InputError(f"image is empty (shape {arr.shape})")
-    if arr.ndim == 3 and arr.shape[2] in (3, 4):
-        arr = cv2.cvtColor(arr.astype(np.uint8), cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    elif arr.ndim != 2:
+    if not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
         raise InputError(f"image must be 2-D grey or 3-D colour, got shape {arr.shape}")
-    if arr.dtype != np.uint8:
+    if arr.dtype != np.uint8:  # scale before any conversion: float images in [0, 1] are common
         if np.issubdtype(arr.dtype, np.floating) and arr.max() <= 1.0:
             arr = arr * 255.0
         arr = np.clip(arr, 0, 255).astype(np.uint8)
+    if arr.ndim == 3:
+        arr = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
     return arr
 
 
@@ -87,8 +93,7 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
         Grey or BGR image.
     max_features : int, default 0
         Keep at most this many strongest keypoints (0: all), OpenCV's ``nfeatures``. The feature
-        cap that bounds EFM on large photographs (the CLI uses 8000; time, memory and accuracy
-        against the cap are measured in docs/efm.md, "Scaling with the number of features").
+        cap that bounds EFM on large photographs (the ``fitmatch match`` command uses 8000).
     contrast_threshold : float, default 0.04
         OpenCV SIFT's contrast threshold.
 
@@ -100,6 +105,14 @@ def detect(image, max_features: int = 0, contrast_threshold: float = 0.04) -> Fe
     ------
     InputError
         Unreadable or empty image.
+
+    Examples
+    --------
+    >>> from fitmatch.datasets.synthetic import textured_plane_pair
+    >>> img1, img2, H = textured_plane_pair(seed=0)
+    >>> f = detect(img1, max_features=200)
+    >>> len(f), f.xy.shape, f.descriptors.shape, f.image_shape
+    (200, (200, 2), (200, 128), (360, 480))
     """
     import cv2
 
@@ -138,7 +151,7 @@ def _insert_sorted(bv, bi, pos, s, j):  # pragma: no cover - compiled
 # chunk widths of the compiled screen: a chunk of _W1 columns is skipped after one vectorised test
 # (any entry above the row's current m-th best?); a chunk with a hit is re-tested in sub-chunks of
 # _W2 and only those are scanned entry by entry. A boolean OR vectorises better than a count
-# (measured in docs/efm.md, "SBR matching at scale"; ~20 of the ~440 chunks of a 28k row are hit)
+# (docs/log/efm.md, "SBR matching at scale"; ~20 of the ~440 chunks of a 28k row are hit)
 _W1 = 64
 _W2 = 16
 
@@ -229,7 +242,7 @@ def nearest_descriptors(d1: np.ndarray, d2: np.ndarray, k: int = 2, *, block_byt
         Neighbours per query (capped at n2).
     block_bytes : int, default 64 MiB
         Size of the float32 buffer of dot products (at least one row of ``n2``). Blocks of 500+
-        rows keep sgemm near its best throughput (measured in docs/efm.md).
+        rows keep sgemm near its best throughput.
     exact_recheck : int, default 2
         Extra float32 candidates re-ranked in float64.
 
@@ -298,10 +311,9 @@ def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = F
         Also require ``i`` to be the nearest of ``j`` in ``f1``.
     method : {"exact", "bf", "flann"}, default "exact"
         ``"exact"``: brute-force L2 by blocked matrix products (:func:`nearest_descriptors`; the
-        same result as OpenCV's BFMatcher up to ties and float rounding, several times faster on
-        large images: docs/efm.md). ``"bf"``: ``cv2.BFMatcher`` (the former implementation).
-        ``"flann"``: ``cv2.FlannBasedMatcher`` (5 KD-trees, 50 checks): approximate, faster
-        still, misses some matches (recall measured in docs/efm.md).
+        same result as OpenCV's BFMatcher up to ties and float rounding, faster on large
+        images). ``"bf"``: ``cv2.BFMatcher``. ``"flann"``: ``cv2.FlannBasedMatcher`` (5 KD-trees,
+        50 checks): approximate, faster still, misses some matches.
 
     Returns
     -------
@@ -355,7 +367,18 @@ def match_ratio(f1: Features, f2: Features, ratio: float = 0.8, mutual: bool = F
 
 
 def sift_matches(image_a, image_b, ratio: float = 0.8, max_features: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Detect SIFT in two images and ratio-match: ``(src, dst)`` (k, 2) pixel arrays."""
+    """Detect SIFT in two images and ratio-match: ``(src, dst)`` (k, 2) pixel arrays.
+
+    Examples
+    --------
+    >>> from fitmatch.datasets.synthetic import textured_plane_pair
+    >>> from fitmatch.geometry.homography import apply_homography
+    >>> img1, img2, H = textured_plane_pair(seed=0)
+    >>> src, dst = sift_matches(img1, img2, ratio=0.7, max_features=300)
+    >>> err = np.linalg.norm(apply_homography(H, src) - dst, axis=1)
+    >>> src.shape[1], bool(np.median(err) < 1.0)
+    (2, True)
+    """
     fa, fb = detect(image_a, max_features), detect(image_b, max_features)
     m = match_ratio(fa, fb, ratio)
     return fa.xy[m[:, 0]], fb.xy[m[:, 1]]

@@ -343,7 +343,8 @@ def ls_gap(n_left, n_right, left_idx, right_idx, model_idx, cost, outlier_cost, 
     has lower energy (7) is accepted and the scan restarts around it.  Stops when no neighbour
     improves (a local minimum of energy (7) over GAP solutions) or after ``max_evaluations``
     GAP instances.  Every instance is solved exactly by recycling the previous flow: only the
-    left features whose best-model candidate list changes are updated.
+    left features whose best-model candidate list changes are updated. The parameters not
+    listed are as in :func:`gap`; ``result.history`` lists the accepted moves.
 
     Parameters
     ----------
@@ -355,8 +356,6 @@ def ls_gap(n_left, n_right, left_idx, right_idx, model_idx, cost, outlier_cost, 
         Cap on the number of GAP instances solved.
     seed : int, optional
         Shuffle the scanning order within each move kind.
-
-    Other parameters are as in :func:`gap`.  ``result.history`` lists the accepted moves.
 
     Examples
     --------

@@ -204,7 +204,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     working_set : bool or "auto"
         Solve every LP on a working set grown until it is exact (see
         :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
-        "auto": on when N >= 1000 and K <= N / 4 (measured in docs/kslack.md). When the
+        "auto": on when N >= 1000 and K <= N / 4. When the
         problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
         the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
     seed : int

@@ -431,8 +431,7 @@ def lsq_homography(src, dst, H0=None, *, loss: str = "linear", f_scale: float = 
     With ``loss="cauchy"`` (or ``"huber"``, ``"soft_l1"``) each residual coordinate r
     counts as ``f_scale^2 log(1 + (r / f_scale)^2)`` (or scipy's form of that loss),
     minimised by scipy's trust-region reflective solver. This cost is not convex: the
-    start ``H0`` matters (a K-slack model is a better start than the plain LS fit on the
-    Graffiti pairs; see docs/find_homography.md).
+    start ``H0`` matters (a K-slack model is a better start than the plain least-squares fit).
 
     Examples
     --------

@@ -1,8 +1,8 @@
 """Homography proposals from affine view simulation (ASIFT-style), for wide viewpoints.
 
 SIFT is invariant to similarity transforms only. Past ≈ 50° of viewpoint change (Oxford
-Graffiti 1→5 / 1→6) too few of its matches are correct for any sampler to land near the plane
-(docs/efm.md, "Wide viewpoints"). Simulating the tilts of a camera before detection (Morel & Yu's
+Graffiti 1→5 / 1→6) too few of its matches are correct for any sampler to land near the plane.
+Simulating the tilts of a camera before detection (Morel & Yu's
 ASIFT, here OpenCV's ``cv2.AffineFeature`` around SIFT) gives features that match across such
 changes; a sequential robust fit of their ratio matches gives a few homographies.
 
@@ -81,8 +81,7 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     max_tilt : float, default 2.0
         Largest simulated tilt (below √2: no simulation, plain SIFT). Tilt 2 simulates a
         60° latitude. The views number ``1 + Σ_t ceil(180 t / rotate_step)`` over the tilts
-        (10 at 2, 18 at 2√2), and the time and feature count grow about with them (Graffiti
-        img1: 19 975 features in ≈ 1.3 s at 2).
+        (10 at 2, 18 at 2√2), and the time and feature count grow about with them.
     rotate_step : float, default 72.0
         Longitude step at tilt 1 (degrees), OpenCV's ``rotateStepBase``.
     max_features : int, default 0
@@ -93,6 +92,14 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     -------
     Features
         L2-normalised descriptors, as :func:`fitmatch.detect`.
+
+    Examples
+    --------
+    >>> from fitmatch.datasets.synthetic import textured_plane_pair
+    >>> img1, _, _ = textured_plane_pair(seed=0, shape=(120, 160))
+    >>> f = detect_affine(img1, max_tilt=2.0, max_features=50)
+    >>> f.descriptors.shape[1], bool(len(f) > 50), bool(np.all(f.xy >= -1) and np.all(f.xy[:, 0] <= 161))
+    (128, True, True)
     """
     import cv2
 
@@ -134,9 +141,9 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
 
     Both images are detected with :func:`detect_affine`; their ratio (``sbr``) matches are
     fitted sequentially with OpenCV's ``USAC_MAGSAC`` at ``fit_threshold`` (default ``2·T``):
-    after each model its inliers, and every match within ``clear_factor`` times that threshold of
-    it, are removed and the next is fitted on the rest, until a model has fewer than
-    ``min_inliers`` inliers.
+    after each model its inliers, and every match within 3 times that threshold of it, are
+    removed and the next is fitted on the rest, until a model has fewer than ``min_inliers``
+    inliers.
 
     Parameters
     ----------
@@ -148,14 +155,9 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     sbr : float, default 0.8
     max_models : int, default 3
     min_inliers : int, default 25
-        A model with fewer simulated-view inliers ends the sequence (wrong models with 15 were
-        fitted on Graffiti 1→5 after the plane was cleared).
+        A model with fewer simulated-view inliers ends the sequence.
     fit_threshold : float, optional
         MAGSAC's threshold (px), default ``2 · threshold``.
-    clear_factor : float, default 3.0
-        Matches within ``clear_factor · fit_threshold`` of a fitted model are removed before the
-        next fit (measured on Graffiti: with the inliers alone removed, the next model was the
-        same plane 3–5 px off in 38 of 40 fits, or a wrong plane).
     seed : int, default 0
         Seeds MAGSAC's sampling.
     max_features : int, default 0
@@ -164,6 +166,14 @@ def view_proposals(image1, image2, threshold: float = 2.0, *, max_tilt: float = 
     Returns
     -------
     ViewProposals
+
+    Examples
+    --------
+    >>> from fitmatch.datasets.synthetic import textured_plane_pair
+    >>> img1, img2, H = textured_plane_pair(seed=0, shape=(240, 320), tilt_deg=40)
+    >>> vp = view_proposals(img1, img2, max_features=300)
+    >>> len(vp.models) >= 1, vp.models[0].shape
+    (True, (3, 3))
     """
     timings = {}
     t0 = time.perf_counter()

@@ -40,7 +40,7 @@ Pending tasks
 -------------
 A task registered with ``needs=("efm",)`` is *pending* while ``fitmatch.efm`` does not exist
 in the checkout: the runner accepts grids naming it but does not run its tasks, and the report
-marks the rows "pending"; see ``docs/bench.md`` ("Adding a task").
+marks the rows "pending".
 
 Examples
 --------
@@ -67,7 +67,7 @@ from fitmatch.errors import InputError
 @dataclass(frozen=True)
 class TaskInfo:
     """A registered task. ``needs``: the ``fitmatch`` attributes the task imports; while one
-    of them does not exist yet (its branch has not landed) the task is *pending*: grids naming
+    of them does not exist in the installed fitmatch the task is *pending*: grids naming
     it are accepted, its tasks are not run, and the report says why."""
 
     name: str

@@ -27,6 +27,13 @@ def _candidates() -> list[Path]:
 def data_root() -> Path | None:
     """The data folder: ``$FITMATCH_DATA`` if set, else the first ``shared/data`` found beside
     the working directory or the package (``../shared/data`` of a checkout). ``None`` if none.
+
+    Examples
+    --------
+    >>> import os
+    >>> root = data_root()
+    >>> root is None or root.is_dir()
+    True
     """
     env = os.environ.get(ENV_VAR)
     if env:
@@ -39,7 +46,16 @@ def data_root() -> Path | None:
 
 
 def require(subdir: str) -> Path:
-    """Path of data set ``subdir`` (e.g. ``"oxford_graf"``), or DataNotFoundError."""
+    """Path of data set ``subdir`` (e.g. ``"oxford_graf"``), or DataNotFoundError.
+
+    Examples
+    --------
+    >>> try:
+    ...     require("no_such_set")
+    ... except DataNotFoundError as exc:
+    ...     print(type(exc).__name__)
+    DataNotFoundError
+    """
     root = data_root()
     if root is None:
         env = os.environ.get(ENV_VAR)

@@ -56,7 +56,14 @@ def _existing(folder: Path, stem: str) -> Path:
 
 
 def oxford_graf(target: int = 3) -> ImagePair:
-    """Oxford Graffiti img1 -> img``target`` (2..6) with ground truth ``H1to{target}p``."""
+    """Oxford Graffiti img1 -> img``target`` (2..6) with ground truth ``H1to{target}p``.
+
+    Examples
+    --------
+    >>> pair = oxford_graf(3)                     # needs FITMATCH_DATA  # doctest: +SKIP
+    >>> pair.name, pair.H.shape                   # doctest: +SKIP
+    ('graf1-3', (3, 3))
+    """
     if target not in GRAF_TARGETS:
         raise ValueError(f"target must be one of {GRAF_TARGETS}, got {target!r}")
     d = require("oxford_graf")
@@ -65,7 +72,14 @@ def oxford_graf(target: int = 3) -> ImagePair:
 
 
 def cmp_homogr(name: str) -> ImagePair:
-    """A CMP homogr pair; ``H`` is the inverse of the stored B->A model, so it maps A -> B."""
+    """A CMP homogr pair; ``H`` is the inverse of the stored B->A model, so it maps A -> B.
+
+    Examples
+    --------
+    >>> pair = cmp_homogr("Boston")               # needs FITMATCH_DATA  # doctest: +SKIP
+    >>> pair.matches.shape[1], pair.gt_points.shape[1]   # doctest: +SKIP
+    (4, 4)
+    """
     if name not in CMP_PAIRS:
         raise ValueError(f"name must be one of {CMP_PAIRS}, got {name!r}")
     d = require("homogr_lebeda_matas")
@@ -81,7 +95,14 @@ def cmp_homogr(name: str) -> ImagePair:
 
 def adelaide(scene: str) -> ImagePair:
     """An AdelaideRMF homography scene with its labelled matches (johnssona uses the
-    johnssonb images, whose frame its coordinates are in; see PROVENANCE.md)."""
+    johnssonb images, whose frame its coordinates are in; see PROVENANCE.md).
+
+    Examples
+    --------
+    >>> pair = adelaide("oldclassicswing")        # needs FITMATCH_DATA  # doctest: +SKIP
+    >>> pair.matches.shape[1], sorted(set(pair.labels.tolist()))   # doctest: +SKIP
+    (4, [0, 1, 2])
+    """
     if scene not in ADELAIDE_SCENES:
         raise ValueError(f"scene must be one of {ADELAIDE_SCENES}, got {scene!r}")
     d = require("adelaidermf_homography")
@@ -92,6 +113,13 @@ def adelaide(scene: str) -> ImagePair:
 
 
 def keble(a: str = "a", b: str = "b") -> ImagePair:
-    """VGG Keble College images (no matches or ground truth ship with them)."""
+    """VGG Keble College images (no matches or ground truth ship with them).
+
+    Examples
+    --------
+    >>> pair = keble("a", "b")                    # needs FITMATCH_DATA  # doctest: +SKIP
+    >>> pair.image_a.name                         # doctest: +SKIP
+    'keble_a.jpg'
+    """
     d = require("vgg_keble")
     return ImagePair(name=f"keble_{a}{b}", image_a=d / f"keble_{a}.jpg", image_b=d / f"keble_{b}.jpg")

@@ -178,6 +178,12 @@ def dinosaur() -> SfMData:
 
     K, R from the RQ decomposition of ``dino_Ps.mat`` (frame mirrored, see module docstring;
     the K has skew); reference t from the same matrices. Image 720x576.
+
+    Examples
+    --------
+    >>> data = dinosaur()                         # needs FITMATCH_DATA  # doctest: +SKIP
+    >>> data.n_cameras, data.n_points, data.n_obs   # doctest: +SKIP
+    (36, 4983, 16432)
     """
     d = require("vgg_dinosaur")
     tracks = np.loadtxt(d / "viff.xy")
@@ -218,7 +224,13 @@ def _vgg_nview(corner_files, nview_file, P_files, p3d_file, name, size) -> SfMDa
 
 
 def model_house() -> SfMData:
-    """VGG Model House: 10 cameras, 672 points, 2846 observations, reference points (mirrored frame)."""
+    """VGG Model House: 10 cameras, 672 points, 2846 observations, reference points (mirrored frame).
+
+    Examples
+    --------
+    >>> model_house().n_obs                       # needs FITMATCH_DATA  # doctest: +SKIP
+    2846
+    """
     d = require("vgg_model_house")
     return _vgg_nview([d / "2D" / f"house.{j:03d}.corners" for j in range(10)], d / "2D" / "house.nview-corners",
                       [d / "3D" / f"house.{j:03d}.P" for j in range(10)], d / "3D" / "house.p3d",
@@ -226,7 +238,13 @@ def model_house() -> SfMData:
 
 
 def merton_college_1() -> SfMData:
-    """VGG Merton College I: 3 cameras, 717 points, 1675 observations, reference points."""
+    """VGG Merton College I: 3 cameras, 717 points, 1675 observations, reference points.
+
+    Examples
+    --------
+    >>> merton_college_1().n_cameras              # needs FITMATCH_DATA  # doctest: +SKIP
+    3
+    """
     d = require("vgg_merton_college") / "merton_college_I"
     return _vgg_nview([d / "2D" / f"00{j}.corners" for j in (1, 2, 3)], d / "2D" / "nview-corners",
                       [d / "2D" / f"00{j}.P" for j in (1, 2, 3)], d / "3D" / "p3d",
@@ -234,7 +252,13 @@ def merton_college_1() -> SfMData:
 
 
 def lund_door() -> SfMData:
-    """Olsson's Lund Door (``data.mat``): 12 cameras, 17650 points, 140585 observations."""
+    """Olsson's Lund Door (``data.mat``): 12 cameras, 17650 points, 140585 observations.
+
+    Examples
+    --------
+    >>> lund_door().n_points                      # needs FITMATCH_DATA  # doctest: +SKIP
+    17650
+    """
     d = require("olsson_lund_door")
     m = sio.loadmat(d / "data.mat")
     Ps = np.array([np.asarray(p, float) for p in m["P"][0]])
@@ -261,6 +285,11 @@ def alcatraz() -> SfMData:
     """Olsson's Alcatraz Water Tower (``vis.mat``, HDF5): 172 cameras, 14828 points, 169618 obs.
 
     ``R_i = inv(KK) @ A{i}`` (the source's rotations), ``t_i = inv(KK) @ PArray_i[:, 3]``.
+
+    Examples
+    --------
+    >>> alcatraz().n_cameras                      # needs FITMATCH_DATA, h5py  # doctest: +SKIP
+    172
     """
     import h5py
 

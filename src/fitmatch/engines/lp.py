@@ -17,9 +17,8 @@ so some optimal ``alpha`` is >= 0; the bound removes the zero-cost ray of ``alph
 The engine knows nothing of what the rows mean. It keeps one HiGHS model alive: after
 :meth:`KSlackLP.remove` it deletes the removed data's rows and columns
 (``deleteRows``/``deleteCols``) and the next :meth:`KSlackLP.solve` starts from the kept
-basis (dual simplex by default; ``solver_options={"warm_strategy": 4}`` for the primal
-simplex, for which the previous optimum stays feasible after a deletion — measured no
-better). With ``working_set=True`` each LP is solved on a growing subset of the data
+basis (dual simplex by default; ``solver_options={"warm_strategy": 4}`` selects the primal
+simplex, for which the previous optimum stays feasible after a deletion). With ``working_set=True`` each LP is solved on a growing subset of the data
 (added with ``addCols``/``addRows``) until it is provably optimal for all of them: the
 working-set schemes are in :mod:`fitmatch.engines.working_set` (mixins of
 :class:`KSlackLP`; their names are importable from here too).
@@ -55,16 +54,15 @@ __all__ = ["BACKENDS", "AUTO_SIMPLEX_MAX_ROWS", "choose_backend", "LPSolution", 
 BACKENDS = ("highs-simplex", "highs-ipm", "clarabel")
 
 # "auto": simplex (with warm re-solves) below this many LP rows, interior point above.
-# Chosen from benchmarks/kslack_warm_vs_cold.py (see docs/kslack.md).
+# Chosen from benchmarks/kslack_warm_vs_cold.py (see docs/log/kslack.md).
 AUTO_SIMPLEX_MAX_ROWS = 1_500
 
 
 def choose_backend(n_rows: int) -> str:
     """The backend ``"auto"`` picks for a cold solve of an LP with ``n_rows`` residual rows.
 
-    Measured (benchmarks/kslack_warm_vs_cold.py, docs/kslack.md): HiGHS simplex wins on
-    small LPs, Clarabel's interior point on everything larger (5-8x faster than the
-    simplex at 25 000 rows; the HiGHS IPM was slowest there).
+    HiGHS simplex is the faster backend on small LPs, Clarabel's interior point on larger
+    ones (``benchmarks/kslack_warm_vs_cold.py``).
 
     Examples
     --------

@@ -86,7 +86,7 @@ class RowWorkingSet:
             if self._last_w is not None and len(self._active) > keep:
                 # a later round: keep the working-set data most active at the previous
                 # optimum (largest max_r A_r w - b_r); the rest are the dead weight of
-                # the removed outliers' rounds (measured in docs/kslack.md)
+                # the removed outliers' rounds (measured in docs/log/kslack.md)
                 g = self.row_max(self._last_w, self._active)
                 self._active = np.sort(self._active[np.argsort(-g, kind="stable")[:keep]])
             elif self._last_w is not None and len(self._active) < keep and self.ws_keep is not None:
@@ -162,7 +162,7 @@ class BlockWorkingSet:
         # ... only in reported_w (the model kept), not every round, except for blocks whose largest
         # row is within ws_defer_rtol of alpha. Off by default: not exact on Dino 2 1-slack (the
         # deferred blocks' values rank the near-violators added to W, so W and then a tie in
-        # round 18's O differ; docs/sfm.md)
+        # round 18's O differ; docs/log/sfm.md)
         self.ws_defer_central = False
         self.ws_defer_rtol = 1e-3
         self._pending_central = None
@@ -561,9 +561,9 @@ class BlockWorkingSet:
         completion of the blocks outside W where the problem's guess does not fit and whose
         largest row is below ``alpha (1 - ws_defer_rtol)`` is only computed here, for the model
         a caller keeps, not in every round (their slacks cannot reach a tie with alpha either
-        way). It is not the default because later rounds differ: those blocks' values rank the
-        near-violators that join W, and a different W moves a tie of O (Dino 2 1-slack: round
-        18, docs/sfm.md). Otherwise ``w`` is returned unchanged.
+        way). It is not the default because later rounds can differ: those blocks' values rank the
+        near-violators that join W, and a different W can move a tie of O. Otherwise ``w`` is
+        returned unchanged.
         """
         pend = self._pending_central
         if pend is None or not np.array_equal(pend[0], w):

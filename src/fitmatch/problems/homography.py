@@ -29,9 +29,8 @@ datum has a finite residual within eps, and a row error ``r`` moves it by at mos
 over ``1 / delta`` times closer to the vanishing line than the centroid of ``src``. Since
 H's local area magnification is ``det(H) / (H x)_3^3``, such a model scales areas at that
 inlier ``delta^-3 = 1e9`` times more than at the centroid: a linear scale change of over
-3e4 across the matched region. No matcher pairs features across that (the 8 CMP pairs in
-``shared/data``: ``lambda`` between 0.41 and 1.5 over whole image frames, see
-docs/kslack.md). Lower ``min_depth`` for data that really need it.
+3e4 across the matched region, which no feature matcher pairs across. Lower ``min_depth``
+for data that really need it.
 """
 
 from __future__ import annotations
