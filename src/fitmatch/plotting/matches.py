@@ -86,8 +86,13 @@ def pair_axes(ax, offset: int, size_a, size_b) -> None:
     >>> plt.close(fig)
     """
     from matplotlib.patches import Rectangle
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
+    ticks = []
+    for x0, (_, w) in ((0, size_a), (offset, size_b)):  # each image's own round numbers
+        t = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(0, w)
+        ticks += [x0 + v for v in t if 0 <= v < w - 0.04 * w or (x0 and 0 <= v <= w)]
+    ax.set_xticks(ticks)
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x - offset if x >= offset else x:g}"))
     ax.set_xlabel("x (px): image 1 | image 2")
     ax.set_ylabel("y (px)")
