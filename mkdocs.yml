@@ -1,0 +1,73 @@
+site_name: fitmatch
+site_description: "Robust geometric model fitting for multi-view vision: K-slack outlier removal and joint fitting & matching (EFM)"
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - toc.follow
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            docstring_section_style: table
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            show_symbol_type_heading: true
+            members_order: source
+            merge_init_into_class: true
+            separate_signature: true
+            show_signature_annotations: false
+            filters: ["!^_"]
+            heading_level: 2
+markdown_extensions:
+  - admonition
+  - tables
+  - attr_list
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.details
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorials:
+      - Robust homography: tutorials/robust-homography.md
+      - Multi-model fitting: tutorials/multi-model.md
+      - Joint fitting & matching: tutorials/joint-matching.md
+      - Known-rotation SfM: tutorials/sfm.md
+      - Batch runs: tutorials/batch.md
+  - Guides:
+      - Robust homography in depth: guide/robust-homography.md
+      - Multi-model fitting in depth: guide/multi-model.md
+      - Joint matching in depth: guide/joint-matching.md
+      - Engines: guide/engines.md
+      - SOCP: guide/socp.md
+      - Input contracts: guide/input-contracts.md
+      - Command line: guide/cli.md
+  - API reference:
+      - Overview: api/index.md
+      - K-slack and its problems: api/kslack.md
+      - Robust homography: api/find_homography.md
+      - Multi-model fitting (PEARL): api/pearl.md
+      - Joint fitting & matching (EFM): api/efm.md
+      - Features: api/features.md
+      - Assignment engine: api/assignment.md
+      - Errors: api/errors.md
+      - Data sets: api/datasets.md
+      - Figures: api/plotting.md
+  - Results:
+      - K-slack paper: results/kslack-paper.md
+      - Fit-&-match paper: results/efm-paper.md
+      - Results log: log/index.md
+  - Architecture: architecture.md
