@@ -83,7 +83,7 @@ def graf_cases(pairs, n_restarts=41):
 def adelaide_case(scene="oldclassicswing"):
     from fitmatch.evaluation.multi_model import adelaide_scene
 
-    # 7.5 px: the regions of the measurements in docs/efm.md (grown by matplotlib's radius 15,
+    # 7.5 px: the regions of the measurements in docs/log/efm.md (grown by matplotlib's radius 15,
     # a stroke width, before the scenes moved to fitmatch.evaluation.multi_model; see efm_table2.py)
     s = adelaide_scene(scene, margin=7.5)
     gt = s.ground_truth(threshold=2.0, n_restarts=5, seed=0)

@@ -8,7 +8,7 @@ of runs where each refit reaches the lower energy, and seconds per run (wall and
     PYTHONPATH=src python benchmarks/pearl_refit.py [--runs 10] [--quick]
 
 The EFM / EF effect (Graffiti Table 1, Merton Table 2) is measured with ``--pearl-refit squared ste``
-of ``benchmarks/efm_table1.py`` / ``benchmarks/efm_table2.py`` (docs/efm.md, "PEARL's refit").
+of ``benchmarks/efm_table1.py`` / ``benchmarks/efm_table2.py`` (docs/log/efm.md, "PEARL's refit").
 """
 
 from __future__ import annotations

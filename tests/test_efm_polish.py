@@ -142,11 +142,11 @@ def test_bad_polish_arguments():
 
 
 def test_merton_T1_the_default_stage_polishes_both_facades_where_the_old_one_does_not(data_dir):
-    """Merton College I 001 -> 002 at T = 1 (docs/efm.md, Table 2): with the polish stage's
+    """Merton College I 001 -> 002 at T = 1 (docs/log/efm.md, Table 2): with the polish stage's
     defaults (radii 8, 4, 2, 1 px; the samples' inlier DLT at 2T) both facades get a proposal
     within 0.3 px of their exact plane-induced homography (VGG's cameras); the stage before
     (radii 2, 1; DLT at T), on the same samples (EFM's polish stream of seed 9), gets neither
-    within 1 px. Checked on seeds 0, 3, 8, 9 (docs/efm.md)."""
+    within 1 px. Checked on seeds 0, 3, 8, 9 (docs/log/efm.md)."""
     from fitmatch.datasets.merton import merton_planes
     from fitmatch.features import appearance_ok, detect
 

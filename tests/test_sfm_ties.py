@@ -5,7 +5,7 @@ On known-rotation SfM the first K-slack LP gives |O| > K (Dino 2: 2449 for K = 1
 the kink alpha of (10), so several observations of one point share the value s^K. These tests
 check with an independent solver (scipy/HiGHS on an explicitly built (10)) that every datum the
 engine's central (Clarabel) solution puts in the tie band is tied in *every* optimal solution:
-forcing its slack down by 1e-3 s^K raises the optimum. See docs/sfm.md ("Large data").
+forcing its slack down by 1e-3 s^K raises the optimum. See docs/log/sfm.md ("Large data").
 """
 
 import math

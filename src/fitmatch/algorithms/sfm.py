@@ -18,7 +18,7 @@ from fitmatch.problems.sfm import KnownRotationSfM, SfMModel, refine as refine_m
 __all__ = ["SfMRun", "kslack_sfm", "DEFAULT_SFM_BACKEND"]
 
 #: Backend used on SfM LPs unless told otherwise: the cold HiGHS dual simplex did not finish the
-#: first Dinosaur LP in 600 s, HiGHS IPM took 142 s, Clarabel 31-63 s (docs/sfm.md).
+#: first Dinosaur LP in 600 s, HiGHS IPM took 142 s, Clarabel 31-63 s (docs/log/sfm.md).
 DEFAULT_SFM_BACKEND = "clarabel"
 
 
