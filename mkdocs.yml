@@ -2,6 +2,10 @@ site_name: fitmatch
 site_description: "Robust geometric model fitting for multi-view vision: K-slack outlier removal and joint fitting & matching (EFM)"
 docs_dir: docs
 strict: true
+exclude_docs: |
+  hooks/
+hooks:
+  - docs/hooks/roles.py
 theme:
   name: material
   features:
