@@ -169,9 +169,18 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     """H (3x3) lowering :func:`ste_sum` from the start ``H``; ``H`` itself if no lower one is found.
 
     Levenberg-Marquardt with the analytic Jacobian (:func:`ste_residuals`), at most
-    ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians: the iteration budget of
-    the earlier finite-difference version, which spent ``9 · max_nfev`` evaluations on about as
-    many Jacobians). Needs at least 4 matches (returns ``H`` unchanged otherwise).
+    ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians). Needs at least 4
+    matches (returns ``H`` unchanged otherwise).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> src = rng.uniform(0, 100, (30, 2)); H_true = np.array([[1.1, 0.05, 3], [0, 0.95, -2], [1e-4, 0, 1]])
+    >>> from fitmatch.geometry.homography import apply_homography
+    >>> dst = apply_homography(H_true, src) + rng.normal(0, 0.3, (30, 2))
+    >>> H0 = H_true + np.diag([0.02, -0.02, 0.0])
+    >>> bool(ste_sum(refine_homography_ste(H0, src, dst), src, dst) < ste_sum(H0, src, dst))
+    True
     """
     src = np.asarray(src, np.float64)
     dst = np.asarray(dst, np.float64)
