@@ -43,7 +43,7 @@ def plot_roc_scatter(efm_points, sbr_curve, out=None, title="ROC: EFM runs vs SB
     fig, ax = plt.subplots(figsize=(6, 4.5))
     if sbr_curve:
         s = np.array(sbr_curve, float)
-        ax.plot(s[:, 1], s[:, 2], "k.-", label="SBR matching")
+        ax.plot(s[:, 1], s[:, 2], "k.-", label="SBR matching (numbers: ratio)")
         for r, x, y in s[:: max(1, len(s) // 6)]:
             ax.annotate(f"{r:.2f}", (x, y), fontsize=7)
     if efm_points:
