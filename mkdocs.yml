@@ -69,6 +69,7 @@ nav:
       - Assignment engine: api/assignment.md
       - Errors: api/errors.md
       - Data sets: api/datasets.md
+      - Evaluation: api/evaluation.md
       - Figures: api/plotting.md
   - Results:
       - K-slack paper: results/kslack-paper.md

@@ -107,6 +107,14 @@ def ground_truth(f1, f2, initial_models, threshold: float = 2.0, regions=None, n
     Returns
     -------
     GroundTruth
+
+    Examples
+    --------
+    >>> from fitmatch.algorithms.efm import synthetic_pair
+    >>> f1, f2, H, gt = synthetic_pair(n=60, seed=0)          # 50 true matches
+    >>> g = ground_truth(f1, f2, [H], threshold=2.0, n_restarts=2)
+    >>> sorted(map(tuple, g.matches.tolist())) == sorted(map(tuple, gt.tolist())), len(g.models)
+    (True, 1)
     """
     T = positive_float(threshold, "threshold")
     positive_int(n_restarts, "n_restarts")

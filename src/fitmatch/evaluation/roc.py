@@ -31,7 +31,8 @@ from fitmatch.geometry.homography import symmetric_transfer_error
 
 @dataclass(frozen=True)
 class ROC:
-    """ROC attributes of one matching (section 5)."""
+    """ROC attributes of one matching (section 5): positives P, negatives N, true and false
+    positives TP, FP, and their rates TPR = TP / P, FPR = FP / N."""
 
     P: int
     N: int
@@ -60,6 +61,12 @@ def roc_attributes(matches, gt_matches, n_left: int, n_right: int) -> ROC:
     """P, N, TP, FP, TPR, FPR of ``matches`` against ``gt_matches`` (rows ``(p, q)``).
 
     Duplicate rows are counted once. ``n_left`` and ``n_right`` are |F_l| and |F_r|.
+
+    Examples
+    --------
+    >>> gt = np.array([[0, 0], [1, 1]])
+    >>> roc_attributes(np.array([[0, 0], [1, 0]]), gt, n_left=2, n_right=2).as_dict()
+    {'P': 2, 'N': 2, 'TP': 1, 'FP': 1, 'TPR': 0.5, 'FPR': 0.5}
     """
     m = _pairs(matches, "matches")
     g = _pairs(gt_matches, "gt_matches")
@@ -115,7 +122,13 @@ def tp_per_model(matches, gt_matches, gt_labels, n_models: int, n_right: int | N
 
 
 def ste_total(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
-    """``STE(theta, f, M)``: summed symmetric transfer error of H over the pairs ``src[i] <-> dst[i]``."""
+    """``STE(theta, f, M)``: summed symmetric transfer error of H over the pairs ``src[i] <-> dst[i]``.
+
+    Examples
+    --------
+    >>> ste_total(np.eye(3), np.zeros((2, 2)), np.array([[3., 4.], [0., 0.]]))   # 5 + 5 + 0
+    10.0
+    """
     return float(np.sum(symmetric_transfer_error(np.asarray(H, float), np.asarray(src, float),
                                                  np.asarray(dst, float))))
 
@@ -146,6 +159,14 @@ def gq_per_model(models, gt_models, xy1, xy2, gt_matches, gt_labels) -> np.ndarr
     Returns
     -------
     ndarray (len(gt_models),)
+
+    Examples
+    --------
+    >>> xy1 = np.array([[0., 0.], [10., 0.], [0., 10.]]); xy2 = xy1 + [[1., 0.], [1., 0.], [0., 1.]]
+    >>> gt, lab = np.array([[0, 0], [1, 1], [2, 2]]), np.zeros(3, int)
+    >>> H_gt = np.array([[1., 0., 1.], [0., 1., 0.], [0., 0., 1.]])
+    >>> gq_per_model([np.eye(3), H_gt], [H_gt], xy1, xy2, gt, lab).round(3).tolist()
+    [1.0]
     """
     g = _pairs(gt_matches, "gt_matches")
     lab = np.asarray(gt_labels, np.int64)
@@ -161,6 +182,12 @@ def gq_per_model(models, gt_models, xy1, xy2, gt_matches, gt_labels) -> np.ndarr
 
 
 def summarize(values) -> dict:
-    """median / mean / variance (population) of finite-or-not values, as in Tables 1-2."""
+    """median / mean / variance (population) of finite-or-not values, as in Tables 1-2.
+
+    Examples
+    --------
+    >>> summarize([1.0, 2.0, 6.0])
+    {'median': 2.0, 'mean': 3.0, 'variance': 4.666666666666667}
+    """
     v = np.asarray(values, float)
     return {"median": float(np.median(v)), "mean": float(np.mean(v)), "variance": float(np.var(v))}
