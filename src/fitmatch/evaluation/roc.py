@@ -31,8 +31,7 @@ from fitmatch.geometry.homography import symmetric_transfer_error
 
 @dataclass(frozen=True)
 class ROC:
-    """ROC attributes of one matching (section 5): positives P, negatives N, true and false
-    positives TP, FP, and their rates TPR = TP / P, FPR = FP / N."""
+    """ROC attributes of one matching (section 5)."""
 
     P: int
     N: int
@@ -65,8 +64,9 @@ def roc_attributes(matches, gt_matches, n_left: int, n_right: int) -> ROC:
     Examples
     --------
     >>> gt = np.array([[0, 0], [1, 1]])
-    >>> roc_attributes(np.array([[0, 0], [1, 0]]), gt, n_left=2, n_right=2).as_dict()
-    {'P': 2, 'N': 2, 'TP': 1, 'FP': 1, 'TPR': 0.5, 'FPR': 0.5}
+    >>> r = roc_attributes(np.array([[0, 0], [1, 0]]), gt, n_left=2, n_right=2)
+    >>> r.P, r.N, r.TP, r.FP, r.TPR, r.FPR
+    (2, 2, 1, 1, 0.5, 0.5)
     """
     m = _pairs(matches, "matches")
     g = _pairs(gt_matches, "gt_matches")
