@@ -52,11 +52,11 @@ nav:
       - Known-rotation SfM: tutorials/sfm.md
       - Batch runs: tutorials/batch.md
   - Guides:
-      - Robust homography in depth: guide/robust-homography.md
-      - Multi-model fitting in depth: guide/multi-model.md
-      - Joint matching in depth: guide/joint-matching.md
+      - "find_homography": guide/robust-homography.md
+      - Multi-model fitting: guide/multi-model.md
+      - Joint fitting & matching: guide/joint-matching.md
       - Engines: guide/engines.md
-      - SOCP: guide/socp.md
+      - "Cones in K-slack (SOCP)": guide/socp.md
       - Input contracts: guide/input-contracts.md
       - Command line: guide/cli.md
   - API reference:
