@@ -64,12 +64,14 @@ nav:
       - K-slack and its problems: api/kslack.md
       - Robust homography: api/find_homography.md
       - Multi-model fitting (PEARL): api/pearl.md
+      - Models (homography, fundamental): api/models.md
       - Joint fitting & matching (EFM): api/efm.md
       - Features: api/features.md
       - Assignment engine: api/assignment.md
       - Errors: api/errors.md
       - Data sets: api/datasets.md
       - Evaluation: api/evaluation.md
+      - Input, output, saved results: api/io.md
       - Figures: api/plotting.md
   - Results:
       - K-slack paper: results/kslack-paper.md
