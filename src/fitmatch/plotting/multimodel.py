@@ -81,8 +81,9 @@ def label_axes(axes, src, dst, labels, image_a=None, image_b=None) -> None:
         else:
             ax.invert_yaxis()
             ax.set_aspect("equal")
-        ax.scatter(pts[out_m, 0], pts[out_m, 1], s=8, c="red", marker="x", linewidths=0.6, alpha=0.5,
-                   label=f"outlier ({int(out_m.sum())})")
+        if out_m.any():
+            ax.scatter(pts[out_m, 0], pts[out_m, 1], s=8, c="red", marker="x", linewidths=0.6, alpha=0.5,
+                       label=f"outlier ({int(out_m.sum())})")
         for k in np.unique(labels[~out_m]):
             m = labels == k
             ax.scatter(pts[m, 0], pts[m, 1], s=10, color=cmap(int(k) % 10), edgecolors="white", linewidths=0.3,
