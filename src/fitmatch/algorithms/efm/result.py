@@ -16,7 +16,9 @@ class EFMResult(Result):
     Attributes
     ----------
     models : list of ndarray (3, 3)
-        Homographies image 1 -> image 2 (only models with at least one match).
+        Homographies image 1 -> image 2, or fundamental matrices (``x2^T F x1 = 0``), only
+        models with at least one match; with
+        ``final_refit`` their wide refits, else ``energy_models``.
     matches : ndarray (k, 2) int64
         ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
     labels : ndarray (k,) int64
@@ -29,17 +31,27 @@ class EFMResult(Result):
         ``restart`` (the run it belongs to; only the kept run's trace is returned).
     variant : str
     initial_matches : ndarray (m, 2) int64
-        The SBR matching the run started from (empty for ``noinit``).
+        The initial matching the run started from: the SBR matching or the caller's
+        ``initial_matches`` (after the appearance gate; empty for ``noinit``).
     timings : dict
         Seconds spent in ``initial_matching``, ``pearl`` (its proposals, expansions and
         refits), ``polish`` (EFM1's polished LS-GAP proposals), ``candidates``, ``assignment`` (GAP family), ``refits`` (LM, ``noinit``),
-        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once).
+        ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once);
+        ``final_refit``.
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+    energy_models : list of ndarray (3, 3)
+        The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
+    model : str
+        The model class (``"homography"``, ``"fundamental"``).
+    candidate_stats : dict
+        Candidate searches over all restarts: ``calls`` (models searched), ``searched`` (pairs
+        the model class's index returned, fundamental matrices), ``kept`` (candidates with
+        ``D < T`` and Q = 0).
     parameters : dict
         The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
         ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
-        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``.
+        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``.
     """
 
     models: list
@@ -51,4 +63,7 @@ class EFMResult(Result):
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
+    energy_models: list = field(default_factory=list)
+    model: str = "homography"
+    candidate_stats: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
