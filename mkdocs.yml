@@ -6,6 +6,7 @@ exclude_docs: |
   hooks/
 hooks:
   - docs/hooks/roles.py
+  - docs/hooks/results_files.py
 theme:
   name: material
   features:
