@@ -38,6 +38,7 @@ True
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -66,8 +67,9 @@ from fitmatch.geometry.homography_ml import (
     sigma_consensus_homography,
 )
 from fitmatch.problems.homography import Homography
-from fitmatch.validation import as_float_array, as_points, positive_float, positive_int, same_length
 from fitmatch.results import Result
+from fitmatch.validation import (as_float_array, as_points, check_seed, positive_float, positive_int, real_in_range,
+                                 same_length)
 
 #: Defaults of :func:`find_homography`, chosen by leave-pairs-out cross-validation in
 #: ``benchmarks/robust_homography.py --cv``.
@@ -230,10 +232,12 @@ def _check_mask(mask, n, name="mask"):
     return m.copy()
 
 
-def _check_H(H, name="H"):
+def _check_H(H, name="H", src=None, dst=None):
     H = as_float_array(H, name, shape=(3, 3))
-    if not np.linalg.cond(H) < 1e15:
-        raise InputError(f"{name} is singular (condition number {np.linalg.cond(H):.3g})")
+    # conditioning in the data's normalised frames when given (translation and scale invariant)
+    Hc = H if src is None else normalizing_transform(dst) @ H @ np.linalg.inv(normalizing_transform(src))
+    if not np.linalg.cond(Hc) < 1e15:
+        raise InputError(f"{name} is singular (condition number {np.linalg.cond(Hc):.3g})")
     return normalize_scale(H)
 
 
@@ -241,6 +245,11 @@ def _choice(value, name, allowed):
     if value not in allowed:
         raise InputError(f"{name} must be one of {allowed}, got {value!r}")
     return value
+
+
+def _centroid(p: np.ndarray) -> np.ndarray:
+    """The mean point, correctly rounded (the same for the points in any order)."""
+    return np.array([math.fsum(p[:, 0]), math.fsum(p[:, 1])]) / len(p)
 
 
 def _rms(H, src, dst):
@@ -319,11 +328,9 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
     src, dst, eps = _check_pairs(src, dst, eps)
     factor = positive_float(factor, "factor")
     _choice(method, "method", PREFILTER_METHODS)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InputError(f"seed must be an integer, got {seed!r}")
+    seed = check_seed(seed)
     max_iters = positive_int(max_iters, "max_iters")
-    if not 0 < confidence < 1:
-        raise InputError(f"confidence must be in (0, 1), got {confidence!r}")
+    confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
     thr = factor * eps
     t0 = time.perf_counter()
     params = _usac_params(method, thr, int(seed), max_iters, confidence)
@@ -441,7 +448,7 @@ def linf_homography(src, dst, H0=None, *, tol: float = 1e-3, max_lps: int = 40):
     tol = positive_float(tol, "tol")
     if H0 is None:
         H0 = dlt_homography(src, dst)
-    H0 = _check_H(H0, "H0")
+    H0 = _check_H(H0, "H0", src, dst)
     best_H, hi = H0, float(homography_residuals(H0, src, dst).max())
     lo, n_lps = 0.0, 0
     if not np.isfinite(hi):
@@ -489,7 +496,7 @@ def lsq_homography(src, dst, H0=None, *, loss: str = "linear", f_scale: float = 
     src, dst, _ = _check_pairs(src, dst, 1.0)
     _choice(loss, "loss", ("linear", "cauchy", "huber", "soft_l1"))
     f_scale = positive_float(f_scale, "f_scale")
-    H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0")
+    H0 = dlt_homography(src, dst) if H0 is None else _check_H(H0, "H0", src, dst)
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
     T1i, T2i = np.linalg.inv(T1), np.linalg.inv(T2)
     Hn0 = T2 @ H0 @ T1i
@@ -609,7 +616,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     (True, True)
     """
     src, dst, eps = _check_pairs(src, dst, eps)
-    H = _check_H(H)
+    H = _check_H(H, "H", src, dst)
     _choice(refine, "refine", REFINE_METHODS)
     _choice(inlier_test, "inlier_test", INLIER_TESTS)
     rounds = positive_int(rounds, "rounds")
@@ -757,6 +764,9 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         ``(N, 1)`` uint8 (1 = inlier) like ``cv2.findHomography`` when ``src`` came in OpenCV's
         ``(N, 1, 2)`` layout, else ``(N,)`` bool. May hold fewer than 4 (even 0) matches when
         nothing fits: check ``info.n_inliers``.
+        Every stage runs on coordinates centred on each image's centroid, so a translation of
+        the input changes nothing but ``H``'s translation; the mask is that of the returned
+        ``H`` in the caller's pixels (a datum at a residual of exactly eps may flip by rounding).
     info : RobustHomographyInfo
         Per-stage counts, seconds and LPs, final max and RMS residual, noise scale.
 
@@ -783,6 +793,12 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     cv_layout = _opencv_layout(src)
     src, dst, eps = _check_pairs(_flatten_points(src), _flatten_points(dst), eps)
     _choice(refine, "refine", REFINE_METHODS)
+    # every argument checked here under the caller's name (the stages name theirs differently)
+    positive_float(prefilter_factor, "prefilter_factor")
+    _choice(prefilter_method, "prefilter_method", PREFILTER_METHODS)
+    seed = check_seed(seed)
+    positive_int(restore_rounds, "restore_rounds")
+    positive_float(cauchy_scale, "cauchy_scale")
     _choice(inlier_test, "inlier_test", INLIER_TESTS)
     fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
     if fallback_ratio > 1:
@@ -794,6 +810,11 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     search_threshold = positive_float(search_threshold, "search_threshold")
     search_keep = positive_int(search_keep, "search_keep")
     stages = []
+    # every stage runs on centred coordinates (USAC works in float32: 8 px steps at 1e8 px);
+    # the returned H is moved back to the caller's pixels (a translation changes nothing else)
+    c1, c2 = _centroid(src), _centroid(dst)
+    src0, dst0 = src, dst
+    src, dst = src - c1, dst - c2
 
     s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
     stages.append(s1.info)
@@ -859,7 +880,12 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
                                     f"{why}: the restoration from USAC at eps is returned" if take else ""))
             if take:
                 H, mask, path = s4.H, s4.mask, "usac"
+    H = normalize_scale(np.array([[1.0, 0.0, c2[0]], [0.0, 1.0, c2[1]], [0.0, 0.0, 1.0]]) @ H
+                        @ np.array([[1.0, 0.0, -c1[0]], [0.0, 1.0, -c1[1]], [0.0, 0.0, 1.0]]))
+    # the mask and residuals of the returned pixel H (a datum exactly at eps can flip by rounding)
+    src, dst = src0, dst0
     res = inlier_residuals(H, src, dst, inlier_test)
+    mask = res <= eps
     sigma = robust_sigma(sampson_distances(H, src[mask], dst[mask])) if mask.sum() else float("nan")
     info = RobustHomographyInfo(
         stages=tuple(stages),

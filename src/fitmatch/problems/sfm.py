@@ -28,8 +28,8 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
-from fitmatch.validation import as_float_array, positive_float
 from fitmatch.results import Result
+from fitmatch.validation import as_float_array, check_work, positive_float, positive_int
 
 __all__ = ["KnownRotationSfM", "SfMModel", "to_gauge", "refine", "check_cameras", "check_observations", "DEPTH_RTOL"]
 
@@ -79,6 +79,24 @@ def to_gauge(points, translations, R, gauge: int = 0) -> tuple[np.ndarray, np.nd
     return X + c, T - np.einsum("cij,j->ci", np.asarray(R, float), c)
 
 
+#: Largest number of points (largest point index + 1) an observation array may name: per-point
+#: arrays of that length are allocated.
+MAX_POINTS = 1e8
+
+
+def first_camera(point: np.ndarray, camera: np.ndarray, n_points: int) -> np.ndarray:
+    """The camera of each point's first observation (-1 for points without any).
+
+    Examples
+    --------
+    >>> first_camera(np.array([1, 0, 1]), np.array([4, 5, 6]), 3).tolist()
+    [5, 4, -1]
+    """
+    first = np.full(n_points, -1, np.int64)
+    first[point[::-1]] = camera[::-1]
+    return first
+
+
 def check_cameras(K, R, *, name_K: str = "K", name_R: str = "R") -> tuple[np.ndarray, np.ndarray]:
     """Validated copies of (C, 3, 3) calibrations (scaled to ``K[2, 2] = 1``) and rotations."""
     K = as_float_array(K, name_K, ndim=3)
@@ -111,6 +129,8 @@ def check_observations(obs, n_cameras: int, n_points: int | None, name: str = "o
     if len(bad):
         raise InputError(f"{name}[{bad[0]}] has point/camera index {obs[bad[0], :2].tolist()}: "
                          "indices must be non-negative integers")
+    check_work(float(obs[:, 0].max()) + 1, MAX_POINTS, f"the number of points (largest point index + 1 in {name})",
+               "number the points 0..P-1")
     cam = obs[:, 1].astype(np.int64)
     bad = np.nonzero(cam >= n_cameras)[0]
     if len(bad):
@@ -201,9 +221,7 @@ class KnownRotationSfM(LinearResidualProblem):
         if not (np.isfinite(d1) and np.isfinite(d2) and 0 < d1 < d2):
             raise InputError(f"depth must satisfy 0 < d1 < d2 < inf, got {depth!r}")
         self.depth = (d1, d2)
-        if isinstance(gauge, bool) or int(gauge) != gauge or not 0 <= gauge < C:
-            raise InputError(f"gauge must be a camera index in [0, {C}), got {gauge!r}")
-        self.gauge = int(gauge)
+        self.gauge = positive_int(gauge, "gauge", minimum=0, maximum=C - 1)
         if row_scale not in ("focal", "pixel"):
             raise InputError(f"row_scale must be 'focal' or 'pixel', got {row_scale!r}")
         self.row_scale = row_scale
@@ -215,6 +233,14 @@ class KnownRotationSfM(LinearResidualProblem):
         if len(single):
             raise InputError(f"point {int(single[0])} has only 1 observation in obs ({len(single)} such points); "
                              "every observed point needs >= 2")
+        # a point seen from one camera only lies anywhere on its ray: not determined
+        first = first_camera(self.point, self.camera, self.n_points)
+        other = np.bincount(self.point, weights=self.camera != first[self.point], minlength=self.n_points)
+        one_cam = np.nonzero((counts > 0) & (other == 0))[0]
+        if len(one_cam):
+            raise InputError(f"point {int(one_cam[0])} is observed by camera {int(first[one_cam[0]])} only "
+                             f"({len(one_cam)} such points in obs): its depth is not determined; every observed "
+                             "point needs observations in >= 2 cameras")
         self._observed = counts > 0
         # variable layout: 3 per observed point (in point order), then 3 per non-gauge camera
         self.point_col = np.full(self.n_points, -1, np.int64)

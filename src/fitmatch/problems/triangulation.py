@@ -7,11 +7,15 @@ With a camera ``P`` (3x4, pixels, scaled so that ``|P[2, :3]| = 1`` and points i
 
 and the depth range ``d1 <= p_3 . [X; 1] <= d2`` gives two more rows on the same slack, exactly
 as in :mod:`fitmatch.problems.sfm` with the translations known. Several points can be
-triangulated at once (the LP is then block diagonal); each point needs >= 2 observations.
+triangulated at once (the LP is then block diagonal); each point needs >= 2 observations from
+cameras at >= 2 different centres (else ``InputError``: the point is not determined). The LP's
+unknowns are the points relative to the mean camera centre (added back by ``model_from_vector``),
+so a scene far from the origin fits as well as a centred one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,11 +23,46 @@ import scipy.sparse as sp
 
 from fitmatch.errors import InputError
 from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
-from fitmatch.problems.sfm import DEPTH_RTOL
-from fitmatch.validation import as_float_array, positive_float
+from fitmatch.problems.sfm import DEPTH_RTOL, MAX_POINTS, first_camera
 from fitmatch.results import Result
+from fitmatch.validation import as_float_array, check_work, positive_float
 
-__all__ = ["Triangulation", "TriangulationModel"]
+__all__ = ["Triangulation", "TriangulationModel", "undetermined_points"]
+
+
+def _one_centre_points(point, camera, cameras, n_points):
+    """(points seen from one camera centre only, camera centres (NaN at infinity), finite mask)."""
+    cameras = np.asarray(cameras, dtype=np.float64)
+    M3 = cameras[:, :, :3]
+    finite = np.abs(np.linalg.det(M3)) > 1e-12 * np.abs(M3).max(axis=(1, 2)) ** 3
+    C = np.full((len(cameras), 3), np.nan)
+    if finite.any():
+        C[finite] = -np.linalg.solve(M3[finite], cameras[finite, :, 3:4])[:, :, 0]
+    first = first_camera(point, camera, n_points)
+    Ci, Cf = C[camera], C[first[point]]
+    tol = 1e-9 * (1.0 + np.maximum(np.abs(Ci).max(axis=1), np.abs(Cf).max(axis=1)))
+    with np.errstate(invalid="ignore"):
+        same = (camera == first[point]) | (np.abs(Ci - Cf).max(axis=1) <= tol)
+    moved = np.bincount(point, weights=~same, minlength=n_points)
+    seen = np.bincount(point, minlength=n_points) > 0
+    return np.nonzero(seen & (moved == 0))[0], C, finite
+
+
+def undetermined_points(point, camera, cameras) -> np.ndarray:
+    """Ids of the points whose observations all come from one camera centre (one camera, or
+    cameras at the same place): their depth along the ray is not determined, and
+    :class:`Triangulation` refuses them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.stack([np.c_[np.eye(3), [0., 0., 5.]], np.c_[np.eye(3), [-1., 0., 5.]]])
+    >>> undetermined_points(np.array([0, 0, 1, 1]), np.array([0, 0, 0, 1]), P).tolist()
+    [0]
+    """
+    point = np.asarray(point, dtype=np.int64)
+    n = int(point.max()) + 1 if len(point) else 0
+    return _one_centre_points(point, np.asarray(camera, dtype=np.int64), cameras, n)[0]
 
 
 @dataclass(frozen=True)
@@ -79,7 +118,7 @@ class Triangulation(LinearResidualProblem):
     >>> prob = Triangulation([[0, *uv[0]], [1, *uv[1]]], np.stack([P0, P1]), eps=1e-3)
     >>> prob.n_data, prob.n_vars, prob.rows().A.shape
     (2, 3, (12, 3))
-    >>> bool(np.all(prob.residuals(prob.model_from_vector(X)) < 1e-12))
+    >>> bool(np.all(prob.residuals(prob.model_from_vector(prob.vector_from_points(X))) < 1e-12))
     True
     """
 
@@ -106,6 +145,8 @@ class Triangulation(LinearResidualProblem):
         bad = np.nonzero(np.any((idx != np.round(idx)) | (idx < 0), axis=1))[0]
         if len(bad):
             raise InputError(f"obs[{bad[0]}] has a non-integer or negative index {idx[bad[0]].tolist()}")
+        check_work(float(o[:, 0].max()) + 1, MAX_POINTS, "the number of points (largest point index + 1 in obs)",
+                   "number the points 0..P-1")
         self.point = o[:, 0].astype(np.int64)
         self.camera = o[:, 1].astype(np.int64)
         bad = np.nonzero(self.camera >= len(P))[0]
@@ -118,6 +159,22 @@ class Triangulation(LinearResidualProblem):
             i = int(np.nonzero((counts > 0) & (counts < 2))[0][0])
             raise InputError(f"point {i} has only 1 observation; triangulation needs >= 2")
         self._observed = counts > 0
+        # a point seen only from one camera centre (one camera, or cameras at the same place) lies
+        # anywhere on a ray: not determined
+        bad, C, finite = _one_centre_points(self.point, self.camera, self.cameras, self.n_points)
+        if len(bad):
+            raise InputError(f"point {int(bad[0])} is observed from one camera centre only (camera "
+                             f"{int(first_camera(self.point, self.camera, self.n_points)[bad[0]])}): its depth "
+                             "along the ray is not determined; obs needs observations from >= 2 cameras at "
+                             "different centres")
+        # the LP works in a world frame translated to the mean finite camera centre, so a scene far
+        # from the origin fits as well as a centred one
+        c = np.zeros(3)
+        if finite.any():
+            c = np.array([math.fsum(C[finite, j]) / int(finite.sum()) for j in range(3)])
+        self._origin = c
+        self._cameras_lp = self.cameras.copy()
+        self._cameras_lp[:, :, 3] += self.cameras[:, :, :3] @ c
         self.eps = positive_float(eps, "eps")
         try:
             d1, d2 = (float(v) for v in depth)
@@ -139,7 +196,7 @@ class Triangulation(LinearResidualProblem):
 
     def _build(self) -> ResidualRows:
         M = self.n_data
-        Pc = self.cameras[self.camera]
+        Pc = self._cameras_lp[self.camera]
         x, y = self.obs[:, 2], self.obs[:, 3]
         p3 = Pc[:, 2]
         gx = Pc[:, 0] - x[:, None] * p3     # (M, 4): coefficients on [X; 1]
@@ -168,7 +225,7 @@ class Triangulation(LinearResidualProblem):
         if self.norm != "l2":
             return None
         M = self.n_data
-        Pc = self.cameras[self.camera]
+        Pc = self._cameras_lp[self.camera]     # the LP frame, as the rows
         p3 = Pc[:, 2]
         G = np.stack([Pc[:, 0] - self.obs[:, 2:3] * p3, Pc[:, 1] - self.obs[:, 3:4] * p3], axis=1)   # (M, 2, 4)
         cols = self.point_col[self.point][:, None] + np.arange(3)                                      # (M, 3)
@@ -185,9 +242,17 @@ class Triangulation(LinearResidualProblem):
             raise InputError(f"w must have shape ({self.n_vars},), got {w.shape}")
         X = np.full((self.n_points, 3), np.nan)
         obs_pts = np.nonzero(self._observed)[0]
-        X[obs_pts] = w[self.point_col[obs_pts][:, None] + np.arange(3)]
+        X[obs_pts] = w[self.point_col[obs_pts][:, None] + np.arange(3)] + self._origin
         err, dep = self.reprojection(X)
         return TriangulationModel(points=X, errors=err, depths=dep)
+
+    def vector_from_points(self, points) -> np.ndarray:
+        """The LP vector ``w`` of world points (P, 3) (or (3,) for one point): the inverse of
+        :meth:`model_from_vector` (points relative to the mean camera centre)."""
+        X = as_float_array(points, "points", ndim=(1, 2)).reshape(-1, 3)
+        if len(X) != self.n_points:
+            raise InputError(f"points must hold {self.n_points} points, got {len(X)}")
+        return (X[self._observed] - self._origin).ravel()
 
     def reprojection(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-observation reprojection error (the problem's norm) and depth for points (P, 3)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import time
 
 import numpy as np
@@ -13,12 +14,14 @@ from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points,
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
+from fitmatch.algorithms.pearl import pearl
 from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
                                           ste_refit_step)
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
 from fitmatch.models import get_model
-from fitmatch.validation import positive_float, positive_int
+from fitmatch.validation import (check_bool, check_choice, check_keys, check_seed, fraction, optional_callable,
+                                 positive_float, positive_int)
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
@@ -38,6 +41,15 @@ def check_features(f, name):
                          f"and {f.descriptors.shape}")
     if not np.all(np.isfinite(f.xy)) or not np.all(np.isfinite(f.descriptors)):
         raise InputError(f"{name} contains non-finite positions or descriptors")
+
+
+#: Upper bounds of the work-setting parameters (a larger value is a typo, refused up front).
+MAX_PROPOSALS = 100_000
+MAX_ITERATIONS = 1000
+MAX_RESTARTS = 100
+
+#: The keys ``efm(pearl_kwargs=...)`` accepts: :func:`fitmatch.pearl`'s parameters but the data.
+PEARL_KEYWORDS = tuple(p for p in inspect.signature(pearl).parameters if p not in ("src", "dst"))
 
 
 def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
@@ -116,11 +128,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
-    n_proposals : int, default 300
+    n_proposals : int in 1..100000, default 300
         Random proposals per PEARL run (and for ``noinit``).
-    max_iterations : int, default 10
+    max_iterations : int in 1..1000, default 10
         Outer iterations of EFM1 (and of ``noinit``).
-    efm2_iterations : int, default 1
+    efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
     tol : float, default 1e-6
         Relative decrease below which an outer loop stops.
@@ -139,7 +151,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         is accepted only if it lowers E1. 0 disables the stage.
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
-    polish_samples : int, default 300
+    polish_samples : int in 1..100000, default 300
         Minimal samples of the SBR matches drawn for that stage.
     polish_start : float or None, default 8.0
         Pixels. When above ``polish_radius · T``, the loose re-fitting of that stage is
@@ -158,7 +170,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         minimising their summed symmetric transfer error
         (:func:`fitmatch.geometry.ste_refine.refine_homography_ste`): the exact data term of
         E1 / E2 for fixed matches and labels. Accepted only if the energy does not increase.
-    restarts : int, optional
+    restarts : int in 1..100, optional
         Independent runs of the whole method from the same initial SBR matching (computed once),
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
@@ -193,7 +205,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
         truncated sample of its error; the refit uses the wider set (docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
-        Extra keyword arguments for :func:`fitmatch.pearl`.
+        Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
+        ``src`` / ``dst``; an unknown key is an ``InputError``).
     progress : callable, optional
         Called as ``progress(step_dict)`` after every step.
 
@@ -239,26 +252,29 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     else:
         beta = positive_float(label_cost, "label_cost", allow_zero=True)
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
-    if variant not in VARIANTS:
-        raise InputError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    if not (isinstance(sbr, float | int) and 0 < sbr <= 1):
-        raise InputError(f"sbr must be in (0, 1], got {sbr!r}")
-    n_proposals = positive_int(n_proposals, "n_proposals")
-    max_iterations = positive_int(max_iterations, "max_iterations")
-    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0)
+    check_choice(variant, "variant", VARIANTS)
+    sbr = fraction(sbr, "sbr")
+    tol = positive_float(tol, "tol", allow_zero=True)
+    progress = optional_callable(progress, "progress")
+    pearl_kwargs = check_keys(pearl_kwargs, "pearl_kwargs", PEARL_KEYWORDS)
+    ste_refit = check_bool(ste_refit, "ste_refit")
+    n_proposals = positive_int(n_proposals, "n_proposals", maximum=MAX_PROPOSALS)
+    max_iterations = positive_int(max_iterations, "max_iterations", maximum=MAX_ITERATIONS)
+    efm2_iterations = positive_int(efm2_iterations, "efm2_iterations", minimum=0, maximum=MAX_ITERATIONS)
     max_candidates = positive_int(max_candidates, "max_candidates", minimum=0)
     polish_proposals = positive_int(polish_proposals, "polish_proposals", minimum=0)
-    polish_samples = positive_int(polish_samples, "polish_samples")
+    polish_samples = positive_int(polish_samples, "polish_samples", maximum=MAX_PROPOSALS)
     polish_radius = positive_float(polish_radius, "polish_radius")
     if polish_radius < 1:
         raise InputError(f"polish_radius must be >= 1 (a multiple of threshold), got {polish_radius!r}")
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
-    polish_exclusive, polish_continuation = bool(polish_exclusive), bool(polish_continuation)
+    polish_exclusive = check_bool(polish_exclusive, "polish_exclusive")
+    polish_continuation = check_bool(polish_continuation, "polish_continuation")
     if restarts is None:  # fundamental matrices: one run (the time budget of 10 s per pair; measured in the guide)
         restarts = DEFAULT_RESTARTS.get(variant, 1) if homography else 1
     else:
-        restarts = positive_int(restarts, "restarts")
-    seed = int(seed)
+        restarts = positive_int(restarts, "restarts", maximum=MAX_RESTARTS)
+    seed = check_seed(seed)
     user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
