@@ -344,6 +344,14 @@ def write_json(doc, path=None) -> str:
     """Write ``doc`` (made JSON-ready by :func:`to_jsonable`) to ``path``; return the text.
 
     ``path`` None: only return the text.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "doc.json")
+    >>> _ = write_json({"H": np.eye(3), "n": np.int64(4)}, path)
+    >>> read_json(path)["n"], len(read_json(path)["H"])
+    (4, 3)
     """
     text = json.dumps(to_jsonable(doc), indent=2) + "\n"
     if path is not None:
@@ -377,7 +385,15 @@ def _rotmat_to_qvec(R: np.ndarray) -> np.ndarray:
 
 
 def write_ply(path, points: np.ndarray, colors: np.ndarray | None = None) -> Path:
-    """ASCII PLY of ``points`` (n, 3) with optional uint8 ``colors`` (n, 3)."""
+    """ASCII PLY of ``points`` (n, 3) with optional uint8 ``colors`` (n, 3).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> p = write_ply(os.path.join(tempfile.mkdtemp(), "p.ply"), np.zeros((2, 3)))
+    >>> open(p).readline().strip()
+    'ply'
+    """
     X = np.asarray(points, float)
     p = Path(path)
     lines = ["ply", "format ascii 1.0", f"element vertex {len(X)}", "property float x", "property float y",

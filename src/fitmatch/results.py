@@ -164,7 +164,17 @@ class Result:
 
 
 def to_dict(result) -> dict:
-    """``result.to_dict()`` for any result dataclass (see the module docstring)."""
+    """``result.to_dict()`` for any result dataclass (see the module docstring).
+
+    Examples
+    --------
+    >>> import numpy as np, fitmatch
+    >>> x = np.linspace(0, 1, 8); y = 2 * x + 1 + 0.01 * (-1) ** np.arange(8); y[2] += 3
+    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.05), k=1)
+    >>> d = to_dict(res)
+    >>> d["type"], from_dict(d).inliers.tolist() == res.inliers.tolist()
+    ('KSlackResult', True)
+    """
     if not dataclasses.is_dataclass(result) or isinstance(result, type):
         raise InputError(f"result must be a result dataclass instance, got {type(result).__name__}")
     out = {"type": type(result).__name__}
@@ -287,7 +297,18 @@ def result_class(name: str) -> type:
 
 
 def save(result, path) -> Path:
-    """Write ``result.to_dict()`` (or a dict) as JSON to ``path`` (folders created)."""
+    """Write ``result.to_dict()`` (or a dict) as JSON to ``path`` (folders created); :func:`load`
+    reads it back.
+
+    Examples
+    --------
+    >>> import os, tempfile, numpy as np, fitmatch
+    >>> x = np.arange(6.0); y = 2 * x + 0.01 * (-1) ** np.arange(6)
+    >>> res = fitmatch.kslack(fitmatch.LineFit(x, y, 0.05), k=1)
+    >>> path = save(res, os.path.join(tempfile.mkdtemp(), "res.json"))
+    >>> bool(np.allclose(load(path).model, res.model))
+    True
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(to_jsonable(result), indent=2) + "\n")
