@@ -1,4 +1,4 @@
-"""``fitmatch bench GRID.toml``: run an experiment grid (see docs/bench.md)."""
+"""``fitmatch bench GRID.toml``: run an experiment grid (see the batch-runs tutorial)."""
 
 from __future__ import annotations
 

@@ -101,9 +101,14 @@ def homography(matches, eps, k_text, backend, out, plot, quiet, seed):
     require_homography_matches(m)
     res = run_with_progress(fitmatch.Homography(m.src, m.dst, eps), k, backend, quiet)
     if plot:
+        from fitmatch.features import load_gray
         from fitmatch.plotting.kslack import match_plot
 
-        match_plot(m.src, m.dst, res.inliers, plot, title=f"K-slack: kept {res.inliers.sum()} of {len(m)}")
+        images = {}
+        if m.image_1 is not None and m.image_2 is not None:
+            images = {"image_a": load_gray(m.image_1), "image_b": load_gray(m.image_2)}
+        match_plot(m.src, m.dst, res.inliers, plot, title=f"K-slack: kept {res.inliers.sum()} of {len(m)}",
+                   **images)
         Reporter(quiet).say(f"wrote {plot}")
     extra = {"problem": "homography", "eps": eps}
     if m.labels is not None:

@@ -75,10 +75,11 @@ def sfm(dataset, eps, k_text, depth, perturb, restore, refine, backend, export_d
         rep.say(f"wrote COLMAP model to {export_dir}: {export['n_images']} images, {export['n_points']} points, "
                 f"mean reprojection error {export['mean_reprojection_error']:.3f} px")
     if plot:
-        from fitmatch.plotting.sfm import scatter3d
+        from fitmatch.plotting.sfm import camera_centres, scatter3d
 
         keep = np.bincount(prob.point[run.inliers], minlength=prob.n_points) >= 2
-        scatter3d(run.model.points[keep], plot, title=f"{data.name} K={k_text}")
+        scatter3d(run.model.points[keep], plot, title=f"{data.name} K={k_text}",
+                  cameras=camera_centres(prob.R, run.model.translations), rotations=prob.R)
         rep.say(f"wrote {plot}")
     emit(document("kslack sfm", {"dataset": dataset, "n_cameras": data.n_cameras, "n_points": data.n_points,
                                  "n_obs": data.n_obs},

@@ -1,4 +1,4 @@
-"""``fitmatch report RESULTS --out DIR``: the HTML report of benchmark results (see docs/bench.md)."""
+"""``fitmatch report RESULTS --out DIR``: the HTML report of benchmark results (see the batch-runs tutorial)."""
 
 from __future__ import annotations
 
