@@ -8,8 +8,8 @@ beside each run.
 Scenes: ``grafK`` is Oxford Graffiti 1->K, ``merton`` Merton College I views 1, 2 (all SIFT
 features). With ``--baseline REV`` (a git revision) the ``src/`` of ``REV`` is exported to a
 temporary folder and every scene is run alternately by a worker process on that tree and one on
-the working tree (each warmed up by one run with seed 1 first), so the ratio new / old is
-measured under the same machine load; the outputs of the two trees (energy trace, models,
+the working tree (each warmed up by one run with seed 1 first) on the same features (detected
+once by the working tree), so the ratio new / old is measured under the same machine load; the outputs of the two trees (energy trace, models,
 matches) are compared for bit identity. Writes benchmarks/results/efm_speed.json.
 """
 
@@ -59,11 +59,26 @@ def digest(r) -> str:
     return h.hexdigest()[:16]
 
 
-def worker(scene):
-    """Load ``scene``, warm up, then one timed run per line read from stdin (JSON per run on stdout)."""
-    from fitmatch import efm
+def save_features(scene, path):
+    """Detect ``scene``'s features with this tree and store them (both trees run on the same ones)."""
+    import numpy as np
 
     f1, f2 = load_scene(scene)
+    np.savez(path, xy1=f1.xy, d1=f1.descriptors, s1=f1.image_shape, xy2=f2.xy, d2=f2.descriptors,
+             s2=f2.image_shape)
+
+
+def worker(path):
+    """Load the features of ``path``, warm up, then one timed run per line read from stdin (JSON per
+    run on stdout)."""
+    import numpy as np
+
+    from fitmatch import efm
+    from fitmatch.features import Features
+
+    z = np.load(path)
+    f1 = Features(z["xy1"], z["d1"], tuple(z["s1"]))
+    f2 = Features(z["xy2"], z["d2"], tuple(z["s2"]))
     efm(f1, f2, seed=1)  # compilation and caches
     print(json.dumps({"ready": True, "n_features": [len(f1), len(f2)]}), flush=True)
     for _ in sys.stdin:
@@ -123,7 +138,9 @@ def main(argv=None):
         if args.baseline:
             trees = {"old": export_src(args.baseline, tmp), **trees}
         for scene in args.scenes:
-            workers = {k: Worker(src, scene) for k, src in trees.items()}
+            feats = str(Path(tmp) / f"{scene}.npz")
+            save_features(scene, feats)
+            workers = {k: Worker(src, feats) for k, src in trees.items()}
             rows = {k: [] for k in trees}
             for _ in range(args.reps):
                 for k, w in workers.items():
