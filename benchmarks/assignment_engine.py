@@ -154,6 +154,8 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="n = 500, 1000 only; fewer repetitions")
+    ap.add_argument("--families", default=None,
+                    help="comma-separated subset of " + ",".join(FAMILIES) + " (default: all)")
     ap.add_argument("--out", default=None, help="JSON path (default results/assignment_engine[_quick].json)")
     args = ap.parse_args(argv)
     if args.out is None:
@@ -170,6 +172,9 @@ def main(argv=None):
     big = 1000 if args.quick else 5000
     plan = [("geometric", n) for n in sizes] + [("random", n) for n in sizes] + \
            [("dense", n) for n in dense_sizes] + [(f"random{k}", big) for k in (10, 20, 50)]
+    if args.families:
+        keep = args.families.split(",")
+        plan = [(kind, n) for kind, n in plan if kind in keep]
     for kind, n in plan:
         inst = FAMILIES[kind](n, rng)
         li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]

@@ -450,3 +450,69 @@ def test_pair_order_equals_lexsort_and_finds_the_same_duplicate():
         assert (dup < 0) == (d.size == 0)
         if d.size:
             assert order[dup] == o[d[0] + 1]
+
+
+def _fresh_cost(a):
+    li, ri, c = a.candidates()
+    return SparseAssignment(a.n_left, a.n_right, li, ri, c, outlier_cost=a.outlier_cost).solve()
+
+
+def test_eager_update_completes_in_one_call_and_solve_returns_its_cost():
+    """An eager update on a solved instance repairs the flow in one compiled call; solve()
+    then only returns the cost (no re-augmentation), and it equals a fresh cold solve.  Lists
+    that outgrow their capacity (the storage grows inside the update loop) are covered."""
+    rng = np.random.default_rng(11)
+    n, T = 60, 0.6
+    li = np.repeat(np.arange(n), 3)
+    ri = rng.integers(0, n, 3 * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=T)
+    a.solve()
+    for step in range(40):
+        m = int(rng.integers(n // 2, n)) if step % 5 == 0 else int(rng.integers(0, 6))
+        if step % 2:
+            a.update_left(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+        else:
+            a.update_right(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+        got = a.solve()
+        if not a.last_stats["cold"]:
+            assert a.last_stats["sources"] == 0
+        assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
+        assert a.dual_violation() <= 1e-9
+        a._check_invariants()
+
+
+def test_bad_update_leaves_state_unchanged():
+    a = SparseAssignment(3, 3, [0, 1, 2], [0, 1, 2], [0.1, 0.2, 0.3], outlier_cost=1.0)
+    cost = a.solve()
+    for args, match in (((0, [0, 5], [0.1, 0.1]), "outside"), ((0, [0, 1], [0.1, np.nan]), "NaN"),
+                        ((0, [0, 1], [0.1, -1.0]), ">= 0"), ((0, [1, 1], [0.1, 0.2]), "duplicate")):
+        with pytest.raises(InputError, match=match):
+            a.update_left(*args)
+        with pytest.raises(InputError, match=match):
+            a.update_right(*args)
+    assert a.solve() == cost and a.last_stats["augmentations"] == 0
+    assert a.match_left.tolist() == [0, 1, 2]
+
+
+def test_predicted_slow_repair_falls_back_to_cold_solve():
+    """When the measured repair time per feature predicts more than a cold solve, an eager
+    update only records the change and solve() starts over: exact either way."""
+    rng = np.random.default_rng(5)
+    n = 80
+    li = np.repeat(np.arange(n), 4)
+    ri = rng.integers(0, n, 4 * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
+    a.solve()
+    a._avg_rec_time = 10.0 * a._cold_time + 1.0     # as if each repair took seconds
+    a.update_left(3, [1, 2], [0.05, 0.1])
+    got = a.solve()
+    assert a.last_stats["cold"] and a.last_stats["fallback"]
+    assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
+    assert a._avg_rec_time < 10.0 * a._cold_time + 1.0     # forgotten slowly
+    a._avg_rec_time = 0.0                               # cheap repairs: recycle again
+    a.update_left(4, [5], [0.01])
+    got = a.solve()
+    assert not a.last_stats["cold"]
+    assert got == pytest.approx(_fresh_cost(a), abs=1e-9)

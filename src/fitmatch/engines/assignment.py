@@ -34,10 +34,12 @@ excess nodes.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
-from fitmatch.errors import InputError
+from fitmatch.errors import InputError, SolverError
 from fitmatch.validation import positive_float, positive_int
 
 __all__ = ["MAX_FEATURES", "SparseAssignment", "check_candidates"]
@@ -47,6 +49,7 @@ __all__ = ["MAX_FEATURES", "SparseAssignment", "check_candidates"]
 MAX_FEATURES = 10**8
 
 _INF = np.inf
+_INT_MAX = np.iinfo(np.int64).max
 _ZERO = np.int64(0)   # heap selectors passed as typed ints, not literals (fewer compilations)
 _ONE = np.int64(1)
 # cold solves start with augmenting row reduction when the mean degree reaches this
@@ -62,6 +65,11 @@ _ARR_WINDOW = 4.0
 # (below it: the same column Dijkstra on a binary heap); dense graphs (long rows) get two
 # reduction passes of at most _ARR_DENSE_POPS row scans per row instead
 _DENSE_MIN_DEGREE = 64
+# an eager update is not attempted when (changed features) x (running mean of the measured
+# repair time per feature) exceeds the last cold solve's time; each sample is capped at
+# _REC_TIME_CAP cold solves and a skipped attempt multiplies the mean by _REC_TIME_DECAY
+_REC_TIME_CAP = 4.0
+_REC_TIME_DECAY = 0.98
 _ARR_DENSE_POPS = 8
 
 
@@ -1114,6 +1122,117 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
 
 
 @njit(cache=True)
+def _finish(nl, nr, T, row_to, match_cost, pi, shift_above):
+    """Balanced cost of the current flow, sum of matched D_pq + T * (max(n_left, n_right) -
+    matched), or NaN if some row still has an excess.  The potentials are shifted so that
+    pi(t) = 0 (a constant shift changes no reduced cost) when ``|pi(t)| > shift_above``;
+    they stay small without an O(n) pass on every small update."""
+    t = nl + nr
+    s = pi[t]
+    if abs(s) > shift_above:
+        for v in range(pi.shape[0]):
+            pi[v] -= s
+    # four partial sums: a single chain of dependent additions is latency bound
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    m = 0
+    n4 = nl - nl % 4
+    for p in range(0, n4, 4):
+        r0 = row_to[p]
+        r1 = row_to[p + 1]
+        r2 = row_to[p + 2]
+        r3 = row_to[p + 3]
+        if r0 == -2 or r1 == -2 or r2 == -2 or r3 == -2:
+            return np.nan
+        if r0 >= 0:
+            s0 += match_cost[p]
+            m += 1
+        if r1 >= 0:
+            s1 += match_cost[p + 1]
+            m += 1
+        if r2 >= 0:
+            s2 += match_cost[p + 2]
+            m += 1
+        if r3 >= 0:
+            s3 += match_cost[p + 3]
+            m += 1
+    for p in range(n4, nl):
+        if row_to[p] == -2:
+            return np.nan
+        if row_to[p] >= 0:
+            s0 += match_cost[p]
+            m += 1
+    return ((s0 + s1) + (s2 + s3)) + T * (max(nl, nr) - m)
+
+
+@njit(cache=True)
+def _update_entry(by_row, owners, ptr, idx, costs, upper, nl, nr, T, solved, eager, budget,
+                  r_start, r_len, r_cap, r_col, r_cost, r_top,
+                  c_start, c_len, c_cap, c_row, c_top,
+                  row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
+                  dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
+    """One compiled call per update: validate the CSR update, make room, replace the lists,
+    repair the flow (eagerly, feature by feature, while the scan stays within ``budget``;
+    the rest is left to ``solve``) and, when the repair is complete, return the new cost.
+
+    Returns ``(code, position, augmentations, scanned, owners repaired, cost, need_rows,
+    need_cols)``: code 0 done (cost NaN unless the state is balanced and optimal), 1-4 a
+    bad entry at ``position`` (see ``_validate_csr``; nothing changed), 5 the row / column
+    adjacency needs ``need_rows`` / ``need_cols`` free slots at its top (nothing changed).
+    """
+    nan = np.nan
+    code, j, ptr2, idx2, c2 = _validate_csr(ptr, idx, costs, upper, T)
+    if code:
+        return code, j, 0, 0, 0, nan, 0, 0
+    m = idx2.shape[0]
+    # worst case of the list relocations _set_list may do (geometric growth)
+    other = 0
+    for k in range(m):
+        if by_row:
+            other += 4 * c_cap[idx2[k]] + 8
+        else:
+            other += 4 * r_cap[idx2[k]] + 8
+    need_r = 2 * m if by_row else other
+    need_c = other if by_row else 2 * m
+    if r_top[0] + need_r > r_col.shape[0] or c_top[0] + need_c > c_row.shape[0]:
+        return 5, -1, 0, 0, 0, nan, need_r, need_c
+    n_own = owners.shape[0]
+    k_aug = 0
+    sc = 0
+    done = 0
+    if solved and eager:
+        k_aug, sc, done = _eager_updates(by_row, owners, ptr2, idx2, c2, nl, nr, T,
+                                         r_start, r_len, r_cap, r_col, r_cost, r_top,
+                                         c_start, c_len, c_cap, c_row, c_top,
+                                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr,
+                                         hsz, tpos, dlist, dcnt, dist, pred, pred_cost, state,
+                                         heap, pos, touched, akey, aref, budget)
+        if k_aug < 0:
+            return 6, -1, k_aug, sc, done, nan, 0, 0
+    if done < n_own:
+        a0 = ptr2[done]
+        rest = ptr2[done:] - a0
+        if by_row:
+            _update_rows(owners[done:], rest, idx2[a0:], c2[a0:], nl, nr, T, solved,
+                         r_start, r_len, r_cap, r_col, r_cost, r_top,
+                         c_start, c_len, c_cap, c_row, c_top,
+                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                         dlist, dcnt)
+        else:
+            _update_cols(owners[done:], rest, idx2[a0:], c2[a0:], nl, nr, T, solved,
+                         r_start, r_len, r_cap, r_col, r_cost, r_top,
+                         c_start, c_len, c_cap, c_row, c_top,
+                         row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                         dlist, dcnt)
+        return 0, -1, k_aug, sc, done, nan, 0, 0
+    if not solved or t_bal[0] != 0:
+        return 0, -1, k_aug, sc, done, nan, 0, 0
+    return 0, -1, k_aug, sc, done, _finish(nl, nr, T, row_to, match_cost, pi, 16.0 * T), 0, 0
+
+
+@njit(cache=True)
 def _dual_violation(nl, nr, T, r_start, r_len, r_col, r_cost,
                     row_to, match_cost, col_from, col_sat, pi):
     """Most negative reduced cost over all residual arcs (0 when feasible)."""
@@ -1431,7 +1550,10 @@ class SparseAssignment:
         self._arr_pops = _ARR_MAX_POPS
         self._arr_window = _ARR_WINDOW
         self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" | "heap" (tests, benchmarks)
-        self._avg_rec = None
+        self._cold_time = None         # seconds of the last cold solve
+        self._avg_rec_time = None      # running mean of the eager repair time per feature
+        self._rec_samples = 0
+        self._args = None              # cached kernel arguments (see _kernel_args)
         self._cost = None
         self.last_stats = {}
 
@@ -1476,6 +1598,7 @@ class SparseAssignment:
         if need <= idx.shape[0]:
             return
         pad = max(need, 2 * idx.shape[0]) - idx.shape[0]
+        self._args = None
         if rows:
             self._r_col = np.concatenate([idx, np.zeros(pad, np.int32)])
             self._r_cost = np.concatenate([self._r_cost, np.zeros(pad)])
@@ -1496,9 +1619,9 @@ class SparseAssignment:
         The next :meth:`solve` recycles the flow: only ``p``'s unit is re-routed.
         """
         p = self._check_feature(p, "p", self.n_left)
-        idx = np.atleast_1d(np.asarray(right_idx))
-        self._update(_update_rows, np.array([p], np.int64), np.array([0, idx.shape[0]], np.int64),
-                     idx, cost, self.n_right, "right_idx", by_row=True)
+        idx = self._index_arg(right_idx, "right_idx", self.n_right)
+        self._update(np.array([p], np.int64), np.array([0, idx.shape[0]], np.int64),
+                     idx, cost, self.n_right, "right_idx", True)
 
     def update_left_many(self, rows, ptr, right_idx, cost) -> None:
         """Replace the candidates of several left features at once (CSR layout).
@@ -1507,19 +1630,23 @@ class SparseAssignment:
         Equivalent to calling :meth:`update_left` for each row, in order.
         """
         rows = self._owners(rows, "rows", self.n_left)
-        self._update(_update_rows, rows, ptr, right_idx, cost, self.n_right, "right_idx", by_row=True)
+        ptr = self._ptr_arg(ptr, rows.shape[0])
+        idx = self._index_arg(right_idx, "right_idx", self.n_right)
+        self._update(rows, ptr, idx, cost, self.n_right, "right_idx", True)
 
     def update_right(self, q, left_idx, cost) -> None:
         """Replace right feature ``q``'s candidate pairs by ``(left_idx[k], q)`` with ``cost[k]``."""
         q = self._check_feature(q, "q", self.n_right)
-        idx = np.atleast_1d(np.asarray(left_idx))
-        self._update(_update_cols, np.array([q], np.int64), np.array([0, idx.shape[0]], np.int64),
-                     idx, cost, self.n_left, "left_idx", by_row=False)
+        idx = self._index_arg(left_idx, "left_idx", self.n_left)
+        self._update(np.array([q], np.int64), np.array([0, idx.shape[0]], np.int64),
+                     idx, cost, self.n_left, "left_idx", False)
 
     def update_right_many(self, cols, ptr, left_idx, cost) -> None:
         """Replace the candidates of several right features at once (CSR layout)."""
         cols = self._owners(cols, "cols", self.n_right)
-        self._update(_update_cols, cols, ptr, left_idx, cost, self.n_left, "left_idx", by_row=False)
+        ptr = self._ptr_arg(ptr, cols.shape[0])
+        idx = self._index_arg(left_idx, "left_idx", self.n_left)
+        self._update(cols, ptr, idx, cost, self.n_left, "left_idx", False)
 
     def _owners(self, owners, name, upper):
         owners = np.atleast_1d(np.asarray(owners))
@@ -1529,6 +1656,26 @@ class SparseAssignment:
                              f"got {owners.tolist()!r:.80}")
         return owners
 
+    @staticmethod
+    def _ptr_arg(ptr, n_owners):
+        ptr = np.asarray(ptr)
+        if ptr.dtype.kind not in "iu" or ptr.shape != (n_owners + 1,) or ptr[0] != 0 \
+                or np.any(ptr[1:] < ptr[:-1]):
+            raise InputError(f"ptr must be non-decreasing integers of length {n_owners + 1} "
+                             f"starting at 0, got {ptr!r:.80}")
+        return ptr.astype(np.int64)
+
+    @staticmethod
+    def _index_arg(idx, name, upper):
+        """Indices as int64 (range, duplicates and costs are checked in the compiled update)."""
+        idx = np.asarray(idx)
+        if idx.ndim == 1 and idx.dtype == np.int64:
+            return idx
+        idx = np.atleast_1d(idx)
+        if idx.dtype.kind not in "iu" or idx.ndim != 1:
+            return _as_index_array(idx, name, upper) if idx.size else np.zeros(0, np.int64)
+        return idx.astype(np.int64)
+
     def _check_feature(self, idx, name, upper):
         if isinstance(idx, bool) or not isinstance(idx, (int, np.integer)):
             raise InputError(f"{name} must be an integer feature index, got {idx!r}")
@@ -1536,73 +1683,81 @@ class SparseAssignment:
             raise InputError(f"{name}={int(idx)} is not a feature: must be in [0, {upper})")
         return int(idx)
 
-    def _update(self, kernel, owners, ptr, idx, cost, upper, name, by_row):
-        ptr = np.asarray(ptr)
-        if ptr.dtype.kind not in "iu" or ptr.shape != (owners.shape[0] + 1,) or ptr[0] != 0 \
-                or np.any(ptr[1:] < ptr[:-1]):
-            raise InputError(f"ptr must be non-decreasing integers of length {owners.shape[0] + 1} "
-                             f"starting at 0, got {ptr!r:.80}")
-        ptr = ptr.astype(np.int64)
-        idx = np.atleast_1d(np.asarray(idx))
-        if idx.dtype.kind not in "iu" or idx.ndim != 1:
-            idx = _as_index_array(idx, name, upper) if idx.size else np.zeros(0, np.int64)
+    def _kernel_args(self):
+        """Edge storage, flow state and work arrays in the order of the compiled kernels
+        (cached; rebuilt when the edge storage grows)."""
+        if self._args is None:
+            self._args = (*self._store_args(), *self._state_args(), self._dist, self._pred,
+                          self._pred_cost, self._state, self._heap, self._pos, self._touched,
+                          self._akey, self._aref)
+        return self._args
+
+    def _update(self, owners, ptr, idx, cost, upper, name, by_row):
         if idx.shape[0] != ptr[-1]:
             raise InputError(f"{name} must have length {int(ptr[-1])}, got {idx.shape[0]}")
         try:
-            c = np.atleast_1d(np.asarray(cost, dtype=np.float64))
+            c = np.asarray(cost, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InputError(f"cost must be numeric, got {cost!r:.80}") from exc
         if c.shape != idx.shape:
-            raise InputError(f"cost must have shape {idx.shape}, got {c.shape}")
-        idx = idx.astype(np.int64)
-        code, j, new_ptr, kept_i, kept_c = _validate_csr(ptr, idx, c, upper, self.outlier_cost)
-        if code:
-            owner = int(owners[np.searchsorted(ptr, j, side="right") - 1])
-            if code == 1:
-                raise InputError(f"{name} has index {int(idx[j])} at position {j} outside [0, {upper})")
-            if code == 2:
-                raise InputError(f"cost contains NaN at position {j}")
-            if code == 3:
-                raise InputError(f"cost must be >= 0, got {c[j]} at position {j}")
-            raise InputError(f"duplicate {name} {int(idx[j])} for feature {owner}")
-        ptr, idx, c = new_ptr, kept_i, kept_c
-        if owners.shape[0] == 0:
-            return
-        # worst case of the region relocations the kernel may do (geometric growth)
-        other_cap = self._c_cap if by_row else self._r_cap
-        other = int((4 * other_cap[idx] + 8).sum()) if idx.size else 0
-        own = 2 * int(ptr[-1])
-        self._ensure_space(by_row, own)
-        self._ensure_space(not by_row, other)
-        done = 0
-        if self._solved and self.eager and not self._force_cold and self._cold_scanned is not None \
-                and self._avg_rec is not None \
-                and owners.shape[0] * self._avg_rec > self._repair_budget():
-            self._force_cold = True         # predicted repair work exceeds a cold solve
-        if self._solved and self.eager and not self._force_cold:
-            budget = np.iinfo(np.int64).max
-            if self._cold_scanned is not None:
+            c = np.atleast_1d(c)
+            if c.shape != idx.shape:
+                raise InputError(f"cost must have shape {idx.shape}, got {c.shape}")
+        solved = self._solved
+        eager = False
+        budget = _INT_MAX
+        if solved and self.eager and not self._force_cold:
+            eager = True
+            if self._cold_time is not None and self._avg_rec_time is not None \
+                    and owners.shape[0] * self._avg_rec_time > self._cold_time:
+                eager = False               # predicted repair time exceeds a cold solve
+                self._force_cold = True
+                # forget slowly, so that recycling is tried again if the graph changes
+                self._avg_rec_time *= _REC_TIME_DECAY
+            elif self._cold_scanned is not None:
                 budget = self._repair_budget() - self._eager_stats[1]
-            k, sc, done = _eager_updates(by_row, owners, ptr, idx, c, self.n_left, self.n_right,
-                                         self.outlier_cost, *self._store_args(), *self._state_args(),
-                                         self._dist, self._pred, self._pred_cost, self._state,
-                                         self._heap, self._pos, self._touched, self._akey,
-                                         self._aref, budget)
-            if k < 0:  # pragma: no cover - impossible: the bypass always reaches t
-                from fitmatch.errors import SolverError
-                raise SolverError("assignment: an excess found no deficit (internal error)")
-            self._eager_stats[0] += k
-            self._eager_stats[1] += sc
-            if done:                        # running mean of the scan per repaired feature
-                per = sc / done
-                self._avg_rec = per if self._avg_rec is None else 0.8 * self._avg_rec + 0.2 * per
-            if sc > budget:
-                self._force_cold = True     # repairing costs more than a cold solve
-        if done < owners.shape[0]:
-            rest = ptr[done:] - ptr[done]
-            kernel(owners[done:], rest, idx[ptr[done]:], c[ptr[done]:], self.n_left, self.n_right,
-                   self.outlier_cost, self._solved, *self._store_args(), *self._state_args())
+        t0 = time.perf_counter()
+        while True:
+            code, j, k, sc, done, cost_now, need_r, need_c = _update_entry(
+                by_row, owners, ptr, idx, c, upper, self.n_left, self.n_right, self.outlier_cost,
+                solved, eager, budget, *self._kernel_args())
+            if code != 5:
+                break
+            self._ensure_space(True, need_r)
+            self._ensure_space(False, need_c)
+        if code:
+            self._raise_update_error(code, j, owners, ptr, idx, c, upper, name)
         self._cost = None
+        if not eager or owners.shape[0] == 0:
+            return
+        self._eager_stats[0] += k
+        self._eager_stats[1] += sc
+        if done and self._rec_samples > 0 and self._cold_time is not None:
+            # running mean of the repair time per feature; the first sample of an instance is
+            # skipped (it may include compiling the kernel) and samples are capped at
+            # _REC_TIME_CAP cold solves (a preempted process must not disable recycling)
+            per = min((time.perf_counter() - t0) / done, _REC_TIME_CAP * self._cold_time)
+            self._avg_rec_time = per if self._avg_rec_time is None \
+                else 0.8 * self._avg_rec_time + 0.2 * per
+        self._rec_samples += 1
+        if sc > budget:
+            self._force_cold = True         # repairing costs more than a cold solve
+        if cost_now == cost_now:            # not NaN: repaired completely, state balanced
+            self._cost = float(cost_now)
+
+    @staticmethod
+    def _raise_update_error(code, j, owners, ptr, idx, c, upper, name):
+        if code == 1:
+            raise InputError(f"{name} has index {int(idx[j])} at position {j} outside [0, {upper})")
+        if code == 2:
+            raise InputError(f"cost contains NaN at position {j}")
+        if code == 3:
+            raise InputError(f"cost must be >= 0, got {c[j]} at position {j}")
+        if code == 4:
+            owner = int(owners[np.searchsorted(ptr, j, side="right") - 1])
+            raise InputError(f"duplicate {name} {int(idx[j])} for feature {owner}")
+        raise SolverError(  # pragma: no cover - impossible: the bypass always reaches t
+            "assignment: an excess found no deficit (internal error)")
 
     # -- solving ----------------------------------------------------------------------
     def solve(self, cold: bool = False, fallback: bool = True) -> float:
@@ -1617,11 +1772,23 @@ class SparseAssignment:
             are pending, or once the shortest-path searches have scanned more nodes than the
             last cold solve's work in units of a recycling search's scanned node (a
             warm-start row scan counts 1/6, a node of the cold column Dijkstra 1/2: their
-            measured costs relative to it), plus ``(n_left + n_right) / 8``: recycling many changed features
-            can cost more than starting over.  Both routes are exact;
-            ``last_stats['cold']`` / ``['fallback']`` tell which one ran.
+            measured costs relative to it), plus ``(n_left + n_right) / 8``, or when an
+            eager update predicts (number of changed features times the running mean of the
+            measured repair time per feature) more time than the last cold solve took:
+            recycling many changed features, or on expander-like graphs, can cost more than
+            starting over.  Both routes are exact; ``last_stats['cold']`` /
+            ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
+        if not cold and self._solved and self._cost is not None:
+            # the eager updates left a balanced optimal state: nothing to re-augment
+            ea, es = self._eager_stats
+            self._eager_stats = [0, 0]
+            self._force_cold = False
+            self.last_stats = {"augmentations": int(ea), "scanned_nodes": int(es), "sources": 0,
+                               "cold": False, "fallback": False}
+            return self._cost
+        t_start = time.perf_counter()
         was_cold = cold or not self._solved
         first = not self._solved
         budget = np.iinfo(np.int64).max
@@ -1689,7 +1856,6 @@ class SparseAssignment:
             did_fallback = did_fallback or (was_cold and not (cold or first))
             break
         if n_aug < 0:  # pragma: no cover - impossible: the bypass always reaches t
-            from fitmatch.errors import SolverError
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
             # in units of a node of the recycling (general heap) Dijkstra: a row-reduction scan
@@ -1697,10 +1863,9 @@ class SparseAssignment:
             # 1.3-2.4 us on the geometric, random and random20 families, n = 5000)
             self._cold_scanned = int(scanned) + int(cold_ssp) // 2 + int(pops) // 6
         # keep potentials small: a constant shift changes no reduced cost
-        self._pi -= self._pi[nl + nr]
-        matched = np.flatnonzero(self._row_to >= 0)      # same terms, same order as a mask
-        m = matched.shape[0]
-        self._cost = float(self._match_cost[matched].sum() + T * (max(nl, nr) - m))
+        self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
+        if was_cold:
+            self._cold_time = time.perf_counter() - t_start
         ea, es = self._eager_stats
         self._eager_stats = [0, 0]
         self._force_cold = False
