@@ -33,12 +33,16 @@ from typing import Any, Callable
 import numpy as np
 import scipy.sparse as sp
 
-from fitmatch.engines.lp import KSlackLP
+from fitmatch.engines.lp import BACKENDS, KSlackLP, check_solver_options
 from fitmatch.engines.socp import KSlackSOCP
 from fitmatch.errors import InputError, SolverError
-from fitmatch.problems.base import ConeRows, LinearResidualProblem
-from fitmatch.validation import positive_float
+from fitmatch.problems.base import ConeRows, LinearResidualProblem, canonical_data_order
 from fitmatch.results import Result
+from fitmatch.validation import (check_bool, check_choice, check_seed, check_threads, optional_callable,
+                                 positive_float, positive_int, real_in_range)
+
+#: Largest accepted ``tol`` (a numerical zero of the slacks, in the LP's normalised units).
+MAX_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,8 @@ class KSlackResult(Result):
     k : int
         The K of the run (before capping at the data left).
     max_inlier_residual : float
-        ``max(problem.residuals(model)[inliers])``, checked to be <= eps.
+        ``max(problem.vector_residuals(w)[inliers])`` (``problem.residuals(model)`` evaluated in
+        the problem's normalised frame), checked to be <= eps.
     seconds : float
         Wall time of the whole run.
     certified : bool
@@ -236,21 +241,25 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     backend : {"auto", "highs-simplex", "highs-ipm", "clarabel"}
         LP solver (see :mod:`fitmatch.engines.lp`). Cone programs (``cost="squared"`` or a
         problem with cone rows) always use Clarabel ("auto" or "clarabel").
-    tol : float
-        A slack counts as positive above ``tol`` (the LP's own units; squared units with
-        ``cost="squared"``); the run stops when no slack is positive.
-    tie_rtol : float
+    tol : float in (0, 1e-3]
+        A slack counts as positive above ``tol`` (the LP's own, normalised units; squared units
+        with ``cost="squared"``): a numerical zero, not a tolerance of the fit; the run stops
+        when no slack is positive.
+    tie_rtol : float in [0, 1)
         Slacks >= ``s^K (1 - tie_rtol)`` tie with ``s^K`` and join O.
     warm : bool
         Re-solve from the kept basis (HiGHS) after each removal.
     verify : {"raise", "warn", "off"}
         Check at the end that the model fits every inlier: residual <= eps (1 + verify_rtol).
-    max_rounds : int, optional
+    max_rounds : int >= 1, optional
         Stop (with SolverError) after this many LPs; default N + 1.
-    threads : int
-        Solver threads.
+    threads : int in 1..1024
+        Solver threads. HiGHS fixes its thread count at the first solve of a process, so
+        a later call asking for another count with a HiGHS backend is an ``InputError``.
     solver_options : dict, optional
-        Passed to the LP engine (HiGHS option names, or Clarabel settings).
+        Passed to the LP engine (HiGHS option names, or Clarabel settings); an unknown key or
+        a value the backend refuses is an ``InputError``
+        (:func:`~fitmatch.engines.lp.check_solver_options`).
     working_set : bool or "auto"
         Solve every LP on a working set grown until it is exact (see
         :class:`fitmatch.engines.lp.KSlackLP`); same optima, much faster on large N.
@@ -258,7 +267,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         problem declares local variable blocks (``problem.local_blocks()``, e.g. SfM points)
         the working set is a set of blocks (see :class:`~fitmatch.engines.lp.KSlackLP`).
         Cone programs: only the block working set (``norm="l2"`` SfM), same "auto" rule.
-    seed : int
+    seed : int in 0..2**63-1
         Seed of the initial working set.
     early_stop : bool
         Skip the final LP when the current w already fits every datum left within ``tol``
@@ -281,11 +290,21 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
     -------
     KSlackResult
 
+    Order invariance: the LP is solved on the data in a canonical order
+    (:func:`~fitmatch.problems.base.canonical_data_order`, a function of the data's rows only),
+    so the same data given in any order give the same inliers (mapped back to the caller's
+    order) with every LP backend. The problems normalise their coordinates: a power-of-two
+    scaling, or a translation that moves the data exactly, gives the same LP bit for bit; other
+    similarities the same LP up to rounding (tests/test_invariance.py).
+    Cone programs (``norm="l2"``, ``cost="squared"``) are solved in the caller's order.
+
     Raises
     ------
     InputError
-        Bad ``k``, ``tol``, ``backend``, ``verify``, ``cost`` or ``eps``; ``cost="squared"``
-        on a problem without an affine residual.
+        Any argument outside its documented type or range (``k``, ``tol``, ``tie_rtol``,
+        ``backend``, ``verify``, ``max_rounds``, ``threads``, ``seed``, ``solver_options``,
+        ``progress``, ``cost``, ``eps``, the bools), naming it; ``cost="squared"`` on a problem
+        without an affine residual.
     SolverError
         The LP solver failed, or the final model does not fit its inliers within eps.
 
@@ -301,20 +320,29 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         raise InputError(f"problem must be a LinearResidualProblem, got {type(problem).__name__}")
     n = int(problem.n_data)
     kk = resolve_k(k, n)
-    tol = positive_float(tol, "tol")
-    tie_rtol = positive_float(tie_rtol, "tie_rtol", allow_zero=True)
+    tol = real_in_range(tol, "tol", low=0.0, high=MAX_TOL, low_open=True)
+    tie_rtol = real_in_range(tie_rtol, "tie_rtol", low=0.0, high=1.0, high_open=True)
     verify_rtol = positive_float(verify_rtol, "verify_rtol", allow_zero=True)
     if verify not in ("raise", "warn", "off"):
         raise InputError(f"verify must be 'raise', 'warn' or 'off', got {verify!r}")
-    if max_rounds is None:
-        max_rounds = n + 1
+    max_rounds = n + 1 if max_rounds is None else positive_int(max_rounds, "max_rounds")
+    threads = check_threads(threads)
+    seed = check_seed(seed)
+    progress = optional_callable(progress, "progress")
+    warm, keep_w, early_stop = (check_bool(v, nm) for v, nm in ((warm, "warm"), (keep_w, "keep_w"),
+                                                                 (early_stop, "early_stop")))
+    if backend != "auto":
+        check_choice(backend, "backend", BACKENDS)
     t_start = time.perf_counter()
-    if working_set == "auto":
+    if isinstance(working_set, str) and working_set == "auto":
         working_set = n >= 1000 and 4 * kk <= n
     elif not isinstance(working_set, (bool, np.bool_)):
         raise InputError(f"working_set must be True, False or 'auto', got {working_set!r}")
     cones, eps_used = conic_form(problem, cost, eps)
+    solver_options = check_solver_options(solver_options, "clarabel" if cones is not None else backend)
     lb, ub = problem.var_bounds()
+    order = np.arange(n, dtype=np.int64)   # LP datum j is the caller's datum order[j]; rank maps back
+    rank = order
     if cones is not None:
         if backend not in ("auto", "clarabel"):
             raise InputError(f"backend must be 'auto' or 'clarabel' for a cone program, got {backend!r}")
@@ -328,11 +356,20 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
                         blocks=blocks if working_set else None)
         lp.block_guess = getattr(problem, "local_guess", None)
     else:
+        # the LP sees the data in a canonical order (a function of their rows only): the same data
+        # in another order give the same LP, hence the same simplex vertex and the same inliers
         rows = problem.rows()
-        lp = KSlackLP(rows.A, rows.b, rows.owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
-                      threads=threads, solver_options=solver_options,
-                      working_set=working_set, seed=seed, blocks=problem.local_blocks())
-        lp.block_guess = getattr(problem, "local_guess", None)
+        order = canonical_data_order(rows, n)
+        rank = np.empty(n, dtype=np.int64)
+        rank[order] = np.arange(n)
+        blocks = problem.local_blocks()
+        if blocks is not None:
+            blocks = (blocks[0], np.asarray(blocks[1])[order])
+        lp = KSlackLP(rows.A, rows.b, rank[np.asarray(rows.owner, dtype=np.int64)], n, k=kk, lb=lb, ub=ub,
+                      backend=backend, warm=warm, threads=threads, solver_options=solver_options,
+                      working_set=working_set, seed=seed, blocks=blocks)
+        guess = getattr(problem, "local_guess", None)
+        lp.block_guess = None if guess is None else (lambda w, blk, alive_lp: guess(w, blk, alive_lp[rank]))
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False
@@ -344,7 +381,7 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
             lp.set_k(k_eff)
         sol = lp.solve()
         opos = potential_outlier_set(sol.slack, k_eff, tol, tie_rtol)
-        O = sol.data[opos]
+        O = np.sort(order[sol.data[opos]])
         dependent = np.zeros(0, dtype=np.int64)
         if len(O):
             alive[O] = False
@@ -370,13 +407,13 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         if not alive.any():
             raise SolverError("kslack removed every datum; no model fits any subset within eps "
                               "(check eps and the data)")
-        lp.remove(removed)
-        if early_stop and float(lp.row_max(sol.w, np.flatnonzero(alive)).max()) <= tol:
+        lp.remove(rank[removed])
+        if early_stop and float(lp.row_max(sol.w, rank[np.flatnonzero(alive)]).max()) <= tol:
             certified = True  # the next LP's optimum is 0 and sol.w attains it
             break
     w_final = lp.reported_w(sol.w)      # the block working set's central completion (else sol.w)
     model = problem.model_from_vector(w_final)
-    res = np.asarray(problem.residuals(model), dtype=np.float64)
+    res = np.asarray(problem.vector_residuals(w_final), dtype=np.float64)
     worst = float(res[alive].max()) if alive.any() else 0.0
     # squared cost: the run ends with f_i^2 <= eps^2 + tol for every datum left
     limit = (eps_used if cost == "linear" else math.sqrt(eps_used ** 2 + tol)) * (1.0 + verify_rtol)

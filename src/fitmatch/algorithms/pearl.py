@@ -37,8 +37,9 @@ from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.models.base import sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
-from fitmatch.validation import as_points, positive_float, positive_int, same_length
 from fitmatch.results import Result
+from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
+                                 same_length)
 
 # the homography defaults (pixels of symmetric transfer error), see HomographyModel
 DEFAULT_THRESHOLD = HomographyModel.threshold
@@ -101,6 +102,10 @@ class PearlResult(Result):
         return float(self.energy_trace[-1, 2])
 
 
+#: Largest data-cost matrix (entries, float64) :func:`pearl` builds: 0.8 GB.
+MAX_COST_ENTRIES = 1e8
+
+
 def _check_models(model, initial_models) -> list[np.ndarray]:
     if initial_models is None:
         return []
@@ -138,14 +143,16 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     threshold : float, optional
         T > 0: the data cost of the outlier label, in the model's cost unit (pixels). Default
         per model class: homography 20 px of symmetric transfer error
-        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 3 px of
+        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 4 px of
         Sampson distance.
     label_cost : float, optional
-        β >= 0 paid per model used. Default: homography 200, fundamental 40.
+        β >= 0 paid per model used. Default: homography 200, fundamental 40 (10·T for both).
     smoothness : float, optional
         λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
     n_proposals : int, optional
         Random minimal-sample proposals drawn initially. Default 500.
+        T, β and λ defaults were chosen by leave-one-scene-out cross-validation on the shipped
+        AdelaideRMF-H and -F scenes (docs/guide/multi-model.md).
     seed : int, Generator or None
         Randomness (proposals and expansion order); identical seeds give identical results.
     initial_models : list of (3, 3) arrays, optional
@@ -242,13 +249,18 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     models0 = _check_models(M, initial_models)
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
+    tol = positive_float(tol, "tol", allow_zero=True)
+    local_sampling = check_bool(local_sampling, "local_sampling")
+    max_sweeps = positive_int(max_sweeps, "max_sweeps")
+    positive_int(refine_proposals, "refine_proposals", minimum=0)
+    positive_int(n_refresh, "n_refresh", minimum=0)
+    check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
+               "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
+               "lower n_proposals")
     if isinstance(seed, np.random.Generator):
         rng = seed
     else:
-        try:
-            rng = np.random.default_rng(seed)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"seed must be None, a non-negative integer or a numpy Generator, got {seed!r}") from exc
+        rng = np.random.default_rng(None if seed is None else check_seed(seed))
     edges = M.neighbourhood(src, dst) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
 

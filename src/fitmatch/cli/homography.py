@@ -12,15 +12,15 @@ from fitmatch.cli.common import (Reporter, check_outputs, document, emit, fail, 
 @click.argument("inputs", nargs=-1, metavar="IMG1 IMG2 | MATCHES | DATASET | IMG1 IMG2 MATCHES")
 @click.option("--matches", "matches_file", default=None, hidden=True, help="Same as giving MATCHES.")
 @click.option("--eps", type=float, default=2.0, show_default=True, help="Inlier tolerance (px).")
-@click.option("--k", "k", type=float, default=None, help="K-slack K as a fraction of the pre-filtered matches "
-              "(default: fitmatch's, chosen by the benchmark).")
-@click.option("--refine", type=click.Choice(["robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
+@click.option("--k", "k", type=float, default=None, help="Run the K-slack stage with this K, a fraction of the "
+              "pre-filtered matches (default: no K-slack stage).")
+@click.option("--refine", type=click.Choice(["ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"]), default=None,
               help="Final fit on the restored inliers (default: fitmatch's).")
 @click.option("--ratio", type=float, default=0.8, show_default=True, help="SIFT ratio test (images only).")
 @click.option("--indices/--no-indices", default=True, show_default=True, help="List inlier indices in the JSON.")
-@standard_options(seed_help="Seed of the USAC pre-filter.")
+@standard_options(seed_help="Seed of the USAC pre-filter and the consensus search.")
 def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, quiet, seed):
-    """Estimate H (image 1 -> image 2, pixels) robustly: USAC pre-filter, K-slack, restoration.
+    """Estimate H (image 1 -> image 2, pixels) robustly: USAC pre-filter, consensus search, ML fit.
 
     \b
     fitmatch homography IMG1 IMG2 --plot mosaic.png        SIFT + ratio test, then H
@@ -74,7 +74,7 @@ def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, 
     if refine is not None:
         kw["refine"] = refine
     with rep.progress("find_homography") as bar:
-        bar(None, None, f"{len(src)} matches: USAC pre-filter, K-slack, restoration")
+        bar(None, None, f"{len(src)} matches: USAC pre-filter, consensus search, ML fit")
         H, mask, info = fitmatch.find_homography(src, dst, eps=eps, seed=seed, **kw)
     rep.say(f"{int(mask.sum())}/{len(src)} inliers, max residual {info.max_residual:.2f} px, {info.seconds:.2f} s")
     summary = {**source, "n_matches": int(len(src)), "n_inliers": int(mask.sum()), "H": H, "info": info.as_dict()}

@@ -6,17 +6,21 @@ Conventions follow OpenCV: ``H`` is 3x3 and maps points of image 1 (``src``) to 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fitmatch.errors import InputError
 
 
-def normalizing_transform(points: np.ndarray) -> np.ndarray:
+def normalizing_transform(points: np.ndarray, exact: bool = False) -> np.ndarray:
     """Hartley's similarity T (3x3): centroid to 0, mean distance to the origin sqrt(2).
 
     Parameters
     ----------
     points : ndarray, shape (N, 2)
+    exact : bool, default False
+        Correctly rounded means (``math.fsum``): the same T for the points in any order.
 
     Returns
     -------
@@ -31,10 +35,34 @@ def normalizing_transform(points: np.ndarray) -> np.ndarray:
     >>> np.allclose(apply_homography(T, np.array([[1., 1.]])), 0)
     True
     """
-    c = points.mean(axis=0)
-    d = np.sqrt(((points - c) ** 2).sum(axis=1)).mean()
+    if exact:  # correctly rounded sums (math.fsum): the same transform for the points in any order
+        n = len(points)
+        c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
+        d = math.fsum(np.sqrt(((points - c) ** 2).sum(axis=1))) / n
+    else:
+        c = points.mean(axis=0)
+        d = np.sqrt(((points - c) ** 2).sum(axis=1)).mean()
     s = np.sqrt(2.0) / d if d > 0 else 1.0
     return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def hartley_normalize(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points normalised as ``(p - c) * s`` and their transform T (:func:`normalizing_transform`
+    with ``exact=True``): centring first, so that a translation of points on a floating-point
+    grid gives the same normalised points, bit for bit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[0., 0.], [2., 0.], [0., 2.], [2., 2.]])
+    >>> a, _ = hartley_normalize(p); b, _ = hartley_normalize(p + 1024.0)
+    >>> bool(np.array_equal(a, b))
+    True
+    """
+    T = normalizing_transform(points, exact=True)
+    n = len(points)
+    c = np.array([math.fsum(points[:, 0]) / n, math.fsum(points[:, 1]) / n])
+    return (points - c) * T[0, 0], T
 
 
 def apply_homography(H: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fitmatch.errors import InputError
-from fitmatch.geometry.homography import apply_homography, is_degenerate_sample, normalizing_transform
+from fitmatch.geometry.homography import apply_homography, hartley_normalize, is_degenerate_sample
 from fitmatch.problems.base import ConeRows, LinearResidualProblem, ResidualRows, check_norm, reprojection_error
 from fitmatch.validation import as_points, positive_float, same_length
 
@@ -95,7 +95,7 @@ class Homography(LinearResidualProblem):
         if not self.min_depth < 1.0:
             raise InputError(f"min_depth must lie in (0, 1) (a depth ratio to the centroid's), got {min_depth!r}")
         if len(src) < 4:
-            raise InputError(f"too few data: a homography needs at least 4 correspondences, got {len(src)}")
+            raise InputError(f"too few data in src/dst: a homography needs at least 4 correspondences, got {len(src)}")
         if is_degenerate_sample(src):
             raise InputError("src is degenerate: all points collinear or coincident, H is not determined")
         if is_degenerate_sample(dst):
@@ -104,10 +104,10 @@ class Homography(LinearResidualProblem):
         self.dst = dst
         self.n_data = len(src)
         self.n_vars = 8
-        self.T1 = normalizing_transform(src)
-        self.T2 = normalizing_transform(dst)
-        self.src_n = src * self.T1[0, 0] + self.T1[:2, 2]
-        self.dst_n = dst * self.T2[0, 0] + self.T2[:2, 2]
+        # exact (fsum) and centred first: the rows do not depend on the order of the data, and a
+        # translation of grid data changes them in no bit
+        self.src_n, self.T1 = hartley_normalize(src)
+        self.dst_n, self.T2 = hartley_normalize(dst)
         self.eps_n = self.eps * self.T2[0, 0]
         self._centroid = np.r_[src.mean(axis=0), 1.0]
 
@@ -159,6 +159,20 @@ class Homography(LinearResidualProblem):
         if H[2, 2] == 0:
             raise InputError("the homography sends the origin of image 1 to infinity; H[2,2] cannot be 1")
         return H / H[2, 2]
+
+    def vector_residuals(self, w: np.ndarray) -> np.ndarray:
+        """:meth:`residuals` of the LP vector ``w``, evaluated in the normalised frame (pixels).
+
+        The same values as ``residuals(model_from_vector(w))`` up to rounding, but exact to
+        float64 precision for pixel coordinates far from the origin, where the pixel ``H``
+        itself carries a rounding error (at an offset of 1e8 px about 1e-3 px).
+        """
+        Hn = np.r_[np.asarray(w, dtype=np.float64), 1.0].reshape(3, 3)
+        depth = np.c_[self.src_n, np.ones(self.n_data)] @ Hn[2]
+        ref = np.r_[self.T1[:2, :2] @ self._centroid[:2] + self.T1[:2, 2], 1.0] @ Hn[2]
+        r = np.abs(apply_homography(Hn, self.src_n) - self.dst_n).max(axis=1) / self.T2[0, 0]
+        r[~(depth * np.sign(ref) > 0)] = np.inf
+        return r
 
     def residuals(self, model) -> np.ndarray:
         """Transfer error in pixels (max-abs (13), or Euclidean with ``norm="l2"``); ``inf`` where cheirality fails (the point is
