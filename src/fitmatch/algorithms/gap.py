@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from fitmatch.engines.assignment import SparseAssignment, _as_cost_array, _as_index_array
+from fitmatch.engines.assignment import SparseAssignment, as_cost_array, as_index_array
 from fitmatch.errors import InputError
 from fitmatch.validation import positive_float, positive_int
 from fitmatch.results import Result
@@ -108,19 +108,19 @@ class _Triplets:
         self.nl = positive_int(n_left, "n_left", minimum=0)
         self.nr = positive_int(n_right, "n_right", minimum=0)
         self.T = positive_float(outlier_cost, "outlier_cost")
-        li = _as_index_array(left_idx, "left_idx", self.nl)
-        ri = _as_index_array(right_idx, "right_idx", self.nr)
+        li = as_index_array(left_idx, "left_idx", self.nl)
+        ri = as_index_array(right_idx, "right_idx", self.nr)
         if n_models is None:
             mi0 = np.asarray(model_idx)
             n_models = int(mi0.max()) + 1 if mi0.size else 0
             if mi0.size and mi0.min() < 0:
                 raise InputError(f"model_idx has index {int(mi0.min())} outside [0, n_models)")
         self.K = positive_int(n_models, "n_models", minimum=0)
-        hi = _as_index_array(model_idx, "model_idx", max(self.K, 0))
+        hi = as_index_array(model_idx, "model_idx", max(self.K, 0))
         if not (li.shape == ri.shape == hi.shape):
             raise InputError(f"left_idx, right_idx and model_idx must have the same length, got "
                              f"{li.shape[0]}, {ri.shape[0]} and {hi.shape[0]}")
-        c = _as_cost_array(cost, "cost", li.shape[0])
+        c = as_cost_array(cost, "cost", li.shape[0])
         if li.size:
             key = (li * max(self.nr, 1) + ri) * max(self.K, 1) + hi
             srt = np.argsort(key, kind="stable")
@@ -145,7 +145,7 @@ class _Triplets:
     def mask(self, models) -> np.ndarray:
         m = np.zeros(self.K, dtype=np.bool_)
         if models is not None:
-            idx = _as_index_array(np.atleast_1d(np.asarray(models)), "models", self.K) \
+            idx = as_index_array(np.atleast_1d(np.asarray(models)), "models", self.K) \
                 if len(np.atleast_1d(models)) else np.zeros(0, np.int64)
             m[idx] = True
         return m

@@ -1379,7 +1379,14 @@ def _packed(owner, idx, cost, n):
 # input checks
 # ----------------------------------------------------------------------------------------
 
-def _as_index_array(value, name: str, upper: int) -> np.ndarray:
+def as_index_array(value, name: str, upper: int) -> np.ndarray:
+    """A 1-D int64 copy of ``value`` with every entry in ``[0, upper)``; InputError naming ``name``.
+
+    Examples
+    --------
+    >>> as_index_array([2, 0], "left_idx", 3).tolist()
+    [2, 0]
+    """
     arr = np.asarray(value)
     if arr.ndim != 1:
         raise InputError(f"{name} must be one-dimensional, got shape {arr.shape}")
@@ -1398,7 +1405,15 @@ def _as_index_array(value, name: str, upper: int) -> np.ndarray:
     return arr
 
 
-def _as_cost_array(value, name: str, length: int) -> np.ndarray:
+def as_cost_array(value, name: str, length: int) -> np.ndarray:
+    """A float64 copy of ``value`` of shape ``(length,)``, checked as the engine's costs are;
+    InputError naming ``name``.
+
+    Examples
+    --------
+    >>> as_cost_array([0.5, 1.0], "cost", 2).tolist()
+    [0.5, 1.0]
+    """
     try:
         arr = np.array(value, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:
@@ -1428,12 +1443,12 @@ def check_candidates(n_left: int, n_right: int, left_idx, right_idx, cost,
     >>> check_candidates(2, 2, [0, 1], [1, 1], [0.5, 2.0])[2]
     array([0.5, 2. ])
     """
-    li = _as_index_array(left_idx, names[0], n_left)
-    ri = _as_index_array(right_idx, names[1], n_right)
+    li = as_index_array(left_idx, names[0], n_left)
+    ri = as_index_array(right_idx, names[1], n_right)
     if li.shape != ri.shape:
         raise InputError(f"{names[0]} and {names[1]} must have the same length, "
                          f"got {li.shape[0]} and {ri.shape[0]}")
-    c = _as_cost_array(cost, names[2], li.shape[0])
+    c = as_cost_array(cost, names[2], li.shape[0])
     if li.size:
         order, dup = _pair_order(li, ri, n_left, n_right)
         if dup >= 0:
@@ -1650,7 +1665,7 @@ class SparseAssignment:
 
     def _owners(self, owners, name, upper):
         owners = np.atleast_1d(np.asarray(owners))
-        owners = _as_index_array(owners, name, upper) if owners.size else np.zeros(0, np.int64)
+        owners = as_index_array(owners, name, upper) if owners.size else np.zeros(0, np.int64)
         if np.unique(owners).shape[0] != owners.shape[0]:
             raise InputError(f"{name}: features updated together must be distinct, "
                              f"got {owners.tolist()!r:.80}")
@@ -1673,7 +1688,7 @@ class SparseAssignment:
             return idx
         idx = np.atleast_1d(idx)
         if idx.dtype.kind not in "iu" or idx.ndim != 1:
-            return _as_index_array(idx, name, upper) if idx.size else np.zeros(0, np.int64)
+            return as_index_array(idx, name, upper) if idx.size else np.zeros(0, np.int64)
         return idx.astype(np.int64)
 
     def _check_feature(self, idx, name, upper):
