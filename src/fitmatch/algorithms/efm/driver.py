@@ -222,6 +222,18 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ``proposals`` that are not finite invertible 3x3 matrices (or given with ``ef``),
         ``initial_matches`` that are malformed, out of range, repeat a left feature, or are given
         with ``noinit``.
+
+    Examples
+    --------
+    >>> import fitmatch
+    >>> from fitmatch.datasets.synthetic import synthetic_pair
+    >>> f1, f2, H, gt = synthetic_pair(seed=0)        # one plane, 190 true matches, outliers
+    >>> res = fitmatch.efm(f1, f2, seed=0)
+    >>> len(res.models)
+    1
+    >>> true = set(map(tuple, gt.tolist()))
+    >>> sum(tuple(m) in true for m in res.matches.tolist()) >= 0.95 * len(gt)
+    True
     """
     check_features(f1, "f1")
     check_features(f2, "f2")
