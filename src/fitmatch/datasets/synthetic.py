@@ -10,6 +10,16 @@ from fitmatch.geometry.homography import apply_homography
 from fitmatch.validation import positive_int
 
 
+
+def _add_outliers_and_shuffle(rng, src, dst, lab, n_outliers, w, h):
+    """Append ``n_outliers`` uniform matches (label 0) to the per-structure lists, then shuffle."""
+    src.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
+    dst.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
+    lab.append(np.zeros(n_outliers, dtype=np.int64))
+    src, dst, lab = np.vstack(src), np.vstack(dst), np.concatenate(lab).astype(np.int64)
+    perm = rng.permutation(len(lab))
+    return src[perm], dst[perm], lab[perm]
+
 def planted_planes(seed: int = 0, n_planes: int = 3, per_plane: int = 80, n_outliers: int = 80,
                    noise: float = 0.5, size: tuple[float, float] = (900.0, 600.0)):
     """Matches of a scene of ``n_planes`` planes, each in its own vertical strip of the image,
@@ -41,11 +51,7 @@ def planted_planes(seed: int = 0, n_planes: int = 3, per_plane: int = 80, n_outl
         src.append(pts)
         dst.append(apply_homography(H, pts) + rng.normal(0, noise, pts.shape))
         lab.append(np.full(per_plane, k + 1))
-    src.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
-    dst.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
-    lab.append(np.zeros(n_outliers, dtype=np.int64))
-    perm = rng.permutation(n_planes * per_plane + n_outliers)
-    return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab).astype(np.int64)[perm], Hs
+    return _add_outliers_and_shuffle(rng, src, dst, lab, n_outliers, w, h) + (Hs,)
 
 
 def planted_plane_features(seed: int = 0, n_planes: int = 2, per_plane: int = 60, n_outliers: int = 30,
@@ -266,11 +272,7 @@ def planted_motions(seed: int = 0, n_motions: int = 3, per_motion: int = 60, n_o
         src.append(uv + rng.normal(0, noise, uv.shape))
         dst.append(q + rng.normal(0, noise, q.shape))
         lab.append(np.full(per_motion, k + 1))
-    src.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
-    dst.append(np.c_[rng.uniform(0, w, n_outliers), rng.uniform(0, h, n_outliers)])
-    lab.append(np.zeros(n_outliers, dtype=np.int64))
-    perm = rng.permutation(n_motions * per_motion + n_outliers)
-    return np.vstack(src)[perm], np.vstack(dst)[perm], np.concatenate(lab).astype(np.int64)[perm], Fs
+    return _add_outliers_and_shuffle(rng, src, dst, lab, n_outliers, w, h) + (Fs,)
 
 
 def planted_homography(n: int = 200, outlier_fraction: float = 0.3, noise: float = 0.5, seed: int = 0,
