@@ -71,10 +71,82 @@ def _gate_kernel(desc1, desc2, left_idx, right_idx, cos_min, band, ok, near):  #
 
 
 @njit(cache=True, nogil=True)
-def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_min, band):  # pragma: no cover - compiled
-    """The pairs of :func:`model_candidates`: right features within ``r`` of ``H p`` (x-sorted
-    search), then ``D = ||Hp - q|| + ||H^-1 q - p|| < r`` and the gate as in :func:`pair_costs`
-    (``hp``, ``gp``: the projections of all left / right features, computed by the caller)."""
+def _grid_build(xy2, r):  # pragma: no cover - compiled
+    """Right features bucketed in square cells of side ``2 r`` (at most about 4 cells per point):
+    ``(x0, y0, cell, nx, ny, start, items)``, the features of cell ``(cx, cy)`` being
+    ``items[start[cy * nx + cx]:start[cy * nx + cx + 1]]`` in increasing index order."""
+    n = xy2.shape[0]
+    x0, y0 = xy2[0, 0], xy2[0, 1]
+    x1, y1 = x0, y0
+    for j in range(n):
+        x0 = min(x0, xy2[j, 0]); x1 = max(x1, xy2[j, 0])
+        y0 = min(y0, xy2[j, 1]); y1 = max(y1, xy2[j, 1])
+    cell = 2.0 * r
+    if not (cell > 0.0):
+        cell = 1.0
+    while (np.floor((x1 - x0) / cell) + 1.0) * (np.floor((y1 - y0) / cell) + 1.0) > 4.0 * n + 16.0:
+        cell *= 2.0
+    nx = int(np.floor((x1 - x0) / cell)) + 1
+    ny = int(np.floor((y1 - y0) / cell)) + 1
+    start = np.zeros(nx * ny + 1, np.int64)
+    cid = np.empty(n, np.int64)
+    for j in range(n):
+        cx = min(int(np.floor((xy2[j, 0] - x0) / cell)), nx - 1)
+        cy = min(int(np.floor((xy2[j, 1] - y0) / cell)), ny - 1)
+        cid[j] = cy * nx + cx
+        start[cid[j] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(n, np.int64)
+    for j in range(n):
+        items[fill[cid[j]]] = j
+        fill[cid[j]] += 1
+    return x0, y0, cell, nx, ny, start, items
+
+
+@njit(cache=True, nogil=True)
+def _grid_span(h, r, origin, cell, n):  # pragma: no cover - compiled
+    """Cells ``[lo, hi]`` (clamped to ``0..n-1``; ``lo > hi`` if none) holding every coordinate
+    within ``r`` of ``h``, with a margin far above rounding (the caller re-tests exactly)."""
+    m = 1e-6 * r + 1e-12 * abs(h)
+    a = np.floor((h - r - m - origin) / cell)
+    b = np.floor((h + r + m - origin) / cell)
+    if b < 0.0 or a > n - 1.0:
+        return 1, 0
+    return int(max(a, 0.0)), int(min(b, n - 1.0))
+
+
+@njit(cache=True, nogil=True)
+def _grid_near(hx, hy, r, r2, xy2, x0, y0, cell, nx, ny, start, items, buf):  # pragma: no cover - compiled
+    """Right features ``j`` with ``fl(hx - r) <= x_j <= fl(hx + r)`` and ``dx^2 + dy^2 <= r^2``
+    (the test of the former x-sorted strip search, exactly) into ``buf``; returns their number."""
+    xlo, xhi = hx - r, hx + r
+    ax, bx = _grid_span(hx, r, x0, cell, nx)
+    ay, by = _grid_span(hy, r, y0, cell, ny)
+    m = 0
+    for cy in range(ay, by + 1):
+        for cx in range(ax, bx + 1):
+            c = cy * nx + cx
+            for t in range(start[c], start[c + 1]):
+                j = items[t]
+                xj = xy2[j, 0]
+                if xj < xlo or xj > xhi:
+                    continue
+                dx = hx - xj
+                dy = hy - xy2[j, 1]
+                if dx * dx + dy * dy <= r2:
+                    buf[m] = j
+                    m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _candidate_kernel(rows, hp, xy1, xy2, gp, desc1, desc2, r, cos_min, band):  # pragma: no cover - compiled
+    """The pairs of :func:`model_candidates`: right features ``q`` with ``fl(hx - r) <= q_x <=
+    fl(hx + r)`` and ``||Hp - q||^2 <= r^2`` (found through :func:`_grid_build`'s cells), then
+    ``D = ||Hp - q|| + ||H^-1 q - p|| < r`` and the gate as in :func:`pair_costs` (``hp``, ``gp``:
+    the projections of all left / right features, computed by the caller)."""
     cap = max(16, 4 * len(rows))
     li = np.empty(cap, np.int64)
     ri = np.empty(cap, np.int64)
@@ -83,20 +155,12 @@ def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_
     n = 0
     n_near = 0
     r2 = r * r
-    buf = np.empty(len(order2), np.int64)
+    buf = np.empty(xy2.shape[0], np.int64)
+    x0, y0, cell, nx, ny, start, items = _grid_build(xy2, r)
     for k in range(len(rows)):
         i = rows[k]
         hx, hy = hp[k, 0], hp[k, 1]
-        lo = np.searchsorted(xs2, hx - r, "left")
-        hi = np.searchsorted(xs2, hx + r, "right")
-        m = 0
-        for t in range(lo, hi):
-            j = order2[t]
-            dx = hx - xy2[j, 0]
-            dy = hy - xy2[j, 1]
-            if dx * dx + dy * dy <= r2:
-                buf[m] = j
-                m += 1
+        m = _grid_near(hx, hy, r, r2, xy2, x0, y0, cell, nx, ny, start, items, buf)
         n_near += m
         if m == 0:
             continue
@@ -127,6 +191,50 @@ def _candidate_kernel(rows, hp, xy1, xy2, gp, order2, xs2, desc1, desc2, r, cos_
             near[n] = nr
             n += 1
     return li[:n], ri[:n], cc[:n], near[:n], n_near
+
+
+@njit(cache=True, nogil=True)
+def _left_count_kernel(rows, hp, xy1, xy2, gp, desc1, desc2, r, cos_min, band):  # pragma: no cover - compiled
+    """Which rows have a pair of :func:`_candidate_kernel` (same arithmetic, same decisions), stopping
+    at the first pair of a row that passes the gate clearly; pairs on the gate (``near``) are
+    returned for the caller to decide. ``n_near`` counts the pairs within ``r`` of ``H p`` seen
+    (the kernel's count)."""
+    found = np.zeros(len(rows), np.bool_)
+    pend_k = np.empty(16, np.int64)
+    pend_j = np.empty(16, np.int64)
+    n_pend = 0
+    n_near = 0
+    r2 = r * r
+    buf = np.empty(xy2.shape[0], np.int64)
+    x0, y0, cell, nx, ny, start, items = _grid_build(xy2, r)
+    for k in range(len(rows)):
+        i = rows[k]
+        hx, hy = hp[k, 0], hp[k, 1]
+        m = _grid_near(hx, hy, r, r2, xy2, x0, y0, cell, nx, ny, start, items, buf)
+        n_near += m
+        px, py = xy1[i, 0], xy1[i, 1]
+        for t in range(m):
+            j = buf[t]
+            dx = hx - xy2[j, 0]
+            dy = hy - xy2[j, 1]
+            ex = gp[j, 0] - px
+            ey = gp[j, 1] - py
+            c = np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
+            if not (c < r):
+                continue
+            s = _dot(desc1[i], desc2[j])
+            if abs(s - cos_min) <= band:
+                if n_pend == len(pend_k):
+                    pk = np.empty(2 * n_pend, np.int64); pk[:n_pend] = pend_k; pend_k = pk
+                    pj = np.empty(2 * n_pend, np.int64); pj[:n_pend] = pend_j; pend_j = pj
+                pend_k[n_pend] = k
+                pend_j[n_pend] = j
+                n_pend += 1
+                continue
+            if s > cos_min:
+                found[k] = True
+                break
+    return found, pend_k[:n_pend], pend_j[:n_pend], n_near
 
 
 def appearance_gate(desc1: np.ndarray, desc2: np.ndarray, left_idx: np.ndarray, right_idx: np.ndarray,
@@ -261,13 +369,11 @@ def _fused_candidates(H, rows, hp, xy1, xy2, desc1, desc2, threshold, max_angle)
     xy1 = np.ascontiguousarray(xy1, np.float64)
     xy2 = np.ascontiguousarray(xy2, np.float64)
     gp = apply_homography(Hinv, xy2)
-    order2 = np.argsort(xy2[:, 0], kind="stable")
-    xs2 = np.ascontiguousarray(xy2[order2, 0])
     d1 = np.ascontiguousarray(desc1, np.float64)
     d2 = np.ascontiguousarray(desc2, np.float64)
     cos_min = np.cos(max_angle)
     li, ri, c, near, n_near = _candidate_kernel(np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(hp, np.float64),
-                                                xy1, xy2, gp, order2, xs2, d1, d2, threshold, cos_min, _GATE_BAND)
+                                                xy1, xy2, gp, d1, d2, threshold, cos_min, _GATE_BAND)
     if n_near == 1:
         return None
     if near.any():  # on the gate: decided by einsum over the gathered rows, as in pair_costs
@@ -277,6 +383,55 @@ def _fused_candidates(H, rows, hp, xy1, xy2, desc1, desc2, threshold, max_angle)
         li, ri, c = li[keep], ri[keep], c[keep]
     order = np.lexsort((ri, li))
     return li[order], ri[order], c[order]
+
+
+def candidate_left_count(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1: np.ndarray, desc2: np.ndarray,
+                         threshold: float, *, tree2: cKDTree | None = None, max_per_left: int = 0,
+                         max_angle: float = np.pi / 4) -> int:
+    """The number of left features with at least one candidate of :func:`model_candidates`
+    (``len(np.unique(model_candidates(...)[0]))``, exactly: the same costs and gate decisions),
+    without collecting the pairs: each left feature's search stops at its first candidate.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> xy = np.array([[0., 0.], [1., 0.], [9., 9.]]); d = np.array([[1., 0.], [1., 0.], [0., 1.]])
+    >>> candidate_left_count(np.eye(3), xy, xy + [0., 30.], d, d, threshold=2.5), \
+    ...     candidate_left_count(np.eye(3), xy, xy, d, d, threshold=2.5)
+    (0, 3)
+    """
+    n1 = len(xy1)
+    if n1 == 0 or len(xy2) == 0:
+        return 0
+    rows = np.arange(n1)
+    hp = apply_homography(H, xy1[rows])
+    ok = np.isfinite(hp).all(axis=1) & (np.abs(hp) < 1e12).all(axis=1)
+    rows, hp = rows[ok], hp[ok]
+    if max_per_left or len(rows) < 2 or len(xy2) < 2:
+        return len(np.unique(model_candidates(H, xy1, xy2, desc1, desc2, threshold, tree2=tree2,
+                                              max_per_left=max_per_left, max_angle=max_angle)[0]))
+    try:
+        Hinv = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return 0
+    xy1 = np.ascontiguousarray(xy1, np.float64)
+    xy2 = np.ascontiguousarray(xy2, np.float64)
+    gp = apply_homography(Hinv, xy2)
+    d1 = np.ascontiguousarray(desc1, np.float64)
+    d2 = np.ascontiguousarray(desc2, np.float64)
+    cos_min = np.cos(max_angle)
+    found, pk, pj, n_near = _left_count_kernel(np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(hp, np.float64),
+                                               xy1, xy2, gp, d1, d2, float(threshold), cos_min, _GATE_BAND)
+    if n_near <= 1:  # model_candidates may take its k-d tree path here: ask it
+        return len(np.unique(model_candidates(H, xy1, xy2, desc1, desc2, threshold, tree2=tree2,
+                                              max_angle=max_angle)[0]))
+    if len(pk):  # on the gate: decided by einsum over the gathered rows, as model_candidates does
+        sel = ~found[pk]
+        pk, pj = pk[sel], pj[sel]
+        if len(pk):
+            li = rows[pk]
+            found[pk[np.einsum("ij,ij->i", d1[li], d2[pj]) > cos_min]] = True
+    return int(np.count_nonzero(found))
 
 
 def _sorted_capped(li, ri, c, max_per_left):

@@ -6,7 +6,7 @@ import numpy as np
 
 from fitmatch.algorithms.efm.problem import Problem
 from fitmatch.geometry.graph import delaunay_edges
-from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
+from fitmatch.algorithms.efm_candidates import candidate_left_count, model_candidates, single_model_refine
 from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
 from fitmatch.models.homography import inlier_dlt_refine, refit_homography, sample_homographies, transfer_cost_matrix
 
@@ -100,7 +100,7 @@ def polished_proposals(P: Problem, src: np.ndarray, dst: np.ndarray, n_samples: 
     radii = polish_schedule(P.T, radius, start_radius)
     explained_sbr = np.zeros(len(src), bool)
     explained = np.zeros(P.n1, bool)
-    left_of: dict = {}                       # proposal -> left features with a candidate D < radius
+    left_of: dict = {}                       # proposal -> left features (their number) with a candidate D < radius
     tried: set = set()
     out: list = []
 
@@ -109,11 +109,17 @@ def polished_proposals(P: Problem, src: np.ndarray, dst: np.ndarray, n_samples: 
         order = [h for h in np.argsort(-sbr_support, kind="stable") if h not in tried][:n_score]
         full = []
         for h in order:
+            if not exclusive:  # only the number of left features with a candidate is needed
+                if h not in left_of:
+                    left_of[h] = candidate_left_count(props[h], P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
+                                                      max_per_left=P.max_candidates)
+                full.append(left_of[h])
+                continue
             if h not in left_of:
                 li, _, _ = model_candidates(props[h], P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2,
                                             max_per_left=P.max_candidates)
                 left_of[h] = np.unique(li)
-            full.append(np.count_nonzero(~explained[left_of[h]]) if exclusive else len(left_of[h]))
+            full.append(np.count_nonzero(~explained[left_of[h]]))
         return [order[i] for i in np.argsort(-np.asarray(full), kind="stable")]
 
     ranked = ranking()
