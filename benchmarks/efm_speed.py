@@ -3,14 +3,17 @@ baseline revision of the library measured in the same run (interleaved), with th
 beside each run.
 
     PYTHONPATH=src python benchmarks/efm_speed.py [--scenes graf2 graf3 graf4 merton] [--reps 3]
-                                                  [--baseline REV] [--quick]
+                                                  [--baseline REV] [--also NAME=REV ...] [--quick]
 
 Scenes: ``grafK`` is Oxford Graffiti 1->K, ``merton`` Merton College I views 1, 2 (all SIFT
 features). With ``--baseline REV`` (a git revision) the ``src/`` of ``REV`` is exported to a
 temporary folder and every scene is run alternately by a worker process on that tree and one on
 the working tree (each warmed up by one run with seed 1 first) on the same features (detected
 once by the working tree), so the ratio new / old is measured under the same machine load; the outputs of the two trees (energy trace, models,
-matches) are compared for bit identity. Writes benchmarks/results/efm_speed.json.
+matches) are compared for bit identity. ``--also NAME=REV`` adds further trees (a revision or a
+``src/`` folder) to the same interleaved rotation. Each run records its wall time and the process
+CPU time (``cpu_seconds``, less sensitive to the machine's load than wall time) and the one-minute
+load average. Writes benchmarks/results/efm_speed.json.
 """
 
 from __future__ import annotations
@@ -82,10 +85,10 @@ def worker(path):
     efm(f1, f2, seed=1)  # compilation and caches
     print(json.dumps({"ready": True, "n_features": [len(f1), len(f2)]}), flush=True)
     for _ in sys.stdin:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = efm(f1, f2, seed=0)
-        s = time.perf_counter() - t
-        print(json.dumps({"seconds": s, "loadavg": os.getloadavg()[0], "timings": r.timings,
+        s, cpu = time.perf_counter() - t, time.process_time() - c
+        print(json.dumps({"seconds": s, "cpu_seconds": cpu, "loadavg": os.getloadavg()[0], "timings": r.timings,
                           "energy": r.energy, "n_matches": len(r.matches), "digest": digest(r)}), flush=True)
 
 
@@ -109,6 +112,7 @@ class Worker:
 def export_src(rev, folder):
     if (Path(rev) / "fitmatch").is_dir():  # a src/ folder given as is
         return Path(rev)
+    Path(folder).mkdir(parents=True, exist_ok=True)
     tar = subprocess.run(["git", "archive", rev, "src"], cwd=ROOT, check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", folder], input=tar, check=True)
     return Path(folder) / "src"
@@ -124,6 +128,8 @@ def main(argv=None):
     ap.add_argument("--scenes", nargs="+", default=["graf2", "graf3", "graf4", "merton"])
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--baseline", default=None, help="git revision (or a src/ folder) to compare with (interleaved)")
+    ap.add_argument("--also", nargs="*", default=[], metavar="NAME=REV",
+                    help="further trees (git revision or src/ folder) run in the same rotation")
     ap.add_argument("--quick", action="store_true", help="graf2 only, 1 repetition")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="benchmarks/results/efm_speed.json")
@@ -132,11 +138,15 @@ def main(argv=None):
         return worker(args.worker)
     if args.quick:
         args.scenes, args.reps = ["graf2"], 1
-    report = {"command": " ".join(sys.argv), "baseline": args.baseline, "scenes": {}}
+    report = {"command": " ".join(sys.argv), "baseline": args.baseline, "also": args.also,
+              "loadavg_start": os.getloadavg(), "scenes": {}}
     with tempfile.TemporaryDirectory() as tmp:
         trees = {"new": ROOT / "src"}
         if args.baseline:
             trees = {"old": export_src(args.baseline, tmp), **trees}
+        for spec in args.also:
+            name, _, rev = spec.partition("=")
+            trees[name] = export_src(rev, str(Path(tmp) / name))
         for scene in args.scenes:
             feats = str(Path(tmp) / f"{scene}.npz")
             save_features(scene, feats)
@@ -146,19 +156,31 @@ def main(argv=None):
                 for k, w in workers.items():
                     row = w.run()
                     rows[k].append(row)
-                    print(f"{scene:7s} {k}: {row['seconds']:6.2f} s (load {row['loadavg']:4.1f})  {split(row)}  "
+                    print(f"{scene:7s} {k}: {row['seconds']:6.2f} s, cpu {row['cpu_seconds']:6.2f} s (load "
+                          f"{row['loadavg']:4.1f})  {split(row)}  "
                           f"E {row['energy']:.3f} #m {row['n_matches']} [{row['digest']}]", flush=True)
             for w in workers.values():
                 w.close()
             med = {k: statistics.median(r["seconds"] for r in v) for k, v in rows.items()}
-            entry = {"n_features": workers["new"].info["n_features"], "rows": rows, "median_seconds": med}
+            med_cpu = {k: statistics.median(r["cpu_seconds"] for r in v) for k, v in rows.items()}
+            entry = {"n_features": workers["new"].info["n_features"], "rows": rows, "median_seconds": med,
+                     "median_cpu_seconds": med_cpu}
             if "old" in rows:
-                entry["ratio_new_old"] = statistics.median(n["seconds"] / o["seconds"]
-                                                           for n, o in zip(rows["new"], rows["old"]))
-                entry["identical"] = all(n["digest"] == o["digest"] for n, o in zip(rows["new"], rows["old"]))
-                print(f"{scene}: median old {med['old']:.2f} s, new {med['new']:.2f} s, new/old "
-                      f"{entry['ratio_new_old']:.2f}, outputs identical: {entry['identical']}", flush=True)
+                for k in rows:
+                    if k == "old":
+                        continue
+                    tag = "new_old" if k == "new" else f"{k}_old"
+                    entry[f"ratio_{tag}"] = statistics.median(n["seconds"] / o["seconds"]
+                                                              for n, o in zip(rows[k], rows["old"]))
+                    entry[f"cpu_ratio_{tag}"] = statistics.median(n["cpu_seconds"] / o["cpu_seconds"]
+                                                                  for n, o in zip(rows[k], rows["old"]))
+                    same = all(n["digest"] == o["digest"] for n, o in zip(rows[k], rows["old"]))
+                    entry["identical" if k == "new" else f"identical_{k}"] = same
+                    print(f"{scene}: {k}/old median wall {entry[f'ratio_{tag}']:.2f} ({med['old']:.2f} -> "
+                          f"{med[k]:.2f} s), cpu {entry[f'cpu_ratio_{tag}']:.2f} ({med_cpu['old']:.2f} -> "
+                          f"{med_cpu[k]:.2f} s), outputs identical: {same}", flush=True)
             report["scenes"][scene] = entry
+    report["loadavg_end"] = os.getloadavg()
     out = ROOT / args.out
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=1, default=float))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -116,7 +117,7 @@ def main(argv=None):
     out = {"command": " ".join(sys.argv), "threshold": T, "runs": args.runs, "variant": args.variant,
            "restarts": args.restarts, "polish_start": args.polish_start,
            "polish_exclusive": args.polish_exclusive, "polish_continuation": args.polish_continuation,
-           "pairs": {}}
+           "loadavg_start": os.getloadavg(), "pairs": {}}
     for n in args.pairs:
         pair = oxford_graf(n)
         t = time.perf_counter()
@@ -218,7 +219,7 @@ def main(argv=None):
             row = {**{f"GQ_{k}": v for k, v in summarize(gqs).items()},
                    "TP": float(np.mean([r["TP"] for r in runs])), "FP": float(np.mean([r["FP"] for r in runs])),
                    "TPR": float(np.mean([r["TPR"] for r in runs])), "FPR": float(np.mean([r["FPR"] for r in runs])),
-                   "seconds_mean": float(np.mean(secs)), "n_runs": len(runs),
+                   "seconds_mean": float(np.mean(secs)), "n_runs": len(runs), "loadavg_end": os.getloadavg(),
                    "n_errors": sum("error" in r for r in runs)}
             row["vs_gt5"] = {"GQ_median": float(np.median([r["GQ"] for r in runs5])),
                              "TP": float(np.mean([r["TP"] for r in runs5])), "FP": float(np.mean([r["FP"] for r in runs5])),
@@ -238,6 +239,7 @@ def main(argv=None):
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     out["paper"] = PAPER
+    out["loadavg_end"] = os.getloadavg()
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.out}")
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -97,7 +98,7 @@ def main(argv=None):
            "polish_radius": args.polish_radius, "polish_start": args.polish_start,
            "polish_exclusive": args.polish_exclusive, "polish_continuation": args.polish_continuation,
            "region_features": [list(c) for c in scene.region_features()],
-           "runs": args.runs, "thresholds": {}, "paper": PAPER}
+           "runs": args.runs, "loadavg_start": os.getloadavg(), "thresholds": {}, "paper": PAPER}
     print(f"{name}: |F_l|={len(f1)} |F_r|={len(f2)}, {len(planes)} planes, region features "
           f"{out['region_features']}", flush=True)
     for T in args.thresholds:
@@ -161,7 +162,7 @@ def main(argv=None):
                    "plane_found": [int(sum(r["TP_per_plane"][k] >= 0.5 * rec["P_per_model"][k] for r in runs))
                                    for k in range(len(planes))],
                    "runs": runs,
-                   "seconds_per_run": (time.perf_counter() - t) / args.runs}
+                   "seconds_per_run": (time.perf_counter() - t) / args.runs, "loadavg_end": os.getloadavg()}
             rec["methods"][name] = row
             gqs = " | ".join(f"{g['median']:.4f} {g['mean']:.4f} {g['variance']:.1e}" for g in row["GQ_per_model"])
             print(f"   {name:12s} GQ(med mean var per plane) {gqs}  TP {row['TP']:.1f} FP {row['FP']:.2f} "
@@ -171,6 +172,8 @@ def main(argv=None):
         out["thresholds"][f"T<={T:g}"] = rec
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1, default=float))
+    out["loadavg_end"] = os.getloadavg()
+    Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.out}")
 
 
