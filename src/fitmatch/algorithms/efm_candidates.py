@@ -396,9 +396,10 @@ def candidate_left_count(H: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, desc1:
     --------
     >>> import numpy as np
     >>> xy = np.array([[0., 0.], [1., 0.], [9., 9.]]); d = np.array([[1., 0.], [1., 0.], [0., 1.]])
-    >>> candidate_left_count(np.eye(3), xy, xy + [0., 30.], d, d, threshold=2.5), \
-    ...     candidate_left_count(np.eye(3), xy, xy, d, d, threshold=2.5)
-    (0, 3)
+    >>> candidate_left_count(np.eye(3), xy, xy + [0., 30.], d, d, threshold=2.5)    # nothing within 2.5 px
+    0
+    >>> candidate_left_count(np.eye(3), xy, xy, d, d, threshold=2.5)
+    3
     """
     n1 = len(xy1)
     if n1 == 0 or len(xy2) == 0:
