@@ -61,6 +61,7 @@ from fitmatch.geometry.homography_ml import (
     MAGSAC_K,
     consensus_search,
     msac_score,
+    readmit_refit,
     refine_homography,
     robust_sigma,
     sampson_distances,
@@ -91,6 +92,8 @@ DEFAULT_INLIER_TEST = "reprojection"
 PREFILTER_METHODS = ("magsac", "accurate", "default")
 REFINE_METHODS = ("ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none")
 INLIER_TESTS = ("reprojection", "kslack")
+#: Final fits whose restoration loop is compiled, with their refine_homography cost.
+_COMPILED_REFITS = {"ml": "sampson", "symmetric": "symmetric"}
 
 
 # --------------------------------------------------------------------------- results
@@ -290,7 +293,7 @@ def _usac_params(method: str, threshold: float, seed: int, max_iters: int, confi
 
 
 def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_FACTOR, method: str = "magsac",
-              seed: int = 0, max_iters: int = 10000, confidence: float = 0.999) -> StageResult:
+              seed: int = 0, max_iters: int = 10000, confidence: float = 0.999, validate: bool = True) -> StageResult:
     """Stage 1: remove gross outliers with OpenCV's USAC at the loose threshold ``factor * eps``.
 
     Parameters
@@ -307,6 +310,8 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
         USAC's random generator state: same seed, same result.
     max_iters : int, default 10000
     confidence : float, default 0.999
+    validate : bool, default True
+        False skips the input checks (for callers that have checked them already).
 
     Returns
     -------
@@ -325,12 +330,13 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
     """
     import cv2
 
-    src, dst, eps = _check_pairs(src, dst, eps)
-    factor = positive_float(factor, "factor")
-    _choice(method, "method", PREFILTER_METHODS)
-    seed = check_seed(seed)
-    max_iters = positive_int(max_iters, "max_iters")
-    confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        factor = positive_float(factor, "factor")
+        _choice(method, "method", PREFILTER_METHODS)
+        seed = check_seed(seed)
+        max_iters = positive_int(max_iters, "max_iters")
+        confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
     thr = factor * eps
     t0 = time.perf_counter()
     params = _usac_params(method, thr, int(seed), max_iters, confidence)
@@ -569,7 +575,7 @@ def _fit(src, dst, H, refine, eps, cauchy_scale, sigma_cut):
 
 def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = DEFAULT_RESTORE_ROUNDS,
             cauchy_scale: float = DEFAULT_CAUCHY_SCALE, sigma_cut: float = DEFAULT_SIGMA_CUT,
-            inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
+            inlier_test: str = DEFAULT_INLIER_TEST, validate: bool = True) -> StageResult:
     """Stage 3: re-admit every match within ``eps`` of ``H``, fit on that set, report its inliers.
 
     Parameters
@@ -599,12 +605,16 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
         ``"sigma"``: residual (as a fraction of eps) beyond which MAGSAC++ weights are 0.
     inlier_test : {"reprojection", "kslack"}, default "reprojection"
         See :func:`inlier_residuals`.
+    validate : bool, default True
+        False skips the input checks (for callers that have checked src, dst, H and the
+        options already, as :func:`find_homography` does).
 
     Returns
     -------
     StageResult
         ``H`` the final fit, ``mask`` the matches within eps of it (so every reported
-        inlier fits the returned H).
+        inlier fits the returned H). For ``"ml"`` and ``"symmetric"`` the whole loop runs
+        compiled (:func:`fitmatch.geometry.homography_ml.readmit_refit`).
 
     Examples
     --------
@@ -615,14 +625,20 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     >>> bool(r.mask[is_in].mean() > 0.95), int(r.mask[~is_in].sum()) <= 2
     (True, True)
     """
-    src, dst, eps = _check_pairs(src, dst, eps)
-    H = _check_H(H, "H", src, dst)
-    _choice(refine, "refine", REFINE_METHODS)
-    _choice(inlier_test, "inlier_test", INLIER_TESTS)
-    rounds = positive_int(rounds, "rounds")
-    cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
-    sigma_cut = positive_float(sigma_cut, "sigma_cut")
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        H = _check_H(H, "H", src, dst)
+        _choice(refine, "refine", REFINE_METHODS)
+        _choice(inlier_test, "inlier_test", INLIER_TESTS)
+        rounds = positive_int(rounds, "rounds")
+        cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
+        sigma_cut = positive_float(sigma_cut, "sigma_cut")
     t0 = time.perf_counter()
+    if refine in _COMPILED_REFITS:  # the whole loop compiled (same rounds, tests and stopping rule)
+        H, mask, _, ok = readmit_refit(src, dst, H, eps, rounds=rounds, cost=_COMPILED_REFITS[refine],
+                                       inlier_test=inlier_test)
+        note = "" if ok else f"only {int(mask.sum())} (or degenerate) matches within eps: no refit"
+        return StageResult(H, mask, StageInfo("restore", len(src), int(mask.sum()), time.perf_counter() - t0, 0, note))
     mask = inlier_residuals(H, src, dst, inlier_test) <= eps
     n_lps, note = 0, ""
     seen = set()
@@ -642,7 +658,8 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
 
 def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold: float = DEFAULT_SEARCH_THRESHOLD,
                  n_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES, sample_size: int = DEFAULT_SEARCH_SAMPLE,
-                 n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
+                 n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST,
+                 validate: bool = True) -> StageResult:
     """Local consensus search: the model of lowest MSAC cost among ``starts`` and DLT fits of samples of ``pool``.
 
     The truncated quadratic cost ``sum_i min(r_i^2, (threshold * eps)^2)`` (``r_i`` the
@@ -651,6 +668,8 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     ``n_hypotheses`` normalised-DLT fits of random ``sample_size``-subsets of ``pool`` (e.g. the
     pre-filter's survivors, mostly inliers). See
     :func:`fitmatch.geometry.homography_ml.consensus_search` (compiled).
+
+    ``validate=False`` skips the input checks (for callers that have checked them already).
 
     Returns
     -------
@@ -667,15 +686,19 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     >>> bool(r.mask[is_in].mean() > 0.9), r.info.note
     (True, 'a sample won')
     """
-    src, dst, eps = _check_pairs(src, dst, eps)
-    threshold = positive_float(threshold, "threshold")
-    n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
-    sample_size = positive_int(sample_size, "sample_size", minimum=4)
-    n_best = positive_int(n_best, "n_best")
-    sel = _check_mask(pool, len(src), "pool")
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        threshold = positive_float(threshold, "threshold")
+        n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
+        sample_size = positive_int(sample_size, "sample_size", minimum=4)
+        n_best = positive_int(n_best, "n_best")
+        sel = _check_mask(pool, len(src), "pool")
+        starts = [_check_H(h, "starts") for h in starts]
+    else:
+        sel = np.ones(len(src), bool) if pool is None else pool
     t0 = time.perf_counter()
     Hs, _, origins = consensus_search(src, dst, threshold * eps, pool=sel,
-                                      starts=[_check_H(h, "starts") for h in starts], n_hypotheses=n_hypotheses,
+                                      starts=starts, n_hypotheses=n_hypotheses,
                                       sample_size=sample_size, seed=seed, n_best=max(2, n_best))
     Hs, origins = Hs[:n_best], origins[:n_best]
     if not Hs:
@@ -799,6 +822,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     seed = check_seed(seed)
     positive_int(restore_rounds, "restore_rounds")
     positive_float(cauchy_scale, "cauchy_scale")
+    positive_float(sigma_cut, "sigma_cut")
     _choice(inlier_test, "inlier_test", INLIER_TESTS)
     fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
     if fallback_ratio > 1:
@@ -816,7 +840,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     src0, dst0 = src, dst
     src, dst = src - c1, dst - c2
 
-    s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
+    s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed, validate=False)
     stages.append(s1.info)
 
     survivors = s1.mask
@@ -844,7 +868,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
     s_search = search_stage(src, dst, eps, starts=starts, pool=survivors, threshold=search_threshold,
                             n_hypotheses=search_hypotheses, sample_size=search_sample, n_best=search_keep,
-                            seed=seed, inlier_test=inlier_test)
+                            seed=seed, inlier_test=inlier_test, validate=False)
     stages.append(s_search.info)
     cands = list(s_search.candidates) or [(starts[0], 0)]
     # local optimisation of the best hypotheses: restore + refit each, keep the lowest MSAC cost
@@ -852,7 +876,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     best, lps = None, 0
     for j, (Hc, origin) in enumerate(cands):
         r = restore(src, dst, Hc, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale,
-                    sigma_cut=sigma_cut, inlier_test=inlier_test)
+                    sigma_cut=sigma_cut, inlier_test=inlier_test, validate=False)
         lps += r.info.n_lps
         cost = msac_score(r.H, src, dst, search_threshold * eps)
         if best is None or cost < best[0]:

@@ -46,7 +46,8 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.homography import dlt_homography, normalize_scale, normalizing_transform
 
 __all__ = ["COSTS", "sampson_distances", "refine_homography", "robust_sigma", "magsac_weights",
-           "ml_homography", "sigma_consensus_homography", "consensus_search", "msac_score", "CHI2_2_Q99"]
+           "ml_homography", "sigma_consensus_homography", "consensus_search", "msac_score", "CHI2_2_Q99",
+           "readmit_refit", "INLIER_TESTS"]
 
 COSTS = ("sampson", "transfer", "symmetric")
 _COST_CODE = {"sampson": 0, "transfer": 1, "symmetric": 2}
@@ -300,6 +301,172 @@ def _lm(p0, T1, T2i, src, dst, sw, cost, max_iter, tol):
     return p, f, it
 
 
+@njit(cache=True)
+def _normalizer(pts, idx):
+    """Hartley's similarity (centroid to 0, mean distance sqrt 2) of pts[idx] and its inverse."""
+    m = len(idx)
+    cx = 0.0
+    cy = 0.0
+    for i in range(m):
+        cx += pts[idx[i], 0]
+        cy += pts[idx[i], 1]
+    cx /= m
+    cy /= m
+    dsum = 0.0
+    for i in range(m):
+        dsum += np.sqrt((pts[idx[i], 0] - cx) ** 2 + (pts[idx[i], 1] - cy) ** 2)
+    dm = dsum / m
+    sc = np.sqrt(2.0) / dm if dm > 0.0 else 1.0
+    T = np.array([[sc, 0.0, -sc * cx], [0.0, sc, -sc * cy], [0.0, 0.0, 1.0]])
+    Ti = np.array([[1.0 / sc, 0.0, cx], [0.0, 1.0 / sc, cy], [0.0, 0.0, 1.0]])
+    return T, Ti
+
+
+@njit(cache=True)
+def _collinear(pts, idx, tol):
+    """True when fewer than 4 of pts[idx], or their centred coordinates have rank < 2:
+    smallest singular value below ``tol * max(1, largest) * sqrt(m)`` after scaling by the
+    largest absolute centred coordinate (the test of ``geometry.homography.is_degenerate_sample``),
+    the singular values from a QR factorisation (modified Gram-Schmidt) of the m x 2 matrix."""
+    m = len(idx)
+    if m < 4:
+        return True
+    cx = 0.0
+    cy = 0.0
+    for i in range(m):
+        cx += pts[idx[i], 0]
+        cy += pts[idx[i], 1]
+    cx /= m
+    cy /= m
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(pts[idx[i], 0] - cx), abs(pts[idx[i], 1] - cy))
+    if scale == 0.0:
+        return True
+    r11 = 0.0
+    for i in range(m):
+        r11 += ((pts[idx[i], 0] - cx) / scale) ** 2
+    r11 = np.sqrt(r11)
+    r12 = 0.0
+    if r11 > 0.0:
+        for i in range(m):
+            r12 += (pts[idx[i], 0] - cx) / scale / r11 * (pts[idx[i], 1] - cy) / scale
+    r22 = 0.0
+    for i in range(m):
+        q = (pts[idx[i], 0] - cx) / scale / r11 if r11 > 0.0 else 0.0
+        v = (pts[idx[i], 1] - cy) / scale - r12 * q
+        r22 += v * v
+    r22 = np.sqrt(r22)
+    # singular values of [[r11, r12], [0, r22]]
+    fro2 = r11 * r11 + r12 * r12 + r22 * r22
+    det = abs(r11 * r22)
+    smax = np.sqrt(0.5 * (fro2 + np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))))
+    smin = det / smax if smax > 0.0 else 0.0
+    return smin < tol * max(1.0, smax) * np.sqrt(m)
+
+
+@njit(cache=True)
+def _test_residuals(H, src, dst, test, mx, my, out):
+    """Inlier-test residual per datum: test 0 one-way transfer error ||H src - dst|| (inf where H
+    sends the point to infinity); test 1 max(|dx|, |dy|), inf where the point is not on the same
+    side of H's vanishing line as the centroid (mx, my) of src."""
+    ref = H[2, 0] * mx + H[2, 1] * my + H[2, 2]
+    ref_sign = 1.0 if ref > 0.0 else (-1.0 if ref < 0.0 else 0.0)
+    for i in range(src.shape[0]):
+        x, y = src[i, 0], src[i, 1]
+        w = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        ex = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w - dst[i, 0]
+        ey = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w - dst[i, 1]
+        if test == 0:
+            r = np.sqrt(ex * ex + ey * ey)
+            out[i] = r if np.isfinite(r) else np.inf
+        else:
+            r = max(abs(ex), abs(ey))
+            out[i] = r if (w * ref_sign > 0.0 and np.isfinite(r)) else np.inf
+
+
+@njit(cache=True)
+def _readmit_refit(src, dst, H0, eps, rounds, cost, test, max_iter, tol):
+    """Compiled :func:`readmit_refit`: returns (H, mask, fits, status), status 1 when a round
+    found fewer than 4 (or collinear) matches within eps."""
+    n = src.shape[0]
+    mx = 0.0
+    my = 0.0
+    for i in range(n):
+        mx += src[i, 0]
+        my += src[i, 1]
+    mx /= n
+    my /= n
+    H = H0.copy()
+    r = np.empty(n)
+    _test_residuals(H, src, dst, test, mx, my, r)
+    mask = r <= eps
+    seen = np.zeros((rounds, n), np.bool_)
+    fits = 0
+    status = 0
+    for it in range(rounds):
+        idx = np.flatnonzero(mask)
+        if _collinear(src, idx, 1e-9) or _collinear(dst, idx, 1e-9):
+            status = 1
+            break
+        seen[it] = mask
+        a = src[idx]
+        b = dst[idx]
+        T1, _ = _normalizer(src, idx)
+        T2, T2i = _normalizer(dst, idx)
+        # H0 scaled to H[2, 2] = 1 (unit Frobenius norm when H[2, 2] is tiny)
+        hmax = 0.0
+        for u in range(3):
+            for v in range(3):
+                hmax = max(hmax, abs(H[u, v]))
+        if abs(H[2, 2]) > 1e-12 * hmax:
+            H = H / H[2, 2]
+        else:
+            H = H / np.sqrt(np.sum(H * H))
+        T1i = np.empty((3, 3))
+        _inv3(T1, T1i)
+        M = np.empty((3, 3))
+        Hn = np.empty((3, 3))
+        _matmul3(H, T1i, M)
+        _matmul3(T2, M, Hn)
+        hnmax = 0.0
+        for u in range(3):
+            for v in range(3):
+                hnmax = max(hnmax, abs(Hn[u, v]))
+        fits += 1
+        if abs(Hn[2, 2]) > 1e-8 * hnmax:
+            p0 = np.empty(8)
+            for k in range(8):
+                p0[k] = Hn[k // 3, k % 3] / Hn[2, 2]
+            p, f, _ = _lm(p0, T1, T2i, a, b, np.ones(len(idx)), cost, max_iter, tol)
+            Hf = np.empty((3, 3))
+            _to_pixel_H(p, T1, T2i, Hf)
+            if np.isfinite(f) and np.all(np.isfinite(Hf)):
+                hmax = 0.0
+                for u in range(3):
+                    for v in range(3):
+                        hmax = max(hmax, abs(Hf[u, v]))
+                if abs(Hf[2, 2]) > 1e-12 * hmax:
+                    H = Hf / Hf[2, 2]
+                else:
+                    H = Hf / np.sqrt(np.sum(Hf * Hf))
+        _test_residuals(H, src, dst, test, mx, my, r)
+        mask = r <= eps
+        again = False
+        for j in range(it + 1):
+            same = True
+            for i in range(n):
+                if seen[j, i] != mask[i]:
+                    same = False
+                    break
+            if same:
+                again = True
+                break
+        if again:
+            break
+    return H, mask, fits, status
+
+
 # --------------------------------------------------------------------------- public
 def _pts(a, name):
     a = np.ascontiguousarray(a, dtype=np.float64)
@@ -386,6 +553,66 @@ def refine_homography(src, dst, H0=None, *, cost: str = "sampson", weights=None,
     if not (np.isfinite(f) and np.all(np.isfinite(H))):
         return H0
     return normalize_scale(H)
+
+
+#: Inlier tests of :func:`readmit_refit` (as ``find_homography``'s ``inlier_test``).
+INLIER_TESTS = ("reprojection", "kslack")
+
+
+def readmit_refit(src, dst, H0, eps: float, *, rounds: int = 3, cost: str = "sampson",
+                  inlier_test: str = "reprojection", max_iter: int = 100, tol: float = 1e-10):
+    """Re-admit every correspondence within ``eps`` of H, refit H on them, repeat (compiled).
+
+    Each round selects the correspondences whose inlier-test residual under the current H is
+    ``<= eps`` and refits H on them by :func:`refine_homography` (``cost``), from the current H;
+    it stops after ``rounds`` fits or when the selected set repeats one selected before, or when
+    fewer than 4 (or collinear) correspondences are selected.
+
+    Parameters
+    ----------
+    src, dst : array_like (N, 2)
+    H0 : ndarray (3, 3)
+    eps : float
+        Inlier threshold (px).
+    rounds : int, default 3
+    cost : {"sampson", "transfer", "symmetric"}, default "sampson"
+    inlier_test : {"reprojection", "kslack"}, default "reprojection"
+        ``||H src - dst|| <= eps`` (OpenCV's) or ``max(|dx|, |dy|) <= eps`` with the point on
+        the same side of H's vanishing line as the centroid of src.
+    max_iter, tol : as for :func:`refine_homography`.
+
+    Returns
+    -------
+    H : ndarray (3, 3)
+        The last fit (``H0`` scaled to ``H[2, 2] = 1`` if no fit was made).
+    mask : ndarray of bool (N,)
+        The correspondences within eps of the returned H.
+    fits : int
+    ok : bool
+        False when a round stopped on fewer than 4 (or collinear) selected correspondences.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.geometry.homography_ml import readmit_refit
+    >>> rng = np.random.default_rng(3)
+    >>> src = rng.uniform(0, 400, (80, 2)); dst = src + [4.0, -2.0] + rng.normal(0, 0.3, (80, 2))
+    >>> dst[:20] = rng.uniform(0, 400, (20, 2))                       # outliers
+    >>> H, mask, fits, ok = readmit_refit(src, dst, np.eye(3) + [[0, 0, 3], [0, 0, -2], [0, 0, 0]], 2.0)
+    >>> bool(mask[20:].all()), int(mask[:20].sum()), ok
+    (True, 0, True)
+    """
+    src, dst = _pts(src, "src"), _pts(dst, "dst")
+    if len(src) != len(dst):
+        raise InputError(f"src and dst need the same length, got {len(src)} and {len(dst)}")
+    if cost not in _COST_CODE:
+        raise InputError(f"cost must be one of {COSTS}, got {cost!r}")
+    if inlier_test not in INLIER_TESTS:
+        raise InputError(f"inlier_test must be one of {INLIER_TESTS}, got {inlier_test!r}")
+    H0 = normalize_scale(_check_H(H0, "H0"))
+    H, mask, fits, status = _readmit_refit(src, dst, H0, float(eps), max(1, int(rounds)), _COST_CODE[cost],
+                                           INLIER_TESTS.index(inlier_test), int(max_iter), float(tol))
+    return H, mask, int(fits), status == 0
 
 
 def robust_sigma(d) -> float:
