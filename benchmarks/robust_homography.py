@@ -14,8 +14,10 @@ A failure is an error > 10 px (or no H at all).
 
 Every method gets the same matches and the same 2 px threshold, single-threaded; peers
 (``pip install -e ".[bench]"``) are skipped when not installed. Time per call: the median
-of ``--repeat`` calls after one warm-up call, all methods measured in the same run (the
-machine's ``uptime`` load is recorded beside them).
+of ``--repeat`` calls after one warm-up call, the methods taking turns call by call, all in
+the same run; CPU time of the calling thread (``time.thread_time``, what the table shows and
+the time ratios use) and wall time (also in the JSON and ratio rows); the machine's load
+average is recorded beside them.
 
 ``--cv``: a grid of find_homography configurations on all pairs; defaults chosen by
 leave-one-pair-out cross-validation (for each held-out pair, the configuration with the
@@ -246,25 +248,39 @@ def load_pairs(data, shipped=False):
 
 
 def run_methods(methods: dict, loaded, verbose=True, repeat: int = 1):
-    """One row per (pair, method): error, inliers, median seconds of ``repeat`` calls (after a warm-up)."""
+    """One row per (pair, method): error, inliers, median wall and CPU seconds of ``repeat`` calls.
+
+    With ``repeat > 1`` every method is called once as a warm-up, then the methods take turns
+    (one call each per turn, ``repeat`` turns), so that a change of the machine's load hits them
+    alike. CPU seconds are the calling thread's (``time.thread_time``): every method runs
+    single-threaded in it, and unlike wall time this does not count the time the thread waits
+    while other processes run."""
     rows = []
     for name, src, dst, err in loaded:
-        for mname, fn in methods.items():
-            secs = []
-            note = ""
-            for r in range(repeat + (1 if repeat > 1 else 0)):
-                t0 = time.perf_counter()
+        res = {}
+        turns = repeat + (1 if repeat > 1 else 0)
+        for r in range(turns):
+            for mname, fn in methods.items():
+                t0, c0 = time.perf_counter(), time.thread_time()
+                note = ""
                 try:
                     H, mask, extra = fn(src, dst)
                 except Exception as exc:  # a method that raises counts as a failure, reported
                     H, mask, extra, note = None, np.zeros(len(src), bool), {}, f"{type(exc).__name__}: {exc}"
-                sec = time.perf_counter() - t0
+                sec, cpu = time.perf_counter() - t0, time.thread_time() - c0
+                out = res.setdefault(mname, {"wall": [], "cpu": []})
+                out.update(H=H, mask=mask, extra=extra, note=note)
                 if repeat == 1 or r > 0:
-                    secs.append(sec)
-            sec = float(np.median(secs))
+                    out["wall"].append(sec)
+                    out["cpu"].append(cpu)
+        for mname in methods:
+            o = res[mname]
+            H, mask, extra, note = o["H"], o["mask"], o["extra"], o["note"]
+            sec, cpu = float(np.median(o["wall"])), float(np.median(o["cpu"]))
             e = err(H)
             row = {"pair": name, "method": mname, "n_matches": int(len(src)), "error_px": e,
-                   "inliers": int(np.asarray(mask).sum()), "seconds": sec, "failed": bool(not e <= FAIL_PX)}
+                   "inliers": int(np.asarray(mask).sum()), "seconds": sec, "cpu_seconds": cpu,
+                   "failed": bool(not e <= FAIL_PX)}
             if "n_lps" in extra:
                 row["n_lps"] = int(extra["n_lps"])
             if "info" in extra:
@@ -275,7 +291,7 @@ def run_methods(methods: dict, loaded, verbose=True, repeat: int = 1):
             rows.append(row)
             if verbose:
                 print(f"  {name:12s} {mname:18s} err {e:9.3f}  inl {row['inliers']:5d}/{len(src):5d}  "
-                      f"{1000 * sec:8.2f} ms {note}", flush=True)
+                      f"cpu {1000 * cpu:8.2f} ms  wall {1000 * sec:8.2f} ms {note}", flush=True)
     return rows
 
 
@@ -295,10 +311,14 @@ def summarize(rows, time_reference: str = "PoseLib"):
         s = {"median_error_px": float(np.median(errs)),
              "mean_capped_error_px": float(np.mean(np.minimum(errs, FAIL_PX))),
              "failures": int(sum(r["failed"] for r in rs)), "n_pairs": len(rs),
-             "median_seconds": float(np.median([r["seconds"] for r in rs]))}
+             "median_seconds": float(np.median([r["seconds"] for r in rs])),
+             "median_cpu_seconds": float(np.median([r["cpu_seconds"] for r in rs]))}
         if all((r["pair"], time_reference) in by for r in rs):
-            ratios = [r["seconds"] / by[(r["pair"], time_reference)]["seconds"] for r in rs]
-            s[f"median_time_ratio_to_{time_reference}"] = float(np.median(ratios))
+            ref = {r["pair"]: by[(r["pair"], time_reference)] for r in rs}
+            s[f"median_time_ratio_to_{time_reference}"] = float(np.median(
+                [r["cpu_seconds"] / ref[r["pair"]]["cpu_seconds"] for r in rs]))
+            s[f"median_wall_time_ratio_to_{time_reference}"] = float(np.median(
+                [r["seconds"] / ref[r["pair"]]["seconds"] for r in rs]))
         s["fails_where_a_peer_succeeds"] = [
             r["pair"] for r in rs if r["failed"] and any(not by[(r["pair"], q)]["failed"] for q in peers if (r["pair"], q) in by)]
         out[m] = s
@@ -321,17 +341,18 @@ def markdown_table(rows, summary, methods=None) -> str:
                 cells.append("")
                 continue
             e = "inf" if not np.isfinite(r["error_px"]) else f"{r['error_px']:.2f}"
-            cells.append(f"{e}{'*' if r['failed'] else ''} / {1000 * r['seconds']:.1f}")
+            cells.append(f"{e}{'*' if r['failed'] else ''} / {1000 * r['cpu_seconds']:.2f}")
         lines.append(f"| {n} | {by[(n, methods[0])]['n_matches']} | " + " | ".join(cells) + " |")
     ref = next((k[len("median_time_ratio_to_"):] for k in summary[methods[0]] if k.startswith("median_time_ratio_to_")), None)
     lines.append("| **median error (px)** | | " + " | ".join(f"**{summary[m]['median_error_px']:.3f}**" for m in methods) + " |")
     lines.append("| mean of min(error, 10) | | " + " | ".join(f"{summary[m]['mean_capped_error_px']:.3f}" for m in methods) + " |")
     lines.append("| failures (> 10 px) | | " + " | ".join(f"{summary[m]['failures']}/{summary[m]['n_pairs']}" for m in methods) + " |")
-    lines.append("| median ms per call | | " + " | ".join(f"{1000 * summary[m]['median_seconds']:.2f}" for m in methods) + " |")
+    lines.append("| median CPU ms per call | | " + " | ".join(f"{1000 * summary[m]['median_cpu_seconds']:.2f}" for m in methods) + " |")
+    lines.append("| median wall ms per call | | " + " | ".join(f"{1000 * summary[m]['median_seconds']:.2f}" for m in methods) + " |")
     if ref:
-        key = f"median_time_ratio_to_{ref}"
-        lines.append(f"| median time / {ref} | | " + " | ".join(
-            f"{summary[m][key]:.2f}" if key in summary[m] else "" for m in methods) + " |")
+        for key, what in ((f"median_time_ratio_to_{ref}", "CPU time"), (f"median_wall_time_ratio_to_{ref}", "wall time")):
+            lines.append(f"| median {what} / {ref} | | " + " | ".join(
+                f"{summary[m][key]:.2f}" if key in summary[m] else "" for m in methods) + " |")
     lines.append("| fails where a peer succeeds | | " + " | ".join(
         ", ".join(summary[m]["fails_where_a_peer_succeeds"]) or "none" for m in methods) + " |")
     return "\n".join(lines)
