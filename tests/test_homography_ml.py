@@ -178,3 +178,73 @@ def test_symmetric_fit_matches_the_scipy_symmetric_transfer_fit():
 
     assert grid_error(H, Hs) < 1e-3
     assert cost(H) <= cost(Hs) * (1 + 1e-7)
+
+
+# --------------------------------------------------------------------------- compiled restoration, LO
+def _python_readmit(src, dst, H, eps, rounds, cost, test):
+    """The restoration loop written out with the numpy helpers (the reference for readmit_refit)."""
+    from fitmatch.geometry.homography import is_degenerate_sample, max_abs_transfer_error, transfer_error
+
+    def resid(H):
+        if test == "reprojection":
+            return transfer_error(H, src, dst)
+        r = max_abs_transfer_error(H, src, dst)
+        depth = src @ H[2, :2] + H[2, 2]
+        ref = src.mean(axis=0) @ H[2, :2] + H[2, 2]
+        r[~(depth * np.sign(ref) > 0)] = np.inf
+        return r
+
+    mask = resid(H) <= eps
+    seen = []
+    for _ in range(rounds):
+        if mask.sum() < 4 or is_degenerate_sample(src[mask]) or is_degenerate_sample(dst[mask]):
+            return H, mask, False
+        seen.append(mask)
+        H = hm.refine_homography(src[mask], dst[mask], H, cost=cost)
+        mask = resid(H) <= eps
+        if any(np.array_equal(mask, m) for m in seen):
+            break
+    return H, mask, True
+
+
+@pytest.mark.parametrize("cost", ["sampson", "symmetric"])
+@pytest.mark.parametrize("test", ["reprojection", "kslack"])
+def test_readmit_refit_equals_the_python_restoration_loop(cost, test):
+    rng = np.random.default_rng(5)
+    src, dst = noisy_pair(200, sigma=0.8, seed=5)
+    dst[:50] = rng.uniform(0, 600, (50, 2))                    # outliers
+    H0 = H_TRUE + np.array([[0, 0, 1.5], [0, 0, -1.0], [0, 0, 0]])   # a start 1-2 px off
+    H, mask, fits, ok = hm.readmit_refit(src, dst, H0, 2.0, rounds=5, cost=cost, inlier_test=test)
+    Hp, maskp, okp = _python_readmit(src, dst, H0, 2.0, 5, cost, test)
+    assert ok and okp and 1 <= fits <= 5
+    assert np.array_equal(mask, maskp)
+    assert grid_error(H, Hp) < 1e-6
+    # every returned inlier is within eps of the returned H (the mask is that of H)
+    r = np.linalg.norm(apply_homography(H, src) - dst, axis=1)
+    assert np.all(r[mask] <= 2.0 * (np.sqrt(2) if test == "kslack" else 1.0))
+
+
+def test_readmit_refit_stops_on_collinear_or_too_few_inliers():
+    src = np.column_stack([np.arange(30.0), 2.0 * np.arange(30.0) + 1.0])   # all on a line
+    src[:3] += [[0, 50], [20, -40], [-10, 30]]                               # 3 points off it
+    dst = src + 5.0
+    H0 = np.eye(3) + [[0, 0, 5.0], [0, 0, 5.0], [0, 0, 0]]
+    H, mask, fits, ok = hm.readmit_refit(src[3:], dst[3:], H0, 1.0)
+    assert not ok and fits == 0 and np.allclose(H, H0)
+    H, mask, fits, ok = hm.readmit_refit(src, dst, H0, 1.0)
+    assert ok and fits >= 1 and mask.all()
+
+
+def test_local_optimisation_never_raises_the_search_cost():
+    """LO only lowers the cost of the model it is applied to and every sample is still scored,
+    so with the same seed the best cost with LO is <= the best cost without it."""
+    rng = np.random.default_rng(11)
+    for seed in range(6):
+        src, dst = noisy_pair(160, sigma=0.7, seed=seed)
+        dst[:60] = rng.uniform(0, 600, (60, 2))
+        start = H_TRUE + np.array([[0, 0, 4.0], [0, 0, 0], [0, 0, 0]])
+        H0, c0, _ = hm.consensus_search(src, dst, 1.0, starts=[start], n_hypotheses=60, sample_size=8, seed=seed)
+        H1, c1, _ = hm.consensus_search(src, dst, 1.0, starts=[start], n_hypotheses=60, sample_size=8, seed=seed,
+                                        lo_rounds=3, lo_threshold=2.0)
+        assert c1 <= c0 + 1e-9
+        assert abs(c1 - hm.msac_score(H1, src, dst, 1.0)) < 1e-6 * max(1.0, c1)

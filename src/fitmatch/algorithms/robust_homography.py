@@ -1,4 +1,4 @@
-"""A robust homography estimator: pre-filter, consensus search, maximum-likelihood fit.
+"""A robust homography estimator: pre-filter, consensus search with local optimisation, least-squares fit.
 
 :func:`find_homography` is OpenCV-shaped (``H`` maps ``src`` to ``dst``, pixels, OpenCV's
 array layouts and mask) and runs these stages, each also callable on its own:
@@ -8,14 +8,14 @@ array layouts and mask) and runs these stages, each also callable on its own:
 2. :func:`kslack_stage` (optional, ``k=...``; off by default) -- K-slack
    (:func:`fitmatch.kslack` on :class:`fitmatch.Homography`) on the survivors. Section 2.3 of
    the K-slack paper: K-slack is best used after such a filter.
-3. :func:`search_stage` -- the model of lowest truncated-quadratic (MSAC) cost at ``eps``
-   among the stage-1/2 models and normalised-DLT fits of random samples of the survivors
-   (compiled).
+3. :func:`search_stage` -- the model of lowest truncated-quadratic (MSAC) cost among the
+   stage-1/2 models and normalised-DLT fits of random samples of the survivors, each new
+   best one locally optimised (DLT on its inliers at eps, while the cost drops); compiled.
 4. :func:`restore` -- re-admit every original match within ``eps`` of that model and fit
-   again on that set: by default the maximum-likelihood (Gold Standard) homography under
-   Gaussian noise in both images, by the Sampson approximation
-   (:mod:`fitmatch.geometry.homography_ml`, compiled Levenberg-Marquardt); also MAGSAC++'s
-   sigma-consensus polish, least squares, the L-infinity optimal model.
+   again on that set: by default least squares of the symmetric transfer error; also the
+   maximum-likelihood (Gold Standard, Sampson) homography under Gaussian noise in both
+   images (:mod:`fitmatch.geometry.homography_ml`, compiled Levenberg-Marquardt), MAGSAC++'s
+   sigma-consensus polish, a Cauchy-robust fit, the L-infinity optimal model.
 5. Optionally (``fallback_ratio > 0``) a consensus check: the same restoration from USAC's
    model at eps, returned instead when the main path ends with far fewer inliers.
 
@@ -80,7 +80,8 @@ DEFAULT_SEARCH_HYPOTHESES = 300
 DEFAULT_SEARCH_SAMPLE = 16
 DEFAULT_SEARCH_THRESHOLD = 0.5
 DEFAULT_SEARCH_KEEP = 1
-DEFAULT_REFINE = "ml"
+DEFAULT_SEARCH_LO = 3
+DEFAULT_REFINE = "symmetric"
 DEFAULT_RESTORE_ROUNDS = 3
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps.
 DEFAULT_CAUCHY_SCALE = 0.125
@@ -585,7 +586,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     H : ndarray (3, 3)
         A model, e.g. from :func:`search_stage` or :func:`kslack_stage`.
     eps : float, default 2.0
-    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "symmetric"
         The final fit on the re-admitted set: ``"ml"`` the maximum-likelihood (Gold Standard)
         homography under Gaussian noise in both images, by the Sampson approximation
         (:func:`fitmatch.geometry.homography_ml.refine_homography`); ``"symmetric"`` least
@@ -659,7 +660,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
 def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold: float = DEFAULT_SEARCH_THRESHOLD,
                  n_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES, sample_size: int = DEFAULT_SEARCH_SAMPLE,
                  n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST,
-                 validate: bool = True) -> StageResult:
+                 lo_rounds: int = DEFAULT_SEARCH_LO, validate: bool = True) -> StageResult:
     """Local consensus search: the model of lowest MSAC cost among ``starts`` and DLT fits of samples of ``pool``.
 
     The truncated quadratic cost ``sum_i min(r_i^2, (threshold * eps)^2)`` (``r_i`` the
@@ -669,7 +670,10 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     pre-filter's survivors, mostly inliers). See
     :func:`fitmatch.geometry.homography_ml.consensus_search` (compiled).
 
-    ``validate=False`` skips the input checks (for callers that have checked them already).
+    With ``lo_rounds > 0`` each sample model that beats the best so far is locally optimised
+    first: refitted by the normalised DLT on every datum within ``eps`` of it, at most
+    ``lo_rounds`` times, while its MSAC cost drops. ``validate=False`` skips the input checks
+    (for callers that have checked them already).
 
     Returns
     -------
@@ -692,6 +696,7 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
         n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
         sample_size = positive_int(sample_size, "sample_size", minimum=4)
         n_best = positive_int(n_best, "n_best")
+        lo_rounds = positive_int(lo_rounds, "lo_rounds", minimum=0)
         sel = _check_mask(pool, len(src), "pool")
         starts = [_check_H(h, "starts") for h in starts]
     else:
@@ -699,7 +704,8 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     t0 = time.perf_counter()
     Hs, _, origins = consensus_search(src, dst, threshold * eps, pool=sel,
                                       starts=starts, n_hypotheses=n_hypotheses,
-                                      sample_size=sample_size, seed=seed, n_best=max(2, n_best))
+                                      sample_size=sample_size, seed=seed, n_best=max(2, n_best),
+                                      lo_rounds=lo_rounds, lo_threshold=eps)
     Hs, origins = Hs[:n_best], origins[:n_best]
     if not Hs:
         H, mask, note = None, np.zeros(len(src), bool), "no model"
@@ -728,10 +734,10 @@ def _flatten_points(a):
 def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
                     prefilter_method: str = "magsac", search_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES,
                     search_sample: int = DEFAULT_SEARCH_SAMPLE, search_threshold: float = DEFAULT_SEARCH_THRESHOLD,
-                    search_keep: int = DEFAULT_SEARCH_KEEP, refine: str = DEFAULT_REFINE, cauchy_scale: float = DEFAULT_CAUCHY_SCALE,
+                    search_keep: int = DEFAULT_SEARCH_KEEP, search_lo: int = DEFAULT_SEARCH_LO, refine: str = DEFAULT_REFINE, cauchy_scale: float = DEFAULT_CAUCHY_SCALE,
                     sigma_cut: float = DEFAULT_SIGMA_CUT, seed: int = 0, restore_rounds: int = DEFAULT_RESTORE_ROUNDS,
                     fallback_ratio: float = DEFAULT_FALLBACK_RATIO, inlier_test: str = DEFAULT_INLIER_TEST):
-    """Robust homography from putative matches: USAC pre-filter, consensus search, ML fit.
+    """Robust homography from putative matches: USAC pre-filter, consensus search, least-squares fit.
 
     Parameters
     ----------
@@ -755,10 +761,14 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         Truncation of the search's MSAC cost, as a multiple of eps.
     search_keep : int, default 1
         The search's best models that are each restored and refitted; the refitted model of
-        lowest MSAC cost is returned (local optimisation of the best hypotheses).
-    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
-        The final fit on the restored inliers (see :func:`restore`); ``"ml"`` is the
-        Gold Standard (Sampson) fit.
+        lowest MSAC cost is returned.
+    search_lo : int, default 3
+        Local optimisation inside the search: each sample model that beats the best so far is
+        refitted (normalised DLT) on every match within eps of it, at most ``search_lo`` times,
+        while its MSAC cost drops (as LO-RANSAC); 0 scores the sample models as they are.
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "symmetric"
+        The final fit on the restored inliers (see :func:`restore`): ``"symmetric"`` least
+        squares of the symmetric transfer error, ``"ml"`` the Gold Standard (Sampson) fit.
     cauchy_scale : float, default 0.125
         Cauchy scale of ``"robust-lsq"`` as a fraction of eps.
     sigma_cut : float, default 0.5
@@ -833,6 +843,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     search_sample = positive_int(search_sample, "search_sample", minimum=4)
     search_threshold = positive_float(search_threshold, "search_threshold")
     search_keep = positive_int(search_keep, "search_keep")
+    search_lo = positive_int(search_lo, "search_lo", minimum=0)
     stages = []
     # every stage runs on centred coordinates (USAC works in float32: 8 px steps at 1e8 px);
     # the returned H is moved back to the caller's pixels (a translation changes nothing else)
@@ -868,7 +879,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
     s_search = search_stage(src, dst, eps, starts=starts, pool=survivors, threshold=search_threshold,
                             n_hypotheses=search_hypotheses, sample_size=search_sample, n_best=search_keep,
-                            seed=seed, inlier_test=inlier_test, validate=False)
+                            seed=seed, inlier_test=inlier_test, lo_rounds=search_lo, validate=False)
     stages.append(s_search.info)
     cands = list(s_search.candidates) or [(starts[0], 0)]
     # local optimisation of the best hypotheses: restore + refit each, keep the lowest MSAC cost
@@ -922,7 +933,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         sigma=sigma,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
                 "search_hypotheses": search_hypotheses, "search_sample": search_sample,
-                "search_threshold": search_threshold, "search_keep": search_keep, "refine": refine, "cauchy_scale": cauchy_scale,
+                "search_threshold": search_threshold, "search_keep": search_keep, "search_lo": search_lo, "refine": refine, "cauchy_scale": cauchy_scale,
                 "sigma_cut": sigma_cut, "seed": seed, "restore_rounds": restore_rounds,
                 "fallback_ratio": fallback_ratio, "inlier_test": inlier_test},
     )

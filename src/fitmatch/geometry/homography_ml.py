@@ -861,13 +861,47 @@ def _keep(tops, scores, origins, H, sc, origin):
 
 
 @njit(cache=True)
-def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best):
+def _local_opt(src, dst, H, sc, t2_in, t2, rounds):
+    """Local optimisation of a hypothesis: DLT on every datum within sqrt(t2_in) of H, kept while
+    its MSAC cost (truncation t2) drops; at most ``rounds`` refits. Returns (H, cost)."""
+    n = src.shape[0]
+    best = H.copy()
+    Hn = np.empty((3, 3))
+    idx = np.empty(n, np.int64)
+    for _ in range(rounds):
+        m = 0
+        for i in range(n):
+            x, y = src[i, 0], src[i, 1]
+            w = best[2, 0] * x + best[2, 1] * y + best[2, 2]
+            if w == 0.0:
+                continue
+            ex = (best[0, 0] * x + best[0, 1] * y + best[0, 2]) / w - dst[i, 0]
+            ey = (best[1, 0] * x + best[1, 1] * y + best[1, 2]) / w - dst[i, 1]
+            if ex * ex + ey * ey <= t2_in:
+                idx[m] = i
+                m += 1
+        if m < 8 or not _dlt_sample(src, dst, idx[:m], Hn):
+            break
+        c = _msac_score(Hn, src, dst, t2, sc)
+        if not c < sc:
+            break
+        best[:, :] = Hn
+        sc = c
+    return best, sc
+
+
+@njit(cache=True)
+def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best, lo_rounds, t2_lo):
     np.random.seed(seed)
     tops = np.zeros((n_best, 3, 3))
     scores = np.full(n_best, np.inf)
     origins = np.full(n_best, -2, np.int64)
     for c in range(H0s.shape[0]):
-        _keep(tops, scores, origins, H0s[c], _msac_score(H0s[c], src, dst, t2), c)
+        H0 = H0s[c].copy()
+        sc = _msac_score(H0, src, dst, t2)
+        if lo_rounds > 0:
+            H0, sc = _local_opt(src, dst, H0, sc, t2_lo, t2, lo_rounds)
+        _keep(tops, scores, origins, H0, sc, c)
     H = np.empty((3, 3))
     idx = np.empty(sample_size, np.int64)
     npool = len(pool)
@@ -882,7 +916,12 @@ def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best):
             idx[j] = perm[j]
         if not _dlt_sample(src, dst, idx, H):
             continue
-        _keep(tops, scores, origins, H, _msac_score(H, src, dst, t2, scores[n_best - 1]), -1)
+        sc = _msac_score(H, src, dst, t2, scores[n_best - 1])
+        if lo_rounds > 0 and sc < scores[0]:  # a new best: optimise it locally first
+            Hl, sc = _local_opt(src, dst, H, sc, t2_lo, t2, lo_rounds)
+            _keep(tops, scores, origins, Hl, sc, -1)
+        else:
+            _keep(tops, scores, origins, H, sc, -1)
     return tops, scores, origins
 
 
@@ -892,7 +931,8 @@ def msac_score(H, src, dst, threshold: float) -> float:
 
 
 def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypotheses: int = 200,
-                     sample_size: int = 8, seed: int = 0, n_best: int = 1):
+                     sample_size: int = 8, seed: int = 0, n_best: int = 1, lo_rounds: int = 0,
+                     lo_threshold: float | None = None):
     """The models of lowest MSAC cost among ``starts`` and DLT fits of random samples of ``pool``.
 
     Parameters
@@ -910,6 +950,12 @@ def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypo
     seed : int
     n_best : int, default 1
         How many of the best models to return.
+    lo_rounds : int, default 0
+        Local optimisation: a start, and each sample model that beats the best so far, is
+        refitted by the normalised DLT on every correspondence within ``lo_threshold`` of it,
+        at most ``lo_rounds`` times, while its MSAC cost drops.
+    lo_threshold : float, optional
+        Inlier threshold (px) of the local optimisation (default ``threshold``).
 
     Returns
     -------
@@ -940,8 +986,9 @@ def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypo
     if n_best < 1:
         raise InputError(f"n_best must be >= 1, got {n_best}")
     n_hyp = int(n_hypotheses) if len(pool_idx) >= sample_size else 0
+    lo_threshold = threshold if lo_threshold is None else lo_threshold
     tops, scores, origins = _search(src, dst, pool_idx, H0s, float(threshold) ** 2, n_hyp, int(sample_size),
-                                    int(seed) % (2 ** 31), int(n_best))
+                                    int(seed) % (2 ** 31), int(n_best), int(lo_rounds), float(lo_threshold) ** 2)
     found = [i for i in range(n_best) if np.isfinite(scores[i]) and origins[i] != -2]
     if n_best == 1:
         if not found:
