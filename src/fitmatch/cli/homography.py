@@ -20,7 +20,7 @@ from fitmatch.cli.common import (Reporter, check_outputs, document, emit, fail, 
 @click.option("--indices/--no-indices", default=True, show_default=True, help="List inlier indices in the JSON.")
 @standard_options(seed_help="Seed of the USAC pre-filter and the consensus search.")
 def homography(inputs, matches_file, eps, k, refine, ratio, indices, out, plot, quiet, seed):
-    """Estimate H (image 1 -> image 2, pixels) robustly: USAC pre-filter, consensus search, ML fit.
+    """Estimate H (image 1 -> image 2, pixels) robustly: USAC pre-filter, consensus search, LS fit.
 
     \b
     fitmatch homography IMG1 IMG2 --plot mosaic.png        SIFT + ratio test, then H

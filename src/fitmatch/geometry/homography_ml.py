@@ -107,11 +107,15 @@ def _inv3(H, Hi):
 
 @njit(cache=True)
 def _solve_small(A, b, x):
-    """Solve A x = b (n x n, n small) by Gaussian elimination with partial pivoting, in place on
-    copies; returns False when A is (numerically) singular."""
-    n = len(b)
-    M = A.copy()
-    r = b.copy()
+    """Solve A x = b (n x n, n small) by Gaussian elimination with partial pivoting on copies of
+    A and b; returns False when A is (numerically) singular."""
+    return _solve_inplace(A.copy(), b.copy(), x)
+
+
+@njit(cache=True)
+def _solve_inplace(M, r, x):
+    """:func:`_solve_small` overwriting M and r (x[:n] receives the solution, n = len(r))."""
+    n = len(r)
     scale = 0.0
     for i in range(n):
         for j in range(n):
@@ -805,22 +809,25 @@ def _dlt_sample(src, dst, idx, H):
     for a in range(8):
         for b in range(a):
             A[a, b] = A[b, a]
-    h = np.empty(8)
-    if not _solve_small(A, rhs, h):
+    h = np.empty(9)
+    if not _solve_inplace(A, rhs, h):
         return False
-    Hn = np.empty((3, 3))
-    for j in range(8):
-        Hn[j // 3, j % 3] = h[j]
-    Hn[2, 2] = 1.0
-    # H = T2^-1 Hn T1, T = [[s, 0, -s c], [0, s, -s c], [0, 0, 1]]
-    T1 = np.array([[s1, 0.0, -s1 * cx], [0.0, s1, -s1 * cy], [0.0, 0.0, 1.0]])
-    T2i = np.array([[1.0 / s2, 0.0, dx], [0.0, 1.0 / s2, dy], [0.0, 0.0, 1.0]])
-    Ht = T2i @ (Hn @ T1)
-    if Ht[2, 2] == 0.0:
+    h[8] = 1.0
+    # H = T2^-1 Hn T1 with T1 = [[s1, 0, -s1 cx], [0, s1, -s1 cy], [0, 0, 1]] and
+    # T2^-1 = [[1/s2, 0, dx], [0, 1/s2, dy], [0, 0, 1]], written out (Hn = h reshaped 3x3)
+    for i in range(3):
+        H[i, 0] = h[3 * i] * s1
+        H[i, 1] = h[3 * i + 1] * s1
+        H[i, 2] = h[3 * i + 2] - s1 * (cx * h[3 * i] + cy * h[3 * i + 1])
+    if H[2, 2] == 0.0:
         return False
+    for j in range(3):
+        H[0, j] = H[0, j] / s2 + dx * H[2, j]
+        H[1, j] = H[1, j] / s2 + dy * H[2, j]
+    w = H[2, 2]
     for a in range(3):
         for b in range(3):
-            H[a, b] = Ht[a, b] / Ht[2, 2]
+            H[a, b] /= w
     return True
 
 
