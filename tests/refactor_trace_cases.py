@@ -1,8 +1,11 @@
 """Seeded PEARL and EFM runs whose energy traces are regression fixtures (tests/data/refactor_traces.npz).
 
-The fixture was written by the code before the model-interface refactor (``python
-tests/refactor_trace_cases.py --write``); tests/test_refactor_traces.py re-runs every case and
-asserts the traces, labels and models are unchanged.
+The fixture is written by ``python tests/refactor_trace_cases.py --write`` from a reference commit
+(it was first written by the code before the model-interface refactor and re-written from that same
+behaviour when the machine changed); tests/test_refactor_traces.py re-runs every case and asserts the
+traces, labels and models are unchanged. Seeded floating-point runs are only reproducible on the same
+CPU features and library versions, so the fixture stores ``machine_fingerprint()`` and the tests say
+so (skip with the two fingerprints) where it differs: re-write it there from the reference commit.
 """
 
 from __future__ import annotations
@@ -13,6 +16,26 @@ from pathlib import Path
 import numpy as np
 
 FIXTURE = Path(__file__).resolve().parent / "data" / "refactor_traces.npz"
+
+
+def machine_fingerprint() -> str:
+    """What the seeded floating-point traces depend on besides our code: the CPU features numpy
+    dispatches on (summation order of its SIMD kernels), the numerical libraries' versions.
+
+    Seeded runs diverge between machines (a 1e-16 difference in a sum flips a label some
+    iterations later), so the fixture is only comparable where this string matches.
+    """
+    import platform
+
+    import cv2
+    import llvmlite
+    import numba
+    import scipy
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    simd = ",".join(sorted(k for k, v in __cpu_features__.items() if v))
+    libs = f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}, llvmlite {llvmlite.__version__}, opencv {cv2.__version__}"
+    return f"{platform.machine()} [{simd}] {libs}"
 
 
 def pearl_cases():
@@ -100,6 +123,7 @@ if __name__ == "__main__" and "--write" in sys.argv:
         print(name, len(res["trace"]), res["trace"][-1])
         for k, v in res.items():
             out[f"{name}/{k}"] = v
+    out["machine"] = np.array(machine_fingerprint())
     FIXTURE.parent.mkdir(exist_ok=True)
     np.savez_compressed(FIXTURE, **out)
     print("wrote", FIXTURE)
