@@ -1,19 +1,25 @@
-"""Accuracy of EFM's final homography on the CMP hand-checked points: why it trails USAC_MAGSAC.
+"""Accuracy of EFM's final homography on the CMP hand-checked points, against single-model peers.
 
 Per CMP pair (feature cap 8000, SIFT contrast 0.04, T = 2, ``--seeds`` seeded default ``efm`` runs,
-results cached in ``--cache``), the model EFM returns with most matches ("main") and re-fits of it,
-all scored by the transfer error ``||H a - b||`` (px) on the pair's hand-checked points:
+results cached in ``--cache``), every model EFM returns and its final refits
+(:func:`fitmatch.algorithms.efm.final_refit.final_homography` from the one-model matching of all
+features at radius ``k·T``), all scored by the mean transfer error ``||H a - b||`` (px) on the pair's
+hand-checked points:
 
-* ``efm``: as returned;
-* ``lsq``: LM on the *squared* symmetric transfer error of EFM's own matches of that model
-  (``refit_homography``; EFM's refits minimise the summed, unsquared STE);
-* ``rm<k>``: the one-model re-matching of :func:`single_model_refine` from EFM's model at outlier
-  cost ``k·T`` (alternating optimal one-to-one assignment over all features and summed-STE refits),
-  and ``rm<k>+lsq``: the squared-error refit on those matches;
-* ``magsac_efm``: USAC_MAGSAC (2 px) on EFM's matches of that model;
-* baselines: USAC_MAGSAC on the SBR 0.8 matches of the same features (``--magsac-thresholds``).
+* ``efm``: as returned; ``ml``: Gold Standard (Sampson) fit on EFM's own matches of the model;
+* ``lsq<k>``: ``final_fit="lsq"`` (re-matching alternated with summed-STE refits, then a
+  squared-STE least-squares refit: what ``final_refit=k`` did alone);
+* ``ml<k>``: ``final_fit="ml"`` (Gold Standard fit, re-matched until the matching repeats);
+* ``mltrim<k>``: ``final_fit="ml-trim"`` (the same, matches beyond 3.03 robust sigmas dropped);
+* ``sigma<k>``: ``final_fit="sigma"`` (MAGSAC++ sigma-consensus weights);
+* single-model peers on the SBR 0.8 matches of the same features, at 1 / 2 / 3 px: OpenCV
+  USAC_MAGSAC, PoseLib, pycolmap, and fitmatch.find_homography (2 px).
 
-Printed per pair: mean error of each; then the median over pairs and the leave-pairs-out choice
+"main" is the returned model with most matches; "best" the returned model closest to the
+hand-checked points (is the hand-checked plane among the returned models?).
+
+Printed: per pair the main model's error under each variant and each peer; then over the pairs
+where EFM returns a model, the median of each; and the leave-one-pair-out choice of the final fit
 (for each pair, the variant with the lowest median over the *other* pairs, scored on it).
 
     PYTHONPATH=src python benchmarks/efm_accuracy.py [--pairs ...] [--seeds 1] [--quick]
@@ -25,13 +31,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from robust_homography import m_cv2, m_find, m_poselib, m_pycolmap  # noqa: E402
+
 PAIRS = ["Boston", "BostonLib", "BruggeSquare", "BruggeTower", "LePoint1", "LePoint3", "boat", "graf"]
+RADII = (1.5, 2.0, 3.0, 4.0)
+FITS = (("lsq", "lsq"), ("ml", "ml"), ("mltrim", "ml-trim"), ("sigma", "sigma"))
+PEER_THRESHOLDS = (1.0, 2.0, 3.0)
 
 
 def features(name, cap):
@@ -42,7 +56,7 @@ def features(name, cap):
     return p, detect(p.image_a, cap), detect(p.image_b, cap)
 
 
-def run_efm(name, cap, seed, cache: Path, kwargs):
+def run_efm(name, cap, seed, cache: Path, kwargs, f1, f2):
     """EFM's result (models, matches, labels, seconds), cached as npz per (pair, seed, kwargs)."""
     from fitmatch.algorithms.efm import efm
 
@@ -52,7 +66,6 @@ def run_efm(name, cap, seed, cache: Path, kwargs):
         z = np.load(f, allow_pickle=False)
         return {"models": list(z["models"]), "matches": z["matches"], "labels": z["labels"],
                 "seconds": float(z["seconds"])}
-    p, f1, f2 = features(name, cap)
     t = time.perf_counter()
     res = efm(f1, f2, seed=seed, **kwargs)
     sec = time.perf_counter() - t
@@ -62,29 +75,53 @@ def run_efm(name, cap, seed, cache: Path, kwargs):
     return {"models": list(models), "matches": res.matches, "labels": res.labels, "seconds": sec}
 
 
-def variants(f1, f2, H, matches, T):
-    """Re-fits of EFM's model ``H`` from its matches (see the module docstring)."""
+def variants(P, H, matches):
+    """Final refits of EFM's model ``H`` (see the module docstring): name -> (H, seconds)."""
+    from fitmatch.algorithms.efm.final_refit import final_homography
+    from fitmatch.geometry.homography_ml import refine_homography
+
+    out = {"efm": (np.asarray(H, float), 0.0)}
+    t = time.perf_counter()
+    out["ml"] = (refine_homography(P.xy1[matches[:, 0]], P.xy2[matches[:, 1]], H, cost="sampson")
+                 if len(matches) >= 4 else H, time.perf_counter() - t)
+    for k in RADII:
+        for short, fit in FITS:
+            t = time.perf_counter()
+            G = final_homography(P, H, k * P.T, fit)
+            out[f"{short}{k:g}"] = (G, time.perf_counter() - t)
+    return out
+
+
+def peers(src, dst):
+    """Single-model peers on the SBR matches: name -> (H or None, inliers, seconds)."""
     import cv2
 
-    from fitmatch.algorithms.efm_candidates import single_model_refine
-    from fitmatch.problems.multi_homography import refit_homography
-
-    d1 = np.asarray(f1.descriptors, np.float64)
-    d2 = np.asarray(f2.descriptors, np.float64)
-    src, dst = f1.xy[matches[:, 0]], f2.xy[matches[:, 1]]
-    out = {"efm": (H, len(matches)), "lsq": (refit_homography(H, src, dst, max_nfev=200), len(matches))}
-    for k in (1.0, 1.5, 2.0, 3.0):
-        r = single_model_refine(H, f1.xy, f2.xy, d1, d2, k * T)
-        if r is None:
-            continue
-        _, Hk, li, ri = r
-        out[f"rm{k:g}"] = (np.asarray(Hk) / Hk[2, 2], len(li))
-        out[f"rm{k:g}+lsq"] = (refit_homography(Hk, f1.xy[li], f2.xy[ri], max_nfev=200), len(li))
-    if len(src) >= 4:
+    meths = {}
+    for thr in PEER_THRESHOLDS:
+        meths[f"USAC_MAGSAC{thr:g}"] = m_cv2("USAC_MAGSAC", thr)
+        meths[f"PoseLib{thr:g}"] = m_poselib(thr)
+        meths[f"pycolmap{thr:g}"] = m_pycolmap(thr)
+    meths["find_homography2"] = m_find(2.0)
+    out = {}
+    for name, run in meths.items():
         cv2.setRNGSeed(0)
-        Hm, mask = cv2.findHomography(src, dst, cv2.USAC_MAGSAC, 2.0)
-        if Hm is not None:
-            out["magsac_efm"] = (Hm, int(mask.sum()))
+        t = time.perf_counter()
+        try:
+            H, mask, _ = run(src, dst) if len(src) >= 4 else (None, np.zeros(0, bool), {})
+        except Exception as exc:  # a peer that raises has no model on this pair
+            print(f"  {name}: {type(exc).__name__}: {exc}", flush=True)
+            H, mask = None, np.zeros(0, bool)
+        out[name] = (H, int(np.sum(mask)), time.perf_counter() - t)
+    return out
+
+
+def leave_one_out(rows, names):
+    """For each row, the name with the lowest median error over the other rows, scored on it."""
+    out = []
+    for i, r in enumerate(rows):
+        others = [o for j, o in enumerate(rows) if j != i]
+        choice = min(names, key=lambda k: (np.median([o["main"][k]["error"] for o in others]), names.index(k)))
+        out.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r["main"][choice]["error"]})
     return out
 
 
@@ -94,72 +131,98 @@ def main(argv=None):
     ap.add_argument("--cap", type=int, default=8000)
     ap.add_argument("--threshold", type=float, default=2.0)
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--magsac-thresholds", type=float, nargs="*", default=[1.0, 2.0, 3.0])
     ap.add_argument("--cache", default="/tmp/efm_accuracy_cache")
     ap.add_argument("--quick", action="store_true", help="pairs BostonLib and graf only")
     ap.add_argument("--out", default="benchmarks/results/efm_accuracy.json")
     args = ap.parse_args(argv)
     if args.quick:
         args.pairs = ["BostonLib", "graf"]
-    import cv2
 
+    from fitmatch.algorithms.efm.problem import Problem
     from fitmatch.features import match_ratio
     from fitmatch.geometry.homography import apply_homography
 
     T = args.threshold
+    load = [os.getloadavg()]
     rows = []
     for name in args.pairs:
         p, f1, f2 = features(name, args.cap)
         a, b = p.gt_points[:, :2], p.gt_points[:, 2:]
 
         def err(H):
+            if H is None or not np.all(np.isfinite(H)):
+                return float("inf")
             with np.errstate(all="ignore"):
                 e = np.linalg.norm(apply_homography(np.asarray(H, float), a) - b, axis=1)
             return float(np.mean(np.where(np.isfinite(e), e, 1e6)))
 
         m = match_ratio(f1, f2, 0.8)
-        base = {}
-        for thr in args.magsac_thresholds:
-            cv2.setRNGSeed(0)
-            Hm, mask = cv2.findHomography(f1.xy[m[:, 0]], f2.xy[m[:, 1]], cv2.USAC_MAGSAC, thr) if len(m) >= 4 \
-                else (None, None)
-            base[f"magsac{thr:g}"] = (err(Hm), int(mask.sum())) if Hm is not None else (float("inf"), 0)
+        base = {k: {"error": err(H), "inliers": n, "seconds": s}
+                for k, (H, n, s) in peers(f1.xy[m[:, 0]].astype(np.float64), f2.xy[m[:, 1]].astype(np.float64)).items()}
+        P = Problem(f1, f2, T, 0.0, 0.0, 0)
         for seed in range(args.seeds):
-            r = run_efm(name, args.cap, seed, Path(args.cache), {"threshold": T})
-            row = {"pair": name, "seed": seed, "n_features": [len(f1), len(f2)], "efm_seconds": r["seconds"],
-                   "n_models": len(r["models"]), "baselines": {k: {"error": v[0], "inliers": v[1]} for k, v in base.items()},
-                   "variants": {}}
+            r = run_efm(name, args.cap, seed, Path(args.cache), {"threshold": T}, f1, f2)
+            row = {"pair": name, "seed": seed, "n_features": [len(f1), len(f2)], "n_sbr": len(m),
+                   "efm_seconds": r["seconds"], "n_models": len(r["models"]), "peers": base, "models": [], "main": {}}
             if r["models"]:
                 lab = r["labels"]
-                main_h = int(np.argmax(np.bincount(lab)))
-                H = r["models"][main_h]
-                for k, (Hv, n) in variants(f1, f2, H, r["matches"][lab == main_h], T).items():
-                    row["variants"][k] = {"error": err(Hv), "matches": n}
-                row["best_model_error"] = min(err(G) for G in r["models"])
+                counts = np.bincount(lab, minlength=len(r["models"]))
+                for h, H in enumerate(r["models"]):
+                    v = variants(P, H, r["matches"][lab == h])
+                    row["models"].append({"matches": int(counts[h]),
+                                          "variants": {k: {"error": err(G), "seconds": s} for k, (G, s) in v.items()}})
+                main_h = int(np.argmax(counts))
+                row["main_index"] = main_h
+                row["main"] = row["models"][main_h]["variants"]
+                row["best_index"] = int(np.argmin([x["variants"]["efm"]["error"] for x in row["models"]]))
+                row["best"] = row["models"][row["best_index"]]["variants"]
             rows.append(row)
-            v = row["variants"]
-            print(f"{name:12s} s{seed} models {row['n_models']} " +
-                  " ".join(f"{k} {x['error']:.2f}({x['matches']})" for k, x in v.items()) + " | " +
-                  " ".join(f"{k} {x['error']:.2f}({x['inliers']})" for k, x in row["baselines"].items()), flush=True)
-    # median over pairs (rows with an EFM model), and leave-one-pair-out choice of variant
-    with_model = [r for r in rows if r["variants"]]
-    names = sorted({k for r in with_model for k in r["variants"]})
+            v = row["main"]
+            print(f"{name:12s} s{seed} models {row['n_models']} matches {[x['matches'] for x in row['models']]} "
+                  f"EFM {r['seconds']:.1f}s", flush=True)
+            if v:
+                print("   main: " + " ".join(f"{k} {x['error']:.2f}" for k, x in v.items()), flush=True)
+                if row["best_index"] != main_h:
+                    print(f"   best returned model (#{row['best_index']}): " +
+                          " ".join(f"{k} {x['error']:.2f}" for k, x in row["best"].items()), flush=True)
+            print("   peers: " + " ".join(f"{k} {x['error']:.2f}({x['inliers']})" for k, x in base.items()), flush=True)
+    load.append(os.getloadavg())
+
+    with_model = [r for r in rows if r["main"]]
+    names = list(with_model[0]["main"]) if with_model else []
+    peer_names = list(rows[0]["peers"]) if rows else []
     summary = {}
-    for k in names + [f"magsac{t:g}" for t in args.magsac_thresholds]:
-        vals = [r["variants"][k]["error"] if k in r["variants"] else r["baselines"][k]["error"] for r in with_model
-                if k in r["variants"] or k in r["baselines"]]
-        summary[k] = {"median": float(np.median(vals)), "mean": float(np.mean(vals)), "n": len(vals)}
-    lpo = []
-    for i, r in enumerate(with_model):
-        others = [o for j, o in enumerate(with_model) if j != i]
-        choice = min(names, key=lambda k: np.median([o["variants"][k]["error"] for o in others if k in o["variants"]]))
-        lpo.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r["variants"][choice]["error"]})
-    print("median over pairs with an EFM model (mean error per pair, px):")
-    for k, s in summary.items():
-        print(f"  {k:12s} median {s['median']:.3f}  mean {s['mean']:.3f}  (n={s['n']})")
-    if lpo:
-        print(f"leave-one-pair-out choice: {[x['choice'] for x in lpo]} -> median {np.median([x['error'] for x in lpo]):.3f}")
-    out = {"command": " ".join(sys.argv), "rows": rows, "summary": summary, "leave_one_pair_out": lpo}
+    for k in names:
+        summary[k] = {"median": float(np.median([r["main"][k]["error"] for r in with_model])),
+                      "median_best_model": float(np.median([r["best"][k]["error"] for r in with_model])),
+                      "seconds_per_model": float(np.mean([x["variants"][k]["seconds"] for r in with_model
+                                                          for x in r["models"]]))}
+    for k in peer_names:
+        summary[k] = {"median": float(np.median([r["peers"][k]["error"] for r in with_model]))}
+    best_peer = min(peer_names, key=lambda k: summary[k]["median"]) if with_model else None
+    for r in with_model:  # the best peer per pair (an oracle over peers and thresholds)
+        r["best_peer"] = min(peer_names, key=lambda k: r["peers"][k]["error"])
+    lpo = leave_one_out(with_model, names)
+    fits_only = [k for k in names if k not in ("efm",)]
+    print("over the pairs where EFM returns a model: median of the mean error per pair (px); main model | best model")
+    for k in names:
+        s = summary[k]
+        print(f"  {k:18s} {s['median']:.3f} | {s['median_best_model']:.3f}   ({1e3 * s['seconds_per_model']:.0f} ms/model)")
+    for k in peer_names:
+        print(f"  {k:18s} {summary[k]['median']:.3f}")
+    if with_model:
+        print(f"best peer (lowest median, one setting): {best_peer} {summary[best_peer]['median']:.3f}")
+        print("leave-one-pair-out choice: " + ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo) +
+              f" -> median {np.median([x['error'] for x in lpo]):.3f}")
+        for r, x in zip(with_model, lpo):
+            bp = r["best_peer"]
+            print(f"  {r['pair']:12s} EFM {r['main']['efm']['error']:.2f}  CV choice {x['error']:.2f}  "
+                  f"best returned model {r['best'][x['choice']]['error']:.2f}  best peer {bp} "
+                  f"{r['peers'][bp]['error']:.2f}  {best_peer} {r['peers'][best_peer]['error']:.2f}")
+    out = {"command": " ".join(sys.argv), "loadavg": load, "threshold": T, "cap": args.cap, "rows": rows,
+           "summary": summary, "best_peer": best_peer, "leave_one_pair_out": lpo,
+           "leave_one_pair_out_median": float(np.median([x["error"] for x in lpo])) if lpo else None,
+           "fits": fits_only}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.out}")

@@ -9,8 +9,9 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
+from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
-                                           polished_proposals, wide_refit)
+                                           polished_proposals)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
@@ -87,7 +88,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        final_refit: float | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        final_refit: float | None = None, final_fit: str = "lsq", pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -291,6 +292,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
     final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
+    check_choice(final_fit, "final_fit", FINAL_FITS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -470,7 +472,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     models = energy_models
     if final_refit is not None:
         with timed("final_refit"):
-            models = [wide_refit(P, H, final_refit * T) for H in energy_models]
+            models = [final_homography(P, H, final_refit * T, final_fit) for H in energy_models]
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
@@ -478,7 +480,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                      parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
-                                 "model": M.name, "final_refit": final_refit})
+                                 "model": M.name, "final_refit": final_refit,
+                                 "final_fit": final_fit if final_refit is not None else None})
 
 
 def assert_monotone(trace):
