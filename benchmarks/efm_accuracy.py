@@ -46,6 +46,8 @@ PAIRS = ["Boston", "BostonLib", "BruggeSquare", "BruggeTower", "LePoint1", "LePo
 RADII = (1.5, 2.0, 3.0, 4.0)
 FITS = (("lsq", "lsq"), ("ml", "ml"), ("mltrim", "ml-trim"), ("sigma", "sigma"))
 PEER_THRESHOLDS = (1.0, 2.0, 3.0)
+#: The documented setting, ``efm(..., final_refit=2, final_fit="ml")``.
+DOCUMENTED = "ml2"
 
 
 def features(name, cap):
@@ -214,15 +216,23 @@ def main(argv=None):
         print(f"best peer (lowest median, one setting): {best_peer} {summary[best_peer]['median']:.3f}")
         print("leave-one-pair-out choice: " + ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo) +
               f" -> median {np.median([x['error'] for x in lpo]):.3f}")
+        print(f"per pair: EFM as returned / {DOCUMENTED} (final_refit=2, final_fit='ml') / CV choice, main model "
+              f"and best returned model | best peer setting {best_peer} | best peer per pair")
         for r, x in zip(with_model, lpo):
             bp = r["best_peer"]
-            print(f"  {r['pair']:12s} EFM {r['main']['efm']['error']:.2f}  CV choice {x['error']:.2f}  "
-                  f"best returned model {r['best'][x['choice']]['error']:.2f}  best peer {bp} "
-                  f"{r['peers'][bp]['error']:.2f}  {best_peer} {r['peers'][best_peer]['error']:.2f}")
+            m, b = r["main"], r["best"]
+            print(f"  {r['pair']:12s} main {m['efm']['error']:.2f} / {m[DOCUMENTED]['error']:.2f} / {x['error']:.2f}"
+                  f"   best #{r['best_index']} {b['efm']['error']:.2f} / {b[DOCUMENTED]['error']:.2f} / "
+                  f"{b[x['choice']]['error']:.2f}   | {r['peers'][best_peer]['error']:.2f} | {bp} {r['peers'][bp]['error']:.2f}")
+        for k in ("efm", DOCUMENTED):
+            n_set = sum(r["main"][k]["error"] <= r["peers"][best_peer]["error"] for r in with_model)
+            n_any = sum(r["main"][k]["error"] <= r["peers"][r["best_peer"]]["error"] for r in with_model)
+            print(f"  {k}: main model <= {best_peer} on {n_set}/{len(with_model)} pairs, <= the best peer per pair "
+                  f"on {n_any}/{len(with_model)}")
     out = {"command": " ".join(sys.argv), "loadavg": load, "threshold": T, "cap": args.cap, "rows": rows,
            "summary": summary, "best_peer": best_peer, "leave_one_pair_out": lpo,
            "leave_one_pair_out_median": float(np.median([x["error"] for x in lpo])) if lpo else None,
-           "fits": fits_only}
+           "fits": fits_only, "documented": DOCUMENTED}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.out}")

@@ -88,7 +88,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        final_refit: float | None = None, final_fit: str = "lsq", pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        final_refit: float | None = None, final_fit: str = "ml", pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -199,12 +199,21 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
     final_refit : float, optional
         Off by default (None). A multiple ``k`` of ``T``: after the run, every returned model is
-        re-estimated from a wider one-model matching (:func:`~fitmatch.algorithms.efm.polish.wide_refit`:
-        optimal one-to-one re-matching of all features at outlier cost ``k·T``, then a
-        least-squares refit on those matches). ``res.models`` are then these refits;
-        ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the energy minimisation
-        at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
-        truncated sample of its error; the refit uses the wider set (docs/guide/joint-matching.md).
+        re-estimated from its one-model matching of all features at outlier cost ``k·T``
+        (optimal one-to-one assignment over all features, model fixed), by ``final_fit``.
+        ``res.models`` are then these refits; ``res.matches``, ``res.labels`` and ``res.energy``
+        stay those of the energy minimisation at ``T`` (``res.energy_models`` keeps its models).
+        Matches within T of a model are a sample of its error truncated at T; the refit uses the
+        wider set. ``final_refit=2`` is the measured choice for accuracy against hand-checked
+        points (docs/guide/joint-matching.md).
+    final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
+        The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
+        ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
+        Sampson approximation) fit, re-matched from each new fit until the matching repeats;
+        ``"ml-trim"`` the same with the matches beyond 3.03 robust sigmas dropped; ``"sigma"``
+        MAGSAC++ sigma-consensus weights; ``"lsq"`` re-matching alternated with summed-STE refits,
+        then a least-squares refit (:func:`~fitmatch.algorithms.efm.polish.wide_refit`). Chosen
+        by leave-one-pair-out on the CMP hand-checked points. Used only with ``final_refit``.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).

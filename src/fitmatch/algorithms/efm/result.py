@@ -51,7 +51,8 @@ class EFMResult(Result):
     parameters : dict
         The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
         ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
-        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``.
+        ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``,
+        ``final_fit`` (None without ``final_refit``).
     """
 
     models: list
