@@ -20,7 +20,8 @@ hand-checked points (is the hand-checked plane among the returned models?).
 
 Printed: per pair the main model's error under each variant and each peer; then over the pairs
 where EFM returns a model, the median of each; and the leave-one-pair-out choice of the final fit
-(for each pair, the variant with the lowest median over the *other* pairs, scored on it).
+(for each pair, the variant with the lowest median over the *other* pairs, scored on it; a
+pair's seeds leave together).
 
     PYTHONPATH=src python benchmarks/efm_accuracy.py [--pairs ...] [--seeds 1] [--quick]
 
@@ -118,10 +119,11 @@ def peers(src, dst):
 
 
 def leave_one_out(rows, names):
-    """For each row, the name with the lowest median error over the other rows, scored on it."""
+    """For each pair, the name with the lowest median error over the rows of the other pairs (all
+    their seeds), scored on that pair's rows: a pair's seeds leave together."""
     out = []
-    for i, r in enumerate(rows):
-        others = [o for j, o in enumerate(rows) if j != i]
+    for r in rows:
+        others = [o for o in rows if o["pair"] != r["pair"]]
         choice = min(names, key=lambda k: (np.median([o["main"][k]["error"] for o in others]), names.index(k)))
         out.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r["main"][choice]["error"]})
     return out
@@ -221,7 +223,7 @@ def main(argv=None):
         for r, x in zip(with_model, lpo):
             bp = r["best_peer"]
             m, b = r["main"], r["best"]
-            print(f"  {r['pair']:12s} main {m['efm']['error']:.2f} / {m[DOCUMENTED]['error']:.2f} / {x['error']:.2f}"
+            print(f"  {r['pair']:12s} s{r['seed']} main {m['efm']['error']:.2f} / {m[DOCUMENTED]['error']:.2f} / {x['error']:.2f}"
                   f"   best #{r['best_index']} {b['efm']['error']:.2f} / {b[DOCUMENTED]['error']:.2f} / "
                   f"{b[x['choice']]['error']:.2f}   | {r['peers'][best_peer]['error']:.2f} | {bp} {r['peers'][bp]['error']:.2f}")
         for k in ("efm", DOCUMENTED):

@@ -107,6 +107,7 @@ def main(argv=None):
     ap.add_argument("--max-tilt", type=float, default=2.0, help="view simulation's largest tilt (--views)")
     ap.add_argument("--final-refit", type=float, default=None,
                     help="also score efm(final_refit=K) (its wide refit of the same runs' models: identical matches)")
+    ap.add_argument("--final-fit", default="ml", help="efm(final_fit=...) of that refit (default 'ml')")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -187,12 +188,13 @@ def main(argv=None):
             # scored here from the EFM row's own runs instead of running them again
             from dataclasses import replace
 
-            from fitmatch.algorithms.efm.polish import wide_refit
+            from fitmatch.algorithms.efm.final_refit import final_homography
             from fitmatch.algorithms.efm.problem import Problem
 
             P_refit = Problem(f1, f2, T, 0.0, 0.0, 0)
-            methods[f"EFM ({args.variant}) final_refit={args.final_refit:g}"] = lambda s: replace(
-                efm_results[s], models=[wide_refit(P_refit, H, args.final_refit * T) for H in efm_results[s].models])
+            methods[f"EFM ({args.variant}) final_refit={args.final_refit:g} {args.final_fit}"] = lambda s: replace(
+                efm_results[s], models=[final_homography(P_refit, H, args.final_refit * T, args.final_fit)
+                                        for H in efm_results[s].models])
         for name, fn in methods.items():
             runs, secs, timings, runs5, energies = [], [], [], [], []
             for s in range(args.runs):
