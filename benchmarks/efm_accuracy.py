@@ -229,7 +229,7 @@ def main(argv=None):
         for k in ("efm", DOCUMENTED):
             n_set = sum(r["main"][k]["error"] <= r["peers"][best_peer]["error"] for r in with_model)
             n_any = sum(r["main"][k]["error"] <= r["peers"][r["best_peer"]]["error"] for r in with_model)
-            print(f"  {k}: main model <= {best_peer} on {n_set}/{len(with_model)} pairs, <= the best peer per pair "
+            print(f"  {k}: main model <= {best_peer} on {n_set}/{len(with_model)} runs, <= the best peer per pair "
                   f"on {n_any}/{len(with_model)}")
     out = {"command": " ".join(sys.argv), "loadavg": load, "threshold": T, "cap": args.cap, "rows": rows,
            "summary": summary, "best_peer": best_peer, "leave_one_pair_out": lpo,
