@@ -101,6 +101,8 @@ def main(argv=None):
     ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
     ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
     ap.add_argument("--smoothness", type=float, default=None, help="efm's λ; default: efm's default")
+    ap.add_argument("--residual-proposals", type=int, default=None,
+                    help="efm's residual_proposals; default: efm's default")
     ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
@@ -140,6 +142,8 @@ def main(argv=None):
                         kw["restarts"] = args.restarts
                     if args.variant is not None:
                         kw["variant"] = args.variant
+                    if args.residual_proposals is not None:
+                        kw["residual_proposals"] = args.residual_proposals
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}

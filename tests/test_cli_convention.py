@@ -282,3 +282,26 @@ def test_group_alone_shows_help_and_version_works():
     r = CliRunner().invoke(main, ["--version"])
     assert r.exit_code == 0 and "0.1.0" in r.output
     assert "No such command 'nope'" in _bad(["nope"])
+
+
+def test_match_model_option(data_dir, tmp_path):
+    """``fitmatch match --model fundamental`` fits fundamental matrices (checked on the labelled matches of an
+    AdelaideRMF-F pair); a bad --model value, --views or a label-cost rule with F: one Error line, exit 2."""
+    from fitmatch.models.fundamental import sampson_distance
+
+    d = data_dir / "adelaidermf_fundamental"
+    a, b = str(d / "bookA.png"), str(d / "bookB.png")
+    assert "--model" in _bad(["match", a, b, "--model", "affine"])
+    assert "--views" in _bad(["match", a, b, "--model", "fundamental", "--views"])
+    assert "--label-cost" in _bad(["match", a, b, "--model", "fundamental", "--label-cost", "support"])
+    assert "noinit" in _bad(["match", a, b, "--model", "fundamental", "--variant", "noinit"])
+    r = CliRunner().invoke(main, ["match", a, b, "--model", "fundamental", "--proposals", "100", "--quiet"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["parameters"]["model"] == "fundamental" and doc["parameters"]["label_cost"] == 30.0
+    pts = np.loadtxt(d / "book_pts.txt")
+    src, dst = pts[pts[:, 6] == 1][:, [0, 1]], pts[pts[:, 6] == 1][:, [3, 4]]
+    err = sampson_distance([np.asarray(F, float) for F in doc["models"]], src, dst)
+    assert np.median(err.min(axis=1)) < 1.0   # the book's motion, within 1 px of its labelled matches
+    for F in doc["models"]:
+        assert np.linalg.matrix_rank(np.asarray(F), tol=1e-9 * np.abs(F).max()) == 2

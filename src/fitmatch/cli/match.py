@@ -11,11 +11,18 @@ from fitmatch.cli.common import Reporter, check_outputs, document, emit, fail, s
 
 @click.command()
 @click.argument("inputs", nargs=-1, metavar="IMG1 IMG2 | DATASET")
-@click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True)
-@click.option("--threshold", type=float, default=2.0, show_default=True,
-              help="T: outlier cost / largest symmetric transfer error (pixels).")
-@click.option("--label-cost", type=str, default=None, show_default="support: max(10 T, 0.3 S_max)",
-              help="beta: cost per model, a number, or a rule: support, support<F> (e.g. support0.45), n/50.")
+@click.option("--model", "model", type=click.Choice(["homography", "fundamental"]), default="homography",
+              show_default=True, help="Model class fitted while matching: homographies (planes) or fundamental "
+                                      "matrices (rigid motions).")
+@click.option("--variant", type=click.Choice(["efm2", "efm1", "ef", "noinit"]), default="efm2", show_default=True,
+              help="noinit: homographies only.")
+@click.option("--threshold", type=float, default=None, show_default="2",
+              help="T: outlier cost / largest matching cost (pixels): symmetric transfer error (homography), "
+                   "Sampson distance (fundamental).")
+@click.option("--label-cost", type=str, default=None,
+              show_default="homography: support, max(10 T, 0.3 S_max); fundamental: 30",
+              help="beta: cost per model, a number, or (homography) a rule: support, support<F> (e.g. support0.45), "
+                   "n/50.")
 @click.option("--smoothness", type=float, default=None, show_default="T / 4", help="lambda: Potts weight (E2).")
 @click.option("--sbr", type=float, default=0.8, show_default=True, help="Ratio of the initial SIFT matching.")
 @click.option("--proposals", "n_proposals", type=int, default=300, show_default=True)
@@ -27,20 +34,23 @@ from fitmatch.cli.common import Reporter, check_outputs, document, emit, fail, s
               help="Independent seeded runs; the lowest final energy is kept.")
 @click.option("--views", is_flag=True,
               help="Add homography proposals from affine view simulation (ASIFT-style, fitmatch.view_proposals): "
-                   "for viewpoint changes past ~50 degrees (Oxford Graffiti 1->5, 1->6); +3-5 s on Graffiti.")
+                   "for viewpoint changes past ~50 degrees (Oxford Graffiti 1->5, 1->6); +3-5 s on Graffiti. "
+                   "Homography only.")
 @click.option("--max-tilt", type=float, default=2.0, show_default=True, help="Largest simulated tilt (--views).")
 @click.option("--json", "json_out", default=None, hidden=True, help="Same as --out.")
 @standard_options()
-def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
+def match(inputs, model, variant, threshold, label_cost, smoothness, sbr, n_proposals, max_features, max_candidates,
           restarts, views, max_tilt, json_out, out, plot, quiet, seed):
     """Detect SIFT in IMG1 and IMG2 (or a data set's pair, e.g. graffiti:3) and jointly fit homographies
-    and match features (EFM).
+    (or fundamental matrices, --model fundamental) and match features (EFM).
 
     \b
     fitmatch match img1.png img2.png --variant efm2 --out out.json --plot out.png
     fitmatch match graffiti:5 --views --out graf15.json
+    fitmatch match left.png right.png --model fundamental --out motions.json
     """
     from fitmatch.algorithms.efm import efm
+    from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
     from fitmatch.features import detect
     from fitmatch.io import check_image, is_dataset_name, read_pair
 
@@ -57,9 +67,18 @@ def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, 
     else:
         fail(f"give two images IMG1 IMG2 or a data set such as graffiti:3 (got {len(inputs)} inputs)")
     source.update({"image_1": img1, "image_2": img2})
-    if not threshold > 0:
+    if threshold is not None and not threshold > 0:
         fail(f"--threshold must be > 0, got {threshold}")
-    if label_cost is not None:
+    if model != "homography":
+        for flag, given in (("--views", views), ("--variant noinit", variant == "noinit")):
+            if given:
+                fail(f"{flag} is for --model homography only (got --model {model})")
+    if label_cost is not None and model != "homography":
+        try:
+            label_cost = float(label_cost)
+        except ValueError:
+            fail(f"--label-cost must be a number for --model {model}, got {label_cost!r}")
+    elif label_cost is not None:
         from fitmatch.algorithms.label_cost import parse_rule
 
         try:
@@ -81,7 +100,8 @@ def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, 
         t1 = time.perf_counter()
         with rep.progress("view proposals") as bar:
             bar(None, None, f"affine view simulation up to tilt {max_tilt:g}")
-            vp = view_proposals(img1, img2, threshold, max_tilt=max_tilt, seed=seed, max_features=max_features)
+            T = EFM_DEFAULTS["homography"]["threshold"] if threshold is None else threshold
+            vp = view_proposals(img1, img2, T, max_tilt=max_tilt, seed=seed, max_features=max_features)
         t_views = time.perf_counter() - t1
         rep.say(f"view proposals: {len(vp.models)} homographies (inliers {vp.inliers}) from {vp.n_features[0]} / "
                 f"{vp.n_features[1]} simulated-view features ({t_views:.1f} s)")
@@ -92,11 +112,12 @@ def match(inputs, variant, threshold, label_cost, smoothness, sbr, n_proposals, 
                             f"models {s['n_models']:3d}  matches {s['n_matches']:6d}")
 
         res = efm(f1, f2, threshold=threshold, label_cost=label_cost, smoothness=smoothness, seed=seed,
-                  variant=variant, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
+                  variant=variant, model=model, sbr=sbr, n_proposals=n_proposals, max_candidates=max_candidates,
                   restarts=restarts, proposals=vp, progress=None if quiet else progress)
     counts = [int((res.labels == k).sum()) for k in range(len(res.models))]
     used = dict(res.parameters)
-    rep.say(f"{variant}: {len(res.matches)} matches, {len(res.models)} homographies {counts}, "
+    kind = "homographies" if model == "homography" else "fundamental matrices"
+    rep.say(f"{variant}: {len(res.matches)} matches, {len(res.models)} {kind} {counts}, "
             f"energy {res.energy:.2f} (best of {len(res.restart_energies)} runs), beta {used.get('label_cost', 0):.1f}"
             f", {time.perf_counter() - t0:.1f} s")
     parameters = {**used, "variant": variant, "max_features": max_features, "views": views, "max_tilt": max_tilt}

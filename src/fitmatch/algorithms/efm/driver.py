@@ -12,6 +12,7 @@ from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals, wide_refit)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
+from fitmatch.algorithms.efm import proposals as efm_proposals
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.pearl import pearl
@@ -25,8 +26,8 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
-                "fundamental": {"threshold": 2.0, "label_cost": 30.0}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0},
+                "fundamental": {"threshold": 2.0, "label_cost": 30.0, "residual_proposals": 3}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -87,7 +88,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        final_refit: float | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        final_refit: float | None = None, residual_proposals: int | None = None, pearl_kwargs: dict | None = None,
+        progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -204,6 +206,14 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the energy minimisation
         at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
         truncated sample of its error; the refit uses the wider set (docs/guide/joint-matching.md).
+    residual_proposals : int in 0..100, optional
+        Before every LS-GAP of EFM1, add up to this many models of the initial (SBR) matches that
+        the current models leave unexplained (cost >= T under each) to its label set:
+        :func:`~fitmatch.algorithms.efm.proposals.residual_proposals` (a cascade of locally
+        sampled minimal fits, each re-estimated on its inliers). LS-GAP keeps one only if it lowers
+        E1. Default ``EFM_DEFAULTS[model]["residual_proposals"]``: 0 for homographies, 3 for
+        fundamental matrices (chosen by leave-one-pair-out on AdelaideRMF-F,
+        docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -291,6 +301,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
     final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
+    residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
+                                      residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -338,6 +350,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                 new = solve(per_model)
             return try_step(step, cur, new, cur_e, smooth)
 
+        def residual_proposals_of(models, rng):
+            return efm_proposals.residual_proposals(M, P.xy1[init[:, 0]], P.xy2[init[:, 1]], models, T, residual_proposals, rng)
+
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
@@ -366,6 +381,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     label_set = list(cur.models)
                     if it == 0:
                         label_set += list(extra)
+                    if residual_proposals:
+                        with timed("proposals"):
+                            label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
                     if it == 0 and polish_proposals:
                         with timed("polish"):
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
@@ -478,7 +496,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                      parameters={"threshold": T, "label_cost": float(P.beta), "label_cost_rule": rule,
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
-                                 "model": M.name, "final_refit": final_refit})
+                                 "model": M.name, "final_refit": final_refit,
+                                 "residual_proposals": residual_proposals})
 
 
 def assert_monotone(trace):

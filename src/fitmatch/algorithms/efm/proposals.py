@@ -75,3 +75,87 @@ def random_match_proposals(f1: Features, f2: Features, n_proposals: int, seed: i
         except InputError:
             continue
     return props
+
+
+def residual_proposals(model, src: np.ndarray, dst: np.ndarray, current, threshold: float, n_models: int,
+                       rng: np.random.Generator, samples: int = 200, min_support: int = 15,
+                       hops: int = 3) -> list:
+    """Models of the matches that the current models do not explain: a greedy cascade of
+    locally sampled, locally optimised minimal-sample fits (one proposal per cascade step).
+
+    The pool is the matches ``(src, dst)`` (e.g. EFM's SBR matching) whose cost under every
+    model of ``current`` is at least ``threshold``. Each step draws ``samples`` minimal samples
+    of the pool (spatially local: :func:`fitmatch.models.base.sample_models` on the pool's
+    Delaunay graph), keeps the hypothesis with most pool matches below ``threshold``,
+    re-estimates it on them (``model.polish`` at ``threshold``, then ``model.refine`` on its
+    inliers; the refit is kept only if it does not lose inliers), removes its inliers from the
+    pool and repeats, at most ``n_models`` times and while the best hypothesis has at least
+    ``min_support`` inliers. A motion whose SBR support is too small for a random sample of the
+    whole matching to hit it (the other motions' matches dominate) is so still proposed.
+
+    Parameters
+    ----------
+    model : fitmatch.models.base.Model
+    src, dst : ndarray (N, 2)
+        Matches (pixels).
+    current : list of (3, 3) ndarrays
+        Models whose matches are left out of the pool.
+    threshold : float
+        Inlier threshold in the model's cost unit (px).
+    n_models : int
+        Most proposals returned.
+    rng : numpy Generator
+    samples, min_support, hops : int
+        Minimal samples per step, fewest pool inliers of a proposal, local-sampling radius.
+
+    Returns
+    -------
+    list of (3, 3) ndarrays (possibly empty)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.datasets.synthetic import planted_motions
+    >>> from fitmatch.models import get_model
+    >>> src, dst, gt, Fs = planted_motions(seed=0)
+    >>> M = get_model("fundamental")
+    >>> props = residual_proposals(M, src, dst, [Fs[0]], 1.0, 3, np.random.default_rng(0))
+    >>> 1 <= len(props) <= 3
+    True
+    """
+    from fitmatch.geometry.graph import delaunay_edges
+    from fitmatch.models.base import sample_models
+
+    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
+    out: list = []
+    if len(src) == 0 or n_models <= 0:
+        return out
+    pool = np.ones(len(src), bool)
+    if current:
+        pool &= model.costs(list(current), src, dst).min(axis=1) >= threshold
+    need = max(int(min_support), model.min_matches)
+    while len(out) < n_models:
+        idx = np.flatnonzero(pool)
+        if len(idx) < need:
+            break
+        s, d = src[idx], dst[idx]
+        edges = delaunay_edges(s, duplicates="qhull")
+        hyps = sample_models(model, s, d, samples, rng, edges=edges, local=True, hops=hops)
+        if not hyps:
+            break
+        support = (model.costs(hyps, s, d) < threshold).sum(axis=0)
+        best = int(np.argmax(support))
+        if support[best] < need:
+            break
+        F = model.polish([hyps[best]], s, d, threshold)[0]
+        inl = model.costs([F], s, d)[:, 0] < threshold
+        if inl.sum() >= model.min_matches:
+            G = model.refine(F, s[inl], d[inl])
+            if (model.costs([G], s, d)[:, 0] < threshold).sum() >= inl.sum():
+                F = G
+        inl = model.costs([F], s, d)[:, 0] < threshold
+        out.append(np.asarray(F, np.float64))
+        if not inl.any():
+            break
+        pool[idx[inl]] = False
+    return out
