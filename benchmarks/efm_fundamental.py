@@ -92,6 +92,19 @@ def score(models, labels_of_matches, src, dst, gt):
     return out
 
 
+def off_motion_fraction(matches, f1, f2, src, dst, gt, radius=2.0):
+    """Share of a method's matches within ``radius`` px (Sampson) of no labelled motion's F (each
+    motion's F fitted by 8-point + LM on its labelled matches): pairs that no labelled motion explains."""
+    from fitmatch.models.fundamental import eight_point, refine_fundamental, sampson_distance
+
+    if matches is None or len(matches) == 0:
+        return None
+    Fs = [refine_fundamental(eight_point(src[gt == k], dst[gt == k]), src[gt == k], dst[gt == k])
+          for k in sorted(set(gt[gt > 0].tolist()))]
+    e = sampson_distance(Fs, f1.xy[matches[:, 0]], f2.xy[matches[:, 1]])
+    return float(np.mean(e.min(axis=1) > radius))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="*", default=SCENES)
@@ -103,6 +116,7 @@ def main(argv=None):
     ap.add_argument("--smoothness", type=float, default=None, help="efm's λ; default: efm's default")
     ap.add_argument("--residual-proposals", type=int, default=None,
                     help="efm's residual_proposals; default: efm's default")
+    ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
     ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
@@ -142,6 +156,8 @@ def main(argv=None):
                         kw["restarts"] = args.restarts
                     if args.variant is not None:
                         kw["variant"] = args.variant
+                    if args.n_proposals is not None:
+                        kw["n_proposals"] = args.n_proposals
                     if args.residual_proposals is not None:
                         kw["residual_proposals"] = args.residual_proposals
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
@@ -153,11 +169,13 @@ def main(argv=None):
                 per = score(models, labels, src, dst, gt)
                 row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "n_models": len(models),
                        "n_features": [len(f1), len(f2)], "motions": per,
-                       "n_matches": int(len(labels)), **extra}
+                       "n_matches": int(len(labels)), "loadavg": os.getloadavg(),
+                       "off_motion_fraction": off_motion_fraction(matches, f1, f2, src, dst, gt), **extra}
                 rows.append(row)
                 print(f"{scene:17s} {method:7s} s{seed} {sec:6.2f}s models {len(models)} found "
                       f"{sum(m['found'] for m in per)}/{len(per)} | " +
-                      " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f} ({m['matches']})" for m in per),
+                      " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f} ({m['matches']})" for m in per)
+                      + ("" if row["off_motion_fraction"] is None else f" | off-motion {row['off_motion_fraction']:.2f}"),
                       flush=True)
     summary = {}
     for method in args.methods:
@@ -170,10 +188,18 @@ def main(argv=None):
                            "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
                            "seconds_max": float(np.max([r["seconds"] for r in rs])),
                            "median_of_medians": float(np.median([m["median"] for m in mot]))}
+        base = {(r["scene"], r["seed"]): r["seconds"] for r in rows if r["method"] == "magsac"}
+        ratios = [r["seconds"] / base[(r["scene"], r["seed"])] for r in rs if (r["scene"], r["seed"]) in base]
+        if ratios and method != "magsac":  # time per pair over the MAGSAC baseline's on the same pair, same run
+            summary[method]["seconds_over_magsac_median"] = float(np.median(ratios))
+            summary[method]["seconds_over_magsac_total"] = float(
+                sum(r["seconds"] for r in rs) / sum(base[(r["scene"], r["seed"])] for r in rs))
     print("method   found / motions   fraction   s/pair mean (max)")
     for k, s in summary.items():
         print(f"{k:8s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
-              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})")
+              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})"
+              + (f"   time / MAGSAC per pair: median {s['seconds_over_magsac_median']:.1f}x"
+                 if "seconds_over_magsac_median" in s else ""))
     out = {"command": " ".join(sys.argv), "loadavg_start": load_start, "loadavg_end": os.getloadavg(),
            "rows": rows, "summary": summary}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -6,9 +6,10 @@ then lower β; seconds are not used, they depend on the machine's load during ea
 pair-out: for each pair, the setting with most motions found on the *other* pairs (same tie rule),
 scored on the held-out pair; the sum over pairs is the cross-validated count.
 
-    PYTHONPATH=src python benchmarks/efm_fundamental_select.py benchmarks/results/efm_fundamental_grid/*.json
+    PYTHONPATH=src python benchmarks/efm_fundamental_select.py benchmarks/results/efm_fundamental_grid2/*.json
+        [--out benchmarks/results/efm_fundamental_select.json]
 
-Writes benchmarks/results/efm_fundamental_select.json.
+Writes benchmarks/results/efm_fundamental_select.json (or --out).
 """
 
 from __future__ import annotations
@@ -22,7 +23,13 @@ import numpy as np
 
 
 def main(argv=None):
-    paths = sys.argv[1:] if argv is None else argv
+    args = sys.argv[1:] if argv is None else list(argv)
+    out_path = "benchmarks/results/efm_fundamental_select.json"
+    if "--out" in args:
+        k = args.index("--out")
+        out_path = args[k + 1]
+        del args[k:k + 2]
+    paths = args
     settings, beta_of = {}, {}
     for p in paths:
         d = json.loads(Path(p).read_text())
@@ -30,7 +37,10 @@ def main(argv=None):
         T = re.search(r"--threshold (\S+)", cmd)
         B = re.search(r"--label-cost (\S+)", cmd)
         L = re.search(r"--smoothness (\S+)", cmd)
-        key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "")
+        R = re.search(r"--residual-proposals (\S+)", cmd)
+        N = re.search(r"--n-proposals (\S+)", cmd)
+        key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
+            + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "")
         rows = [r for r in d["rows"] if r["method"] == "efm"]
         settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
                                       r["n_models"]) for r in rows}
@@ -61,8 +71,8 @@ def main(argv=None):
            "settings": {k: {s: list(v) for s, v in d.items()} for k, d in settings.items()},
            "in_sample_best": best, "in_sample_found": sum(settings[best][s][0] for s in scenes),
            "leave_one_pair_out": lpo, "lpo_found": lpo_found, "motions": total_motions}
-    Path("benchmarks/results/efm_fundamental_select.json").write_text(json.dumps(out, indent=1))
-    print("wrote benchmarks/results/efm_fundamental_select.json")
+    Path(out_path).write_text(json.dumps(out, indent=1))
+    print(f"wrote {out_path}")
 
 
 if __name__ == "__main__":
