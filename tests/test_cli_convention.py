@@ -287,6 +287,7 @@ def test_group_alone_shows_help_and_version_works():
 def test_match_model_option(data_dir, tmp_path):
     """``fitmatch match --model fundamental`` fits fundamental matrices (checked on the labelled matches of an
     AdelaideRMF-F pair); a bad --model value, --views or a label-cost rule with F: one Error line, exit 2."""
+    from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
     from fitmatch.models.fundamental import sampson_distance
 
     d = data_dir / "adelaidermf_fundamental"
@@ -298,7 +299,9 @@ def test_match_model_option(data_dir, tmp_path):
     r = CliRunner().invoke(main, ["match", a, b, "--model", "fundamental", "--proposals", "100", "--quiet"])
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
-    assert doc["parameters"]["model"] == "fundamental" and doc["parameters"]["label_cost"] == 30.0
+    assert doc["parameters"]["model"] == "fundamental"
+    assert doc["parameters"]["label_cost"] == EFM_DEFAULTS["fundamental"]["label_cost"]
+    assert doc["parameters"]["threshold"] == EFM_DEFAULTS["fundamental"]["threshold"]
     pts = np.loadtxt(d / "book_pts.txt")
     src, dst = pts[pts[:, 6] == 1][:, [0, 1]], pts[pts[:, 6] == 1][:, [3, 4]]
     err = sampson_distance([np.asarray(F, float) for F in doc["models"]], src, dst)

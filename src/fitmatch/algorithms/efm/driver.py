@@ -27,7 +27,7 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0},
-                "fundamental": {"threshold": 2.0, "label_cost": 30.0, "residual_proposals": 3}}
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
