@@ -5,7 +5,9 @@ from fitmatch import Features, InputError, efm
 from fitmatch.datasets.synthetic import planted_motions
 from fitmatch.models.fundamental import sampson_distance
 
-KW = dict(model="fundamental", threshold=2.0, label_cost=30.0, restarts=1, n_proposals=200)
+KW = dict(model="fundamental", restarts=1, n_proposals=200)   # T, β, residual proposals: the F defaults
+# the core alternation alone (no residual proposals) at T = 2, β = 30
+CORE = dict(KW, threshold=2.0, label_cost=30.0, residual_proposals=0)
 
 
 def motion_features(seed=0, n_motions=2, per_motion=70, repeated=12, dim=32):
@@ -38,7 +40,7 @@ def motion_features(seed=0, n_motions=2, per_motion=70, repeated=12, dim=32):
 
 def test_efm_fundamental_finds_every_motion_and_rematches_the_repeated_texture():
     f1, f2, gt, lab, Fs = motion_features()
-    res = efm(f1, f2, seed=0, **KW)
+    res = efm(f1, f2, seed=0, **CORE)
     assert res.model == "fundamental"
     for F in res.models:
         assert np.linalg.matrix_rank(F, tol=1e-9 * np.abs(F).max()) == 2
@@ -55,10 +57,27 @@ def test_efm_fundamental_finds_every_motion_and_rematches_the_repeated_texture()
     # every returned match is within T of its model (Sampson) and passes the appearance gate
     for h, F in enumerate(res.models):
         m = res.matches[res.labels == h]
-        assert np.all(sampson_distance([F], f1.xy[m[:, 0]], f2.xy[m[:, 1]])[:, 0] < 2.0)
+        assert np.all(sampson_distance([F], f1.xy[m[:, 0]], f2.xy[m[:, 1]])[:, 0] < res.parameters["threshold"])
     e = [s["energy"] for s in res.energy_trace if s["step"] != "E2 of EFM1 result"]
     assert res.candidate_stats["searched"] < 0.5 * len(f1) * len(f2) * res.candidate_stats["calls"]
     assert len(e) > 2
+
+
+def test_efm_fundamental_defaults_find_every_motion():
+    """The default call (residual proposals on): every motion within the noise, ≥ 90 % of the true pairs,
+    every match within T. (Repeated-texture pairs on one epipolar band can swap at equal cost, so the
+    number of swapped pairs depends on the path and is not bounded here.)"""
+    f1, f2, gt, lab, Fs = motion_features()
+    res = efm(f1, f2, seed=0, **KW)
+    assert res.parameters["residual_proposals"] > 0
+    for k in (1, 2):
+        sel = gt[lab[gt[:, 0]] == k]
+        assert min(np.median(sampson_distance([F], f1.xy[sel[:, 0]], f2.xy[sel[:, 1]])[:, 0]) for F in res.models) < 0.6
+    found = {tuple(x) for x in res.matches.tolist()}
+    assert sum(tuple(x) in found for x in gt.tolist()) >= 0.9 * len(gt)
+    for h, F in enumerate(res.models):
+        m = res.matches[res.labels == h]
+        assert np.all(sampson_distance([F], f1.xy[m[:, 0]], f2.xy[m[:, 1]])[:, 0] < res.parameters["threshold"])
 
 
 def test_efm_fundamental_is_deterministic_per_seed():

@@ -12,8 +12,8 @@ from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals, wide_refit)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
-from fitmatch.algorithms.efm import proposals as efm_proposals
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
+from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
@@ -212,8 +212,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         :func:`~fitmatch.algorithms.efm.proposals.residual_proposals` (a cascade of locally
         sampled minimal fits, each re-estimated on its inliers). LS-GAP keeps one only if it lowers
         E1. Default ``EFM_DEFAULTS[model]["residual_proposals"]``: 0 for homographies, 3 for
-        fundamental matrices (chosen by leave-one-pair-out on AdelaideRMF-F,
-        docs/guide/joint-matching.md).
+        fundamental matrices (chosen with T and β on AdelaideRMF-F; the leave-one-pair-out figure
+        is in docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -351,7 +351,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             return try_step(step, cur, new, cur_e, smooth)
 
         def residual_proposals_of(models, rng):
-            return efm_proposals.residual_proposals(M, P.xy1[init[:, 0]], P.xy2[init[:, 1]], models, T, residual_proposals, rng)
+            return fit_residual_proposals(M, P.xy1[init[:, 0]], P.xy2[init[:, 1]], models, T, residual_proposals, rng)
 
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
