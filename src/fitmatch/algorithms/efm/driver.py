@@ -9,8 +9,9 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
+from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
-                                           polished_proposals, wide_refit)
+                                           polished_proposals)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
@@ -88,8 +89,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        final_refit: float | None = None, residual_proposals: int | None = None, pearl_kwargs: dict | None = None,
-        progress=None) -> EFMResult:
+        final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
+        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -200,12 +201,21 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
     final_refit : float, optional
         Off by default (None). A multiple ``k`` of ``T``: after the run, every returned model is
-        re-estimated from a wider one-model matching (:func:`~fitmatch.algorithms.efm.polish.wide_refit`:
-        optimal one-to-one re-matching of all features at outlier cost ``k·T``, then a
-        least-squares refit on those matches). ``res.models`` are then these refits;
-        ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the energy minimisation
-        at ``T`` (``res.energy_models`` keeps its models). Matches within T of a model are a
-        truncated sample of its error; the refit uses the wider set (docs/guide/joint-matching.md).
+        re-estimated from its one-model matching of all features at outlier cost ``k·T``
+        (optimal one-to-one assignment over all features, model fixed), by ``final_fit``.
+        ``res.models`` are then these refits; ``res.matches``, ``res.labels`` and ``res.energy``
+        stay those of the energy minimisation at ``T`` (``res.energy_models`` keeps its models).
+        Matches within T of a model are a sample of its error truncated at T; the refit uses the
+        wider set. ``final_refit=2`` is the measured choice for accuracy against hand-checked
+        points (docs/guide/joint-matching.md).
+    final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
+        The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
+        ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
+        Sampson approximation) fit, re-matched from each new fit until the matching repeats;
+        ``"ml-trim"`` the same with the matches beyond 3.03 robust sigmas dropped; ``"sigma"``
+        MAGSAC++ sigma-consensus weights; ``"lsq"`` re-matching alternated with summed-STE refits,
+        then a least-squares refit (:func:`~fitmatch.algorithms.efm.polish.wide_refit`). Chosen
+        by leave-one-pair-out on the CMP hand-checked points. Used only with ``final_refit``.
     residual_proposals : int in 0..100, optional
         Before every LS-GAP of EFM1, add up to this many models of the initial (SBR) matches that
         the current models leave unexplained (cost >= T under each) to its label set:
@@ -301,6 +311,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
     final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
+    check_choice(final_fit, "final_fit", FINAL_FITS)
     residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
                                       residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
@@ -488,7 +499,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     models = energy_models
     if final_refit is not None:
         with timed("final_refit"):
-            models = [wide_refit(P, H, final_refit * T) for H in energy_models]
+            models = [final_homography(P, H, final_refit * T, final_fit) for H in energy_models]
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
@@ -497,6 +508,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
+                                 "final_fit": final_fit if final_refit is not None else None,
                                  "residual_proposals": residual_proposals})
 
 
