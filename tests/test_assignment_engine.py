@@ -276,13 +276,13 @@ def test_bad_updates():
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
 
 
-@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap"])
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "iheap", "matrix"])
 def test_cold_start_paths_equal_scipy(mode):
     """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
     row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
     dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
     from the resulting state stays exact."""
-    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4}[mode])
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "iheap": 5, "matrix": 6}[mode])
     for trial in range(60):
         nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
@@ -384,9 +384,9 @@ def brute_force_balanced(nl, nr, pairs, T):
     return best
 
 
-@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap"])
+@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "iheap", "matrix"])
 def test_cold_paths_equal_brute_force_on_tiny_instances(mode):
-    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14}[mode])
+    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "iheap": 15, "matrix": 16}[mode])
     for trial in range(80):
         nl, nr = int(rng.integers(0, 6)), int(rng.integers(0, 6))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.2, 1.0))

@@ -65,12 +65,17 @@ _ARR_WINDOW = 4.0
 # (below it: the same column Dijkstra on a binary heap); dense graphs (long rows) get two
 # reduction passes of at most _ARR_DENSE_POPS row scans per row instead
 _DENSE_MIN_DEGREE = 64
+# ... and on a dense cost matrix (one branch-free pass per row) when the graph fills at least
+# 1 / _MATRIX_MIN_FILL of it and the matrix has at most _MATRIX_MAX_ENTRIES (8 bytes each)
+_MATRIX_MIN_FILL = 8
+_MATRIX_MAX_ENTRIES = 1 << 22
 # an eager update is not attempted when (changed features) x (running mean of the measured
 # repair time per feature) exceeds the last cold solve's time; each sample is capped at
 # _REC_TIME_CAP cold solves and a skipped attempt multiplies the mean by _REC_TIME_DECAY
 _REC_TIME_CAP = 4.0
 _REC_TIME_DECAY = 0.98
 _ARR_DENSE_POPS = 8
+_ARR_DENSE_PASSES = 2
 
 
 # ----------------------------------------------------------------------------------------
@@ -787,7 +792,309 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
             q = old
         t_bal[0] += 1
         n_aug += 1
-    # rebuild the max-heaps of the sink's residual out-arcs
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+
+@njit(cache=True)
+def _dense_matrix(nl, nr, r_start, r_len, r_col, r_cost):
+    """The candidate costs as a dense (nl, nr) matrix, +inf where there is no arc."""
+    C = np.full((nl, nr), _INF)
+    for p in range(nl):
+        s = r_start[p]
+        for k in range(s, s + r_len[p]):
+            C[p, r_col[k]] = r_cost[k]
+    return C
+
+
+@njit(fastmath={"nnan", "nsz"}, cache=True)
+def _relax_dense_row(nr, base, di, row, v, blocked, d, prow, i):
+    """d[j] = min(d[j], max(base + row[j] - v[j] + blocked[j], di)) for every column j, with
+    prow[j] = i where it improved: one branch-free (vectorised) pass over a dense row."""
+    for j in range(nr):
+        h = base + row[j] - v[j] + blocked[j]
+        h = max(h, di)
+        better = h < d[j]
+        prow[j] = i if better else prow[j]
+        d[j] = h if better else d[j]
+
+
+@njit(cache=True)
+def _min4(nr, d):
+    """Smallest entry of d[:nr] (four independent running minima)."""
+    m0 = _INF
+    m1 = _INF
+    m2 = _INF
+    m3 = _INF
+    n4 = nr - nr % 4
+    for j in range(0, n4, 4):
+        x0 = d[j]
+        x1 = d[j + 1]
+        x2 = d[j + 2]
+        x3 = d[j + 3]
+        m0 = x0 if x0 < m0 else m0
+        m1 = x1 if x1 < m1 else m1
+        m2 = x2 if x2 < m2 else m2
+        m3 = x3 if x3 < m3 else m3
+    for j in range(n4, nr):
+        m0 = d[j] if d[j] < m0 else m0
+    return min(min(m0, m1), min(m2, m3))
+
+
+@njit(cache=True)
+def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz,
+                tpos, dist, pred, settled, d, prow, blocked, v):
+    """Cold shortest-path phase on a dense cost matrix ``C`` (+inf: no arc), after ``_arr_init``.
+
+    The column Dijkstra of ``_dense_ssp`` organised for long rows: tentative distances
+    ``d`` and predecessor rows ``prow`` are kept for every column, and scanning row i is one
+    branch-free pass over ``C[i]`` (``_relax_dense_row``); a settled column gets
+    ``blocked = +inf`` and ``d = +inf`` so that it is never relaxed or chosen again, and the
+    next column is the first one at the minimum of ``d``.  Potentials and augmentation as in
+    ``_dense_ssp``; the sink's arc heaps are rebuilt at the end.  Work arrays ``d``,
+    ``blocked``, ``v`` (float) and ``prow`` (int) have length ``nr``.
+    Returns (augmentations, scanned nodes).
+    """
+    t = nl + nr
+    n_aug = 0
+    scanned = 0
+    for s in range(nl):
+        if row_to[s] != -2:
+            continue
+        for j in range(nr):
+            d[j] = _INF
+            blocked[j] = 0.0
+            v[j] = pi[nl + j]
+        best_t = _INF          # tentative d(t)
+        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
+        i = s
+        di = 0.0
+        dist[s] = 0.0
+        settled[0] = s
+        nsettled = 1
+        while True:
+            if i >= 0:                         # scan row i at its final distance di
+                b = di + T + pi[i] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = i
+                _relax_dense_row(nr, di + pi[i], di, C[i], v, blocked, d, prow, i)
+            dmin = _min4(nr, d)
+            if dmin >= best_t:
+                break
+            q = 0
+            while d[q] != dmin:
+                q += 1
+            d[q] = _INF
+            blocked[q] = _INF
+            w = nl + q
+            dist[w] = dmin
+            pred[w] = prow[q]
+            settled[nsettled] = w
+            nsettled += 1
+            p = col_from[q]
+            if p < 0:                          # free column: its only out-arc is q -> t
+                b = dmin + pi[w] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = -(q + 2)
+                i = -1
+            else:                              # reverse arc q -> p of p's unit
+                i = p
+                di = dmin - match_cost[p] + pi[w] - pi[p]
+                if di < dmin:
+                    di = dmin
+                dist[p] = di
+                settled[nsettled] = p
+                nsettled += 1
+        D = best_t
+        scanned += nsettled
+        for j in range(nsettled):
+            u = settled[j]
+            if dist[u] < D:
+                pi[u] += dist[u] - D
+            dist[u] = _INF
+        # augment from t back to s: each column on the path passes to the row that reached it
+        if t_via >= 0:
+            q = row_to[t_via]
+            row_to[t_via] = -1
+            match_cost[t_via] = T
+        else:
+            q = -t_via - 2
+            col_sat[q] = True
+        while q >= 0:
+            p = pred[nl + q]
+            old = row_to[p]
+            row_to[p] = q
+            match_cost[p] = C[p, q]
+            col_from[q] = p
+            q = old
+        t_bal[0] += 1
+        n_aug += 1
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+@njit(cache=True)
+def _lh_push(hk, hv, size, key, v):
+    """Push (key, v) on the binary min-heap stored in hk (keys) / hv (values); returns the size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if hk[parent] <= key:
+            break
+        hk[i] = hk[parent]
+        hv[i] = hv[parent]
+        i = parent
+    hk[i] = key
+    hv[i] = v
+    return size + 1
+
+
+@njit(cache=True)
+def _lh_pop(hk, hv, size):
+    """Remove the top of the heap (read hk[0] / hv[0] first); returns the new size."""
+    size -= 1
+    if size > 0:
+        key = hk[size]
+        v = hv[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and hk[child + 1] < hk[child]:
+                child += 1
+            if hk[child] >= key:
+                break
+            hk[i] = hk[child]
+            hv[i] = hv[child]
+            i = child
+        hk[i] = key
+        hv[i] = v
+    return size
+
+
+@njit(cache=True)
+def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
+              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+              dist, pred, pred_cost, state, settled, hk, hv):
+    """Cold shortest-path phase for sparse graphs, run after ``_arr_init``: the column
+    Dijkstra of ``_dense_ssp`` with the reached columns in a binary heap of (distance, column)
+    pairs ``hk`` / ``hv`` (room for one entry per arc).  An improved distance pushes a new
+    pair instead of moving the old one (no position index to maintain); a popped pair whose
+    column is already settled is stale and skipped.  O(log E) per relaxation, for graphs
+    where a search reaches many columns through few arcs each.
+    Returns (augmentations, scanned nodes).
+    """
+    t = nl + nr
+    n_aug = 0
+    scanned = 0
+    for s in range(nl):
+        if row_to[s] != -2:
+            continue
+        size = 0
+        best_t = _INF          # tentative d(t)
+        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
+        i = s
+        di = 0.0
+        dist[s] = 0.0
+        settled[0] = s
+        nsettled = 1
+        while True:
+            if i >= 0:                         # scan row i at its final distance di
+                b = di + T + pi[i] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = i
+                cur = row_to[i]
+                base = di + pi[i]
+                st = r_start[i]
+                for k in range(st, st + r_len[i]):
+                    q = r_col[k]
+                    if q == cur:
+                        continue
+                    w = nl + q
+                    sw = state[w]
+                    if sw == 2:
+                        continue
+                    nd = base + r_cost[k] - pi[w]
+                    if nd < di:
+                        nd = di                # rounding: reduced costs are >= 0
+                    if nd >= best_t:
+                        continue               # cannot be settled before t
+                    if sw == 0:
+                        state[w] = 1
+                        settled[nsettled] = w  # reached: reset at the end
+                        nsettled += 1
+                    elif nd >= dist[w]:
+                        continue
+                    dist[w] = nd
+                    pred[w] = i
+                    pred_cost[w] = r_cost[k]
+                    size = _lh_push(hk, hv, size, nd, w)
+            # next unsettled column (stale pairs skipped)
+            w = -1
+            while size > 0:
+                if hk[0] >= best_t:
+                    size = 0
+                    break
+                v = hv[0]
+                size = _lh_pop(hk, hv, size)
+                if state[v] == 1:
+                    w = v
+                    break
+            if w < 0:
+                break
+            dmin = dist[w]
+            state[w] = 2
+            q = w - nl
+            p = col_from[q]
+            if p < 0:                          # free column: its only out-arc is q -> t
+                b = dmin + pi[w] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = -(q + 2)
+                i = -1
+            else:                              # reverse arc q -> p of p's unit
+                i = p
+                di = dmin - match_cost[p] + pi[w] - pi[p]
+                if di < dmin:
+                    di = dmin
+                dist[p] = di
+                settled[nsettled] = p
+                nsettled += 1
+        D = best_t
+        scanned += nsettled
+        for j in range(nsettled):
+            v = settled[j]
+            if dist[v] < D and (v < nl or state[v] == 2):
+                pi[v] += dist[v] - D
+            state[v] = 0
+            dist[v] = _INF
+        # augment from t back to s: each column on the path passes to the row that reached it
+        if t_via >= 0:
+            q = row_to[t_via]
+            row_to[t_via] = -1
+            match_cost[t_via] = T
+        else:
+            q = -t_via - 2
+            col_sat[q] = True
+        while q >= 0:
+            p = pred[nl + q]
+            old = row_to[p]
+            row_to[p] = q
+            match_cost[p] = pred_cost[nl + q]
+            col_from[q] = p
+            q = old
+        t_bal[0] += 1
+        n_aug += 1
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+
+@njit(cache=True)
+def _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos):
+    """Rebuild the max-heaps of the sink's residual out-arcs (saturated columns, bypass rows)."""
     for j in range(hsz[0]):
         tpos[hc[j]] = -1
     for j in range(hsz[1]):
@@ -800,7 +1107,6 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     for p in range(nl):
         if row_to[p] == -1:
             _mh_insert(hr, hsz, _ONE, tpos, p, pi)
-    return n_aug, scanned
 
 
 @njit(cache=True)
@@ -1830,25 +2136,23 @@ class SparseAssignment:
                 pops = cold_ssp = 0
                 if self._use_arr():
                     mode = self._cold_start
+                    path = self._cold_path()
                     if mode == "arr":     # two passes, capped: then the general heap SSP
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          self._arr_pops * nl + 64, 0, 2)
-                    elif self._use_dense():   # rows are long: two capped passes
+                    elif path != "heap":  # rows are long: two capped passes
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
-                                         min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0, 2)
+                                         min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0,
+                                         _ARR_DENSE_PASSES)
                     else:                 # passes until a window of scans frees no row
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          self._arr_pops * nl + 64,
                                          max(1, int(self._arr_window * nl)), _ARR_MAX_PASSES)
-                    if mode != "arr":         # column Dijkstra: todo list (dense) or heap
-                        cold_ssp = _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
-                                           self._r_cost, *self._state_args()[:10], self._dist,
-                                           self._pred, self._pred_cost, self._state,
-                                           self._heap, self._touched, not self._use_dense(),
-                                           self._pos)[1]
+                    if mode != "arr":
+                        cold_ssp = self._column_dijkstra(path)
                 else:
                     _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                  self._r_cost, *self._state_args()[:10])
@@ -1901,14 +2205,44 @@ class SparseAssignment:
         mode = self._cold_start
         if mode == "auto":
             return self.n_edges >= _ARR_MIN_DEGREE * max(self.n_left, 1)
-        return mode in ("arr", "dense", "heap")
+        return mode in ("arr", "matrix", "dense", "heap", "iheap")
 
     def _use_dense(self) -> bool:
         """Heap-free column Dijkstra for the cold phase when rows have many arcs."""
+        return self._cold_path() != "heap"
+
+    def _cold_path(self) -> str:
+        """Column Dijkstra of the cold phase: ``"matrix"`` (dense cost matrix, when rows have
+        many arcs, the graph fills at least 1/_MATRIX_MIN_FILL of the matrix and the matrix
+        has at most _MATRIX_MAX_ENTRIES entries), ``"dense"`` (reached columns in a list;
+        other graphs with long rows) or ``"heap"`` (binary heap; sparse graphs)."""
         mode = self._cold_start
-        if mode == "auto":
-            return self.n_edges >= _DENSE_MIN_DEGREE * max(self.n_left, 1)
-        return mode == "dense"
+        if mode in ("matrix", "dense", "heap", "iheap"):
+            return mode
+        nl, nr, e = self.n_left, self.n_right, self.n_edges
+        if e < _DENSE_MIN_DEGREE * max(nl, 1):
+            return "heap"
+        if nl * nr <= _MATRIX_MAX_ENTRIES and e * _MATRIX_MIN_FILL >= nl * nr:
+            return "matrix"
+        return "dense"
+
+    def _column_dijkstra(self, path) -> int:
+        """Run the cold shortest-path phase on ``path`` (see ``_cold_path``); returns the
+        number of scanned nodes."""
+        nl, nr, T = self.n_left, self.n_right, self.outlier_cost
+        if path == "matrix":
+            C = _dense_matrix(nl, nr, self._r_start, self._r_len, self._r_col, self._r_cost)
+            return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
+                               self._touched, np.empty(nr), np.empty(nr, np.int64),
+                               np.empty(nr), np.empty(nr))[1]
+        if path == "heap":
+            m = self.n_edges + 1
+            return _heap_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                             *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
+                             self._state, self._touched, np.empty(m), np.empty(m, np.int64))[1]
+        return _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                          *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
+                          self._state, self._heap, self._touched, path == "iheap", self._pos)[1]
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
