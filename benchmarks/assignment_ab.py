@@ -122,7 +122,7 @@ def recycled(OLD, NEW, n, reps):
                     for k in (("old", "new") if rep % 2 == 0 else ("new", "old")):
                         r = np.random.default_rng(100 + rep)      # the same updates for both
                         inner = 20 if m == 1 else 6
-                        t[k].append(B.recycled(objs[k], inst, m, r, inner, kind, side))
+                        t[k].append(B.recycled(objs[k], inst, m, r, inner, kind, side)[0])
                 mo, mn = float(np.median(t["old"])), float(np.median(t["new"]))
                 out[f"{kind} n={n} m={m} {side}"] = dict(old_ms=1e3 * mo, new_ms=1e3 * mn, new_over_old=mn / mo)
                 print(f"recycled {kind:9} n={n} m={m:3d} {side:5}: old {1e3 * mo:8.3f} ms, new {1e3 * mn:8.3f} ms, "

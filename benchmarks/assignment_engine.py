@@ -20,11 +20,14 @@ q'-q at T/2, q'-p' mirror at 0, all shifted by +1 so that zero costs stay explic
 Recycled: after replacing the candidate lists of m left features (geometric: the left point
 moves by N(0, 2 px), new distances to the same 20 gated points; random: K new random
 candidates), time of the ``update_left`` (m = 1) or ``update_left_many`` call + ``solve()``,
-median over repetitions; the ratio
-is cold time / recycled time in the same run.  ``prev ms``: the previous default cold start
-(two capped passes of augmenting row reduction, then the general heap Dijkstra), same instance,
-same run.  All costs agree to 1e-6 (asserted).  The load average is recorded beside the
-timings (the machine may be shared).
+median over repetitions; the ratio is median cold time / median recycled time in the same
+run (with the fraction of recycled runs that fell back to a cold solve).  Cold solves: ours,
+the previous default and scipy interleaved in every repetition; medians, their ranges and the
+range of the per-repetition ratio ours / scipy are recorded.  ``prev ms``: the previous
+default cold start (the same augmenting row reduction, then the column Dijkstra on an indexed
+binary heap -- sparse -- or on a list of reached columns -- dense), same instance, same run.
+All costs agree to 1e-6 (asserted).  The load average is recorded beside the timings (the
+machine may be shared).
 """
 
 from __future__ import annotations
@@ -126,6 +129,7 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
     n = a.n_left
     k = inst.get("k", K)
     times = []
+    cold = []
     for _ in range(reps):
         rows = rng.choice(n, m, replace=False)
         if side == "right":
@@ -148,7 +152,8 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
             (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, costs)
         a.solve()
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        cold.append(bool(a.last_stats["cold"]))
+    return float(np.median(times)), float(np.mean(cold))
 
 
 def main(argv=None):
@@ -156,6 +161,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="n = 500, 1000 only; fewer repetitions")
     ap.add_argument("--families", default=None,
                     help="comma-separated subset of " + ",".join(FAMILIES) + " (default: all)")
+    ap.add_argument("--repeats", type=int, default=None, help="repetitions per instance (default 5, quick 3)")
     ap.add_argument("--out", default=None, help="JSON path (default results/assignment_engine[_quick].json)")
     args = ap.parse_args(argv)
     if args.out is None:
@@ -164,7 +170,7 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     sizes = [500, 1000] if args.quick else [500, 1000, 2000, 5000]
     dense_sizes = [500] if args.quick else [500, 1000]
-    reps = 3 if args.quick else 5
+    reps = args.repeats or (3 if args.quick else 5)
     t0 = time.perf_counter()
     SparseAssignment(2, 2, [0, 1], [1, 0], [0.1, 0.2], outlier_cost=1.0).solve()
     compile_s = time.perf_counter() - t0
@@ -180,37 +186,44 @@ def main(argv=None):
         li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]
         t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
         a.solve()
-        # ours, the previous default and scipy interleaved, best of reps each (load is shared)
+        # ours, the previous default and scipy interleaved in every repetition (load is shared)
         run_sp = scipy_sparse(n, li, ri, c, T)
-        t_cold = t_prev = t_sp = np.inf
-        default_pops = a._arr_pops
-        for _ in range(1 if kind == "dense" and n > 500 else reps):
+        path = a._cold_path()
+        prev_mode = "iheap" if path == "heap" else "dense"
+        t_cold, t_prev, t_sp = [], [], []
+        for _ in range(max(3, reps // 2) if kind == "dense" and n > 500 else reps):
             t, cost = timeit(lambda: a.solve(cold=True), 1)
-            t_cold = min(t_cold, t)
-            a._cold_start, a._arr_pops = ("dense" if a._use_dense() else "arr"), 4
+            t_cold.append(t)
+            a._cold_start = prev_mode
             t, c_prev = timeit(lambda: a.solve(cold=True), 1)
-            t_prev = min(t_prev, t)
-            a._cold_start, a._arr_pops = "auto", default_pops
+            t_prev.append(t)
+            a._cold_start = "auto"
             assert abs(c_prev - cost) < 1e-9 * max(1, cost)
             t, c_sp = timeit(run_sp, 1)
-            t_sp = min(t_sp, t)
+            t_sp.append(t)
             assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
         a.solve(cold=True)
-        row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build, cold_s=t_cold,
+        t_cold, t_prev, t_sp = np.array(t_cold), np.array(t_prev), np.array(t_sp)
+        paired = t_cold / t_sp
+        row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build,
+                   cold_s=float(np.median(t_cold)), cold_range_s=[float(t_cold.min()), float(t_cold.max())],
                    cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
                    edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)
-                   / max(a.n_edges, 1), cold_prev_s=t_prev,
-                   cold_path="dense" if a._use_dense() else "heap", load=os.getloadavg()[0])
-        row.update(scipy_sparse_s=t_sp, ratio_vs_scipy_sparse=t_cold / t_sp,
-                   ratio_prev_vs_scipy_sparse=t_prev / t_sp)
+                   / max(a.n_edges, 1), cold_prev_s=float(np.median(t_prev)), cold_path=path,
+                   repeats=int(t_cold.size), load=os.getloadavg()[0])
+        row.update(scipy_sparse_s=float(np.median(t_sp)), scipy_sparse_range_s=[float(t_sp.min()), float(t_sp.max())],
+                   ratio_vs_scipy_sparse=float(np.median(t_cold) / np.median(t_sp)),
+                   ratio_vs_scipy_sparse_paired_range=[float(paired.min()), float(paired.max())],
+                   ratio_prev_vs_scipy_sparse=float(np.median(t_prev) / np.median(t_sp)))
         if n <= 2000:
             t_lsa, c_lsa = timeit(scipy_dense(n, li, ri, c, T), 1)
             assert abs(c_lsa - cost) < 1e-6 * max(1, cost)
             row.update(scipy_lsa_s=t_lsa, ratio_vs_lsa=t_cold / t_lsa)
         if kind != "dense":
             for m in (1, 10, 100):
-                t_rec = recycled(a, inst, m, rng, 20 if m == 1 else reps * 2, kind)
+                t_rec, fell_back = recycled(a, inst, m, rng, 20 if m == 1 else reps * 2, kind)
                 row[f"recycled_{m}_s"] = t_rec
+                row[f"recycled_{m}_cold_fraction"] = fell_back
                 row[f"speedup_{m}"] = t_cold / t_rec
             final = a.solve()
             cl, cr, cc = a.candidates()

@@ -424,6 +424,55 @@ def test_denser_random_graphs_equal_scipy(k):
     assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
 
 
+@pytest.mark.parametrize("mode", ["heap", "iheap", "matrix", "dense"])
+@pytest.mark.parametrize("shape", [(300, 260), (260, 300)])
+def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
+    """Each cold column Dijkstra on mid-size random graphs with the outlier model doing work
+    (low T: many features are outliers; rectangular: dummies) and exact ties: the optimum of
+    scipy's dense LSA with dummies, the certificate, the same cost from every path, and a
+    matching whose cost is the reported optimum (every matched pair a candidate, each
+    feature used once)."""
+    nl, nr = shape
+    rng = np.random.default_rng(nl * 7 + {"heap": 0, "iheap": 1, "matrix": 2, "dense": 3}[mode])
+    for trial, (density, T) in enumerate([(0.05, 0.2), (0.3, 0.6), (0.8, 0.15), (0.02, 3.0)]):
+        li, ri, c, _ = random_instance(rng, nl, nr, density)
+        c = c / 3.0
+        if trial % 2:
+            c = np.round(c * 8) / 8                     # many exact ties
+        pairs = as_pairs(li, ri, c)
+        a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a._cold_start = mode
+        got = a.solve()
+        assert got == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (mode, trial)
+        assert a.dual_violation() <= 1e-9
+        a._check_invariants()
+        ml = a.match_left
+        assert np.all(a.match_right[ml[ml >= 0]] == np.flatnonzero(ml >= 0))
+        m = int((ml >= 0).sum())
+        matched = sum(pairs[(p, int(q))] for p, q in enumerate(ml) if q >= 0)
+        assert matched + T * (max(nl, nr) - m) == pytest.approx(got, abs=1e-9)
+        a._cold_start = "auto"
+        assert a.solve(cold=True) == pytest.approx(got, abs=1e-9)
+
+
+def test_cold_path_choice(monkeypatch):
+    """Sparse graphs take the heap, graphs that fill the matrix the dense-matrix pass, and long
+    rows in a matrix too large (or too empty) for it the list of reached columns."""
+    import fitmatch.engines.assignment as eng
+
+    def full(nl, nr):
+        li, ri = np.divmod(np.arange(nl * nr), nr)
+        return SparseAssignment(nl, nr, li, ri, np.full(nl * nr, 0.1), outlier_cost=1.0)
+
+    assert SparseAssignment(3, 3, [0, 1], [1, 2], [0.1, 0.1], outlier_cost=1.0)._cold_path() == "heap"
+    assert full(70, 80)._cold_path() == "matrix"
+    wide = SparseAssignment(70, 70 * eng._MATRIX_MIN_FILL * 2, np.repeat(np.arange(70), 70),
+                            np.tile(np.arange(70), 70), np.full(70 * 70, 0.1), outlier_cost=1.0)
+    assert wide._cold_path() == "dense"                 # long rows, matrix mostly empty
+    monkeypatch.setattr(eng, "_MATRIX_MAX_ENTRIES", 70 * 80 - 1)
+    assert full(70, 80)._cold_path() == "dense"         # matrix too large
+
+
 def test_absurd_sizes_refused_before_allocation():
     from fitmatch.engines.assignment import MAX_FEATURES
 

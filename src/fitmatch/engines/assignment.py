@@ -2134,6 +2134,7 @@ class SparseAssignment:
                 self._tpos[:] = -1
                 self._dcnt[0] = 0
                 pops = cold_ssp = 0
+                cold_heap = False
                 if self._use_arr():
                     mode = self._cold_start
                     path = self._cold_path()
@@ -2141,7 +2142,7 @@ class SparseAssignment:
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          self._arr_pops * nl + 64, 0, 2)
-                    elif path != "heap":  # rows are long: two capped passes
+                    elif path in ("matrix", "dense"):   # rows are long: two capped passes
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0,
@@ -2153,6 +2154,7 @@ class SparseAssignment:
                                          max(1, int(self._arr_window * nl)), _ARR_MAX_PASSES)
                     if mode != "arr":
                         cold_ssp = self._column_dijkstra(path)
+                        cold_heap = path == "heap"
                 else:
                     _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                  self._r_cost, *self._state_args()[:10])
@@ -2178,9 +2180,11 @@ class SparseAssignment:
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
             # in units of a node of the recycling (general heap) Dijkstra: a row-reduction scan
-            # costs ~1/6 of one, a node of the cold column Dijkstra ~1/2 (measured: ~0.3 / 1.1 /
-            # 1.3-2.4 us on the geometric, random and random20 families, n = 5000)
-            self._cold_scanned = int(scanned) + int(cold_ssp) // 2 + int(pops) // 6
+            # costs ~1/6 of one, a node of the cold heap column Dijkstra ~1/4 (measured: 0.12-0.17
+            # and 0.21-0.23 on the random20 / random50 families, n = 5000), a node of the
+            # list / matrix column Dijkstra (long rows) is counted as 1/2
+            self._cold_scanned = int(scanned) + int(cold_ssp) // (4 if cold_heap else 2) \
+                + int(pops) // 6
         # keep potentials small: a constant shift changes no reduced cost
         self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
         if was_cold:
@@ -2230,6 +2234,8 @@ class SparseAssignment:
         """Run the cold shortest-path phase on ``path`` (see ``_cold_path``); returns the
         number of scanned nodes."""
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
+        if not np.any(self._row_to == -2):
+            return 0                      # the row reduction left no free row
         if path == "matrix":
             C = _dense_matrix(nl, nr, self._r_start, self._r_len, self._r_col, self._r_cost)
             return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
