@@ -215,6 +215,7 @@ def main(argv=None):
                    ratio_vs_scipy_sparse=float(np.median(t_cold) / np.median(t_sp)),
                    ratio_vs_scipy_sparse_paired_range=[float(paired.min()), float(paired.max())],
                    ratio_prev_vs_scipy_sparse=float(np.median(t_prev) / np.median(t_sp)))
+        t_cold = float(np.median(t_cold))
         if n <= 2000:
             t_lsa, c_lsa = timeit(scipy_dense(n, li, ri, c, T), 1)
             assert abs(c_lsa - cost) < 1e-6 * max(1, cost)

@@ -808,11 +808,12 @@ def _dense_matrix(nl, nr, r_start, r_len, r_col, r_cost):
 
 
 @njit(fastmath={"nnan", "nsz"}, cache=True)
-def _relax_dense_row(nr, base, di, row, v, blocked, d, prow, i):
-    """d[j] = min(d[j], max(base + row[j] - v[j] + blocked[j], di)) for every column j, with
-    prow[j] = i where it improved: one branch-free (vectorised) pass over a dense row."""
+def _relax_dense_row(nr, base, di, row, v, d, prow, i):
+    """d[j] = min(d[j], max(base + row[j] - v[j], di)) for every column j, with prow[j] = i
+    where it improved: one branch-free (vectorised) pass over a dense row.  ``v[j] = -inf``
+    blocks column j (the sum is then +inf)."""
     for j in range(nr):
-        h = base + row[j] - v[j] + blocked[j]
+        h = base + row[j] - v[j]
         h = max(h, di)
         better = h < d[j]
         prow[j] = i if better else prow[j]
@@ -843,16 +844,16 @@ def _min4(nr, d):
 
 @njit(cache=True)
 def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz,
-                tpos, dist, pred, settled, d, prow, blocked, v):
+                tpos, dist, pred, settled, d, prow, v):
     """Cold shortest-path phase on a dense cost matrix ``C`` (+inf: no arc), after ``_arr_init``.
 
     The column Dijkstra of ``_dense_ssp`` organised for long rows: tentative distances
     ``d`` and predecessor rows ``prow`` are kept for every column, and scanning row i is one
-    branch-free pass over ``C[i]`` (``_relax_dense_row``); a settled column gets
-    ``blocked = +inf`` and ``d = +inf`` so that it is never relaxed or chosen again, and the
-    next column is the first one at the minimum of ``d``.  Potentials and augmentation as in
-    ``_dense_ssp``; the sink's arc heaps are rebuilt at the end.  Work arrays ``d``,
-    ``blocked``, ``v`` (float) and ``prow`` (int) have length ``nr``.
+    branch-free pass over ``C[i]`` (``_relax_dense_row``) with the column potentials copied
+    to ``v``; a settled column gets ``v = -inf`` and ``d = +inf`` so that it is never relaxed
+    or chosen again, and the next column is the first one at the minimum of ``d``.
+    Potentials and augmentation as in ``_dense_ssp``; the sink's arc heaps are rebuilt at
+    the end.  Work arrays ``d``, ``v`` (float) and ``prow`` (int32) have length ``nr``.
     Returns (augmentations, scanned nodes).
     """
     t = nl + nr
@@ -863,7 +864,6 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
             continue
         for j in range(nr):
             d[j] = _INF
-            blocked[j] = 0.0
             v[j] = pi[nl + j]
         best_t = _INF          # tentative d(t)
         t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
@@ -878,7 +878,7 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
                 if b < best_t:
                     best_t = b
                     t_via = i
-                _relax_dense_row(nr, di + pi[i], di, C[i], v, blocked, d, prow, i)
+                _relax_dense_row(nr, di + pi[i], di, C[i], v, d, prow, np.int32(i))
             dmin = _min4(nr, d)
             if dmin >= best_t:
                 break
@@ -886,7 +886,7 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
             while d[q] != dmin:
                 q += 1
             d[q] = _INF
-            blocked[q] = _INF
+            v[q] = -_INF
             w = nl + q
             dist[w] = dmin
             pred[w] = prow[q]
@@ -2239,8 +2239,8 @@ class SparseAssignment:
         if path == "matrix":
             C = _dense_matrix(nl, nr, self._r_start, self._r_len, self._r_col, self._r_cost)
             return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
-                               self._touched, np.empty(nr), np.empty(nr, np.int64),
-                               np.empty(nr), np.empty(nr))[1]
+                               self._touched, np.empty(nr), np.empty(nr, np.int32),
+                               np.empty(nr))[1]
         if path == "heap":
             m = self.n_edges + 1
             return _heap_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
