@@ -545,8 +545,9 @@ def test_bad_update_leaves_state_unchanged():
 
 
 def test_predicted_slow_repair_falls_back_to_cold_solve():
-    """When the measured repair time per feature predicts more than a cold solve, an eager
-    update only records the change and solve() starts over: exact either way."""
+    """When the running mean of the nodes scanned per repaired feature predicts more work
+    than a cold solve, an eager update only records the change and solve() starts over:
+    exact either way, and decided by counts (the same on every run)."""
     rng = np.random.default_rng(5)
     n = 80
     li = np.repeat(np.arange(n), 4)
@@ -554,14 +555,47 @@ def test_predicted_slow_repair_falls_back_to_cold_solve():
     key = np.unique(li * n + ri)
     a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
     a.solve()
-    a._avg_rec_time = 10.0 * a._cold_time + 1.0     # as if each repair took seconds
+    a.update_left(7, [8], [0.02])
+    a.solve()
+    assert a._avg_rec_scan is not None                  # measured on the eager repair
+    slow = 10.0 * a._repair_budget()
+    a._avg_rec_scan = slow                              # as if each repair scanned the graph
     a.update_left(3, [1, 2], [0.05, 0.1])
     got = a.solve()
     assert a.last_stats["cold"] and a.last_stats["fallback"]
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
-    assert a._avg_rec_time < 10.0 * a._cold_time + 1.0     # forgotten slowly
-    a._avg_rec_time = 0.0                               # cheap repairs: recycle again
+    assert a._avg_rec_scan < slow                       # forgotten slowly
+    a._avg_rec_scan = 0.0                               # cheap repairs: recycle again
     a.update_left(4, [5], [0.01])
     got = a.solve()
     assert not a.last_stats["cold"]
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
+
+
+def test_fallback_decisions_repeat_exactly():
+    """The same update sequence on two copies of an instance takes the same route (eager,
+    skipped, budget fallback) at every step: the decisions use scan counts, not timings."""
+    rng = np.random.default_rng(21)
+    n = 300
+    li = np.repeat(np.arange(n), 12)
+    ri = rng.integers(0, n, 12 * n)
+    key = np.unique(li * n + ri)
+    c = rng.uniform(0, 1, key.size)
+    runs = []
+    for _ in range(2):
+        a = SparseAssignment(n, n, key // n, key % n, c, outlier_cost=0.4)
+        a.solve()
+        r = np.random.default_rng(3)
+        trace = []
+        for step in range(30):
+            m = [1, 10, 60][step % 3]
+            rows = r.choice(n, m, replace=False)
+            ptr = np.arange(m + 1) * 12
+            cols = np.concatenate([r.choice(n, 12, replace=False) for _ in rows])
+            a.update_left_many(rows, ptr, cols, r.uniform(0, 1, 12 * m))
+            cost = a.solve()
+            trace.append((a.last_stats["cold"], a.last_stats["fallback"], cost))
+            assert cost == pytest.approx(_fresh_cost(a), abs=1e-9)
+        runs.append(trace)
+    assert runs[0] == runs[1]
+    assert any(t[0] for t in runs[0]) and not all(t[0] for t in runs[0])

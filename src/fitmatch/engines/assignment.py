@@ -34,8 +34,6 @@ excess nodes.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from numba import njit
 
@@ -69,11 +67,10 @@ _DENSE_MIN_DEGREE = 64
 # 1 / _MATRIX_MIN_FILL of it and the matrix has at most _MATRIX_MAX_ENTRIES (8 bytes each)
 _MATRIX_MIN_FILL = 8
 _MATRIX_MAX_ENTRIES = 1 << 22
-# an eager update is not attempted when (changed features) x (running mean of the measured
-# repair time per feature) exceeds the last cold solve's time; each sample is capped at
-# _REC_TIME_CAP cold solves and a skipped attempt multiplies the mean by _REC_TIME_DECAY
-_REC_TIME_CAP = 4.0
-_REC_TIME_DECAY = 0.98
+# an eager update is not attempted when (changed features) x (1 + running mean of the nodes
+# scanned per repaired feature) exceeds the repair budget (a cold solve's work in the same
+# units); a skipped attempt multiplies the mean by _REC_SCAN_DECAY
+_REC_SCAN_DECAY = 0.98
 _ARR_DENSE_POPS = 8
 _ARR_DENSE_PASSES = 2
 
@@ -1871,9 +1868,7 @@ class SparseAssignment:
         self._arr_pops = _ARR_MAX_POPS
         self._arr_window = _ARR_WINDOW
         self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" | "heap" (tests, benchmarks)
-        self._cold_time = None         # seconds of the last cold solve
-        self._avg_rec_time = None      # running mean of the eager repair time per feature
-        self._rec_samples = 0
+        self._avg_rec_scan = None      # running mean of the nodes scanned per repaired feature
         self._args = None              # cached kernel arguments (see _kernel_args)
         self._cost = None
         self.last_stats = {}
@@ -2029,15 +2024,14 @@ class SparseAssignment:
         budget = _INT_MAX
         if solved and self.eager and not self._force_cold:
             eager = True
-            if self._cold_time is not None and self._avg_rec_time is not None \
-                    and owners.shape[0] * self._avg_rec_time > self._cold_time:
-                eager = False               # predicted repair time exceeds a cold solve
+            if self._cold_scanned is not None and self._avg_rec_scan is not None \
+                    and owners.shape[0] * (1.0 + self._avg_rec_scan) > self._repair_budget():
+                eager = False               # predicted repair work exceeds a cold solve
                 self._force_cold = True
                 # forget slowly, so that recycling is tried again if the graph changes
-                self._avg_rec_time *= _REC_TIME_DECAY
+                self._avg_rec_scan *= _REC_SCAN_DECAY
             elif self._cold_scanned is not None:
                 budget = self._repair_budget() - self._eager_stats[1]
-        t0 = time.perf_counter()
         while True:
             code, j, k, sc, done, cost_now, need_r, need_c = _update_entry(
                 by_row, owners, ptr, idx, c, upper, self.n_left, self.n_right, self.outlier_cost,
@@ -2053,14 +2047,12 @@ class SparseAssignment:
             return
         self._eager_stats[0] += k
         self._eager_stats[1] += sc
-        if done and self._rec_samples > 0 and self._cold_time is not None:
-            # running mean of the repair time per feature; the first sample of an instance is
-            # skipped (it may include compiling the kernel) and samples are capped at
-            # _REC_TIME_CAP cold solves (a preempted process must not disable recycling)
-            per = min((time.perf_counter() - t0) / done, _REC_TIME_CAP * self._cold_time)
-            self._avg_rec_time = per if self._avg_rec_time is None \
-                else 0.8 * self._avg_rec_time + 0.2 * per
-        self._rec_samples += 1
+        if done:
+            # running mean of the nodes scanned per repaired feature: a count, not a time, so
+            # the decision does not depend on the machine's load
+            per = sc / done
+            self._avg_rec_scan = per if self._avg_rec_scan is None \
+                else 0.8 * self._avg_rec_scan + 0.2 * per
         if sc > budget:
             self._force_cold = True         # repairing costs more than a cold solve
         if cost_now == cost_now:            # not NaN: repaired completely, state balanced
@@ -2092,12 +2084,13 @@ class SparseAssignment:
             When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
             are pending, or once the shortest-path searches have scanned more nodes than the
             last cold solve's work in units of a recycling search's scanned node (a
-            warm-start row scan counts 1/6, a node of the cold column Dijkstra 1/2: their
-            measured costs relative to it), plus ``(n_left + n_right) / 8``, or when an
-            eager update predicts (number of changed features times the running mean of the
-            measured repair time per feature) more time than the last cold solve took:
-            recycling many changed features, or on expander-like graphs, can cost more than
-            starting over.  Both routes are exact; ``last_stats['cold']`` /
+            warm-start row scan counts 1/6, a node of the cold heap column Dijkstra 1/4 and
+            of the other cold column Dijkstras 1/2: their costs relative to it), plus
+            ``(n_left + n_right) / 8``, or when an eager update predicts more work than that
+            (number of changed features times one plus the running mean of the nodes scanned
+            per repaired feature): recycling many changed features, or on expander-like
+            graphs, can cost more than starting over.  Both routes are exact, and the choice
+            depends on counts only, not on timings; ``last_stats['cold']`` /
             ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
@@ -2109,7 +2102,6 @@ class SparseAssignment:
             self.last_stats = {"augmentations": int(ea), "scanned_nodes": int(es), "sources": 0,
                                "cold": False, "fallback": False}
             return self._cost
-        t_start = time.perf_counter()
         was_cold = cold or not self._solved
         first = not self._solved
         budget = np.iinfo(np.int64).max
@@ -2187,8 +2179,6 @@ class SparseAssignment:
                 + int(pops) // 6
         # keep potentials small: a constant shift changes no reduced cost
         self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
-        if was_cold:
-            self._cold_time = time.perf_counter() - t_start
         ea, es = self._eager_stats
         self._eager_stats = [0, 0]
         self._force_cold = False
