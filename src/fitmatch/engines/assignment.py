@@ -519,6 +519,37 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
 
 
 @njit(cache=True)
+def _second_best(i, nl, T, r_start, r_len, r_col, r_cost, pi):
+    """Column and cost of row i's second best option (-2 / T: none; -1: the bypass) in the
+    order of the sequential scan: each arc with reduced cost h below the second best u2
+    becomes the best (h < u1, the old best moving to second) or the second (h >= u1)."""
+    u1 = T
+    j1 = -1
+    c1 = T
+    u2 = _INF
+    j2 = -2
+    c2 = T
+    s = r_start[i]
+    for kk in range(s, s + r_len[i]):
+        q = r_col[kk]
+        c = r_cost[kk]
+        h = c - pi[nl + q]
+        if h < u2:
+            if h >= u1:
+                u2 = h
+                j2 = q
+                c2 = c
+            else:
+                u2 = u1
+                j2 = j1
+                c2 = c1
+                u1 = h
+                j1 = q
+                c1 = c
+    return j2, c2
+
+
+@njit(cache=True)
 def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, max_pops,
               window=0, max_passes=2):
@@ -571,29 +602,23 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
                 nnext += 1
                 continue
             pops += 1
+            # smallest and second smallest reduced cost, branch-free (select instructions):
+            # the same u1, j1, u2 as the sequential update in _second_best
             u1 = T
-            j1 = -1
-            c1 = T
+            k1 = -1
             u2 = _INF
-            j2 = -2
-            c2 = T
             s = r_start[i]
             for kk in range(s, s + r_len[i]):
-                q = r_col[kk]
-                c = r_cost[kk]
-                h = c - pi[nl + q]
-                if h < u2:
-                    if h >= u1:
-                        u2 = h
-                        j2 = q
-                        c2 = c
-                    else:
-                        u2 = u1
-                        j2 = j1
-                        c2 = c1
-                        u1 = h
-                        j1 = q
-                        c1 = c
+                h = r_cost[kk] - pi[nl + r_col[kk]]
+                lt = h < u1
+                u2 = min(u2, max(u1, h))
+                k1 = kk if lt else k1
+                u1 = h if lt else u1
+            j1 = -1
+            c1 = T
+            if k1 >= 0:
+                j1 = r_col[k1]
+                c1 = r_cost[k1]
             if j1 == -1:                       # bypass is (one of) the cheapest: outlier
                 row_to[i] = -1
                 match_cost[i] = T
@@ -604,8 +629,7 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
             if u1 < u2:
                 pi[nl + j1] -= u2 - u1
             elif i0 >= 0:                      # tie with a taken column: take the second
-                j1 = j2
-                c1 = c2
+                j1, c1 = _second_best(i, nl, T, r_start, r_len, r_col, r_cost, pi)
                 if j1 == -1:
                     row_to[i] = -1
                     match_cost[i] = T
