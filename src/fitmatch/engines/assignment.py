@@ -2108,7 +2108,7 @@ class SparseAssignment:
             When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
             are pending, or once the shortest-path searches have scanned more nodes than the
             last cold solve's work in units of a recycling search's scanned node (a
-            warm-start row scan counts 1/6, a node of the cold heap column Dijkstra 1/4 and
+            warm-start row scan counts 1/12, a node of the cold heap column Dijkstra 1/4 and
             of the other cold column Dijkstras 1/2: their costs relative to it), plus
             ``(n_left + n_right) / 8``, or when an eager update predicts more work than that
             (number of changed features times one plus the running mean of the nodes scanned
@@ -2196,11 +2196,11 @@ class SparseAssignment:
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
             # in units of a node of the recycling (general heap) Dijkstra: a row-reduction scan
-            # costs ~1/6 of one, a node of the cold heap column Dijkstra ~1/4 (measured: 0.12-0.17
-            # and 0.21-0.23 on the random20 / random50 families, n = 5000), a node of the
-            # list / matrix column Dijkstra (long rows) is counted as 1/2
+            # costs ~1/12 of one, a node of the cold heap column Dijkstra ~1/4 (measured: 0.07-0.11
+            # and 0.25-0.26 on the geometric, random, random20 and random50 families,
+            # n = 5000), a node of the list / matrix column Dijkstra (long rows) counts 1/2
             self._cold_scanned = int(scanned) + int(cold_ssp) // (4 if cold_heap else 2) \
-                + int(pops) // 6
+                + int(pops) // 12
         # keep potentials small: a constant shift changes no reduced cost
         self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
         ea, es = self._eager_stats
