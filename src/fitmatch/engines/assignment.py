@@ -71,8 +71,6 @@ _MATRIX_MAX_ENTRIES = 1 << 22
 # scanned per repaired feature) exceeds the repair budget (a cold solve's work in the same
 # units); a skipped attempt multiplies the mean by _REC_SCAN_DECAY
 _REC_SCAN_DECAY = 0.98
-# ... and a repair abandoned at the budget counts as _REC_OVERRUN budgets per feature
-_REC_OVERRUN = 4.0
 _ARR_DENSE_POPS = 8
 _ARR_DENSE_PASSES = 2
 
@@ -2081,11 +2079,6 @@ class SparseAssignment:
                 else 0.8 * self._avg_rec_scan + 0.2 * per
         if sc > budget:
             self._force_cold = True         # repairing costs more than a cold solve
-            # the sample was cut off at the budget (its true cost is larger): without this the
-            # mean stays just below the budget and every other update would pay for a repair
-            # that is abandoned; _REC_OVERRUN budgets take ~70 skipped updates to forget
-            self._avg_rec_scan = max(self._avg_rec_scan or 0.0,
-                                     _REC_OVERRUN * self._repair_budget() / max(done, 1))
         if cost_now == cost_now:            # not NaN: repaired completely, state balanced
             self._cost = float(cost_now)
 
