@@ -1,4 +1,4 @@
-"""A robust homography estimator: pre-filter, consensus search, maximum-likelihood fit.
+"""A robust homography estimator: pre-filter, consensus search with local optimisation, least-squares fit.
 
 :func:`find_homography` is OpenCV-shaped (``H`` maps ``src`` to ``dst``, pixels, OpenCV's
 array layouts and mask) and runs these stages, each also callable on its own:
@@ -8,14 +8,14 @@ array layouts and mask) and runs these stages, each also callable on its own:
 2. :func:`kslack_stage` (optional, ``k=...``; off by default) -- K-slack
    (:func:`fitmatch.kslack` on :class:`fitmatch.Homography`) on the survivors. Section 2.3 of
    the K-slack paper: K-slack is best used after such a filter.
-3. :func:`search_stage` -- the model of lowest truncated-quadratic (MSAC) cost at ``eps``
-   among the stage-1/2 models and normalised-DLT fits of random samples of the survivors
-   (compiled).
+3. :func:`search_stage` -- the model of lowest truncated-quadratic (MSAC) cost among the
+   stage-1/2 models and normalised-DLT fits of random samples of the survivors, each new
+   best one locally optimised (DLT on its inliers at eps, while the cost drops); compiled.
 4. :func:`restore` -- re-admit every original match within ``eps`` of that model and fit
-   again on that set: by default the maximum-likelihood (Gold Standard) homography under
-   Gaussian noise in both images, by the Sampson approximation
-   (:mod:`fitmatch.geometry.homography_ml`, compiled Levenberg-Marquardt); also MAGSAC++'s
-   sigma-consensus polish, least squares, the L-infinity optimal model.
+   again on that set: by default least squares of the symmetric transfer error; also the
+   maximum-likelihood (Gold Standard, Sampson) homography under Gaussian noise in both
+   images (:mod:`fitmatch.geometry.homography_ml`, compiled Levenberg-Marquardt), MAGSAC++'s
+   sigma-consensus polish, a Cauchy-robust fit, the L-infinity optimal model.
 5. Optionally (``fallback_ratio > 0``) a consensus check: the same restoration from USAC's
    model at eps, returned instead when the main path ends with far fewer inliers.
 
@@ -61,6 +61,7 @@ from fitmatch.geometry.homography_ml import (
     MAGSAC_K,
     consensus_search,
     msac_score,
+    readmit_refit,
     refine_homography,
     robust_sigma,
     sampson_distances,
@@ -79,7 +80,8 @@ DEFAULT_SEARCH_HYPOTHESES = 300
 DEFAULT_SEARCH_SAMPLE = 16
 DEFAULT_SEARCH_THRESHOLD = 0.5
 DEFAULT_SEARCH_KEEP = 1
-DEFAULT_REFINE = "ml"
+DEFAULT_SEARCH_LO = 3
+DEFAULT_REFINE = "symmetric"
 DEFAULT_RESTORE_ROUNDS = 3
 #: Cauchy scale of ``refine="robust-lsq"`` as a fraction of eps.
 DEFAULT_CAUCHY_SCALE = 0.125
@@ -91,6 +93,8 @@ DEFAULT_INLIER_TEST = "reprojection"
 PREFILTER_METHODS = ("magsac", "accurate", "default")
 REFINE_METHODS = ("ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none")
 INLIER_TESTS = ("reprojection", "kslack")
+#: Final fits whose restoration loop is compiled, with their refine_homography cost.
+_COMPILED_REFITS = {"ml": "sampson", "symmetric": "symmetric"}
 
 
 # --------------------------------------------------------------------------- results
@@ -290,7 +294,7 @@ def _usac_params(method: str, threshold: float, seed: int, max_iters: int, confi
 
 
 def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_FACTOR, method: str = "magsac",
-              seed: int = 0, max_iters: int = 10000, confidence: float = 0.999) -> StageResult:
+              seed: int = 0, max_iters: int = 10000, confidence: float = 0.999, validate: bool = True) -> StageResult:
     """Stage 1: remove gross outliers with OpenCV's USAC at the loose threshold ``factor * eps``.
 
     Parameters
@@ -307,6 +311,8 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
         USAC's random generator state: same seed, same result.
     max_iters : int, default 10000
     confidence : float, default 0.999
+    validate : bool, default True
+        False skips the input checks (for callers that have checked them already).
 
     Returns
     -------
@@ -325,12 +331,13 @@ def prefilter(src, dst, eps: float = 2.0, *, factor: float = DEFAULT_PREFILTER_F
     """
     import cv2
 
-    src, dst, eps = _check_pairs(src, dst, eps)
-    factor = positive_float(factor, "factor")
-    _choice(method, "method", PREFILTER_METHODS)
-    seed = check_seed(seed)
-    max_iters = positive_int(max_iters, "max_iters")
-    confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        factor = positive_float(factor, "factor")
+        _choice(method, "method", PREFILTER_METHODS)
+        seed = check_seed(seed)
+        max_iters = positive_int(max_iters, "max_iters")
+        confidence = real_in_range(confidence, "confidence", low=0.0, high=1.0, low_open=True, high_open=True)
     thr = factor * eps
     t0 = time.perf_counter()
     params = _usac_params(method, thr, int(seed), max_iters, confidence)
@@ -569,7 +576,7 @@ def _fit(src, dst, H, refine, eps, cauchy_scale, sigma_cut):
 
 def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, rounds: int = DEFAULT_RESTORE_ROUNDS,
             cauchy_scale: float = DEFAULT_CAUCHY_SCALE, sigma_cut: float = DEFAULT_SIGMA_CUT,
-            inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
+            inlier_test: str = DEFAULT_INLIER_TEST, validate: bool = True) -> StageResult:
     """Stage 3: re-admit every match within ``eps`` of ``H``, fit on that set, report its inliers.
 
     Parameters
@@ -579,7 +586,7 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     H : ndarray (3, 3)
         A model, e.g. from :func:`search_stage` or :func:`kslack_stage`.
     eps : float, default 2.0
-    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "symmetric"
         The final fit on the re-admitted set: ``"ml"`` the maximum-likelihood (Gold Standard)
         homography under Gaussian noise in both images, by the Sampson approximation
         (:func:`fitmatch.geometry.homography_ml.refine_homography`); ``"symmetric"`` least
@@ -599,12 +606,16 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
         ``"sigma"``: residual (as a fraction of eps) beyond which MAGSAC++ weights are 0.
     inlier_test : {"reprojection", "kslack"}, default "reprojection"
         See :func:`inlier_residuals`.
+    validate : bool, default True
+        False skips the input checks (for callers that have checked src, dst, H and the
+        options already, as :func:`find_homography` does).
 
     Returns
     -------
     StageResult
         ``H`` the final fit, ``mask`` the matches within eps of it (so every reported
-        inlier fits the returned H).
+        inlier fits the returned H). For ``"ml"`` and ``"symmetric"`` the whole loop runs
+        compiled (:func:`fitmatch.geometry.homography_ml.readmit_refit`).
 
     Examples
     --------
@@ -615,14 +626,20 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
     >>> bool(r.mask[is_in].mean() > 0.95), int(r.mask[~is_in].sum()) <= 2
     (True, True)
     """
-    src, dst, eps = _check_pairs(src, dst, eps)
-    H = _check_H(H, "H", src, dst)
-    _choice(refine, "refine", REFINE_METHODS)
-    _choice(inlier_test, "inlier_test", INLIER_TESTS)
-    rounds = positive_int(rounds, "rounds")
-    cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
-    sigma_cut = positive_float(sigma_cut, "sigma_cut")
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        H = _check_H(H, "H", src, dst)
+        _choice(refine, "refine", REFINE_METHODS)
+        _choice(inlier_test, "inlier_test", INLIER_TESTS)
+        rounds = positive_int(rounds, "rounds")
+        cauchy_scale = positive_float(cauchy_scale, "cauchy_scale")
+        sigma_cut = positive_float(sigma_cut, "sigma_cut")
     t0 = time.perf_counter()
+    if refine in _COMPILED_REFITS:  # the whole loop compiled (same rounds, tests and stopping rule)
+        H, mask, _, ok = readmit_refit(src, dst, H, eps, rounds=rounds, cost=_COMPILED_REFITS[refine],
+                                       inlier_test=inlier_test)
+        note = "" if ok else f"only {int(mask.sum())} (or degenerate) matches within eps: no refit"
+        return StageResult(H, mask, StageInfo("restore", len(src), int(mask.sum()), time.perf_counter() - t0, 0, note))
     mask = inlier_residuals(H, src, dst, inlier_test) <= eps
     n_lps, note = 0, ""
     seen = set()
@@ -642,7 +659,8 @@ def restore(src, dst, H, eps: float = 2.0, *, refine: str = DEFAULT_REFINE, roun
 
 def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold: float = DEFAULT_SEARCH_THRESHOLD,
                  n_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES, sample_size: int = DEFAULT_SEARCH_SAMPLE,
-                 n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST) -> StageResult:
+                 n_best: int = DEFAULT_SEARCH_KEEP, seed: int = 0, inlier_test: str = DEFAULT_INLIER_TEST,
+                 lo_rounds: int = DEFAULT_SEARCH_LO, validate: bool = True) -> StageResult:
     """Local consensus search: the model of lowest MSAC cost among ``starts`` and DLT fits of samples of ``pool``.
 
     The truncated quadratic cost ``sum_i min(r_i^2, (threshold * eps)^2)`` (``r_i`` the
@@ -651,6 +669,11 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     ``n_hypotheses`` normalised-DLT fits of random ``sample_size``-subsets of ``pool`` (e.g. the
     pre-filter's survivors, mostly inliers). See
     :func:`fitmatch.geometry.homography_ml.consensus_search` (compiled).
+
+    With ``lo_rounds > 0`` each sample model that beats the best so far is locally optimised
+    first: refitted by the normalised DLT on every datum within ``eps`` of it, at most
+    ``lo_rounds`` times, while its MSAC cost drops. ``validate=False`` skips the input checks
+    (for callers that have checked them already).
 
     Returns
     -------
@@ -667,16 +690,22 @@ def search_stage(src, dst, eps: float = 2.0, *, starts=(), pool=None, threshold:
     >>> bool(r.mask[is_in].mean() > 0.9), r.info.note
     (True, 'a sample won')
     """
-    src, dst, eps = _check_pairs(src, dst, eps)
-    threshold = positive_float(threshold, "threshold")
-    n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
-    sample_size = positive_int(sample_size, "sample_size", minimum=4)
-    n_best = positive_int(n_best, "n_best")
-    sel = _check_mask(pool, len(src), "pool")
+    if validate:
+        src, dst, eps = _check_pairs(src, dst, eps)
+        threshold = positive_float(threshold, "threshold")
+        n_hypotheses = positive_int(n_hypotheses, "n_hypotheses", minimum=0)
+        sample_size = positive_int(sample_size, "sample_size", minimum=4)
+        n_best = positive_int(n_best, "n_best")
+        lo_rounds = positive_int(lo_rounds, "lo_rounds", minimum=0)
+        sel = _check_mask(pool, len(src), "pool")
+        starts = [_check_H(h, "starts") for h in starts]
+    else:
+        sel = np.ones(len(src), bool) if pool is None else pool
     t0 = time.perf_counter()
     Hs, _, origins = consensus_search(src, dst, threshold * eps, pool=sel,
-                                      starts=[_check_H(h, "starts") for h in starts], n_hypotheses=n_hypotheses,
-                                      sample_size=sample_size, seed=seed, n_best=max(2, n_best))
+                                      starts=starts, n_hypotheses=n_hypotheses,
+                                      sample_size=sample_size, seed=seed, n_best=max(2, n_best),
+                                      lo_rounds=lo_rounds, lo_threshold=eps)
     Hs, origins = Hs[:n_best], origins[:n_best]
     if not Hs:
         H, mask, note = None, np.zeros(len(src), bool), "no model"
@@ -705,10 +734,10 @@ def _flatten_points(a):
 def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor: float = DEFAULT_PREFILTER_FACTOR,
                     prefilter_method: str = "magsac", search_hypotheses: int = DEFAULT_SEARCH_HYPOTHESES,
                     search_sample: int = DEFAULT_SEARCH_SAMPLE, search_threshold: float = DEFAULT_SEARCH_THRESHOLD,
-                    search_keep: int = DEFAULT_SEARCH_KEEP, refine: str = DEFAULT_REFINE, cauchy_scale: float = DEFAULT_CAUCHY_SCALE,
+                    search_keep: int = DEFAULT_SEARCH_KEEP, search_lo: int = DEFAULT_SEARCH_LO, refine: str = DEFAULT_REFINE, cauchy_scale: float = DEFAULT_CAUCHY_SCALE,
                     sigma_cut: float = DEFAULT_SIGMA_CUT, seed: int = 0, restore_rounds: int = DEFAULT_RESTORE_ROUNDS,
                     fallback_ratio: float = DEFAULT_FALLBACK_RATIO, inlier_test: str = DEFAULT_INLIER_TEST):
-    """Robust homography from putative matches: USAC pre-filter, consensus search, ML fit.
+    """Robust homography from putative matches: USAC pre-filter, consensus search, least-squares fit.
 
     Parameters
     ----------
@@ -732,10 +761,14 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         Truncation of the search's MSAC cost, as a multiple of eps.
     search_keep : int, default 1
         The search's best models that are each restored and refitted; the refitted model of
-        lowest MSAC cost is returned (local optimisation of the best hypotheses).
-    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "ml"
-        The final fit on the restored inliers (see :func:`restore`); ``"ml"`` is the
-        Gold Standard (Sampson) fit.
+        lowest MSAC cost is returned.
+    search_lo : int, default 3
+        Local optimisation inside the search: each sample model that beats the best so far is
+        refitted (normalised DLT) on every match within eps of it, at most ``search_lo`` times,
+        while its MSAC cost drops (as LO-RANSAC); 0 scores the sample models as they are.
+    refine : {"ml", "symmetric", "sigma", "robust-lsq", "lsq", "linf", "linf+lsq", "none"}, default "symmetric"
+        The final fit on the restored inliers (see :func:`restore`): ``"symmetric"`` least
+        squares of the symmetric transfer error, ``"ml"`` the Gold Standard (Sampson) fit.
     cauchy_scale : float, default 0.125
         Cauchy scale of ``"robust-lsq"`` as a fraction of eps.
     sigma_cut : float, default 0.5
@@ -799,6 +832,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     seed = check_seed(seed)
     positive_int(restore_rounds, "restore_rounds")
     positive_float(cauchy_scale, "cauchy_scale")
+    positive_float(sigma_cut, "sigma_cut")
     _choice(inlier_test, "inlier_test", INLIER_TESTS)
     fallback_ratio = positive_float(fallback_ratio, "fallback_ratio", allow_zero=True)
     if fallback_ratio > 1:
@@ -809,6 +843,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     search_sample = positive_int(search_sample, "search_sample", minimum=4)
     search_threshold = positive_float(search_threshold, "search_threshold")
     search_keep = positive_int(search_keep, "search_keep")
+    search_lo = positive_int(search_lo, "search_lo", minimum=0)
     stages = []
     # every stage runs on centred coordinates (USAC works in float32: 8 px steps at 1e8 px);
     # the returned H is moved back to the caller's pixels (a translation changes nothing else)
@@ -816,7 +851,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     src0, dst0 = src, dst
     src, dst = src - c1, dst - c2
 
-    s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed)
+    s1 = prefilter(src, dst, eps, factor=prefilter_factor, method=prefilter_method, seed=seed, validate=False)
     stages.append(s1.info)
 
     survivors = s1.mask
@@ -844,7 +879,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         raise InputError("no homography found: the pre-filter found no model and K-slack could not run")
     s_search = search_stage(src, dst, eps, starts=starts, pool=survivors, threshold=search_threshold,
                             n_hypotheses=search_hypotheses, sample_size=search_sample, n_best=search_keep,
-                            seed=seed, inlier_test=inlier_test)
+                            seed=seed, inlier_test=inlier_test, lo_rounds=search_lo, validate=False)
     stages.append(s_search.info)
     cands = list(s_search.candidates) or [(starts[0], 0)]
     # local optimisation of the best hypotheses: restore + refit each, keep the lowest MSAC cost
@@ -852,7 +887,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
     best, lps = None, 0
     for j, (Hc, origin) in enumerate(cands):
         r = restore(src, dst, Hc, eps, refine=refine, rounds=restore_rounds, cauchy_scale=cauchy_scale,
-                    sigma_cut=sigma_cut, inlier_test=inlier_test)
+                    sigma_cut=sigma_cut, inlier_test=inlier_test, validate=False)
         lps += r.info.n_lps
         cost = msac_score(r.H, src, dst, search_threshold * eps)
         if best is None or cost < best[0]:
@@ -898,7 +933,7 @@ def find_homography(src, dst, eps: float = 2.0, *, k=DEFAULT_K, prefilter_factor
         sigma=sigma,
         params={"eps": eps, "k": k, "prefilter_factor": prefilter_factor, "prefilter_method": prefilter_method,
                 "search_hypotheses": search_hypotheses, "search_sample": search_sample,
-                "search_threshold": search_threshold, "search_keep": search_keep, "refine": refine, "cauchy_scale": cauchy_scale,
+                "search_threshold": search_threshold, "search_keep": search_keep, "search_lo": search_lo, "refine": refine, "cauchy_scale": cauchy_scale,
                 "sigma_cut": sigma_cut, "seed": seed, "restore_rounds": restore_rounds,
                 "fallback_ratio": fallback_ratio, "inlier_test": inlier_test},
     )

@@ -46,7 +46,8 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.homography import dlt_homography, normalize_scale, normalizing_transform
 
 __all__ = ["COSTS", "sampson_distances", "refine_homography", "robust_sigma", "magsac_weights",
-           "ml_homography", "sigma_consensus_homography", "consensus_search", "msac_score", "CHI2_2_Q99"]
+           "ml_homography", "sigma_consensus_homography", "consensus_search", "msac_score", "CHI2_2_Q99",
+           "readmit_refit", "INLIER_TESTS"]
 
 COSTS = ("sampson", "transfer", "symmetric")
 _COST_CODE = {"sampson": 0, "transfer": 1, "symmetric": 2}
@@ -106,11 +107,15 @@ def _inv3(H, Hi):
 
 @njit(cache=True)
 def _solve_small(A, b, x):
-    """Solve A x = b (n x n, n small) by Gaussian elimination with partial pivoting, in place on
-    copies; returns False when A is (numerically) singular."""
-    n = len(b)
-    M = A.copy()
-    r = b.copy()
+    """Solve A x = b (n x n, n small) by Gaussian elimination with partial pivoting on copies of
+    A and b; returns False when A is (numerically) singular."""
+    return _solve_inplace(A.copy(), b.copy(), x)
+
+
+@njit(cache=True)
+def _solve_inplace(M, r, x):
+    """:func:`_solve_small` overwriting M and r (x[:n] receives the solution, n = len(r))."""
+    n = len(r)
     scale = 0.0
     for i in range(n):
         for j in range(n):
@@ -300,6 +305,172 @@ def _lm(p0, T1, T2i, src, dst, sw, cost, max_iter, tol):
     return p, f, it
 
 
+@njit(cache=True)
+def _normalizer(pts, idx):
+    """Hartley's similarity (centroid to 0, mean distance sqrt 2) of pts[idx] and its inverse."""
+    m = len(idx)
+    cx = 0.0
+    cy = 0.0
+    for i in range(m):
+        cx += pts[idx[i], 0]
+        cy += pts[idx[i], 1]
+    cx /= m
+    cy /= m
+    dsum = 0.0
+    for i in range(m):
+        dsum += np.sqrt((pts[idx[i], 0] - cx) ** 2 + (pts[idx[i], 1] - cy) ** 2)
+    dm = dsum / m
+    sc = np.sqrt(2.0) / dm if dm > 0.0 else 1.0
+    T = np.array([[sc, 0.0, -sc * cx], [0.0, sc, -sc * cy], [0.0, 0.0, 1.0]])
+    Ti = np.array([[1.0 / sc, 0.0, cx], [0.0, 1.0 / sc, cy], [0.0, 0.0, 1.0]])
+    return T, Ti
+
+
+@njit(cache=True)
+def _collinear(pts, idx, tol):
+    """True when fewer than 4 of pts[idx], or their centred coordinates have rank < 2:
+    smallest singular value below ``tol * max(1, largest) * sqrt(m)`` after scaling by the
+    largest absolute centred coordinate (the test of ``geometry.homography.is_degenerate_sample``),
+    the singular values from a QR factorisation (modified Gram-Schmidt) of the m x 2 matrix."""
+    m = len(idx)
+    if m < 4:
+        return True
+    cx = 0.0
+    cy = 0.0
+    for i in range(m):
+        cx += pts[idx[i], 0]
+        cy += pts[idx[i], 1]
+    cx /= m
+    cy /= m
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(pts[idx[i], 0] - cx), abs(pts[idx[i], 1] - cy))
+    if scale == 0.0:
+        return True
+    r11 = 0.0
+    for i in range(m):
+        r11 += ((pts[idx[i], 0] - cx) / scale) ** 2
+    r11 = np.sqrt(r11)
+    r12 = 0.0
+    if r11 > 0.0:
+        for i in range(m):
+            r12 += (pts[idx[i], 0] - cx) / scale / r11 * (pts[idx[i], 1] - cy) / scale
+    r22 = 0.0
+    for i in range(m):
+        q = (pts[idx[i], 0] - cx) / scale / r11 if r11 > 0.0 else 0.0
+        v = (pts[idx[i], 1] - cy) / scale - r12 * q
+        r22 += v * v
+    r22 = np.sqrt(r22)
+    # singular values of [[r11, r12], [0, r22]]
+    fro2 = r11 * r11 + r12 * r12 + r22 * r22
+    det = abs(r11 * r22)
+    smax = np.sqrt(0.5 * (fro2 + np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))))
+    smin = det / smax if smax > 0.0 else 0.0
+    return smin < tol * max(1.0, smax) * np.sqrt(m)
+
+
+@njit(cache=True)
+def _test_residuals(H, src, dst, test, mx, my, out):
+    """Inlier-test residual per datum: test 0 one-way transfer error ||H src - dst|| (inf where H
+    sends the point to infinity); test 1 max(|dx|, |dy|), inf where the point is not on the same
+    side of H's vanishing line as the centroid (mx, my) of src."""
+    ref = H[2, 0] * mx + H[2, 1] * my + H[2, 2]
+    ref_sign = 1.0 if ref > 0.0 else (-1.0 if ref < 0.0 else 0.0)
+    for i in range(src.shape[0]):
+        x, y = src[i, 0], src[i, 1]
+        w = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        ex = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w - dst[i, 0]
+        ey = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w - dst[i, 1]
+        if test == 0:
+            r = np.sqrt(ex * ex + ey * ey)
+            out[i] = r if np.isfinite(r) else np.inf
+        else:
+            r = max(abs(ex), abs(ey))
+            out[i] = r if (w * ref_sign > 0.0 and np.isfinite(r)) else np.inf
+
+
+@njit(cache=True)
+def _readmit_refit(src, dst, H0, eps, rounds, cost, test, max_iter, tol):
+    """Compiled :func:`readmit_refit`: returns (H, mask, fits, status), status 1 when a round
+    found fewer than 4 (or collinear) matches within eps."""
+    n = src.shape[0]
+    mx = 0.0
+    my = 0.0
+    for i in range(n):
+        mx += src[i, 0]
+        my += src[i, 1]
+    mx /= n
+    my /= n
+    H = H0.copy()
+    r = np.empty(n)
+    _test_residuals(H, src, dst, test, mx, my, r)
+    mask = r <= eps
+    seen = np.zeros((rounds, n), np.bool_)
+    fits = 0
+    status = 0
+    for it in range(rounds):
+        idx = np.flatnonzero(mask)
+        if _collinear(src, idx, 1e-9) or _collinear(dst, idx, 1e-9):
+            status = 1
+            break
+        seen[it] = mask
+        a = src[idx]
+        b = dst[idx]
+        T1, _ = _normalizer(src, idx)
+        T2, T2i = _normalizer(dst, idx)
+        # H0 scaled to H[2, 2] = 1 (unit Frobenius norm when H[2, 2] is tiny)
+        hmax = 0.0
+        for u in range(3):
+            for v in range(3):
+                hmax = max(hmax, abs(H[u, v]))
+        if abs(H[2, 2]) > 1e-12 * hmax:
+            H = H / H[2, 2]
+        else:
+            H = H / np.sqrt(np.sum(H * H))
+        T1i = np.empty((3, 3))
+        _inv3(T1, T1i)
+        M = np.empty((3, 3))
+        Hn = np.empty((3, 3))
+        _matmul3(H, T1i, M)
+        _matmul3(T2, M, Hn)
+        hnmax = 0.0
+        for u in range(3):
+            for v in range(3):
+                hnmax = max(hnmax, abs(Hn[u, v]))
+        fits += 1
+        if abs(Hn[2, 2]) > 1e-8 * hnmax:
+            p0 = np.empty(8)
+            for k in range(8):
+                p0[k] = Hn[k // 3, k % 3] / Hn[2, 2]
+            p, f, _ = _lm(p0, T1, T2i, a, b, np.ones(len(idx)), cost, max_iter, tol)
+            Hf = np.empty((3, 3))
+            _to_pixel_H(p, T1, T2i, Hf)
+            if np.isfinite(f) and np.all(np.isfinite(Hf)):
+                hmax = 0.0
+                for u in range(3):
+                    for v in range(3):
+                        hmax = max(hmax, abs(Hf[u, v]))
+                if abs(Hf[2, 2]) > 1e-12 * hmax:
+                    H = Hf / Hf[2, 2]
+                else:
+                    H = Hf / np.sqrt(np.sum(Hf * Hf))
+        _test_residuals(H, src, dst, test, mx, my, r)
+        mask = r <= eps
+        again = False
+        for j in range(it + 1):
+            same = True
+            for i in range(n):
+                if seen[j, i] != mask[i]:
+                    same = False
+                    break
+            if same:
+                again = True
+                break
+        if again:
+            break
+    return H, mask, fits, status
+
+
 # --------------------------------------------------------------------------- public
 def _pts(a, name):
     a = np.ascontiguousarray(a, dtype=np.float64)
@@ -386,6 +557,66 @@ def refine_homography(src, dst, H0=None, *, cost: str = "sampson", weights=None,
     if not (np.isfinite(f) and np.all(np.isfinite(H))):
         return H0
     return normalize_scale(H)
+
+
+#: Inlier tests of :func:`readmit_refit` (as ``find_homography``'s ``inlier_test``).
+INLIER_TESTS = ("reprojection", "kslack")
+
+
+def readmit_refit(src, dst, H0, eps: float, *, rounds: int = 3, cost: str = "sampson",
+                  inlier_test: str = "reprojection", max_iter: int = 100, tol: float = 1e-10):
+    """Re-admit every correspondence within ``eps`` of H, refit H on them, repeat (compiled).
+
+    Each round selects the correspondences whose inlier-test residual under the current H is
+    ``<= eps`` and refits H on them by :func:`refine_homography` (``cost``), from the current H;
+    it stops after ``rounds`` fits or when the selected set repeats one selected before, or when
+    fewer than 4 (or collinear) correspondences are selected.
+
+    Parameters
+    ----------
+    src, dst : array_like (N, 2)
+    H0 : ndarray (3, 3)
+    eps : float
+        Inlier threshold (px).
+    rounds : int, default 3
+    cost : {"sampson", "transfer", "symmetric"}, default "sampson"
+    inlier_test : {"reprojection", "kslack"}, default "reprojection"
+        ``||H src - dst|| <= eps`` (OpenCV's) or ``max(|dx|, |dy|) <= eps`` with the point on
+        the same side of H's vanishing line as the centroid of src.
+    max_iter, tol : as for :func:`refine_homography`.
+
+    Returns
+    -------
+    H : ndarray (3, 3)
+        The last fit (``H0`` scaled to ``H[2, 2] = 1`` if no fit was made).
+    mask : ndarray of bool (N,)
+        The correspondences within eps of the returned H.
+    fits : int
+    ok : bool
+        False when a round stopped on fewer than 4 (or collinear) selected correspondences.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.geometry.homography_ml import readmit_refit
+    >>> rng = np.random.default_rng(3)
+    >>> src = rng.uniform(0, 400, (80, 2)); dst = src + [4.0, -2.0] + rng.normal(0, 0.3, (80, 2))
+    >>> dst[:20] = rng.uniform(0, 400, (20, 2))                       # outliers
+    >>> H, mask, fits, ok = readmit_refit(src, dst, np.eye(3) + [[0, 0, 3], [0, 0, -2], [0, 0, 0]], 2.0)
+    >>> bool(mask[20:].all()), int(mask[:20].sum()), ok
+    (True, 0, True)
+    """
+    src, dst = _pts(src, "src"), _pts(dst, "dst")
+    if len(src) != len(dst):
+        raise InputError(f"src and dst need the same length, got {len(src)} and {len(dst)}")
+    if cost not in _COST_CODE:
+        raise InputError(f"cost must be one of {COSTS}, got {cost!r}")
+    if inlier_test not in INLIER_TESTS:
+        raise InputError(f"inlier_test must be one of {INLIER_TESTS}, got {inlier_test!r}")
+    H0 = normalize_scale(_check_H(H0, "H0"))
+    H, mask, fits, status = _readmit_refit(src, dst, H0, float(eps), max(1, int(rounds)), _COST_CODE[cost],
+                                           INLIER_TESTS.index(inlier_test), int(max_iter), float(tol))
+    return H, mask, int(fits), status == 0
 
 
 def robust_sigma(d) -> float:
@@ -578,22 +809,25 @@ def _dlt_sample(src, dst, idx, H):
     for a in range(8):
         for b in range(a):
             A[a, b] = A[b, a]
-    h = np.empty(8)
-    if not _solve_small(A, rhs, h):
+    h = np.empty(9)
+    if not _solve_inplace(A, rhs, h):
         return False
-    Hn = np.empty((3, 3))
-    for j in range(8):
-        Hn[j // 3, j % 3] = h[j]
-    Hn[2, 2] = 1.0
-    # H = T2^-1 Hn T1, T = [[s, 0, -s c], [0, s, -s c], [0, 0, 1]]
-    T1 = np.array([[s1, 0.0, -s1 * cx], [0.0, s1, -s1 * cy], [0.0, 0.0, 1.0]])
-    T2i = np.array([[1.0 / s2, 0.0, dx], [0.0, 1.0 / s2, dy], [0.0, 0.0, 1.0]])
-    Ht = T2i @ (Hn @ T1)
-    if Ht[2, 2] == 0.0:
+    h[8] = 1.0
+    # H = T2^-1 Hn T1 with T1 = [[s1, 0, -s1 cx], [0, s1, -s1 cy], [0, 0, 1]] and
+    # T2^-1 = [[1/s2, 0, dx], [0, 1/s2, dy], [0, 0, 1]], written out (Hn = h reshaped 3x3)
+    for i in range(3):
+        H[i, 0] = h[3 * i] * s1
+        H[i, 1] = h[3 * i + 1] * s1
+        H[i, 2] = h[3 * i + 2] - s1 * (cx * h[3 * i] + cy * h[3 * i + 1])
+    if H[2, 2] == 0.0:
         return False
+    for j in range(3):
+        H[0, j] = H[0, j] / s2 + dx * H[2, j]
+        H[1, j] = H[1, j] / s2 + dy * H[2, j]
+    w = H[2, 2]
     for a in range(3):
         for b in range(3):
-            H[a, b] = Ht[a, b] / Ht[2, 2]
+            H[a, b] /= w
     return True
 
 
@@ -634,13 +868,47 @@ def _keep(tops, scores, origins, H, sc, origin):
 
 
 @njit(cache=True)
-def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best):
+def _local_opt(src, dst, H, sc, t2_in, t2, rounds):
+    """Local optimisation of a hypothesis: DLT on every datum within sqrt(t2_in) of H, kept while
+    its MSAC cost (truncation t2) drops; at most ``rounds`` refits. Returns (H, cost)."""
+    n = src.shape[0]
+    best = H.copy()
+    Hn = np.empty((3, 3))
+    idx = np.empty(n, np.int64)
+    for _ in range(rounds):
+        m = 0
+        for i in range(n):
+            x, y = src[i, 0], src[i, 1]
+            w = best[2, 0] * x + best[2, 1] * y + best[2, 2]
+            if w == 0.0:
+                continue
+            ex = (best[0, 0] * x + best[0, 1] * y + best[0, 2]) / w - dst[i, 0]
+            ey = (best[1, 0] * x + best[1, 1] * y + best[1, 2]) / w - dst[i, 1]
+            if ex * ex + ey * ey <= t2_in:
+                idx[m] = i
+                m += 1
+        if m < 8 or not _dlt_sample(src, dst, idx[:m], Hn):
+            break
+        c = _msac_score(Hn, src, dst, t2, sc)
+        if not c < sc:
+            break
+        best[:, :] = Hn
+        sc = c
+    return best, sc
+
+
+@njit(cache=True)
+def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best, lo_rounds, t2_lo):
     np.random.seed(seed)
     tops = np.zeros((n_best, 3, 3))
     scores = np.full(n_best, np.inf)
     origins = np.full(n_best, -2, np.int64)
     for c in range(H0s.shape[0]):
-        _keep(tops, scores, origins, H0s[c], _msac_score(H0s[c], src, dst, t2), c)
+        H0 = H0s[c].copy()
+        sc = _msac_score(H0, src, dst, t2)
+        if lo_rounds > 0:
+            H0, sc = _local_opt(src, dst, H0, sc, t2_lo, t2, lo_rounds)
+        _keep(tops, scores, origins, H0, sc, c)
     H = np.empty((3, 3))
     idx = np.empty(sample_size, np.int64)
     npool = len(pool)
@@ -655,7 +923,12 @@ def _search(src, dst, pool, H0s, t2, n_hyp, sample_size, seed, n_best):
             idx[j] = perm[j]
         if not _dlt_sample(src, dst, idx, H):
             continue
-        _keep(tops, scores, origins, H, _msac_score(H, src, dst, t2, scores[n_best - 1]), -1)
+        sc = _msac_score(H, src, dst, t2, scores[n_best - 1])
+        if lo_rounds > 0 and sc < scores[0]:  # a new best: optimise it locally first
+            Hl, sc = _local_opt(src, dst, H, sc, t2_lo, t2, lo_rounds)
+            _keep(tops, scores, origins, Hl, sc, -1)
+        else:
+            _keep(tops, scores, origins, H, sc, -1)
     return tops, scores, origins
 
 
@@ -665,7 +938,8 @@ def msac_score(H, src, dst, threshold: float) -> float:
 
 
 def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypotheses: int = 200,
-                     sample_size: int = 8, seed: int = 0, n_best: int = 1):
+                     sample_size: int = 8, seed: int = 0, n_best: int = 1, lo_rounds: int = 0,
+                     lo_threshold: float | None = None):
     """The models of lowest MSAC cost among ``starts`` and DLT fits of random samples of ``pool``.
 
     Parameters
@@ -683,6 +957,12 @@ def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypo
     seed : int
     n_best : int, default 1
         How many of the best models to return.
+    lo_rounds : int, default 0
+        Local optimisation: a start, and each sample model that beats the best so far, is
+        refitted by the normalised DLT on every correspondence within ``lo_threshold`` of it,
+        at most ``lo_rounds`` times, while its MSAC cost drops.
+    lo_threshold : float, optional
+        Inlier threshold (px) of the local optimisation (default ``threshold``).
 
     Returns
     -------
@@ -713,8 +993,9 @@ def consensus_search(src, dst, threshold: float, *, pool=None, starts=(), n_hypo
     if n_best < 1:
         raise InputError(f"n_best must be >= 1, got {n_best}")
     n_hyp = int(n_hypotheses) if len(pool_idx) >= sample_size else 0
+    lo_threshold = threshold if lo_threshold is None else lo_threshold
     tops, scores, origins = _search(src, dst, pool_idx, H0s, float(threshold) ** 2, n_hyp, int(sample_size),
-                                    int(seed) % (2 ** 31), int(n_best))
+                                    int(seed) % (2 ** 31), int(n_best), int(lo_rounds), float(lo_threshold) ** 2)
     found = [i for i in range(n_best) if np.isfinite(scores[i]) and origins[i] != -2]
     if n_best == 1:
         if not found:
