@@ -45,9 +45,9 @@ def _run_batch(b: int) -> list[dict]:
     return results
 
 
-#: SolverError messages documented as outcomes of valid input (K-slack found no fitting subset,
-#: hit max_rounds, or its final model misses an inlier by more than verify_rtol)
-DOCUMENTED_SOLVER_ERRORS = ("removed every datum", "did not terminate within max_rounds",
+#: SolverError messages documented as outcomes of valid input (no model fits the data K-slack has
+#: left, it hit max_rounds, or its final model misses an inlier by more than verify_rtol)
+DOCUMENTED_SOLVER_ERRORS = ("no model fits", "did not terminate within max_rounds",
                             "the final model does not fit")
 
 

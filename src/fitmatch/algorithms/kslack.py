@@ -7,6 +7,13 @@ positive slacks O is all of them), removes O plus whatever the problem says must
 with it (:meth:`~fitmatch.problems.base.LinearResidualProblem.dependent_removals`), and
 repeats until every slack is zero within ``tol`` (the optimum of (10) is then zero).
 
+All tied: when O with its dependent removals would remove every datum left (on small data
+all slacks can attain the optimum together: 4 observations of a 3-dof point at K = 1), the
+LP cannot tell the outliers among them. Then one datum of O goes, the one whose removal leaves
+the smallest optimum of (10) (each candidate solved cold; equal optima within ``tol``: the
+first in the canonical data order), and the loop goes on. Ties that leave data follow (6)
+unchanged: all tied data go together, inliers among them.
+
 Exact early stop (``early_stop=True``, default): after a removal, when every datum left
 already satisfies all its rows at the current solution w (``max_r A_r w - b_r <= tol``), the
 next LP's optimum is 0 and w attains it (slacks >= 0, so 0 is a lower bound), hence that LP
@@ -61,7 +68,9 @@ class KSlackRound(Result):
     potential_outliers : ndarray of int64
         O of (6), original indices (empty in the last round).
     removed : ndarray of int64
-        Everything removed after this LP: O and the dependent removals (original indices).
+        Everything removed after this LP: O and the dependent removals (original indices); when
+        O would have removed every datum left, the one datum chosen from it and its dependent
+        removals.
     dependent : ndarray of int64
         The part of ``removed`` that ``problem.dependent_removals`` asked for.
     seconds, iterations, backend, warm
@@ -74,6 +83,10 @@ class KSlackRound(Result):
         (1, n_data, n_data without it).
     w : ndarray or None
         This LP's solution vector (only with ``kslack(..., keep_w=True)``).
+    tie_break_lps : int
+        LPs solved after this round to choose the one datum removed when O (with its
+        dependent removals) would have removed every datum left (see :func:`kslack`); 0 otherwise.
+        Not counted in ``n_lps``.
     """
 
     index: int
@@ -92,6 +105,7 @@ class KSlackRound(Result):
     n_inner: int = 1
     n_start: int = 0
     n_active: int = 0
+    tie_break_lps: int = 0
 
 
 @dataclass(frozen=True)
@@ -183,6 +197,65 @@ def potential_outlier_set(slack: np.ndarray, k: int, tol: float, tie_rtol: float
         return pos
     sk = np.partition(slack[pos], len(pos) - k)[len(pos) - k]
     return pos[slack[pos] >= sk * (1.0 - tie_rtol)]
+
+
+def with_dependent_removals(problem: LinearResidualProblem, alive: np.ndarray,
+                            removed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(alive after removing `removed`, the dependent removals that follow)``: the problem's
+    :meth:`~fitmatch.problems.base.LinearResidualProblem.dependent_removals`, repeated until
+    it asks for nothing more."""
+    after = alive.copy()
+    dependent = np.zeros(0, dtype=np.int64)
+    if len(removed) == 0:
+        return after, dependent
+    after[removed] = False
+    while True:
+        extra = np.asarray(problem.dependent_removals(after.copy()), dtype=np.int64)
+        extra = extra[after[extra]] if len(extra) else extra
+        if len(extra) == 0:
+            return after, np.sort(dependent)
+        after[extra] = False
+        dependent = np.r_[dependent, extra]
+
+
+def all_tie_choice(problem, alive, candidates_lp, order, rank, k, tol, make_engine):
+    """The one datum K-slack removes when O of (6) (with its dependent removals) covers every
+    datum left, and the number of LPs solved to choose it.
+
+    Each candidate (a datum of O) is removed in turn, with its dependent removals, and (10) is
+    solved cold on the rest; the candidate leaving the smallest optimum goes (optima within
+    ``tol`` of the smallest are equal: the first in the LP's canonical data order then, so the
+    choice does not depend on the caller's order). One of the tied data is an outlier whenever
+    the optimum is positive, and removing it is what lets the rest fit; removing all of them
+    would end the run with no data.
+
+    Raises
+    ------
+    SolverError
+        Every candidate's removal leaves no data (one datum left that no model fits within
+        eps, or dependent removals that take the rest).
+    """
+    values, n_lps = [], 0
+    cands = np.sort(np.asarray(candidates_lp, dtype=np.int64))
+    for j in cands:
+        after, _ = with_dependent_removals(problem, alive, np.array([order[j]]))
+        if not after.any():
+            values.append(math.inf)
+            continue
+        eng = make_engine(False)
+        eng.remove(rank[np.flatnonzero(~after)])
+        eng.set_k(min(k, int(after.sum())))
+        values.append(float(eng.solve().objective))
+        n_lps += 1
+    values = np.asarray(values)
+    if not np.isfinite(values).any():
+        left = np.flatnonzero(alive)
+        what = (f"datum {int(left[0])} alone" if len(left) == 1 else
+                f"the {len(left)} data left (each has positive slack and removing any one of them, "
+                "with its dependent removals, leaves none)")
+        raise SolverError(f"kslack: no model fits {what} within eps (check eps and the data)")
+    best = np.flatnonzero(values <= values.min() + tol)[0]
+    return np.array([order[cands[best]]], dtype=np.int64), n_lps
 
 
 def conic_form(problem: LinearResidualProblem, cost: str = "linear", eps: float | None = None):
@@ -306,7 +379,10 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         ``progress``, ``cost``, ``eps``, the bools), naming it; ``cost="squared"`` on a problem
         without an affine residual.
     SolverError
-        The LP solver failed, or the final model does not fit its inliers within eps.
+        The LP solver failed; no model fits the data left within eps (a single datum alone,
+        or data that each take all the rest with them as dependent removals), after the
+        all-tied rule of the module docstring; ``max_rounds`` reached; or the final model
+        does not fit its inliers within eps.
 
     Examples
     --------
@@ -351,10 +427,14 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
             raise InputError("working_set=True for a cone program needs a problem with local variable blocks "
                              "(e.g. KnownRotationSfM)")
         working_set = bool(working_set) and blocks is not None
-        lp = KSlackSOCP(cones, n, k=kk, rows=None if cost == "squared" else problem.rows(), lb=lb, ub=ub,
-                        threads=threads, solver_options=solver_options, working_set=working_set, seed=seed,
-                        blocks=blocks if working_set else None)
-        lp.block_guess = getattr(problem, "local_guess", None)
+        cone_lp_rows = None if cost == "squared" else problem.rows()
+
+        def make_engine(ws):
+            eng = KSlackSOCP(cones, n, k=kk, rows=cone_lp_rows, lb=lb, ub=ub, threads=threads,
+                             solver_options=solver_options, working_set=ws, seed=seed,
+                             blocks=blocks if ws else None)
+            eng.block_guess = getattr(problem, "local_guess", None)
+            return eng
     else:
         # the LP sees the data in a canonical order (a function of their rows only): the same data
         # in another order give the same LP, hence the same simplex vertex and the same inliers
@@ -365,11 +445,16 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         blocks = problem.local_blocks()
         if blocks is not None:
             blocks = (blocks[0], np.asarray(blocks[1])[order])
-        lp = KSlackLP(rows.A, rows.b, rank[np.asarray(rows.owner, dtype=np.int64)], n, k=kk, lb=lb, ub=ub,
-                      backend=backend, warm=warm, threads=threads, solver_options=solver_options,
-                      working_set=working_set, seed=seed, blocks=blocks)
+        lp_owner = rank[np.asarray(rows.owner, dtype=np.int64)]
         guess = getattr(problem, "local_guess", None)
-        lp.block_guess = None if guess is None else (lambda w, blk, alive_lp: guess(w, blk, alive_lp[rank]))
+
+        def make_engine(ws):
+            eng = KSlackLP(rows.A, rows.b, lp_owner, n, k=kk, lb=lb, ub=ub, backend=backend, warm=warm,
+                           threads=threads, solver_options=solver_options, working_set=ws, seed=seed,
+                           blocks=blocks)
+            eng.block_guess = None if guess is None else (lambda w, blk, alive_lp: guess(w, blk, alive_lp[rank]))
+            return eng
+    lp = make_engine(working_set)
     alive = np.ones(n, dtype=bool)
     rounds: list[KSlackRound] = []
     certified = False
@@ -382,31 +467,26 @@ def kslack(problem: LinearResidualProblem, k=0.1, backend: str = "auto", tol: fl
         sol = lp.solve()
         opos = potential_outlier_set(sol.slack, k_eff, tol, tie_rtol)
         O = np.sort(order[sol.data[opos]])
-        dependent = np.zeros(0, dtype=np.int64)
-        if len(O):
-            alive[O] = False
-            while True:
-                extra = np.asarray(problem.dependent_removals(alive.copy()), dtype=np.int64)
-                extra = extra[alive[extra]] if len(extra) else extra
-                if len(extra) == 0:
-                    break
-                alive[extra] = False
-                dependent = np.r_[dependent, extra]
-        removed = np.sort(np.r_[O, dependent]).astype(np.int64)
+        after, dependent = with_dependent_removals(problem, alive, O)
+        chosen, tie_lps = O, 0
+        if len(O) and not after.any():
+            # (6) would leave no datum (every datum left ties, or has positive slack with fewer than
+            # K of them): remove the one datum whose removal leaves the smallest optimum instead
+            chosen, tie_lps = all_tie_choice(problem, alive, sol.data[opos], order, rank, kk, tol, make_engine)
+            after, dependent = with_dependent_removals(problem, alive, chosen)
+        alive = after
+        removed = np.sort(np.r_[chosen, dependent]).astype(np.int64)
         rec = KSlackRound(index=len(rounds), n_data=len(sol.data), k=k_eff, objective=sol.objective,
                           potential_outliers=O.astype(np.int64), removed=removed,
                           dependent=np.sort(dependent), seconds=sol.seconds, iterations=sol.iterations,
                           backend=sol.backend, warm=sol.warm, update_seconds=sol.update_seconds,
                           w=sol.w.copy() if keep_w else None, n_inner=sol.n_inner,
-                          n_start=sol.n_start, n_active=sol.n_active)
+                          n_start=sol.n_start, n_active=sol.n_active, tie_break_lps=tie_lps)
         rounds.append(rec)
         if progress is not None:
             progress(rec, alive.copy())
         if len(O) == 0:
             break
-        if not alive.any():
-            raise SolverError("kslack removed every datum; no model fits any subset within eps "
-                              "(check eps and the data)")
         lp.remove(rank[removed])
         if early_stop and float(lp.row_max(sol.w, rank[np.flatnonzero(alive)]).max()) <= tol:
             certified = True  # the next LP's optimum is 0 and sol.w attains it
