@@ -91,7 +91,7 @@ def test_rows_equal_the_projection_constraints_at_random_points():
         T = rng.normal(size=(scene.n_cameras, 3)) * 3
         T[0] = 0
         v = rows.A @ prob.vector_from(X, T) - rows.b
-        ours = v.reshape(-1, 6)
+        ours = v.reshape(-1, 6) * prob.slack_unit      # the LP's unit back to pixels x depth
         ref = _independent_terms(scene, X, T, eps, depth)
         assert np.allclose(np.maximum(ours[:, 0], ours[:, 1]), ref[:, 0], atol=1e-8)
         assert np.allclose(np.maximum(ours[:, 2], ours[:, 3]), ref[:, 1], atol=1e-8)
@@ -131,7 +131,7 @@ def test_truth_is_feasible_and_a_moved_observation_is_not():
     assert prob2.residuals(prob2.model_from_vector(w))[5] > 2.5
     # depth outside the range -> residual inf although the pixel error is small
     prob3 = KnownRotationSfM(scene.obs, scene.K, scene.R, eps=0.5, depth=(1.0, 9.0))
-    r3 = prob3.residuals(prob3.model_from_vector(w))
+    r3 = prob3.residuals(prob3.model_from_vector(prob3.vector_from(X, T)))
     assert np.all(np.isinf(r3[model.depths > 9.0 + 1e-3])) and np.any(model.depths > 9.0)
 
 
@@ -142,6 +142,7 @@ def test_lp_optimum_matches_independent_formulation(seed, objective):
     eps, depth = 0.5, (0.1, 100.0)
     prob = KnownRotationSfM(scene.obs, scene.K, scene.R, eps, depth, gauge=1, row_scale="pixel")
     ours, w = _our_lp(prob, objective)
+    ours *= prob.slack_unit          # the LP's unit back to the independent formulation's pixels x depth
     ref = _independent_lp(scene, eps, depth, gauge=1, objective=objective)
     assert ours == pytest.approx(ref, rel=1e-6, abs=1e-6)
     assert ours > 1e-3  # planted outliers make it positive

@@ -11,7 +11,10 @@ Once outliers are removed all cameras are known (they are part of the model), so
    (``batch=True``) all removed points are triangulated by ONE L1 K-slack run on a stacked
    :class:`Triangulation` (block-diagonal LP: with the cameras fixed the L1 objective and the
    dependent removals decouple per point, so this is the per-point Algorithm 1 run side by
-   side); ``batch=False`` keeps the one-run-per-point loop (reference; slow on Dino).
+   side); a point that loses all its observations in the stacked run gets its own run, since
+   :func:`~fitmatch.kslack`'s rule for a round that would remove every datum left acts on a
+   run's last data, not on each point of a stacked run; ``batch=False`` keeps the
+   one-run-per-point loop (reference; slow on Dino).
 
 Restored observations satisfy the same bound as the inliers: error <= eps, depth in range.
 """
@@ -149,6 +152,15 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
             n_obs_rp += int(ok.sum())
             n_pts += 1
 
+    def per_point(i):
+        idx = order[starts[i]:starts[i + 1]]
+        tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth, norm=norm)
+        try:
+            r = kslack(tri, k="all", backend=backend, verify="off")
+        except SolverError:
+            return  # no two observations of this point agree within eps
+        accept(i, idx, r.model.point, tri.residuals(r.model))
+
     if batch and len(removed_pts):
         idx_all = [order[starts[i]:starts[i + 1]] for i in removed_pts]
         lens = np.array([len(ix) for ix in idx_all])
@@ -164,6 +176,7 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
             r = kslack(tri, k="all", backend=backend, verify="off", progress=cb)
         except SolverError:
             r = None  # every removed point lost all its observations
+        alive_cnt = np.zeros(len(removed_pts), np.int64)
         if r is not None:
             alive_cnt = np.bincount(local_pt[r.inliers], minlength=len(removed_pts))
             tri_res = tri.residuals(r.model)
@@ -171,17 +184,15 @@ def restore_inliers(problem: KnownRotationSfM, model: SfMModel, inliers, *, back
             for j, i in enumerate(removed_pts):
                 if alive_cnt[j] >= 2:  # the per-point run would have ended with this point alive
                     accept(i, idx_all[j], r.model.points[j], tri_res[off[j]:off[j + 1]])
+        # a point that lost all its observations in the stacked run: its own run may still keep two
+        # (kslack's all-tied rule acts on a run's last data, not per point of a stacked run)
+        for i in removed_pts[alive_cnt < 2]:
+            per_point(i)
     elif len(removed_pts):
         for n_done, i in enumerate(removed_pts):
             if progress is not None:
                 progress(n_done, len(removed_pts), f"triangulating removed point {n_done + 1}")
-            idx = order[starts[i]:starts[i + 1]]
-            tri = Triangulation(problem.obs[idx, 1:], Ps, eps, problem.depth, norm=norm)
-            try:
-                r = kslack(tri, k="all", backend=backend, verify="off")
-            except SolverError:
-                continue  # no two observations of this point agree within eps
-            accept(i, idx, r.model.point, tri.residuals(r.model))
+            per_point(i)
     err, dep = problem.reprojection(X, T)
     new_model = SfMModel(points=X, translations=T, errors=err, depths=dep)
     rms_after = rms(pixel_residuals(problem, X, T)[inl])

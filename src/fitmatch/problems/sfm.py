@@ -14,6 +14,18 @@ plus the two depth rows of (17), ``d1 - (r_3 . X + t_3) <= s`` and ``(r_3 . X + 
 all six sharing the observation's slack ``s``. With ``s = 0`` they say exactly: the reprojection
 error ``max(|dx|, |dy|) <= eps`` and ``d1 <= depth <= d2``.
 
+Normalisation: the numerators are formed from the image coordinates centred on each camera's
+principal point (``cx - x``, ``cy - y``), every row is divided by ``eps`` (the reprojection rows
+carry ``f_ref / f_j`` with ``row_scale="focal"``), and the unknowns are the points and
+translations over ``depth_unit = sqrt(d1 d2)``. A slack of 1 is therefore ``eps`` pixels at
+depth ``depth_unit`` (with the focal row scale at focal length ``f_ref``). The LP is unchanged,
+bit for bit, by (1) a translation of all pixel coordinates and principal points that moves them
+exactly (values on a binary grid), (2) a power-of-two scaling of the pixel coordinates, of the
+first two rows of every K and of eps (``row_scale="focal"``; "pixel" weighs pixels against
+depths, so only (1) and (3) hold for it), and (3) a power-of-two scaling of the depth range,
+which scales the reconstruction by the same factor (tests/test_invariance.py). Other such
+changes round the input itself and give the same LP up to rounding.
+
 Gauge: the problem is invariant to ``X -> X + c, t_j -> t_j - R_j c``; the translation of the
 gauge camera (by default camera 0) is fixed to ``t = 0``. The overall scale is fixed by the
 depth range (only the ratio ``d2 / d1`` matters for feasibility).
@@ -21,6 +33,7 @@ depth range (only the ratio ``d2 / d1`` matters for feasibility).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -221,6 +234,10 @@ class KnownRotationSfM(LinearResidualProblem):
         if not (np.isfinite(d1) and np.isfinite(d2) and 0 < d1 < d2):
             raise InputError(f"depth must satisfy 0 < d1 < d2 < inf, got {depth!r}")
         self.depth = (d1, d2)
+        #: the LP's unit of the unknowns (points and translations are ``depth_unit * w``)
+        self.depth_unit = math.sqrt(d1 * d2) if math.isfinite(d1 * d2) else math.sqrt(d1) * math.sqrt(d2)
+        #: a slack of 1 in the LP's rows, in the rows' pixel x depth (and depth) units
+        self.slack_unit = self.eps * self.depth_unit
         self.gauge = positive_int(gauge, "gauge", minimum=0, maximum=C - 1)
         if row_scale not in ("focal", "pixel"):
             raise InputError(f"row_scale must be 'focal' or 'pixel', got {row_scale!r}")
@@ -275,34 +292,43 @@ class KnownRotationSfM(LinearResidualProblem):
         M = self.n_data
         eps = self.eps
         d1, d2 = self.depth
-        Kc = self.K[self.camera]          # (M, 3, 3)
         Rc = self.R[self.camera]
-        Q = np.einsum("mij,mjk->mik", Kc, Rc)  # K R
         r3 = Rc[:, 2, :]
-        x, y = self.obs[:, 2], self.obs[:, 3]
-        gx = Q[:, 0, :] - x[:, None] * r3      # X-coefficients of the x numerator
-        gy = Q[:, 1, :] - y[:, None] * r3
+        gx, gy, hx, hy = self._numerators()
         e3 = np.array([0.0, 0.0, 1.0])
-        hx = Kc[:, 0, :] - x[:, None] * e3     # t-coefficients
-        hy = Kc[:, 1, :] - y[:, None] * e3
         # six rows per observation: +x, -x, +y, -y, depth >= d1, depth <= d2
         AX = np.stack([gx - eps * r3, -gx - eps * r3, gy - eps * r3, -gy - eps * r3, -r3, r3], axis=1)
         At = np.stack([hx - eps * e3, -hx - eps * e3, hy - eps * e3, -hy - eps * e3,
                        np.broadcast_to(-e3, (M, 3)), np.broadcast_to(e3, (M, 3))], axis=1)  # (M, 6, 3)
-        b = np.tile(np.array([0.0, 0.0, 0.0, 0.0, -d1, d2]), M)
-        if self.row_scale == "focal":
-            sc = self.focal_row_scales().reshape(M, 6)
-            AX = AX * sc[:, :, None]
-            At = At * sc[:, :, None]
-            b = b * sc.ravel()
+        # the LP's units (module docstring): rows / eps, unknowns / depth_unit
+        b = np.tile(np.array([0.0, 0.0, 0.0, 0.0, -d1, d2]) / self.depth_unit, M)
+        sc = self.focal_row_scales().reshape(M, 6) if self.row_scale == "focal" else np.ones((M, 6))
+        sc = sc / eps
+        AX = AX * sc[:, :, None]
+        At = At * sc[:, :, None]
+        b = b * sc.ravel()
         if self.norm == "l2":
-            sc = self.focal_row_scales().reshape(M, 6)[:, 0] if self.row_scale == "focal" else np.ones(M)
-            self._cones = self._build_cones(np.stack([gx, gy], axis=1), np.stack([hx, hy], axis=1), r3, sc)
+            self._cones = self._build_cones(np.stack([gx, gy], axis=1), np.stack([hx, hy], axis=1), r3, sc[:, 0])
             AX, At, b = AX[:, 4:], At[:, 4:], b.reshape(M, 6)[:, 4:].ravel()
         nr = AX.shape[1]
         A = self._point_camera_matrix(AX, At)
         owner = np.repeat(np.arange(M, dtype=np.int64), nr)
         return ResidualRows(A=A, b=b, owner=owner)
+
+    def _numerators(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficients of the pixel numerators ``gx . X + hx . t`` and ``gy . X + hy . t`` per
+        observation ((M, 3) each), with the image coordinates centred on each camera's principal
+        point first: ``gx = fx r_1 + s r_2 + (cx - x) r_3``, ``hx = (fx, s, cx - x)``, and in y
+        ``gy = fy r_2 + (cy - y) r_3``, ``hy = (0, fy, cy - y)`` (``= (K R)_1 - x r_3`` etc.)."""
+        Kc = self.K[self.camera]
+        Rc = self.R[self.camera]
+        a = Kc[:, 0, 2] - self.obs[:, 2]
+        c = Kc[:, 1, 2] - self.obs[:, 3]
+        gx = Kc[:, 0, 0:1] * Rc[:, 0, :] + Kc[:, 0, 1:2] * Rc[:, 1, :] + a[:, None] * Rc[:, 2, :]
+        gy = Kc[:, 1, 1:2] * Rc[:, 1, :] + c[:, None] * Rc[:, 2, :]
+        hx = np.c_[Kc[:, 0, 0], Kc[:, 0, 1], a]
+        hy = np.c_[np.zeros(len(a)), Kc[:, 1, 1], c]
+        return gx, gy, hx, hy
 
     def _point_camera_matrix(self, AX: np.ndarray, At: np.ndarray) -> sp.csr_matrix:
         """Sparse (M r, n_vars) matrix of per-observation rows with point coefficients ``AX``
@@ -329,6 +355,7 @@ class KnownRotationSfM(LinearResidualProblem):
         e3 = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (M, 3))
         F = self._point_camera_matrix(GX * sc[:, None, None], Ht * sc[:, None, None])
         h = self._point_camera_matrix((self.eps * sc[:, None] * r3)[:, None, :], (self.eps * sc[:, None] * e3)[:, None, :])
+        # sc includes 1 / eps: eps * sc is 1 up to rounding
         return ConeRows(F=F, g=np.zeros(2 * M), start=2 * np.arange(M + 1, dtype=np.int64), h=h, k=np.zeros(M),
                         owner=np.arange(M, dtype=np.int64), power=1)
 
@@ -358,12 +385,13 @@ class KnownRotationSfM(LinearResidualProblem):
         w[(self.point_col[obs_pts][:, None] + np.arange(3)).ravel()] = X[obs_pts].ravel()
         others = np.nonzero(self.cam_col >= 0)[0]
         w[(self.cam_col[others][:, None] + np.arange(3)).ravel()] = T[others].ravel()
-        return w
+        return w / self.depth_unit
 
     def model_from_vector(self, w: np.ndarray) -> SfMModel:
         w = np.asarray(w, dtype=np.float64)
         if w.shape != (self.n_vars,):
             raise InputError(f"w must have shape ({self.n_vars},), got {w.shape}")
+        w = w * self.depth_unit
         X = np.full((self.n_points, 3), np.nan)
         obs_pts = np.nonzero(self._observed)[0]
         X[obs_pts] = w[(self.point_col[obs_pts][:, None] + np.arange(3))]
@@ -377,10 +405,12 @@ class KnownRotationSfM(LinearResidualProblem):
         """Per-observation reprojection error (px, the problem's norm) and depth for given
         points and translations."""
         cam = np.einsum("mij,mj->mi", self.R[self.camera], points[self.point]) + translations[self.camera]
-        h = np.einsum("mij,mj->mi", self.K[self.camera], cam)
+        Kc = self.K[self.camera]
+        # relative to the principal point (no rounding of large pixel coordinates in the projection)
+        h = np.einsum("mij,mj->mi", Kc[:, :2, :2], cam[:, :2])
         with np.errstate(divide="ignore", invalid="ignore"):
-            uv = h[:, :2] / h[:, 2:3]
-        return reprojection_error(uv - self.obs[:, 2:4], self.norm), cam[:, 2]
+            uv = h / cam[:, 2:3]
+        return reprojection_error(uv - (self.obs[:, 2:4] - Kc[:, :2, 2]), self.norm), cam[:, 2]
 
     def residuals(self, model: SfMModel) -> np.ndarray:
         """``model.errors``, with ``inf`` where the depth leaves ``[d1, d2]`` (rel. tol DEPTH_RTOL)."""
