@@ -132,20 +132,110 @@ def test_homography_translation_and_scale(seed, offset, log2s):
     assert _same(a, b)
 
 
+def _first_objective(problem, **kw):
+    rounds = []
+    res = fitmatch.kslack(problem, progress=lambda rec, alive: rounds.append(rec.objective), **kw)
+    return res, rounds[0]
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=seeds, scale=st.floats(1e-3, 1e4), rel_offset=st.floats(-1e5, 1e5))
-def test_homography_any_similarity_keeps_planted_split(seed, scale, rel_offset):
-    """Any scale and translation: the input itself is rounded (x * scale + offset is not exactly
-    x moved), so the LP differs in its last bits and a degenerate LP may pick another vertex;
-    the planted outliers still go and the inlier sets agree on almost every datum."""
+def test_homography_any_similarity_agrees_up_to_the_input_rounding(seed, scale, rel_offset):
+    """Any scale and translation (not exactly representable): ``x * scale + offset`` rounds every
+    coordinate by up to 2^-53 |x * scale + offset|, at most ~1.2e-11 of the data's spread here
+    (|offset| <= 1e5 scale, spread 640 scale); after Hartley's normalisation the LP's rows move by
+    that order, and so does its optimum (continuous in the rows; in normalised units, which scale
+    with the data): measured over 24 draws at most 5.1e-14 relative, so 1e-9 leaves a wide margin.
+    The simplex may end at another optimal vertex of a degenerate LP, so the inlier sets may
+    differ on data at the bound (measured: identical in all 24 draws); the test asks that the
+    planted outliers go and >= 90 % of the labels agree, and kslack checks every model."""
     offset = scale * rel_offset   # up to 1e5 times the spread of the data
     src, dst, out = homography_data(40, 0.3, 1.0, seed, noise=0.3)
-    ref = _inliers(fitmatch.Homography(src, dst, 1.0), k=0.1)
-    res = _inliers(fitmatch.Homography(scale * src + offset, scale * dst + offset, 1.0 * scale), k=0.1)
-    if isinstance(ref, str) or isinstance(res, str):
-        assert _same(res, ref)
-    else:
-        assert not res[out].any() and (res == ref).mean() >= 0.9
+    ref, obj_ref = _first_objective(fitmatch.Homography(src, dst, 1.0), k=0.1)
+    res, obj = _first_objective(fitmatch.Homography(scale * src + offset, scale * dst + offset, 1.0 * scale), k=0.1)
+    assert obj == pytest.approx(obj_ref, rel=1e-9, abs=1e-12)
+    assert not res.inliers[out].any() and (res.inliers == ref.inliers).mean() >= 0.9
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=seeds, scale=st.floats(1e-3, 1e4), rel_offset=st.floats(-1e5, 1e5))
+def test_linefit_any_similarity_agrees_up_to_the_input_rounding(seed, scale, rel_offset):
+    """LineFit under any scale and translation of x and y: the input rounds by <= 2^-53 of
+    |x * scale + offset|, <= ~1e-11 of the spread. LineFit divides y by a power of two near its
+    spread (``y_scale``), so the LP's objective is in units of y / y_scale, a unit that changes
+    by a factor in [1/2, 2] with a non-power-of-two scale; in y units (objective x y_scale /
+    scale) it is continuous in the rows: measured over 24 draws at most 4.4e-12 relative, tested
+    to 1e-8. Inlier sets: measured identical in 23 of 24 draws, one datum of 40 differing in the
+    last (another optimal vertex); the test asks for >= 90 % agreement."""
+    offset = scale * rel_offset
+    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    pa, pb = fitmatch.LineFit(x, y, 0.05), fitmatch.LineFit(scale * x + offset, scale * y + offset, 0.05 * scale)
+    ra, oa = _first_objective(pa, k=0.1)
+    rb, ob = _first_objective(pb, k=0.1)
+    assert ob * pb.y_scale / scale == pytest.approx(oa * pa.y_scale, rel=1e-8, abs=1e-12)
+    assert (ra.inliers == rb.inliers).mean() >= 0.9 and rb.max_inlier_residual <= 0.05 * scale * (1 + 1e-4)
+
+
+def _sfm_grid_scene(seed):
+    scene, out = synthetic_scene(4, 25, outlier_fraction=0.15, seed=seed)
+    obs, K = scene.obs.copy(), scene.K.copy()
+    obs[:, 2:4] = _grid(obs[:, 2:4])
+    K[:, :2, 2] = _grid(K[:, :2, 2])
+    return obs, K, scene.R, out
+
+
+def _sfm_moved(obs, K, s, offset):
+    """Pixels x -> s x + offset with every K moved alike (focal lengths and skew times s, the
+    principal point to s c + offset): the same cameras observing the same scene."""
+    obs2, K2 = obs.copy(), K.copy()
+    obs2[:, 2:4] = s * obs[:, 2:4] + offset
+    K2[:, :2, :] *= s
+    K2[:, :2, 2] += offset
+    return obs2, K2
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=seeds, offset=OFFSETS, log2s=st.integers(-6, 6), log2d=st.integers(-8, 8),
+       row_scale=st.sampled_from(["focal", "pixel"]))
+def test_sfm_translation_and_scale(seed, offset, log2s, log2d, row_scale):
+    """KnownRotationSfM: pixels moved exactly (grid data, principal points with them), pixels and
+    eps scaled by 2^a, the depth range scaled by 2^b: the same LP bit for bit, the same inliers, and
+    the reconstruction scaled by 2^b. ("pixel" weighs pixels against depths, so it keeps only the
+    translation and the depth scale.)"""
+    obs, K, R, _ = _sfm_grid_scene(seed)
+    s = 2.0 ** log2s if row_scale == "focal" else 1.0
+    d = 2.0 ** log2d
+    a = fitmatch.KnownRotationSfM(obs, K, R, 1.0, (0.1, 100.0), row_scale=row_scale)
+    obs2, K2 = _sfm_moved(obs, K, s, offset)
+    b = fitmatch.KnownRotationSfM(obs2, K2, R, 1.0 * s, (0.1 * d, 100.0 * d), row_scale=row_scale)
+    ra, rb = a.rows(), b.rows()
+    assert np.array_equal(ra.A.toarray(), rb.A.toarray()) and np.array_equal(ra.b, rb.b)
+    res_a, res_b = fitmatch.kslack(a, k=0.1), fitmatch.kslack(b, k=0.1)
+    assert np.array_equal(res_a.inliers, res_b.inliers)
+    np.testing.assert_array_equal(res_b.model.points, d * res_a.model.points)
+    np.testing.assert_allclose(res_b.model.errors, s * res_a.model.errors, rtol=1e-9, atol=1e-9 * s)
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=seeds, scale=st.floats(1e-3, 1e4), rel_offset=st.floats(-1e5, 1e5))
+def test_sfm_any_similarity_agrees_up_to_the_input_rounding(seed, scale, rel_offset):
+    """Any pixel scale s and translation (not exactly representable): ``s x + offset`` rounds
+    each coordinate by up to 2^-53 |s x + offset|, here (|offset| <= 6.4e7 s) at most ~7e-9 s px,
+    i.e. ~7e-9 eps against LP coefficients of order f / eps ~ 800: a relative change of ~1e-11 in
+    the rows. The first LP's optimum is continuous in the rows and moves by that order (measured
+    over 24 draws: at most 7.9e-11 relative), so 1e-6 leaves a wide margin. Which optimal vertex
+    the simplex ends at can change with the last bits, so the inlier sets may differ on data at
+    the bound: measured 22 of 24 draws identical, the other two differing on 2 and 4 of ~80
+    observations (>= 95 % agreement); the test asks for 90 %, and every run's model fits its
+    inliers within eps."""
+    obs, K, R, out = _sfm_grid_scene(seed)
+    offset = scale * rel_offset * 640.0
+    a = fitmatch.kslack(fitmatch.KnownRotationSfM(obs, K, R, 1.0), k=0.1)
+    obs2, K2 = _sfm_moved(obs, K, scale, offset)
+    b = fitmatch.kslack(fitmatch.KnownRotationSfM(obs2, K2, R, 1.0 * scale), k=0.1)
+    assert b.rounds[0].objective == pytest.approx(a.rounds[0].objective, rel=1e-6, abs=1e-12)
+    assert (a.inliers == b.inliers).mean() >= 0.9
+    assert b.max_inlier_residual <= scale * (1 + 1e-4)
 
 
 # ------------------------------------------------------------------ swapping the two images

@@ -1,6 +1,8 @@
 """Public functions called concurrently from a thread pool give exactly the sequential results
 (numba kernels, HiGHS / Clarabel instances, OpenCV SIFT/USAC and numpy generators hold no shared
-state between calls)."""
+state between calls). Covered: kslack (LineFit, Homography, KnownRotationSfM; HiGHS and Clarabel;
+the SfM block working set), kslack_sfm with restoration and refinement, find_homography, pearl,
+efm, detect, detect_affine, view_proposals, match_ratio."""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import fitmatch
+from fitmatch.algorithms.sfm import kslack_sfm
+from fitmatch.datasets.sfm import synthetic_scene
 from fitmatch.datasets.synthetic import synthetic_pair, textured_plane_pair
 from fitmatch.features import match_ratio
 
@@ -26,7 +30,7 @@ def _fingerprint(value):
                      if "second" not in k and k not in ("timings", "times", "seconds"))
     if hasattr(value, "__dataclass_fields__"):
         return tuple((k, _fingerprint(getattr(value, k))) for k in value.__dataclass_fields__
-                     if k not in ("seconds", "times", "timings", "update_seconds"))
+                     if "second" not in k and k not in ("times", "timings"))
     if isinstance(value, float) and value != value:
         return "nan"
     return value
@@ -46,7 +50,18 @@ def _tasks():
             lambda s=src, d=dst, seed=seed: fitmatch.pearl(s, d, threshold=4.0, label_cost=20.0, n_proposals=40,
                                                            seed=seed),
         ]
+    for seed in range(2):
+        scene, _ = synthetic_scene(4, 30, noise=0.3, outlier_fraction=0.1, seed=seed)
+        tasks += [
+            # the block working set (numba min-max completions) on, then restoration (stacked
+            # triangulation) and least-squares refinement
+            lambda sc=scene: kslack_sfm(fitmatch.KnownRotationSfM(sc.obs, sc.K, sc.R, 1.0), k=0.1, restore=True,
+                                        refine=True, backend="highs-simplex", working_set=True),
+            lambda sc=scene: fitmatch.kslack(fitmatch.KnownRotationSfM(sc.obs, sc.K, sc.R, 1.0), k=0.1,
+                                             backend="clarabel"),
+        ]
     tasks += [
+        lambda: fitmatch.view_proposals(img1, img2, 2.0, max_tilt=2.0, seed=1),
         lambda: fitmatch.detect(img1),
         lambda: fitmatch.detect(img2, max_features=200),
         lambda: fitmatch.detect_affine(img1, max_tilt=2.0),
@@ -67,3 +82,13 @@ def test_concurrent_calls_equal_sequential():
     for i in range(n):
         assert concurrent[i] == sequential[i], f"task {i} differs when run concurrently"
         assert concurrent[2 * n - 1 - i] == sequential[i], f"task {i} (second copy) differs"
+
+
+def test_the_pool_tasks_do_real_work():
+    """The SfM and view-proposal tasks above produce non-trivial results (a test of equal empty
+    results would prove nothing)."""
+    tasks = _tasks()
+    sfm = tasks[12]()
+    assert sfm.result.n_lps >= 1 and (~sfm.inliers).sum() > 0 and sfm.inliers.sum() > 60
+    vp = tasks[16]()
+    assert len(vp.models) >= 1
