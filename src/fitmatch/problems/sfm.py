@@ -195,9 +195,12 @@ class KnownRotationSfM(LinearResidualProblem):
         (default): the depth rows are multiplied by the median focal length ``f_ref`` and the
         reprojection rows of camera j by ``f_ref / f_j`` (``f_j = sqrt(fx fy)``). Since the
         world scale is free, this is the paper's formulation in normalised image coordinates
-        (its rows use R, not K R) up to one global factor, while the slack keeps pixel-sized
-        units (an absolute slack tolerance of 1e-7 is <= 1e-6 px at depth >= 0.1). Positive row
-        scales never change what ``s = 0`` means (the pixel bound with the full K).
+        (its rows use R, not K R) up to one global factor. Every row is then divided by eps
+        and the unknowns by ``depth_unit`` (module docstring): a slack of 1 is eps pixels at
+        depth ``depth_unit``, so kslack's default ``tol = 1e-7`` is at most
+        ``1e-7 eps sqrt(d2 / d1)`` px at any depth in the range (6.3e-6 px for eps = 2 and
+        depths [0.1, 100]). Positive row scales never change what ``s = 0`` means (the pixel
+        bound with the full K).
 
     Raises
     ------
