@@ -216,6 +216,109 @@ def _match_ratio(**kw):
     assert m.ndim == 2 and m.shape[1] == 2 and (len(m) == 0 or (m[:, 0].max() < len(F1) and m[:, 1].max() < len(F2)))
 
 
+def _efm_images(image1=IMG1, image2=IMG2, **kw):
+    base = dict(FAST_EFM, max_features=300, view_features=200)
+    base.update(kw)
+    out = fitmatch.efm_images(image1, image2, **base)
+    _check_efm(out.result)
+    assert out.policy in ("plain", "views", "view model", "none")
+
+
+def _kslack_sfm(**kw):
+    from fitmatch.algorithms.sfm import kslack_sfm
+
+    p = fitmatch.KnownRotationSfM(SFM.obs, SFM.K, SFM.R, 1.0)
+    base = dict(k=0.1, backend="highs-simplex")
+    base.update(kw)
+    run = kslack_sfm(p, **base)
+    _check_kslack(run.result, p)
+    assert run.inliers.shape == (p.n_data,) and np.all(p.residuals(run.model)[run.inliers] <= 1.0 + 1e-6) \
+        or base.get("refine")   # refinement leaves the eps bound (documented)
+
+
+def _cli_files():
+    """Small valid inputs for every CLI command, in a temporary folder."""
+    import tempfile
+
+    import cv2
+
+    d = tempfile.mkdtemp(prefix="fitmatch_fuzz_")
+    np.savetxt(f"{d}/m.txt", np.c_[SRC, DST])
+    np.savetxt(f"{d}/line.txt", np.c_[X_LINE, Y_LINE])
+    np.savez(f"{d}/scene.npz", obs=SFM.obs, K=SFM.K, R=SFM.R)
+    cv2.imwrite(f"{d}/a.png", IMG1)
+    cv2.imwrite(f"{d}/b.png", IMG2)
+    with open(f"{d}/file", "w") as fh:
+        fh.write("a regular file\n")
+    return d
+
+
+CLI_DIR = _cli_files()
+
+
+def _cli(args):
+    """One CLI call in-process: exit 0 is a result, exit 2 with exactly one ``Error:`` line on
+    stderr is the CLI's InputError (its message is that line); anything else is raw."""
+    from click.testing import CliRunner
+
+    from fitmatch.cli import main
+
+    r = CliRunner().invoke(main, [a.replace("{d}", CLI_DIR) for a in args])
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    if r.exit_code == 0:
+        return
+    if r.exit_code == 2 and len(lines) == 1 and lines[0].startswith("Error: ") and "Traceback" not in r.output:
+        raise fitmatch.InputError(lines[0])
+    raise RuntimeError(f"exit {r.exit_code}: {r.output[-300:]!r} {r.exception!r}")
+
+
+#: every leaf command of the CLI, with arguments that make a valid call of it
+CLI_VALID = {
+    "kslack line": ["kslack", "line", "{d}/line.txt", "--eps", "0.01", "--quiet"],
+    "kslack homography": ["kslack", "homography", "{d}/m.txt", "--eps", "2", "--quiet"],
+    "kslack sfm": ["kslack", "sfm", "{d}/scene.npz", "--eps", "1", "--backend", "highs-simplex", "--quiet"],
+    "homography": ["homography", "{d}/m.txt", "--quiet"],
+    "fit homographies": ["fit", "homographies", "{d}/m.txt", "--proposals", "20", "--quiet"],
+    "fit fundamentals": ["fit", "fundamentals", "{d}/m.txt", "--proposals", "20", "--quiet"],
+    "match": ["match", "{d}/a.png", "{d}/b.png", "--proposals", "10", "--max-features", "200", "--quiet"],
+    "schema": ["schema", "--quiet"],
+    "report": ["report", "{d}/nonexistent-results"],
+    "demo": ["demo", "--out", "{d}/file/sub"],
+    "bench": ["bench", "{d}/nonexistent-grid.toml"],
+}
+#: the commands whose valid call is too slow for the fuzz, or needs the data sets: only bad input
+CLI_REFUSE_ONLY = {"report", "demo", "bench"}
+
+
+def _cli_cases():
+    """(label, args, expect) per leaf command: an unknown option, a bad value of each of its
+    numeric options, an output path under a regular file, and (unless listed in CLI_REFUSE_ONLY)
+    the valid call."""
+    bad_values = {"--eps": ["-1", "nan", "x"], "--seed": ["-1", "1.5"], "--k": ["0", "150%", "x"],
+                  "--threshold": ["-2", "inf"], "--proposals": ["-5", "x"], "--max-features": ["-1"],
+                  "--label-cost": ["-3"], "--smoothness": ["-1"], "--depth": ["5", "1"]}
+    cases = []
+    for name, args in CLI_VALID.items():
+        cases.append((f"cli {name} --bogus", args + ["--bogus"], "refuse:--bogus"))
+        if name in CLI_REFUSE_ONLY:
+            cases.append((f"cli {name}", args, "refuse:Error"))
+            continue
+        cases.append((f"cli {name}", args, "accept"))
+        cases.append((f"cli {name} --out under a file", args + ["--out", "{d}/file/o.json"], "refuse:is a file"))
+        for opt, vals in bad_values.items():
+            if opt in args or name in ("homography", "kslack sfm") and opt in ("--seed", "--k"):
+                for v in vals:
+                    if opt in args:
+                        i = args.index(opt)
+                        a = args[:i + 1] + [v] + args[i + 2:]
+                    else:
+                        a = args + [opt, v]
+                    if opt == "--depth":
+                        a = args + ["--depth", "5", "1"]
+                    cases.append((f"cli {name} {opt} {v}", a, f"refuse:{opt.lstrip('-')}"))
+    return cases
+
+
 # ------------------------------------------------------------------ probe values per kind of parameter
 BAD_COMMON = [None, "x", [1], {}, 1 + 2j, object()]
 KINDS = {
@@ -290,6 +393,19 @@ PARAMS = [
     (_efm, "pearl_kwargs", "dict", {}),
     (_match_ratio, "ratio", "fraction", {}),
     (_match_ratio, "mutual", "bool", {}),
+    (_kslack_line, "working_set", "bool", {}),
+    (_pearl, "seed", "seed", {}),
+    (_pearl, "n_refresh", "int>=0", {}),
+    (_pearl, "refit_nfev", "int>=1", {}),
+    (_view_proposals, "fit_threshold", "real>0", {}),
+    (_efm, "max_iterations", "int>=1", {}),
+    (_efm, "efm2_iterations", "int>=0", {"variant": "efm2"}),
+    (_efm, "polish_samples", "int>=1", {}),
+    (_efm, "restarts", "int>=1", {}),
+    (_kslack_sfm, "restore", "bool", {}),
+    (_kslack_sfm, "refine", "bool", {}),
+    (_kslack_sfm, "stage_progress", "callable", {}),
+    (_kslack_sfm, "k", "fraction", {}),
 ]
 
 # accepted values that do not fit a parameter's own range (the kind's generic "accept" list)
@@ -298,7 +414,8 @@ ACCEPT_SKIP = {("_homography", "min_depth", "1"), ("_detect_affine", "max_tilt",
 # refused values a parameter takes on purpose (documented): k=1 is an int K, "all" a string, ...
 REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")} | {
     ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")} | {
-    ("_efm", "threshold", "None")}  # None: the model class's default
+    ("_efm", "threshold", "None"), ("_pearl", "seed", "None"), ("_view_proposals", "fit_threshold", "None"),
+    ("_efm", "restarts", "None")}  # None: the documented default (pearl: fresh entropy)
 
 
 def _data_cases():
@@ -359,6 +476,36 @@ def _data_cases():
         (_kslack_line, {"backend": "nope"}, "backend"),
         (_detect_affine, {"rotate_step": 90.0}, None), (_detect_affine, {"rotate_step": np.float32(72.0)}, None), (_kslack_line, {"verify": "maybe"}, "verify"),
         (_find_homography, {"prefilter_method": "zz"}, "prefilter_method"), (_find_homography, {"refine": 1}, "refine"),
+        (_find_homography, {"k": 0.2}, None), (_find_homography, {"k": -1}, "k"),
+        # kslack's cone side and problem options
+        (_kslack_line, {"cost": "squared"}, None), (_kslack_line, {"cost": "cubic"}, "cost"),
+        (_kslack_line, {"cost": "squared", "eps": -1.0}, "eps"), (_kslack_line, {"eps": 0.1}, "eps"),
+        (_kslack_homography, {"cost": "squared"}, "cost"), (_kslack_line, {"working_set": "auto"}, None),
+        (_homography, {"norm": "l2"}, None), (_homography, {"norm": "l3"}, "norm"),
+        (_triangulation, {"norm": "l2"}, None), (_triangulation, {"depth": (5.0, 1.0)}, "depth"),
+        (_triangulation, {"depth": "far"}, "depth"),
+        (_sfm_problem, {"norm": "l2"}, None), (_sfm_problem, {"depth": (0.0, 1.0)}, "depth"),
+        (_sfm_problem, {"row_scale": "px"}, "row_scale"), (_sfm_problem, {"row_scale": "pixel"}, None),
+        (_sfm_problem, {"n_points": 0}, "n_points"), (_sfm_problem, {"n_points": SFM.n_points + 3}, None),
+        (_sfm_problem, {"gauge": 99}, "gauge"),
+        (_sfm_problem, {"obs": np.c_[SFM.obs[:, :2], SFM.obs[:, 2:] + 1e8],
+                        "K": np.concatenate([SFM.K[:, :, :2], SFM.K[:, :, 2:] + [[[1e8], [1e8], [0]]]], axis=2)}, None),
+        # the all-tied K-slack round: 3 exact observations and 1 gross error, K = 1
+        (_triangulation, {"obs": np.r_[TRI_OBS[:3], [[2, 0.5, 0.2]]], "cameras": TRI_P}, None),
+        (_view_proposals, {"min_inliers": 2}, "min_inliers"), (_view_proposals, {"max_tilt": 1.0}, None),
+        (_pearl, {"cap_factor": 0.5}, "cap_factor"), (_pearl, {"initial_models": [np.eye(3)], "n_proposals": 0}, None),
+        (_pearl, {"initial_models": [np.zeros((3, 3))], "n_proposals": 0}, "initial_models"),
+        (_pearl, {"neighbors": np.array([[0, 99]])}, "neighbors"),
+        (_efm, {"label_cost": "bogus-rule"}, "label_cost"), (_efm, {"variant": "efm9"}, "variant"),
+        (_efm, {"restarts": 101}, "restarts"), (_efm, {"max_iterations": 1001}, "max_iterations"),
+        (_efm_images, {}, None), (_efm_images, {"views": "sometimes"}, "views"),
+        (_efm_images, {"threshold": -1.0}, "threshold"), (_efm_images, {"seed": 1.5}, "seed"),
+        (_efm_images, {"max_features": -1}, "max_features"), (_efm_images, {"view_features": "x"}, "view_features"),
+        (_efm_images, {"max_tilt": 1e4}, "max_tilt"), (_efm_images, {"fallback_tilt": 0.5}, "fallback_tilt"),
+        (_efm_images, {"min_inliers": 2}, "min_inliers"), (_efm_images, {"bogus": 1}, "bogus"),
+        (_efm_images, {"proposals": [np.eye(3)]}, "proposals"), (_efm_images, {"image1": "/nonexistent.png"}, "image"),
+        (_kslack_sfm, {}, None), (_kslack_sfm, {"restore": True, "refine": True}, None),
+        (_kslack_sfm, {"bogus": 1}, "bogus"), (_kslack_sfm, {"backend": "nope"}, "backend"),
     ]
     return cases
 
@@ -379,7 +526,16 @@ def all_cases():
     for entry, kwargs, name in _data_cases():
         label = f"{entry.__name__}({', '.join(f'{k}=<{type(v).__name__}>' for k, v in kwargs.items())})"
         out.append((label, entry, kwargs, "accept" if name is None else f"refuse:{name}"))
+    for label, args, expect in _cli_cases():
+        out.append((label, _cli, {"args": args}, expect))
     return out
+
+
+#: the fuzz entry of every public callable (``fitmatch.__all__`` and kslack_sfm)
+ENTRY_OF = {"kslack": _kslack_line, "LineFit": _linefit, "Homography": _homography, "Triangulation": _triangulation,
+            "KnownRotationSfM": _sfm_problem, "find_homography": _find_homography, "detect": _detect,
+            "detect_affine": _detect_affine, "view_proposals": _view_proposals, "pearl": _pearl, "efm": _efm,
+            "efm_images": _efm_images, "Features": _features, "match_ratio": _match_ratio, "kslack_sfm": _kslack_sfm}
 
 
 def run(i: int) -> dict:

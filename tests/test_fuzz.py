@@ -19,7 +19,7 @@ sys.path.insert(0, str(HERE))
 import _fuzz_cases  # noqa: E402
 
 N_CASES = len(_fuzz_cases.all_cases())
-N_BATCHES = 2
+N_BATCHES = 3
 #: seconds per batch; a batch that does not finish in time names the case it was running
 BATCH_TIMEOUT = 240
 
@@ -75,8 +75,35 @@ def test_fuzz_batch(batch):
 
 
 def test_fuzz_covers_every_public_entry_point():
-    names = {c[1].__name__ for c in _fuzz_cases.all_cases()}
-    for entry in ("_kslack_line", "_linefit", "_homography", "_triangulation", "_sfm_problem", "_find_homography",
-                  "_detect", "_detect_affine", "_view_proposals", "_pearl", "_efm", "_features", "_match_ratio"):
-        assert entry in names
-    assert N_CASES > 400
+    """Every callable of ``fitmatch.__all__`` (and kslack_sfm) has fuzz cases, accepted and refused
+    ones; so has every leaf command of the CLI."""
+    import inspect
+
+    import click
+
+    import fitmatch
+    from fitmatch.cli import main
+
+    public = {n for n in fitmatch.__all__ if callable(getattr(fitmatch, n)) and not (
+        inspect.isclass(getattr(fitmatch, n)) and issubclass(getattr(fitmatch, n), Exception))}
+    public -= {"KSlackResult"}      # a result dataclass, built by kslack (not an entry point)
+    public |= {"kslack_sfm", "match_ratio"}
+    assert public <= set(_fuzz_cases.ENTRY_OF), public - set(_fuzz_cases.ENTRY_OF)
+    cases = _fuzz_cases.all_cases()
+    for name in public:
+        entry = _fuzz_cases.ENTRY_OF[name]
+        kinds = {c[3].partition(":")[0] for c in cases if c[1] is entry}
+        assert {"accept", "refuse"} <= kinds, (name, kinds)
+    ctx = click.Context(main)
+    leaves = []
+    for name in main.list_commands(ctx):
+        cmd = main.get_command(ctx, name)
+        if isinstance(cmd, click.Group):
+            leaves += [f"{name} {s}" for s in cmd.list_commands(click.Context(cmd, parent=ctx))]
+        else:
+            leaves.append(name)
+    assert set(leaves) == set(_fuzz_cases.CLI_VALID), set(leaves) ^ set(_fuzz_cases.CLI_VALID)
+    cli_labels = [c[0] for c in cases if c[1] is _fuzz_cases._cli]
+    for leaf in leaves:
+        assert any(lb.startswith(f"cli {leaf} ") or lb == f"cli {leaf}" for lb in cli_labels), leaf
+    assert N_CASES > 1000

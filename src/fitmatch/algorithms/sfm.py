@@ -14,8 +14,10 @@ import numpy as np
 
 from fitmatch.algorithms.kslack import kslack
 from fitmatch.algorithms.restoration import Restoration, pixel_residuals, restore_inliers, rms
+from fitmatch.errors import InputError
 from fitmatch.problems.sfm import KnownRotationSfM, SfMModel, refine as refine_model
 from fitmatch.results import Result
+from fitmatch.validation import check_bool, optional_callable
 
 __all__ = ["SfMRun", "kslack_sfm", "DEFAULT_SFM_BACKEND"]
 
@@ -102,8 +104,16 @@ def kslack_sfm(problem: KnownRotationSfM, k=0.1, *, restore: bool = False, refin
     >>> bool(np.all(~run.inliers[out & (scene.reprojection_errors() > 10)]))
     True
     """
+    import inspect
     import time
 
+    if not isinstance(problem, KnownRotationSfM):
+        raise InputError(f"problem must be a KnownRotationSfM, got {type(problem).__name__}")
+    restore, refine = check_bool(restore, "restore"), check_bool(refine, "refine")
+    stage_progress = optional_callable(stage_progress, "stage_progress")
+    unknown = sorted(set(kslack_kwargs) - (set(inspect.signature(kslack).parameters) - {"problem", "k", "backend"}))
+    if unknown:
+        raise InputError(f"kslack_kwargs: unknown kslack() keyword(s) {unknown}")
     res = kslack(problem, k=k, backend=backend, **kslack_kwargs)
     inl = res.inliers.copy()
     lp_model = res.model

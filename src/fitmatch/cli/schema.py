@@ -30,7 +30,10 @@ def schema(type_name, out, quiet):
     from fitmatch.results import json_schema, result_class
 
     types = _load_result_types()
+    check_outputs(out)
     if type_name is None:
+        if out is not None:
+            fail("--out: the list of types is printed, not written; give a TYPE to write its schema")
         users = {}
         for cmd, t in COMMAND_RESULTS.items():
             users.setdefault(t, []).append(cmd)
@@ -39,5 +42,4 @@ def schema(type_name, out, quiet):
         return
     if type_name not in types:
         fail(f"TYPE {type_name!r}: must be one of {types}")
-    check_outputs(out)
     write_json(json_schema(result_class(type_name)), out, quiet)

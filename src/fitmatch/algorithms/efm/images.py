@@ -27,6 +27,7 @@ Examples
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field, replace
 
@@ -37,10 +38,10 @@ from fitmatch.algorithms.efm.polish import polish_model, polish_schedule
 from fitmatch.algorithms.efm.problem import Problem, State
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.efm_candidates import single_model_refine
-from fitmatch.algorithms.view_proposals import ViewProposals, detect_affine, fit_view_proposals
+from fitmatch.algorithms.view_proposals import MAX_TILT, ViewProposals, detect_affine, fit_view_proposals
 from fitmatch.errors import InputError
 from fitmatch.features import Features, detect, load_gray
-from fitmatch.validation import positive_float, positive_int
+from fitmatch.validation import check_seed, positive_float, positive_int, real_in_range
 
 POLICIES = ("auto", "never", "always")
 
@@ -99,6 +100,10 @@ def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray,
                                                                               "accepted": True}])
 
 
+#: keyword arguments ``efm_images`` passes on to :func:`fitmatch.efm`
+EFM_KEYWORDS = frozenset(inspect.signature(efm).parameters) - {"f1", "f2", "threshold", "seed", "proposals"}
+
+
 def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_features: int = 8000,
                views: str = "auto", max_tilt: float = 2.0, fallback_tilt: float = 4.0, view_features: int = 4000,
                min_inliers: int = 25, **efm_kwargs) -> ImagePairResult:
@@ -115,16 +120,17 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
     views : {"auto", "never", "always"}, default "auto"
         ``"auto"``: the stages of the module docstring, each only when the previous returned no
         model; ``"never"``: stage 1 only; ``"always"``: stage 2 without stage 1.
-    max_tilt : float, default 2.0
+    max_tilt : float in [1, 16], default 2.0
         Largest simulated tilt of stage 2 (:func:`fitmatch.detect_affine`).
-    fallback_tilt : float, default 4.0
+    fallback_tilt : 0 or float in [1, 16], default 4.0
         Largest simulated tilt of stage 3 (ASIFT's range); 0 disables stage 3.
     view_features : int, default 4000
         SIFT ``nfeatures`` per simulated view.
-    min_inliers : int, default 25
+    min_inliers : int >= 4, default 25
         Ratio matches a view model needs (:func:`fitmatch.algorithms.view_proposals.fit_view_proposals`).
     **efm_kwargs
-        Passed to :func:`fitmatch.efm` (homographies; not ``proposals``).
+        Passed to :func:`fitmatch.efm` (homographies; not ``proposals``); an unknown keyword is
+        an ``InputError`` (before any detection, as every argument here).
 
     Returns
     -------
@@ -134,10 +140,18 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
         raise InputError(f"views must be one of {POLICIES}, got {views!r}")
     if "proposals" in efm_kwargs or efm_kwargs.get("model", "homography") != "homography":
         raise InputError("efm_images fits homographies and makes its own proposals (no proposals=, model=)")
+    unknown = sorted(set(efm_kwargs) - EFM_KEYWORDS)
+    if unknown:
+        raise InputError(f"efm_kwargs: unknown efm() keyword(s) {unknown}; known: {sorted(EFM_KEYWORDS)}")
     T = positive_float(threshold, "threshold")
-    max_tilt = positive_float(max_tilt, "max_tilt")
-    fallback_tilt = positive_float(fallback_tilt, "fallback_tilt", allow_zero=True)
+    seed = check_seed(seed)
+    max_features = positive_int(max_features, "max_features", minimum=0)
+    max_tilt = real_in_range(max_tilt, "max_tilt", low=1.0, high=MAX_TILT)
+    fallback_tilt = real_in_range(fallback_tilt, "fallback_tilt", low=0.0, high=MAX_TILT)
+    if 0 < fallback_tilt < 1:
+        raise InputError(f"fallback_tilt must be 0 (no stage 3) or in [1, {MAX_TILT:g}], got {fallback_tilt!r}")
     view_features = positive_int(view_features, "view_features", minimum=0)
+    min_inliers = positive_int(min_inliers, "min_inliers", minimum=4)
     sec = {}
     t0 = time.perf_counter()
     g1, g2 = load_gray(image1), load_gray(image2)
