@@ -225,9 +225,9 @@ def all_tie_choice(problem, alive, candidates_lp, order, rank, k, tol, make_engi
     Each candidate (a datum of O) is removed in turn, with its dependent removals, and (10) is
     solved cold on the rest; the candidate leaving the smallest optimum goes (optima within
     ``tol`` of the smallest are equal: the first in the LP's canonical data order then, so the
-    choice does not depend on the caller's order). One of the tied data is an outlier whenever
-    the optimum is positive, and removing it is what lets the rest fit; removing all of them
-    would end the run with no data.
+    choice does not depend on the caller's order). The optimum being positive, no model fits
+    all the data left, so at least one must go; removing all of O would end the run with no
+    data, and the smallest optimum left is the greedy step towards a set that fits.
 
     Raises
     ------
