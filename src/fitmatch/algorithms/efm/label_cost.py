@@ -267,4 +267,4 @@ def parse_rule(rule) -> float | None:
                 f = -1.0
             if 0 < f < 1:
                 return f
-    raise InputError(f"label_cost: a rule must be one of {RULES} or 'support<F>' with 0 < F < 1, got {rule!r}")
+    raise InputError(f"label_cost: the label cost rule must be one of {RULES} or 'support<F>' with 0 < F < 1, got {rule!r}")
