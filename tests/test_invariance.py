@@ -33,7 +33,7 @@ def _inliers(problem, **kw):
 
 def _same(a, b, perm=None):
     if isinstance(a, str) or isinstance(b, str):
-        return a == b
+        return isinstance(a, str) and isinstance(b, str) and a == b
     return np.array_equal(a if perm is None else a[perm], b)
 
 

@@ -176,9 +176,9 @@ def test_progress_and_dependent_removals_hook():
 def test_verification_failure_raises():
     x, y, _ = line_data(20, 0.3, 0.05, 2)
 
-    class Lying(fitmatch.LineFit):
-        def residuals(self, model):
-            return super().residuals(model) + 1.0
+    class Lying(fitmatch.LineFit):   # kslack checks its result with vector_residuals
+        def vector_residuals(self, w):
+            return super().vector_residuals(w) + 1.0
 
     with pytest.raises(SolverError, match="does not fit"):
         fitmatch.kslack(Lying(x, y, 0.05), k=2)

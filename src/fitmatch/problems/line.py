@@ -110,6 +110,12 @@ class LineFit(LinearResidualProblem):
             return np.array([slope, self._cy + self.y_scale * w[1] - slope * self._cx])
         return self.y_scale * w / self._col
 
+    def vector_residuals(self, w: np.ndarray) -> np.ndarray:
+        """``residuals(model_from_vector(w))`` evaluated in the centred, scaled frame the LP is
+        solved in (free of the cancellation of data far from the origin), in the units of ``y``."""
+        w = np.asarray(w, dtype=np.float64)
+        return self.y_scale * np.abs(self._Xn @ w - self._yn)
+
     def residuals(self, model) -> np.ndarray:
         """``|X w - y|``, shape (N,)."""
         w = as_float_array(model, "model", shape=(self.n_vars,))
