@@ -21,6 +21,13 @@ for the outlier label φ (no label cost), and N the Delaunay triangulation of th
    on the summed data term; kept only when its data term does not increase); unused labels
    dropped.
 4. Repeat 2–3 on the used models until the energy decrease falls below ``tol``.
+5. *Restart* (``restarts`` times; fundamental matrices by default): steps 2–4 again from all
+   outliers, on the models found plus proposals drawn from their labelling
+   (:func:`fitmatch.models.base.label_proposals`: samples from each model's matches, from the
+   union of two models' matches, merges by re-estimation, local samples seeded at outliers);
+   the result is kept when its energy is lower. A restart escapes minima that one expansion
+   cannot leave (two models of one motion whose merge also needs some matches to become
+   outliers).
 
 The energy is recorded after every step and never increases.
 """
@@ -35,7 +42,8 @@ import numpy as np
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
-from fitmatch.models.base import sample_models
+from fitmatch.geometry.graph import neighbour_lists
+from fitmatch.models.base import label_proposals, sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.results import Result
 from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
@@ -112,6 +120,14 @@ def _check_models(model, initial_models) -> list[np.ndarray]:
     return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
 
 
+def _valid(model, F) -> bool:
+    try:
+        model.check(F, "proposal")
+    except InputError:
+        return False
+    return True
+
+
 def _check_neighbors(neighbors, n: int) -> np.ndarray:
     e = np.array(neighbors, copy=True)
     if e.size == 0:
@@ -131,7 +147,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
-          refit_nfev: int = 50, backend: str = "bk") -> PearlResult:
+          refit_nfev: int = 50, backend: str = "bk", restarts: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -195,6 +211,10 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     backend : {"bk", "numba", "dinic", "ortools", "scipy"}
         Max-flow used by the engine (:func:`fitmatch.engines.graphcut.alpha_expansion`). Default
         ``"bk"`` (Boykov–Kolmogorov); every backend computes a minimum cut.
+    restarts : int, optional
+        Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
+        step to the trace with the energy kept. Default per model class: homography 0,
+        fundamental 3.
 
     Returns
     -------
@@ -254,6 +274,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     max_sweeps = positive_int(max_sweeps, "max_sweeps")
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
+    n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
                "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
                "lower n_proposals")
@@ -339,6 +360,27 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     tr = np.asarray(trace, dtype=np.float64)
     if np.any(np.diff(tr.sum(axis=1)) > 1e-9 * max(1.0, abs(tr[0].sum()))):  # pragma: no cover
         raise AssertionError("PEARL energy trace is not monotone")
-    return PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
-                       energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
-                       n_proposals=n_generated, edges=edges, model=M.name)
+    result = PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
+                         energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
+                         n_proposals=n_generated, edges=edges, model=M.name)
+    if n_restarts:
+        nbrs = neighbour_lists(N, edges, hops)
+        trace, steps, times = list(tr), list(steps), list(times)
+        n_it = it
+        for _ in range(n_restarts):
+            fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
+                                    iterations=rounds)
+            fresh = [F for F in fresh if _valid(M, F)]
+            n_generated += len(fresh)
+            r = pearl(src, dst, T, beta, lam, 0, rng, result.models + fresh, max_it, edges, model=M,
+                      local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
+                      n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
+                      backend=backend, restarts=0)
+            n_it += r.n_iterations
+            if r.energy < result.energy:
+                result = r
+            trace.append(result.energy_trace[-1]), steps.append("restart"), times.append(time.perf_counter() - t0)
+        result = PearlResult(models=result.models, labels=result.labels, energy=result.energy,
+                             energy_trace=np.asarray(trace), steps=steps, times=np.asarray(times), n_iterations=n_it,
+                             n_proposals=n_generated, edges=edges, model=M.name)
+    return result

@@ -46,6 +46,9 @@ class Model(ABC):
         PEARL's default neighbourhood (graph steps) of local sampling.
     polish_radius : float
         PEARL's default inlier threshold of the proposal polish, as a multiple of T.
+    restarts : int
+        PEARL's default number of restarts from proposals drawn from the labelling found
+        (:func:`label_proposals`).
     """
 
     name: str = ""
@@ -57,6 +60,7 @@ class Model(ABC):
     n_proposals: int = 500
     hops: int = 3
     polish_radius: float = 1.0
+    restarts: int = 0
 
     @abstractmethod
     def solve_minimal(self, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -162,4 +166,91 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
             if len(out) == n:
                 break
             out.append(M)
+    return out
+
+
+def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, models: list,
+                    rng: np.random.Generator, threshold: float, polish_threshold: float,
+                    neighbours: list | None = None, n_member: int = 20, n_union: int = 20,
+                    n_outlier: int = 100, iterations: int = 2) -> list[np.ndarray]:
+    """Proposals drawn from a labelling (PEARL's restarts).
+
+    Four kinds, all sampled ones polished (``model.polish`` at ``polish_threshold``, ``iterations``
+    rounds):
+
+    * ``n_member`` minimal samples drawn uniformly from the matches of each model (spread over
+      the whole model, better conditioned than spatially local samples);
+    * ``n_union`` minimal samples from the union of the matches of each pair of models (a
+      model that explains both: a merge);
+    * for each ordered pair ``(i, j)``, model i re-estimated (``model.refine``) on the matches of
+      i and j whose cost under model i is below ``threshold`` (a merge by re-estimation);
+    * ``n_outlier`` spatially local minimal samples seeded at outliers (a match labelled -1 and
+      ``sample_size - 1`` of its ``neighbours``): structures the labelling has not explained.
+
+    Parameters
+    ----------
+    model : Model
+    src, dst : ndarray (N, 2)
+    labels : ndarray (N,) int
+        Index into ``models``, -1 for outliers.
+    models : list of (3, 3) arrays
+    rng : numpy Generator
+    threshold : float
+        Inlier threshold of the merge by re-estimation (the outlier cost T).
+    polish_threshold : float
+    neighbours : list of int arrays, optional
+        Each match's neighbours for the outlier-seeded samples (no such samples when None).
+    n_member, n_union, n_outlier : int
+    iterations : int
+
+    Returns
+    -------
+    list of (3, 3) ndarrays
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.models import get_model
+    >>> rng = np.random.default_rng(0)
+    >>> src = rng.uniform(0, 100, (40, 2))
+    >>> labels = np.r_[np.zeros(20, int), np.ones(20, int)]
+    >>> H = get_model("homography")
+    >>> props = label_proposals(H, src, src + 5.0, labels, [np.eye(3), np.eye(3)], rng, 4.0, 4.0,
+    ...                         n_member=3, n_union=2, n_outlier=0)
+    >>> len(props) >= 2
+    True
+    """
+    s = model.sample_size
+    labels = np.asarray(labels)
+    members = [np.flatnonzero(labels == k) for k in range(len(models))]
+    idx = []
+    for m in members:
+        if len(m) > s:
+            idx += [rng.choice(m, s, replace=False) for _ in range(n_member)]
+    for i in range(len(models)):
+        for j in range(i + 1, len(models)):
+            u = np.r_[members[i], members[j]]
+            if len(u) > s:
+                idx += [rng.choice(u, s, replace=False) for _ in range(n_union)]
+    outliers = np.flatnonzero(labels < 0)
+    if neighbours is not None and len(outliers):
+        for i in rng.choice(outliers, n_outlier):
+            cand = neighbours[i]
+            if len(cand) >= s - 1:
+                idx.append(np.r_[i, rng.choice(cand, s - 1, replace=False)])
+    out: list[np.ndarray] = []
+    if idx:
+        idx = np.asarray(idx, dtype=np.int64)
+        sampled, _ = model.solve_minimal(src[idx], dst[idx])
+        out = list(sampled)
+        if out and iterations:
+            out = model.polish(out, src, dst, polish_threshold, iterations=iterations)
+    for i in range(len(models)):
+        for j in range(len(models)):
+            if i == j:
+                continue
+            u = np.r_[members[i], members[j]]
+            u = u[model.costs([models[i]], src[u], dst[u])[:, 0] < threshold]
+            if len(u) >= model.min_matches:
+                out.append(model.refine(models[i], src[u], dst[u]))
     return out
