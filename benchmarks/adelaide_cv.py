@@ -41,7 +41,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRIDS = {
     "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
-    "fundamental": dict(threshold=[2.0, 3.0, 4.0, 6.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.1, 0.3, 1.0, 3.0]),
+    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.3, 1.0]),
 }
 ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
     "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),
@@ -234,7 +234,8 @@ def main():
         param, vals = args.sweep.split("=")
         base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]
         base = {k: v for k, v in base.items() if k != param}
-        res = sweep(args.model, data, base, param, [float(v) for v in vals.split(",")], args.sweep_seeds)
+        values = [int(v) if v.lstrip("-").isdigit() else float(v) for v in vals.split(",")]
+        res = sweep(args.model, data, base, param, values, args.sweep_seeds)
         fn = RESULTS / f"adelaide_cv_{tag}_sweep_{param}.json"
         fn.write_text(json.dumps(res, indent=1) + "\n")
         print(f"{param}: chosen {res['chosen_in_sample']} in-sample mean {res['in_sample_mean']:.2f}% "

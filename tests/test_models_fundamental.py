@@ -179,3 +179,39 @@ def test_cli_fit_fundamentals(tmp_path):
     assert misclassification(np.array(data["labels"]), lab) <= 0.03
     r = CliRunner().invoke(main, ["fit", "fundamentals", str(f), "--threshold", "-1"])
     assert r.exit_code != 0 and "threshold" in r.output
+
+
+def test_pearl_restarts_keep_the_first_run_and_never_raise_the_energy():
+    src, dst, lab, _ = planted_motions(seed=4, n_motions=3, per_motion=60, n_outliers=40, noise=0.5)
+    kw = dict(model="fundamental", n_proposals=100, seed=4)
+    r0 = fitmatch.pearl(src, dst, restarts=0, **kw)
+    r2 = fitmatch.pearl(src, dst, restarts=2, **kw)
+    k = len(r0.steps)
+    assert r2.steps[:k] == r0.steps and r2.steps[k:] == ["restart", "restart"]
+    np.testing.assert_array_equal(r2.energy_trace[:k], r0.energy_trace)   # the same first run
+    e = r2.energy_trace.sum(axis=1)
+    assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0]))) and r2.energy <= r0.energy
+    assert np.isclose(r2.energy, e[-1]) and r2.n_proposals > r0.n_proposals
+    # the homography default does not restart
+    assert "restart" not in fitmatch.pearl(src, dst, n_proposals=50, seed=0).steps
+    with pytest.raises(InputError, match="restarts"):
+        fitmatch.pearl(src, dst, restarts=-1, **kw)
+
+
+def test_label_proposals_merge_a_motion_split_in_two_labels():
+    from fitmatch.models.base import label_proposals
+
+    src, dst, lab, Fs = planted_motions(seed=7, n_motions=2, per_motion=80, n_outliers=30, noise=0.5)
+    m1 = np.flatnonzero(lab == 1)
+    left = m1[src[m1, 0] < np.median(src[m1, 0])]
+    labels = np.where(lab == 2, 2, -1)
+    labels[m1] = 1
+    labels[left] = 0
+    models = [eight_point(src[labels == k], dst[labels == k]) for k in range(3)]
+    rng = np.random.default_rng(0)
+    props = label_proposals(FundamentalModel(), src, dst, labels, models, rng, 3.0, 6.0, None)
+    def cover(F):
+        return np.mean(sampson_distance([F], src[m1], dst[m1])[:, 0] < 3.0)
+
+    assert max(cover(F) for F in models) < 0.9        # neither half's model explains the motion
+    assert max(cover(F) for F in props) > 0.95        # a proposal does

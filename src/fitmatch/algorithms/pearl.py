@@ -120,14 +120,6 @@ def _check_models(model, initial_models) -> list[np.ndarray]:
     return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
 
 
-def _valid(model, F) -> bool:
-    try:
-        model.check(F, "proposal")
-    except InputError:
-        return False
-    return True
-
-
 def _check_neighbors(neighbors, n: int) -> np.ndarray:
     e = np.array(neighbors, copy=True)
     if e.size == 0:
@@ -370,7 +362,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds)
-            fresh = [F for F in fresh if _valid(M, F)]
             n_generated += len(fresh)
             r = pearl(src, dst, T, beta, lam, 0, rng, result.models + fresh, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,

@@ -182,7 +182,7 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
       the whole model, better conditioned than spatially local samples);
     * ``n_union`` minimal samples from the union of the matches of each pair of models (a
       model that explains both: a merge);
-    * for each ordered pair ``(i, j)``, model i re-estimated (``model.refine``) on the matches of
+    * for each ordered pair ``(i, j)``, model i re-fitted (``model.polish``) on the matches of
       i and j whose cost under model i is below ``threshold`` (a merge by re-estimation);
     * ``n_outlier`` spatially local minimal samples seeded at outliers (a match labelled -1 and
       ``sample_size - 1`` of its ``neighbours``): structures the labelling has not explained.
@@ -250,7 +250,5 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
             if i == j:
                 continue
             u = np.r_[members[i], members[j]]
-            u = u[model.costs([models[i]], src[u], dst[u])[:, 0] < threshold]
-            if len(u) >= model.min_matches:
-                out.append(model.refine(models[i], src[u], dst[u]))
+            out += model.polish([models[i]], src[u], dst[u], threshold, iterations=max(iterations, 1))
     return out
