@@ -41,7 +41,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRIDS = {
     "homography": dict(threshold=[10.0, 20.0, 30.0], label_cost=[100.0, 200.0, 400.0], smoothness=[0.5, 1.0, 2.0]),
-    "fundamental": dict(threshold=[2.0, 3.0, 4.0], label_cost=[20.0, 40.0, 80.0], smoothness=[0.3, 1.0]),
+    "fundamental": dict(threshold=[3.0, 4.0, 5.0, 6.0], label_cost=[40.0, 60.0], smoothness=[0.3, 1.0, 2.0]),
 }
 ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the measured OpenCV figure
     "homography": [("LNR (learned)", 2.91), ("consensus clustering, Barath et al. CVPR 2023", 3.1),
@@ -94,9 +94,10 @@ def sequential_usac(src, dst, model, threshold=1.0, max_models=6, min_inliers=No
     return labels
 
 
-def run_grid(model, data, configs, seeds, previous=None):
+def run_grid(model, data, configs, seeds, previous=None, save=None):
     """Every configuration on every scene and seed; rows of ``previous`` (an earlier grid file with
-    the same seeds) are reused for the configurations it has."""
+    the same seeds) are reused for the configurations it has; ``save(rows)`` after each configuration
+    (an interrupted grid resumes from the saved rows)."""
     rows = []
     old = {}
     if previous is not None and previous.get("seeds") == seeds:
@@ -115,6 +116,8 @@ def run_grid(model, data, configs, seeds, previous=None):
                 r = pearl(src, dst, model=model, seed=seed, **cfg)
                 rows.append(dict(config=ci, scene=name, seed=seed, seconds=time.perf_counter() - t,
                                  error=100.0 * misclassification(r.labels, pair.labels), n_models=len(r.models)))
+        if save is not None:
+            save(rows)
         err = np.mean([r["error"] for r in rows if r["config"] == ci])
         print(f"  config {ci + 1}/{len(configs)} {cfg}: mean error {err:.2f}% ({time.perf_counter() - t0:.0f} s)",
               flush=True)
@@ -250,10 +253,14 @@ def main():
         first = data[names[0]]
         pearl(first.matches[:, :2], first.matches[:, 2:], model=args.model, seed=99, n_proposals=20)
         t0 = time.perf_counter()
-        rows = run_grid(args.model, data, configs, seeds, json.loads(raw.read_text()) if raw.exists() else None)
         RESULTS.mkdir(parents=True, exist_ok=True)
-        raw.write_text(json.dumps(dict(configs=configs, seeds=seeds, rows=rows,
-                                       wall_seconds=time.perf_counter() - t0)) + "\n")
+
+        def save(rows):
+            raw.write_text(json.dumps(dict(configs=configs[:rows[-1]["config"] + 1], seeds=seeds, rows=rows,
+                                           wall_seconds=time.perf_counter() - t0)) + "\n")
+
+        rows = run_grid(args.model, data, configs, seeds, json.loads(raw.read_text()) if raw.exists() else None, save)
+        save(rows)
     E = per_scene_means(rows, len(configs), names)
     best, cv, chosen = cross_validate(E)
     peer_res = peer(args.model, data, seeds)

@@ -206,7 +206,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     restarts : int, optional
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
         step to the trace with the energy kept. Default per model class: homography 0,
-        fundamental 3.
+        fundamental 1.
 
     Returns
     -------
@@ -362,6 +362,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds)
+            if not (fresh or result.models):
+                break
             n_generated += len(fresh)
             r = pearl(src, dst, T, beta, lam, 0, rng, result.models + fresh, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,

@@ -419,7 +419,7 @@ class FundamentalModel(Model):
     smoothness = 1.0
     n_proposals = 500
     polish_radius = 2.0
-    restarts = 3
+    restarts = 1
 
     def __init__(self, collinear_tol: float = 1e-3):
         self.collinear_tol = float(collinear_tol)
