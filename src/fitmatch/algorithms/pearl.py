@@ -151,10 +151,10 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     threshold : float, optional
         T > 0: the data cost of the outlier label, in the model's cost unit (pixels). Default
         per model class: homography 20 px of symmetric transfer error
-        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 4 px of
+        ``||Hp - q|| + ||H^-1 q - p||`` (about twice a one-way error); fundamental 5 px of
         Sampson distance.
     label_cost : float, optional
-        β >= 0 paid per model used. Default: homography 200, fundamental 40 (10·T for both).
+        β >= 0 paid per model used. Default: homography 200 (10·T), fundamental 40 (8·T).
     smoothness : float, optional
         λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
     n_proposals : int, optional

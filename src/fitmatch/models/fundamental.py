@@ -401,8 +401,8 @@ class FundamentalModel(Model):
 
     Notes
     -----
-    PEARL's defaults: T = 4 px of Sampson distance, β = 40 (10·T), λ = 1 per Delaunay edge, 500
-    proposals, each polished on its matches within 2·T.
+    PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 500
+    proposals, each polished on its matches within 2·T, 1 restart from the labelling's proposals.
 
     Examples
     --------
@@ -414,7 +414,7 @@ class FundamentalModel(Model):
     name = "fundamental"
     sample_size = 7
     min_matches = 8
-    threshold = 4.0
+    threshold = 5.0
     label_cost = 40.0
     smoothness = 1.0
     n_proposals = 500
