@@ -206,7 +206,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     restarts : int, optional
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
         step to the trace with the energy kept. Default per model class: homography 0,
-        fundamental 1.
+        fundamental 2.
 
     Returns
     -------

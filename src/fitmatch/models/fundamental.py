@@ -402,7 +402,7 @@ class FundamentalModel(Model):
     Notes
     -----
     PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 500
-    proposals, each polished on its matches within 2·T, 1 restart from the labelling's proposals.
+    proposals, each polished on its matches within 2·T, 2 restarts from the labelling's proposals.
 
     Examples
     --------
@@ -419,7 +419,7 @@ class FundamentalModel(Model):
     smoothness = 1.0
     n_proposals = 500
     polish_radius = 2.0
-    restarts = 1
+    restarts = 2
 
     def __init__(self, collinear_tol: float = 1e-3):
         self.collinear_tol = float(collinear_tol)
