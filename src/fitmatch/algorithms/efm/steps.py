@@ -24,8 +24,9 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
     kw = dict(threshold=P.T, label_cost=P.beta, smoothness=lam, n_proposals=n_proposals, seed=seed,
               initial_models=[np.asarray(H) for H in s.models] or None, model=P.model,
               # proposals polished on their inliers within T itself (EFM's T is the matching threshold;
-              # PEARL's wider per-class default for F is tuned for its own T on given matches)
-              polish_radius=1.0)
+              # PEARL's wider per-class default for F is tuned for its own T on given matches; so are
+              # its restarts, EFM alternates its own steps)
+              polish_radius=1.0, restarts=0)
     if nb is not None:
         kw["neighbors"] = nb
     kw.update(pearl_kwargs or {})
