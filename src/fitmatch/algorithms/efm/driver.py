@@ -14,6 +14,7 @@ from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points,
                                            polished_proposals)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
+from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
@@ -26,8 +27,8 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None},
-                "fundamental": {"threshold": 2.0, "label_cost": 30.0}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0},
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -88,7 +89,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
-        final_refit: float | None = None, final_fit: str = "ml", pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
+        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -214,6 +216,14 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         MAGSAC++ sigma-consensus weights; ``"lsq"`` re-matching alternated with summed-STE refits,
         then a least-squares refit (:func:`~fitmatch.algorithms.efm.polish.wide_refit`). Chosen
         by leave-one-pair-out on the CMP hand-checked points. Used only with ``final_refit``.
+    residual_proposals : int in 0..100, optional
+        Before every LS-GAP of EFM1, add up to this many models of the initial (SBR) matches that
+        the current models leave unexplained (cost >= T under each) to its label set:
+        :func:`~fitmatch.algorithms.efm.proposals.residual_proposals` (a cascade of locally
+        sampled minimal fits, each re-estimated on its inliers). LS-GAP keeps one only if it lowers
+        E1. Default ``EFM_DEFAULTS[model]["residual_proposals"]``: 0 for homographies, 3 for
+        fundamental matrices (chosen with T and β on AdelaideRMF-F; the leave-one-pair-out figure
+        is in docs/guide/joint-matching.md).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -302,6 +312,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
     final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
     check_choice(final_fit, "final_fit", FINAL_FITS)
+    residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
+                                      residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -349,6 +361,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                 new = solve(per_model)
             return try_step(step, cur, new, cur_e, smooth)
 
+        def residual_proposals_of(models, rng):
+            return fit_residual_proposals(M, P.xy1[init[:, 0]], P.xy2[init[:, 1]], models, T, residual_proposals, rng)
+
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
@@ -377,6 +392,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     label_set = list(cur.models)
                     if it == 0:
                         label_set += list(extra)
+                    if residual_proposals:
+                        with timed("proposals"):
+                            label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
                     if it == 0 and polish_proposals:
                         with timed("polish"):
                             label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
@@ -490,7 +508,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
-                                 "final_fit": final_fit if final_refit is not None else None})
+                                 "final_fit": final_fit if final_refit is not None else None,
+                                 "residual_proposals": residual_proposals})
 
 
 def assert_monotone(trace):
