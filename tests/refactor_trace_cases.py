@@ -2,7 +2,10 @@
 
 The fixture was written by the code before the model-interface refactor (``python
 tests/refactor_trace_cases.py --write``); tests/test_refactor_traces.py re-runs every case and
-asserts the traces, labels and models are unchanged.
+asserts the traces, labels and models are unchanged. The LM refits amplify last-bit differences of
+the linear-algebra libraries, so the fixture is tied to the installed numpy/scipy/OpenBLAS: after a
+change of environment, re-record it with the unchanged code first (same command) and check that
+only the floating-point figures moved (labels and matches identical).
 """
 
 from __future__ import annotations
