@@ -3,7 +3,7 @@
 The objective is the geometric part of eq. (2) of Isack & Boykov summed over the matches,
 ``sum_i ||H p_i - q_i|| + ||H^-1 q_i - p_i||`` (norms, not squares: the energies of the paper are
 sums of these distances). It is minimised by Levenberg-Marquardt least squares
-(:func:`scipy.optimize.least_squares`, ``method="lm"``) on a smoothed square root of each
+(MINPACK's ``lmder``, :func:`scipy.optimize.leastsq`) on a smoothed square root of each
 distance, ``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
 normalised coordinates (plus the residual ``‖h‖² − 1`` fixing the scale), with the **analytic
 Jacobian** of these residuals (:func:`ste_residuals`); the result is returned only if it lowers
@@ -25,15 +25,19 @@ True
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from numba import njit
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 from fitmatch.geometry.homography import normalize_scale, normalizing_transform, symmetric_transfer_error
 
 _EPS = 1e-3
 _BIG = 1e6
 _FTOL = 1e-10
+_GTOL = 1e-8  # least_squares' default, kept
+_NAN33 = np.full((3, 3), np.nan)
 
 
 def ste_sum(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
@@ -109,6 +113,18 @@ def _ste_kernel(x, a, b, s1, s2, Hi, want_jac, r, J):  # pragma: no cover - comp
     r[2 * n] = ss - 1.0
 
 
+@njit(cache=True)
+def _ste_fill(x, a, b, s1, s2, Hi, r, J):  # pragma: no cover - compiled
+    """:func:`ste_residuals` with ``jac=True`` into ``r``, ``J`` given ``Hi = inv(x)`` (NaN if singular)."""
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(Hi[i, j]):
+                r[:] = _BIG
+                J[:] = 0.0
+                return
+    _ste_kernel(x, a, b, s1, s2, Hi, True, r, J)
+
+
 def ste_residuals(x: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float, jac: bool = False):
     """The least-squares residuals of the STE refit, and optionally their Jacobian.
 
@@ -168,9 +184,11 @@ def ste_residuals(x: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: fl
 def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 200) -> np.ndarray:
     """H (3x3) lowering :func:`ste_sum` from the start ``H``; ``H`` itself if no lower one is found.
 
-    Levenberg-Marquardt with the analytic Jacobian (:func:`ste_residuals`), at most
-    ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians). Needs at least 4
-    matches (returns ``H`` unchanged otherwise).
+    Levenberg-Marquardt (MINPACK's ``lmder`` through :func:`scipy.optimize.leastsq`, the routine
+    behind ``least_squares(method="lm")``, called without that wrapper's per-evaluation overhead)
+    with the analytic Jacobian (:func:`ste_residuals`, residuals and Jacobian from one compiled
+    pass), at most ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians). Needs at
+    least 4 matches (returns ``H`` unchanged otherwise).
 
     Examples
     --------
@@ -188,29 +206,40 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     if len(src) < 4:
         return H
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
-    a = src @ T1[:2, :2].T + T1[:2, 2]
-    b = dst @ T2[:2, :2].T + T2[:2, 2]
-    s1, s2 = T1[0, 0], T2[0, 0]  # the similarity scales; errors are measured in pixels
+    a = np.ascontiguousarray(src @ T1[:2, :2].T + T1[:2, 2])
+    b = np.ascontiguousarray(dst @ T2[:2, :2].T + T2[:2, 2])
+    s1, s2 = float(T1[0, 0]), float(T2[0, 0])  # the similarity scales; errors are measured in pixels
     Hn = T2 @ H @ np.linalg.inv(T1)
     x0 = (Hn / np.linalg.norm(Hn)).ravel()
-    cache = {}
+    n = len(a)
+    r = np.empty(2 * n + 1)
+    J = np.empty((2 * n + 1, 9))
+    last = np.full(9, np.nan)  # the x whose Jacobian J holds
 
     def fun(x):
-        r, J = ste_residuals(x, a, b, s1, s2, jac=True)
-        cache["x"], cache["J"] = x.copy(), J
-        return r
+        # MINPACK asks for the Jacobian at the point it evaluated last: compute both in one pass
+        last[:] = x
+        try:
+            Hi = np.linalg.inv(x.reshape(3, 3))
+        except np.linalg.LinAlgError:
+            Hi = _NAN33
+        _ste_fill(x, a, b, s1, s2, Hi, r, J)
+        return r.copy()
 
     def jac(x):
-        if "x" in cache and np.array_equal(cache["x"], x):
-            return cache["J"]
-        return ste_residuals(x, a, b, s1, s2, jac=True)[1]
+        if not np.array_equal(x, last):
+            fun(x)
+        return J.copy()
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "maxfev reached" and tolerance messages: the start is kept if not better
+        try:
+            x = leastsq(fun, x0, Dfun=jac, full_output=False, ftol=_FTOL, xtol=_FTOL, gtol=_GTOL,
+                        maxfev=max(2, 2 * int(max_nfev)))[0]
+        except Exception:  # pragma: no cover - MINPACK failure keeps the start
+            return H
     try:
-        sol = least_squares(fun, x0, jac=jac, method="lm", max_nfev=max(2, 2 * int(max_nfev)), ftol=_FTOL, xtol=_FTOL)
-    except Exception:  # pragma: no cover - least_squares failure keeps the start
-        return H
-    try:
-        Hr = normalize_scale(np.linalg.inv(T2) @ sol.x.reshape(3, 3) @ T1)
+        Hr = normalize_scale(np.linalg.inv(T2) @ x.reshape(3, 3) @ T1)
     except Exception:  # pragma: no cover
         return H
     if not np.all(np.isfinite(Hr)):
