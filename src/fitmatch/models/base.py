@@ -157,9 +157,12 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
                     idx[r, 1:] = rng.choice(cand, s - 1, replace=False)
                     continue
             idx[r] = rng.choice(N, s, replace=False)
-        models, _ = model.solve_minimal(src[idx], dst[idx])
-        for M in models:
-            if len(out) == n:
-                break
-            out.append(M)
+        # solve in chunks, in sample order, only until n models are found (the samples are drawn
+        # all the same, so the random stream does not depend on how many were solved)
+        start = 0
+        while start < K and len(out) < n:
+            stop = min(K, start + max(n - len(out), 16))
+            models, _ = model.solve_minimal(src[idx[start:stop]], dst[idx[start:stop]])
+            out.extend(models[:n - len(out)])
+            start = stop
     return out
