@@ -291,6 +291,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     E = sum(parts)
     it = 0
     n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
+    unchanged = set()  # (model, members) whose refit returned the model itself
     for it in range(1, max_it + 1):
         E_start = E
         if it > 1 and n_ref:
@@ -316,10 +317,19 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for k in used:
             members = labels == k
             H = models[k]
+            # a refit is a function of the model and its members: one that left the model
+            # unchanged leaves it unchanged again while the members stay the same
+            key = (H.tobytes(), members.tobytes())
+            if key in unchanged:
+                new_models.append(H)
+                continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
             new = M.costs([H2], src[members], dst[members], cap=cap).sum()
-            new_models.append(H2 if new <= old else H)
+            keep = H2 if new <= old else H
+            if keep is H or np.array_equal(keep, H):
+                unchanged.add(key)
+            new_models.append(keep)
         remap = np.full(len(models) + 1, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         remap[len(models)] = len(used)
