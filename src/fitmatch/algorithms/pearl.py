@@ -22,7 +22,10 @@ for the outlier label φ (no label cost), and N the Delaunay triangulation of th
    dropped.
 4. Repeat 2–3 on the used models until the energy decrease falls below ``tol``.
 
-The energy is recorded after every step and never increases.
+The energy is recorded after every step and never increases. For model classes that can translate
+their models (homographies: :meth:`fitmatch.models.base.Model.translated`) everything runs in
+coordinates centred on each image's centroid rounded to whole pixels (models are returned in the
+caller's coordinates), so a translation of the input changes nothing.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import numpy as np
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
-from fitmatch.models.base import sample_models
+from fitmatch.models.base import Model, sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.results import Result
 from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
@@ -110,6 +113,11 @@ def _check_models(model, initial_models) -> list[np.ndarray]:
     if initial_models is None:
         return []
     return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
+
+
+def _centre(points: np.ndarray) -> np.ndarray:
+    """The centroid of ``points`` rounded to whole pixels."""
+    return np.floor(points.mean(axis=0) + 0.5)
 
 
 def _check_neighbors(neighbors, n: int) -> np.ndarray:
@@ -247,6 +255,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
     models0 = _check_models(M, initial_models)
+    # fit in coordinates centred on whole pixels: a translation of the input changes nothing
+    # (bit for bit when the translated coordinates are exact), whatever the offset
+    c1 = c2 = None
+    if type(M).translated is not Model.translated:
+        c1, c2 = _centre(src), _centre(dst)
+        src, dst = src - c1, dst - c2
+        models0 = [M.translated(H, c1, c2) for H in models0]
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
     tol = positive_float(tol, "tol", allow_zero=True)
@@ -349,6 +364,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     tr = np.asarray(trace, dtype=np.float64)
     if np.any(np.diff(tr.sum(axis=1)) > 1e-9 * max(1.0, abs(tr[0].sum()))):  # pragma: no cover
         raise AssertionError("PEARL energy trace is not monotone")
+    if c1 is not None:
+        models = [M.translated(H, -c1, -c2) for H in models]
     return PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
                        energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
                        n_proposals=n_generated, edges=edges, model=M.name)

@@ -97,6 +97,13 @@ class Model(ABC):
         """A user-given model as a normalised 3x3 float array; ``InputError`` naming ``name`` if
         it is not a valid model of this class."""
 
+    def translated(self, model: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+        """``model`` expressed in the coordinates ``src - t1``, ``dst - t2`` (the same relation
+        between the same points), normalised as this class returns models. PEARL fits in
+        coordinates centred this way, so that a translation of the input changes nothing; a class
+        without it is fitted in the caller's coordinates."""
+        raise NotImplementedError(f"model class {self.name!r} has no translation of its models")
+
     def candidates(self, model: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, threshold: float
                    ) -> tuple[np.ndarray, np.ndarray]:
         """EFM hook: index pairs ``(i, j)`` of points ``xy1[i]``, ``xy2[j]`` that include every pair

@@ -420,6 +420,12 @@ class HomographyModel(Model):
     def polish(self, models, src, dst, threshold, iterations=2):
         return inlier_dlt_refine(models, src, dst, threshold, iterations=iterations)
 
+    def translated(self, model, t1, t2):
+        # q - t2 ~ A(-t2) H A(t1) (p - t1), A(t) the translation by t
+        A1 = np.array([[1.0, 0.0, t1[0]], [0.0, 1.0, t1[1]], [0.0, 0.0, 1.0]])
+        A2 = np.array([[1.0, 0.0, -t2[0]], [0.0, 1.0, -t2[1]], [0.0, 0.0, 1.0]])
+        return normalize_scale(A2 @ np.asarray(model, dtype=np.float64) @ A1)
+
     def check(self, model, name):
         M = np.array(model, dtype=np.float64, copy=True)
         if M.shape != (3, 3) or not np.all(np.isfinite(M)):

@@ -1,0 +1,44 @@
+"""PEARL with homographies does not depend on where the image coordinates start: it fits in
+coordinates centred on whole pixels, so a translation of both images leaves labels (and energies)
+unchanged and moves the models by the same translation."""
+
+import numpy as np
+import pytest
+
+from fitmatch.algorithms.pearl import pearl
+from fitmatch.datasets.synthetic import planted_planes
+from fitmatch.geometry.homography import apply_homography
+
+OFFSETS = ([1e6, 1e6], [-3.5e5, 7.25e5])
+
+
+def _grid(p):
+    """Coordinates on a 1/256 px grid: exactly representable after any of OFFSETS is added."""
+    return np.round(p * 256.0) / 256.0
+
+
+@pytest.mark.parametrize("seed", [0])
+def test_homography_offset_gives_the_same_labels_and_energies(seed):
+    src, dst, lab, _ = planted_planes(seed=seed, n_planes=3, per_plane=40, n_outliers=20)
+    src, dst = _grid(src), _grid(dst)
+    kw = dict(threshold=4.0, label_cost=40.0, seed=seed, n_proposals=100)
+    r0 = pearl(src, dst, **kw)
+    assert len(r0.models) == 3
+    for off in OFFSETS:
+        r1 = pearl(src + off, dst + off, **kw)
+        # the centred coordinates are the same bit for bit: the whole run is
+        assert np.array_equal(r1.labels, r0.labels)
+        assert np.array_equal(r1.energy_trace, r0.energy_trace)
+        for H0, H1 in zip(r0.models, r1.models):
+            # H1 maps src + off to dst + off as H0 maps src to dst
+            assert np.allclose(apply_homography(H1, src + off) - off, apply_homography(H0, src), atol=1e-6)
+
+
+def test_homography_offset_off_grid_same_labels():
+    # arbitrary coordinates lose their last bits when 1e6 is added: the labels still agree
+    src, dst, _, _ = planted_planes(seed=2, n_planes=3, per_plane=40, n_outliers=20)
+    kw = dict(threshold=4.0, label_cost=40.0, seed=2, n_proposals=100)
+    r0 = pearl(src, dst, **kw)
+    r1 = pearl(src + 1e6, dst + 1e6, **kw)
+    assert np.array_equal(r1.labels, r0.labels)
+    assert r1.energy == pytest.approx(r0.energy, rel=1e-8)
