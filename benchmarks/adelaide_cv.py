@@ -15,6 +15,8 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model homography --seeds 3
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --quick
+    # no grid: misclassification at the defaults and the timing against OpenCV only:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model homography --seeds 3 --defaults-only
     # figures and the peer from the saved grid:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
     # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
@@ -212,6 +214,39 @@ def sweep(model, data, base, param, values, seeds):
                 scenes=names, loadavg=os.getloadavg())
 
 
+def defaults_only(model, data, seeds, tseeds, tag, load0):
+    """Misclassification at pearl's defaults and the interleaved timing against OpenCV."""
+    names = list(data)
+    first = data[names[0]]
+    pearl(first.matches[:, :2], first.matches[:, 2:], model=model, seed=99, n_proposals=20)  # compile
+    err = {}
+    for n in names:
+        pair = data[n]
+        err[n] = float(np.mean([100.0 * misclassification(
+            pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=s).labels, pair.labels)
+            for s in range(seeds)]))
+    tim = timing(model, data, {}, tseeds)
+    load1 = os.getloadavg()
+    lines = ["| scene | N | PEARL % (defaults) | PEARL s | OpenCV s | ratio |", "|---|---|---|---|---|---|"]
+    for n in names:
+        t = tim[n]
+        lines.append(f"| {n} | {len(data[n].labels)} | {err[n]:.2f} | {t['pearl']:.3f} | {t['opencv']:.3f} | "
+                     f"{t['ratio']:.1f} |")
+    ratios = [tim[n]["ratio"] for n in names]
+    sp, so = sum(tim[n]["pearl"] for n in names), sum(tim[n]["opencv"] for n in names)
+    lines.append(f"| **mean** | | **{np.mean(list(err.values())):.2f}** | {sp / len(names):.3f} | "
+                 f"{so / len(names):.3f} | {np.median(ratios):.1f} (median), {sp / so:.1f} (total) |")
+    tab = "\n".join(lines)
+    print(tab)
+    out = dict(model=model, seeds=seeds, timing_seeds=tseeds, misclassification=err,
+               mean=float(np.mean(list(err.values()))), median=float(np.median(list(err.values()))),
+               timing=tim, median_ratio=float(np.median(ratios)), total_ratio=sp / so,
+               loadavg_before=load0, loadavg_after=load1, table_markdown=tab)
+    fn = RESULTS / f"adelaide_cv_{tag}_defaults.json"
+    fn.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {fn} (load average {load0} -> {load1})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", choices=("homography", "fundamental"), required=True)
@@ -223,6 +258,9 @@ def main():
     ap.add_argument("--sweep", default=None, help="PARAM=V1,V2,...: leave-one-scene-out over one more parameter, "
                                                   "the others at the saved grid's in-sample choice")
     ap.add_argument("--sweep-seeds", type=int, default=10)
+    ap.add_argument("--defaults-only", action="store_true",
+                    help="no grid: misclassification at pearl's defaults (--seeds per scene) and the timing "
+                         "against OpenCV; writes adelaide_cv_<model>_defaults.json")
     args = ap.parse_args()
     seeds = 1 if args.quick else args.seeds
     data = scenes(args.model, args.quick)
@@ -242,6 +280,9 @@ def main():
               f"wrote {fn}")
         return
     load0 = os.getloadavg()
+    if args.defaults_only:
+        defaults_only(args.model, data, seeds, 1 if args.quick else args.timing_seeds, tag, load0)
+        return
     if args.report_only and raw.exists():
         rows = json.loads(raw.read_text())["rows"]
     else:
