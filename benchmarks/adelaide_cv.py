@@ -158,20 +158,24 @@ def peer(model, data, seeds):
 
 
 def timing(model, data, cfg, seeds):
-    """PEARL with ``cfg`` and the peer interleaved per scene and seed (same load)."""
+    """PEARL with ``cfg`` and the peer interleaved per scene and seed (same load): wall-clock
+    medians and process CPU-time medians (all threads; steadier than wall time on a shared machine)."""
     out = {}
     for name, pair in data.items():
         src, dst = pair.matches[:, :2], pair.matches[:, 2:]
-        tp, to = [], []
+        tp, to, cp, co = [], [], [], []
         for seed in range(seeds):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             pearl(src, dst, model=model, seed=seed, **cfg)
             tp.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            cp.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             sequential_usac(src, dst, model, seed=seed)
             to.append(time.perf_counter() - t)
+            co.append(time.process_time() - c)
         out[name] = dict(pearl=float(np.median(tp)), opencv=float(np.median(to)),
-                         ratio=float(np.median(tp) / np.median(to)))
+                         ratio=float(np.median(tp) / np.median(to)), pearl_cpu=float(np.median(cp)),
+                         opencv_cpu=float(np.median(co)), ratio_cpu=float(np.median(cp) / np.median(co)))
     return out
 
 
@@ -227,20 +231,26 @@ def defaults_only(model, data, seeds, tseeds, tag, load0):
             for s in range(seeds)]))
     tim = timing(model, data, {}, tseeds)
     load1 = os.getloadavg()
-    lines = ["| scene | N | PEARL % (defaults) | PEARL s | OpenCV s | ratio |", "|---|---|---|---|---|---|"]
+    lines = ["| scene | N | PEARL % (defaults) | PEARL s | OpenCV s | ratio | PEARL CPU s | OpenCV CPU s | CPU ratio |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for n in names:
         t = tim[n]
         lines.append(f"| {n} | {len(data[n].labels)} | {err[n]:.2f} | {t['pearl']:.3f} | {t['opencv']:.3f} | "
-                     f"{t['ratio']:.1f} |")
+                     f"{t['ratio']:.1f} | {t['pearl_cpu']:.3f} | {t['opencv_cpu']:.3f} | {t['ratio_cpu']:.1f} |")
     ratios = [tim[n]["ratio"] for n in names]
+    cratios = [tim[n]["ratio_cpu"] for n in names]
     sp, so = sum(tim[n]["pearl"] for n in names), sum(tim[n]["opencv"] for n in names)
+    cp, co = sum(tim[n]["pearl_cpu"] for n in names), sum(tim[n]["opencv_cpu"] for n in names)
     lines.append(f"| **mean** | | **{np.mean(list(err.values())):.2f}** | {sp / len(names):.3f} | "
-                 f"{so / len(names):.3f} | {np.median(ratios):.1f} (median), {sp / so:.1f} (total) |")
+                 f"{so / len(names):.3f} | {np.median(ratios):.1f} (median), {sp / so:.1f} (total) | "
+                 f"{cp / len(names):.3f} | {co / len(names):.3f} | {np.median(cratios):.1f} (median), "
+                 f"{cp / co:.1f} (total) |")
     tab = "\n".join(lines)
     print(tab)
     out = dict(model=model, seeds=seeds, timing_seeds=tseeds, misclassification=err,
                mean=float(np.mean(list(err.values()))), median=float(np.median(list(err.values()))),
                timing=tim, median_ratio=float(np.median(ratios)), total_ratio=sp / so,
+               median_ratio_cpu=float(np.median(cratios)), total_ratio_cpu=cp / co,
                loadavg_before=load0, loadavg_after=load1, table_markdown=tab)
     fn = RESULTS / f"adelaide_cv_{tag}_defaults.json"
     fn.write_text(json.dumps(out, indent=1) + "\n")
