@@ -318,9 +318,8 @@ def _data_cases():
             (entry, {a: [["a", "b"]] * 30}, a), (entry, {a: np.zeros((0, 2)), b: np.zeros((0, 2))}, a),
             (entry, {a: ro}, None), (entry, {a: SRC.astype(np.float32)}, None), (entry, {a: SRC.tolist()}, None),
             (entry, {a: np.asfortranarray(SRC)}, None),
-            # far from the origin: fitted, except by pearl, whose minimal-sample degeneracy test
-            # judges the pixel H (documented; refused naming src/dst)
-            (entry, {a: SRC + 1e6, b: DST + 1e6}, "src" if entry is _pearl else None),
+            # far from the origin: fitted (pearl fits homographies in centred coordinates)
+            (entry, {a: SRC + 1e6, b: DST + 1e6}, None),
         ]
     cases += [(_homography, {"src": collinear}, "src"), (_find_homography, {"dst": collinear}, "dst")]
     cases += [
