@@ -25,8 +25,6 @@ True
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from numba import njit
 from scipy.optimize import leastsq
@@ -231,13 +229,14 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
             fun(x)
         return J.copy()
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "maxfev reached" and tolerance messages: the start is kept if not better
-        try:
-            x = leastsq(fun, x0, Dfun=jac, full_output=False, ftol=_FTOL, xtol=_FTOL, gtol=_GTOL,
-                        maxfev=max(2, 2 * int(max_nfev)))[0]
-        except Exception:  # pragma: no cover - MINPACK failure keeps the start
-            return H
+    try:
+        # full_output: MINPACK's status comes back instead of a warning ("maxfev reached" is normal
+        # here; the result is kept only if it lowers the objective), and warning filters, which
+        # are process-wide, are not touched from concurrent threads
+        x = leastsq(fun, x0, Dfun=jac, full_output=True, ftol=_FTOL, xtol=_FTOL, gtol=_GTOL,
+                    maxfev=max(2, 2 * int(max_nfev)))[0]
+    except Exception:  # pragma: no cover - MINPACK failure keeps the start
+        return H
     try:
         Hr = normalize_scale(np.linalg.inv(T2) @ x.reshape(3, 3) @ T1)
     except Exception:  # pragma: no cover
