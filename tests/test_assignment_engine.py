@@ -276,13 +276,13 @@ def test_bad_updates():
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
 
 
-@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap"])
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "iheap", "matrix"])
 def test_cold_start_paths_equal_scipy(mode):
     """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
     row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
     dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
     from the resulting state stays exact."""
-    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4}[mode])
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "iheap": 5, "matrix": 6}[mode])
     for trial in range(60):
         nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
@@ -384,9 +384,9 @@ def brute_force_balanced(nl, nr, pairs, T):
     return best
 
 
-@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap"])
+@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "iheap", "matrix"])
 def test_cold_paths_equal_brute_force_on_tiny_instances(mode):
-    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14}[mode])
+    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "iheap": 15, "matrix": 16}[mode])
     for trial in range(80):
         nl, nr = int(rng.integers(0, 6)), int(rng.integers(0, 6))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.2, 1.0))
@@ -422,6 +422,55 @@ def test_denser_random_graphs_equal_scipy(k):
         del pairs[key2]
     pairs.update({(3, int(j)): float(v) for j, v in zip(q, cq)})
     assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
+
+
+@pytest.mark.parametrize("mode", ["heap", "iheap", "matrix", "dense"])
+@pytest.mark.parametrize("shape", [(300, 260), (260, 300)])
+def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
+    """Each cold column Dijkstra on mid-size random graphs with the outlier model doing work
+    (low T: many features are outliers; rectangular: dummies) and exact ties: the optimum of
+    scipy's dense LSA with dummies, the certificate, the same cost from every path, and a
+    matching whose cost is the reported optimum (every matched pair a candidate, each
+    feature used once)."""
+    nl, nr = shape
+    rng = np.random.default_rng(nl * 7 + {"heap": 0, "iheap": 1, "matrix": 2, "dense": 3}[mode])
+    for trial, (density, T) in enumerate([(0.05, 0.2), (0.3, 0.6), (0.8, 0.15), (0.02, 3.0)]):
+        li, ri, c, _ = random_instance(rng, nl, nr, density)
+        c = c / 3.0
+        if trial % 2:
+            c = np.round(c * 8) / 8                     # many exact ties
+        pairs = as_pairs(li, ri, c)
+        a = SparseAssignment(nl, nr, li, ri, c, outlier_cost=T)
+        a._cold_start = mode
+        got = a.solve()
+        assert got == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-8), (mode, trial)
+        assert a.dual_violation() <= 1e-9
+        a._check_invariants()
+        ml = a.match_left
+        assert np.all(a.match_right[ml[ml >= 0]] == np.flatnonzero(ml >= 0))
+        m = int((ml >= 0).sum())
+        matched = sum(pairs[(p, int(q))] for p, q in enumerate(ml) if q >= 0)
+        assert matched + T * (max(nl, nr) - m) == pytest.approx(got, abs=1e-9)
+        a._cold_start = "auto"
+        assert a.solve(cold=True) == pytest.approx(got, abs=1e-9)
+
+
+def test_cold_path_choice(monkeypatch):
+    """Sparse graphs take the heap, graphs that fill the matrix the dense-matrix pass, and long
+    rows in a matrix too large (or too empty) for it the list of reached columns."""
+    import fitmatch.engines.assignment as eng
+
+    def full(nl, nr):
+        li, ri = np.divmod(np.arange(nl * nr), nr)
+        return SparseAssignment(nl, nr, li, ri, np.full(nl * nr, 0.1), outlier_cost=1.0)
+
+    assert SparseAssignment(3, 3, [0, 1], [1, 2], [0.1, 0.1], outlier_cost=1.0)._cold_path() == "heap"
+    assert full(70, 80)._cold_path() == "matrix"
+    wide = SparseAssignment(70, 70 * eng._MATRIX_MIN_FILL * 2, np.repeat(np.arange(70), 70),
+                            np.tile(np.arange(70), 70), np.full(70 * 70, 0.1), outlier_cost=1.0)
+    assert wide._cold_path() == "dense"                 # long rows, matrix mostly empty
+    monkeypatch.setattr(eng, "_MATRIX_MAX_ENTRIES", 70 * 80 - 1)
+    assert full(70, 80)._cold_path() == "dense"         # matrix too large
 
 
 def test_absurd_sizes_refused_before_allocation():
@@ -496,8 +545,9 @@ def test_bad_update_leaves_state_unchanged():
 
 
 def test_predicted_slow_repair_falls_back_to_cold_solve():
-    """When the measured repair time per feature predicts more than a cold solve, an eager
-    update only records the change and solve() starts over: exact either way."""
+    """When the running mean of the nodes scanned per repaired feature predicts more work
+    than a cold solve, an eager update only records the change and solve() starts over:
+    exact either way, and decided by counts (the same on every run)."""
     rng = np.random.default_rng(5)
     n = 80
     li = np.repeat(np.arange(n), 4)
@@ -505,14 +555,47 @@ def test_predicted_slow_repair_falls_back_to_cold_solve():
     key = np.unique(li * n + ri)
     a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
     a.solve()
-    a._avg_rec_time = 10.0 * a._cold_time + 1.0     # as if each repair took seconds
+    a.update_left(7, [8], [0.02])
+    a.solve()
+    assert a._avg_rec_scan is not None                  # measured on the eager repair
+    slow = 10.0 * a._repair_budget()
+    a._avg_rec_scan = slow                              # as if each repair scanned the graph
     a.update_left(3, [1, 2], [0.05, 0.1])
     got = a.solve()
     assert a.last_stats["cold"] and a.last_stats["fallback"]
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
-    assert a._avg_rec_time < 10.0 * a._cold_time + 1.0     # forgotten slowly
-    a._avg_rec_time = 0.0                               # cheap repairs: recycle again
+    assert a._avg_rec_scan < slow                       # forgotten slowly
+    a._avg_rec_scan = 0.0                               # cheap repairs: recycle again
     a.update_left(4, [5], [0.01])
     got = a.solve()
     assert not a.last_stats["cold"]
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
+
+
+def test_fallback_decisions_repeat_exactly():
+    """The same update sequence on two copies of an instance takes the same route (eager,
+    skipped, budget fallback) at every step: the decisions use scan counts, not timings."""
+    rng = np.random.default_rng(21)
+    n = 300
+    li = np.repeat(np.arange(n), 12)
+    ri = rng.integers(0, n, 12 * n)
+    key = np.unique(li * n + ri)
+    c = rng.uniform(0, 1, key.size)
+    runs = []
+    for _ in range(2):
+        a = SparseAssignment(n, n, key // n, key % n, c, outlier_cost=0.4)
+        a.solve()
+        r = np.random.default_rng(3)
+        trace = []
+        for step in range(30):
+            m = [1, 10, 60][step % 3]
+            rows = r.choice(n, m, replace=False)
+            ptr = np.arange(m + 1) * 12
+            cols = np.concatenate([r.choice(n, 12, replace=False) for _ in rows])
+            a.update_left_many(rows, ptr, cols, r.uniform(0, 1, 12 * m))
+            cost = a.solve()
+            trace.append((a.last_stats["cold"], a.last_stats["fallback"], cost))
+            assert cost == pytest.approx(_fresh_cost(a), abs=1e-9)
+        runs.append(trace)
+    assert runs[0] == runs[1]
+    assert any(t[0] for t in runs[0]) and not all(t[0] for t in runs[0])

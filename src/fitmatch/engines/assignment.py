@@ -34,8 +34,6 @@ excess nodes.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from numba import njit
 
@@ -60,17 +58,21 @@ _ARR_MIN_DEGREE = 0
 # each are cheaper to augment
 _ARR_MAX_PASSES = 64
 _ARR_MAX_POPS = 1024
-_ARR_WINDOW = 4.0
+_ARR_WINDOW = 8.0
 # ... and the shortest-path phase uses the heap-free column Dijkstra from this mean degree
 # (below it: the same column Dijkstra on a binary heap); dense graphs (long rows) get two
 # reduction passes of at most _ARR_DENSE_POPS row scans per row instead
 _DENSE_MIN_DEGREE = 64
-# an eager update is not attempted when (changed features) x (running mean of the measured
-# repair time per feature) exceeds the last cold solve's time; each sample is capped at
-# _REC_TIME_CAP cold solves and a skipped attempt multiplies the mean by _REC_TIME_DECAY
-_REC_TIME_CAP = 4.0
-_REC_TIME_DECAY = 0.98
+# ... and on a dense cost matrix (one branch-free pass per row) when the graph fills at least
+# 1 / _MATRIX_MIN_FILL of it and the matrix has at most _MATRIX_MAX_ENTRIES (8 bytes each)
+_MATRIX_MIN_FILL = 8
+_MATRIX_MAX_ENTRIES = 1 << 22
+# an eager update is not attempted when (changed features) x (1 + running mean of the nodes
+# scanned per repaired feature) exceeds the repair budget (a cold solve's work in the same
+# units); a skipped attempt multiplies the mean by _REC_SCAN_DECAY
+_REC_SCAN_DECAY = 0.98
 _ARR_DENSE_POPS = 8
+_ARR_DENSE_PASSES = 2
 
 
 # ----------------------------------------------------------------------------------------
@@ -517,6 +519,37 @@ def _greedy_init(nl, nr, T, r_start, r_len, r_col, r_cost,
 
 
 @njit(cache=True)
+def _second_best(i, nl, T, r_start, r_len, r_col, r_cost, pi):
+    """Column and cost of row i's second best option (-2 / T: none; -1: the bypass) in the
+    order of the sequential scan: each arc with reduced cost h below the second best u2
+    becomes the best (h < u1, the old best moving to second) or the second (h >= u1)."""
+    u1 = T
+    j1 = -1
+    c1 = T
+    u2 = _INF
+    j2 = -2
+    c2 = T
+    s = r_start[i]
+    for kk in range(s, s + r_len[i]):
+        q = r_col[kk]
+        c = r_cost[kk]
+        h = c - pi[nl + q]
+        if h < u2:
+            if h >= u1:
+                u2 = h
+                j2 = q
+                c2 = c
+            else:
+                u2 = u1
+                j2 = j1
+                c2 = c1
+                u1 = h
+                j1 = q
+                c1 = c
+    return j2, c2
+
+
+@njit(cache=True)
 def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, max_pops,
               window=0, max_passes=2):
@@ -569,29 +602,23 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
                 nnext += 1
                 continue
             pops += 1
+            # smallest and second smallest reduced cost, branch-free (select instructions):
+            # the same u1, j1, u2 as the sequential update in _second_best
             u1 = T
-            j1 = -1
-            c1 = T
+            k1 = -1
             u2 = _INF
-            j2 = -2
-            c2 = T
             s = r_start[i]
             for kk in range(s, s + r_len[i]):
-                q = r_col[kk]
-                c = r_cost[kk]
-                h = c - pi[nl + q]
-                if h < u2:
-                    if h >= u1:
-                        u2 = h
-                        j2 = q
-                        c2 = c
-                    else:
-                        u2 = u1
-                        j2 = j1
-                        c2 = c1
-                        u1 = h
-                        j1 = q
-                        c1 = c
+                h = r_cost[kk] - pi[nl + r_col[kk]]
+                lt = h < u1
+                u2 = min(u2, max(u1, h))
+                k1 = kk if lt else k1
+                u1 = h if lt else u1
+            j1 = -1
+            c1 = T
+            if k1 >= 0:
+                j1 = r_col[k1]
+                c1 = r_cost[k1]
             if j1 == -1:                       # bypass is (one of) the cheapest: outlier
                 row_to[i] = -1
                 match_cost[i] = T
@@ -602,8 +629,7 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
             if u1 < u2:
                 pi[nl + j1] -= u2 - u1
             elif i0 >= 0:                      # tie with a taken column: take the second
-                j1 = j2
-                c1 = c2
+                j1, c1 = _second_best(i, nl, T, r_start, r_len, r_col, r_cost, pi)
                 if j1 == -1:
                     row_to[i] = -1
                     match_cost[i] = T
@@ -787,7 +813,309 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
             q = old
         t_bal[0] += 1
         n_aug += 1
-    # rebuild the max-heaps of the sink's residual out-arcs
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+
+@njit(cache=True)
+def _dense_matrix(nl, nr, r_start, r_len, r_col, r_cost):
+    """The candidate costs as a dense (nl, nr) matrix, +inf where there is no arc."""
+    C = np.full((nl, nr), _INF)
+    for p in range(nl):
+        s = r_start[p]
+        for k in range(s, s + r_len[p]):
+            C[p, r_col[k]] = r_cost[k]
+    return C
+
+
+@njit(fastmath={"nnan", "nsz"}, cache=True)
+def _relax_dense_row(nr, base, di, row, v, d, prow, i):
+    """d[j] = min(d[j], max(base + row[j] - v[j], di)) for every column j, with prow[j] = i
+    where it improved: one branch-free (vectorised) pass over a dense row.  ``v[j] = -inf``
+    blocks column j (the sum is then +inf)."""
+    for j in range(nr):
+        h = base + row[j] - v[j]
+        h = max(h, di)
+        better = h < d[j]
+        prow[j] = i if better else prow[j]
+        d[j] = h if better else d[j]
+
+
+@njit(cache=True)
+def _min4(nr, d):
+    """Smallest entry of d[:nr] (four independent running minima)."""
+    m0 = _INF
+    m1 = _INF
+    m2 = _INF
+    m3 = _INF
+    n4 = nr - nr % 4
+    for j in range(0, n4, 4):
+        x0 = d[j]
+        x1 = d[j + 1]
+        x2 = d[j + 2]
+        x3 = d[j + 3]
+        m0 = x0 if x0 < m0 else m0
+        m1 = x1 if x1 < m1 else m1
+        m2 = x2 if x2 < m2 else m2
+        m3 = x3 if x3 < m3 else m3
+    for j in range(n4, nr):
+        m0 = d[j] if d[j] < m0 else m0
+    return min(min(m0, m1), min(m2, m3))
+
+
+@njit(cache=True)
+def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz,
+                tpos, dist, pred, settled, d, prow, v):
+    """Cold shortest-path phase on a dense cost matrix ``C`` (+inf: no arc), after ``_arr_init``.
+
+    The column Dijkstra of ``_dense_ssp`` organised for long rows: tentative distances
+    ``d`` and predecessor rows ``prow`` are kept for every column, and scanning row i is one
+    branch-free pass over ``C[i]`` (``_relax_dense_row``) with the column potentials copied
+    to ``v``; a settled column gets ``v = -inf`` and ``d = +inf`` so that it is never relaxed
+    or chosen again, and the next column is the first one at the minimum of ``d``.
+    Potentials and augmentation as in ``_dense_ssp``; the sink's arc heaps are rebuilt at
+    the end.  Work arrays ``d``, ``v`` (float) and ``prow`` (int32) have length ``nr``.
+    Returns (augmentations, scanned nodes).
+    """
+    t = nl + nr
+    n_aug = 0
+    scanned = 0
+    for s in range(nl):
+        if row_to[s] != -2:
+            continue
+        for j in range(nr):
+            d[j] = _INF
+            v[j] = pi[nl + j]
+        best_t = _INF          # tentative d(t)
+        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
+        i = s
+        di = 0.0
+        dist[s] = 0.0
+        settled[0] = s
+        nsettled = 1
+        while True:
+            if i >= 0:                         # scan row i at its final distance di
+                b = di + T + pi[i] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = i
+                _relax_dense_row(nr, di + pi[i], di, C[i], v, d, prow, np.int32(i))
+            dmin = _min4(nr, d)
+            if dmin >= best_t:
+                break
+            q = 0
+            while d[q] != dmin:
+                q += 1
+            d[q] = _INF
+            v[q] = -_INF
+            w = nl + q
+            dist[w] = dmin
+            pred[w] = prow[q]
+            settled[nsettled] = w
+            nsettled += 1
+            p = col_from[q]
+            if p < 0:                          # free column: its only out-arc is q -> t
+                b = dmin + pi[w] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = -(q + 2)
+                i = -1
+            else:                              # reverse arc q -> p of p's unit
+                i = p
+                di = dmin - match_cost[p] + pi[w] - pi[p]
+                if di < dmin:
+                    di = dmin
+                dist[p] = di
+                settled[nsettled] = p
+                nsettled += 1
+        D = best_t
+        scanned += nsettled
+        for j in range(nsettled):
+            u = settled[j]
+            if dist[u] < D:
+                pi[u] += dist[u] - D
+            dist[u] = _INF
+        # augment from t back to s: each column on the path passes to the row that reached it
+        if t_via >= 0:
+            q = row_to[t_via]
+            row_to[t_via] = -1
+            match_cost[t_via] = T
+        else:
+            q = -t_via - 2
+            col_sat[q] = True
+        while q >= 0:
+            p = pred[nl + q]
+            old = row_to[p]
+            row_to[p] = q
+            match_cost[p] = C[p, q]
+            col_from[q] = p
+            q = old
+        t_bal[0] += 1
+        n_aug += 1
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+@njit(cache=True)
+def _lh_push(hk, hv, size, key, v):
+    """Push (key, v) on the binary min-heap stored in hk (keys) / hv (values); returns the size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if hk[parent] <= key:
+            break
+        hk[i] = hk[parent]
+        hv[i] = hv[parent]
+        i = parent
+    hk[i] = key
+    hv[i] = v
+    return size + 1
+
+
+@njit(cache=True)
+def _lh_pop(hk, hv, size):
+    """Remove the top of the heap (read hk[0] / hv[0] first); returns the new size."""
+    size -= 1
+    if size > 0:
+        key = hk[size]
+        v = hv[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and hk[child + 1] < hk[child]:
+                child += 1
+            if hk[child] >= key:
+                break
+            hk[i] = hk[child]
+            hv[i] = hv[child]
+            i = child
+        hk[i] = key
+        hv[i] = v
+    return size
+
+
+@njit(cache=True)
+def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
+              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+              dist, pred, pred_cost, state, settled, hk, hv):
+    """Cold shortest-path phase for sparse graphs, run after ``_arr_init``: the column
+    Dijkstra of ``_dense_ssp`` with the reached columns in a binary heap of (distance, column)
+    pairs ``hk`` / ``hv`` (room for one entry per arc).  An improved distance pushes a new
+    pair instead of moving the old one (no position index to maintain); a popped pair whose
+    column is already settled is stale and skipped.  O(log E) per relaxation, for graphs
+    where a search reaches many columns through few arcs each.
+    Returns (augmentations, scanned nodes).
+    """
+    t = nl + nr
+    n_aug = 0
+    scanned = 0
+    for s in range(nl):
+        if row_to[s] != -2:
+            continue
+        size = 0
+        best_t = _INF          # tentative d(t)
+        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
+        i = s
+        di = 0.0
+        dist[s] = 0.0
+        settled[0] = s
+        nsettled = 1
+        while True:
+            if i >= 0:                         # scan row i at its final distance di
+                b = di + T + pi[i] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = i
+                cur = row_to[i]
+                base = di + pi[i]
+                st = r_start[i]
+                for k in range(st, st + r_len[i]):
+                    q = r_col[k]
+                    if q == cur:
+                        continue
+                    w = nl + q
+                    sw = state[w]
+                    if sw == 2:
+                        continue
+                    nd = base + r_cost[k] - pi[w]
+                    if nd < di:
+                        nd = di                # rounding: reduced costs are >= 0
+                    if nd >= best_t:
+                        continue               # cannot be settled before t
+                    if sw == 0:
+                        state[w] = 1
+                        settled[nsettled] = w  # reached: reset at the end
+                        nsettled += 1
+                    elif nd >= dist[w]:
+                        continue
+                    dist[w] = nd
+                    pred[w] = i
+                    pred_cost[w] = r_cost[k]
+                    size = _lh_push(hk, hv, size, nd, w)
+            # next unsettled column (stale pairs skipped)
+            w = -1
+            while size > 0:
+                if hk[0] >= best_t:
+                    size = 0
+                    break
+                v = hv[0]
+                size = _lh_pop(hk, hv, size)
+                if state[v] == 1:
+                    w = v
+                    break
+            if w < 0:
+                break
+            dmin = dist[w]
+            state[w] = 2
+            q = w - nl
+            p = col_from[q]
+            if p < 0:                          # free column: its only out-arc is q -> t
+                b = dmin + pi[w] - pi[t]
+                if b < best_t:
+                    best_t = b
+                    t_via = -(q + 2)
+                i = -1
+            else:                              # reverse arc q -> p of p's unit
+                i = p
+                di = dmin - match_cost[p] + pi[w] - pi[p]
+                if di < dmin:
+                    di = dmin
+                dist[p] = di
+                settled[nsettled] = p
+                nsettled += 1
+        D = best_t
+        scanned += nsettled
+        for j in range(nsettled):
+            v = settled[j]
+            if dist[v] < D and (v < nl or state[v] == 2):
+                pi[v] += dist[v] - D
+            state[v] = 0
+            dist[v] = _INF
+        # augment from t back to s: each column on the path passes to the row that reached it
+        if t_via >= 0:
+            q = row_to[t_via]
+            row_to[t_via] = -1
+            match_cost[t_via] = T
+        else:
+            q = -t_via - 2
+            col_sat[q] = True
+        while q >= 0:
+            p = pred[nl + q]
+            old = row_to[p]
+            row_to[p] = q
+            match_cost[p] = pred_cost[nl + q]
+            col_from[q] = p
+            q = old
+        t_bal[0] += 1
+        n_aug += 1
+    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
+    return n_aug, scanned
+
+
+@njit(cache=True)
+def _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos):
+    """Rebuild the max-heaps of the sink's residual out-arcs (saturated columns, bypass rows)."""
     for j in range(hsz[0]):
         tpos[hc[j]] = -1
     for j in range(hsz[1]):
@@ -800,7 +1128,6 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     for p in range(nl):
         if row_to[p] == -1:
             _mh_insert(hr, hsz, _ONE, tpos, p, pi)
-    return n_aug, scanned
 
 
 @njit(cache=True)
@@ -1565,9 +1892,7 @@ class SparseAssignment:
         self._arr_pops = _ARR_MAX_POPS
         self._arr_window = _ARR_WINDOW
         self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" | "heap" (tests, benchmarks)
-        self._cold_time = None         # seconds of the last cold solve
-        self._avg_rec_time = None      # running mean of the eager repair time per feature
-        self._rec_samples = 0
+        self._avg_rec_scan = None      # running mean of the nodes scanned per repaired feature
         self._args = None              # cached kernel arguments (see _kernel_args)
         self._cost = None
         self.last_stats = {}
@@ -1723,15 +2048,14 @@ class SparseAssignment:
         budget = _INT_MAX
         if solved and self.eager and not self._force_cold:
             eager = True
-            if self._cold_time is not None and self._avg_rec_time is not None \
-                    and owners.shape[0] * self._avg_rec_time > self._cold_time:
-                eager = False               # predicted repair time exceeds a cold solve
+            if self._cold_scanned is not None and self._avg_rec_scan is not None \
+                    and owners.shape[0] * (1.0 + self._avg_rec_scan) > self._repair_budget():
+                eager = False               # predicted repair work exceeds a cold solve
                 self._force_cold = True
                 # forget slowly, so that recycling is tried again if the graph changes
-                self._avg_rec_time *= _REC_TIME_DECAY
+                self._avg_rec_scan *= _REC_SCAN_DECAY
             elif self._cold_scanned is not None:
                 budget = self._repair_budget() - self._eager_stats[1]
-        t0 = time.perf_counter()
         while True:
             code, j, k, sc, done, cost_now, need_r, need_c = _update_entry(
                 by_row, owners, ptr, idx, c, upper, self.n_left, self.n_right, self.outlier_cost,
@@ -1747,14 +2071,12 @@ class SparseAssignment:
             return
         self._eager_stats[0] += k
         self._eager_stats[1] += sc
-        if done and self._rec_samples > 0 and self._cold_time is not None:
-            # running mean of the repair time per feature; the first sample of an instance is
-            # skipped (it may include compiling the kernel) and samples are capped at
-            # _REC_TIME_CAP cold solves (a preempted process must not disable recycling)
-            per = min((time.perf_counter() - t0) / done, _REC_TIME_CAP * self._cold_time)
-            self._avg_rec_time = per if self._avg_rec_time is None \
-                else 0.8 * self._avg_rec_time + 0.2 * per
-        self._rec_samples += 1
+        if done:
+            # running mean of the nodes scanned per repaired feature: a count, not a time, so
+            # the decision does not depend on the machine's load
+            per = sc / done
+            self._avg_rec_scan = per if self._avg_rec_scan is None \
+                else 0.8 * self._avg_rec_scan + 0.2 * per
         if sc > budget:
             self._force_cold = True         # repairing costs more than a cold solve
         if cost_now == cost_now:            # not NaN: repaired completely, state balanced
@@ -1786,12 +2108,13 @@ class SparseAssignment:
             When recycling, solve cold instead if more than ``max(32, n_left // 4)`` units
             are pending, or once the shortest-path searches have scanned more nodes than the
             last cold solve's work in units of a recycling search's scanned node (a
-            warm-start row scan counts 1/6, a node of the cold column Dijkstra 1/2: their
-            measured costs relative to it), plus ``(n_left + n_right) / 8``, or when an
-            eager update predicts (number of changed features times the running mean of the
-            measured repair time per feature) more time than the last cold solve took:
-            recycling many changed features, or on expander-like graphs, can cost more than
-            starting over.  Both routes are exact; ``last_stats['cold']`` /
+            warm-start row scan counts 1/12, a node of the cold heap column Dijkstra 1/4 and
+            of the other cold column Dijkstras 1/2: their costs relative to it), plus
+            ``(n_left + n_right) / 8``, or when an eager update predicts more work than that
+            (number of changed features times one plus the running mean of the nodes scanned
+            per repaired feature): recycling many changed features, or on expander-like
+            graphs, can cost more than starting over.  Both routes are exact, and the choice
+            depends on counts only, not on timings; ``last_stats['cold']`` /
             ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
@@ -1803,7 +2126,6 @@ class SparseAssignment:
             self.last_stats = {"augmentations": int(ea), "scanned_nodes": int(es), "sources": 0,
                                "cold": False, "fallback": False}
             return self._cost
-        t_start = time.perf_counter()
         was_cold = cold or not self._solved
         first = not self._solved
         budget = np.iinfo(np.int64).max
@@ -1828,27 +2150,27 @@ class SparseAssignment:
                 self._tpos[:] = -1
                 self._dcnt[0] = 0
                 pops = cold_ssp = 0
+                cold_heap = False
                 if self._use_arr():
                     mode = self._cold_start
+                    path = self._cold_path()
                     if mode == "arr":     # two passes, capped: then the general heap SSP
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          self._arr_pops * nl + 64, 0, 2)
-                    elif self._use_dense():   # rows are long: two capped passes
+                    elif path in ("matrix", "dense"):   # rows are long: two capped passes
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
-                                         min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0, 2)
+                                         min(self._arr_pops, _ARR_DENSE_POPS) * nl + 64, 0,
+                                         _ARR_DENSE_PASSES)
                     else:                 # passes until a window of scans frees no row
                         pops = _arr_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                          self._r_cost, *self._state_args()[:10],
                                          self._arr_pops * nl + 64,
                                          max(1, int(self._arr_window * nl)), _ARR_MAX_PASSES)
-                    if mode != "arr":         # column Dijkstra: todo list (dense) or heap
-                        cold_ssp = _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col,
-                                           self._r_cost, *self._state_args()[:10], self._dist,
-                                           self._pred, self._pred_cost, self._state,
-                                           self._heap, self._touched, not self._use_dense(),
-                                           self._pos)[1]
+                    if mode != "arr":
+                        cold_ssp = self._column_dijkstra(path)
+                        cold_heap = path == "heap"
                 else:
                     _greedy_init(nl, nr, T, self._r_start, self._r_len, self._r_col,
                                  self._r_cost, *self._state_args()[:10])
@@ -1874,13 +2196,13 @@ class SparseAssignment:
             raise SolverError("assignment: an excess found no deficit (internal error)")
         if was_cold:
             # in units of a node of the recycling (general heap) Dijkstra: a row-reduction scan
-            # costs ~1/6 of one, a node of the cold column Dijkstra ~1/2 (measured: ~0.3 / 1.1 /
-            # 1.3-2.4 us on the geometric, random and random20 families, n = 5000)
-            self._cold_scanned = int(scanned) + int(cold_ssp) // 2 + int(pops) // 6
+            # costs ~1/12 of one, a node of the cold heap column Dijkstra ~1/4 (measured: 0.07-0.11
+            # and 0.25-0.26 on the geometric, random, random20 and random50 families,
+            # n = 5000), a node of the list / matrix column Dijkstra (long rows) counts 1/2
+            self._cold_scanned = int(scanned) + int(cold_ssp) // (4 if cold_heap else 2) \
+                + int(pops) // 12
         # keep potentials small: a constant shift changes no reduced cost
         self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
-        if was_cold:
-            self._cold_time = time.perf_counter() - t_start
         ea, es = self._eager_stats
         self._eager_stats = [0, 0]
         self._force_cold = False
@@ -1901,14 +2223,46 @@ class SparseAssignment:
         mode = self._cold_start
         if mode == "auto":
             return self.n_edges >= _ARR_MIN_DEGREE * max(self.n_left, 1)
-        return mode in ("arr", "dense", "heap")
+        return mode in ("arr", "matrix", "dense", "heap", "iheap")
 
     def _use_dense(self) -> bool:
         """Heap-free column Dijkstra for the cold phase when rows have many arcs."""
+        return self._cold_path() != "heap"
+
+    def _cold_path(self) -> str:
+        """Column Dijkstra of the cold phase: ``"matrix"`` (dense cost matrix, when rows have
+        many arcs, the graph fills at least 1/_MATRIX_MIN_FILL of the matrix and the matrix
+        has at most _MATRIX_MAX_ENTRIES entries), ``"dense"`` (reached columns in a list;
+        other graphs with long rows) or ``"heap"`` (binary heap; sparse graphs)."""
         mode = self._cold_start
-        if mode == "auto":
-            return self.n_edges >= _DENSE_MIN_DEGREE * max(self.n_left, 1)
-        return mode == "dense"
+        if mode in ("matrix", "dense", "heap", "iheap"):
+            return mode
+        nl, nr, e = self.n_left, self.n_right, self.n_edges
+        if e < _DENSE_MIN_DEGREE * max(nl, 1):
+            return "heap"
+        if nl * nr <= _MATRIX_MAX_ENTRIES and e * _MATRIX_MIN_FILL >= nl * nr:
+            return "matrix"
+        return "dense"
+
+    def _column_dijkstra(self, path) -> int:
+        """Run the cold shortest-path phase on ``path`` (see ``_cold_path``); returns the
+        number of scanned nodes."""
+        nl, nr, T = self.n_left, self.n_right, self.outlier_cost
+        if not np.any(self._row_to == -2):
+            return 0                      # the row reduction left no free row
+        if path == "matrix":
+            C = _dense_matrix(nl, nr, self._r_start, self._r_len, self._r_col, self._r_cost)
+            return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
+                               self._touched, np.empty(nr), np.empty(nr, np.int32),
+                               np.empty(nr))[1]
+        if path == "heap":
+            m = self.n_edges + 1
+            return _heap_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                             *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
+                             self._state, self._touched, np.empty(m), np.empty(m, np.int64))[1]
+        return _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                          *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
+                          self._state, self._heap, self._touched, path == "iheap", self._pos)[1]
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
