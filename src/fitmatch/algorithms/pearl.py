@@ -29,13 +29,16 @@ for the outlier label φ (no label cost), and N the Delaunay triangulation of th
    cannot leave (two models of one motion whose merge also needs some matches to become
    outliers).
 
-The energy is recorded after every step and never increases.
+The energy is recorded after every step and never increases. For model classes that can translate
+their models (homographies: :meth:`fitmatch.models.base.Model.translated`) everything runs in
+coordinates centred on each image's centroid rounded to whole pixels (models are returned in the
+caller's coordinates), so a translation of the input changes nothing.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -43,7 +46,7 @@ from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.geometry.graph import neighbour_lists
-from fitmatch.models.base import label_proposals, sample_models
+from fitmatch.models.base import Model, label_proposals, sample_models
 from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.results import Result
 from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
@@ -118,6 +121,11 @@ def _check_models(model, initial_models) -> list[np.ndarray]:
     if initial_models is None:
         return []
     return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
+
+
+def _centre(points: np.ndarray) -> np.ndarray:
+    """The centroid of ``points`` rounded to whole pixels."""
+    return np.floor(points.mean(axis=0) + 0.5)
 
 
 def _check_neighbors(neighbors, n: int) -> np.ndarray:
@@ -259,6 +267,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
     models0 = _check_models(M, initial_models)
+    # fit in coordinates centred on whole pixels: a translation of the input changes nothing
+    # (bit for bit when the translated coordinates are exact), whatever the offset
+    c1 = c2 = None
+    if type(M).translated is not Model.translated:
+        c1, c2 = _centre(src), _centre(dst)
+        src, dst = src - c1, dst - c2
+        models0 = [M.translated(H, c1, c2) for H in models0]
     if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
     tol = positive_float(tol, "tol", allow_zero=True)
@@ -304,6 +319,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     E = sum(parts)
     it = 0
     n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
+    unchanged = set()  # (model, members) whose refit returned the model itself
     for it in range(1, max_it + 1):
         E_start = E
         if it > 1 and n_ref:
@@ -329,10 +345,19 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for k in used:
             members = labels == k
             H = models[k]
+            # a refit is a function of the model and its members: one that left the model
+            # unchanged leaves it unchanged again while the members stay the same
+            key = (H.tobytes(), members.tobytes())
+            if key in unchanged:
+                new_models.append(H)
+                continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
             new = M.costs([H2], src[members], dst[members], cap=cap).sum()
-            new_models.append(H2 if new <= old else H)
+            keep = H2 if new <= old else H
+            if keep is H or np.array_equal(keep, H):
+                unchanged.add(key)
+            new_models.append(keep)
         remap = np.full(len(models) + 1, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         remap[len(models)] = len(used)
@@ -376,4 +401,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         result = PearlResult(models=result.models, labels=result.labels, energy=result.energy,
                              energy_trace=np.asarray(trace), steps=steps, times=np.asarray(times), n_iterations=n_it,
                              n_proposals=n_generated, edges=edges, model=M.name)
+    if c1 is not None:   # back to the caller's coordinates (restarts ran in the centred ones)
+        result = replace(result, models=[np.array(M.translated(H, -c1, -c2)) for H in result.models])
     return result

@@ -101,6 +101,13 @@ class Model(ABC):
         """A user-given model as a normalised 3x3 float array; ``InputError`` naming ``name`` if
         it is not a valid model of this class."""
 
+    def translated(self, model: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+        """``model`` expressed in the coordinates ``src - t1``, ``dst - t2`` (the same relation
+        between the same points), normalised as this class returns models. PEARL fits in
+        coordinates centred this way, so that a translation of the input changes nothing; a class
+        without it is fitted in the caller's coordinates."""
+        raise NotImplementedError(f"model class {self.name!r} has no translation of its models")
+
     def candidates(self, model: np.ndarray, xy1: np.ndarray, xy2: np.ndarray, threshold: float
                    ) -> tuple[np.ndarray, np.ndarray]:
         """EFM hook: index pairs ``(i, j)`` of points ``xy1[i]``, ``xy2[j]`` that include every pair
@@ -161,11 +168,14 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
                     idx[r, 1:] = rng.choice(cand, s - 1, replace=False)
                     continue
             idx[r] = rng.choice(N, s, replace=False)
-        models, _ = model.solve_minimal(src[idx], dst[idx])
-        for M in models:
-            if len(out) == n:
-                break
-            out.append(M)
+        # solve in chunks, in sample order, only until n models are found (the samples are drawn
+        # all the same, so the random stream does not depend on how many were solved)
+        start = 0
+        while start < K and len(out) < n:
+            stop = min(K, start + max(n - len(out), 16))
+            models, _ = model.solve_minimal(src[idx[start:stop]], dst[idx[start:stop]])
+            out.extend(models[:n - len(out)])
+            start = stop
     return out
 
 
