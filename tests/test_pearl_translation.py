@@ -42,3 +42,18 @@ def test_homography_offset_off_grid_same_labels():
     r1 = pearl(src + 1e6, dst + 1e6, **kw)
     assert np.array_equal(r1.labels, r0.labels)
     assert r1.energy == pytest.approx(r0.energy, rel=1e-8)
+
+
+def test_homography_offset_with_restarts_same_labels_and_models():
+    # restarts run in the centred frame too; the returned models are mapped back once
+    src, dst, _, _ = planted_planes(seed=1, n_planes=2, per_plane=40, n_outliers=20)
+    src, dst = _grid(src), _grid(dst)
+    kw = dict(threshold=4.0, label_cost=40.0, seed=1, n_proposals=60, restarts=1)
+    r0 = pearl(src, dst, **kw)
+    assert "restart" in r0.steps
+    off = np.array([1e6, -2e6])
+    r1 = pearl(src + off, dst + off, **kw)
+    assert np.array_equal(r1.labels, r0.labels)
+    assert np.array_equal(r1.energy_trace, r0.energy_trace)
+    for H0, H1 in zip(r0.models, r1.models):
+        assert np.allclose(apply_homography(H1, src + off) - off, apply_homography(H0, src), atol=1e-6)
