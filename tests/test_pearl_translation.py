@@ -57,3 +57,20 @@ def test_homography_offset_with_restarts_same_labels_and_models():
     assert np.array_equal(r1.energy_trace, r0.energy_trace)
     for H0, H1 in zip(r0.models, r1.models):
         assert np.allclose(apply_homography(H1, src + off) - off, apply_homography(H0, src), atol=1e-6)
+
+
+@pytest.mark.parametrize("offset", [1e5, 1e6])
+def test_fundamental_far_from_origin_is_fitted(offset):
+    # fundamental matrices are fitted in the caller's coordinates (no centring), so far from the
+    # origin some of their models are numerically rank-deficient: the restarts leave those out
+    # instead of refusing the call
+    from scipy.optimize import linear_sum_assignment
+
+    from fitmatch.datasets.synthetic import planted_motions
+
+    src, dst, gt = planted_motions(seed=0)[:3]
+    r = pearl(src + offset, dst + offset, model="fundamental", seed=0)
+    a, b = np.unique(r.labels), np.unique(gt)
+    C = np.array([[np.sum((r.labels == x) & (gt == y)) for y in b] for x in a])
+    i, j = linear_sum_assignment(-C)
+    assert 1 - C[i, j].sum() / len(gt) <= 0.05

@@ -141,6 +141,14 @@ def _check_neighbors(neighbors, n: int) -> np.ndarray:
     return e[e[:, 0] != e[:, 1]]
 
 
+def _accepted(M, model) -> bool:
+    try:
+        M.check(model, "model")
+    except InputError:
+        return False
+    return True
+
+
 def pearl(src, dst, threshold: float | None = None, label_cost: float | None = None,
           smoothness: float | None = None, n_proposals: int | None = None, seed=0,
           initial_models=None, max_iterations: int = 10, neighbors=None, *, model="homography",
@@ -387,10 +395,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds)
-            if not (fresh or result.models):
+            # the restart's label set: models the class accepts as initial models (far from the
+            # origin an uncentred class's models can be numerically rank-deficient: left out)
+            start = [m for m in result.models + fresh if _accepted(M, m)]
+            if not start:
                 break
             n_generated += len(fresh)
-            r = pearl(src, dst, T, beta, lam, 0, rng, result.models + fresh, max_it, edges, model=M,
+            r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0)
