@@ -142,6 +142,17 @@ def _grid_near(hx, hy, r, r2, xy2, x0, y0, cell, nx, ny, start, items, buf):  # 
 
 
 @njit(cache=True, nogil=True)
+def _pair_ste(hx, hy, px, py, xy2, gp, j):  # pragma: no cover - compiled
+    """Symmetric transfer error of the pair (p, xy2[j]) from ``H p = (hx, hy)`` and
+    ``H^-1 xy2[j] = gp[j]``: the one cost both candidate kernels decide on."""
+    dx = hx - xy2[j, 0]
+    dy = hy - xy2[j, 1]
+    ex = gp[j, 0] - px
+    ey = gp[j, 1] - py
+    return np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True, nogil=True)
 def _candidate_kernel(rows, hp, xy1, xy2, gp, desc1, desc2, r, cos_min, band):  # pragma: no cover - compiled
     """The pairs of :func:`model_candidates`: right features ``q`` with ``fl(hx - r) <= q_x <=
     fl(hx + r)`` and ``||Hp - q||^2 <= r^2`` (found through :func:`_grid_build`'s cells), then
@@ -168,11 +179,7 @@ def _candidate_kernel(rows, hp, xy1, xy2, gp, desc1, desc2, r, cos_min, band):  
         px, py = xy1[i, 0], xy1[i, 1]
         for t in range(m):
             j = js[t]
-            dx = hx - xy2[j, 0]
-            dy = hy - xy2[j, 1]
-            ex = gp[j, 0] - px
-            ey = gp[j, 1] - py
-            c = np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
+            c = _pair_ste(hx, hy, px, py, xy2, gp, j)
             if not (c < r):   # NaN / inf / too far: never kept
                 continue
             s = _dot(desc1[i], desc2[j])
@@ -215,11 +222,7 @@ def _left_count_kernel(rows, hp, xy1, xy2, gp, desc1, desc2, r, cos_min, band): 
         px, py = xy1[i, 0], xy1[i, 1]
         for t in range(m):
             j = buf[t]
-            dx = hx - xy2[j, 0]
-            dy = hy - xy2[j, 1]
-            ex = gp[j, 0] - px
-            ey = gp[j, 1] - py
-            c = np.sqrt(dx * dx + dy * dy) + np.sqrt(ex * ex + ey * ey)
+            c = _pair_ste(hx, hy, px, py, xy2, gp, j)
             if not (c < r):
                 continue
             s = _dot(desc1[i], desc2[j])

@@ -306,16 +306,22 @@ def _lm(p0, T1, T2i, src, dst, sw, cost, max_iter, tol):
 
 
 @njit(cache=True)
-def _normalizer(pts, idx):
-    """Hartley's similarity (centroid to 0, mean distance sqrt 2) of pts[idx] and its inverse."""
+def _centroid(pts, idx):
+    """Mean of pts[idx] (summed in index order)."""
     m = len(idx)
     cx = 0.0
     cy = 0.0
     for i in range(m):
         cx += pts[idx[i], 0]
         cy += pts[idx[i], 1]
-    cx /= m
-    cy /= m
+    return cx / m, cy / m
+
+
+@njit(cache=True)
+def _normalizer(pts, idx):
+    """Hartley's similarity (centroid to 0, mean distance sqrt 2) of pts[idx] and its inverse."""
+    m = len(idx)
+    cx, cy = _centroid(pts, idx)
     dsum = 0.0
     for i in range(m):
         dsum += np.sqrt((pts[idx[i], 0] - cx) ** 2 + (pts[idx[i], 1] - cy) ** 2)
@@ -335,13 +341,7 @@ def _collinear(pts, idx, tol):
     m = len(idx)
     if m < 4:
         return True
-    cx = 0.0
-    cy = 0.0
-    for i in range(m):
-        cx += pts[idx[i], 0]
-        cy += pts[idx[i], 1]
-    cx /= m
-    cy /= m
+    cx, cy = _centroid(pts, idx)
     scale = 0.0
     for i in range(m):
         scale = max(scale, abs(pts[idx[i], 0] - cx), abs(pts[idx[i], 1] - cy))
