@@ -37,7 +37,7 @@ __all__ = ["svd3", "rank2_unit", "rank2_unit_batch", "cubic_roots", "cubic_roots
 big_residual = 1e6
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def svd3(A):
     """SVD of a 3x3 matrix by one-sided Jacobi: ``A = U diag(s) Vᵀ``, ``s`` descending, U and V
     orthogonal (a column of U for a zero singular value completes the basis)."""
@@ -82,6 +82,8 @@ def svd3(A):
             for k in range(3):
                 U[k, c] = B[k, o] / s[c]
     # complete U where singular values vanish (relative to the largest)
+    if not s[0] > 0:
+        return np.eye(3), s, Vs
     if not s[1] > 1e-300 + 1e-15 * s[0]:
         # rank <= 1: any unit vector orthogonal to U[:, 0]
         j = 0
@@ -102,7 +104,7 @@ def svd3(A):
     return U, s, Vs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rank2_unit(F):
     """The nearest rank-2 matrix (Frobenius) of a 3x3 ``F``, unit norm, and the left null vector
     ``e'`` of it (``Gᵀ e' = 0``, unit): ``(G, e2)``."""
@@ -121,7 +123,7 @@ def rank2_unit(F):
     return G, e2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rank2_unit_batch(F):
     """:func:`rank2_unit` of (K, 3, 3) matrices: (K, 3, 3)."""
     out = np.empty_like(F)
@@ -130,7 +132,7 @@ def rank2_unit_batch(F):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cubic_roots(c3, c2, c1, c0, out):
     """Real roots of ``c3 x³ + c2 x² + c1 x + c0`` into ``out[:3]`` (NaN where missing), in closed
     form (Cardano / trigonometric) with one Newton step; a (relatively) vanishing ``c3`` falls
@@ -168,7 +170,7 @@ def cubic_roots(c3, c2, c1, c0, out):
                 out[k] = x - f / df
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hartley(p):
     """Hartley's similarity of points (n, 2) as ``(s, cx, cy)``: ``T = [[s, 0, -s cx], [0, s, -s cy],
     [0, 0, 1]]``, mean distance to the centroid √2 (scale 1 for coincident points)."""
@@ -188,7 +190,7 @@ def hartley(p):
     return s, cx, cy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _similarity(s, cx, cy):
     T = np.zeros((3, 3))
     T[0, 0] = T[1, 1] = s
@@ -198,7 +200,7 @@ def _similarity(s, cx, cy):
     return T
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _collinear(p, rel):
     """The smaller singular value of the centred points (n, 2) below ``rel`` times the larger."""
     n = p.shape[0]
@@ -222,14 +224,14 @@ def _collinear(p, rel):
     return math.sqrt(lmin) <= rel * max(math.sqrt(lmax), 1e-300)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _det3(A):
     return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
             - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
             + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _null2(A):
     """A basis (2, 9) of the null space of a 7x9 matrix and whether its rank is 7: Householder QR
     of ``Aᵀ`` with column pivoting, the last two columns of Q; rank 7 when ``|R[6, 6]|`` exceeds
@@ -291,7 +293,7 @@ def _null2(A):
     return out, r66 > 1e-10 * r00
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def seven_point_batch(src, dst, collinear_tol):
     """The 7-point solver over K samples (K, 7, 2): models (M, 3, 3) (rank 2, unit norm, oriented
     constraint satisfied) and the sample of each (M,), see
@@ -349,7 +351,7 @@ def seven_point_batch(src, dst, collinear_tol):
     return Fout[:m].copy(), kout[:m].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sampson(F, x, y, u, v):
     f0 = F[0, 0] * x + F[0, 1] * y + F[0, 2]
     f1 = F[1, 0] * x + F[1, 1] * y + F[1, 2]
@@ -360,7 +362,7 @@ def _sampson(F, x, y, u, v):
     return abs(e) / math.sqrt(f0 * f0 + f1 * f1 + g0 * g0 + g1 * g1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sampson_matrix(Fs, src, dst, cap):
     """Sampson distances (N, L) of N matches under L models (L, 3, 3), ``min(d, cap)``, non-finite
     distances ``cap``."""
@@ -374,7 +376,7 @@ def sampson_matrix(Fs, src, dst, cap):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sampson_sum(F, src, dst):
     """The summed Sampson distance of the matches under ``F`` (inf if any is not finite)."""
     t = 0.0
@@ -384,7 +386,7 @@ def sampson_sum(F, src, dst):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def normal_matrices(R, inl, todo):
     """Normal matrices ``Σ r rᵀ`` (len(todo), 9, 9) of the inliers ``inl[:, k]`` (N, K) of the
     models ``todo``, from the 8-point rows ``R`` (N, 9)."""
@@ -405,7 +407,7 @@ def normal_matrices(R, inl, todo):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def polish_accept(vecs, todo, T1, T2, src, dst, thr, cur, inl, n_in, frozen):
     """One polish round after the eigen-decomposition: each ``todo[t]`` model's refit is the
     smallest eigenvector ``vecs[t, :, 0]`` mapped back (``T2ᵀ F T1``) and projected to rank 2; it
@@ -441,7 +443,7 @@ def polish_accept(vecs, todo, T1, T2, src, dst, thr, cur, inl, n_in, frozen):
             frozen[k] = True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rot(w):
     """Rodrigues: the rotation of the rotation vector ``w``."""
     th = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
@@ -453,7 +455,7 @@ def _rot(w):
     return R + math.sin(th) * Kx + (1.0 - math.cos(th)) * (Kx @ Kx)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _residuals(M, p, q, r):
     """Signed Sampson errors of the matches (homogeneous rows p, q) under M into ``r``; their
     summed square (non-finite errors count as :data:`big_residual`)."""
@@ -475,7 +477,7 @@ def _residuals(M, p, q, r):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _jacobian(M, dM, p, q, J):
     """J[n, k] = d r_n / d θ_k for the Sampson residuals, with ``dM[k] = dM/dθ_k``."""
     P = dM.shape[0]
@@ -508,7 +510,7 @@ def _jacobian(M, dM, p, q, J):
             J[n, k] = a * de - b * dden
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _build(T1, T2, U, sig, V):
     """``T2ᵀ U diag(1, sig, 0) Vᵀ T1``."""
     G = np.empty((3, 3))
@@ -518,7 +520,7 @@ def _build(T1, T2, U, sig, V):
     return T2.T @ G @ T1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chol_solve(A, b, x):
     """Solve ``A x = b`` for a symmetric positive definite ``A`` (Cholesky, in place on A);
     False when A is not numerically positive definite."""
@@ -549,7 +551,7 @@ def _chol_solve(A, b, x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lm_sampson(F, src, dst, max_iter, max_eval):
     """Levenberg–Marquardt on the signed Sampson errors of ``src -> dst`` (n >= 8) started at
     ``F``, over rank-2 matrices ``T2ᵀ U diag(1, σ, 0) Vᵀ T1`` in Hartley-normalised coordinates
@@ -642,7 +644,7 @@ def lm_sampson(F, src, dst, max_iter, max_eval):
     return G, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cubic_roots_batch(c3, c2, c1, c0):
     """:func:`cubic_roots` of K coefficient sets: (K, 3), NaN where a root is missing."""
     out = np.empty((len(c3), 3))
@@ -651,7 +653,7 @@ def cubic_roots_batch(c3, c2, c1, c0):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def oriented(G, e2, p, q):
     """The oriented epipolar constraint of the samples p, q (n, 2) under ``G`` with left null vector
     ``e2``: ``(e' × q) · (G p)`` of one sign (zeros allowed)."""
@@ -670,7 +672,7 @@ def oriented(G, e2, p, q):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def oriented_batch(F, src, dst):
     """:func:`oriented` for K models (K, 3, 3) of rank 2 and their samples (K, n, 2), the left null
     vector of each from its SVD."""
@@ -686,7 +688,7 @@ def oriented_batch(F, src, dst):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def check_rank2(M):
     """``(ok, G)``: whether the 3x3 ``M`` has rank >= 2 (second singular value above 1e-12 times
     the first) and its nearest rank-2 unit-norm matrix."""

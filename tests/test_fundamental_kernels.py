@@ -1,0 +1,178 @@
+"""The compiled fundamental-matrix kernels (fitmatch.models.fundamental_kernels) against independent
+references: NumPy's SVD, OpenCV's FM_8POINT, a NumPy version of the inlier 8-point polish, SciPy's
+Levenberg–Marquardt on the Sampson error, and the Sampson formula written out."""
+
+import cv2
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from fitmatch.datasets.synthetic import planted_motions
+from fitmatch.models.fundamental import eight_point, inlier_eight_point_refine, refine_fundamental, sampson_distance
+from fitmatch.models.fundamental_kernels import check_rank2, rank2_unit, svd3
+
+
+def _hom(p):
+    return np.c_[p, np.ones(len(p))]
+
+
+def _same_up_to_sign(A, B):
+    return min(np.abs(A - B).max(), np.abs(A + B).max())
+
+
+def test_svd3_against_numpy_on_general_scaled_and_rank_deficient_matrices():
+    rng = np.random.default_rng(0)
+    mats = [rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-6, 6) for _ in range(300)]
+    mats += [np.outer(rng.normal(size=3), rng.normal(size=3)) + np.outer(rng.normal(size=3), rng.normal(size=3))
+             for _ in range(50)]                                   # rank 2
+    mats += [np.outer(rng.normal(size=3), rng.normal(size=3)) for _ in range(20)]   # rank 1
+    mats += [np.diag([3.0, 2.0, 1e-9]) @ np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(20)]
+    mats += [np.zeros((3, 3)), np.diag([1.0, 1.0, 1.0]), np.diag([2.0, 2.0, 0.0])]
+    for A in mats:
+        U, s, V = svd3(A)
+        ref = np.linalg.svd(A, compute_uv=False)
+        np.testing.assert_allclose(s, ref, rtol=1e-12, atol=1e-14 * max(ref[0], 1e-300))
+        np.testing.assert_allclose(U @ np.diag(s) @ V.T, A, atol=1e-13 * max(ref[0], 1e-300))
+        np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-13)
+        np.testing.assert_allclose(U.T @ U, np.eye(3), atol=1e-12)
+
+
+def test_rank2_projection_and_check_against_numpy():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        A = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-3, 3)
+        u, s, vt = np.linalg.svd(A)
+        ref = u @ np.diag([s[0], s[1], 0.0]) @ vt
+        ref /= np.linalg.norm(ref)
+        G, e2 = rank2_unit(A)
+        assert _same_up_to_sign(G, ref) < 1e-12
+        np.testing.assert_allclose(np.abs(e2), np.abs(u[:, 2]), atol=1e-9)   # left null vector
+        assert np.abs(G.T @ e2).max() < 1e-12
+        ok, G2 = check_rank2(A)
+        assert ok and np.array_equal(G, G2)
+    ok, _ = check_rank2(np.outer([1.0, 2.0, 3.0], [1.0, 0.0, 1.0]))
+    assert not ok
+
+
+def test_sampson_matrix_against_the_formula_with_cap_and_nan():
+    rng = np.random.default_rng(2)
+    F = rng.normal(size=(5, 3, 3))
+    p, q = rng.uniform(0, 500, (40, 2)), rng.uniform(0, 500, (40, 2))
+    P, Q = _hom(p), _hom(q)
+    ref = np.empty((40, 5))
+    for k in range(5):
+        Fp, Ftq = P @ F[k].T, Q @ F[k]
+        ref[:, k] = np.abs((Q * Fp).sum(1)) / np.sqrt(Fp[:, 0] ** 2 + Fp[:, 1] ** 2 + Ftq[:, 0] ** 2 + Ftq[:, 1] ** 2)
+    np.testing.assert_allclose(sampson_distance(F, p, q), ref, rtol=1e-12)
+    cap = float(np.median(ref))
+    np.testing.assert_allclose(sampson_distance(F, p, q, cap=cap), np.minimum(ref, cap), rtol=1e-12)
+    Fz = F.copy()
+    Fz[0] = 0.0                                                   # 0/0: NaN -> cap
+    assert np.all(sampson_distance(Fz, p, q, cap=7.0)[:, 0] == 7.0)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.3])
+def test_eight_point_against_opencv_fm_8point(noise):
+    src, dst, _, Fs = planted_motions(seed=4, n_motions=1, per_motion=60, n_outliers=0, noise=noise)
+    F = eight_point(src, dst)
+    cv, _ = cv2.findFundamentalMat(src, dst, cv2.FM_8POINT)
+    if noise == 0.0:
+        assert _same_up_to_sign(F, cv / np.linalg.norm(cv)) < 1e-5    # OpenCV is accurate to ~2e-7 here
+        assert _same_up_to_sign(F, Fs[0] / np.linalg.norm(Fs[0])) < 1e-10
+    else:   # OpenCV enforces rank 2 in normalised coordinates, we in pixels: close, not equal
+        d_cv = sampson_distance([cv], src, dst)[:, 0]
+        d = sampson_distance([F], src, dst)[:, 0]
+        assert np.median(d) < 1.25 * np.median(d_cv) and np.median(d) < 0.5
+
+
+def _polish_reference(models, src, dst, thr, iterations, min_inliers=8):
+    """The inlier 8-point polish in plain NumPy: every round re-fits every model with enough
+    inliers (SVD of its inliers' design matrix), keeping refits that lose no inliers."""
+    out = []
+    for F in models:
+        F = np.asarray(F, float)
+        n_in = (sampson_distance([F], src, dst)[:, 0] < thr).sum()
+        for _ in range(iterations):
+            inl = sampson_distance([F], src, dst)[:, 0] < thr
+            if inl.sum() < min_inliers:
+                break
+            G = _eight_point_all_pixels(src, dst, inl)
+            n_new = (sampson_distance([G], src, dst)[:, 0] < thr).sum()
+            if n_new >= n_in:
+                F, n_in = G, n_new
+        out.append(F)
+    return out
+
+
+def _eight_point_all_pixels(src, dst, inl):
+    # Hartley normalisation from ALL matches (as the polish does), rows of the inliers only
+    def T(p):
+        c = p.mean(0)
+        s = np.sqrt(2) / np.sqrt(((p - c) ** 2).sum(1)).mean()
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+    T1, T2 = T(src), T(dst)
+    a, b = _hom(src) @ T1.T, _hom(dst) @ T2.T
+    A = (b[:, :, None] * a[:, None, :]).reshape(len(a), 9)[inl]
+    Fn = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    u, s, vt = np.linalg.svd(T2.T @ Fn @ T1)
+    G = u @ np.diag([s[0], s[1], 0]) @ vt
+    return G / np.linalg.norm(G)
+
+
+def test_inlier_polish_against_a_numpy_reference():
+    src, dst, lab, _ = planted_motions(seed=7, n_motions=2, per_motion=70, n_outliers=30, noise=0.5)
+    rng = np.random.default_rng(3)
+    from fitmatch.models.fundamental import seven_point
+    idx = np.array([np.flatnonzero(lab == 1 + (j % 2))[rng.choice(70, 7, replace=False)] for j in range(30)])
+    props, _ = seven_point(src[idx], dst[idx])
+    for iters in (1, 3):
+        got = inlier_eight_point_refine(props, src, dst, 2.0, iterations=iters)
+        ref = _polish_reference(props, src, dst, 2.0, iters)
+        for G, R in zip(got, ref):
+            assert _same_up_to_sign(G, R) < 1e-9
+
+
+def _scipy_sampson_lm(F, src, dst):
+    """An independent rank-2 LM: F = T2^T (U R(a) diag(1, s, 0) (V R(b))^T) T1 with SciPy's
+    Rodrigues rotations, finite-difference Jacobian, tight tolerances."""
+    from scipy.spatial.transform import Rotation
+
+    def T(p):
+        c = p.mean(0)
+        s = np.sqrt(2) / np.sqrt(((p - c) ** 2).sum(1)).mean()
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+    T1, T2 = T(src), T(dst)
+    U, s, Vt = np.linalg.svd(np.linalg.inv(T2).T @ F @ np.linalg.inv(T1))
+    U *= np.sign(np.linalg.det(U))
+    V = Vt.T * np.sign(np.linalg.det(Vt))
+    P, Q = _hom(src), _hom(dst)
+
+    def model(x):
+        G = U @ Rotation.from_rotvec(x[:3]).as_matrix() @ np.diag([1, x[6], 0]) \
+            @ (V @ Rotation.from_rotvec(x[3:6]).as_matrix()).T
+        return T2.T @ G @ T1
+
+    def resid(x):
+        M = model(x)
+        Fp, Ftq = P @ M.T, Q @ M
+        return (Q * Fp).sum(1) / np.sqrt(Fp[:, 0] ** 2 + Fp[:, 1] ** 2 + Ftq[:, 0] ** 2 + Ftq[:, 1] ** 2)
+
+    sol = least_squares(resid, np.r_[np.zeros(6), s[1] / s[0]], method="lm", xtol=1e-14, ftol=1e-14,
+                        gtol=1e-14, max_nfev=20000)
+    M = model(sol.x)
+    return M / np.linalg.norm(M)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lm_reaches_scipys_sampson_optimum(seed):
+    src, dst, _, _ = planted_motions(seed=seed, n_motions=1, per_motion=80, n_outliers=0, noise=1.0)
+    F0 = eight_point(src, dst)
+    ours = refine_fundamental(F0, src, dst, max_nfev=200)
+    ref = _scipy_sampson_lm(F0, src, dst)
+
+    def sq(F):
+        return float((sampson_distance([F], src, dst)[:, 0] ** 2).sum())
+    assert sq(ours) <= sq(ref) * (1 + 1e-7)
+    assert sq(ours) < sq(F0)
+    assert _same_up_to_sign(ours, ref) < 1e-5
+    assert abs(np.linalg.det(ours)) < 1e-12 and abs(np.linalg.norm(ours) - 1) < 1e-12
