@@ -1,10 +1,11 @@
 """Compiled kernels of the fundamental-matrix model class (:mod:`fitmatch.models.fundamental`).
 
-Small dense linear algebra written out for 3x3 and 7x9 matrices (one-sided Jacobi SVD, pivoted
-Householder QR), so that the per-sample and per-model work runs without NumPy call overhead:
+Small dense linear algebra written out for 3x3 matrices (one-sided Jacobi SVD, determinants, the
+rank-2 projection), so that the per-sample and per-model work runs without NumPy call overhead:
 
-* :func:`seven_point_batch`: the 7-point solver over K samples (degeneracy tests, null space,
-  closed-form cubic, rank 2, oriented epipolar constraint);
+* :func:`seven_point_batch`: the 7-point solver over K samples (degeneracy tests, the null space of
+  the 7x9 system from LAPACK's SVD as in NumPy, closed-form cubic, rank 2, oriented epipolar
+  constraint);
 * :func:`sampson_matrix`: the (N, L) Sampson-distance cost matrix;
 * :func:`normal_matrices`, :func:`polish_accept`: the two halves of one round of the inlier
   8-point polish (normal matrices of the inliers; rank-2 refits, their inliers and the
@@ -232,68 +233,6 @@ def _det3(A):
 
 
 @njit(cache=True, error_model="numpy")
-def _null2(A):
-    """A basis (2, 9) of the null space of a 7x9 matrix and whether its rank is 7: Householder QR
-    of ``Aᵀ`` with column pivoting, the last two columns of Q; rank 7 when ``|R[6, 6]|`` exceeds
-    1e-10 ``|R[0, 0]|``."""
-    M = A.T.copy()                       # 9 x 7
-    vs = np.zeros((7, 9))
-    betas = np.zeros(7)
-    r00 = 0.0
-    r66 = 0.0
-    for k in range(7):
-        best, bj = -1.0, k
-        for j in range(k, 7):
-            t = 0.0
-            for i in range(k, 9):
-                t += M[i, j] * M[i, j]
-            if t > best:
-                best, bj = t, j
-        if bj != k:
-            for i in range(9):
-                M[i, k], M[i, bj] = M[i, bj], M[i, k]
-        nrm = math.sqrt(best)
-        if k == 0:
-            r00 = nrm
-        if k == 6:
-            r66 = nrm
-        if nrm == 0.0:
-            continue
-        alpha = -nrm if M[k, k] >= 0 else nrm
-        for i in range(k, 9):
-            vs[k, i] = M[i, k]
-        vs[k, k] -= alpha
-        vv = 0.0
-        for i in range(k, 9):
-            vv += vs[k, i] * vs[k, i]
-        if vv == 0.0:
-            continue
-        betas[k] = 2.0 / vv
-        for j in range(k, 7):
-            t = 0.0
-            for i in range(k, 9):
-                t += vs[k, i] * M[i, j]
-            t *= betas[k]
-            for i in range(k, 9):
-                M[i, j] -= t * vs[k, i]
-    out = np.zeros((2, 9))
-    for c in range(2):
-        x = np.zeros(9)
-        x[7 + c] = 1.0
-        for k in range(6, -1, -1):
-            if betas[k] == 0.0:
-                continue
-            t = 0.0
-            for i in range(k, 9):
-                t += vs[k, i] * x[i]
-            t *= betas[k]
-            for i in range(k, 9):
-                x[i] -= t * vs[k, i]
-        out[c] = x
-    return out, r66 > 1e-10 * r00
-
-
-@njit(cache=True, error_model="numpy")
 def seven_point_batch(src, dst, collinear_tol):
     """The 7-point solver over K samples (K, 7, 2): models (M, 3, 3) (rank 2, unit norm, oriented
     constraint satisfied) and the sample of each (M,), see
@@ -311,16 +250,16 @@ def seven_point_batch(src, dst, collinear_tol):
         s1, cx1, cy1 = hartley(p)
         s2, cx2, cy2 = hartley(q)
         for n in range(7):
-            a0, a1 = s1 * (p[n, 0] - cx1), s1 * (p[n, 1] - cy1)
-            b0, b1 = s2 * (q[n, 0] - cx2), s2 * (q[n, 1] - cy2)
+            a0, a1 = s1 * p[n, 0] - s1 * cx1, s1 * p[n, 1] - s1 * cy1
+            b0, b1 = s2 * q[n, 0] - s2 * cx2, s2 * q[n, 1] - s2 * cy2
             A[n, 0], A[n, 1], A[n, 2] = b0 * a0, b0 * a1, b0
             A[n, 3], A[n, 4], A[n, 5] = b1 * a0, b1 * a1, b1
             A[n, 6], A[n, 7], A[n, 8] = a0, a1, 1.0
-        ns, ok = _null2(A)
-        if not ok:
+        _, sv, Vt = np.linalg.svd(A)
+        if not sv[6] > 1e-10 * sv[0]:
             continue
-        F1 = ns[0].reshape(3, 3)
-        F2 = ns[1].reshape(3, 3)
+        F1 = Vt[7].copy().reshape(3, 3)
+        F2 = Vt[8].copy().reshape(3, 3)
         D = F1 - F2
         d0, d1 = _det3(F2), _det3(F1)
         dm, d2 = _det3(F2 - D), _det3(F2 + 2.0 * D)
