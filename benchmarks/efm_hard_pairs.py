@@ -2,8 +2,9 @@
 pair and Oxford Graffiti 1->5, 1->6: which stage answers, how far its models are from the
 reference, and what each stage costs.
 
-Error: CMP, mean transfer error ``||H a - b||`` (px) on the hand-checked points of the model with
-most matches ("main") and of the closest returned model ("best"); Graffiti, the median distance
+Error: CMP, mean transfer error ``||H a - b||`` (px) on the hand-checked points of
+``res.main_model`` (the refined model with most matches, "main") and of the closest of
+``res.refined_models`` ("best"), and of the energy's models (``res.models``: "main_energy", "best_energy"); Graffiti, the median distance
 (px) between the model's map and H1toNp over a 20 px grid of image 1 (``grid_error`` of
 benchmarks/efm_table1.py). Goal: best <= 3 px on every pair.
 
@@ -43,7 +44,8 @@ def main(argv=None):
         args.pairs, args.graf = ["LePoint1", "LePoint3"], []
     rows = []
     names = [("cmp", p) for p in args.pairs] + [("graf", n) for n in args.graf]
-    print(f"{'pair':14s} {'policy':11s} {'main':>7} {'best':>7} {'#m':>5} {'models':>6}  seconds per stage", flush=True)
+    print(f"{'pair':14s} {'policy':11s} {'main':>7} {'best':>7} {'main_e':>7} {'best_e':>7} {'#m':>5} {'models':>6}  "
+          "seconds per stage", flush=True)
     for kind, name in names:
         pair = cmp_homogr(name) if kind == "cmp" else oxford_graf(name)
         load = os.getloadavg()[0]
@@ -58,16 +60,19 @@ def main(argv=None):
         else:
             def err(H):
                 return grid_error([H], pair.H, r.f1.image_shape, r.f2.image_shape)
-        main_err = best_err = float("inf")
+        main_err = best_err = main_e = best_e = float("inf")
         if res.models:
-            main_err = err(res.models[int(np.argmax(np.bincount(res.labels)))])
-            best_err = min(err(H) for H in res.models)
+            main_err = err(res.main_model)
+            best_err = min(err(H) for H in res.refined_models)
+            main_e = err(res.models[int(np.argmax(np.bincount(res.labels)))])
+            best_e = min(err(H) for H in res.models)
         row = {"pair": pair.name, "policy": r.policy, "main_error": main_err, "best_error": best_err,
+               "main_energy_error": main_e, "best_energy_error": best_e,
                "n_matches": len(res.matches), "n_models": len(res.models), "seconds": r.seconds,
                "n_features": [len(r.f1), len(r.f2)], "loadavg": load,
                "view_inliers": None if r.view_proposals is None else r.view_proposals.inliers}
         rows.append(row)
-        print(f"{pair.name:14s} {r.policy:11s} {main_err:7.2f} {best_err:7.2f} {len(res.matches):5d} {len(res.models):6d}  "
+        print(f"{pair.name:14s} {r.policy:11s} {main_err:7.2f} {best_err:7.2f} {main_e:7.2f} {best_e:7.2f} {len(res.matches):5d} {len(res.models):6d}  "
               + " ".join(f"{k} {v:.1f}" for k, v in r.seconds.items()) + f"  (load {load:.1f})", flush=True)
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1, default=float))

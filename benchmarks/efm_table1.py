@@ -2,7 +2,12 @@
 OpenCV USAC_MAGSAC on the SBR matches, against the section-4 ground truth started from H1toNp.
 
     PYTHONPATH=src python benchmarks/efm_table1.py [--runs 50] [--pairs 2 3 4 5 6] [--quick]
-        [--only-efm | --skip-efm] [--restarts N] [--polish N]
+        [--only-efm | --skip-efm] [--restarts N] [--polish N] [--final-refit K] [--final-fit FIT]
+
+GQ and TP/FP are those of ``res.models`` (the energy's models and matches, as in the paper); every
+EFM/EF row also scores the same runs' ``res.refined_models`` (GQ and the grid error to H1toNp). Per
+pair, the dataset's H1toNp and the Gold Standard fit of the ground-truth matching are scored by GQ
+as well (GQ = 1 is the summed-STE fit of the ground-truth matching, not the true homography).
 
 Prints the table and writes benchmarks/results/efm_table1.json.
 """
@@ -24,6 +29,7 @@ from fitmatch.evaluation.ground_truth import ground_truth
 from fitmatch.evaluation.roc import gq_per_model, roc_attributes, summarize
 from fitmatch.features import detect, match_ratio
 from fitmatch.geometry.homography import apply_homography
+from fitmatch.geometry.homography_ml import refine_homography
 
 PAPER = {  # Table 1, single-model blocks: (GQ median, mean, var, TP, FP, TPR, FPR)
     "small": {"EFM": (1.0048, 1.0074, 4.0e-6, 824, 18.08, 0.98, 2.3e-6),
@@ -107,8 +113,8 @@ def main(argv=None):
                          "(fitmatch.view_proposals; detection once per pair, the fit per run)")
     ap.add_argument("--max-tilt", type=float, default=2.0, help="view simulation's largest tilt (--views)")
     ap.add_argument("--final-refit", type=float, default=None,
-                    help="also score efm(final_refit=K) (its wide refit of the same runs' models: identical matches)")
-    ap.add_argument("--final-fit", default="ml", help="efm(final_fit=...) of that refit (default 'ml')")
+                    help="efm(final_refit=K) (0: no refit); default: efm's default")
+    ap.add_argument("--final-fit", default=None, help="efm(final_fit=...); default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 runs, pairs 2 and 4")
     ap.add_argument("--out", default="benchmarks/results/efm_table1.json")
     args = ap.parse_args(argv)
@@ -149,6 +155,16 @@ def main(argv=None):
         print(f"  5-restart GT scored against the GT: GQ {rec['gt5_as_method']['GQ']:.4f} TPR "
               f"{rec['gt5_as_method']['TPR']:.3f}", flush=True)
         rec["grid_err_of_gt_model"] = grid_error(gt.models, pair.H, f1.image_shape, f2.image_shape)
+        # what GQ rewards: GQ = 1 is the summed-STE fit of the GT matching (the GT model). Scored the
+        # same way: the dataset's own homography, and the Gold Standard (Sampson) fit of the GT matching
+        src, dst = f1.xy[gt.matches[:, 0]], f2.xy[gt.matches[:, 1]]
+        gs = refine_homography(src, dst, gt.models[0], cost="sampson")
+        rec["GQ_of_H1toNp"] = float(gq_per_model([pair.H], gt.models, f1.xy, f2.xy, gt.matches, gt.labels)[0])
+        rec["GQ_of_gt_gold_standard"] = float(gq_per_model([gs], gt.models, f1.xy, f2.xy, gt.matches, gt.labels)[0])
+        rec["grid_err_of_gt_gold_standard"] = grid_error([gs], pair.H, f1.image_shape, f2.image_shape)
+        print(f"  GQ of H1to{n}p itself {rec['GQ_of_H1toNp']:.4f}; Gold Standard fit of the GT matching: GQ "
+              f"{rec['GQ_of_gt_gold_standard']:.4f}, vs H1to{n}p {rec['grid_err_of_gt_gold_standard']:.2f} px",
+              flush=True)
         rec["grid_err_of_gt5_model"] = grid_error(gt5.models, pair.H, f1.image_shape, f2.image_shape)
         print(f"  GT model vs H1to{n}p: {rec['grid_err_of_gt_model']:.2f} px (5-restart GT model "
               f"{rec['grid_err_of_gt5_model']:.2f} px)", flush=True)
@@ -158,7 +174,9 @@ def main(argv=None):
                      {"polish_start": args.polish_start if args.polish_start > 0 else None}),
                   **({} if args.polish_exclusive is None else {"polish_exclusive": bool(args.polish_exclusive)}),
                   **({} if args.polish_continuation is None else
-                     {"polish_continuation": bool(args.polish_continuation)})}
+                     {"polish_continuation": bool(args.polish_continuation)}),
+                  **({} if args.final_refit is None else {"final_refit": args.final_refit}),
+                  **({} if args.final_fit is None else {"final_fit": args.final_fit})}
         methods = {}
         for pr in (args.pearl_refit or [None]):
             sfx = "" if pr is None else f" [refit={pr}]"
@@ -183,21 +201,8 @@ def main(argv=None):
                 proposals=fit_view_proposals(a1, a2, T, seed=s), **efm_kw)
         for r in (() if args.only_efm else (0.6, 0.7, 0.8)):
             methods[f"MAGSAC SBR={r}"] = (lambda r: lambda s: magsac(f1, f2, r, T, s))(r)
-        efm_results = {}
-        if args.final_refit and not args.skip_efm:
-            # efm(final_refit=K) runs the same energy minimisation and then re-fits the returned models:
-            # scored here from the EFM row's own runs instead of running them again
-            from dataclasses import replace
-
-            from fitmatch.algorithms.efm.final_refit import final_homography
-            from fitmatch.algorithms.efm.problem import Problem
-
-            P_refit = Problem(f1, f2, T, 0.0, 0.0, 0)
-            methods[f"EFM ({args.variant}) final_refit={args.final_refit:g} {args.final_fit}"] = lambda s: replace(
-                efm_results[s], models=[final_homography(P_refit, H, args.final_refit * T, args.final_fit)
-                                        for H in efm_results[s].models])
         for name, fn in methods.items():
-            runs, secs, timings, runs5, energies = [], [], [], [], []
+            runs, secs, timings, runs5, energies, refined = [], [], [], [], [], []
             for s in range(args.runs):
                 t = time.perf_counter()
                 try:
@@ -207,8 +212,6 @@ def main(argv=None):
                     secs.append(time.perf_counter() - t)
                     continue
                 secs.append(time.perf_counter() - t)
-                if name == f"EFM ({args.variant})":
-                    efm_results[s] = res
                 if isinstance(res, tuple):
                     models, matches = res
                 else:
@@ -217,6 +220,8 @@ def main(argv=None):
                     energies.append(res.energy)
                 runs.append(evaluate(models, matches, gt, f1, f2, pair.H))
                 runs5.append(evaluate(models, matches, gt5, f1, f2))
+                if not isinstance(res, tuple) and res.models:  # the same run's final refits (identical matches)
+                    refined.append(evaluate(res.refined_models, matches, gt, f1, f2, pair.H))
             gqs = [r["GQ"] for r in runs]
             row = {**{f"GQ_{k}": v for k, v in summarize(gqs).items()},
                    "TP": float(np.mean([r["TP"] for r in runs])), "FP": float(np.mean([r["FP"] for r in runs])),
@@ -232,11 +237,18 @@ def main(argv=None):
                 row["energies"] = energies
             if timings:
                 row["timings_mean"] = {k: float(np.mean([t[k] for t in timings])) for k in timings[0]}
+            if refined and any(t.get("final_refit", 0) > 0 for t in timings):
+                row["refined_models"] = {"GQ_median": float(np.median([r["GQ"] for r in refined])),
+                                         "grid_err_median": float(np.median([r["grid_err"] for r in refined])),
+                                         "per_run": [{k: r[k] for k in ("GQ", "grid_err")} for r in refined]}
             rec["methods"][name] = row
             print(f"  {name:16s} GQ med {row['GQ_median']:.4f} mean {row['GQ_mean']:.4f} var {row['GQ_variance']:.2e} "
                   f"TP {row['TP']:.1f} FP {row['FP']:.2f} TPR {row['TPR']:.3f} FPR {row['FPR']:.2e} "
                   f"{row['seconds_mean']:.2f}s/run | H1toNp grid err med {row['grid_err_median']:.2f}px | vs 5-restart GT: GQ med {row['vs_gt5']['GQ_median']:.4f} "
                   f"TPR {row['vs_gt5']['TPR']:.3f}", flush=True)
+            if "refined_models" in row:
+                print(f"  {name:16s} refined_models: GQ med {row['refined_models']['GQ_median']:.4f} | H1toNp grid err "
+                      f"med {row['refined_models']['grid_err_median']:.2f}px", flush=True)
         out["pairs"][str(n)] = rec
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1, default=float))

@@ -15,17 +15,42 @@ def test_final_refit_keeps_the_energy_run_and_uses_the_wider_matching():
     # noise 0.55 px per coordinate: many true pairs have a symmetric transfer error near T = 2, so the
     # matches within T are a truncated sample; the wide refit sees (nearly) all of them
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-    a = efm(f1, f2, **KW)
-    b = efm(f1, f2, final_refit=2.0, **KW)
+    a = efm(f1, f2, final_refit=0, **KW)
+    b = efm(f1, f2, **KW)                       # the default: final_refit=2, final_fit="ml"
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
-    assert a.energy == b.energy and b.timings["final_refit"] > 0
-    assert len(a.models) == len(b.models) == 1
-    np.testing.assert_array_equal(a.models[0], b.energy_models[0])
-    np.testing.assert_array_equal(a.models[0], a.energy_models[0])
+    assert a.energy == b.energy and b.timings["final_refit"] > 0 == a.timings["final_refit"]
+    assert b.parameters["final_refit"] == 2.0 and b.parameters["final_fit"] == "ml"
+    assert len(a.models) == len(b.models) == len(b.refined_models) == 1
+    np.testing.assert_array_equal(a.models[0], b.models[0])          # the energy's model is unchanged
+    np.testing.assert_array_equal(a.refined_models[0], a.models[0])  # no refit: a copy
+    assert b.main_model is b.refined_models[0]
+    # the refit is the documented one: the Gold Standard fit at 2 T of the energy's model
+    P = Problem(f1, f2, 2.0, 0.0, 0.0, 0)
+    np.testing.assert_allclose(b.refined_models[0], final_homography(P, b.models[0], 4.0, "ml"), rtol=0, atol=0)
     p = f1.xy[gt[:, 0]]
-    assert _map_error(b.models[0], H, p) < _map_error(a.models[0], H, p)
-    assert _map_error(b.models[0], H, p) < 0.1
+    assert _map_error(b.main_model, H, p) < _map_error(b.models[0], H, p)
+    assert _map_error(b.main_model, H, p) < 0.1
+
+
+def test_main_model_is_the_refined_model_with_most_matches():
+    # two planes of unequal support side by side (the second one's images shifted by 700 px): the
+    # main model is the larger plane's refit, the smaller plane's refit is the other refined model
+    f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
+    g1, g2, _, gt2 = synthetic_pair(n=90, seed=6, noise=0.55)
+    S = np.array([[1, 0, 700.0], [0, 1, 0], [0, 0, 1]])
+    H2 = S @ H @ np.linalg.inv(S)               # maps the shifted left points to the shifted right ones
+    xy1 = np.vstack([f1.xy, apply_homography(S, g1.xy)])
+    xy2 = np.vstack([f2.xy, apply_homography(S, g2.xy)])
+    r = efm(Features(xy1, np.vstack([f1.descriptors, g1.descriptors])),
+            Features(xy2, np.vstack([f2.descriptors, g2.descriptors])), **{**KW, "label_cost": 40.0})
+    counts = np.bincount(r.labels, minlength=len(r.models))
+    assert len(r.models) == len(r.refined_models) >= 2
+    assert r.main_model is r.refined_models[int(np.argmax(counts))]
+    assert _map_error(r.main_model, H, f1.xy[gt[:, 0]]) < 0.1
+    p2 = apply_homography(S, g1.xy[gt2[:, 0]])
+    assert _map_error(r.main_model, H2, p2) > 10                  # the other plane is not the main one
+    assert min(_map_error(M, H2, p2) for M in r.refined_models) < 0.2
 
 
 # --------------------------------------------------------------------------- final_fit variants
@@ -93,13 +118,13 @@ def test_trimmed_ml_drops_a_biased_group_that_the_plain_fits_keep():
 
 def test_efm_final_fit_keeps_the_energy_run():
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-    a = efm(f1, f2, **KW)
+    a = efm(f1, f2, final_refit=0, **KW)
     b = efm(f1, f2, final_refit=3.0, final_fit="ml-trim", **KW)
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.energy == b.energy and b.parameters["final_fit"] == "ml-trim" and a.parameters["final_fit"] is None
-    np.testing.assert_array_equal(a.models[0], b.energy_models[0])
+    np.testing.assert_array_equal(a.models[0], b.models[0])
     p = f1.xy[gt[:, 0]]
-    assert _off(b.models[0], H, p) < min(0.1, _off(a.models[0], H, p))
+    assert _off(b.refined_models[0], H, p) < min(0.1, _off(a.models[0], H, p))
     with pytest.raises(InputError, match="final_fit"):
         efm(f1, f2, final_refit=2.0, final_fit="median", **KW)

@@ -27,8 +27,8 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0},
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "final_refit": 0.0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -127,7 +127,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
         matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β; how they were chosen:
         docs/guide/joint-matching.md). The polish stage
-        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit``, label-cost rules (strings)
+        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit`` (other than 0), label-cost rules (strings)
         and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
@@ -200,14 +200,16 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         could only go to the outlier model); at least 4 must remain. The label cost rule, PEARL's
         first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
     final_refit : float, optional
-        Off by default (None). A multiple ``k`` of ``T``: after the run, every returned model is
+        A multiple ``k`` of ``T`` (0: no refit). After the run, every returned model is
         re-estimated from its one-model matching of all features at outlier cost ``k·T``
-        (optimal one-to-one assignment over all features, model fixed), by ``final_fit``.
-        ``res.models`` are then these refits; ``res.matches``, ``res.labels`` and ``res.energy``
-        stay those of the energy minimisation at ``T`` (``res.energy_models`` keeps its models).
-        Matches within T of a model are a sample of its error truncated at T; the refit uses the
-        wider set. ``final_refit=2`` is the measured choice for accuracy against hand-checked
-        points (docs/guide/joint-matching.md).
+        (optimal one-to-one assignment over all features, model fixed), by ``final_fit``:
+        ``res.refined_models`` (``res.main_model`` is the one with most matches).
+        ``res.models``, ``res.matches``, ``res.labels`` and ``res.energy`` stay those of the
+        energy minimisation at ``T``. Matches within T of a model are a sample of its error
+        truncated at T; the refit uses the wider set. Default ``EFM_DEFAULTS[model]["final_refit"]``:
+        2 for homographies (chosen by leave-one-pair-out on the CMP hand-checked points,
+        docs/guide/joint-matching.md), 0 for fundamental matrices (no refit; any other value is
+        an ``InputError``).
     final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
         The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
         ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
@@ -215,7 +217,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ``"ml-trim"`` the same with the matches beyond 3.03 robust sigmas dropped; ``"sigma"``
         MAGSAC++ sigma-consensus weights; ``"lsq"`` re-matching alternated with summed-STE refits,
         then a least-squares refit (:func:`~fitmatch.algorithms.efm.polish.wide_refit`). Chosen
-        by leave-one-pair-out on the CMP hand-checked points. Used only with ``final_refit``.
+        by leave-one-pair-out on the CMP hand-checked points. Unused with ``final_refit=0``.
     residual_proposals : int in 0..100, optional
         Before every LS-GAP of EFM1, add up to this many models of the initial (SBR) matches that
         the current models leave unexplained (cost >= T under each) to its label set:
@@ -268,7 +270,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         if isinstance(label_cost, str):
             raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
                              f"{M.name!r}")
-        for name, given_value in (("proposals", proposals), ("final_refit", final_refit)):
+        for name, given_value in (("proposals", proposals), ("final_refit", final_refit or None)):
             if given_value is not None:
                 raise InputError(f"{name} is for homographies only (model={M.name!r})")
         if ste_refit:
@@ -310,7 +312,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     user_init = None if initial_matches is None else check_initial_matches(initial_matches, len(f1), len(f2))
     if user_init is not None and variant == "noinit":
         raise InputError("initial_matches are not used by variant 'noinit' (no initial matching); use efm1, efm2 or ef")
-    final_refit = None if final_refit is None else positive_float(final_refit, "final_refit")
+    final_refit = positive_float(defaults["final_refit"] if final_refit is None else final_refit, "final_refit",
+                                 allow_zero=True)
     check_choice(final_fit, "final_fit", FINAL_FITS)
     residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
                                       residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
@@ -495,12 +498,12 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     matches = np.stack([good, final.match_left[good]], axis=1).astype(np.int64) if len(good) else \
         np.zeros((0, 2), np.int64)
     labels = np.array([remap[int(x)] for x in final_lab], np.int64)
-    energy_models = [np.asarray(final.models[int(u)], float) for u in used]
-    models = energy_models
-    if final_refit is not None:
+    models = [np.asarray(final.models[int(u)], float) for u in used]
+    refined = [H.copy() for H in models]
+    if final_refit > 0:
         with timed("final_refit"):
-            models = [final_homography(P, H, final_refit * T, final_fit) for H in energy_models]
-    return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
+            refined = [final_homography(P, H, final_refit * T, final_fit) for H in models]
+    return EFMResult(models=models, refined_models=refined, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
                      candidate_stats=dict(P.candidate_stats),
@@ -508,7 +511,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "smoothness": lam, "sbr": sbr, "n_proposals": n_proposals,
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
-                                 "final_fit": final_fit if final_refit is not None else None,
+                                 "final_fit": final_fit if final_refit > 0 else None,
                                  "residual_proposals": residual_proposals})
 
 

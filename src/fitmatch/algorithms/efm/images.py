@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fitmatch.algorithms.efm.driver import efm
+from fitmatch.algorithms.efm.final_refit import final_homography
 from fitmatch.algorithms.efm.polish import polish_model, polish_schedule
 from fitmatch.algorithms.efm.problem import Problem, State
 from fitmatch.algorithms.efm.result import EFMResult
@@ -95,7 +96,9 @@ def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray,
     lab[good] = 0
     e = P.energy(State(ml, lab, [H]), False)
     matches = np.stack([good, ml[good]], axis=1).astype(np.int64)
-    return replace(res, models=[H], energy_models=[H], matches=matches, labels=np.zeros(len(good), np.int64),
+    fit_k, fit = res.parameters.get("final_refit") or 0.0, res.parameters.get("final_fit")
+    refined = [final_homography(P, H, fit_k * T, fit) if fit_k > 0 else H.copy()]
+    return replace(res, models=[H], refined_models=refined, matches=matches, labels=np.zeros(len(good), np.int64),
                    energy=e["energy"], energy_trace=list(res.energy_trace) + [{**e, "step": "view model",
                                                                               "accepted": True}])
 

@@ -16,9 +16,14 @@ class EFMResult(Result):
     Attributes
     ----------
     models : list of ndarray (3, 3)
-        Homographies image 1 -> image 2, or fundamental matrices (``x2^T F x1 = 0``), only
-        models with at least one match; with
-        ``final_refit`` their wide refits, else ``energy_models``.
+        The models of the energy minimisation (``energy`` is theirs): homographies image 1 ->
+        image 2, or fundamental matrices (``x2^T F x1 = 0``), only models with at least one match.
+    refined_models : list of ndarray (3, 3)
+        The final refit of each of ``models`` (same order; ``efm(final_refit=k, final_fit=...)``,
+        by default the Gold Standard fit on each homography's one-model matching of all
+        features at ``2·T``); copies of ``models`` without a refit (``final_refit=0``,
+        fundamental matrices). The more accurate estimate of each plane (measured in
+        docs/guide/joint-matching.md); ``matches`` and ``labels`` are those of ``models``.
     matches : ndarray (k, 2) int64
         ``(i, j)``: feature i of ``f1`` matched to feature j of ``f2`` through a model.
     labels : ndarray (k,) int64
@@ -40,8 +45,6 @@ class EFMResult(Result):
         ``final_refit``.
     restart_energies : list of float
         Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
-    energy_models : list of ndarray (3, 3)
-        The models of the energy minimisation (``energy`` is theirs), in the order of ``models``.
     model : str
         The model class (``"homography"``, ``"fundamental"``).
     candidate_stats : dict
@@ -52,7 +55,16 @@ class EFMResult(Result):
         The values used: ``threshold``, ``label_cost`` (β, also when a rule chose it),
         ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
         ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``,
-        ``final_fit`` (None without ``final_refit``).
+        ``final_fit`` (None without a refit).
+
+    Examples
+    --------
+    >>> import numpy as np, fitmatch
+    >>> from fitmatch.datasets.synthetic import synthetic_pair
+    >>> f1, f2, H, gt = synthetic_pair(seed=0)
+    >>> res = fitmatch.efm(f1, f2, seed=0)
+    >>> len(res.models) == len(res.refined_models), res.main_model is res.refined_models[0]
+    (True, True)
     """
 
     models: list
@@ -64,7 +76,20 @@ class EFMResult(Result):
     initial_matches: np.ndarray
     timings: dict = field(default_factory=dict)
     restart_energies: list = field(default_factory=list)
-    energy_models: list = field(default_factory=list)
+    refined_models: list = field(default_factory=list)
     model: str = "homography"
     candidate_stats: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
+
+    @property
+    def main_model(self):
+        """The refined model (of ``refined_models``) with most matches, the first of equal ones; None without models.
+
+        The estimate to use when one plane is wanted. With several planes in view it is the
+        one with the largest matched support, which need not be the plane of interest: the
+        others are in ``refined_models``.
+        """
+        if not self.refined_models:
+            return None
+        counts = np.bincount(np.asarray(self.labels, np.int64), minlength=len(self.refined_models))
+        return self.refined_models[int(np.argmax(counts))]
