@@ -16,12 +16,16 @@ hand-checked points:
   USAC_MAGSAC, PoseLib, pycolmap, and fitmatch.find_homography (2 px).
 
 "main" is the returned model with most matches; "best" the returned model closest to the
-hand-checked points (is the hand-checked plane among the returned models?).
+hand-checked points (is the hand-checked plane among the returned models?). The default call's
+``res.main_model`` is the ``ml2`` variant of the main model (``final_refit=2, final_fit="ml"``;
+checked against ``res.refined_models`` whenever the run is not from an older cache). Per model,
+also its support at 2T (matches of the refit's one-model matching) and the area of the convex
+hull of its matched left points, for the choice of the main model.
 
 Printed: per pair the main model's error under each variant and each peer; then over the pairs
 where EFM returns a model, the median of each; and the leave-one-pair-out choice of the final fit
 (for each pair, the variant with the lowest median over the *other* pairs, scored on it; a
-pair's seeds leave together).
+pair's seeds leave together), and the same choice among the peer settings.
 
     PYTHONPATH=src python benchmarks/efm_accuracy.py [--pairs ...] [--seeds 1] [--quick]
 
@@ -47,7 +51,7 @@ PAIRS = ["Boston", "BostonLib", "BruggeSquare", "BruggeTower", "LePoint1", "LePo
 RADII = (1.5, 2.0, 3.0, 4.0)
 FITS = (("lsq", "lsq"), ("ml", "ml"), ("mltrim", "ml-trim"), ("sigma", "sigma"))
 PEER_THRESHOLDS = (1.0, 2.0, 3.0)
-#: The documented setting, ``efm(..., final_refit=2, final_fit="ml")``.
+#: The default call's refit, ``efm(..., final_refit=2, final_fit="ml")`` (``res.main_model``).
 DOCUMENTED = "ml2"
 
 
@@ -68,14 +72,26 @@ def run_efm(name, cap, seed, cache: Path, kwargs, f1, f2):
     if f.exists():
         z = np.load(f, allow_pickle=False)
         return {"models": list(z["models"]), "matches": z["matches"], "labels": z["labels"],
-                "seconds": float(z["seconds"])}
+                "seconds": float(z["seconds"]),
+                "refined_models": list(z["refined_models"]) if "refined_models" in z.files else None}
     t = time.perf_counter()
     res = efm(f1, f2, seed=seed, **kwargs)
     sec = time.perf_counter() - t
     models = np.array(res.models).reshape(-1, 3, 3)
+    refined = np.array(res.refined_models).reshape(-1, 3, 3)
     cache.mkdir(parents=True, exist_ok=True)
-    np.savez(f, models=models, matches=res.matches, labels=res.labels, seconds=sec)
-    return {"models": list(models), "matches": res.matches, "labels": res.labels, "seconds": sec}
+    np.savez(f, models=models, refined_models=refined, matches=res.matches, labels=res.labels, seconds=sec)
+    return {"models": list(models), "matches": res.matches, "labels": res.labels, "seconds": sec,
+            "refined_models": list(refined)}
+
+
+def hull_area(xy):
+    """Area (px^2) of the convex hull of points ``xy`` (0 for fewer than 3)."""
+    if len(xy) < 3:
+        return 0.0
+    from scipy.spatial import ConvexHull
+
+    return float(ConvexHull(xy).volume)
 
 
 def variants(P, H, matches):
@@ -118,14 +134,15 @@ def peers(src, dst):
     return out
 
 
-def leave_one_out(rows, names):
+def leave_one_out(rows, names, field="main"):
     """For each pair, the name with the lowest median error over the rows of the other pairs (all
-    their seeds), scored on that pair's rows: a pair's seeds leave together."""
+    their seeds), scored on that pair's rows: a pair's seeds leave together. ``field``: ``"main"``
+    (EFM's variants) or ``"peers"`` (the peer settings)."""
     out = []
     for r in rows:
         others = [o for o in rows if o["pair"] != r["pair"]]
-        choice = min(names, key=lambda k: (np.median([o["main"][k]["error"] for o in others]), names.index(k)))
-        out.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r["main"][choice]["error"]})
+        choice = min(names, key=lambda k: (np.median([o[field][k]["error"] for o in others]), names.index(k)))
+        out.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r[field][choice]["error"]})
     return out
 
 
@@ -142,6 +159,7 @@ def main(argv=None):
     if args.quick:
         args.pairs = ["BostonLib", "graf"]
 
+    from fitmatch.algorithms.efm.final_refit import model_matching
     from fitmatch.algorithms.efm.problem import Problem
     from fitmatch.features import match_ratio
     from fitmatch.geometry.homography import apply_homography
@@ -173,7 +191,11 @@ def main(argv=None):
                 counts = np.bincount(lab, minlength=len(r["models"]))
                 for h, H in enumerate(r["models"]):
                     v = variants(P, H, r["matches"][lab == h])
-                    row["models"].append({"matches": int(counts[h]),
+                    if r["refined_models"] is not None:  # the default call's res.refined_models is the ml2 variant
+                        assert np.array_equal(r["refined_models"][h], v[DOCUMENTED][0]), (name, seed, h)
+                    wide = model_matching(P, v[DOCUMENTED][0], 2.0 * T)[0]
+                    row["models"].append({"matches": int(counts[h]), "support_2T": int(len(wide)),
+                                          "hull_area": hull_area(f1.xy[r["matches"][lab == h][:, 0]]),
                                           "variants": {k: {"error": err(G), "seconds": s} for k, (G, s) in v.items()}})
                 main_h = int(np.argmax(counts))
                 row["main_index"] = main_h
@@ -183,6 +205,8 @@ def main(argv=None):
             rows.append(row)
             v = row["main"]
             print(f"{name:12s} s{seed} models {row['n_models']} matches {[x['matches'] for x in row['models']]} "
+                  f"support at 2T {[x['support_2T'] for x in row['models']]} "
+                  f"hull kpx^2 {[round(x['hull_area'] / 1e3) for x in row['models']]} "
                   f"EFM {r['seconds']:.1f}s", flush=True)
             if v:
                 print("   main: " + " ".join(f"{k} {x['error']:.2f}" for k, x in v.items()), flush=True)
@@ -207,6 +231,7 @@ def main(argv=None):
     for r in with_model:  # the best peer per pair (an oracle over peers and thresholds)
         r["best_peer"] = min(peer_names, key=lambda k: r["peers"][k]["error"])
     lpo = leave_one_out(with_model, names)
+    lpo_peers = leave_one_out(with_model, peer_names, "peers") if with_model else []
     fits_only = [k for k in names if k not in ("efm",)]
     print("over the pairs where EFM returns a model: median of the mean error per pair (px); main model | best model")
     for k in names:
@@ -218,6 +243,9 @@ def main(argv=None):
         print(f"best peer (lowest median, one setting): {best_peer} {summary[best_peer]['median']:.3f}")
         print("leave-one-pair-out choice: " + ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo) +
               f" -> median {np.median([x['error'] for x in lpo]):.3f}")
+        print("leave-one-pair-out choice among the peer settings: " +
+              ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo_peers) +
+              f" -> median {np.median([x['error'] for x in lpo_peers]):.3f}")
         print(f"per pair: EFM as returned / {DOCUMENTED} (final_refit=2, final_fit='ml') / CV choice, main model "
               f"and best returned model | best peer setting {best_peer} | best peer per pair")
         for r, x in zip(with_model, lpo):
@@ -234,6 +262,8 @@ def main(argv=None):
     out = {"command": " ".join(sys.argv), "loadavg": load, "threshold": T, "cap": args.cap, "rows": rows,
            "summary": summary, "best_peer": best_peer, "leave_one_pair_out": lpo,
            "leave_one_pair_out_median": float(np.median([x["error"] for x in lpo])) if lpo else None,
+           "leave_one_pair_out_peers": lpo_peers,
+           "leave_one_pair_out_peers_median": float(np.median([x["error"] for x in lpo_peers])) if lpo_peers else None,
            "fits": fits_only, "documented": DOCUMENTED}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
