@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 
 from fitmatch import InputError, efm, efm_images
+from fitmatch.algorithms.efm.final_refit import final_homography
 from fitmatch.algorithms.efm.images import view_model_result
+from fitmatch.algorithms.efm.problem import Problem
 from fitmatch.datasets.synthetic import synthetic_pair
 from fitmatch.geometry.homography import apply_homography
 
@@ -22,6 +24,11 @@ def test_view_model_result_polishes_a_rough_model_onto_the_plane():
     # its energy is E1 of that state: above the empty state's by (beta - saving)
     assert out.energy > res.energy and out.energy_trace[-1]["step"] == "view model"
     np.testing.assert_array_equal(out.labels, 0)
+    # its refined model is the run's final refit (final_refit=2, "ml") of the polished model
+    P = Problem(f1, f2, 2.0, 0.0, 0.0, 0)
+    np.testing.assert_array_equal(out.refined_models[0], final_homography(P, out.models[0], 4.0, "ml"))
+    assert out.main_model is out.refined_models[0]
+    assert np.median(np.linalg.norm(apply_homography(out.main_model, p) - apply_homography(H, p), axis=1)) < 0.3
 
 
 def test_efm_images_bad_input():

@@ -51,7 +51,7 @@ Modules: :mod:`~fitmatch.algorithms.efm.result` (:class:`EFMResult`),
 :mod:`~fitmatch.algorithms.efm.polish` (EFM1's polished proposals),
 :mod:`~fitmatch.algorithms.efm.proposals` (initial homographies),
 :mod:`~fitmatch.algorithms.efm.label_cost` (scene-dependent β),
-:mod:`~fitmatch.algorithms.efm.final_refit` (the optional final refit of the returned homographies),
+:mod:`~fitmatch.algorithms.efm.final_refit` (the final refit of the returned homographies, ``res.refined_models``),
 :mod:`~fitmatch.algorithms.efm.driver` (:func:`efm`).
 """
 

@@ -1,4 +1,4 @@
-"""The final refit of EFM's returned homographies (``efm(..., final_refit=k, final_fit=...)``).
+"""The final refit of EFM's returned homographies: ``res.refined_models`` (``efm(..., final_refit=k, final_fit=...)``).
 
 EFM's matches of a model are those whose symmetric transfer error (STE) is below ``T``: a sample
 of the plane's error truncated at ``T``, and its models minimise the summed (unsquared) STE of
