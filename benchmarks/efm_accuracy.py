@@ -232,6 +232,8 @@ def main(argv=None):
         r["best_peer"] = min(peer_names, key=lambda k: r["peers"][k]["error"])
     lpo = leave_one_out(with_model, names)
     lpo_peers = leave_one_out(with_model, peer_names, "peers") if with_model else []
+    # the default's decision alone: the energy's model or the default call's refit (res.main_model)
+    lpo_onoff = leave_one_out(with_model, ["efm", DOCUMENTED]) if with_model else []
     fits_only = [k for k in names if k not in ("efm",)]
     print("over the pairs where EFM returns a model: median of the mean error per pair (px); main model | best model")
     for k in names:
@@ -243,6 +245,9 @@ def main(argv=None):
         print(f"best peer (lowest median, one setting): {best_peer} {summary[best_peer]['median']:.3f}")
         print("leave-one-pair-out choice: " + ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo) +
               f" -> median {np.median([x['error'] for x in lpo]):.3f}")
+        print(f"leave-one-pair-out choice between efm and {DOCUMENTED}: " +
+              ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo_onoff[::args.seeds]) +
+              f" -> median {np.median([x['error'] for x in lpo_onoff]):.3f}")
         print("leave-one-pair-out choice among the peer settings: " +
               ", ".join(f"{x['pair']}:{x['choice']}" for x in lpo_peers) +
               f" -> median {np.median([x['error'] for x in lpo_peers]):.3f}")
@@ -263,6 +268,8 @@ def main(argv=None):
            "summary": summary, "best_peer": best_peer, "leave_one_pair_out": lpo,
            "leave_one_pair_out_median": float(np.median([x["error"] for x in lpo])) if lpo else None,
            "leave_one_pair_out_peers": lpo_peers,
+           "leave_one_pair_out_refit_on_off": lpo_onoff,
+           "leave_one_pair_out_refit_on_off_median": float(np.median([x["error"] for x in lpo_onoff])) if lpo_onoff else None,
            "leave_one_pair_out_peers_median": float(np.median([x["error"] for x in lpo_peers])) if lpo_peers else None,
            "fits": fits_only, "documented": DOCUMENTED}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
