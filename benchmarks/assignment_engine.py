@@ -189,7 +189,7 @@ def main(argv=None):
         # ours, the previous default and scipy interleaved in every repetition (load is shared)
         run_sp = scipy_sparse(n, li, ri, c, T)
         path = a._cold_path()
-        prev_mode = "iheap" if path == "heap" else "dense"
+        prev_mode = "heap" if path == "heap" else "dense"
         t_cold, t_prev, t_sp = [], [], []
         for _ in range(max(3, reps // 2) if kind == "dense" and n > 500 else reps):
             t, cost = timeit(lambda: a.solve(cold=True), 1)

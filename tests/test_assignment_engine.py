@@ -276,13 +276,13 @@ def test_bad_updates():
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
 
 
-@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "iheap", "matrix"])
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "matrix"])
 def test_cold_start_paths_equal_scipy(mode):
     """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
     row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
     dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
     from the resulting state stays exact."""
-    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "iheap": 5, "matrix": 6}[mode])
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "matrix": 6}[mode])
     for trial in range(60):
         nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
@@ -384,9 +384,9 @@ def brute_force_balanced(nl, nr, pairs, T):
     return best
 
 
-@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "iheap", "matrix"])
+@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "matrix"])
 def test_cold_paths_equal_brute_force_on_tiny_instances(mode):
-    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "iheap": 15, "matrix": 16}[mode])
+    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "matrix": 16}[mode])
     for trial in range(80):
         nl, nr = int(rng.integers(0, 6)), int(rng.integers(0, 6))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.2, 1.0))
@@ -424,7 +424,7 @@ def test_denser_random_graphs_equal_scipy(k):
     assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
 
 
-@pytest.mark.parametrize("mode", ["heap", "iheap", "matrix", "dense"])
+@pytest.mark.parametrize("mode", ["heap", "matrix", "dense"])
 @pytest.mark.parametrize("shape", [(300, 260), (260, 300)])
 def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
     """Each cold column Dijkstra on mid-size random graphs with the outlier model doing work
@@ -433,7 +433,7 @@ def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
     matching whose cost is the reported optimum (every matched pair a candidate, each
     feature used once)."""
     nl, nr = shape
-    rng = np.random.default_rng(nl * 7 + {"heap": 0, "iheap": 1, "matrix": 2, "dense": 3}[mode])
+    rng = np.random.default_rng(nl * 7 + {"heap": 0, "matrix": 2, "dense": 3}[mode])
     for trial, (density, T) in enumerate([(0.05, 0.2), (0.3, 0.6), (0.8, 0.15), (0.02, 3.0)]):
         li, ri, c, _ = random_instance(rng, nl, nr, density)
         c = c / 3.0

@@ -677,9 +677,78 @@ def _arr_init(nl, nr, T, r_start, r_len, r_col, r_cost,
 
 
 @njit(cache=True)
+def _bypass_to_t(i, di, T, pi, t, best_t, t_via):
+    """Row i scanned at distance di reaches t by its bypass: the tentative d(t) and the row
+    (``t_via >= 0``) or free column (``t_via <= -2``) through which t is reached."""
+    b = di + T + pi[i] - pi[t]
+    if b < best_t:
+        return b, i
+    return best_t, t_via
+
+
+@njit(cache=True)
+def _settle_column(w, dmin, nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t,
+                   t_via):
+    """Column node w is settled at distance dmin in a column Dijkstra.  A free column's only
+    out-arc is q -> t (it may improve d(t)); a matched column's is the reverse arc q -> p of
+    p's unit, so row p is settled right after it.  Returns (next row to scan or -1, its
+    distance, nsettled, best_t, t_via)."""
+    q = w - nl
+    p = col_from[q]
+    if p < 0:
+        b = dmin + pi[w] - pi[t]
+        if b < best_t:
+            best_t = b
+            t_via = -(q + 2)
+        return -1, dmin, nsettled, best_t, t_via
+    di = dmin - match_cost[p] + pi[w] - pi[p]
+    if di < dmin:
+        di = dmin
+    dist[p] = di
+    settled[nsettled] = p
+    return p, di, nsettled + 1, best_t, t_via
+
+
+@njit(cache=True)
+def _shift_potentials(D, nl, settled, nsettled, state, dist, pi):
+    """End of a column Dijkstra that reached t at D: pi(v) += d(v) - D for every settled node
+    below D (rows, and columns with state 2; reached unsettled columns keep theirs), and
+    the nodes' search state is reset."""
+    for j in range(nsettled):
+        v = settled[j]
+        if dist[v] < D and (v < nl or state[v] == 2):
+            pi[v] += dist[v] - D
+        state[v] = 0
+        dist[v] = _INF
+
+
+@njit(cache=True)
+def _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
+                     pred_cost):
+    """Augment a column Dijkstra's path from t back to its source row: t is entered by the
+    bypass of row ``t_via >= 0`` or by the free column ``-(t_via + 2)``, and each column on
+    the path passes to the row that reached it (``pred``, at cost ``pred_cost``)."""
+    if t_via >= 0:
+        q = row_to[t_via]
+        row_to[t_via] = -1
+        match_cost[t_via] = T
+    else:
+        q = -t_via - 2
+        col_sat[q] = True
+    while q >= 0:
+        p = pred[nl + q]
+        old = row_to[p]
+        row_to[p] = q
+        match_cost[p] = pred_cost[nl + q]
+        col_from[q] = p
+        q = old
+    t_bal[0] += 1
+
+
+@njit(cache=True)
 def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-               dist, pred, pred_cost, state, todo, settled, use_heap, pos):
+               dist, pred, pred_cost, state, todo, settled):
     """Cold shortest-path phase for dense graphs, run after ``_arr_init``.
 
     The only deficit is the sink t and t has no excess, so t's out-arcs are never used and
@@ -689,10 +758,7 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     (from its column), so it is scanned as soon as that column is settled; t is reached
     through a free column (arc q -> t) or a row's bypass.  Potentials
     pi(v) += min(d(v), D) - D with D = d(t), exactly as in ``_augment_one``; the sink's arc
-    heaps are rebuilt at the end.  With ``use_heap`` the reached columns are kept in the
-    indexed binary heap (``todo`` as the heap, ``pos`` its index) instead: O(log n) per
-    relaxation, for sparse graphs where a search reaches many columns through few arcs each.
-    Returns (augmentations, scanned nodes).
+    heaps are rebuilt at the end.  Returns (augmentations, scanned nodes).
     """
     t = nl + nr
     n_aug = 0
@@ -700,7 +766,6 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     for s in range(nl):
         if row_to[s] != -2:
             continue
-        nsettled = 0
         ntodo = 0
         best_t = _INF          # tentative d(t)
         t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
@@ -711,10 +776,7 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
         nsettled = 1
         while True:
             if i >= 0:                         # scan row i at its final distance di
-                b = di + T + pi[i] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = i
+                best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
                 cur = row_to[i]
                 base = di + pi[i]
                 st = r_start[i]
@@ -731,87 +793,38 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                         nd = di                # rounding: reduced costs are >= 0
                     if sw == 0:
                         state[w] = 1
-                        dist[w] = nd
-                        pred[w] = i
-                        pred_cost[w] = r_cost[k]
-                        if use_heap:
-                            ntodo = _heap_push(todo, pos, ntodo, dist, w)
-                        else:
-                            todo[ntodo] = w
-                            ntodo += 1
-                    elif nd < dist[w]:
-                        dist[w] = nd
-                        pred[w] = i
-                        pred_cost[w] = r_cost[k]
-                        if use_heap:
-                            ntodo = _heap_push(todo, pos, ntodo, dist, w)
-            if use_heap:
-                if ntodo == 0 or dist[todo[0]] >= best_t:
-                    break
-                w, ntodo = _heap_pop(todo, pos, ntodo, dist)
-                dmin = dist[w]
-            else:
-                jmin = -1
-                dmin = _INF
-                for j in range(ntodo):
-                    dw = dist[todo[j]]
-                    if dw < dmin:
-                        dmin = dw
-                        jmin = j
-                if jmin < 0 or dmin >= best_t:
-                    break
-                w = todo[jmin]
-                ntodo -= 1
-                todo[jmin] = todo[ntodo]
+                        todo[ntodo] = w
+                        ntodo += 1
+                    elif nd >= dist[w]:
+                        continue
+                    dist[w] = nd
+                    pred[w] = i
+                    pred_cost[w] = r_cost[k]
+            jmin = -1
+            dmin = _INF
+            for j in range(ntodo):
+                dw = dist[todo[j]]
+                if dw < dmin:
+                    dmin = dw
+                    jmin = j
+            if jmin < 0 or dmin >= best_t:
+                break
+            w = todo[jmin]
+            ntodo -= 1
+            todo[jmin] = todo[ntodo]
             state[w] = 2
             settled[nsettled] = w
             nsettled += 1
-            q = w - nl
-            p = col_from[q]
-            if p < 0:                          # free column: its only out-arc is q -> t
-                b = dmin + pi[w] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = -(q + 2)
-                i = -1
-            else:                              # reverse arc q -> p of p's unit
-                i = p
-                di = dmin - match_cost[p] + pi[w] - pi[p]
-                if di < dmin:
-                    di = dmin
-                dist[p] = di
-                settled[nsettled] = p
-                nsettled += 1
-        D = best_t
+            i, di, nsettled, best_t, t_via = _settle_column(
+                w, dmin, nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t, t_via)
         scanned += nsettled
-        for j in range(nsettled):
-            v = settled[j]
-            if dist[v] < D:
-                pi[v] += dist[v] - D
-            state[v] = 0
-            dist[v] = _INF
+        _shift_potentials(best_t, nl, settled, nsettled, state, dist, pi)
         for j in range(ntodo):
             w = todo[j]
             state[w] = 0
             dist[w] = _INF
-            if use_heap:
-                pos[w] = -1
-        # augment from t back to s: each column on the path passes to the row that reached it
-        if t_via >= 0:
-            q = row_to[t_via]
-            row_to[t_via] = -1
-            match_cost[t_via] = T
-        else:
-            q = -t_via - 2
-            col_sat[q] = True
-        while q >= 0:
-            p = pred[nl + q]
-            old = row_to[p]
-            row_to[p] = q
-            match_cost[p] = pred_cost[nl + q]
-            col_from[q] = p
-            q = old
-        t_bal[0] += 1
+        _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
+                         pred_cost)
         n_aug += 1
     _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
     return n_aug, scanned
@@ -865,7 +878,7 @@ def _min4(nr, d):
 
 @njit(cache=True)
 def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz,
-                tpos, dist, pred, settled, d, prow, v):
+                tpos, dist, pred, pred_cost, state, settled, d, prow, v):
     """Cold shortest-path phase on a dense cost matrix ``C`` (+inf: no arc), after ``_arr_init``.
 
     The column Dijkstra of ``_dense_ssp`` organised for long rows: tentative distances
@@ -895,10 +908,7 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
         nsettled = 1
         while True:
             if i >= 0:                         # scan row i at its final distance di
-                b = di + T + pi[i] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = i
+                best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
                 _relax_dense_row(nr, di + pi[i], di, C[i], v, d, prow, np.int32(i))
             dmin = _min4(nr, d)
             if dmin >= best_t:
@@ -909,51 +919,23 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
             d[q] = _INF
             v[q] = -_INF
             w = nl + q
+            p = prow[q]
             dist[w] = dmin
-            pred[w] = prow[q]
+            pred[w] = p
+            pred_cost[w] = C[p, q]
+            state[w] = 2
             settled[nsettled] = w
             nsettled += 1
-            p = col_from[q]
-            if p < 0:                          # free column: its only out-arc is q -> t
-                b = dmin + pi[w] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = -(q + 2)
-                i = -1
-            else:                              # reverse arc q -> p of p's unit
-                i = p
-                di = dmin - match_cost[p] + pi[w] - pi[p]
-                if di < dmin:
-                    di = dmin
-                dist[p] = di
-                settled[nsettled] = p
-                nsettled += 1
-        D = best_t
+            i, di, nsettled, best_t, t_via = _settle_column(
+                w, dmin, nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t, t_via)
         scanned += nsettled
-        for j in range(nsettled):
-            u = settled[j]
-            if dist[u] < D:
-                pi[u] += dist[u] - D
-            dist[u] = _INF
-        # augment from t back to s: each column on the path passes to the row that reached it
-        if t_via >= 0:
-            q = row_to[t_via]
-            row_to[t_via] = -1
-            match_cost[t_via] = T
-        else:
-            q = -t_via - 2
-            col_sat[q] = True
-        while q >= 0:
-            p = pred[nl + q]
-            old = row_to[p]
-            row_to[p] = q
-            match_cost[p] = C[p, q]
-            col_from[q] = p
-            q = old
-        t_bal[0] += 1
+        _shift_potentials(best_t, nl, settled, nsettled, state, dist, pi)
+        _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
+                         pred_cost)
         n_aug += 1
     _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
     return n_aug, scanned
+
 
 @njit(cache=True)
 def _lh_push(hk, hv, size, key, v):
@@ -1023,10 +1005,7 @@ def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
         nsettled = 1
         while True:
             if i >= 0:                         # scan row i at its final distance di
-                b = di + T + pi[i] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = i
+                best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
                 cur = row_to[i]
                 base = di + pi[i]
                 st = r_start[i]
@@ -1066,48 +1045,13 @@ def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                     break
             if w < 0:
                 break
-            dmin = dist[w]
             state[w] = 2
-            q = w - nl
-            p = col_from[q]
-            if p < 0:                          # free column: its only out-arc is q -> t
-                b = dmin + pi[w] - pi[t]
-                if b < best_t:
-                    best_t = b
-                    t_via = -(q + 2)
-                i = -1
-            else:                              # reverse arc q -> p of p's unit
-                i = p
-                di = dmin - match_cost[p] + pi[w] - pi[p]
-                if di < dmin:
-                    di = dmin
-                dist[p] = di
-                settled[nsettled] = p
-                nsettled += 1
-        D = best_t
+            i, di, nsettled, best_t, t_via = _settle_column(
+                w, dist[w], nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t, t_via)
         scanned += nsettled
-        for j in range(nsettled):
-            v = settled[j]
-            if dist[v] < D and (v < nl or state[v] == 2):
-                pi[v] += dist[v] - D
-            state[v] = 0
-            dist[v] = _INF
-        # augment from t back to s: each column on the path passes to the row that reached it
-        if t_via >= 0:
-            q = row_to[t_via]
-            row_to[t_via] = -1
-            match_cost[t_via] = T
-        else:
-            q = -t_via - 2
-            col_sat[q] = True
-        while q >= 0:
-            p = pred[nl + q]
-            old = row_to[p]
-            row_to[p] = q
-            match_cost[p] = pred_cost[nl + q]
-            col_from[q] = p
-            q = old
-        t_bal[0] += 1
+        _shift_potentials(best_t, nl, settled, nsettled, state, dist, pi)
+        _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
+                         pred_cost)
         n_aug += 1
     _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
     return n_aug, scanned
@@ -2223,7 +2167,7 @@ class SparseAssignment:
         mode = self._cold_start
         if mode == "auto":
             return self.n_edges >= _ARR_MIN_DEGREE * max(self.n_left, 1)
-        return mode in ("arr", "matrix", "dense", "heap", "iheap")
+        return mode in ("arr", "matrix", "dense", "heap")
 
     def _use_dense(self) -> bool:
         """Heap-free column Dijkstra for the cold phase when rows have many arcs."""
@@ -2235,7 +2179,7 @@ class SparseAssignment:
         has at most _MATRIX_MAX_ENTRIES entries), ``"dense"`` (reached columns in a list;
         other graphs with long rows) or ``"heap"`` (binary heap; sparse graphs)."""
         mode = self._cold_start
-        if mode in ("matrix", "dense", "heap", "iheap"):
+        if mode in ("matrix", "dense", "heap"):
             return mode
         nl, nr, e = self.n_left, self.n_right, self.n_edges
         if e < _DENSE_MIN_DEGREE * max(nl, 1):
@@ -2253,8 +2197,8 @@ class SparseAssignment:
         if path == "matrix":
             C = _dense_matrix(nl, nr, self._r_start, self._r_len, self._r_col, self._r_cost)
             return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
-                               self._touched, np.empty(nr), np.empty(nr, np.int32),
-                               np.empty(nr))[1]
+                               self._pred_cost, self._state, self._touched, np.empty(nr),
+                               np.empty(nr, np.int32), np.empty(nr))[1]
         if path == "heap":
             m = self.n_edges + 1
             return _heap_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
@@ -2262,7 +2206,7 @@ class SparseAssignment:
                              self._state, self._touched, np.empty(m), np.empty(m, np.int64))[1]
         return _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
                           *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
-                          self._state, self._heap, self._touched, path == "iheap", self._pos)[1]
+                          self._state, self._heap, self._touched)[1]
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
