@@ -71,6 +71,8 @@ _MATRIX_MAX_ENTRIES = 1 << 22
 # scanned per repaired feature) exceeds the repair budget (a cold solve's work in the same
 # units); a skipped attempt multiplies the mean by _REC_SCAN_DECAY
 _REC_SCAN_DECAY = 0.98
+# the cost after an eager update is summed from partial sums over blocks of 2**6 rows
+_BLOCK_SHIFT = 6
 _ARR_DENSE_POPS = 8
 _ARR_DENSE_PASSES = 2
 
@@ -273,7 +275,7 @@ def _relax(w, nd, u, c, dist, pred, pred_cost, state, heap, pos, size, touched, 
 @njit(cache=True)
 def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                  row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                 dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
+                 dist, pred, pred_cost, state, heap, pos, touched, akey, aref, dirty):
     """One Dijkstra from ``source`` to the nearest deficit node, then augment.
 
     Nodes: rows 0..nl-1, columns nl..nl+nr-1, sink t = nl+nr, and a cursor node nl+nr+1
@@ -283,6 +285,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     The out-arcs of t (t -> q for saturated q, t -> p for bypass rows) have reduced costs
     ordered by pi(q) and pi(p); the max-heaps ``hc`` / ``hr`` hold them so that t's arcs are
     relaxed lazily in increasing reduced cost (the cursor), never all n at once.
+    The blocks of the rows whose flow changes are marked in ``dirty`` (see ``_block_cost``).
     Returns (number of scanned nodes, target).
     """
     t = nl + nr
@@ -442,6 +445,10 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     v = target
     while v != source:
         u = pred[v]
+        if u < nl:
+            dirty[u >> _BLOCK_SHIFT] = 1
+        if v < nl:
+            dirty[v >> _BLOCK_SHIFT] = 1
         if u < nl:
             if v < t:            # forward p -> q
                 q = v - nl
@@ -1077,7 +1084,7 @@ def _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos):
 @njit(cache=True)
 def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-             dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget):
+             dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget, dirty):
     """Augment from every excess row in ``sources`` and then from t while t has excess.
 
     Returns (augmentations, scanned nodes); augmentations is -1 if some excess found no
@@ -1092,7 +1099,8 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
             continue
         k, tgt = _augment_one(s, nl, nr, T, r_start, r_len, r_col, r_cost,
                               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
+                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
+                              dirty)
         scanned += k
         if tgt < 0:
             return -1, scanned
@@ -1103,7 +1111,8 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
     while t_bal[0] > 0:
         k, tgt = _augment_one(t, nl, nr, T, r_start, r_len, r_col, r_cost,
                               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref)
+                              dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
+                              dirty)
         scanned += k
         if tgt < 0:
             return -1, scanned
@@ -1344,14 +1353,17 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
                    r_start, r_len, r_cap, r_col, r_cost, r_top,
                    c_start, c_len, c_cap, c_row, c_top,
                    row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                   dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget):
+                   dist, pred, pred_cost, state, heap, pos, touched, akey, aref, budget, scr,
+                   dirty):
     """Apply updates one feature at a time, re-augmenting after each: every change then
     leaves one excess and one deficit, which are usually close (its own old partner),
     instead of many excesses competing for far deficits.  Stops re-augmenting once more than
-    ``budget`` nodes were scanned.  Returns (augmentations, scanned, owners processed)."""
-    one = np.zeros(2, dtype=np.int64)
-    src = np.zeros(1, dtype=np.int64)
-    own = np.zeros(1, dtype=np.int64)
+    ``budget`` nodes were scanned.  ``scr``: 4 int64 of scratch.  Returns (augmentations,
+    scanned, owners processed)."""
+    one = scr[0:2]
+    one[0] = 0
+    src = scr[2:3]
+    own = scr[3:4]
     n_aug = 0
     scanned = 0
     big = np.iinfo(np.int64).max
@@ -1382,7 +1394,7 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
         k, sc = _run_ssp(srcs, nl, nr, T, r_start, r_len, r_col, r_cost,
                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
                          dlist, dcnt, dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
-                         big)
+                         big, dirty)
         if k < 0:
             return k, scanned, i + 1
         n_aug += k
@@ -1390,6 +1402,45 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
         if scanned > budget:
             return n_aug, scanned, i + 1
     return n_aug, scanned, owners.shape[0]
+
+
+@njit(cache=True)
+def _block_cost(nl, nr, T, row_to, match_cost, pi, shift_above, dirty, bcnt, bsum):
+    """The balanced cost of ``_finish`` from per-block partial sums (blocks of
+    2**_BLOCK_SHIFT rows): only the blocks marked in ``dirty`` are summed again, so an
+    update that changes a few rows costs O(n / block + changed blocks * block), not O(n).
+    ``bcnt[b]``: matched rows of block b, or -1 if one of its rows has an excess (NaN is
+    returned).  The result depends only on the state, not on the order of the updates
+    (it may differ from ``_finish``'s in the last bits: another order of summation)."""
+    t = nl + nr
+    s = pi[t]
+    if abs(s) > shift_above:
+        for v in range(pi.shape[0]):
+            pi[v] -= s
+    nb = dirty.shape[0]
+    size = 1 << _BLOCK_SHIFT
+    for b in range(nb):
+        if dirty[b] == 0:
+            continue
+        dirty[b] = 0
+        acc = 0.0
+        m = 0
+        bad = False
+        for p in range(b * size, min(nl, (b + 1) * size)):
+            r = row_to[p]
+            bad |= r == -2
+            acc += match_cost[p] if r >= 0 else 0.0
+            m += r >= 0
+        bsum[b] = acc
+        bcnt[b] = -1 if bad else m
+    total = 0.0
+    m = 0
+    for b in range(nb):
+        if bcnt[b] < 0:
+            return np.nan
+        total += bsum[b]
+        m += bcnt[b]
+    return total + T * (max(nl, nr) - m)
 
 
 @njit(cache=True)
@@ -1403,60 +1454,237 @@ def _finish(nl, nr, T, row_to, match_cost, pi, shift_above):
     if abs(s) > shift_above:
         for v in range(pi.shape[0]):
             pi[v] -= s
-    # four partial sums: a single chain of dependent additions is latency bound
+    # four partial sums (a single chain of dependent additions is latency bound), branch
+    # free: an unmatched row adds +0.0, which leaves every partial sum (>= +0) unchanged
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
     s3 = 0.0
     m = 0
+    bad = False
     n4 = nl - nl % 4
     for p in range(0, n4, 4):
         r0 = row_to[p]
         r1 = row_to[p + 1]
         r2 = row_to[p + 2]
         r3 = row_to[p + 3]
-        if r0 == -2 or r1 == -2 or r2 == -2 or r3 == -2:
-            return np.nan
-        if r0 >= 0:
-            s0 += match_cost[p]
-            m += 1
-        if r1 >= 0:
-            s1 += match_cost[p + 1]
-            m += 1
-        if r2 >= 0:
-            s2 += match_cost[p + 2]
-            m += 1
-        if r3 >= 0:
-            s3 += match_cost[p + 3]
-            m += 1
+        bad |= (r0 == -2) | (r1 == -2) | (r2 == -2) | (r3 == -2)
+        s0 += match_cost[p] if r0 >= 0 else 0.0
+        s1 += match_cost[p + 1] if r1 >= 0 else 0.0
+        s2 += match_cost[p + 2] if r2 >= 0 else 0.0
+        s3 += match_cost[p + 3] if r3 >= 0 else 0.0
+        m += (r0 >= 0) + (r1 >= 0) + (r2 >= 0) + (r3 >= 0)
     for p in range(n4, nl):
-        if row_to[p] == -2:
-            return np.nan
-        if row_to[p] >= 0:
-            s0 += match_cost[p]
-            m += 1
+        bad |= row_to[p] == -2
+        s0 += match_cost[p] if row_to[p] >= 0 else 0.0
+        m += row_to[p] >= 0
+    if bad:
+        return np.nan
     return ((s0 + s1) + (s2 + s3)) + T * (max(nl, nr) - m)
 
 
-@njit(cache=True)
-def _update_entry(by_row, owners, ptr, idx, costs, upper, nl, nr, T, solved, eager, budget,
-                  r_start, r_len, r_cap, r_col, r_cost, r_top,
-                  c_start, c_len, c_cap, c_row, c_top,
-                  row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                  dist, pred, pred_cost, state, heap, pos, touched, akey, aref):
-    """One compiled call per update: validate the CSR update, make room, replace the lists,
-    repair the flow (eagerly, feature by feature, while the scan stays within ``budget``;
-    the rest is left to ``solve``) and, when the repair is complete, return the new cost.
+# Packed state.  The flow, the potentials, the search work arrays and the bookkeeping of
+# recycling live in three buffers -- int64 ``I``, float64 ``F`` and int8 ``S`` -- so that an
+# update is one compiled call with a handful of arguments (each array argument costs the
+# call time).  ``_views`` cuts them into the named arrays the kernels use; the class keeps
+# the same views.  Header slots of I:
+_H_TBAL = 0        # t_bal: inflow of t minus n_left
+_H_HSZ = 1         # hsz[0:2]: sizes of the sink's arc heaps
+_H_DCNT = 3        # dcnt: entries in dlist
+_H_RTOP = 4        # r_top / c_top: used size of the row / column adjacency
+_H_CTOP = 5
+_H_SOLVED = 6      # 1 once a solve() has run
+_H_EAGER = 7       # SparseAssignment.eager
+_H_FORCE = 8       # 1: the next solve() starts over (recycling predicted or found dearer)
+_H_COLD = 9        # the last cold solve's work in scanned-node units (-1: none yet)
+_H_EAUG = 10       # augmentations / scanned nodes of the eager repairs since the last solve()
+_H_ESCAN = 11
+_H_STAMP = 12      # last stamp written to ``mark`` (duplicate test of an update)
+_H_POS = 13        # position of a bad entry (codes 1-4)
+_H_NEEDR = 14      # free slots the row / column adjacency needs (code 5)
+_H_NEEDC = 15
+_H_VALID = 16      # 1: F[_F_COST] is the cost of the current balanced optimal state
+_H_NL = 17         # n_left, n_right
+_H_NR = 18
+_H_SCR = 20        # 12 slots of scratch: 20 owner, 21-22 ptr (one-feature update), 23-26 eager,
+_H_SIZE = 32       # 27-28 kept ptr
+# ... and of F:
+_F_T = 0           # outlier cost T
+_F_COST = 1        # cost after a complete eager repair (valid when I[_H_VALID])
+_F_AVG = 2         # running mean of the nodes scanned per repaired feature (NaN: none yet)
+_F_SIZE = 4
 
-    Returns ``(code, position, augmentations, scanned, owners repaired, cost, need_rows,
-    need_cols)``: code 0 done (cost NaN unless the state is balanced and optimal), 1-4 a
-    bad entry at ``position`` (see ``_validate_csr``; nothing changed), 5 the row / column
-    adjacency needs ``need_rows`` / ``need_cols`` free slots at its top (nothing changed).
+
+@njit(cache=True)
+def _buffer_sizes(nl, nr):
+    """Lengths of the packed buffers I, F, S for n_left = nl, n_right = nr."""
+    N = nl + nr + 2
+    M = max(nl, nr)
+    nb = (nl >> _BLOCK_SHIFT) + 1
+    return (_H_SIZE + 5 * nl + 6 * nr + 6 * N + 2 + 2 * M + 2 * nb,
+            _F_SIZE + nl + 4 * N + 2 + M + nb, N + nr)
+
+
+@njit(cache=True)
+def _views(I, F, S, nl, nr):
+    """The named arrays inside the packed buffers (see ``_buffer_sizes``), in the order
+    row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start, r_len,
+    r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt | match_cost, pi, dist,
+    pred_cost, akey, upd_cost, bsum | state, col_sat (bool)."""
+    N = nl + nr + 2
+    M = max(nl, nr)
+    nb = (nl >> _BLOCK_SHIFT) + 1
+    o = _H_SIZE
+    row_to = I[o:o + nl]
+    o += nl
+    col_from = I[o:o + nr]
+    o += nr
+    hc = I[o:o + nr]
+    o += nr
+    hr = I[o:o + nl]
+    o += nl
+    tpos = I[o:o + N]
+    o += N
+    dlist = I[o:o + nr]
+    o += nr
+    pred = I[o:o + N]
+    o += N
+    heap = I[o:o + N]
+    o += N
+    pos = I[o:o + N]
+    o += N
+    touched = I[o:o + N]
+    o += N
+    aref = I[o:o + N + 2]
+    o += N + 2
+    r_start = I[o:o + nl]
+    o += nl
+    r_len = I[o:o + nl]
+    o += nl
+    r_cap = I[o:o + nl]
+    o += nl
+    c_start = I[o:o + nr]
+    o += nr
+    c_len = I[o:o + nr]
+    o += nr
+    c_cap = I[o:o + nr]
+    o += nr
+    mark = I[o:o + M]
+    o += M
+    upd_idx = I[o:o + M]
+    o += M
+    dirty = I[o:o + nb]
+    o += nb
+    bcnt = I[o:o + nb]
+    o = _F_SIZE
+    match_cost = F[o:o + nl]
+    o += nl
+    pi = F[o:o + N]
+    o += N
+    dist = F[o:o + N]
+    o += N
+    pred_cost = F[o:o + N]
+    o += N
+    akey = F[o:o + N + 2]
+    o += N + 2
+    upd_cost = F[o:o + M]
+    o += M
+    bsum = F[o:o + nb]
+    state = S[:N]
+    col_sat = S[N:N + nr].view(np.bool_)
+    return (row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start,
+            r_len, r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt, match_cost, pi, dist,
+            pred_cost, akey, upd_cost, bsum, state, col_sat)
+
+
+@njit(cache=True)
+def _check_update(ptr, idx, cost, upper, T, I, mark, upd_idx, upd_cost):
+    """Check a CSR update (range, NaN, negative, duplicates per owner) and keep cost < T.
+
+    Returns (code, position, kept_ptr, kept_idx, kept_cost); code 0 ok, 1 index out of range,
+    2 NaN cost, 3 negative cost, 4 duplicate index within an owner.  The kept lists go to the
+    scratch ``upd_idx`` / ``upd_cost`` (room for any one owner's list) and, for one owner, the
+    kept ptr to header scratch: no allocation on the common path.  Duplicates are found
+    with stamps in ``mark`` (O(length)).
     """
-    nan = np.nan
-    code, j, ptr2, idx2, c2 = _validate_csr(ptr, idx, costs, upper, T)
+    n = ptr.shape[0] - 1
+    m = idx.shape[0]
+    if n == 1:
+        new_ptr = I[_H_SCR + 7:_H_SCR + 9]
+    else:
+        new_ptr = np.empty(n + 1, dtype=np.int64)
+    new_ptr[0] = 0
+    if m <= upd_idx.shape[0]:
+        out_i = upd_idx[:m]
+        out_c = upd_cost[:m]
+    else:
+        out_i = np.empty(m, dtype=np.int64)
+        out_c = np.empty(m, dtype=np.float64)
+    k = 0
+    for i in range(n):
+        a = ptr[i]
+        b = ptr[i + 1]
+        for j in range(a, b):
+            v = idx[j]
+            if v < 0 or v >= upper:
+                return 1, j, new_ptr, out_i, out_c
+            c = cost[j]
+            if c != c:
+                return 2, j, new_ptr, out_i, out_c
+            if c < 0.0:
+                return 3, j, new_ptr, out_i, out_c
+        stamp = I[_H_STAMP] + 1
+        I[_H_STAMP] = stamp
+        dup = False
+        for j in range(a, b):
+            v = idx[j]
+            if mark[v] == stamp:
+                dup = True
+            mark[v] = stamp
+        if dup:       # report the smallest repeated index at its first position
+            seg = np.sort(idx[a:b])
+            for j in range(1, b - a):
+                if seg[j] == seg[j - 1]:
+                    for jj in range(a, b):
+                        if idx[jj] == seg[j]:
+                            return 4, jj, new_ptr, out_i, out_c
+        for j in range(a, b):
+            if cost[j] < T:
+                out_i[k] = idx[j]
+                out_c[k] = cost[j]
+                k += 1
+        new_ptr[i + 1] = k
+    return 0, -1, new_ptr, out_i[:k], out_c[:k]
+
+
+@njit(cache=True)
+def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost, c_row):
+    """One compiled call per update: validate the CSR update, make room, replace the lists,
+    decide whether to repair at once, repair the flow (eagerly, feature by feature, while
+    the scan stays within the repair budget; the rest is left to ``solve``) and, when the
+    repair is complete, store the new cost (``F[_F_COST]``, ``I[_H_VALID] = 1``).
+
+    Returns a code: 0 done, 1-4 a bad entry at position ``I[_H_POS]`` (see
+    ``_check_update``; nothing changed), 5 the row / column adjacency needs ``I[_H_NEEDR]``
+    / ``I[_H_NEEDC]`` free slots at its top (nothing changed), 6 an excess found no
+    deficit (internal error).
+    """
+    nl = I[_H_NL]
+    nr = I[_H_NR]
+    (row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start, r_len,
+     r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt, match_cost, pi, dist, pred_cost,
+     akey, upd_cost, bsum, state, col_sat) = _views(I, F, S, nl, nr)
+    t_bal = I[_H_TBAL:_H_TBAL + 1]
+    hsz = I[_H_HSZ:_H_HSZ + 2]
+    dcnt = I[_H_DCNT:_H_DCNT + 1]
+    r_top = I[_H_RTOP:_H_RTOP + 1]
+    c_top = I[_H_CTOP:_H_CTOP + 1]
+    T = F[_F_T]
+    code, j, ptr2, idx2, c2 = _check_update(ptr, idx, costs, upper, T, I, mark, upd_idx,
+                                            upd_cost)
     if code:
-        return code, j, 0, 0, 0, nan, 0, 0
+        I[_H_POS] = j
+        return code
     m = idx2.shape[0]
     # worst case of the list relocations _set_list may do (geometric growth)
     other = 0
@@ -1468,20 +1696,45 @@ def _update_entry(by_row, owners, ptr, idx, costs, upper, nl, nr, T, solved, eag
     need_r = 2 * m if by_row else other
     need_c = other if by_row else 2 * m
     if r_top[0] + need_r > r_col.shape[0] or c_top[0] + need_c > c_row.shape[0]:
-        return 5, -1, 0, 0, 0, nan, need_r, need_c
+        I[_H_NEEDR] = need_r
+        I[_H_NEEDC] = need_c
+        return 5
+    I[_H_VALID] = 0
     n_own = owners.shape[0]
+    solved = I[_H_SOLVED] != 0
+    # repair at once unless the predicted work (changed features x (1 + mean nodes scanned
+    # per repaired feature)) exceeds a cold solve's
+    eager = False
+    budget = _INT_MAX
+    if solved and I[_H_EAGER] != 0 and I[_H_FORCE] == 0:
+        eager = True
+        cold = I[_H_COLD]
+        avg = F[_F_AVG]
+        if cold >= 0:
+            full = cold + (nl + nr) // 8
+            if avg == avg and n_own * (1.0 + avg) > full:
+                eager = False
+                I[_H_FORCE] = 1
+                F[_F_AVG] = avg * _REC_SCAN_DECAY   # forget slowly: recycling is tried again
+            else:
+                budget = full - I[_H_ESCAN]
+    for i in range(n_own):           # rows whose flow the changed lists may move
+        o = owners[i] if by_row else col_from[owners[i]]
+        if o >= 0:
+            dirty[o >> _BLOCK_SHIFT] = 1
     k_aug = 0
     sc = 0
     done = 0
-    if solved and eager:
+    if eager:
         k_aug, sc, done = _eager_updates(by_row, owners, ptr2, idx2, c2, nl, nr, T,
                                          r_start, r_len, r_cap, r_col, r_cost, r_top,
                                          c_start, c_len, c_cap, c_row, c_top,
                                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr,
                                          hsz, tpos, dlist, dcnt, dist, pred, pred_cost, state,
-                                         heap, pos, touched, akey, aref, budget)
+                                         heap, pos, touched, akey, aref, budget,
+                                         I[_H_SCR + 3:_H_SCR + 7], dirty)
         if k_aug < 0:
-            return 6, -1, k_aug, sc, done, nan, 0, 0
+            return 6
     if done < n_own:
         a0 = ptr2[done]
         rest = ptr2[done:] - a0
@@ -1497,10 +1750,34 @@ def _update_entry(by_row, owners, ptr, idx, costs, upper, nl, nr, T, solved, eag
                          c_start, c_len, c_cap, c_row, c_top,
                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
                          dlist, dcnt)
-        return 0, -1, k_aug, sc, done, nan, 0, 0
-    if not solved or t_bal[0] != 0:
-        return 0, -1, k_aug, sc, done, nan, 0, 0
-    return 0, -1, k_aug, sc, done, _finish(nl, nr, T, row_to, match_cost, pi, 16.0 * T), 0, 0
+    if not eager or n_own == 0:
+        return 0
+    I[_H_EAUG] += k_aug
+    I[_H_ESCAN] += sc
+    if done:
+        # running mean of the nodes scanned per repaired feature: a count, not a time, so
+        # the decision does not depend on the machine's load
+        per = sc / done
+        avg = F[_F_AVG]
+        F[_F_AVG] = per if avg != avg else 0.8 * avg + 0.2 * per
+    if sc > budget:
+        I[_H_FORCE] = 1                     # repairing costs more than a cold solve
+    if done == n_own and t_bal[0] == 0:
+        cost = _block_cost(nl, nr, T, row_to, match_cost, pi, 16.0 * T, dirty, bcnt, bsum)
+        if cost == cost:                    # not NaN: repaired completely, state balanced
+            F[_F_COST] = cost
+            I[_H_VALID] = 1
+    return 0
+
+
+@njit(cache=True)
+def _update_one(by_row, o, idx, costs, upper, I, F, S, r_col, r_cost, c_row):
+    """``_apply_update`` for the single feature ``o`` (owner and ptr in header scratch)."""
+    I[_H_SCR] = o
+    I[_H_SCR + 1] = 0
+    I[_H_SCR + 2] = idx.shape[0]
+    return _apply_update(by_row, I[_H_SCR:_H_SCR + 1], I[_H_SCR + 1:_H_SCR + 3], idx, costs,
+                         upper, I, F, S, r_col, r_cost, c_row)
 
 
 @njit(cache=True)
@@ -1535,47 +1812,6 @@ def _dual_violation(nl, nr, T, r_start, r_len, r_col, r_cost,
         if rc < worst:
             worst = rc
     return worst
-
-
-@njit(cache=True)
-def _validate_csr(ptr, idx, cost, upper, T):
-    """Check a CSR update (range, NaN, negative, duplicates per owner) and keep cost < T.
-
-    Returns (code, position, new_ptr, kept_idx, kept_cost); code 0 ok, 1 index out of range,
-    2 NaN cost, 3 negative cost, 4 duplicate index within an owner.
-    """
-    n = ptr.shape[0] - 1
-    m = idx.shape[0]
-    new_ptr = np.zeros(n + 1, dtype=np.int64)
-    out_i = np.empty(m, dtype=np.int32)
-    out_c = np.empty(m, dtype=np.float64)
-    k = 0
-    for i in range(n):
-        a = ptr[i]
-        b = ptr[i + 1]
-        for j in range(a, b):
-            v = idx[j]
-            if v < 0 or v >= upper:
-                return 1, j, new_ptr, out_i, out_c
-            c = cost[j]
-            if c != c:
-                return 2, j, new_ptr, out_i, out_c
-            if c < 0.0:
-                return 3, j, new_ptr, out_i, out_c
-        if b - a > 1:
-            seg = np.sort(idx[a:b])
-            for j in range(1, b - a):
-                if seg[j] == seg[j - 1]:
-                    for jj in range(a, b):
-                        if idx[jj] == seg[j]:
-                            return 4, jj, new_ptr, out_i, out_c
-        for j in range(a, b):
-            if cost[j] < T:
-                out_i[k] = idx[j]
-                out_c[k] = cost[j]
-                k += 1
-        new_ptr[i + 1] = k
-    return 0, -1, new_ptr, out_i[:k], out_c[:k]
 
 
 # ----------------------------------------------------------------------------------------
@@ -1798,48 +2034,115 @@ class SparseAssignment:
         # row-major storage with per-row capacity (slack regions, relocated when they grow)
         order = _pair_order(li, ri, nl, nr)[0]       # = np.lexsort((ri, li)), in O(E + n)
         li, ri, c = li[order], ri[order], c[order]
-        self._r_col, self._r_cost, self._r_start, self._r_len, self._r_cap, size = _packed(li, ri, c, nl)
-        self._r_top = np.array([size], dtype=np.int64)
+        r_col, r_cost, r_start, r_len, r_cap, size = _packed(li, ri, c, nl)
         # column-major adjacency (row ids only), for update_right
         corder = _counting_order(ri, nr)             # = np.argsort(ri, kind="stable")
-        self._c_row, _, self._c_start, self._c_len, self._c_cap, csize = _packed(ri[corder], li[corder], None, nr)
-        self._c_top = np.array([csize], dtype=np.int64)
-        # flow state, potentials and Dijkstra work arrays
-        N = nl + nr + 2          # rows, columns, sink t, cursor over t's arcs
-        self._row_to = np.full(nl, -2, dtype=np.int64)
-        self._match_cost = np.zeros(nl, dtype=np.float64)
-        self._col_from = np.full(nr, -1, dtype=np.int64)
-        self._col_sat = np.zeros(nr, dtype=np.bool_)
-        self._pi = np.zeros(N, dtype=np.float64)
-        self._t_bal = np.array([-nl], dtype=np.int64)
-        self._dist = np.full(N, np.inf)
-        self._pred = np.full(N, -1, dtype=np.int64)
-        self._pred_cost = np.zeros(N, dtype=np.float64)
-        self._state = np.zeros(N, dtype=np.int8)
-        self._heap = np.zeros(N, dtype=np.int64)
-        self._pos = np.full(N, -1, dtype=np.int64)
-        self._touched = np.zeros(N, dtype=np.int64)
-        # max-heaps (by potential) of the sink's residual out-arcs: saturated columns, bypass rows
-        self._hc = np.zeros(nr, dtype=np.int64)
-        self._hr = np.zeros(nl, dtype=np.int64)
-        self._hsz = np.zeros(2, dtype=np.int64)
-        self._tpos = np.full(N, -1, dtype=np.int64)
-        self._dlist = np.zeros(nr, dtype=np.int64)   # columns made deficits by updates
-        self._dcnt = np.zeros(1, dtype=np.int64)
-        self._akey = np.zeros(N + 2, dtype=np.float64)
-        self._aref = np.zeros(N + 2, dtype=np.int64)
-        self._solved = False
-        self._cold_scanned = None
-        self.eager = True
-        self._eager_stats = [0, 0]
-        self._force_cold = False
+        c_row, _, c_start, c_len, c_cap, csize = _packed(ri[corder], li[corder], None, nr)
+        self._r_col, self._r_cost, self._c_row = r_col, r_cost, c_row
+        # flow state, potentials, Dijkstra work arrays and recycling bookkeeping, packed in
+        # three buffers (see _views); the named arrays below are views into them
+        ni, nf, ns = _buffer_sizes(nl, nr)
+        self._I = np.zeros(ni, dtype=np.int64)
+        self._F = np.zeros(nf, dtype=np.float64)
+        self._S = np.zeros(ns, dtype=np.int8)
+        (self._row_to, self._col_from, self._hc, self._hr, self._tpos, self._dlist, self._pred,
+         self._heap, self._pos, self._touched, self._aref, self._r_start, self._r_len,
+         self._r_cap, self._c_start, self._c_len, self._c_cap, _, _, self._dirty, _,
+         self._match_cost, self._pi, self._dist, self._pred_cost, self._akey, _, _, self._state,
+         self._col_sat) = \
+            _views(self._I, self._F, self._S, nl, nr)
+        I = self._I
+        self._t_bal = I[_H_TBAL:_H_TBAL + 1]
+        self._hsz = I[_H_HSZ:_H_HSZ + 2]         # max-heaps (by potential) of the sink's
+        self._dcnt = I[_H_DCNT:_H_DCNT + 1]      # residual out-arcs; deficits made by updates
+        self._r_top = I[_H_RTOP:_H_RTOP + 1]
+        self._c_top = I[_H_CTOP:_H_CTOP + 1]
+        self._r_start[:], self._r_len[:], self._r_cap[:] = r_start, r_len, r_cap
+        self._c_start[:], self._c_len[:], self._c_cap[:] = c_start, c_len, c_cap
+        I[_H_RTOP], I[_H_CTOP], I[_H_NL], I[_H_NR] = size, csize, nl, nr
+        I[_H_TBAL] = -nl
+        I[_H_EAGER] = 1
+        I[_H_COLD] = -1
+        self._F[_F_T] = T
+        self._F[_F_AVG] = np.nan
+        self._row_to[:] = -2
+        self._col_from[:] = -1
+        self._dirty[:] = 1
+        self._dist[:] = np.inf
+        self._pred[:] = -1
+        self._pos[:] = -1
+        self._tpos[:] = -1
         self._arr_pops = _ARR_MAX_POPS
         self._arr_window = _ARR_WINDOW
         self._cold_start = "auto"      # "auto" | "greedy" | "arr" | "dense" | "heap" (tests, benchmarks)
-        self._avg_rec_scan = None      # running mean of the nodes scanned per repaired feature
-        self._args = None              # cached kernel arguments (see _kernel_args)
-        self._cost = None
         self.last_stats = {}
+
+    # -- recycling bookkeeping (stored in the packed buffers, where the compiled update
+    # reads and writes it) ----------------------------------------------------------------
+    @property
+    def eager(self) -> bool:
+        """Re-augment at once after an update on a solved instance (default True)."""
+        return bool(self._I[_H_EAGER])
+
+    @eager.setter
+    def eager(self, value):
+        self._I[_H_EAGER] = bool(value)
+
+    @property
+    def _solved(self):
+        return bool(self._I[_H_SOLVED])
+
+    @_solved.setter
+    def _solved(self, value):
+        self._I[_H_SOLVED] = bool(value)
+
+    @property
+    def _force_cold(self):
+        return bool(self._I[_H_FORCE])
+
+    @_force_cold.setter
+    def _force_cold(self, value):
+        self._I[_H_FORCE] = bool(value)
+
+    @property
+    def _cost(self):
+        """Cost of the current balanced optimal state, or None (changed since)."""
+        return float(self._F[_F_COST]) if self._I[_H_VALID] else None
+
+    @_cost.setter
+    def _cost(self, value):
+        self._I[_H_VALID] = value is not None
+        if value is not None:
+            self._F[_F_COST] = value
+
+    @property
+    def _cold_scanned(self):
+        """Work of the last cold solve in scanned-node units (None: no cold solve yet)."""
+        v = int(self._I[_H_COLD])
+        return None if v < 0 else v
+
+    @_cold_scanned.setter
+    def _cold_scanned(self, value):
+        self._I[_H_COLD] = -1 if value is None else value
+
+    @property
+    def _avg_rec_scan(self):
+        """Running mean of the nodes scanned per repaired feature (None: none repaired)."""
+        v = float(self._F[_F_AVG])
+        return None if v != v else v
+
+    @_avg_rec_scan.setter
+    def _avg_rec_scan(self, value):
+        self._F[_F_AVG] = np.nan if value is None else value
+
+    @property
+    def _eager_stats(self):
+        """(augmentations, scanned nodes) of the eager repairs since the last solve()."""
+        return [int(self._I[_H_EAUG]), int(self._I[_H_ESCAN])]
+
+    @_eager_stats.setter
+    def _eager_stats(self, value):
+        self._I[_H_EAUG], self._I[_H_ESCAN] = value
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -1864,7 +2167,8 @@ class SparseAssignment:
     @property
     def nbytes(self) -> int:
         """Bytes held by the instance (edge storage, state and work arrays)."""
-        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))
+        return int(sum(v.nbytes for v in (self._I, self._F, self._S, self._r_col, self._r_cost,
+                                          self._c_row)))
 
     def _require_solved(self, what):
         if not self._solved or self._cost is None:
@@ -1882,7 +2186,6 @@ class SparseAssignment:
         if need <= idx.shape[0]:
             return
         pad = max(need, 2 * idx.shape[0]) - idx.shape[0]
-        self._args = None
         if rows:
             self._r_col = np.concatenate([idx, np.zeros(pad, np.int32)])
             self._r_cost = np.concatenate([self._r_cost, np.zeros(pad)])
@@ -1893,10 +2196,6 @@ class SparseAssignment:
         return (self._row_to, self._match_cost, self._col_from, self._col_sat, self._pi, self._t_bal,
                 self._hc, self._hr, self._hsz, self._tpos, self._dlist, self._dcnt)
 
-    def _store_args(self):
-        return (self._r_start, self._r_len, self._r_cap, self._r_col, self._r_cost, self._r_top,
-                self._c_start, self._c_len, self._c_cap, self._c_row, self._c_top)
-
     def update_left(self, p, right_idx, cost) -> None:
         """Replace left feature ``p``'s candidate pairs by ``(p, right_idx[k])`` with ``cost[k]``.
 
@@ -1904,8 +2203,7 @@ class SparseAssignment:
         """
         p = self._check_feature(p, "p", self.n_left)
         idx = self._index_arg(right_idx, "right_idx", self.n_right)
-        self._update(np.array([p], np.int64), np.array([0, idx.shape[0]], np.int64),
-                     idx, cost, self.n_right, "right_idx", True)
+        self._update(None, p, idx, cost, self.n_right, "right_idx", True)
 
     def update_left_many(self, rows, ptr, right_idx, cost) -> None:
         """Replace the candidates of several left features at once (CSR layout).
@@ -1922,8 +2220,7 @@ class SparseAssignment:
         """Replace right feature ``q``'s candidate pairs by ``(left_idx[k], q)`` with ``cost[k]``."""
         q = self._check_feature(q, "q", self.n_right)
         idx = self._index_arg(left_idx, "left_idx", self.n_left)
-        self._update(np.array([q], np.int64), np.array([0, idx.shape[0]], np.int64),
-                     idx, cost, self.n_left, "left_idx", False)
+        self._update(None, q, idx, cost, self.n_left, "left_idx", False)
 
     def update_right_many(self, cols, ptr, left_idx, cost) -> None:
         """Replace the candidates of several right features at once (CSR layout)."""
@@ -1963,22 +2260,14 @@ class SparseAssignment:
     def _check_feature(self, idx, name, upper):
         if isinstance(idx, bool) or not isinstance(idx, (int, np.integer)):
             raise InputError(f"{name} must be an integer feature index, got {idx!r}")
-        if not 0 <= int(idx) < upper:
+        if not 0 <= idx < upper:
             raise InputError(f"{name}={int(idx)} is not a feature: must be in [0, {upper})")
         return int(idx)
 
-    def _kernel_args(self):
-        """Edge storage, flow state and work arrays in the order of the compiled kernels
-        (cached; rebuilt when the edge storage grows)."""
-        if self._args is None:
-            self._args = (*self._store_args(), *self._state_args(), self._dist, self._pred,
-                          self._pred_cost, self._state, self._heap, self._pos, self._touched,
-                          self._akey, self._aref)
-        return self._args
-
     def _update(self, owners, ptr, idx, cost, upper, name, by_row):
-        if idx.shape[0] != ptr[-1]:
-            raise InputError(f"{name} must have length {int(ptr[-1])}, got {idx.shape[0]}")
+        """Apply an update in one compiled call (``owners is None``: the single feature
+        ``ptr``); everything else -- the entries' checks, the decision to repair at once, the
+        repair and the recycling bookkeeping -- happens inside it."""
         try:
             c = np.asarray(cost, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -1987,44 +2276,24 @@ class SparseAssignment:
             c = np.atleast_1d(c)
             if c.shape != idx.shape:
                 raise InputError(f"cost must have shape {idx.shape}, got {c.shape}")
-        solved = self._solved
-        eager = False
-        budget = _INT_MAX
-        if solved and self.eager and not self._force_cold:
-            eager = True
-            if self._cold_scanned is not None and self._avg_rec_scan is not None \
-                    and owners.shape[0] * (1.0 + self._avg_rec_scan) > self._repair_budget():
-                eager = False               # predicted repair work exceeds a cold solve
-                self._force_cold = True
-                # forget slowly, so that recycling is tried again if the graph changes
-                self._avg_rec_scan *= _REC_SCAN_DECAY
-            elif self._cold_scanned is not None:
-                budget = self._repair_budget() - self._eager_stats[1]
+        if owners is not None and idx.shape[0] != ptr[-1]:
+            raise InputError(f"{name} must have length {int(ptr[-1])}, got {idx.shape[0]}")
         while True:
-            code, j, k, sc, done, cost_now, need_r, need_c = _update_entry(
-                by_row, owners, ptr, idx, c, upper, self.n_left, self.n_right, self.outlier_cost,
-                solved, eager, budget, *self._kernel_args())
+            if owners is None:
+                code = _update_one(by_row, ptr, idx, c, upper, self._I, self._F, self._S,
+                                   self._r_col, self._r_cost, self._c_row)
+            else:
+                code = _apply_update(by_row, owners, ptr, idx, c, upper, self._I, self._F,
+                                     self._S, self._r_col, self._r_cost, self._c_row)
             if code != 5:
                 break
-            self._ensure_space(True, need_r)
-            self._ensure_space(False, need_c)
+            self._ensure_space(True, int(self._I[_H_NEEDR]))
+            self._ensure_space(False, int(self._I[_H_NEEDC]))
         if code:
-            self._raise_update_error(code, j, owners, ptr, idx, c, upper, name)
-        self._cost = None
-        if not eager or owners.shape[0] == 0:
-            return
-        self._eager_stats[0] += k
-        self._eager_stats[1] += sc
-        if done:
-            # running mean of the nodes scanned per repaired feature: a count, not a time, so
-            # the decision does not depend on the machine's load
-            per = sc / done
-            self._avg_rec_scan = per if self._avg_rec_scan is None \
-                else 0.8 * self._avg_rec_scan + 0.2 * per
-        if sc > budget:
-            self._force_cold = True         # repairing costs more than a cold solve
-        if cost_now == cost_now:            # not NaN: repaired completely, state balanced
-            self._cost = float(cost_now)
+            if owners is None:
+                owners, ptr = np.array([ptr]), np.array([0, idx.shape[0]])
+            self._raise_update_error(code, int(self._I[_H_POS]), owners, ptr, idx, c, upper,
+                                     name)
 
     @staticmethod
     def _raise_update_error(code, j, owners, ptr, idx, c, upper, name):
@@ -2062,14 +2331,15 @@ class SparseAssignment:
             ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
-        if not cold and self._solved and self._cost is not None:
+        I = self._I
+        if not cold and I[_H_VALID] and I[_H_SOLVED]:
             # the eager updates left a balanced optimal state: nothing to re-augment
-            ea, es = self._eager_stats
-            self._eager_stats = [0, 0]
-            self._force_cold = False
-            self.last_stats = {"augmentations": int(ea), "scanned_nodes": int(es), "sources": 0,
+            ea, es = int(I[_H_EAUG]), int(I[_H_ESCAN])
+            I[_H_EAUG:_H_ESCAN + 1] = 0
+            I[_H_FORCE] = 0
+            self.last_stats = {"augmentations": ea, "scanned_nodes": es, "sources": 0,
                                "cold": False, "fallback": False}
-            return self._cost
+            return float(self._F[_F_COST])
         was_cold = cold or not self._solved
         first = not self._solved
         budget = np.iinfo(np.int64).max
@@ -2129,7 +2399,7 @@ class SparseAssignment:
             n_aug, scanned = _run_ssp(sources, nl, nr, T, self._r_start, self._r_len, self._r_col,
                                       self._r_cost, *self._state_args(), self._dist, self._pred,
                                       self._pred_cost, self._state, self._heap, self._pos,
-                                      self._touched, self._akey, self._aref, budget)
+                                      self._touched, self._akey, self._aref, budget, self._dirty)
             total += scanned
             if n_aug == -2:
                 was_cold = did_fallback = True
@@ -2147,6 +2417,7 @@ class SparseAssignment:
                 + int(pops) // 12
         # keep potentials small: a constant shift changes no reduced cost
         self._cost = float(_finish(nl, nr, T, self._row_to, self._match_cost, self._pi, -1.0))
+        self._dirty[:] = 1          # the block sums of eager updates start afresh
         ea, es = self._eager_stats
         self._eager_stats = [0, 0]
         self._force_cold = False
