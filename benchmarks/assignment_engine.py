@@ -21,21 +21,25 @@ Recycled: after replacing the candidate lists of m left features (geometric: the
 moves by N(0, 2 px), new distances to the same 20 gated points; random: K new random
 candidates), time of the ``update_left`` (m = 1) or ``update_left_many`` call + ``solve()``,
 median over repetitions; the ratio is median cold time / median recycled time in the same
-run (with the fraction of recycled runs that fell back to a cold solve).  Cold solves: ours,
-the previous default and scipy interleaved in every repetition; medians, their ranges and the
-range of the per-repetition ratio ours / scipy are recorded.  ``prev ms``: the previous
-default cold start (the same augmenting row reduction, then the column Dijkstra on an indexed
-binary heap -- sparse -- or on a list of reached columns -- dense), same instance, same run.
-All costs agree to 1e-6 (asserted).  The load average is recorded beside the timings (the
-machine may be shared).
+run (with the fraction of recycled runs that fell back to a cold solve).  Wall time, and the
+calling thread's CPU time beside it (``*_cpu_s``; on a loaded machine wall time of short calls
+mostly measures preemption).  Cold solves: ours, the base commit's and scipy interleaved in
+every repetition; medians, their ranges and the range of the per-repetition ratio ours /
+scipy are recorded.  ``base ms`` / ``base rec1``: the engine of the commit ``--base`` (its
+``engines/assignment.py`` loaded from git under another module name), same instances and the
+same update sequences, same run.  All costs agree to 1e-6 (asserted).  The load average is
+recorded beside the timings (the machine may be shared).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -98,6 +102,14 @@ def timeit(fn, reps):
     return float(np.median(best)), out
 
 
+def timeit2(fn):
+    """((wall s, thread CPU s), result) of one call."""
+    t0 = time.perf_counter()
+    c0 = time.thread_time()
+    out = fn()
+    return (time.perf_counter() - t0, time.thread_time() - c0), out
+
+
 def scipy_sparse(n, li, ri, c, T):
     keep = c < T
     l2, r2, c2 = li[keep], ri[keep], c[keep]
@@ -123,13 +135,29 @@ def scipy_dense(n, li, ri, c, T):
     return run
 
 
-def recycled(a, inst, m, rng, reps, kind, side="left"):
-    """Median time of update + solve for m features; ``side="right"``: m right features get
-    K new random candidates each (``update_right`` / ``update_right_many``)."""
-    n = a.n_left
+def load_base(rev):
+    """SparseAssignment of commit ``rev`` (its engines/assignment.py, loaded from git as a
+    separate module whose numba cache lives in a temporary folder)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    src = subprocess.run(["git", "-C", root, "show", f"{rev}:src/fitmatch/engines/assignment.py"],
+                         capture_output=True, text=True, check=True).stdout
+    folder = os.path.join(tempfile.gettempdir(), f"fitmatch_assignment_base_{rev}")
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, "assignment_base.py")
+    if not os.path.exists(path) or open(path).read() != src:
+        with open(path, "w") as fh:
+            fh.write(src)
+    spec = importlib.util.spec_from_file_location(f"assignment_base_{rev}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.SparseAssignment
+
+
+def update_sequence(n, inst, m, rng, reps, kind, side="left"):
+    """``reps`` updates of m features: (rows, ptr, cols, costs); ``side="right"``: m right
+    features get K new random candidates each."""
     k = inst.get("k", K)
-    times = []
-    cold = []
+    out = []
     for _ in range(reps):
         rows = rng.choice(n, m, replace=False)
         if side == "right":
@@ -145,15 +173,26 @@ def recycled(a, inst, m, rng, reps, kind, side="left"):
         ptr = np.concatenate([[0], np.cumsum([len(q) for q, _ in new])])
         cols = np.concatenate([q for q, _ in new])
         costs = np.concatenate([cq for _, cq in new])
+        out.append((rows, ptr, cols, costs))
+    return out
+
+
+def recycled(a, updates, side="left"):
+    """Median wall and thread-CPU time of update + solve over ``updates`` (see
+    ``update_sequence``), the fraction that fell back to a cold solve, and the costs."""
+    times, cpu, cold, costs = [], [], [], []
+    for rows, ptr, cols, cc in updates:
         t0 = time.perf_counter()
-        if m == 1:
-            (a.update_left if side == "left" else a.update_right)(int(rows[0]), cols, costs)
+        c0 = time.thread_time()
+        if rows.shape[0] == 1:
+            (a.update_left if side == "left" else a.update_right)(int(rows[0]), cols, cc)
         else:
-            (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, costs)
-        a.solve()
+            (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, cc)
+        costs.append(a.solve())
+        cpu.append(time.thread_time() - c0)
         times.append(time.perf_counter() - t0)
         cold.append(bool(a.last_stats["cold"]))
-    return float(np.median(times)), float(np.mean(cold))
+    return float(np.median(times)), float(np.median(cpu)), float(np.mean(cold)), costs
 
 
 def main(argv=None):
@@ -163,6 +202,8 @@ def main(argv=None):
                     help="comma-separated subset of " + ",".join(FAMILIES) + " (default: all)")
     ap.add_argument("--repeats", type=int, default=None, help="repetitions per instance (default 5, quick 3)")
     ap.add_argument("--out", default=None, help="JSON path (default results/assignment_engine[_quick].json)")
+    ap.add_argument("--base", default="e9aee68",
+                    help="git commit whose engine is timed beside ours (default e9aee68; 'none': skip)")
     args = ap.parse_args(argv)
     if args.out is None:
         args.out = os.path.join(os.path.dirname(__file__), "results",
@@ -181,51 +222,75 @@ def main(argv=None):
     if args.families:
         keep = args.families.split(",")
         plan = [(kind, n) for kind, n in plan if kind in keep]
+    Base = load_base(args.base) if args.base != "none" else None
+    if Base is not None:
+        Base(2, 2, [0, 1], [1, 0], [0.1, 0.2], outlier_cost=1.0).solve()
     for kind, n in plan:
         inst = FAMILIES[kind](n, rng)
         li, ri, c, T = inst["li"], inst["ri"], inst["c"], inst["T"]
         t_build, a = timeit(lambda: SparseAssignment(n, n, li, ri, c, outlier_cost=T), 1)
         a.solve()
-        # ours, the previous default and scipy interleaved in every repetition (load is shared)
+        b = None
+        if Base is not None:
+            b = Base(n, n, li, ri, c, outlier_cost=T)
+            b.solve()
+        # ours, the base commit's and scipy interleaved in every repetition (load is shared)
         run_sp = scipy_sparse(n, li, ri, c, T)
         path = a._cold_path()
-        prev_mode = "heap" if path == "heap" else "dense"
-        t_cold, t_prev, t_sp = [], [], []
+        t_cold, t_base, t_sp, u_cold, u_base, u_sp = [], [], [], [], [], []
         for _ in range(max(3, reps // 2) if kind == "dense" and n > 500 else reps):
-            t, cost = timeit(lambda: a.solve(cold=True), 1)
+            (t, u), cost = timeit2(lambda: a.solve(cold=True))
             t_cold.append(t)
-            a._cold_start = prev_mode
-            t, c_prev = timeit(lambda: a.solve(cold=True), 1)
-            t_prev.append(t)
-            a._cold_start = "auto"
-            assert abs(c_prev - cost) < 1e-9 * max(1, cost)
-            t, c_sp = timeit(run_sp, 1)
+            u_cold.append(u)
+            if b is not None:
+                (t, u), c_base = timeit2(lambda: b.solve(cold=True))
+                t_base.append(t)
+                u_base.append(u)
+                assert abs(c_base - cost) < 1e-9 * max(1, cost)
+            (t, u), c_sp = timeit2(run_sp)
             t_sp.append(t)
+            u_sp.append(u)
             assert abs(c_sp - cost) < 1e-6 * max(1, cost), (kind, n, c_sp, cost)
         a.solve(cold=True)
-        t_cold, t_prev, t_sp = np.array(t_cold), np.array(t_prev), np.array(t_sp)
+        t_cold, t_sp = np.array(t_cold), np.array(t_sp)
         paired = t_cold / t_sp
         row = dict(instance=kind, n=n, edges=int(a.n_edges), build_s=t_build,
                    cold_s=float(np.median(t_cold)), cold_range_s=[float(t_cold.min()), float(t_cold.max())],
+                   cold_cpu_s=float(np.median(u_cold)),
                    cost=cost, bytes_per_edge=a.nbytes / max(a.n_edges, 1),
                    edge_bytes_per_edge=(a._r_col.nbytes + a._r_cost.nbytes + a._c_row.nbytes)
-                   / max(a.n_edges, 1), cold_prev_s=float(np.median(t_prev)), cold_path=path,
+                   / max(a.n_edges, 1), cold_path=path,
                    repeats=int(t_cold.size), load=os.getloadavg()[0])
         row.update(scipy_sparse_s=float(np.median(t_sp)), scipy_sparse_range_s=[float(t_sp.min()), float(t_sp.max())],
+                   scipy_sparse_cpu_s=float(np.median(u_sp)),
                    ratio_vs_scipy_sparse=float(np.median(t_cold) / np.median(t_sp)),
-                   ratio_vs_scipy_sparse_paired_range=[float(paired.min()), float(paired.max())],
-                   ratio_prev_vs_scipy_sparse=float(np.median(t_prev) / np.median(t_sp)))
+                   ratio_vs_scipy_sparse_cpu=float(np.median(u_cold) / np.median(u_sp)),
+                   ratio_vs_scipy_sparse_paired_range=[float(paired.min()), float(paired.max())])
+        if b is not None:
+            row.update(cold_base_s=float(np.median(t_base)), cold_base_cpu_s=float(np.median(u_base)),
+                       ratio_base_vs_scipy_sparse=float(np.median(t_base) / np.median(t_sp)))
         t_cold = float(np.median(t_cold))
+        u_cold = float(np.median(u_cold))
         if n <= 2000:
             t_lsa, c_lsa = timeit(scipy_dense(n, li, ri, c, T), 1)
             assert abs(c_lsa - cost) < 1e-6 * max(1, cost)
             row.update(scipy_lsa_s=t_lsa, ratio_vs_lsa=t_cold / t_lsa)
         if kind != "dense":
             for m in (1, 10, 100):
-                t_rec, fell_back = recycled(a, inst, m, rng, 20 if m == 1 else reps * 2, kind)
+                ups = update_sequence(n, inst, m, rng, 20 if m == 1 else reps * 2, kind)
+                t_rec, u_rec, fell_back, costs = recycled(a, ups)
                 row[f"recycled_{m}_s"] = t_rec
+                row[f"recycled_{m}_cpu_s"] = u_rec
                 row[f"recycled_{m}_cold_fraction"] = fell_back
                 row[f"speedup_{m}"] = t_cold / t_rec
+                row[f"speedup_{m}_cpu"] = u_cold / u_rec
+                if b is not None and m == 1:
+                    t_rb, u_rb, fb_b, costs_b = recycled(b, ups)
+                    assert np.allclose(costs, costs_b, rtol=1e-9, atol=1e-9)
+                    row.update(recycled_1_base_s=t_rb, recycled_1_base_cpu_s=u_rb,
+                               recycled_1_base_cold_fraction=fb_b,
+                               speedup_1_base=float(np.median(t_base)) / t_rb,
+                               speedup_1_base_cpu=float(np.median(u_base)) / u_rb)
             final = a.solve()
             cl, cr, cc = a.candidates()
             check = SparseAssignment(n, n, cl, cr, cc, outlier_cost=T).solve()
@@ -234,26 +299,27 @@ def main(argv=None):
         print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()}),
               file=sys.stderr)
 
-    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'prev ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
-           f"{'LSA ms':>8} {'x LSA':>6} {'rec1 ms':>8} {'x1':>6} {'rec10':>7} {'x10':>6} "
-           f"{'rec100':>7} {'x100':>6} {'B/edge':>6}")
+    hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'base ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
+           f"{'x sp cpu':>8} {'LSA ms':>8} {'x LSA':>6} {'base x1':>7} {'rec1 ms':>8} {'x1':>6} {'x1 cpu':>6} "
+           f"{'rec10':>7} {'x10':>6} {'rec100':>7} {'x100':>6} {'B/edge':>6}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         def f(k, scale=1e3, w=8, d=2):
             return f"{r[k] * scale:{w}.{d}f}" if k in r else " " * (w - 1) + "-"
-        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_prev_s')} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
-              f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('scipy_lsa_s')} {f('ratio_vs_lsa', 1, 6)} "
-              f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('recycled_10_s', 1e3, 7)} "
-              f"{f('speedup_10', 1, 6, 0)} {f('recycled_100_s', 1e3, 7)} {f('speedup_100', 1, 6, 1)} "
-              f"{r['bytes_per_edge']:6.1f}")
-    print(f"(prev ms: previous default cold start; cold ms: current default; "
-          f"x sp / x LSA: our cold time / scipy's, lower is better; x1..x100: cold / recycled; "
+        print(f"{r['instance']:9} {r['n']:5d} {r['edges']:8d} {f('cold_base_s')} {f('cold_s')} {f('scipy_sparse_s', w=9)} "
+              f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('ratio_vs_scipy_sparse_cpu', 1, 8)} {f('scipy_lsa_s')} "
+              f"{f('ratio_vs_lsa', 1, 6)} {f('speedup_1_base', 1, 7, 1)} "
+              f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('speedup_1_cpu', 1, 6, 0)} "
+              f"{f('recycled_10_s', 1e3, 7)} {f('speedup_10', 1, 6, 1)} {f('recycled_100_s', 1e3, 7)} "
+              f"{f('speedup_100', 1, 6, 1)} {r['bytes_per_edge']:6.1f}")
+    print(f"(base ms / base x1: the engine of commit {args.base}; cold ms: current; x sp / x LSA: our cold "
+          f"time / scipy's, lower is better (cpu: thread CPU time); x1..x100: cold / recycled; "
           f"first call incl. numba compile/cache load {compile_s:.2f} s)")
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:
-        json.dump(dict(quick=args.quick, first_call_s=compile_s, load_after=os.getloadavg(), rows=rows), fh,
-                  indent=1)
+        json.dump(dict(quick=args.quick, base=args.base, first_call_s=compile_s,
+                       load_after=os.getloadavg(), rows=rows), fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -599,3 +599,41 @@ def test_fallback_decisions_repeat_exactly():
         runs.append(trace)
     assert runs[0] == runs[1]
     assert any(t[0] for t in runs[0]) and not all(t[0] for t in runs[0])
+
+
+def test_eager_cost_from_block_sums_tracks_every_changed_row():
+    """After each complete eager repair the cost comes from per-block partial sums in which
+    only the blocks of changed rows are summed again.  Summing every block afresh from the
+    final state must give the same bits (no changed row missed: the cost is a function of
+    the state alone), and the cost must equal the plain sum over the matching and scipy's
+    sparse solver."""
+    from fitmatch.engines.assignment import _H_VALID, _block_cost
+    rng = np.random.default_rng(31)
+    n, T, k = 700, 0.45, 8                      # 11 blocks of 64 rows
+    li = np.repeat(np.arange(n), k)
+    ri = rng.integers(0, n, k * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=T)
+    a.solve()
+    eager_steps = 0
+    for step in range(60):
+        m = int(rng.integers(0, 12))
+        if step % 3 == 2:
+            a.update_right(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+        else:
+            a.update_left(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+        if not a._I[_H_VALID]:
+            a.solve()
+            continue
+        eager_steps += 1
+        got = a.solve()
+        nb = a._dirty.shape[0]
+        fresh = _block_cost(n, n, T, a._row_to, a._match_cost, a._pi.copy(), np.inf,
+                            np.ones(nb, np.int64), np.zeros(nb, np.int64), np.zeros(nb))
+        assert got == fresh
+        match = a.match_left
+        used = a._match_cost[match >= 0].sum()
+        assert got == pytest.approx(used + T * (n - (match >= 0).sum()), abs=1e-9)
+        li2, ri2, c2 = a.candidates()
+        assert got == pytest.approx(sparse_mirror(n, n, as_pairs(li2, ri2, c2), T), abs=1e-8)
+    assert eager_steps >= 20                       # the eager path was exercised

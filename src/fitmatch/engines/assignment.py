@@ -1760,8 +1760,8 @@ def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost
         per = sc / done
         avg = F[_F_AVG]
         F[_F_AVG] = per if avg != avg else 0.8 * avg + 0.2 * per
-    if sc > budget:
-        I[_H_FORCE] = 1                     # repairing costs more than a cold solve
+    if sc > budget and done < n_own:
+        I[_H_FORCE] = 1                     # the rest would cost more than a cold solve
     if done == n_own and t_bal[0] == 0:
         cost = _block_cost(nl, nr, T, row_to, match_cost, pi, 16.0 * T, dirty, bcnt, bsum)
         if cost == cost:                    # not NaN: repaired completely, state balanced
