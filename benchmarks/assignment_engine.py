@@ -149,6 +149,7 @@ def load_base(rev):
             fh.write(src)
     spec = importlib.util.spec_from_file_location(f"assignment_base_{rev}", path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod        # numba's cache re-imports the module by name
     spec.loader.exec_module(mod)
     return mod.SparseAssignment
 

@@ -753,9 +753,47 @@ def _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal,
 
 
 @njit(cache=True)
+def _scan_row(i, di, prune_at, nl, pi, row_to, r_start, r_len, r_col, r_cost, state, dist,
+              pred, pred_cost, reached, n_reached, hk, hv, size, use_heap):
+    """Scan row i (settled at distance di) in a column Dijkstra: relax its arcs to unsettled
+    columns other than its own.  A column reached for the first time gets state 1 and is
+    appended to ``reached``; arcs at or beyond ``prune_at`` are skipped (they cannot be
+    settled before t).  With ``use_heap`` every improved distance also pushes a
+    (distance, column) pair on the heap ``hk`` / ``hv``.  Returns (n_reached, heap size)."""
+    cur = row_to[i]
+    base = di + pi[i]
+    st = r_start[i]
+    for k in range(st, st + r_len[i]):
+        q = r_col[k]
+        if q == cur:
+            continue
+        w = nl + q
+        sw = state[w]
+        if sw == 2:
+            continue
+        nd = base + r_cost[k] - pi[w]
+        if nd < di:
+            nd = di                # rounding: reduced costs are >= 0
+        if nd >= prune_at:
+            continue
+        if sw == 0:
+            state[w] = 1
+            reached[n_reached] = w
+            n_reached += 1
+        elif nd >= dist[w]:
+            continue
+        dist[w] = nd
+        pred[w] = i
+        pred_cost[w] = r_cost[k]
+        if use_heap:
+            size = _lh_push(hk, hv, size, nd, w)
+    return n_reached, size
+
+
+@njit(cache=True)
 def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
                row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-               dist, pred, pred_cost, state, todo, settled):
+               dist, pred, pred_cost, state, todo, settled, hk, hv):
     """Cold shortest-path phase for dense graphs, run after ``_arr_init``.
 
     The only deficit is the sink t and t has no excess, so t's out-arcs are never used and
@@ -765,7 +803,8 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     (from its column), so it is scanned as soon as that column is settled; t is reached
     through a free column (arc q -> t) or a row's bypass.  Potentials
     pi(v) += min(d(v), D) - D with D = d(t), exactly as in ``_augment_one``; the sink's arc
-    heaps are rebuilt at the end.  Returns (augmentations, scanned nodes).
+    heaps are rebuilt at the end.  ``hk`` / ``hv``: unused (the heap of ``_heap_ssp``).
+    Returns (augmentations, scanned nodes).
     """
     t = nl + nr
     n_aug = 0
@@ -784,29 +823,8 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
         while True:
             if i >= 0:                         # scan row i at its final distance di
                 best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
-                cur = row_to[i]
-                base = di + pi[i]
-                st = r_start[i]
-                for k in range(st, st + r_len[i]):
-                    q = r_col[k]
-                    if q == cur:
-                        continue
-                    w = nl + q
-                    sw = state[w]
-                    if sw == 2:
-                        continue
-                    nd = base + r_cost[k] - pi[w]
-                    if nd < di:
-                        nd = di                # rounding: reduced costs are >= 0
-                    if sw == 0:
-                        state[w] = 1
-                        todo[ntodo] = w
-                        ntodo += 1
-                    elif nd >= dist[w]:
-                        continue
-                    dist[w] = nd
-                    pred[w] = i
-                    pred_cost[w] = r_cost[k]
+                ntodo, _ = _scan_row(i, di, _INF, nl, pi, row_to, r_start, r_len, r_col, r_cost,
+                                     state, dist, pred, pred_cost, todo, ntodo, hk, hv, 0, False)
             jmin = -1
             dmin = _INF
             for j in range(ntodo):
@@ -1013,32 +1031,10 @@ def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
         while True:
             if i >= 0:                         # scan row i at its final distance di
                 best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
-                cur = row_to[i]
-                base = di + pi[i]
-                st = r_start[i]
-                for k in range(st, st + r_len[i]):
-                    q = r_col[k]
-                    if q == cur:
-                        continue
-                    w = nl + q
-                    sw = state[w]
-                    if sw == 2:
-                        continue
-                    nd = base + r_cost[k] - pi[w]
-                    if nd < di:
-                        nd = di                # rounding: reduced costs are >= 0
-                    if nd >= best_t:
-                        continue               # cannot be settled before t
-                    if sw == 0:
-                        state[w] = 1
-                        settled[nsettled] = w  # reached: reset at the end
-                        nsettled += 1
-                    elif nd >= dist[w]:
-                        continue
-                    dist[w] = nd
-                    pred[w] = i
-                    pred_cost[w] = r_cost[k]
-                    size = _lh_push(hk, hv, size, nd, w)
+                # reached columns go to ``settled`` too (reset at the end)
+                nsettled, size = _scan_row(i, di, best_t, nl, pi, row_to, r_start, r_len, r_col,
+                                           r_cost, state, dist, pred, pred_cost, settled,
+                                           nsettled, hk, hv, size, True)
             # next unsettled column (stale pairs skipped)
             w = -1
             while size > 0:
@@ -1969,6 +1965,21 @@ def check_candidates(n_left: int, n_right: int, left_idx, right_idx, cost,
 # public class
 # ----------------------------------------------------------------------------------------
 
+class _HeaderFlag:
+    """A bool attribute kept in slot ``slot`` of the instance's packed int64 buffer ``_I``
+    (where the compiled update reads and writes it)."""
+
+    def __init__(self, slot, doc):
+        self.slot = slot
+        self.__doc__ = doc
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else bool(obj._I[self.slot])
+
+    def __set__(self, obj, value):
+        obj._I[self.slot] = bool(value)
+
+
 class SparseAssignment:
     """Exact sparse assignment with outlier model and dummy features, with flow recycling.
 
@@ -2079,30 +2090,10 @@ class SparseAssignment:
 
     # -- recycling bookkeeping (stored in the packed buffers, where the compiled update
     # reads and writes it) ----------------------------------------------------------------
-    @property
-    def eager(self) -> bool:
-        """Re-augment at once after an update on a solved instance (default True)."""
-        return bool(self._I[_H_EAGER])
-
-    @eager.setter
-    def eager(self, value):
-        self._I[_H_EAGER] = bool(value)
-
-    @property
-    def _solved(self):
-        return bool(self._I[_H_SOLVED])
-
-    @_solved.setter
-    def _solved(self, value):
-        self._I[_H_SOLVED] = bool(value)
-
-    @property
-    def _force_cold(self):
-        return bool(self._I[_H_FORCE])
-
-    @_force_cold.setter
-    def _force_cold(self, value):
-        self._I[_H_FORCE] = bool(value)
+    eager = _HeaderFlag(_H_EAGER, "Re-augment at once after an update on a solved instance "
+                                  "(default True).")
+    _solved = _HeaderFlag(_H_SOLVED, "A solve() has run.")
+    _force_cold = _HeaderFlag(_H_FORCE, "The next solve() starts over.")
 
     @property
     def _cost(self):
@@ -2477,7 +2468,8 @@ class SparseAssignment:
                              self._state, self._touched, np.empty(m), np.empty(m, np.int64))[1]
         return _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
                           *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
-                          self._state, self._heap, self._touched)[1]
+                          self._state, self._heap, self._touched, self._akey[:0],
+                          self._aref[:0])[1]
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
