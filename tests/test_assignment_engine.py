@@ -610,18 +610,20 @@ def test_eager_cost_from_block_sums_tracks_every_changed_row():
     from fitmatch.engines.assignment import _H_VALID, _block_cost
     rng = np.random.default_rng(31)
     n, T, k = 700, 0.45, 8                      # 11 blocks of 64 rows
-    li = np.repeat(np.arange(n), k)
-    ri = rng.integers(0, n, k * n)
+    li = np.repeat(np.arange(n), k)             # banded graph: local repairs, as in images
+    ri = (li + rng.integers(-12, 13, k * n)) % n
     key = np.unique(li * n + ri)
     a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=T)
     a.solve()
     eager_steps = 0
-    for step in range(60):
+    for step in range(90):
+        o = int(rng.integers(n))
         m = int(rng.integers(0, 12))
+        band = (o + rng.choice(np.arange(-12, 13), m, replace=False)) % n
         if step % 3 == 2:
-            a.update_right(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+            a.update_right(o, band, rng.uniform(0, 1, m))
         else:
-            a.update_left(int(rng.integers(n)), rng.choice(n, m, replace=False), rng.uniform(0, 1, m))
+            a.update_left(o, band, rng.uniform(0, 1, m))
         if not a._I[_H_VALID]:
             a.solve()
             continue
