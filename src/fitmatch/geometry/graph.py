@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.spatial import Delaunay, QhullError
 
 
@@ -91,3 +92,71 @@ def neighbour_lists(n: int, edges: np.ndarray, hops: int) -> list[np.ndarray]:
     R.setdiag(0)
     R.eliminate_zeros()
     return [R.indices[R.indptr[i]:R.indptr[i + 1]].astype(np.int64) for i in range(n)]
+
+
+def neighbour_csr(n: int, edges: np.ndarray, hops: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sites of :func:`neighbour_lists` as one array, each list ascending (a compiled
+    breadth-first search): site i's neighbours are ``indices[indptr[i]:indptr[i + 1]]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ptr, idx = neighbour_csr(3, np.array([[0, 1], [1, 2]]), 1)
+    >>> [idx[ptr[i]:ptr[i + 1]].tolist() for i in range(3)]
+    [[1], [0, 2], [1]]
+    """
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if len(e) == 0:
+        return np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return _hop_kernel(int(n), np.ascontiguousarray(e), int(hops))
+
+
+@njit(cache=True)
+def _hop_kernel(n, e, hops):  # pragma: no cover - compiled
+    """Breadth-first search to depth ``hops`` from every site; each neighbour list ascending."""
+    deg = np.zeros(n + 1, np.int64)
+    for k in range(e.shape[0]):
+        if e[k, 0] != e[k, 1]:
+            deg[e[k, 0] + 1] += 1
+            deg[e[k, 1] + 1] += 1
+    start = np.cumsum(deg)
+    adj = np.empty(start[n], np.int64)
+    pos = start[:-1].copy()
+    for k in range(e.shape[0]):
+        u, v = e[k, 0], e[k, 1]
+        if u != v:
+            adj[pos[u]] = v
+            pos[u] += 1
+            adj[pos[v]] = u
+            pos[v] += 1
+    stamp = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    ptr = np.zeros(n + 1, np.int64)
+    out = np.empty(max(16 * n, 1), np.int64)
+    m = 0
+    for i in range(n):
+        stamp[i] = i
+        q0 = 0
+        q1 = 0
+        queue[q1] = i
+        q1 += 1
+        for _ in range(hops):
+            end = q1
+            while q0 < end:
+                u = queue[q0]
+                q0 += 1
+                for a in range(start[u], start[u + 1]):
+                    v = adj[a]
+                    if stamp[v] != i:
+                        stamp[v] = i
+                        queue[q1] = v
+                        q1 += 1
+        cnt = q1 - 1
+        if m + cnt > len(out):
+            bigger = np.empty(2 * (m + cnt), np.int64)
+            bigger[:m] = out[:m]
+            out = bigger
+        out[m:m + cnt] = np.sort(queue[1:q1])
+        m += cnt
+        ptr[i + 1] = m
+    return ptr, out[:m].copy()

@@ -3,8 +3,8 @@
 The objective is the geometric part of eq. (2) of Isack & Boykov summed over the matches,
 ``sum_i ||H p_i - q_i|| + ||H^-1 q_i - p_i||`` (norms, not squares: the energies of the paper are
 sums of these distances). It is minimised by Levenberg-Marquardt least squares
-(MINPACK's ``lmder``, :func:`scipy.optimize.leastsq`) on a smoothed square root of each
-distance, ``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
+(a compiled Levenberg–Marquardt loop by default, MINPACK's ``lmder`` through
+:func:`scipy.optimize.leastsq` on request) on a smoothed square root of each distance, ``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
 normalised coordinates (plus the residual ``‖h‖² − 1`` fixing the scale), with the **analytic
 Jacobian** of these residuals (:func:`ste_residuals`); the result is returned only if it lowers
 the exact objective, so a refit never increases it.
@@ -179,14 +179,181 @@ def ste_residuals(x: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: fl
     return (r, J) if jac else r
 
 
-def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 200) -> np.ndarray:
+@njit(cache=True)
+def _inv3(x, Hi):  # pragma: no cover - compiled
+    """Hi = inverse of the row-major 3x3 ``x`` (NaN when singular or not finite)."""
+    c00 = x[4] * x[8] - x[5] * x[7]
+    c01 = x[5] * x[6] - x[3] * x[8]
+    c02 = x[3] * x[7] - x[4] * x[6]
+    det = x[0] * c00 + x[1] * c01 + x[2] * c02
+    if not (np.isfinite(det) and det != 0.0):
+        Hi[:, :] = np.nan
+        return
+    Hi[0, 0] = c00 / det
+    Hi[1, 0] = c01 / det
+    Hi[2, 0] = c02 / det
+    Hi[0, 1] = (x[2] * x[7] - x[1] * x[8]) / det
+    Hi[1, 1] = (x[0] * x[8] - x[2] * x[6]) / det
+    Hi[2, 1] = (x[1] * x[6] - x[0] * x[7]) / det
+    Hi[0, 2] = (x[1] * x[5] - x[2] * x[4]) / det
+    Hi[1, 2] = (x[2] * x[3] - x[0] * x[5]) / det
+    Hi[2, 2] = (x[0] * x[4] - x[1] * x[3]) / det
+
+
+@njit(cache=True)
+def _damped_step(A, g, mu, step):  # pragma: no cover - compiled
+    """Solve ``(A + mu diag(A)) step = -g`` (9x9, Cholesky); False if not positive definite."""
+    n = 9
+    M = np.empty((n, n))
+    dmax = 0.0
+    for i in range(n):
+        dmax = max(dmax, A[i, i])
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = A[i, j]
+        M[i, i] += mu * max(A[i, i], 1e-12 * dmax + 1e-300)
+    for j in range(n):  # M = L L^T, L in the lower triangle
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        if not d > 0:
+            return False
+        d = np.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            v = M[i, j]
+            for k in range(j):
+                v -= M[i, k] * M[j, k]
+            M[i, j] = v / d
+    y = np.empty(n)
+    for i in range(n):
+        v = -g[i]
+        for k in range(i):
+            v -= M[i, k] * y[k]
+        y[i] = v / M[i, i]
+    for i in range(n - 1, -1, -1):
+        v = y[i]
+        for k in range(i + 1, n):
+            v -= M[k, i] * step[k]
+        step[i] = v / M[i, i]
+    return True
+
+
+@njit(cache=True)
+def _normal(J, r, A, g):  # pragma: no cover - compiled
+    m = r.shape[0]
+    for i in range(9):
+        g[i] = 0.0
+        for j in range(9):
+            A[i, j] = 0.0
+    for k in range(m):
+        rk = r[k]
+        for i in range(9):
+            ji = J[k, i]
+            if ji == 0.0:
+                continue
+            g[i] += ji * rk
+            for j in range(i, 9):
+                A[i, j] += ji * J[k, j]
+    for i in range(9):
+        for j in range(i):
+            A[i, j] = A[j, i]
+
+
+@njit(cache=True)
+def _lm_kernel(x0, a, b, s1, s2, max_fev, ftol, xtol, gtol):  # pragma: no cover - compiled
+    """Levenberg–Marquardt on :func:`ste_residuals` from ``x0``: the best x found.
+
+    Steps solve ``(JᵀJ + μ diag(JᵀJ)) δ = −Jᵀr``; a step is taken when it lowers ``‖r‖²``, and μ
+    follows Nielsen's rule (``μ ← μ max(1/3, 1 − (2ρ − 1)³)`` after a step with gain ratio ρ,
+    ``μ ← ν μ, ν ← 2ν`` after a rejected one). Stops when a step lowers ``‖r‖²`` by less than
+    ``ftol`` relatively, moves x by less than ``xtol (‖x‖ + xtol)``, when ``max|Jᵀr| <= gtol ‖r‖²``,
+    or after ``max_fev`` evaluations (each gives residuals and Jacobian in one pass).
+    """
+    n = a.shape[0]
+    m = 2 * n + 1
+    x = x0.copy()
+    xn = np.empty(9)
+    r = np.empty(m)
+    J = np.empty((m, 9))
+    rn = np.empty(m)
+    Jn = np.empty((m, 9))
+    Hi = np.empty((3, 3))
+    A = np.empty((9, 9))
+    g = np.empty(9)
+    step = np.empty(9)
+    _inv3(x, Hi)
+    _ste_fill(x, a, b, s1, s2, Hi, r, J)
+    cost = 0.0
+    for k in range(m):
+        cost += r[k] * r[k]
+    fev = 1
+    mu = 1e-3
+    nu = 2.0
+    while fev < max_fev:
+        _normal(J, r, A, g)
+        gmax = 0.0
+        for i in range(9):
+            gmax = max(gmax, abs(g[i]))
+        if gmax <= gtol * cost:
+            break
+        done = False
+        while fev < max_fev:
+            if not _damped_step(A, g, mu, step):
+                mu *= nu
+                nu *= 2.0
+                if mu > 1e30:
+                    done = True
+                    break
+                continue
+            for i in range(9):
+                xn[i] = x[i] + step[i]
+            _inv3(xn, Hi)
+            _ste_fill(xn, a, b, s1, s2, Hi, rn, Jn)
+            fev += 1
+            cn = 0.0
+            for k in range(m):
+                cn += rn[k] * rn[k]
+            if cn < cost:
+                # predicted decrease of the damped model: δᵀ(μ D δ − g)
+                pred = 0.0
+                sx = 0.0
+                snorm = 0.0
+                dmax = 0.0
+                for i in range(9):
+                    dmax = max(dmax, A[i, i])
+                for i in range(9):
+                    pred += step[i] * (mu * max(A[i, i], 1e-12 * dmax + 1e-300) * step[i] - g[i])
+                    sx += x[i] * x[i]
+                    snorm += step[i] * step[i]
+                rho = (cost - cn) / pred if pred > 0 else 0.0
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                small = cost - cn <= ftol * cost or np.sqrt(snorm) <= xtol * (np.sqrt(sx) + xtol)
+                x[:] = xn
+                r[:] = rn
+                J[:, :] = Jn
+                cost = cn
+                if small:
+                    done = True
+                break
+            mu *= nu
+            nu *= 2.0
+        if done:
+            break
+    return x
+
+
+def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 200,
+                          solver: str = "compiled") -> np.ndarray:
     """H (3x3) lowering :func:`ste_sum` from the start ``H``; ``H`` itself if no lower one is found.
 
-    Levenberg-Marquardt (MINPACK's ``lmder`` through :func:`scipy.optimize.leastsq`, the routine
-    behind ``least_squares(method="lm")``, called without that wrapper's per-evaluation overhead)
-    with the analytic Jacobian (:func:`ste_residuals`, residuals and Jacobian from one compiled
-    pass), at most ``2 · max_nfev`` residual evaluations (about ``max_nfev`` Jacobians). Needs at
-    least 4 matches (returns ``H`` unchanged otherwise).
+    Levenberg-Marquardt with the analytic Jacobian (:func:`ste_residuals`, residuals and Jacobian
+    from one compiled pass), at most ``2 · max_nfev`` residual evaluations. ``solver="compiled"``
+    (default): the whole loop compiled (damping by Nielsen's rule, see ``_lm_kernel``);
+    ``solver="minpack"``: MINPACK's ``lmder`` through :func:`scipy.optimize.leastsq` (the routine
+    behind ``least_squares(method="lm")``; about ``max_nfev`` Jacobians). Both stop at relative
+    decrease / step 1e-10. Needs at least 4 matches (returns ``H`` unchanged otherwise).
 
     Examples
     --------
@@ -209,6 +376,11 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     s1, s2 = float(T1[0, 0]), float(T2[0, 0])  # the similarity scales; errors are measured in pixels
     Hn = T2 @ H @ np.linalg.inv(T1)
     x0 = (Hn / np.linalg.norm(Hn)).ravel()
+    if solver == "compiled":
+        x = _lm_kernel(x0, a, b, s1, s2, max(2, 2 * int(max_nfev)), _FTOL, _FTOL, _GTOL)
+        return _accept(x, T1, T2, H, src, dst)
+    if solver != "minpack":
+        raise ValueError(f"solver must be 'compiled' or 'minpack', got {solver!r}")
     n = len(a)
     r = np.empty(2 * n + 1)
     J = np.empty((2 * n + 1, 9))
@@ -236,6 +408,13 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
         x = leastsq(fun, x0, Dfun=jac, full_output=True, ftol=_FTOL, xtol=_FTOL, gtol=_GTOL,
                     maxfev=max(2, 2 * int(max_nfev)))[0]
     except Exception:  # pragma: no cover - MINPACK failure keeps the start
+        return H
+    return _accept(x, T1, T2, H, src, dst)
+
+
+def _accept(x, T1, T2, H, src, dst):
+    """The refit x (normalised coordinates) in pixels if it lowers the exact objective, else H."""
+    if not np.all(np.isfinite(x)):
         return H
     try:
         Hr = normalize_scale(np.linalg.inv(T2) @ x.reshape(3, 3) @ T1)

@@ -23,7 +23,9 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from fitmatch.geometry.graph import delaunay_edges, neighbour_lists
+from numba import njit
+
+from fitmatch.geometry.graph import delaunay_edges, neighbour_csr, neighbour_lists
 
 
 class Model(ABC):
@@ -49,6 +51,10 @@ class Model(ABC):
     restarts : int
         PEARL's default number of restarts from proposals drawn from the labelling found
         (:func:`label_proposals`).
+    compiled_sampling : bool
+        The class solves samples given by index (:meth:`solve_samples`) in one compiled pass;
+        :func:`sample_models` then draws every sample's indices from one block of uniform
+        numbers (a different random stream from the per-sample draws used otherwise).
     """
 
     name: str = ""
@@ -61,6 +67,7 @@ class Model(ABC):
     hops: int = 3
     polish_radius: float = 1.0
     restarts: int = 0
+    compiled_sampling: bool = False
 
     @abstractmethod
     def solve_minimal(self, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +85,12 @@ class Model(ABC):
         sample : ndarray (M,) int
             The sample each model comes from (non-decreasing).
         """
+
+    def solve_samples(self, src: np.ndarray, dst: np.ndarray, idx: np.ndarray, n_max: int) -> list:
+        """The models of the samples ``src[idx]``, ``dst[idx]`` (idx (K, sample_size)) in sample
+        order, at most ``n_max`` (the first ones found)."""
+        models, _ = self.solve_minimal(src[idx], dst[idx])
+        return list(models[:n_max])
 
     @abstractmethod
     def costs(self, models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
@@ -138,7 +151,10 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     local : bool
         True: a random match plus ``sample_size - 1`` distinct matches within ``hops`` graph
         steps of it (a NAPSAC-like spatially local sample); sites with too few such neighbours
-        fall back to uniform sampling. False: distinct matches uniformly at random.
+        fall back to uniform sampling. False: distinct matches uniformly at random. For a class
+        with ``compiled_sampling`` (homographies) every sample's indices come from one row of
+        uniform numbers (:func:`draw_samples`) and the samples are solved in one compiled pass
+        (:meth:`Model.solve_samples`); otherwise each sample is drawn by ``rng.choice``.
     hops : int
     max_tries_factor : int
         At most ``n * max_tries_factor`` samples are drawn (degenerate ones give no model), so
@@ -153,7 +169,17 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     out: list[np.ndarray] = []
     if N < s or n <= 0:
         return out
-    nbrs = neighbour_lists(N, edges, hops) if (local and edges is not None and len(edges)) else None
+    use_nbrs = local and edges is not None and len(edges)
+    if model.compiled_sampling:
+        ptr, nb = neighbour_csr(N, edges, hops) if use_nbrs else (np.zeros(N + 1, np.int64), np.zeros(0, np.int64))
+        tries = 0
+        while len(out) < n and tries < n * max_tries_factor:
+            K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
+            tries += K
+            idx = draw_samples(rng.random((K, s)), N, ptr, nb, bool(use_nbrs))
+            out.extend(model.solve_samples(src, dst, idx, n - len(out)))
+        return out
+    nbrs = neighbour_lists(N, edges, hops) if use_nbrs else None
     tries = 0
     while len(out) < n and tries < n * max_tries_factor:
         K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
@@ -177,6 +203,60 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
             out.extend(models[:n - len(out)])
             start = stop
     return out
+
+
+def draw_samples(u: np.ndarray, n: int, indptr: np.ndarray, indices: np.ndarray, local: bool) -> np.ndarray:
+    """Minimal samples (K, s) of distinct indices in 0..n-1 from uniform numbers ``u`` (K, s) in [0, 1).
+
+    Row k: the site ``i = floor(u[k, 0] n)``, then ``s - 1`` distinct further sites, each chosen
+    uniformly among those not yet taken by ``u[k, j]``: from i's neighbours
+    ``indices[indptr[i]:indptr[i + 1]]`` when ``local`` and i has at least ``s - 1`` of them, else
+    from all sites other than i. Every sample is thus uniform over its pool (a NAPSAC-like local
+    sample, or a uniform one).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> idx = draw_samples(np.random.default_rng(0).random((100, 4)), 10, np.zeros(11, np.int64),
+    ...                    np.zeros(0, np.int64), False)
+    >>> idx.shape, bool(all(len(set(r)) == 4 for r in idx.tolist())), int(idx.max()) <= 9
+    ((100, 4), True, True)
+    """
+    return _draw_kernel(np.ascontiguousarray(u, dtype=np.float64), int(n),
+                        np.ascontiguousarray(indptr, dtype=np.int64),
+                        np.ascontiguousarray(indices, dtype=np.int64), bool(local))
+
+
+@njit(cache=True)
+def _draw_kernel(u, n, indptr, indices, local):  # pragma: no cover - compiled
+    K, s = u.shape
+    idx = np.empty((K, s), np.int64)
+    taken = np.empty(s, np.int64)  # positions already chosen in the pool, ascending
+    for k in range(K):
+        i = min(int(u[k, 0] * n), n - 1)
+        idx[k, 0] = i
+        lo = indptr[i]
+        m = indptr[i + 1] - lo
+        nb = local and m >= s - 1
+        if nb:
+            c = 0  # the pool: i's neighbours (i is not among them)
+        else:
+            m = n  # the pool: every site, i already taken
+            taken[0] = i
+            c = 1
+        for j in range(1, s):
+            pos = min(int(u[k, j] * (m - c)), m - c - 1)
+            # the pos-th position not yet taken
+            t = 0
+            while t < c and taken[t] <= pos:
+                pos += 1
+                t += 1
+            for q in range(c, t, -1):  # insert, keeping taken ascending
+                taken[q] = taken[q - 1]
+            taken[t] = pos
+            c += 1
+            idx[k, j] = indices[lo + pos] if nb else pos
+    return idx
 
 
 def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, models: list,

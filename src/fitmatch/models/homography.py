@@ -142,57 +142,178 @@ def minimal_sample_homography(src4: np.ndarray, dst4: np.ndarray, min_area: floa
 
 
 def batched_minimal_dlt(a: np.ndarray, b: np.ndarray, min_area: float = 1e-3):
-    """DLT homographies of K 4-point samples at once, shape (K, 4, 2) each.
+    """Homographies of K 4-point samples at once, shape (K, 4, 2) each.
 
-    Returns (H (K, 3, 3) scaled so H[2, 2] = 1 where possible, ok (K,) bool) with the same
-    rejection rules as :func:`minimal_sample_homography`.
+    Returns (H (K, 3, 3) scaled so H[2, 2] = 1 where possible, ok (K,) bool) with the rejection
+    rules of :func:`minimal_sample_homography` (a numerically singular result: ``|det H|`` below
+    ``1e-8 ‖adj H‖_F ‖H‖_F``, the ratio of the smallest to the largest singular value within a
+    factor 3). Each H is the exact 4-point solution in Hartley-normalised coordinates, computed
+    as ``B A⁻¹`` with A, B the projective bases of the two point quadruples (compiled; the same
+    homography as the DLT null vector of the 8x9 system, which is unique once no 3 points are
+    collinear).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sq = np.array([[[0., 0.], [1., 0.], [0., 1.], [1., 1.]]])
+    >>> H, ok = batched_minimal_dlt(sq, 2 * sq + 1)
+    >>> (H[0].round(6) + 0.0).tolist(), ok.tolist()
+    ([[2.0, 0.0, 1.0], [0.0, 2.0, 1.0], [0.0, 0.0, 1.0]], [True])
     """
+    a = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 4, 2)
+    b = np.ascontiguousarray(b, dtype=np.float64).reshape(-1, 4, 2)
     K = len(a)
-
-    def tri_ok(p):
-        spread = np.ptp(p, axis=1).max(axis=1)
-        ok = spread > 0
-        for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-            u, v = p[:, j] - p[:, i], p[:, k] - p[:, i]
-            area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-            ok &= area >= min_area * spread * spread
-        return ok
-
-    ok = tri_ok(a) & tri_ok(b)
-
-    def norm(p):
-        c = p.mean(axis=1, keepdims=True)
-        d = np.sqrt(((p - c) ** 2).sum(axis=2)).mean(axis=1)
-        s = np.where(d > 0, np.sqrt(2.0) / np.where(d > 0, d, 1.0), 1.0)
-        T = np.zeros((K, 3, 3))
-        T[:, 0, 0] = T[:, 1, 1] = s
-        T[:, 0, 2] = -s * c[:, 0, 0]
-        T[:, 1, 2] = -s * c[:, 0, 1]
-        T[:, 2, 2] = 1.0
-        return (p - c) * s[:, None, None], T
-
-    an, T1 = norm(a)
-    bn, T2 = norm(b)
-    M = np.zeros((K, 8, 9))
-    x, y, u, v = an[..., 0], an[..., 1], bn[..., 0], bn[..., 1]
-    M[:, 0::2, 0], M[:, 0::2, 1], M[:, 0::2, 2] = -x, -y, -1
-    M[:, 0::2, 6], M[:, 0::2, 7], M[:, 0::2, 8] = u * x, u * y, u
-    M[:, 1::2, 3], M[:, 1::2, 4], M[:, 1::2, 5] = -x, -y, -1
-    M[:, 1::2, 6], M[:, 1::2, 7], M[:, 1::2, 8] = v * x, v * y, v
-    _, sv, vt = np.linalg.svd(M, full_matrices=True)
-    ok &= sv[:, -1] > 1e-10 * sv[:, 0]  # rank 8: a unique solution
-    Hn = vt[:, -1].reshape(K, 3, 3)
-    H = np.linalg.solve(T2, Hn @ T1)
-    with np.errstate(all="ignore"):
-        h33 = H[:, 2, 2]
-        big = np.abs(H).reshape(K, -1).max(axis=1)
-        scale = np.where(np.abs(h33) > 1e-12 * big, h33, np.linalg.norm(H.reshape(K, -1), axis=1))
-        H = H / scale[:, None, None]
-        w = a[..., 0] * H[:, 2, 0, None] + a[..., 1] * H[:, 2, 1, None] + H[:, 2, 2, None]
-        ok &= np.all(w > 0, axis=1) | np.all(w < 0, axis=1)
-        svH = np.linalg.svd(H, compute_uv=False)
-        ok &= np.all(np.isfinite(H).reshape(K, -1), axis=1) & (svH[:, -1] > 1e-8 * svH[:, 0])
+    H = np.zeros((K, 3, 3))
+    ok = np.zeros(K, dtype=bool)
+    _dlt4_batch(a, b, float(min_area), H, ok)
     return H, ok
+
+
+@njit(cache=True)
+def _tri_ok(p, min_area):  # pragma: no cover - compiled
+    """No 3 of the 4 points (K-th sample ``p`` (4, 2)) nearly collinear (see _well_conditioned)."""
+    sx = max(max(p[0, 0], p[1, 0]), max(p[2, 0], p[3, 0])) - min(min(p[0, 0], p[1, 0]), min(p[2, 0], p[3, 0]))
+    sy = max(max(p[0, 1], p[1, 1]), max(p[2, 1], p[3, 1])) - min(min(p[0, 1], p[1, 1]), min(p[2, 1], p[3, 1]))
+    spread = max(sx, sy)
+    if not spread > 0:
+        return False
+    lim = min_area * spread * spread
+    for t in range(4):
+        i, j, k = (0, 1, 2) if t == 0 else ((0, 1, 3) if t == 1 else ((0, 2, 3) if t == 2 else (1, 2, 3)))
+        ux, uy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        vx, vy = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1]
+        if not 0.5 * abs(ux * vy - uy * vx) >= lim:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _basis(p, c, s, out):  # pragma: no cover - compiled
+    """The projective basis of 4 normalised points ``(p - c) s``: columns λ_k [p_k, 1] (k < 3) with
+    Σ_k λ_k [p_k, 1] = [p_3, 1] (Cramer's rule). False if the first three are collinear."""
+    x0, y0 = (p[0, 0] - c[0]) * s, (p[0, 1] - c[1]) * s
+    x1, y1 = (p[1, 0] - c[0]) * s, (p[1, 1] - c[1]) * s
+    x2, y2 = (p[2, 0] - c[0]) * s, (p[2, 1] - c[1]) * s
+    x3, y3 = (p[3, 0] - c[0]) * s, (p[3, 1] - c[1]) * s
+    det = x0 * (y1 - y2) - x1 * (y0 - y2) + x2 * (y0 - y1)
+    if det == 0.0:
+        return False
+    l0 = (x3 * (y1 - y2) - x1 * (y3 - y2) + x2 * (y3 - y1)) / det
+    l1 = (x0 * (y3 - y2) - x3 * (y0 - y2) + x2 * (y0 - y3)) / det
+    l2 = (x0 * (y1 - y3) - x1 * (y0 - y3) + x3 * (y0 - y1)) / det
+    out[0, 0], out[1, 0], out[2, 0] = l0 * x0, l0 * y0, l0
+    out[0, 1], out[1, 1], out[2, 1] = l1 * x1, l1 * y1, l1
+    out[0, 2], out[1, 2], out[2, 2] = l2 * x2, l2 * y2, l2
+    return True
+
+
+@njit(cache=True)
+def _hartley(p, c):  # pragma: no cover - compiled
+    """Centroid into ``c`` and the scale sqrt(2) / mean distance of 4 points (1 if coincident)."""
+    c[0] = 0.25 * (p[0, 0] + p[1, 0] + p[2, 0] + p[3, 0])
+    c[1] = 0.25 * (p[0, 1] + p[1, 1] + p[2, 1] + p[3, 1])
+    d = 0.0
+    for i in range(4):
+        d += np.sqrt((p[i, 0] - c[0]) ** 2 + (p[i, 1] - c[1]) ** 2)
+    d *= 0.25
+    return np.sqrt(2.0) / d if d > 0 else 1.0
+
+
+@njit(cache=True)
+def _dlt4(a, b, min_area, H):  # pragma: no cover - compiled
+    """The homography of one 4-point sample into H (3, 3); False for a rejected sample."""
+    if not (_tri_ok(a, min_area) and _tri_ok(b, min_area)):
+        return False
+    c1 = np.empty(2)
+    c2 = np.empty(2)
+    s1 = _hartley(a, c1)
+    s2 = _hartley(b, c2)
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    if not (_basis(a, c1, s1, A) and _basis(b, c2, s2, B)):
+        return False
+    # adj(A) (A^-1 up to scale), then Hn = B adj(A)
+    G = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            i1, i2 = (j + 1) % 3, (j + 2) % 3
+            j1, j2 = (i + 1) % 3, (i + 2) % 3
+            G[i, j] = A[i1, j1] * A[i2, j2] - A[i1, j2] * A[i2, j1]
+    Hn = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Hn[i, j] = B[i, 0] * G[0, j] + B[i, 1] * G[1, j] + B[i, 2] * G[2, j]
+    # H = T2^-1 Hn T1, T = [[s, 0, -s c], [0, s, -s c], [0, 0, 1]]
+    for i in range(3):
+        r0 = Hn[i, 0] * s1
+        r1 = Hn[i, 1] * s1
+        r2 = Hn[i, 2] - s1 * (Hn[i, 0] * c1[0] + Hn[i, 1] * c1[1])
+        H[i, 0], H[i, 1], H[i, 2] = r0, r1, r2
+    for j in range(3):
+        H[0, j] = H[0, j] / s2 + c2[0] * H[2, j]
+        H[1, j] = H[1, j] / s2 + c2[1] * H[2, j]
+    big = 0.0
+    fro = 0.0
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(H[i, j]):
+                return False
+            big = max(big, abs(H[i, j]))
+            fro += H[i, j] * H[i, j]
+    if not big > 0:
+        return False
+    scale = H[2, 2] if abs(H[2, 2]) > 1e-12 * big else np.sqrt(fro)
+    for i in range(3):
+        for j in range(3):
+            H[i, j] /= scale
+    pos = 0
+    for k in range(4):
+        w = a[k, 0] * H[2, 0] + a[k, 1] * H[2, 1] + H[2, 2]
+        if w > 0:
+            pos += 1
+        elif not w < 0:
+            return False
+    if pos != 0 and pos != 4:  # the plane would pass behind a camera
+        return False
+    # singular values s1 >= s2 >= s3: |det| = s1 s2 s3, ‖H‖_F ∈ [s1, √3 s1], ‖adj H‖_F ∈ [s1 s2, √3 s1 s2],
+    # so |det| / (‖adj H‖_F ‖H‖_F) is s3 / s1 within a factor 3
+    fro = 0.0
+    adj = 0.0
+    for i in range(3):
+        for j in range(3):
+            fro += H[i, j] * H[i, j]
+            i1, i2 = (j + 1) % 3, (j + 2) % 3
+            j1, j2 = (i + 1) % 3, (i + 2) % 3
+            c = H[i1, j1] * H[i2, j2] - H[i1, j2] * H[i2, j1]
+            adj += c * c
+    det = (H[0, 0] * (H[1, 1] * H[2, 2] - H[1, 2] * H[2, 1]) - H[0, 1] * (H[1, 0] * H[2, 2] - H[1, 2] * H[2, 0])
+           + H[0, 2] * (H[1, 0] * H[2, 1] - H[1, 1] * H[2, 0]))
+    return abs(det) > 1e-8 * np.sqrt(fro * adj)
+
+
+@njit(cache=True)
+def _dlt4_batch(a, b, min_area, H, ok):  # pragma: no cover - compiled
+    for k in range(a.shape[0]):
+        ok[k] = _dlt4(a[k], b[k], min_area, H[k])
+
+
+@njit(cache=True)
+def _dlt4_samples(src, dst, idx, min_area, n_max):  # pragma: no cover - compiled
+    """Models of the samples ``idx`` (K, 4) in order, the first ``n_max`` valid ones."""
+    K = idx.shape[0]
+    out = np.empty((min(K, n_max), 3, 3))
+    a = np.empty((4, 2))
+    b = np.empty((4, 2))
+    m = 0
+    for k in range(K):
+        if m >= n_max:
+            break
+        for i in range(4):
+            a[i, 0], a[i, 1] = src[idx[k, i], 0], src[idx[k, i], 1]
+            b[i, 0], b[i, 1] = dst[idx[k, i], 0], dst[idx[k, i], 1]
+        if _dlt4(a, b, min_area, out[m]):
+            m += 1
+    return out[:m]
 
 
 def sample_homographies(src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
@@ -222,9 +343,9 @@ def inlier_dlt_refine(models, src: np.ndarray, dst: np.ndarray, threshold: float
     minimal-sample proposals). A model with fewer than ``min_inliers`` inliers, or whose
     refit has fewer inliers than before, is kept unchanged.
 
-    All models are refitted at once: each match contributes a fixed 9x9 block
-    ``a_p^T a_p`` of the DLT normal matrix, so the normal matrices of all models are one
-    matrix product (inlier indicators times blocks) and one batched eigen-decomposition.
+    Compiled: per model, the DLT normal matrix is the sum of the fixed 9x9 blocks ``a_p^T a_p``
+    of its inliers (Hartley-normalised over all matches), and the refit its eigenvector of the
+    smallest eigenvalue (inverse iteration started at the model being polished). A rejected refit ends that model's rounds (the next round would repeat it).
 
     Examples
     --------
@@ -240,40 +361,198 @@ def inlier_dlt_refine(models, src: np.ndarray, dst: np.ndarray, threshold: float
     K = len(models)
     if K == 0:
         return []
+    src = np.ascontiguousarray(src, dtype=np.float64)
+    dst = np.ascontiguousarray(dst, dtype=np.float64)
     T1, T2 = normalizing_transform(src), normalizing_transform(dst)
-    a = src @ T1[:2, :2].T + T1[:2, 2]
-    b = dst @ T2[:2, :2].T + T2[:2, 2]
-    N = len(a)
-    r1 = np.zeros((N, 9))
-    r2 = np.zeros((N, 9))
-    x, y, u, v = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
-    r1[:, 0], r1[:, 1], r1[:, 2], r1[:, 6], r1[:, 7], r1[:, 8] = -x, -y, -1, u * x, u * y, u
-    r2[:, 3], r2[:, 4], r2[:, 5], r2[:, 6], r2[:, 7], r2[:, 8] = -x, -y, -1, v * x, v * y, v
-    blocks = (r1[:, :, None] * r1[:, None, :] + r2[:, :, None] * r2[:, None, :]).reshape(N, 81)
-    T2inv = np.linalg.inv(T2)
-    cur = np.asarray(models, dtype=np.float64).reshape(K, 3, 3).copy()
-    err = transfer_cost_matrix(cur, src, dst)
-    n_in = (err < threshold).sum(axis=0)
-    for _ in range(iterations):
-        W = (err < threshold).astype(np.float64)  # (N, K)
-        todo = n_in >= min_inliers
-        if not todo.any():
-            break
-        Mn = (W[:, todo].T @ blocks).reshape(-1, 9, 9)
-        _, vecs = np.linalg.eigh(Mn)
-        Hn = vecs[:, :, 0].reshape(-1, 3, 3)
-        Hc = T2inv[None] @ Hn @ T1[None]
-        h33 = Hc[:, 2, 2]
-        ok = np.abs(h33) > 1e-12 * np.abs(Hc).reshape(len(Hc), -1).max(axis=1)
-        Hc[ok] /= h33[ok, None, None]
-        new_err = transfer_cost_matrix(Hc, src, dst)
-        new_n = (new_err < threshold).sum(axis=0)
-        better = ok & (new_n >= n_in[todo])
-        idx = np.flatnonzero(todo)[better]
-        cur[idx] = Hc[better]
-        err[:, idx] = new_err[:, better]
-        n_in[idx] = new_n[better]
+    cur = np.ascontiguousarray(np.asarray(models, dtype=np.float64).reshape(K, 3, 3)).copy()
+    _polish_kernel(cur, src, dst, T1, np.linalg.inv(T2), T2, float(threshold), int(iterations), int(min_inliers))
     return [cur[k] for k in range(K)]
+
+
+@njit(cache=True)
+def _inliers(H, src, dst, threshold, mask):  # pragma: no cover - compiled
+    """mask = STE < threshold under H (none for a singular H); their number."""
+    N = src.shape[0]
+    x = H.ravel()
+    G = np.empty((3, 3))
+    c00 = x[4] * x[8] - x[5] * x[7]
+    c01 = x[5] * x[6] - x[3] * x[8]
+    c02 = x[3] * x[7] - x[4] * x[6]
+    det = x[0] * c00 + x[1] * c01 + x[2] * c02
+    if not (np.isfinite(det) and abs(det) > 1e-300):
+        mask[:] = False
+        return 0
+    G[0, 0], G[1, 0], G[2, 0] = c00 / det, c01 / det, c02 / det
+    G[0, 1] = (x[2] * x[7] - x[1] * x[8]) / det
+    G[1, 1] = (x[0] * x[8] - x[2] * x[6]) / det
+    G[2, 1] = (x[1] * x[6] - x[0] * x[7]) / det
+    G[0, 2] = (x[1] * x[5] - x[2] * x[4]) / det
+    G[1, 2] = (x[2] * x[3] - x[0] * x[5]) / det
+    G[2, 2] = (x[0] * x[4] - x[1] * x[3]) / det
+    cnt = 0
+    for n in range(N):
+        px, py = src[n, 0], src[n, 1]
+        u, v = dst[n, 0], dst[n, 1]
+        w1 = H[2, 0] * px + H[2, 1] * py + H[2, 2]
+        w2 = G[2, 0] * u + G[2, 1] * v + G[2, 2]
+        ok = False
+        if w1 != 0.0 and w2 != 0.0:
+            ex = (H[0, 0] * px + H[0, 1] * py + H[0, 2]) / w1 - u
+            ey = (H[1, 0] * px + H[1, 1] * py + H[1, 2]) / w1 - v
+            fx = (G[0, 0] * u + G[0, 1] * v + G[0, 2]) / w2 - px
+            fy = (G[1, 0] * u + G[1, 1] * v + G[1, 2]) / w2 - py
+            ok = np.sqrt(ex * ex + ey * ey) + np.sqrt(fx * fx + fy * fy) < threshold
+        mask[n] = ok
+        if ok:
+            cnt += 1
+    return cnt
+
+
+@njit(cache=True)
+def _smallest_eigvec(M, v, L):  # pragma: no cover - compiled
+    """v <- the unit eigenvector of the smallest eigenvalue of the symmetric PSD 9x9 ``M``, by
+    inverse iteration from ``v`` (on ``M + 1e-13 tr(M) I``, Cholesky factor in ``L``) until the
+    direction changes by less than 1e-15 (at most 100 steps). False if ``M`` is zero or ``v`` is."""
+    tr = 0.0
+    for i in range(9):
+        tr += M[i, i]
+    if not tr > 0:
+        return False
+    shift = 1e-13 * tr
+    for j in range(9):
+        d = M[j, j] + shift
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0:
+            return False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, 9):
+            x = M[i, j]
+            for k in range(j):
+                x -= L[i, k] * L[j, k]
+            L[i, j] = x / d
+    nv = 0.0
+    for i in range(9):
+        nv += v[i] * v[i]
+    if not nv > 0:
+        return False
+    nv = np.sqrt(nv)
+    for i in range(9):
+        v[i] /= nv
+    y = np.empty(9)
+    for _ in range(100):
+        for i in range(9):  # L y = v
+            x = v[i]
+            for k in range(i):
+                x -= L[i, k] * y[k]
+            y[i] = x / L[i, i]
+        for i in range(8, -1, -1):  # Lᵀ y = y
+            x = y[i]
+            for k in range(i + 1, 9):
+                x -= L[k, i] * y[k]
+            y[i] = x / L[i, i]
+        ny = 0.0
+        for i in range(9):
+            ny += y[i] * y[i]
+        ny = np.sqrt(ny)
+        if not (ny > 0 and np.isfinite(ny)):
+            return False
+        dot = 0.0
+        for i in range(9):
+            y[i] /= ny
+            dot += y[i] * v[i]
+        for i in range(9):
+            v[i] = y[i]
+        if 1.0 - abs(dot) < 1e-15:
+            break
+    return True
+
+
+@njit(cache=True)
+def _polish_kernel(cur, src, dst, T1, T2inv, T2, threshold, iterations, min_inliers):  # pragma: no cover
+    """:func:`inlier_dlt_refine` in place on ``cur`` (K, 3, 3)."""
+    K = cur.shape[0]
+    N = src.shape[0]
+    s1, s2 = T1[0, 0], T2[0, 0]
+    # DLT rows of a match (p = (x, y, 1) normalised): r1 = (-p, 0, u p), r2 = (0, -p, v p), so the
+    # normal matrix Σ r1 r1ᵀ + r2 r2ᵀ has the blocks Σ ppᵀ (twice on the diagonal), −Σ u ppᵀ,
+    # −Σ v ppᵀ and Σ (u² + v²) ppᵀ: 4 weights times the 6 distinct entries of ppᵀ per match
+    mono = np.empty((N, 6))
+    wts = np.empty((N, 4))
+    for n in range(N):
+        x, y = src[n, 0] * s1 + T1[0, 2], src[n, 1] * s1 + T1[1, 2]
+        u, v = dst[n, 0] * s2 + T2[0, 2], dst[n, 1] * s2 + T2[1, 2]
+        mono[n, 0], mono[n, 1], mono[n, 2], mono[n, 3], mono[n, 4], mono[n, 5] = x * x, x * y, x, y * y, y, 1.0
+        wts[n, 0], wts[n, 1], wts[n, 2], wts[n, 3] = 1.0, u, v, u * u + v * v
+    S = np.empty((4, 6))
+    P = np.empty((4, 3, 3))
+    mask = np.empty(N, np.bool_)
+    new_mask = np.empty(N, np.bool_)
+    M = np.empty((9, 9))
+    L = np.empty((9, 9))
+    vec = np.empty(9)
+    T1inv = np.linalg.inv(T1)
+    Hn = np.empty((3, 3))
+    Hc = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    for k in range(K):
+        n_in = _inliers(cur[k], src, dst, threshold, mask)
+        for _ in range(iterations):
+            if n_in < min_inliers:
+                break
+            S[:, :] = 0.0
+            for n in range(N):
+                if mask[n]:
+                    for i in range(4):
+                        wi = wts[n, i]
+                        for j in range(6):
+                            S[i, j] += wi * mono[n, j]
+            for i in range(4):
+                P[i, 0, 0], P[i, 0, 1], P[i, 0, 2] = S[i, 0], S[i, 1], S[i, 2]
+                P[i, 1, 0], P[i, 1, 1], P[i, 1, 2] = S[i, 1], S[i, 3], S[i, 4]
+                P[i, 2, 0], P[i, 2, 1], P[i, 2, 2] = S[i, 2], S[i, 4], S[i, 5]
+            M[:, :] = 0.0
+            for i in range(3):
+                for j in range(3):
+                    M[i, j] = P[0, i, j]
+                    M[3 + i, 3 + j] = P[0, i, j]
+                    M[i, 6 + j] = M[6 + j, i] = -P[1, i, j]
+                    M[3 + i, 6 + j] = M[6 + j, 3 + i] = -P[2, i, j]
+                    M[6 + i, 6 + j] = P[3, i, j]
+            # start the inverse iteration at the current model in normalised coordinates
+            for i in range(3):
+                for j in range(3):
+                    tmp[i, j] = cur[k, i, 0] * T1inv[0, j] + cur[k, i, 1] * T1inv[1, j] + cur[k, i, 2] * T1inv[2, j]
+            for i in range(3):
+                for j in range(3):
+                    vec[3 * i + j] = T2[i, 0] * tmp[0, j] + T2[i, 1] * tmp[1, j] + T2[i, 2] * tmp[2, j]
+            if not _smallest_eigvec(M, vec, L):
+                break
+            for i in range(3):
+                for j in range(3):
+                    Hn[i, j] = vec[3 * i + j]
+            for i in range(3):  # Hc = T2^-1 Hn T1
+                for j in range(3):
+                    tmp[i, j] = Hn[i, 0] * T1[0, j] + Hn[i, 1] * T1[1, j] + Hn[i, 2] * T1[2, j]
+            big = 0.0
+            for i in range(3):
+                for j in range(3):
+                    Hc[i, j] = T2inv[i, 0] * tmp[0, j] + T2inv[i, 1] * tmp[1, j] + T2inv[i, 2] * tmp[2, j]
+                    big = max(big, abs(Hc[i, j]))
+            h33 = Hc[2, 2]
+            if not abs(h33) > 1e-12 * big:
+                break  # the refit is not taken; the next round would repeat it
+            for i in range(3):
+                for j in range(3):
+                    Hc[i, j] /= h33
+            new_n = _inliers(Hc, src, dst, threshold, new_mask)
+            if new_n >= n_in:
+                cur[k] = Hc
+                n_in = new_n
+                mask[:] = new_mask
+            else:
+                break  # same inliers next round: the same refit, rejected again
 
 
 def refit_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 50) -> np.ndarray:
@@ -391,6 +670,7 @@ class HomographyModel(Model):
     """
 
     name = "homography"
+    compiled_sampling = True
     sample_size = 4
     min_matches = 4
     threshold = 20.0
@@ -408,6 +688,11 @@ class HomographyModel(Model):
         H, ok = batched_minimal_dlt(src, dst, self.min_area)
         k = np.flatnonzero(ok)
         return H[k], k
+
+    def solve_samples(self, src, dst, idx, n_max):
+        return list(_dlt4_samples(np.ascontiguousarray(src, dtype=np.float64),
+                                  np.ascontiguousarray(dst, dtype=np.float64),
+                                  np.ascontiguousarray(idx, dtype=np.int64), self.min_area, int(n_max)))
 
     def costs(self, models, src, dst, cap=np.inf):
         return transfer_cost_matrix(models, src, dst, cap=cap)
