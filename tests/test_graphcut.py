@@ -258,5 +258,7 @@ def test_compiled_kernels_equal_numpy_construction(monkeypatch):
             r = alpha_expansion(D, h, e, w, init_labels=f)
             if flag:
                 ref = r
-        assert np.array_equal(ref.labels, r.labels) and np.array_equal(ref.trace, r.trace)
+        # the compiled path sums the energy parts in site order, numpy pairwise: equal to rounding
+        assert np.array_equal(ref.labels, r.labels)
+        np.testing.assert_allclose(ref.trace, r.trace, rtol=1e-12, atol=1e-12)
     assert n_checked > 150

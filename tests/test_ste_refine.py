@@ -68,14 +68,15 @@ def test_residuals_are_smoothed_root_distances():
     assert r[-1] == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.parametrize("solver", ["compiled", "minpack"])
 @pytest.mark.parametrize("max_nfev", [20, 200])
-def test_same_minimiser_as_finite_difference_lm(max_nfev):
+def test_same_minimiser_as_finite_difference_lm(max_nfev, solver):
     rng = np.random.default_rng(11)
     worse = []
     for _ in range(12):
         H0, p, q = _problem(rng, int(rng.integers(20, 400)))
         e0 = ste_sum(H0, p, q)
-        e_new = ste_sum(refine_homography_ste(H0, p, q, max_nfev=max_nfev), p, q)
+        e_new = ste_sum(refine_homography_ste(H0, p, q, max_nfev=max_nfev, solver=solver), p, q)
         e_fd = ste_sum(_fd_refit(H0, p, q, max_nfev), p, q)
         assert e_new <= e0
         worse.append((e_new - e_fd) / e_fd)
@@ -94,3 +95,32 @@ def test_never_increases_and_degenerate_inputs():
     assert np.allclose(refine_homography_ste(H0, p[:3], q[:3]), H0)
     r, J = ste_residuals(np.zeros(9), p, q, 1.0, 1.0, jac=True)     # singular H
     assert np.all(r == 1e6) and np.all(J == 0)
+
+
+def test_compiled_lm_reaches_minpacks_optimum():
+    """The compiled Levenberg–Marquardt loop and MINPACK's lmder on the same residuals and
+    Jacobian, started at the same point with a large budget: the same optimum."""
+    rng = np.random.default_rng(7)
+    rel = []
+    for _ in range(40):
+        n = int(rng.integers(12, 300))
+        H = np.array([[1.0, 0.1, 20], [-0.05, 0.9, 5], [2e-4, -1e-4, 1.0]])
+        H = H + rng.normal(0, 0.02, (3, 3)) * [[1, 1, 100], [1, 1, 100], [1e-3, 1e-3, 0]]
+        p = rng.uniform(0, 800, (n, 2))
+        q = apply_homography(H, p) + rng.normal(0, rng.uniform(0.2, 2.0), (n, 2))
+        H0 = H + rng.normal(0, 1, (3, 3)) * [[1e-3, 1e-3, 1.0], [1e-3, 1e-3, 1.0], [1e-6, 1e-6, 0]]
+        e0 = ste_sum(H0, p, q)
+        ec = ste_sum(refine_homography_ste(H0, p, q, max_nfev=2000), p, q)
+        em = ste_sum(refine_homography_ste(H0, p, q, max_nfev=2000, solver="minpack"), p, q)
+        assert ec < e0 and em < e0
+        rel.append((ec - em) / em)
+    rel = np.asarray(rel)
+    # the same optimum on most problems (to rounding), never far above MINPACK's
+    assert np.median(np.abs(rel)) < 1e-8
+    assert rel.max() < 5e-4
+
+
+def test_unknown_solver():
+    p = np.random.default_rng(0).uniform(0, 100, (10, 2))
+    with pytest.raises(ValueError, match="solver"):
+        refine_homography_ste(np.eye(3), p, p + 1, solver="bfgs")

@@ -155,7 +155,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
-          refit_nfev: int = 50, backend: str = "bk", restarts: int | None = None) -> PearlResult:
+          refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -174,7 +174,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     smoothness : float, optional
         λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
     n_proposals : int, optional
-        Random minimal-sample proposals drawn initially. Default 500.
+        Random minimal-sample proposals drawn initially. Default per model class: homography
+        300, fundamental 500.
         T, β and λ defaults were chosen by leave-one-scene-out cross-validation on the shipped
         AdelaideRMF-H and -F scenes (docs/guide/multi-model.md).
     seed : int, Generator or None
@@ -214,8 +215,10 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         the summed squared transfer errors (:class:`~fitmatch.models.homography.HomographyModel`).
         Fundamental matrices are re-estimated on the summed Sampson distance. A refit is kept
         only when the members' data term does not increase.
-    refit_nfev : int
-        Iteration budget of each refit. Default 50.
+    refit_nfev : int, optional
+        Iteration budget of each refit (at most ``2 · refit_nfev`` evaluations). Default per model
+        class: homography 5 (chosen by leave-one-scene-out cross-validation on AdelaideRMF-H),
+        fundamental 50.
     backend : {"bk", "numba", "dinic", "ortools", "scipy"}
         Max-flow used by the engine (:func:`fitmatch.engines.graphcut.alpha_expansion`). Default
         ``"bk"`` (Boykov–Kolmogorov); every backend computes a minimum cut.
@@ -270,7 +273,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     max_it = positive_int(max_iterations, "max_iterations")
     hops = positive_int(M.hops if hops is None else hops, "hops")
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
-    nfev = positive_int(refit_nfev, "refit_nfev")
+    nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")

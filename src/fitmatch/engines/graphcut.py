@@ -230,10 +230,8 @@ def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndar
     ([0, 0, 1], 2.0)
     """
     if backend in _COMPILED_MAXFLOW and _COMPILED:  # compiled graph construction (same graph as below)
-        used = np.zeros(data_cost.shape[1], dtype=bool)
-        used[labels] = True
         return _expansion_move_compiled(*_contiguous(data_cost, label_cost, edges, edge_weights, labels),
-                                        int(alpha), used, _COMPILED_MAXFLOW[backend])
+                                        int(alpha), None, _COMPILED_MAXFLOW[backend])
     N, L = data_cost.shape
     f = labels
     idx = np.arange(N)
@@ -524,6 +522,9 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         order = np.asarray(label_order, dtype=np.int64).reshape(-1)
         if len(order) and (order.min() < 0 or order.max() >= L):
             raise InputError(f"label_order must lie in 0..{L - 1}")
+    compiled = backend in _COMPILED_MAXFLOW and _COMPILED
+    if compiled:
+        D, h, e, w, f = _contiguous(D, h, e, w, f)
     parts = energy_parts(D, h, e, w, f)
     E = sum(parts)
     trace = [parts]
@@ -561,8 +562,12 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     stale = False
                 if bound[alpha] >= 0:
                     continue
-            new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
-            new_parts = energy_parts(D, h, e, w, new)
+            if compiled:
+                new, cut_value, tol, new_parts = _expansion_move_compiled(D, h, e, w, f, int(alpha), None,
+                                                                          _COMPILED_MAXFLOW[backend], True)
+            else:
+                new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
+                new_parts = energy_parts(D, h, e, w, new)
             E_new = sum(new_parts)
             slack = 2 * tol + 1e-9 * max(1.0, abs(E))
             if E_new > cut_value + slack:
@@ -791,14 +796,50 @@ def _apply_cut(side, tails, heads, caps, f, alpha):
     return new, value
 
 
-def _expansion_move_compiled(D, h, e, w, f, alpha, used, maxflow=dinic_source_side):
+@njit(cache=True)
+def _scaled_move_graph(D, h, e, w, f, alpha, budget):
+    """:func:`_move_graph` (the used labels taken from f) plus the integer capacities scaled to
+    ``budget`` and the rounding bound of the cut."""
+    used = np.zeros(D.shape[1], np.bool_)
+    for p in range(f.shape[0]):
+        used[f[p]] = True
     n_nodes, tails, heads, caps, const = _move_graph(D, h, e, w, f, alpha, used)
-    total = float(caps.sum())
-    scale = _CAP_BUDGET["numba"] / total if total > 0 else 1.0
+    total = 0.0
+    for k in range(caps.shape[0]):
+        total += caps[k]
+    scale = budget / total if total > 0 else 1.0
     icap = np.rint(caps * scale).astype(np.int64)
-    tol = 0.5 * len(caps) / scale if total > 0 else 0.0
+    tol = 0.5 * caps.shape[0] / scale if total > 0 else 0.0
+    return n_nodes, tails, heads, caps, icap, const, tol
+
+
+@njit(cache=True)
+def _energy_kernel(D, h, e, w, f):
+    """(data, smooth, label) of labelling f, summed in site / edge / label order."""
+    data = 0.0
+    for p in range(f.shape[0]):
+        data += D[p, f[p]]
+    smooth = 0.0
+    for k in range(e.shape[0]):
+        if f[e[k, 0]] != f[e[k, 1]]:
+            smooth += w[k]
+    used = np.zeros(D.shape[1], np.bool_)
+    for p in range(f.shape[0]):
+        used[f[p]] = True
+    label = 0.0
+    for lab in range(D.shape[1]):
+        if used[lab]:
+            label += h[lab]
+    return data, smooth, label
+
+
+def _expansion_move_compiled(D, h, e, w, f, alpha, used=None, maxflow=dinic_source_side, parts=False):
+    """The compiled α-move: (new labels, cut value, rounding bound[, energy parts of the new labels])."""
+    n_nodes, tails, heads, caps, icap, const, tol = _scaled_move_graph(D, h, e, w, f, alpha, _CAP_BUDGET["numba"])
     # max-flow kernels called from here, not from a compiled caller: numba's cache of a caller
     # does not notice edits of a callee in another module
     side = maxflow(n_nodes + 2, tails, heads, icap, n_nodes, n_nodes + 1)[1]
     new, value = _apply_cut(side, tails, heads, caps, f, alpha)
+    if parts:
+        return new, const + value, tol, _energy_kernel(D, h, e, w, new)
     return new, const + value, tol

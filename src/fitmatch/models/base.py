@@ -51,6 +51,8 @@ class Model(ABC):
     restarts : int
         PEARL's default number of restarts from proposals drawn from the labelling found
         (:func:`label_proposals`).
+    refit_nfev : int
+        PEARL's default iteration budget of each re-estimation (:meth:`refine`'s ``max_nfev``).
     compiled_sampling : bool
         The class solves samples given by index (:meth:`solve_samples`) in one compiled pass;
         :func:`sample_models` then draws every sample's indices from one block of uniform
@@ -67,6 +69,7 @@ class Model(ABC):
     hops: int = 3
     polish_radius: float = 1.0
     restarts: int = 0
+    refit_nfev: int = 50
     compiled_sampling: bool = False
 
     @abstractmethod

@@ -657,7 +657,9 @@ class HomographyModel(Model):
     Notes
     -----
     PEARL's defaults: T = 20 px of symmetric transfer error (about twice a one-way error),
-    β = 200 (a model must explain about 10 matches well), λ = 1 per Delaunay edge, 500 proposals.
+    β = 200 (a model must explain about 10 matches well), λ = 1 per Delaunay edge, 300 proposals,
+    re-estimation budget 5 (``refit_nfev``; the last two chosen by leave-one-scene-out
+    cross-validation on AdelaideRMF-H, ``benchmarks/adelaide_cv.py --sweep``).
 
     Examples
     --------
@@ -676,7 +678,8 @@ class HomographyModel(Model):
     threshold = 20.0
     label_cost = 200.0
     smoothness = 1.0
-    n_proposals = 500
+    n_proposals = 300
+    refit_nfev = 5
 
     def __init__(self, refit: str = "ste", min_area: float = 1e-3):
         if refit not in REFITS:
