@@ -344,6 +344,97 @@ def _lm_kernel(x0, a, b, s1, s2, max_fev, ftol, xtol, gtol):  # pragma: no cover
     return x
 
 
+@njit(cache=True)
+def _scaled(H):  # pragma: no cover - compiled
+    """:func:`~fitmatch.geometry.homography.normalize_scale`."""
+    big = 0.0
+    fro = 0.0
+    for i in range(3):
+        for j in range(3):
+            big = max(big, abs(H[i, j]))
+            fro += H[i, j] * H[i, j]
+    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 * big else H / np.sqrt(fro)
+
+
+@njit(cache=True)
+def _ste_total(H, src, dst):  # pragma: no cover - compiled
+    """:func:`ste_sum` (inf for a singular H or a point mapped to infinity)."""
+    G = np.empty((3, 3))
+    _inv3(H.ravel(), G)
+    total = 0.0
+    for n in range(src.shape[0]):
+        x, y = src[n, 0], src[n, 1]
+        u, v = dst[n, 0], dst[n, 1]
+        w1 = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        w2 = G[2, 0] * u + G[2, 1] * v + G[2, 2]
+        ex = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w1 - u
+        ey = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w1 - v
+        fx = (G[0, 0] * u + G[0, 1] * v + G[0, 2]) / w2 - x
+        fy = (G[1, 0] * u + G[1, 1] * v + G[1, 2]) / w2 - y
+        e = np.sqrt(ex * ex + ey * ey) + np.sqrt(fx * fx + fy * fy)
+        if not np.isfinite(e):
+            return np.inf
+        total += e
+    return total
+
+
+@njit(cache=True)
+def _hartley_scale(p, c):  # pragma: no cover - compiled
+    """:func:`~fitmatch.geometry.homography.normalizing_transform`: centroid into c, the scale."""
+    n = p.shape[0]
+    c[0] = 0.0
+    c[1] = 0.0
+    for i in range(n):
+        c[0] += p[i, 0]
+        c[1] += p[i, 1]
+    c[0] /= n
+    c[1] /= n
+    d = 0.0
+    for i in range(n):
+        d += np.sqrt((p[i, 0] - c[0]) ** 2 + (p[i, 1] - c[1]) ** 2)
+    d /= n
+    return np.sqrt(2.0) / d if d > 0 else 1.0
+
+
+@njit(cache=True)
+def _refine_compiled(H0, src, dst, max_fev, ftol, xtol, gtol):  # pragma: no cover - compiled
+    """:func:`refine_homography_ste` with ``solver="compiled"``, normalisations included."""
+    H = _scaled(H0)
+    n = src.shape[0]
+    if n < 4:
+        return H
+    c1 = np.empty(2)
+    c2 = np.empty(2)
+    s1 = _hartley_scale(src, c1)
+    s2 = _hartley_scale(dst, c2)
+    a = np.empty((n, 2))
+    b = np.empty((n, 2))
+    for i in range(n):
+        a[i, 0], a[i, 1] = s1 * src[i, 0] - s1 * c1[0], s1 * src[i, 1] - s1 * c1[1]
+        b[i, 0], b[i, 1] = s2 * dst[i, 0] - s2 * c2[0], s2 * dst[i, 1] - s2 * c2[1]
+    T1 = np.array([[s1, 0.0, -s1 * c1[0]], [0.0, s1, -s1 * c1[1]], [0.0, 0.0, 1.0]])
+    T1i = np.array([[1.0 / s1, 0.0, c1[0]], [0.0, 1.0 / s1, c1[1]], [0.0, 0.0, 1.0]])
+    T2 = np.array([[s2, 0.0, -s2 * c2[0]], [0.0, s2, -s2 * c2[1]], [0.0, 0.0, 1.0]])
+    T2i = np.array([[1.0 / s2, 0.0, c2[0]], [0.0, 1.0 / s2, c2[1]], [0.0, 0.0, 1.0]])
+    Hn = T2 @ H @ T1i
+    x0 = (Hn / np.sqrt(np.sum(Hn * Hn))).ravel().copy()
+    x = _lm_kernel(x0, a, b, s1, s2, max_fev, ftol, xtol, gtol)
+    for i in range(9):
+        if not np.isfinite(x[i]):
+            return H
+    Hr = T2i @ x.reshape(3, 3) @ T1
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(Hr[i, j]):
+                return H
+    Hr = _scaled(Hr)
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(Hr[i, j]):
+                return H
+    return Hr if _ste_total(Hr, src, dst) < _ste_total(H, src, dst) else H
+
+
 def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_nfev: int = 200,
                           solver: str = "compiled") -> np.ndarray:
     """H (3x3) lowering :func:`ste_sum` from the start ``H``; ``H`` itself if no lower one is found.
@@ -365,6 +456,10 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     >>> bool(ste_sum(refine_homography_ste(H0, src, dst), src, dst) < ste_sum(H0, src, dst))
     True
     """
+    if solver == "compiled":
+        return _refine_compiled(np.ascontiguousarray(H, np.float64), np.ascontiguousarray(src, np.float64),
+                                np.ascontiguousarray(dst, np.float64), max(2, 2 * int(max_nfev)),
+                                _FTOL, _FTOL, _GTOL)
     src = np.asarray(src, np.float64)
     dst = np.asarray(dst, np.float64)
     H = normalize_scale(np.asarray(H, np.float64))
@@ -376,9 +471,6 @@ def refine_homography_ste(H: np.ndarray, src: np.ndarray, dst: np.ndarray, max_n
     s1, s2 = float(T1[0, 0]), float(T2[0, 0])  # the similarity scales; errors are measured in pixels
     Hn = T2 @ H @ np.linalg.inv(T1)
     x0 = (Hn / np.linalg.norm(Hn)).ravel()
-    if solver == "compiled":
-        x = _lm_kernel(x0, a, b, s1, s2, max(2, 2 * int(max_nfev)), _FTOL, _FTOL, _GTOL)
-        return _accept(x, T1, T2, H, src, dst)
     if solver != "minpack":
         raise ValueError(f"solver must be 'compiled' or 'minpack', got {solver!r}")
     n = len(a)
