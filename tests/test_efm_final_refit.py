@@ -7,6 +7,12 @@ from fitmatch.geometry.homography import apply_homography
 KW = dict(threshold=2.0, label_cost=80.0, seed=0, variant="efm1", n_proposals=50, restarts=1, polish_proposals=0)
 
 
+def _finding_seed(f1, f2):
+    """KW at the first seed on which EFM finds the plane: with 50 proposals it does on about 2 seeds
+    in 3 of the noisy pair below (13 of 20 seeds with either random stream of the proposal sampler)."""
+    return next(k for k in ({**KW, "seed": s} for s in range(10)) if len(efm(f1, f2, **k).models) == 1)
+
+
 def _map_error(G, H, p):
     return float(np.median(np.linalg.norm(apply_homography(G, p) - apply_homography(H, p), axis=1)))
 
@@ -15,8 +21,9 @@ def test_final_refit_keeps_the_energy_run_and_uses_the_wider_matching():
     # noise 0.55 px per coordinate: many true pairs have a symmetric transfer error near T = 2, so the
     # matches within T are a truncated sample; the wide refit sees (nearly) all of them
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-    a = efm(f1, f2, **KW)
-    b = efm(f1, f2, final_refit=2.0, **KW)
+    kw = _finding_seed(f1, f2)
+    a = efm(f1, f2, **kw)
+    b = efm(f1, f2, final_refit=2.0, **kw)
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.energy == b.energy and b.timings["final_refit"] > 0
@@ -93,8 +100,9 @@ def test_trimmed_ml_drops_a_biased_group_that_the_plain_fits_keep():
 
 def test_efm_final_fit_keeps_the_energy_run():
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-    a = efm(f1, f2, **KW)
-    b = efm(f1, f2, final_refit=3.0, final_fit="ml-trim", **KW)
+    kw = _finding_seed(f1, f2)
+    a = efm(f1, f2, **kw)
+    b = efm(f1, f2, final_refit=3.0, final_fit="ml-trim", **kw)
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.energy == b.energy and b.parameters["final_fit"] == "ml-trim" and a.parameters["final_fit"] is None

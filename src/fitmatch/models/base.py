@@ -22,7 +22,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
-
 from numba import njit
 
 from fitmatch.geometry.graph import delaunay_edges, neighbour_csr, neighbour_lists
