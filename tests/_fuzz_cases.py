@@ -413,7 +413,7 @@ ACCEPT_SKIP = {("_homography", "min_depth", "1"), ("_detect_affine", "max_tilt",
                ("_detect_affine", "rotate_step", "np.float32(0.5)"), ("_detect_affine", "rotate_step", "3")}
 # refused values a parameter takes on purpose (documented): k=1 is an int K, "all" a string, ...
 REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")} | {
-    ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")} | {
+    ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops", "refit_nfev")} | {
     ("_efm", "threshold", "None"), ("_pearl", "seed", "None"), ("_view_proposals", "fit_threshold", "None"),
     ("_efm", "restarts", "None")}  # None: the documented default (pearl: fresh entropy)
 

@@ -143,9 +143,9 @@ def test_bad_polish_arguments():
 def test_merton_T1_the_default_stage_polishes_both_facades_where_the_old_one_does_not(data_dir):
     """Merton College I 001 -> 002 at T = 1 (docs/log/efm.md, Table 2): with the polish stage's
     defaults (radii 8, 4, 2, 1 px; the samples' inlier DLT at 2T) both facades get a proposal
-    within 0.3 px of their exact plane-induced homography (VGG's cameras); the stage before
-    (radii 2, 1; DLT at T), on the same samples (EFM's polish stream of seed 9), gets neither
-    within 1 px. Checked on seeds 0, 3, 8, 9 (docs/log/efm.md)."""
+    within 0.3 px of their exact plane-induced homography (VGG's cameras) on each of EFM's polish
+    streams of seeds 0, 3, 8, 9; the stage before (radii 2, 1; DLT at T), on the same samples,
+    misses one facade by more than 1 px on at least two of them (docs/log/efm.md)."""
     from fitmatch.datasets.merton import merton_planes
     from fitmatch.features import appearance_ok, detect
 
@@ -159,12 +159,15 @@ def test_merton_T1_the_default_stage_polishes_both_facades_where_the_old_one_doe
     m = match_ratio(f1, f2, 0.8)
     m = m[appearance_ok(f1.descriptors[m[:, 0]], f2.descriptors[m[:, 1]])]
     P = _Problem(f1, f2, T, T * min(len(f1), len(f2)) / 50, 0.25 * T, 0)
-    polish_seed = int(np.random.SeedSequence(9).generate_state(52)[1])     # efm(seed=9)'s polish stream
-    off = [[] for _ in range(2)]
-    for kw in ({}, dict(start_radius=8.0, sample_threshold=2.0 * T)):
-        out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2.0 * T,
-                                 np.random.default_rng(polish_seed), **kw)
-        for k in range(2):
-            off[k].append(min(_off(H, s.homographies[k], f1.xy[np.asarray(regions[k][0], bool)]) for H in out))
-    assert off[0][0] > 1.0 and off[1][0] > 1.0            # before: neither facade
-    assert off[0][1] < 0.3 and off[1][1] < 0.3            # now: both
+    missed = 0
+    for seed in (0, 3, 8, 9):
+        polish_seed = int(np.random.SeedSequence(seed).generate_state(52)[1])  # efm(seed=seed)'s polish stream
+        off = [[] for _ in range(2)]
+        for kw in ({}, dict(start_radius=8.0, sample_threshold=2.0 * T)):
+            out = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2.0 * T,
+                                     np.random.default_rng(polish_seed), **kw)
+            for k in range(2):
+                off[k].append(min(_off(H, s.homographies[k], f1.xy[np.asarray(regions[k][0], bool)]) for H in out))
+        missed += max(off[0][0], off[1][0]) > 1.0          # before: a facade missed
+        assert off[0][1] < 0.3 and off[1][1] < 0.3         # now: both, on every stream
+    assert missed >= 2
