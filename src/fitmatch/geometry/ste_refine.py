@@ -4,7 +4,8 @@ The objective is the geometric part of eq. (2) of Isack & Boykov summed over the
 ``sum_i ||H p_i - q_i|| + ||H^-1 q_i - p_i||`` (norms, not squares: the energies of the paper are
 sums of these distances). It is minimised by Levenberg-Marquardt least squares
 (a compiled Levenberg–Marquardt loop by default, MINPACK's ``lmder`` through
-:func:`scipy.optimize.leastsq` on request) on a smoothed square root of each distance, ``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
+:func:`scipy.optimize.leastsq` on request) on a smoothed square root of each distance,
+``r = (e² + ε²)^(1/4)`` (so ``Σ r² ≈ Σ e``), over the 9 entries of H in Hartley
 normalised coordinates (plus the residual ``‖h‖² − 1`` fixing the scale), with the **analytic
 Jacobian** of these residuals (:func:`ste_residuals`); the result is returned only if it lowers
 the exact objective, so a refit never increases it.

@@ -275,7 +275,8 @@ def _dlt4(a, b, min_area, H):  # pragma: no cover - compiled
             return False
     if pos != 0 and pos != 4:  # the plane would pass behind a camera
         return False
-    # singular values s1 >= s2 >= s3: |det| = s1 s2 s3, ‖H‖_F ∈ [s1, √3 s1], ‖adj H‖_F ∈ [s1 s2, √3 s1 s2],
+    # singular values s1 >= s2 >= s3: |det| = s1 s2 s3, ‖H‖_F ∈ [s1, √3 s1],
+    # ‖adj H‖_F ∈ [s1 s2, √3 s1 s2],
     # so |det| / (‖adj H‖_F ‖H‖_F) is s3 / s1 within a factor 3
     fro = 0.0
     adj = 0.0
@@ -345,7 +346,8 @@ def inlier_dlt_refine(models, src: np.ndarray, dst: np.ndarray, threshold: float
 
     Compiled: per model, the DLT normal matrix is the sum of the fixed 9x9 blocks ``a_p^T a_p``
     of its inliers (Hartley-normalised over all matches), and the refit its eigenvector of the
-    smallest eigenvalue (inverse iteration started at the model being polished). A rejected refit ends that model's rounds (the next round would repeat it).
+    smallest eigenvalue (inverse iteration started at the model being polished). A rejected refit
+    ends that model's rounds (the next round would repeat it).
 
     Examples
     --------
