@@ -21,14 +21,9 @@ def test_final_refit_keeps_the_energy_run_and_uses_the_wider_matching():
     # noise 0.55 px per coordinate: many true pairs have a symmetric transfer error near T = 2, so the
     # matches within T are a truncated sample; the wide refit sees (nearly) all of them
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-<<<<<<< HEAD
     kw = _finding_seed(f1, f2)
-    a = efm(f1, f2, **kw)
-    b = efm(f1, f2, final_refit=2.0, **kw)
-=======
-    a = efm(f1, f2, final_refit=0, **KW)
-    b = efm(f1, f2, **KW)                       # the default: final_refit=2, final_fit="ml"
->>>>>>> main
+    a = efm(f1, f2, final_refit=0, **kw)
+    b = efm(f1, f2, **kw)                       # the default: final_refit=2, final_fit="ml"
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.energy == b.energy and b.timings["final_refit"] > 0 == a.timings["final_refit"]
@@ -130,14 +125,9 @@ def test_trimmed_ml_drops_a_biased_group_that_the_plain_fits_keep():
 
 def test_efm_final_fit_keeps_the_energy_run():
     f1, f2, H, gt = synthetic_pair(n=200, seed=5, noise=0.55)
-<<<<<<< HEAD
     kw = _finding_seed(f1, f2)
-    a = efm(f1, f2, **kw)
+    a = efm(f1, f2, final_refit=0, **kw)
     b = efm(f1, f2, final_refit=3.0, final_fit="ml-trim", **kw)
-=======
-    a = efm(f1, f2, final_refit=0, **KW)
-    b = efm(f1, f2, final_refit=3.0, final_fit="ml-trim", **KW)
->>>>>>> main
     np.testing.assert_array_equal(a.matches, b.matches)
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.energy == b.energy and b.parameters["final_fit"] == "ml-trim" and a.parameters["final_fit"] is None
