@@ -105,6 +105,28 @@ def off_motion_fraction(matches, f1, f2, src, dst, gt, radius=2.0):
     return float(np.mean(e.min(axis=1) > radius))
 
 
+def refit_rows(row, res, f1, f2, src, dst, gt, radii):
+    """One row per radius k: ``row`` with EFM's models re-fitted by ``final_fundamental`` at k·T (the
+    matches and labels are EFM's; seconds add the refit's)."""
+    from fitmatch.algorithms.efm.final_refit import final_fundamental
+    from fitmatch.algorithms.efm.problem import Problem
+
+    out = []
+    p = res.parameters
+    for k in radii:
+        t = time.perf_counter()
+        P = Problem(f1, f2, p["threshold"], p["label_cost"], 0.0, 0, model="fundamental",
+                    descriptor_rank=p.get("descriptor_rank", 0))
+        models = [final_fundamental(P, F, k * p["threshold"]) for F in res.models]
+        sec = time.perf_counter() - t
+        per = score(models, res.labels, src, dst, gt)
+        out.append({**row, "method": f"efm+refit{k:g}", "seconds": row["seconds"] + sec, "refit_seconds": sec,
+                    "motions": per})
+        print(f"    refit {k:g}·T ({sec:.2f}s) found {sum(m['found'] for m in per)}/{len(per)} | " +
+              " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f}" for m in per), flush=True)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="*", default=SCENES)
@@ -117,6 +139,11 @@ def main(argv=None):
     ap.add_argument("--residual-proposals", type=int, default=None,
                     help="efm's residual_proposals; default: efm's default")
     ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
+    ap.add_argument("--descriptor-rank", type=int, default=None,
+                    help="efm's descriptor_rank; default: efm's default for F")
+    ap.add_argument("--final-radii", type=float, nargs="*", default=[],
+                    help="also score each returned model re-fitted on its one-model matching at these multiples "
+                         "of T (final_fundamental), as extra rows of the same run (method efm+refitK)")
     ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
@@ -160,6 +187,8 @@ def main(argv=None):
                         kw["n_proposals"] = args.n_proposals
                     if args.residual_proposals is not None:
                         kw["residual_proposals"] = args.residual_proposals
+                    if args.descriptor_rank is not None:
+                        kw["descriptor_rank"] = args.descriptor_rank
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}
@@ -172,13 +201,15 @@ def main(argv=None):
                        "n_matches": int(len(labels)), "loadavg": os.getloadavg(),
                        "off_motion_fraction": off_motion_fraction(matches, f1, f2, src, dst, gt), **extra}
                 rows.append(row)
+                if method == "efm":
+                    rows += refit_rows(row, res, f1, f2, src, dst, gt, args.final_radii)
                 print(f"{scene:17s} {method:7s} s{seed} {sec:6.2f}s models {len(models)} found "
                       f"{sum(m['found'] for m in per)}/{len(per)} | " +
                       " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f} ({m['matches']})" for m in per)
                       + ("" if row["off_motion_fraction"] is None else f" | off-motion {row['off_motion_fraction']:.2f}"),
                       flush=True)
     summary = {}
-    for method in args.methods:
+    for method in dict.fromkeys(r["method"] for r in rows):
         rs = [r for r in rows if r["method"] == method]
         mot = [m for r in rs for m in r["motions"]]
         if not mot:

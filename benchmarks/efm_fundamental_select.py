@@ -39,12 +39,17 @@ def main(argv=None):
         L = re.search(r"--smoothness (\S+)", cmd)
         R = re.search(r"--residual-proposals (\S+)", cmd)
         N = re.search(r"--n-proposals (\S+)", cmd)
-        key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
-            + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "")
-        rows = [r for r in d["rows"] if r["method"] == "efm"]
-        settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
-                                      r["n_models"]) for r in rows}
-        beta_of[key] = float(B.group(1)) if B else float("inf")
+        K = re.search(r"--descriptor-rank (\S+)", cmd)
+        base = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
+            + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "") \
+            + (f" rank={K.group(1)}" if K else "")
+        # efm, and efm+refitK rows (EFM's models re-fitted at K·T in the same run): one setting each
+        for method in sorted({r["method"] for r in d["rows"] if r["method"].startswith("efm")}):
+            key = base + ("" if method == "efm" else " " + method[4:])
+            rows = [r for r in d["rows"] if r["method"] == method]
+            settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
+                                          r["n_models"]) for r in rows}
+            beta_of[key] = float(B.group(1)) if B else float("inf")
     scenes = sorted(set.intersection(*(set(v) for v in settings.values())))
     total_motions = sum(next(iter(settings.values()))[s][1] for s in scenes)
 
@@ -53,9 +58,10 @@ def main(argv=None):
         models = np.mean([settings[key][s][3] for s in pool])
         return (-found, models, beta_of[key])
 
-    print(f"{'setting':22s} found / {total_motions}   models/pair   s/pair mean (load-dependent)")
+    width = max(22, max(len(k) for k in settings))
+    print(f"{'setting':{width}s} found / {total_motions}   models/pair   s/pair mean (load-dependent)")
     for k in settings:
-        print(f"{k:22s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
+        print(f"{k:{width}s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
               f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}")
     best = min(settings, key=lambda k: rank(k, scenes))
     lpo, lpo_found = [], 0

@@ -27,8 +27,8 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "descriptor_rank": 0},
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "descriptor_rank": 0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -90,7 +90,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
         final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
-        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        descriptor_rank: int | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -224,6 +224,12 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         E1. Default ``EFM_DEFAULTS[model]["residual_proposals"]``: 0 for homographies, 3 for
         fundamental matrices (chosen with T and β on AdelaideRMF-F; the leave-one-pair-out figure
         is in docs/guide/joint-matching.md).
+    descriptor_rank : int in 0..100, optional
+        ``k > 0``: a pair ``(p, q)`` may be matched only if ``q`` is among the ``k`` nearest right
+        descriptors (L2) of ``p``; every other pair costs ``inf`` (a stricter appearance gate than
+        Q's angle test: an epipolar band holds many right features that pass Q by chance). The
+        SBR matches are nearest neighbours, so they always pass; ``initial_matches`` that do not
+        go to the outlier model. 0: Q alone. Default ``EFM_DEFAULTS[model]["descriptor_rank"]``.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -314,6 +320,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     check_choice(final_fit, "final_fit", FINAL_FITS)
     residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
                                       residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
+    descriptor_rank = positive_int(defaults["descriptor_rank"] if descriptor_rank is None else descriptor_rank,
+                                   "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -321,7 +329,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
 
     if not homography:
         polish_proposals = 0  # the polish stage samples and polishes homographies
-    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M)
+    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M, descriptor_rank=descriptor_rank)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
                "refits": 0.0, "proposals": 0.0, "label_cost": 0.0, "final_refit": 0.0}
 
@@ -509,7 +517,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit is not None else None,
-                                 "residual_proposals": residual_proposals})
+                                 "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank})
 
 
 def assert_monotone(trace):

@@ -23,7 +23,7 @@ import numpy as np
 
 from fitmatch.algorithms.efm.polish import wide_refit
 from fitmatch.algorithms.efm.problem import Problem
-from fitmatch.algorithms.efm_candidates import model_candidates
+from fitmatch.algorithms.efm_candidates import efm_model_candidates, model_candidates
 from fitmatch.assignment import SparseAssignment
 from fitmatch.geometry.homography_ml import (
     CHI2_2_Q99,
@@ -42,8 +42,9 @@ ML_TRIM = float(np.sqrt(CHI2_2_Q99))
 def model_matching(P: Problem, H: np.ndarray, radius: float):
     """The optimal one-to-one matching of all features to the one model ``H`` (fixed) at outlier cost ``radius``.
 
-    Candidates are the pairs with symmetric transfer error below ``radius`` that pass the
-    appearance gate (:func:`~fitmatch.algorithms.efm_candidates.model_candidates`); the balanced
+    Candidates are the pairs with cost below ``radius`` (homographies: the symmetric transfer
+    error; other classes of ``P.model``: their cost, e.g. the Sampson distance) that pass the
+    appearance gate and ``P``'s ``descriptor_rank`` (:func:`~fitmatch.algorithms.efm_candidates.model_candidates`); the balanced
     assignment minimises ``Σ min(D, radius)`` over one-to-one matchings.
 
     Returns
@@ -62,7 +63,13 @@ def model_matching(P: Problem, H: np.ndarray, radius: float):
     >>> sum((int(a), int(b)) in true for a, b in zip(left, right)) >= 0.95 * len(gt)
     True
     """
-    li, ri, c = model_candidates(np.asarray(H, np.float64), P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2)
+    if P.model.name == "homography":
+        li, ri, c = model_candidates(np.asarray(H, np.float64), P.xy1, P.xy2, P.d1, P.d2, radius, tree2=P.tree2)
+    else:  # the model class's candidate search (fundamental matrices: the epipolar bands) and its cost
+        li, ri, c = efm_model_candidates(P.model, [np.asarray(H, np.float64)], P.xy1, P.xy2, P.d1, P.d2, radius)[0]
+    if P.ranked is not None:
+        ok = P.rank_ok(li, ri)
+        li, ri, c = li[ok], ri[ok], c[ok]
     a = SparseAssignment(P.n1, P.n2, li, ri, c, outlier_cost=radius)
     a.solve()
     ml = np.asarray(a.match_left)
@@ -143,3 +150,40 @@ def final_homography(P: Problem, H: np.ndarray, radius: float, fit: str = "lsq")
     if fit == "sigma":
         return ml_refit(P, H, radius, weighting="sigma")
     raise ValueError(f"unknown final fit {fit!r}; expected one of {FINAL_FITS}")
+
+
+def final_fundamental(P: Problem, F: np.ndarray, radius: float, rounds: int = 5) -> np.ndarray:
+    """A fundamental matrix re-fitted on its one-model matching at ``radius`` (px, Sampson), re-matched
+    from each new fit until the matching repeats (at most ``rounds`` fits).
+
+    Each round matches all features to the current ``F`` (:func:`model_matching` with the model
+    class of ``P``) and refits F on that matching by Levenberg–Marquardt on the squared Sampson
+    error (:func:`fitmatch.models.fundamental.refine_fundamental`, which keeps the start unless
+    the summed Sampson distance drops). ``F`` itself when fewer than 8 matches are found.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.algorithms.efm.problem import Problem
+    >>> from fitmatch.datasets.synthetic import synthetic_fundamental_pair
+    >>> from fitmatch.models.fundamental import sampson_distance
+    >>> f1, f2, F, gt = synthetic_fundamental_pair(seed=1)
+    >>> P = Problem(f1, f2, 1.5, 20.0, 0.0, 0, model="fundamental", descriptor_rank=3)
+    >>> G = final_fundamental(P, F, 3.0)
+    >>> p, q = f1.xy[gt[:, 0]], f2.xy[gt[:, 1]]
+    >>> bool(np.median(sampson_distance([G], p, q)) < 1.0)
+    True
+    """
+    F = np.asarray(F, float)
+    seen = set()
+    for _ in range(max(1, int(rounds))):
+        li, ri = model_matching(P, F, radius)
+        key = li.tobytes() + ri.tobytes()
+        if len(li) < 8 or key in seen:
+            break
+        seen.add(key)
+        G = P.model.refine(F, P.xy1[li], P.xy2[ri])
+        if not np.all(np.isfinite(G)):
+            break
+        F = np.asarray(G, float)
+    return F

@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fitmatch.algorithms.efm_candidates import efm_model_candidates, efm_pair_costs
-from fitmatch.features import Features
+from fitmatch.features import Features, nearest_descriptors
 from fitmatch.geometry.graph import delaunay_edges
 from fitmatch.models import get_model
 
@@ -21,7 +21,16 @@ class State:
 
 
 class Problem:
-    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates, model="homography"):
+    """Features, ``T``, ``β``, ``λ`` and the model class of one EFM call.
+
+    ``descriptor_rank = k > 0`` restricts the pairs a model may match to those whose right
+    feature is among the ``k`` nearest right descriptors (L2) of the left one
+    (:meth:`rank_ok`); every other pair costs ``inf`` in the energy and is never a candidate.
+    0 (default): the appearance gate Q alone.
+    """
+
+    def __init__(self, f1: Features, f2: Features, T, beta, lam, max_candidates, model="homography",
+                 descriptor_rank: int = 0):
         self.model = get_model(model)
         self.candidate_stats = {"calls": 0, "searched": 0, "kept": 0}
         self.xy1, self.xy2 = f1.xy, f2.xy
@@ -33,6 +42,17 @@ class Problem:
         self.max_candidates = max_candidates
         self.tree2 = cKDTree(self.xy2)
         self._edge_cache: dict = {}
+        self.descriptor_rank = int(descriptor_rank)
+        self.ranked = None  # (n1, k) the k nearest right descriptors of each left feature
+        if self.descriptor_rank > 0:
+            self.ranked = nearest_descriptors(f1.descriptors, f2.descriptors, k=self.descriptor_rank)[0]
+
+    def rank_ok(self, left_idx, right_idx) -> np.ndarray:
+        """Pairs ``(left_idx[k], right_idx[k])`` allowed by ``descriptor_rank`` (all when it is 0)."""
+        left_idx, right_idx = np.asarray(left_idx, np.int64), np.asarray(right_idx, np.int64)
+        if self.ranked is None:
+            return np.ones(len(left_idx), bool)
+        return np.any(self.ranked[left_idx] == right_idx[:, None], axis=1)
 
     def edges(self, s: State) -> np.ndarray:
         """The neighbour graph N(M): Delaunay edges (m, 2) between the left features of M."""
@@ -51,6 +71,8 @@ class Problem:
         for h in np.unique(s.label_left[sel]):
             idx = sel[s.label_left[sel] == h]
             d = efm_pair_costs(self.model, s.models[h], self.xy1, self.xy2, self.d1, self.d2, idx, s.match_left[idx])
+            if self.ranked is not None:
+                d[~self.rank_ok(idx, s.match_left[idx])] = np.inf
             c[idx] = np.minimum(d, self.T)
         return c
 
@@ -65,8 +87,16 @@ class Problem:
 
     def candidates(self, models):
         self.candidate_stats["calls"] += len(models)
-        return efm_model_candidates(self.model, models, self.xy1, self.xy2, self.d1, self.d2, self.T,
-                                    max_per_left=self.max_candidates, tree2=self.tree2, stats=self.candidate_stats)
+        out = efm_model_candidates(self.model, models, self.xy1, self.xy2, self.d1, self.d2, self.T,
+                                   max_per_left=self.max_candidates, tree2=self.tree2, stats=self.candidate_stats)
+        if self.ranked is None:
+            return out
+        kept = []
+        for li, ri, c in out:  # sorted order is kept by the mask
+            ok = self.rank_ok(li, ri)
+            kept.append((li[ok], ri[ok], c[ok]))
+        self.candidate_stats["ranked"] = self.candidate_stats.get("ranked", 0) + sum(len(t[0]) for t in kept)
+        return kept
 
 
 def compact(s: State) -> State:
