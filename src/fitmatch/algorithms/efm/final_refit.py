@@ -165,14 +165,19 @@ def final_fundamental(P: Problem, F: np.ndarray, radius: float, rounds: int = 5)
     --------
     >>> import numpy as np
     >>> from fitmatch.algorithms.efm.problem import Problem
-    >>> from fitmatch.datasets.synthetic import synthetic_fundamental_pair
-    >>> from fitmatch.models.fundamental import sampson_distance
-    >>> f1, f2, F, gt = synthetic_fundamental_pair(seed=1)
-    >>> P = Problem(f1, f2, 1.5, 20.0, 0.0, 0, model="fundamental", descriptor_rank=3)
-    >>> G = final_fundamental(P, F, 3.0)
-    >>> p, q = f1.xy[gt[:, 0]], f2.xy[gt[:, 1]]
-    >>> bool(np.median(sampson_distance([G], p, q)) < 1.0)
-    True
+    >>> from fitmatch import Features
+    >>> from fitmatch.datasets.synthetic import planted_motions
+    >>> from fitmatch.models.fundamental import eight_point, sampson_distance
+    >>> src, dst, lab, Fs = planted_motions(seed=0, n_motions=1, per_motion=80, n_outliers=20, noise=0.3)
+    >>> d = np.abs(np.random.default_rng(0).normal(size=(len(src), 16)))
+    >>> d /= np.linalg.norm(d, axis=1, keepdims=True)        # true pairs share a descriptor
+    >>> P = Problem(Features(src, d), Features(dst, d), 1.5, 20.0, 0.0, 0, model="fundamental")
+    >>> p, q = src[lab == 1][:10], dst[lab == 1][:10]
+    >>> start = eight_point(p, q + np.random.default_rng(1).normal(0, 1.0, (10, 2)))   # 1.8 px off
+    >>> def med(F):
+    ...     return np.median(sampson_distance([F], src[lab == 1], dst[lab == 1]))
+    >>> bool(med(start) > 1.0), bool(med(final_fundamental(P, start, 6.0)) < 0.5)
+    (True, True)
     """
     F = np.asarray(F, float)
     seen = set()
