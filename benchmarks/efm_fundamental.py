@@ -7,6 +7,9 @@ returned fundamental matrix is scored on each motion's labelled matches by the S
 is <= 1 px and at least 60 % of the motion's labelled matches are within 2 px. Also: the matches
 the method assigns to that model ("matches"), and seconds per pair.
 
+Seconds are wall time per pair; ``cpu_seconds`` the process's CPU time (all its threads) over the
+same call, which depends less on the machine's load.
+
 Methods:
 
 * ``magsac``: OpenCV SIFT (all features), ratio 0.8, then sequential ``cv2.findFundamentalMat``
@@ -114,14 +117,14 @@ def refit_rows(row, res, f1, f2, src, dst, gt, radii):
     out = []
     p = res.parameters
     for k in radii:
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         P = Problem(f1, f2, p["threshold"], p["label_cost"], 0.0, 0, model="fundamental",
                     descriptor_rank=p.get("descriptor_rank", 0))
         models = [final_fundamental(P, F, k * p["threshold"]) for F in res.models]
-        sec = time.perf_counter() - t
+        sec, cpu = time.perf_counter() - t, time.process_time() - cpu
         per = score(models, res.labels, src, dst, gt)
         out.append({**row, "method": f"efm+refit{k:g}", "seconds": row["seconds"] + sec, "refit_seconds": sec,
-                    "motions": per})
+                    "cpu_seconds": row["cpu_seconds"] + cpu, "motions": per})
         print(f"    refit {k:g}·T ({sec:.2f}s) found {sum(m['found'] for m in per)}/{len(per)} | " +
               " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f}" for m in per), flush=True)
     return out
@@ -141,6 +144,7 @@ def main(argv=None):
     ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
     ap.add_argument("--descriptor-rank", type=int, default=None,
                     help="efm's descriptor_rank; default: efm's default for F")
+    ap.add_argument("--tol", type=float, default=None, help="efm's tol; default: efm's default for F")
     ap.add_argument("--final-radii", type=float, nargs="*", default=[],
                     help="also score each returned model re-fitted on its one-model matching at these multiples "
                          "of T (final_fundamental), as extra rows of the same run (method efm+refitK)")
@@ -161,7 +165,7 @@ def main(argv=None):
         f1, f2 = detect(ia), detect(ib)
         for method in args.methods:
             for seed in range(args.seeds):
-                t = time.perf_counter()
+                t, cpu = time.perf_counter(), time.process_time()
                 extra = {}
                 if method == "magsac":
                     models, matches, labels = sequential_magsac(f1, f2, seed)
@@ -187,6 +191,8 @@ def main(argv=None):
                         kw["n_proposals"] = args.n_proposals
                     if args.residual_proposals is not None:
                         kw["residual_proposals"] = args.residual_proposals
+                    if args.tol is not None:
+                        kw["tol"] = args.tol
                     if args.descriptor_rank is not None:
                         kw["descriptor_rank"] = args.descriptor_rank
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
@@ -194,9 +200,10 @@ def main(argv=None):
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}
                 else:
                     raise SystemExit(f"unknown method {method}")
-                sec = time.perf_counter() - t
+                sec, cpu = time.perf_counter() - t, time.process_time() - cpu
                 per = score(models, labels, src, dst, gt)
-                row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "n_models": len(models),
+                row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "cpu_seconds": cpu,
+                       "n_models": len(models),
                        "n_features": [len(f1), len(f2)], "motions": per,
                        "n_matches": int(len(labels)), "loadavg": os.getloadavg(),
                        "off_motion_fraction": off_motion_fraction(matches, f1, f2, src, dst, gt), **extra}
@@ -218,6 +225,8 @@ def main(argv=None):
                            "fraction_found": float(np.mean([m["found"] for m in mot])),
                            "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
                            "seconds_max": float(np.max([r["seconds"] for r in rs])),
+                           "cpu_seconds_mean": float(np.mean([r.get("cpu_seconds", np.nan) for r in rs])),
+                           "cpu_seconds_max": float(np.max([r.get("cpu_seconds", np.nan) for r in rs])),
                            "median_of_medians": float(np.median([m["median"] for m in mot]))}
         base = {(r["scene"], r["seed"]): r["seconds"] for r in rows if r["method"] == "magsac"}
         ratios = [r["seconds"] / base[(r["scene"], r["seed"])] for r in rs if (r["scene"], r["seed"]) in base]
@@ -225,10 +234,10 @@ def main(argv=None):
             summary[method]["seconds_over_magsac_median"] = float(np.median(ratios))
             summary[method]["seconds_over_magsac_total"] = float(
                 sum(r["seconds"] for r in rs) / sum(base[(r["scene"], r["seed"])] for r in rs))
-    print("method   found / motions   fraction   s/pair mean (max)")
+    print("method       found / motions   fraction   s/pair mean (max)   CPU s/pair mean (max)")
     for k, s in summary.items():
-        print(f"{k:8s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
-              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})"
+        print(f"{k:12s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
+              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})      {s['cpu_seconds_mean']:.2f} ({s['cpu_seconds_max']:.2f})"
               + (f"   time / MAGSAC per pair: median {s['seconds_over_magsac_median']:.1f}x"
                  if "seconds_over_magsac_median" in s else ""))
     out = {"command": " ".join(sys.argv), "loadavg_start": load_start, "loadavg_end": os.getloadavg(),

@@ -40,9 +40,10 @@ def main(argv=None):
         R = re.search(r"--residual-proposals (\S+)", cmd)
         N = re.search(r"--n-proposals (\S+)", cmd)
         K = re.search(r"--descriptor-rank (\S+)", cmd)
+        TOL = re.search(r"--tol (\S+)", cmd)
         base = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
             + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "") \
-            + (f" rank={K.group(1)}" if K else "")
+            + (f" rank={K.group(1)}" if K else "") + (f" tol={TOL.group(1)}" if TOL else "")
         # efm, and efm+refitK rows (EFM's models re-fitted at K·T in the same run): one setting each
         for method in sorted({r["method"] for r in d["rows"] if r["method"].startswith("efm")}):
             key = base + ("" if method == "efm" else " " + method[4:])

@@ -113,3 +113,19 @@ def test_final_fundamental_recovers_the_motion_from_a_poor_start():
     assert np.linalg.matrix_rank(G, tol=1e-9 * np.abs(G).max()) == 2
     # a start at the truth stays there (within the noise)
     assert np.median(sampson_distance([final_fundamental(P, Fs[0], 3.0)], p, q)) < 0.4
+
+
+def test_a_larger_tol_stops_efm1_at_a_prefix_of_the_same_path():
+    from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
+
+    f1, f2, gt, lab, Fs = motion_features(seed=3)
+    runs = {tol: efm(f1, f2, seed=0, tol=tol, **KW) for tol in (0.0, 1e-2)}
+
+    def efm1(res):
+        steps = [s["step"] for s in res.energy_trace]
+        return [(s["step"], s["energy"]) for s in res.energy_trace[:steps.index("E2 of EFM1 result")]]
+
+    long, short = efm1(runs[0.0]), efm1(runs[1e-2])
+    assert len(short) < len(long) and long[:len(short)] == short
+    assert runs[1e-2].parameters["tol"] == 1e-2
+    assert efm(f1, f2, seed=0, **KW).parameters["tol"] == EFM_DEFAULTS["fundamental"]["tol"]

@@ -27,8 +27,10 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "descriptor_rank": 0},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "descriptor_rank": 0}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "descriptor_rank": 0,
+                               "tol": 1e-6},
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "descriptor_rank": 0,
+                                "tol": 1e-6}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -85,7 +87,7 @@ def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
 
 def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: float | str | None = None,
         smoothness: float | None = None, seed: int = 0, variant: str = "efm2", *, model="homography", sbr: float = 0.8, n_proposals: int = 300,
-        max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
+        max_iterations: int = 10, efm2_iterations: int = 1, tol: float | None = None, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
@@ -137,8 +139,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         Outer iterations of EFM1 (and of ``noinit``).
     efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
-    tol : float, default 1e-6
-        Relative decrease below which an outer loop stops.
+    tol : float, optional
+        Relative decrease of the energy over one outer iteration below which that loop stops.
+        Default ``EFM_DEFAULTS[model]["tol"]``.
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
@@ -292,7 +295,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
     check_choice(variant, "variant", VARIANTS)
     sbr = fraction(sbr, "sbr")
-    tol = positive_float(tol, "tol", allow_zero=True)
+    tol = positive_float(defaults["tol"] if tol is None else tol, "tol", allow_zero=True)
     progress = optional_callable(progress, "progress")
     pearl_kwargs = check_keys(pearl_kwargs, "pearl_kwargs", PEARL_KEYWORDS)
     ste_refit = check_bool(ste_refit, "ste_refit")
@@ -517,7 +520,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit is not None else None,
-                                 "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank})
+                                 "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank,
+                                 "tol": tol})
 
 
 def assert_monotone(trace):
