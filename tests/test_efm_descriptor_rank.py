@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
-from test_efm_fundamental import KW, motion_features
+from test_efm_fundamental import CORE, KW, motion_features
 
 from fitmatch import Features, InputError, efm
 from fitmatch.algorithms.efm.final_refit import final_fundamental, model_matching
@@ -119,7 +119,7 @@ def test_a_larger_tol_stops_efm1_at_a_prefix_of_the_same_path():
     from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
 
     f1, f2, gt, lab, Fs = motion_features(seed=3)
-    runs = {tol: efm(f1, f2, seed=0, tol=tol, **KW) for tol in (0.0, 1e-2)}
+    runs = {tol: efm(f1, f2, seed=0, tol=tol, **CORE) for tol in (0.0, 1e-2)}
 
     def efm1(res):
         steps = [s["step"] for s in res.energy_trace]

@@ -6,8 +6,9 @@ from fitmatch.datasets.synthetic import planted_motions
 from fitmatch.models.fundamental import sampson_distance
 
 KW = dict(model="fundamental", restarts=1, n_proposals=200)   # T, β, residual proposals: the F defaults
-# the core alternation alone (no residual proposals) at T = 2, β = 30
-CORE = dict(KW, threshold=2.0, label_cost=30.0, residual_proposals=0)
+# the core alternation alone (no residual proposals, the appearance gate Q alone: 12 copies of one
+# descriptor exceed any small descriptor rank) at T = 2, β = 30
+CORE = dict(KW, threshold=2.0, label_cost=30.0, residual_proposals=0, descriptor_rank=0)
 
 
 def motion_features(seed=0, n_motions=2, per_motion=70, repeated=12, dim=32):
@@ -64,8 +65,8 @@ def test_efm_fundamental_finds_every_motion_and_rematches_the_repeated_texture()
 
 
 def test_efm_fundamental_defaults_find_every_motion():
-    """The default call (residual proposals on): every motion within the noise, ≥ 90 % of the true pairs,
-    every match within T. (Repeated-texture pairs on one epipolar band can swap at equal cost, so the
+    """The default call (residual proposals and the descriptor rank on): every motion within the noise,
+    ≥ 90 % of the true pairs the descriptor rank admits, every match within T. (Repeated-texture pairs on one epipolar band can swap at equal cost, so the
     number of swapped pairs depends on the path and is not bounded here.)"""
     f1, f2, gt, lab, Fs = motion_features()
     res = efm(f1, f2, seed=0, **KW)
@@ -73,8 +74,14 @@ def test_efm_fundamental_defaults_find_every_motion():
     for k in (1, 2):
         sel = gt[lab[gt[:, 0]] == k]
         assert min(np.median(sampson_distance([F], f1.xy[sel[:, 0]], f2.xy[sel[:, 1]])[:, 0]) for F in res.models) < 0.6
+    # the default descriptor rank k admits a true pair only if its right descriptor is among the k
+    # nearest of the left one (brute force here): the 12 copies of a repeated descriptor exceed it
+    k = res.parameters["descriptor_rank"]
+    dist = np.linalg.norm(f1.descriptors[gt[:, 0], None, :] - f2.descriptors[None, :, :], axis=2)
+    ranked = (dist < dist[np.arange(len(gt)), gt[:, 1]][:, None]).sum(axis=1) < k if k else np.ones(len(gt), bool)
+    assert ranked.sum() >= 0.8 * len(gt)
     found = {tuple(x) for x in res.matches.tolist()}
-    assert sum(tuple(x) in found for x in gt.tolist()) >= 0.9 * len(gt)
+    assert sum(tuple(x) in found for x in gt[ranked].tolist()) >= 0.9 * ranked.sum()
     for h, F in enumerate(res.models):
         m = res.matches[res.labels == h]
         assert np.all(sampson_distance([F], f1.xy[m[:, 0]], f2.xy[m[:, 1]])[:, 0] < res.parameters["threshold"])

@@ -29,8 +29,8 @@ VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "descriptor_rank": 0,
                                "tol": 1e-6},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "descriptor_rank": 0,
-                                "tol": 1e-6}}
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "descriptor_rank": 5,
+                                "tol": 1e-3}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
