@@ -2,7 +2,8 @@
 benchmarks/efm_fundamental.py (one JSON per setting, ``--threshold T --label-cost B``).
 
 In-sample: the setting with most motions found over all pairs (ties: fewer models returned per pair,
-then lower β; seconds are not used, they depend on the machine's load during each run). Leave-one-
+then lower β, then less CPU time per pair where recorded; wall seconds are not used, they depend on
+the machine's load during each run). Each ``efm+refitK`` method in a file is one more setting. Leave-one-
 pair-out: for each pair, the setting with most motions found on the *other* pairs (same tie rule),
 scored on the held-out pair; the sum over pairs is the cross-validated count.
 
@@ -49,7 +50,7 @@ def main(argv=None):
             key = base + ("" if method == "efm" else " " + method[4:])
             rows = [r for r in d["rows"] if r["method"] == method]
             settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
-                                          r["n_models"]) for r in rows}
+                                          r["n_models"], r.get("cpu_seconds", float("inf"))) for r in rows}
             beta_of[key] = float(B.group(1)) if B else float("inf")
     scenes = sorted(set.intersection(*(set(v) for v in settings.values())))
     total_motions = sum(next(iter(settings.values()))[s][1] for s in scenes)
@@ -57,13 +58,15 @@ def main(argv=None):
     def rank(key, pool):
         found = sum(settings[key][s][0] for s in pool)
         models = np.mean([settings[key][s][3] for s in pool])
-        return (-found, models, beta_of[key])
+        cpu = np.mean([settings[key][s][4] for s in pool])
+        return (-found, models, beta_of[key], cpu)
 
     width = max(22, max(len(k) for k in settings))
-    print(f"{'setting':{width}s} found / {total_motions}   models/pair   s/pair mean (load-dependent)")
+    print(f"{'setting':{width}s} found / {total_motions}   models/pair   s/pair mean (load-dependent)   CPU s/pair")
     for k in settings:
         print(f"{k:{width}s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
-              f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}")
+              f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}"
+              f"                          {np.mean([settings[k][s][4] for s in scenes]):.2f}")
     best = min(settings, key=lambda k: rank(k, scenes))
     lpo, lpo_found = [], 0
     for s in scenes:

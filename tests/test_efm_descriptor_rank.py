@@ -129,3 +129,16 @@ def test_a_larger_tol_stops_efm1_at_a_prefix_of_the_same_path():
     assert len(short) < len(long) and long[:len(short)] == short
     assert runs[1e-2].parameters["tol"] == 1e-2
     assert efm(f1, f2, seed=0, **KW).parameters["tol"] == EFM_DEFAULTS["fundamental"]["tol"]
+
+
+def test_efm_fundamental_final_refit_keeps_the_energy_run():
+    f1, f2, gt, lab, Fs = motion_features(seed=0)
+    a = efm(f1, f2, seed=0, **KW)
+    b = efm(f1, f2, seed=0, final_refit=1.0, **KW)
+    np.testing.assert_array_equal(a.matches, b.matches)
+    assert a.energy == b.energy and b.timings["final_refit"] > 0
+    for F, G, H in zip(a.models, b.energy_models, b.models):
+        np.testing.assert_array_equal(F, G)
+        np.testing.assert_array_equal(H, final_fundamental(
+            Problem(f1, f2, b.parameters["threshold"], 0.0, 0.0, 0, model="fundamental",
+                    descriptor_rank=b.parameters["descriptor_rank"]), F, b.parameters["threshold"]))

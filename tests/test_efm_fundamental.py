@@ -105,5 +105,5 @@ def test_efm_fundamental_bad_input():
         efm(f1, f2, model="fundamental", proposals=[np.eye(3)])
     with pytest.raises(InputError, match="noinit"):
         efm(f1, f2, model="fundamental", variant="noinit")
-    with pytest.raises(InputError, match="final_refit"):
-        efm(f1, f2, model="fundamental", final_refit=2.0)
+    with pytest.raises(InputError, match="final_fit"):
+        efm(f1, f2, model="fundamental", final_refit=2.0, final_fit="lsq")

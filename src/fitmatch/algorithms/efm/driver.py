@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
-from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
+from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_fundamental, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
@@ -129,8 +129,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
         matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β; how they were chosen:
         docs/guide/joint-matching.md). The polish stage
-        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit``, label-cost rules (strings)
-        and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
+        (``polish_*``), ``proposals``, ``ste_refit``, ``final_fit`` other than ``"ml"``, label-cost
+        rules (strings) and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
     n_proposals : int in 1..100000, default 300
@@ -210,7 +210,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         stay those of the energy minimisation at ``T`` (``res.energy_models`` keeps its models).
         Matches within T of a model are a sample of its error truncated at T; the refit uses the
         wider set. ``final_refit=2`` is the measured choice for accuracy against hand-checked
-        points (docs/guide/joint-matching.md).
+        points (docs/guide/joint-matching.md). Fundamental matrices:
+        :func:`~fitmatch.algorithms.efm.final_refit.final_fundamental` (one-model matching at
+        ``k·T`` in Sampson distance, Levenberg–Marquardt on the squared Sampson error, re-matched
+        until the matching repeats).
     final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
         The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
         ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
@@ -277,9 +280,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         if isinstance(label_cost, str):
             raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
                              f"{M.name!r}")
-        for name, given_value in (("proposals", proposals), ("final_refit", final_refit)):
-            if given_value is not None:
-                raise InputError(f"{name} is for homographies only (model={M.name!r})")
+        if proposals is not None:
+            raise InputError(f"proposals is for homographies only (model={M.name!r})")
+        if final_fit != "ml":
+            raise InputError(f"final_fit {final_fit!r} is for homographies; fundamental matrices are re-fitted "
+                             f"by 'ml' (Sampson) only")
         if ste_refit:
             raise InputError(f"ste_refit is for homographies only (model={M.name!r})")
         if variant == "noinit":
@@ -510,7 +515,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     models = energy_models
     if final_refit is not None:
         with timed("final_refit"):
-            models = [final_homography(P, H, final_refit * T, final_fit) for H in energy_models]
+            models = [final_homography(P, H, final_refit * T, final_fit) if homography
+                      else final_fundamental(P, H, final_refit * T) for H in energy_models]
     return EFMResult(models=models, energy_models=energy_models, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
