@@ -48,7 +48,19 @@ class Problem:
             self.ranked = nearest_descriptors(f1.descriptors, f2.descriptors, k=self.descriptor_rank)[0]
 
     def rank_ok(self, left_idx, right_idx) -> np.ndarray:
-        """Pairs ``(left_idx[k], right_idx[k])`` allowed by ``descriptor_rank`` (all when it is 0)."""
+        """Pairs ``(left_idx[k], right_idx[k])`` allowed by ``descriptor_rank`` (all when it is 0).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from fitmatch.features import Features
+        >>> d = np.eye(4)[[0, 1, 2, 3, 0, 1, 2, 3]] + 0.1 * np.arange(8)[:, None]
+        >>> d /= np.linalg.norm(d, axis=1, keepdims=True)
+        >>> f = Features(np.random.default_rng(0).uniform(0, 100, (8, 2)), d)
+        >>> P = Problem(f, f, 2.0, 10.0, 0.0, 0, model="fundamental", descriptor_rank=2)
+        >>> P.rank_ok([0, 0, 0], [0, 4, 1]).tolist()      # 0 and 4 are the two nearest of 0
+        [True, True, False]
+        """
         left_idx, right_idx = np.asarray(left_idx, np.int64), np.asarray(right_idx, np.int64)
         if self.ranked is None:
             return np.ones(len(left_idx), bool)
