@@ -1,4 +1,4 @@
-"""The final refit of EFM's returned homographies (``efm(..., final_refit=k, final_fit=...)``).
+"""The final refit of EFM's returned models (``efm(..., final_refit=k, final_fit=...)``).
 
 EFM's matches of a model are those whose symmetric transfer error (STE) is below ``T``: a sample
 of the plane's error truncated at ``T``, and its models minimise the summed (unsquared) STE of
@@ -15,6 +15,9 @@ one-model matching of all features (optimal one-to-one assignment at outlier cos
   (:func:`fitmatch.geometry.homography_ml.ml_homography`);
 * ``"sigma"``: MAGSAC++'s sigma-consensus weighting of that matching (weights vanish at the
   one-way transfer error ``radius / 2``, the radius's one-image share).
+
+Fundamental matrices have one final fit, :func:`final_fundamental`: the same re-matching in Sampson
+distance, with a Levenberg–Marquardt fit of the squared Sampson error.
 """
 
 from __future__ import annotations
