@@ -135,6 +135,7 @@ def main(argv=None):
     ap.add_argument("--scenes", nargs="*", default=SCENES)
     ap.add_argument("--methods", nargs="*", default=["magsac", "pearl", "efm"])
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
     ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
     ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
@@ -164,7 +165,7 @@ def main(argv=None):
         ia, ib, src, dst, gt = load(scene)
         f1, f2 = detect(ia), detect(ib)
         for method in args.methods:
-            for seed in range(args.seeds):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
                 t, cpu = time.perf_counter(), time.process_time()
                 extra = {}
                 if method == "magsac":
