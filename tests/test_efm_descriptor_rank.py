@@ -137,7 +137,10 @@ def test_efm_fundamental_final_refit_keeps_the_energy_run():
     b = efm(f1, f2, seed=0, final_refit=1.0, **KW)
     np.testing.assert_array_equal(a.matches, b.matches)
     assert a.energy == b.energy and b.timings["final_refit"] > 0
-    for F, G, H in zip(a.models, b.energy_models, b.models):
+    assert b.parameters["final_refit"] == 1.0 and a.parameters["final_refit"] == 0.0
+    for F, G in zip(a.refined_models, a.models):      # the F default: no refit
+        np.testing.assert_array_equal(F, G)
+    for F, G, H in zip(a.models, b.models, b.refined_models):
         np.testing.assert_array_equal(F, G)
         np.testing.assert_array_equal(H, final_fundamental(
             Problem(f1, f2, b.parameters["threshold"], 0.0, 0.0, 0, model="fundamental",
