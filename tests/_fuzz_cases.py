@@ -388,6 +388,7 @@ PARAMS = [
     (_efm, "sbr", "fraction", {}),
     (_efm, "n_proposals", "int>=1", {}),
     (_efm, "tol", "real>=0", {}),
+    (_efm, "descriptor_rank", "int>=0", {}),
     (_efm, "ste_refit", "bool", {}),
     (_efm, "progress", "callable", {}),
     (_efm, "pearl_kwargs", "dict", {}),
@@ -415,7 +416,8 @@ ACCEPT_SKIP = {("_homography", "min_depth", "1"), ("_detect_affine", "max_tilt",
 REFUSE_SKIP = {("_kslack_line", "k", "0.0"), ("_kslack_line", "max_rounds", "None")} | {
     ("_pearl", p, "None") for p in ("threshold", "label_cost", "smoothness", "n_proposals", "hops")} | {
     ("_efm", "threshold", "None"), ("_pearl", "seed", "None"), ("_view_proposals", "fit_threshold", "None"),
-    ("_efm", "restarts", "None")}  # None: the documented default (pearl: fresh entropy)
+    ("_efm", "restarts", "None"), ("_efm", "tol", "None"),
+    ("_efm", "descriptor_rank", "None")}  # None: the documented default (pearl: fresh entropy)
 
 
 def _data_cases():
