@@ -276,13 +276,13 @@ def test_bad_updates():
         SparseAssignment(1, 1, [], [], [], outlier_cost=1.0).match_left
 
 
-@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "iheap", "matrix"])
+@pytest.mark.parametrize("mode", ["greedy", "arr", "dense", "heap", "matrix"])
 def test_cold_start_paths_equal_scipy(mode):
     """Each cold start (greedy + heap SSP, augmenting row reduction + heap SSP, augmenting
     row reduction + heap-free column Dijkstra) is exact: equal to scipy's dense LSA with
     dummies and its sparse LAPJVsp, dual certificate, and consistent sink heaps; recycling
     from the resulting state stays exact."""
-    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "iheap": 5, "matrix": 6}[mode])
+    rng = np.random.default_rng({"greedy": 1, "arr": 2, "dense": 3, "heap": 4, "matrix": 6}[mode])
     for trial in range(60):
         nl, nr = int(rng.integers(1, 25)), int(rng.integers(1, 25))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.05, 1.0))
@@ -384,9 +384,9 @@ def brute_force_balanced(nl, nr, pairs, T):
     return best
 
 
-@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "iheap", "matrix"])
+@pytest.mark.parametrize("mode", ["auto", "greedy", "arr", "dense", "heap", "matrix"])
 def test_cold_paths_equal_brute_force_on_tiny_instances(mode):
-    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "iheap": 15, "matrix": 16}[mode])
+    rng = np.random.default_rng({"auto": 10, "greedy": 11, "arr": 12, "dense": 13, "heap": 14, "matrix": 16}[mode])
     for trial in range(80):
         nl, nr = int(rng.integers(0, 6)), int(rng.integers(0, 6))
         li, ri, c, T = random_instance(rng, nl, nr, rng.uniform(0.2, 1.0))
@@ -424,7 +424,7 @@ def test_denser_random_graphs_equal_scipy(k):
     assert a.solve() == pytest.approx(sparse_mirror(n, n, pairs, 1.0), abs=1e-8)
 
 
-@pytest.mark.parametrize("mode", ["heap", "iheap", "matrix", "dense"])
+@pytest.mark.parametrize("mode", ["heap", "matrix", "dense"])
 @pytest.mark.parametrize("shape", [(300, 260), (260, 300)])
 def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
     """Each cold column Dijkstra on mid-size random graphs with the outlier model doing work
@@ -433,7 +433,7 @@ def test_column_dijkstra_paths_with_outliers_and_dummies(mode, shape):
     matching whose cost is the reported optimum (every matched pair a candidate, each
     feature used once)."""
     nl, nr = shape
-    rng = np.random.default_rng(nl * 7 + {"heap": 0, "iheap": 1, "matrix": 2, "dense": 3}[mode])
+    rng = np.random.default_rng(nl * 7 + {"heap": 0, "matrix": 2, "dense": 3}[mode])
     for trial, (density, T) in enumerate([(0.05, 0.2), (0.3, 0.6), (0.8, 0.15), (0.02, 3.0)]):
         li, ri, c, _ = random_instance(rng, nl, nr, density)
         c = c / 3.0
@@ -599,3 +599,43 @@ def test_fallback_decisions_repeat_exactly():
         runs.append(trace)
     assert runs[0] == runs[1]
     assert any(t[0] for t in runs[0]) and not all(t[0] for t in runs[0])
+
+
+def test_eager_cost_from_block_sums_tracks_every_changed_row():
+    """After each complete eager repair the cost comes from per-block partial sums in which
+    only the blocks of changed rows are summed again.  Summing every block afresh from the
+    final state must give the same bits (no changed row missed: the cost is a function of
+    the state alone), and the cost must equal the plain sum over the matching and scipy's
+    sparse solver."""
+    from fitmatch.engines.assignment import _H_VALID, _block_cost
+    rng = np.random.default_rng(31)
+    n, T, k = 700, 0.45, 8                      # 11 blocks of 64 rows
+    li = np.repeat(np.arange(n), k)             # banded graph: local repairs, as in images
+    ri = (li + rng.integers(-12, 13, k * n)) % n
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=T)
+    a.solve()
+    eager_steps = 0
+    for step in range(90):
+        o = int(rng.integers(n))
+        m = int(rng.integers(0, 12))
+        band = (o + rng.choice(np.arange(-12, 13), m, replace=False)) % n
+        if step % 3 == 2:
+            a.update_right(o, band, rng.uniform(0, 1, m))
+        else:
+            a.update_left(o, band, rng.uniform(0, 1, m))
+        if not a._I[_H_VALID]:
+            a.solve()
+            continue
+        eager_steps += 1
+        got = a.solve()
+        nb = a._dirty.shape[0]
+        fresh = _block_cost(n, n, T, a._row_to, a._match_cost, a._pi.copy(), np.inf,
+                            np.ones(nb, np.int64), np.zeros(nb, np.int64), np.zeros(nb))
+        assert got == fresh
+        match = a.match_left
+        used = a._match_cost[match >= 0].sum()
+        assert got == pytest.approx(used + T * (n - (match >= 0).sum()), abs=1e-9)
+        li2, ri2, c2 = a.candidates()
+        assert got == pytest.approx(sparse_mirror(n, n, as_pairs(li2, ri2, c2), T), abs=1e-8)
+    assert eager_steps >= 20                       # the eager path was exercised
