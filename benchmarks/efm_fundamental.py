@@ -7,6 +7,9 @@ returned fundamental matrix is scored on each motion's labelled matches by the S
 is <= 1 px and at least 60 % of the motion's labelled matches are within 2 px. Also: the matches
 the method assigns to that model ("matches"), and seconds per pair.
 
+Seconds are wall time per pair; ``cpu_seconds`` the process's CPU time (all its threads) over the
+same call, which depends less on the machine's load.
+
 Methods:
 
 * ``magsac``: OpenCV SIFT (all features), ratio 0.8, then sequential ``cv2.findFundamentalMat``
@@ -105,11 +108,34 @@ def off_motion_fraction(matches, f1, f2, src, dst, gt, radius=2.0):
     return float(np.mean(e.min(axis=1) > radius))
 
 
+def refit_rows(row, res, f1, f2, src, dst, gt, radii):
+    """One row per radius k: ``row`` with EFM's models re-fitted by ``final_fundamental`` at k·T (the
+    matches and labels are EFM's; seconds add the refit's)."""
+    from fitmatch.algorithms.efm.final_refit import final_fundamental
+    from fitmatch.algorithms.efm.problem import Problem
+
+    out = []
+    p = res.parameters
+    for k in radii:
+        t, cpu = time.perf_counter(), time.process_time()
+        P = Problem(f1, f2, p["threshold"], p["label_cost"], 0.0, 0, model="fundamental",
+                    descriptor_rank=p.get("descriptor_rank", 0))
+        models = [final_fundamental(P, F, k * p["threshold"]) for F in res.models]
+        sec, cpu = time.perf_counter() - t, time.process_time() - cpu
+        per = score(models, res.labels, src, dst, gt)
+        out.append({**row, "method": f"efm+refit{k:g}", "seconds": row["seconds"] + sec, "refit_seconds": sec,
+                    "cpu_seconds": row["cpu_seconds"] + cpu, "motions": per})
+        print(f"    refit {k:g}·T ({sec:.2f}s) found {sum(m['found'] for m in per)}/{len(per)} | " +
+              " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f}" for m in per), flush=True)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="*", default=SCENES)
     ap.add_argument("--methods", nargs="*", default=["magsac", "pearl", "efm"])
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
     ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
     ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
@@ -117,6 +143,12 @@ def main(argv=None):
     ap.add_argument("--residual-proposals", type=int, default=None,
                     help="efm's residual_proposals; default: efm's default")
     ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
+    ap.add_argument("--descriptor-rank", type=int, default=None,
+                    help="efm's descriptor_rank; default: efm's default for F")
+    ap.add_argument("--tol", type=float, default=None, help="efm's tol; default: efm's default for F")
+    ap.add_argument("--final-radii", type=float, nargs="*", default=[],
+                    help="also score each returned model re-fitted on its one-model matching at these multiples "
+                         "of T (final_fundamental), as extra rows of the same run (method efm+refitK)")
     ap.add_argument("--variant", default=None, help="efm's variant; default: efm's default")
     ap.add_argument("--quick", action="store_true", help="3 scenes")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental.json")
@@ -133,8 +165,8 @@ def main(argv=None):
         ia, ib, src, dst, gt = load(scene)
         f1, f2 = detect(ia), detect(ib)
         for method in args.methods:
-            for seed in range(args.seeds):
-                t = time.perf_counter()
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
+                t, cpu = time.perf_counter(), time.process_time()
                 extra = {}
                 if method == "magsac":
                     models, matches, labels = sequential_magsac(f1, f2, seed)
@@ -160,25 +192,32 @@ def main(argv=None):
                         kw["n_proposals"] = args.n_proposals
                     if args.residual_proposals is not None:
                         kw["residual_proposals"] = args.residual_proposals
+                    if args.tol is not None:
+                        kw["tol"] = args.tol
+                    if args.descriptor_rank is not None:
+                        kw["descriptor_rank"] = args.descriptor_rank
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}
                 else:
                     raise SystemExit(f"unknown method {method}")
-                sec = time.perf_counter() - t
+                sec, cpu = time.perf_counter() - t, time.process_time() - cpu
                 per = score(models, labels, src, dst, gt)
-                row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "n_models": len(models),
+                row = {"scene": scene, "method": method, "seed": seed, "seconds": sec, "cpu_seconds": cpu,
+                       "n_models": len(models),
                        "n_features": [len(f1), len(f2)], "motions": per,
                        "n_matches": int(len(labels)), "loadavg": os.getloadavg(),
                        "off_motion_fraction": off_motion_fraction(matches, f1, f2, src, dst, gt), **extra}
                 rows.append(row)
+                if method == "efm":
+                    rows += refit_rows(row, res, f1, f2, src, dst, gt, args.final_radii)
                 print(f"{scene:17s} {method:7s} s{seed} {sec:6.2f}s models {len(models)} found "
                       f"{sum(m['found'] for m in per)}/{len(per)} | " +
                       " ".join(f"m{m['motion']}: {m['median']:.2f}px {m['within2']:.2f} ({m['matches']})" for m in per)
                       + ("" if row["off_motion_fraction"] is None else f" | off-motion {row['off_motion_fraction']:.2f}"),
                       flush=True)
     summary = {}
-    for method in args.methods:
+    for method in dict.fromkeys(r["method"] for r in rows):
         rs = [r for r in rows if r["method"] == method]
         mot = [m for r in rs for m in r["motions"]]
         if not mot:
@@ -187,6 +226,8 @@ def main(argv=None):
                            "fraction_found": float(np.mean([m["found"] for m in mot])),
                            "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
                            "seconds_max": float(np.max([r["seconds"] for r in rs])),
+                           "cpu_seconds_mean": float(np.mean([r.get("cpu_seconds", np.nan) for r in rs])),
+                           "cpu_seconds_max": float(np.max([r.get("cpu_seconds", np.nan) for r in rs])),
                            "median_of_medians": float(np.median([m["median"] for m in mot]))}
         base = {(r["scene"], r["seed"]): r["seconds"] for r in rows if r["method"] == "magsac"}
         ratios = [r["seconds"] / base[(r["scene"], r["seed"])] for r in rs if (r["scene"], r["seed"]) in base]
@@ -194,10 +235,10 @@ def main(argv=None):
             summary[method]["seconds_over_magsac_median"] = float(np.median(ratios))
             summary[method]["seconds_over_magsac_total"] = float(
                 sum(r["seconds"] for r in rs) / sum(base[(r["scene"], r["seed"])] for r in rs))
-    print("method   found / motions   fraction   s/pair mean (max)")
+    print("method       found / motions   fraction   s/pair mean (max)   CPU s/pair mean (max)")
     for k, s in summary.items():
-        print(f"{k:8s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
-              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})"
+        print(f"{k:12s} {s['motions_found']:5d} / {s['motions']:<5d}     {s['fraction_found']:.3f}      "
+              f"{s['seconds_mean']:.2f} ({s['seconds_max']:.2f})      {s['cpu_seconds_mean']:.2f} ({s['cpu_seconds_max']:.2f})"
               + (f"   time / MAGSAC per pair: median {s['seconds_over_magsac_median']:.1f}x"
                  if "seconds_over_magsac_median" in s else ""))
     out = {"command": " ".join(sys.argv), "loadavg_start": load_start, "loadavg_end": os.getloadavg(),

@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
-from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
+from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_fundamental, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state
@@ -27,8 +27,10 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
-EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "final_refit": 0.0}}
+EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
+                               "descriptor_rank": 0, "tol": 1e-6},
+                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "final_refit": 0.0,
+                                "descriptor_rank": 5, "tol": 1e-3}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -85,12 +87,12 @@ def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
 
 def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: float | str | None = None,
         smoothness: float | None = None, seed: int = 0, variant: str = "efm2", *, model="homography", sbr: float = 0.8, n_proposals: int = 300,
-        max_iterations: int = 10, efm2_iterations: int = 1, tol: float = 1e-6, max_candidates: int = 0,
+        max_iterations: int = 10, efm2_iterations: int = 1, tol: float | None = None, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
         final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
-        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        descriptor_rank: int | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -127,8 +129,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
         matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β; how they were chosen:
         docs/guide/joint-matching.md). The polish stage
-        (``polish_*``), ``proposals``, ``ste_refit``, ``final_refit`` (other than 0), label-cost rules (strings)
-        and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
+        (``polish_*``), ``proposals``, ``ste_refit``, ``final_fit`` other than ``"ml"``, label-cost
+        rules (strings) and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
     n_proposals : int in 1..100000, default 300
@@ -137,8 +139,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         Outer iterations of EFM1 (and of ``noinit``).
     efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
-    tol : float, default 1e-6
-        Relative decrease below which an outer loop stops.
+    tol : float, optional
+        Relative decrease of the energy over one outer iteration below which that loop stops.
+        Default ``EFM_DEFAULTS[model]["tol"]``.
     max_candidates : int, default 0
         At most this many candidate right features per left feature and model (0: all pairs
         with ``D < T``). A candidate limit for very large images.
@@ -208,8 +211,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         energy minimisation at ``T``. Matches within T of a model are a sample of its error
         truncated at T; the refit uses the wider set. Default ``EFM_DEFAULTS[model]["final_refit"]``:
         2 for homographies (chosen by leave-one-pair-out on the CMP hand-checked points,
-        docs/guide/joint-matching.md), 0 for fundamental matrices (no refit; any other value is
-        an ``InputError``).
+        docs/guide/joint-matching.md), 0 for fundamental matrices (no refit; ``k > 0`` refits
+        them by :func:`~fitmatch.algorithms.efm.final_refit.final_fundamental`: one-model
+        matching at ``k·T`` in Sampson distance, Levenberg–Marquardt on the squared Sampson error,
+        re-matched until the matching repeats; measured on AdelaideRMF-F in the same guide).
     final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
         The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
         ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
@@ -226,6 +231,12 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         E1. Default ``EFM_DEFAULTS[model]["residual_proposals"]``: 0 for homographies, 3 for
         fundamental matrices (chosen with T and β on AdelaideRMF-F; the leave-one-pair-out figure
         is in docs/guide/joint-matching.md).
+    descriptor_rank : int in 0..100, optional
+        ``k > 0``: a pair ``(p, q)`` may be matched only if ``q`` is among the ``k`` nearest right
+        descriptors (L2) of ``p``; every other pair costs ``inf`` (a stricter appearance gate than
+        Q's angle test: an epipolar band holds many right features that pass Q by chance). The
+        SBR matches are nearest neighbours, so they always pass; ``initial_matches`` that do not
+        go to the outlier model. 0: Q alone. Default ``EFM_DEFAULTS[model]["descriptor_rank"]``.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -270,9 +281,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         if isinstance(label_cost, str):
             raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
                              f"{M.name!r}")
-        for name, given_value in (("proposals", proposals), ("final_refit", final_refit or None)):
-            if given_value is not None:
-                raise InputError(f"{name} is for homographies only (model={M.name!r})")
+        if proposals is not None:
+            raise InputError(f"proposals is for homographies only (model={M.name!r})")
+        if final_fit != "ml":
+            raise InputError(f"final_fit {final_fit!r} is for homographies; fundamental matrices are re-fitted "
+                             f"by 'ml' (Sampson) only")
         if ste_refit:
             raise InputError(f"ste_refit is for homographies only (model={M.name!r})")
         if variant == "noinit":
@@ -288,7 +301,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     lam = 0.25 * T if smoothness is None else positive_float(smoothness, "smoothness", allow_zero=True)
     check_choice(variant, "variant", VARIANTS)
     sbr = fraction(sbr, "sbr")
-    tol = positive_float(tol, "tol", allow_zero=True)
+    tol = positive_float(defaults["tol"] if tol is None else tol, "tol", allow_zero=True)
     progress = optional_callable(progress, "progress")
     pearl_kwargs = check_keys(pearl_kwargs, "pearl_kwargs", PEARL_KEYWORDS)
     ste_refit = check_bool(ste_refit, "ste_refit")
@@ -317,6 +330,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     check_choice(final_fit, "final_fit", FINAL_FITS)
     residual_proposals = positive_int(defaults["residual_proposals"] if residual_proposals is None else
                                       residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
+    descriptor_rank = positive_int(defaults["descriptor_rank"] if descriptor_rank is None else descriptor_rank,
+                                   "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -324,7 +339,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
 
     if not homography:
         polish_proposals = 0  # the polish stage samples and polishes homographies
-    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M)
+    P = Problem(f1, f2, T, beta, lam, max_candidates, model=M, descriptor_rank=descriptor_rank)
     timings = {"initial_matching": 0.0, "pearl": 0.0, "polish": 0.0, "candidates": 0.0, "assignment": 0.0,
                "refits": 0.0, "proposals": 0.0, "label_cost": 0.0, "final_refit": 0.0}
 
@@ -502,7 +517,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     refined = [H.copy() for H in models]
     if final_refit > 0:
         with timed("final_refit"):
-            refined = [final_homography(P, H, final_refit * T, final_fit) for H in models]
+            refined = [final_homography(P, H, final_refit * T, final_fit) if homography
+                       else final_fundamental(P, H, final_refit * T) for H in models]
     return EFMResult(models=models, refined_models=refined, matches=matches, labels=labels,
                      energy=float(trace[-1]["energy"]), energy_trace=trace, variant=variant,
                      initial_matches=init, timings=timings, restart_energies=restart_energies, model=M.name,
@@ -512,7 +528,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "max_candidates": max_candidates, "restarts": restarts, "seed": seed,
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit > 0 else None,
-                                 "residual_proposals": residual_proposals})
+                                 "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank,
+                                 "tol": tol})
 
 
 def assert_monotone(trace):
