@@ -155,7 +155,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
-          refit_nfev: int = 50, backend: str = "bk", restarts: int | None = None) -> PearlResult:
+          refit_nfev: int = 50, backend: str = "bk", restarts: int | None = None,
+          edge_contrast: float | None = None, edge_cue: str = "flow", cost_power: float = 1.0) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -299,6 +300,14 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         rng = np.random.default_rng(None if seed is None else check_seed(seed))
     edges = M.neighbourhood(src, dst) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
+    if edge_contrast is not None and len(edges):
+        if edge_cue == "flow":
+            f = dst - src
+            d = np.linalg.norm(f[edges[:, 0]] - f[edges[:, 1]], axis=1)
+        else:
+            d = np.linalg.norm(src[edges[:, 0]] - src[edges[:, 1]], axis=1)
+        sig = edge_contrast * max(float(np.median(d)), 1e-12)
+        w = lam * np.exp(-(d / sig) ** 2)
 
     t0 = time.perf_counter()
     rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
@@ -313,9 +322,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")
 
+    def data_costs(ms, a, b):
+        d = M.costs(ms, a, b, cap=cap)
+        return d if cost_power == 1.0 else T * (d / T) ** cost_power
+
     def costs(ms):
         D = np.empty((N, len(ms) + 1))
-        D[:, :-1] = M.costs(ms, src, dst, cap=cap)
+        D[:, :-1] = data_costs(ms, src, dst)
         D[:, -1] = T
         h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
@@ -361,7 +374,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            new = M.costs([H2], src[members], dst[members], cap=cap).sum()
+            new = data_costs([H2], src[members], dst[members]).sum()
             keep = H2 if new <= old else H
             if keep is H or np.array_equal(keep, H):
                 unchanged.add(key)
@@ -404,7 +417,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0)
+                      backend=backend, restarts=0, edge_contrast=edge_contrast, edge_cue=edge_cue,
+                      cost_power=cost_power)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

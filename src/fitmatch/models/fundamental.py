@@ -449,6 +449,12 @@ class FundamentalModel(Model):
         key = np.unique(np.r_[ia * n2 + ja, ib * n2 + jb])
         return key // max(n2, 1), key % max(n2, 1)
 
+    def translated(self, model, t1, t2):
+        # (q - t2)^T F' (p - t1) = q^T F p with F' = A(t2)^T F A(t1), A(t) the translation by t
+        A1 = np.array([[1.0, 0.0, t1[0]], [0.0, 1.0, t1[1]], [0.0, 0.0, 1.0]])
+        A2 = np.array([[1.0, 0.0, t2[0]], [0.0, 1.0, t2[1]], [0.0, 0.0, 1.0]])
+        return _rank2_unit((A2.T @ np.asarray(model, dtype=np.float64) @ A1)[None])[0]
+
     def check(self, model, name):
         M = np.array(model, dtype=np.float64, copy=True)
         if M.shape != (3, 3) or not np.all(np.isfinite(M)):
