@@ -10,8 +10,8 @@
   up to 3 real solutions, each projected to rank 2 and checked against the oriented epipolar
   constraint; degenerate samples (all points of an image nearly collinear, or a design matrix of
   rank below 7, as when all 7 points lie on one plane with no noise) give no solution;
-* polish: normalised 8-point least squares on the inliers, rank 2 enforced by SVD
-  (:func:`eight_point`, :func:`inlier_eight_point_refine`);
+* polish: normalised 8-point least squares on the inliers, rank 2 enforced by SVD in the
+  normalised coordinates (:func:`eight_point`, :func:`inlier_eight_point_refine`);
 * refinement: Levenberg–Marquardt on the squared Sampson errors of the inliers over rank-2
   matrices (orthonormal representation ``U diag(1, σ, 0) Vᵀ``), :func:`refine_fundamental`.
 
@@ -250,7 +250,9 @@ def eight_point(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = N
     if weights is not None:
         A = A * np.sqrt(np.asarray(weights, np.float64))[:, None]
     _, _, Vt = np.linalg.svd(A, full_matrices=False)
-    F = T2.T @ Vt[-1].reshape(3, 3) @ T1
+    # rank 2 enforced in the normalised coordinates (Hartley): in pixels the entries of F differ by
+    # orders of magnitude and the nearest rank-2 matrix there moves the small ones far
+    F = T2.T @ _rank2_unit(Vt[-1].reshape(1, 3, 3))[0] @ T1
     return _rank2_unit(F[None])[0]
 
 
@@ -280,7 +282,7 @@ def inlier_eight_point_refine(models, src: np.ndarray, dst: np.ndarray, threshol
         Mn = (W.T @ blocks).reshape(-1, 9, 9)
         _, vecs = np.linalg.eigh(Mn)
         Fn = vecs[:, :, 0].reshape(-1, 3, 3)
-        Fc = _rank2_unit(T2.T[None] @ Fn @ T1[None])
+        Fc = _rank2_unit(T2.T[None] @ _rank2_unit(Fn) @ T1[None])     # rank 2 in normalised coordinates
         new_err = sampson_distance(Fc, src, dst)
         new_n = (new_err < threshold).sum(axis=0)
         better = new_n >= n_in[todo]
