@@ -21,6 +21,9 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
     # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep polish_radius=1,2,3 --sweep-seeds 10
+    # whole configurations against each other, leave-one-scene-out over the list:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep-seeds 3 \\
+        --configs '[{}, {"restarts": 0}]' --configs-name restarts
 """
 
 from __future__ import annotations
@@ -221,6 +224,38 @@ def sweep(model, data, base, param, values, seeds):
                 scenes=names, loadavg=os.getloadavg())
 
 
+def compare_configs(model, data, configs, seeds):
+    """Leave-one-scene-out choice among whole configurations (pearl keyword sets, ``{}`` = the
+    defaults): for each held-out scene the configuration with the lowest mean error on the others."""
+    names = list(data)
+    first = data[names[0]]
+    pearl(first.matches[:, :2], first.matches[:, 2:], model=model, seed=99, n_proposals=20)  # compile
+    E = np.zeros((len(configs), len(names)))
+    S = np.zeros_like(E)
+    for i, cfg in enumerate(configs):
+        for j, n in enumerate(names):
+            pair = data[n]
+            errs, secs = [], []
+            for seed in range(seeds):
+                t = time.perf_counter()
+                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **cfg)
+                secs.append(time.perf_counter() - t)
+                errs.append(100.0 * misclassification(r.labels, pair.labels))
+            E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
+        print(f"  {json.dumps(cfg)}: mean {E[i].mean():.2f}% median {np.median(E[i]):.2f}% {S[i].mean():.3f} s/scene",
+              flush=True)
+    best, cv, chosen = cross_validate(E)
+    lines = ["| configuration | mean % | median % | s/scene |", "|---|---|---|---|"]
+    lines += [f"| `{json.dumps(c)}` | {E[i].mean():.2f} | {np.median(E[i]):.2f} | {S[i].mean():.3f} |"
+              for i, c in enumerate(configs)]
+    tab = "\n".join(lines)
+    return dict(model=model, configs=configs, seeds=seeds, per_scene=E.tolist(), seconds=S.tolist(), scenes=names,
+                chosen_in_sample=configs[best], in_sample_mean=float(E[best].mean()),
+                in_sample_median=float(np.median(E[best])), cv=cv.tolist(), cv_mean=float(cv.mean()),
+                cv_median=float(np.median(cv)), chosen_per_held_out_scene={n: configs[c] for n, c in zip(names, chosen)},
+                loadavg=os.getloadavg(), table_markdown=tab)
+
+
 def defaults_only(model, data, seeds, tseeds, tag, load0):
     """Misclassification at pearl's defaults and the interleaved timing against OpenCV."""
     names = list(data)
@@ -274,6 +309,10 @@ def main():
     ap.add_argument("--defaults-only", action="store_true",
                     help="no grid: misclassification at pearl's defaults (--seeds per scene) and the timing "
                          "against OpenCV; writes adelaide_cv_<model>_defaults.json")
+    ap.add_argument("--configs", default=None,
+                    help="JSON list of pearl keyword sets ({} = defaults): leave-one-scene-out choice among them "
+                         "(--sweep-seeds seeds); writes adelaide_cv_<model>_configs_<name>.json")
+    ap.add_argument("--configs-name", default="compare")
     args = ap.parse_args()
     seeds = 1 if args.quick else args.seeds
     data = scenes(args.model, args.quick)
@@ -281,6 +320,14 @@ def main():
     configs = grid(args.model, args.quick)
     tag = f"{args.model}{'_quick' if args.quick else ''}"
     raw = RESULTS / f"adelaide_cv_{tag}_rows.json"
+    if args.configs:
+        res = compare_configs(args.model, data, json.loads(args.configs), args.sweep_seeds)
+        fn = RESULTS / f"adelaide_cv_{tag}_configs_{args.configs_name}.json"
+        fn.write_text(json.dumps(res, indent=1) + "\n")
+        print(res["table_markdown"])
+        print(f"chosen {res['chosen_in_sample']}: in-sample mean {res['in_sample_mean']:.2f}% (median "
+              f"{res['in_sample_median']:.2f}%), CV mean {res['cv_mean']:.2f}% (median {res['cv_median']:.2f}%); wrote {fn}")
+        return
     if args.sweep:
         param, vals = args.sweep.split("=")
         base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]

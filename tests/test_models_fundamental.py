@@ -122,8 +122,8 @@ def test_model_registry_and_checks():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pearl_fundamental_finds_every_planted_motion(seed):
     src, dst, lab, Fs = planted_motions(seed=seed, n_motions=3, per_motion=100, n_outliers=30, noise=0.3)
-    kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.3, polish_radius=3.0,
-              n_proposals=300)
+    # the default 500 proposals: with 300, seed 1 ends in a minimum 8 % above (3.03 % misclassified)
+    kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.3, polish_radius=3.0)
     res = fitmatch.pearl(src, dst, seed=seed, **kw)
     assert len(res.models) == 3 and res.model == "fundamental"
     assert misclassification(res.labels, lab) <= 0.03
@@ -207,7 +207,14 @@ def test_label_proposals_merge_a_motion_split_in_two_labels():
     labels = np.where(lab == 2, 2, -1)
     labels[m1] = 1
     labels[left] = 0
-    models = [eight_point(src[labels == k], dst[labels == k]) for k in range(3)]
+    # each half's model fitted on its 10 matches nearest the half's centre (a spatially local fit,
+    # like PEARL's local proposals): it does not extrapolate to the other half (an 8-point fit on a
+    # whole half would: the same rigid motion)
+    def local_fit(idx):
+        near = idx[np.argsort(np.linalg.norm(src[idx] - src[idx].mean(axis=0), axis=1))[:10]]
+        return eight_point(src[near], dst[near])
+
+    models = [local_fit(np.flatnonzero(labels == k)) for k in range(2)] + [eight_point(src[lab == 2], dst[lab == 2])]
     rng = np.random.default_rng(0)
     props = label_proposals(FundamentalModel(), src, dst, labels, models, rng, 3.0, 6.0, None)
     def cover(F):

@@ -156,8 +156,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int = 50, backend: str = "bk", restarts: int | None = None,
-          edge_contrast: float | None = None, edge_cue: str = "flow", cost_power: float = 1.0,
-          initial_labels=None, restart_from: str = "outliers", replace_samples: int | None = None) -> PearlResult:
+          cost_power: float = 1.0) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -292,8 +291,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
-    n_replace = positive_int(getattr(M, "replace_samples", 0) if replace_samples is None else replace_samples,
-                             "replace_samples", minimum=0)
     check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
                "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
                "lower n_proposals")
@@ -303,14 +300,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         rng = np.random.default_rng(None if seed is None else check_seed(seed))
     edges = M.neighbourhood(src, dst) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
-    if edge_contrast is not None and len(edges):
-        if edge_cue == "flow":
-            f = dst - src
-            d = np.linalg.norm(f[edges[:, 0]] - f[edges[:, 1]], axis=1)
-        else:
-            d = np.linalg.norm(src[edges[:, 0]] - src[edges[:, 1]], axis=1)
-        sig = edge_contrast * max(float(np.median(d)), 1e-12)
-        w = lam * np.exp(-(d / sig) ** 2)
 
     t0 = time.perf_counter()
     rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
@@ -336,49 +325,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
 
-    def replace_moves(labels, models, D, h, E):
-        # each used model's label given to a model re-fitted from a uniform minimal sample of its
-        # matches (polished), its matches that the new model does not explain within T becoming
-        # outliers; kept when the exact energy drops (a move expansion cannot make: the old model
-        # stays alive for a few matches it explains that the better model does not)
-        s_ = M.sample_size
-        L = len(models)
-        changed = False
-        parts = None
-        models = list(models)
-        for k in range(L):
-            mem = np.flatnonzero(labels == k)
-            if len(mem) <= s_:
-                continue
-            idx = np.array([rng.choice(mem, s_, replace=False) for _ in range(n_replace)])
-            G, _ = M.solve_minimal(src[idx], dst[idx])
-            if len(G) == 0:
-                continue
-            G = M.polish(list(G), src, dst, polish_T, iterations=max(rounds, 1))
-            C = data_costs(G, src, dst)
-            best = None
-            for g in range(len(G)):
-                lab = labels.copy()
-                lab[mem[C[mem, g] > T]] = L
-                Dg = D.copy()
-                Dg[:, k] = C[:, g]
-                pg = energy_parts(Dg, h, edges, w, lab)
-                if sum(pg) < E - 1e-9 * max(1.0, abs(E)) and (best is None or sum(pg) < sum(best[0])):
-                    best = (pg, g, lab, Dg)
-            if best is not None:
-                parts, g, labels, D = best
-                models[k] = G[g]
-                E = sum(parts)
-                changed = True
-        return labels, models, D, h, E, parts, changed
-
     D, h = costs(models)
     labels = np.full(N, len(models), dtype=np.int64)  # all outliers
-    if initial_labels is not None:
-        lab0 = np.asarray(initial_labels, dtype=np.int64)
-        if lab0.shape != (N,) or lab0.min() < -1 or lab0.max() >= len(models0):
-            raise InputError("initial_labels must be (N,) ints indexing initial_models, -1 for outliers")
-        labels = np.where(lab0 < 0, len(models), lab0)
     parts = energy_parts(D, h, edges, w, labels)
     trace, steps, times = [parts], ["init"], [time.perf_counter() - t0]
     E = sum(parts)
@@ -435,10 +383,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             raise AssertionError(f"PEARL re-estimation raised the energy from {E} to {E_new}")
         E = E_new
         trace.append(parts), steps.append("refit"), times.append(time.perf_counter() - t0)
-        if n_replace:
-            labels, models, D, h, E, parts, changed = replace_moves(labels, models, D, h, E)
-            if changed:
-                trace.append(parts), steps.append("replace"), times.append(time.perf_counter() - t0)
         if E_start - E <= tol * max(1.0, abs(E)):
             break
     out_labels = labels.copy()
@@ -453,25 +397,19 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         nbrs = neighbour_lists(N, edges, hops)
         trace, steps, times = list(tr), list(steps), list(times)
         n_it = it
-        for ri in range(n_restarts):
+        for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds)
             # the restart's label set: models the class accepts as initial models (far from the
             # origin an uncentred class's models can be numerically rank-deficient: left out)
-            ok = [_accepted(M, m) for m in result.models]
             start = [m for m in result.models + fresh if _accepted(M, m)]
             if not start:
                 break
-            lab0 = None
-            if restart_from == "labels" or (restart_from == "alternate" and ri % 2 == 1):
-                if all(ok):
-                    lab0 = result.labels
             n_generated += len(fresh)
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, edge_contrast=edge_contrast, edge_cue=edge_cue,
-                      cost_power=cost_power, initial_labels=lab0, replace_samples=n_replace)
+                      backend=backend, restarts=0, cost_power=cost_power)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
