@@ -224,6 +224,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
         step to the trace with the energy kept. Default per model class: homography 0,
         fundamental 2.
+    cost_power : float
+        p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
+        1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
 
     Returns
     -------
@@ -272,6 +275,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     hops = positive_int(M.hops if hops is None else hops, "hops")
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(refit_nfev, "refit_nfev")
+    cost_power = positive_float(cost_power, "cost_power")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
