@@ -61,9 +61,8 @@ def test_homography_offset_with_restarts_same_labels_and_models():
 
 @pytest.mark.parametrize("offset", [1e5, 1e6])
 def test_fundamental_far_from_origin_is_fitted(offset):
-    # fundamental matrices are fitted in the caller's coordinates (no centring), so far from the
-    # origin some of their models are numerically rank-deficient: the restarts leave those out
-    # instead of refusing the call
+    # far from the origin (fundamental matrices are fitted in centred coordinates; a restart's label
+    # set keeps only the models the class accepts)
     from scipy.optimize import linear_sum_assignment
 
     from fitmatch.datasets.synthetic import planted_motions

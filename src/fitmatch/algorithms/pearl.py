@@ -30,9 +30,9 @@ for the outlier label φ (no label cost), and N the Delaunay triangulation of th
    outliers).
 
 The energy is recorded after every step and never increases. For model classes that can translate
-their models (homographies: :meth:`fitmatch.models.base.Model.translated`) everything runs in
-coordinates centred on each image's centroid rounded to whole pixels (models are returned in the
-caller's coordinates), so a translation of the input changes nothing.
+their models (homographies, fundamental matrices: :meth:`fitmatch.models.base.Model.translated`)
+everything runs in coordinates centred on each image's centroid rounded to whole pixels (models
+are returned in the caller's coordinates), so a translation of the input changes nothing.
 """
 
 from __future__ import annotations
