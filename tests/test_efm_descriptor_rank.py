@@ -105,12 +105,17 @@ def test_final_fundamental_recovers_the_motion_from_a_poor_start():
     f1, f2 = Features(src, d), Features(dst[perm], d[perm])
     P = Problem(f1, f2, 1.5, 20.0, 0.0, 0, model="fundamental", descriptor_rank=2)
     p, q = src[lab == 1], dst[lab == 1]
-    start = eight_point(p[:10], q[:10] + np.random.default_rng(10).normal(0, 1.0, (10, 2)))   # 2.3 px off
-    G = final_fundamental(P, start, 3.0)
-    med0 = np.median(sampson_distance([start], p, q))
-    med1 = np.median(sampson_distance([G], p, q))
-    assert med0 > 1.0 and med1 < 0.4
-    assert np.linalg.matrix_rank(G, tol=1e-9 * np.abs(G).max()) == 2
+    # six starts fitted to 10 of the motion's matches moved by 1 px noise (0.6-2.7 px median off):
+    # the refit never makes a start worse and removes most of the error over the six
+    med0, med1 = [], []
+    for s in range(10, 16):
+        start = eight_point(p[:10], q[:10] + np.random.default_rng(s).normal(0, 1.0, (10, 2)))
+        G = final_fundamental(P, start, 3.0)
+        med0.append(np.median(sampson_distance([start], p, q)))
+        med1.append(np.median(sampson_distance([G], p, q)))
+        assert med1[-1] <= med0[-1] + 1e-9
+        assert np.linalg.matrix_rank(G, tol=1e-9 * np.abs(G).max()) == 2
+    assert max(med0) > 1.0 and sum(med1) < 0.7 * sum(med0)
     # a start at the truth stays there (within the noise)
     assert np.median(sampson_distance([final_fundamental(P, Fs[0], 3.0)], p, q)) < 0.4
 

@@ -114,8 +114,8 @@ def _eight_point_all_pixels(src, dst, inl):
     a, b = _hom(src) @ T1.T, _hom(dst) @ T2.T
     A = (b[:, :, None] * a[:, None, :]).reshape(len(a), 9)[inl]
     Fn = np.linalg.svd(A)[2][-1].reshape(3, 3)
-    u, s, vt = np.linalg.svd(T2.T @ Fn @ T1)
-    G = u @ np.diag([s[0], s[1], 0]) @ vt
+    u, s, vt = np.linalg.svd(Fn)          # rank 2 in the normalised coordinates (Hartley)
+    G = T2.T @ (u @ np.diag([s[0], s[1], 0]) @ vt) @ T1
     return G / np.linalg.norm(G)
 
 
