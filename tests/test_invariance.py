@@ -166,14 +166,18 @@ def test_linefit_any_similarity_agrees_up_to_the_input_rounding(seed, scale, rel
     by a factor in [1/2, 2] with a non-power-of-two scale; in y units (objective x y_scale /
     scale) it is continuous in the rows: measured over 24 draws at most 4.4e-12 relative, tested
     to 1e-8. Inlier sets: measured identical in 23 of 24 draws, one datum of 40 differing in the
-    last (another optimal vertex); the test asks for >= 90 % agreement."""
+    last (another optimal vertex). Another optimal vertex of a degenerate LP also changes the
+    later rounds: seed 217 at scale 9 keeps 19 of 40 against 24 (agreement 0.825, the first
+    objectives equal to 1e-15), both without any planted outlier. So the test asks that the planted
+    outliers the reference removes are removed here too, >= 75 % label agreement, and a valid fit."""
     offset = scale * rel_offset
-    x, y, _ = line_data(40, 0.3, 0.05, seed)
+    x, y, out = line_data(40, 0.3, 0.05, seed)
     pa, pb = fitmatch.LineFit(x, y, 0.05), fitmatch.LineFit(scale * x + offset, scale * y + offset, 0.05 * scale)
     ra, oa = _first_objective(pa, k=0.1)
     rb, ob = _first_objective(pb, k=0.1)
     assert ob * pb.y_scale / scale == pytest.approx(oa * pa.y_scale, rel=1e-8, abs=1e-12)
-    assert (ra.inliers == rb.inliers).mean() >= 0.9 and rb.max_inlier_residual <= 0.05 * scale * (1 + 1e-4)
+    assert not rb.inliers[out & ~ra.inliers].any()
+    assert (ra.inliers == rb.inliers).mean() >= 0.75 and rb.max_inlier_residual <= 0.05 * scale * (1 + 1e-4)
 
 
 def _sfm_grid_scene(seed):
