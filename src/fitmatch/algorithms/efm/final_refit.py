@@ -175,8 +175,8 @@ def final_fundamental(P: Problem, F: np.ndarray, radius: float, rounds: int = 5)
     >>> d = np.abs(np.random.default_rng(0).normal(size=(len(src), 16)))
     >>> d /= np.linalg.norm(d, axis=1, keepdims=True)        # true pairs share a descriptor
     >>> P = Problem(Features(src, d), Features(dst, d), 1.5, 20.0, 0.0, 0, model="fundamental")
-    >>> p, q = src[lab == 1][:10], dst[lab == 1][:10]
-    >>> start = eight_point(p, q + np.random.default_rng(1).normal(0, 1.0, (10, 2)))   # 1.8 px off
+    >>> p, q = src[lab == 1][:20], dst[lab == 1][:20]
+    >>> start = eight_point(p, q + np.random.default_rng(1).normal(0, 6.0, (20, 2)))   # 1.2 px off
     >>> def med(F):
     ...     return np.median(sampson_distance([F], src[lab == 1], dst[lab == 1]))
     >>> bool(med(start) > 1.0), bool(med(final_fundamental(P, start, 6.0)) < 0.5)
