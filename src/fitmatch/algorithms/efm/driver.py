@@ -8,7 +8,8 @@ import time
 
 import numpy as np
 
-from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
+from fitmatch.algorithms.efm.label_cost import (SUPPORT_STAGE, label_cost_rule, parse_rule, stage_savings,
+                                                support_label_cost)
 from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
@@ -386,7 +387,6 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             else:
                 cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
             if variant in ("efm1", "efm2"):
-                polish_seed = next(seeds)
                 for it in range(max_iterations):
                     start_e = cur_e
                     label_set = list(cur.models)
@@ -395,14 +395,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     if residual_proposals:
                         with timed("proposals"):
                             label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
-                    if it == 0 and polish_proposals:
-                        with timed("polish"):
-                            label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
-                                                            polish_proposals, polish_radius * T,
-                                                            np.random.default_rng(polish_seed),
-                                                            start_radius=polish_start,
-                                                            exclusive=polish_exclusive,
-                                                            sample_threshold=polish_radius * T if polish_continuation else None)
+                    if it == 0:
+                        label_set += polished
                     cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
                                          lambda pm: ls_gap_step(P, cur, pm, label_set))
                     if ste_refit and cur.models:
@@ -473,9 +467,25 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                 if not any(median_map_distance(H, G, overlap_points(P, G)) < polish_radius * T
                            for G in given_polished):
                     given_polished.append(H)
+    # the polish stage: once per call (random stream default_rng(seed)), its proposals shared by
+    # every restart's first LS-GAP
+    polished: list = []
+    if variant in ("efm1", "efm2") and polish_proposals:
+        with timed("polish"):
+            polished = polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples, polish_proposals,
+                                          polish_radius * T, np.random.default_rng(seed), start_radius=polish_start,
+                                          exclusive=polish_exclusive,
+                                          sample_threshold=polish_radius * T if polish_continuation else None)
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
-            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
+            stage = {"n_samples": polish_samples, "n_keep": polish_proposals, "radius": polish_radius,
+                     "start_radius": polish_start}
+            if (polished and stage == SUPPORT_STAGE and polish_continuation and not polish_exclusive
+                    and not max_candidates and parse_rule(rule) is not None):
+                # the rule's models are exactly this call's polish stage: measured, not recomputed
+                P.beta = support_label_cost(f1, f2, T, fraction=parse_rule(rule), savings=stage_savings(P, polished))
+            else:
+                P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
     # independent restarts from the same initial matching; the lowest final energy is kept (the
     # first of equal ones)
     trace, final, restart_energies = None, None, []

@@ -38,16 +38,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fitmatch.algorithms.efm.polish import polish_model
+from fitmatch.algorithms.efm.polish import polished_proposals
 from fitmatch.algorithms.efm.problem import Problem
-from fitmatch.geometry.graph import delaunay_edges
 from fitmatch.algorithms.efm.proposals import random_match_proposals
 from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
 from fitmatch.assignment import SparseAssignment
 from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
-from fitmatch.geometry.homography import apply_homography
-from fitmatch.models.homography import inlier_dlt_refine, sample_homographies, transfer_cost_matrix
 from fitmatch.validation import fraction, positive_float, positive_int
 
 RULES = ("n/50", "support")  # and "support<F>", see parse_rule
@@ -83,6 +80,11 @@ def model_saving(H, f1: Features, f2: Features, threshold: float, *, tree2: cKDT
     H = np.asarray(H, np.float64)
     if H.shape != (3, 3) or not np.all(np.isfinite(H)):
         raise InputError(f"H must be a finite 3x3 array, got shape {H.shape}")
+    return saving(H, xy1, xy2, d1, d2, T, tree2)
+
+
+def saving(H, xy1, xy2, d1, d2, T, tree2=None) -> float:
+    """:func:`model_saving` on arrays (no checks)."""
     li, ri, c = model_candidates(H, xy1, xy2, d1, d2, T, tree2=tree2)
     a = SparseAssignment(len(xy1), len(xy2), li, ri, c, outlier_cost=T)
     return float(T * max(len(xy1), len(xy2)) - a.solve())
@@ -138,62 +140,66 @@ def _sbr_matches(f1, f2, sbr, matches):
     return m[appearance_ok(f1.descriptors[m[:, 0]], f2.descriptors[m[:, 1]])] if len(m) else m
 
 
-def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: float = 0.8, n_samples: int = 300,
-                      n_keep: int = 3, radius: float = 2.0, seed: int = 0, matches=None) -> np.ndarray:
+#: The polish stage whose proposals the ``"support"`` rule measures (:func:`strongest_savings`'s
+#: defaults, equal to :func:`fitmatch.efm`'s ``polish_*`` defaults, so that a default EFM call
+#: takes β from its own polish stage instead of running the stage twice).
+SUPPORT_STAGE = {"n_samples": 300, "n_keep": 3, "radius": 2.0, "start_radius": 8.0}
+
+
+def stage_savings(P: Problem, models) -> np.ndarray:
+    """Exact savings (:func:`model_saving`) of ``models`` on the features of ``P`` at ``P.T``,
+    largest first."""
+    out = [saving(H, P.xy1, P.xy2, P.d1, P.d2, P.T, P.tree2) for H in models]
+    return np.sort(np.asarray(out, np.float64))[::-1]
+
+
+def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: float = 0.8,
+                      n_samples: int = SUPPORT_STAGE["n_samples"], n_keep: int = SUPPORT_STAGE["n_keep"],
+                      radius: float = SUPPORT_STAGE["radius"], start_radius: float | None = SUPPORT_STAGE["start_radius"],
+                      seed: int = 0, matches=None) -> np.ndarray:
     """Savings of the strongest single models found before EFM's search, from the SBR matching.
 
+    The models are those of EFM's polish stage
+    (:func:`fitmatch.algorithms.efm.polish.polished_proposals` with threshold continuation):
     ``n_samples`` local minimal samples of the SBR (``sbr``) matches (PEARL's sampler, 2 rounds
-    of inlier DLT at T); the ``n_keep`` with most SBR matches within ``radius·T`` whose maps of
-    the SBR left points differ by more than ``radius·T`` (median) are each polished by the
-    section-4 alternation (:func:`fitmatch.algorithms.efm_candidates.single_model_refine`: 10
-    rounds at ``radius·T``, then 10 at T) and their exact savings (:func:`model_saving`) are
-    returned, largest first. Empty if the SBR matching has fewer than 4 matches. Deterministic
-    for a given ``seed``. ``matches`` ((k, 2) indices into f1 / f2) replaces the SBR matching
-    (EFM passes its own, so it is not computed twice).
+    of inlier DLT at ``radius·T``), ranked by their support among all features within
+    ``radius·T``; up to ``n_keep`` of them that map the SBR left points to more than ``radius·T``
+    (median) from an already polished one are polished by the section-4 alternation
+    (:func:`fitmatch.algorithms.efm_candidates.single_model_refine`, graduated outlier costs
+    from ``start_radius`` down to T, :func:`fitmatch.algorithms.efm.polish.polish_schedule`),
+    with the random stream ``numpy.random.default_rng(seed)``. Their exact savings
+    (:func:`model_saving`) are returned, largest first. Empty if the SBR matching has fewer than
+    4 matches. Deterministic for a given ``seed``. ``matches`` ((k, 2) indices into f1 / f2)
+    replaces the SBR matching (EFM passes its own, so it is not computed twice).
     """
     T = positive_float(threshold, "threshold")
     n_samples = positive_int(n_samples, "n_samples")
     n_keep = positive_int(n_keep, "n_keep")
     radius = positive_float(radius, "radius")
+    start_radius = None if start_radius is None else positive_float(start_radius, "start_radius")
     xy1, xy2 = _arrays(f1, f2)[:2]
     init = _sbr_matches(f1, f2, sbr, matches)
     if len(init) < 4:
         return np.zeros(0)
-    src, dst = xy1[init[:, 0]], xy2[init[:, 1]]
-    rng = np.random.default_rng(seed)
-    props = sample_homographies(src, dst, n_samples, rng, edges=delaunay_edges(src, duplicates="qhull"))
-    if not props:
-        return np.zeros(0)
-    props = inlier_dlt_refine(props, src, dst, T, iterations=2)
-    support = (transfer_cost_matrix(props, src, dst, cap=10.0 * radius * T) < radius * T).sum(axis=0)
     P = Problem(f1, f2, T, 0.0, 0.0, 0)
-    kept, out = [], []
-    for h in np.argsort(-support, kind="stable"):
-        if len(kept) >= n_keep:
-            break
-        H = props[h]
-        with np.errstate(all="ignore"):
-            if any(np.nanmedian(np.linalg.norm(apply_homography(H, src) - apply_homography(G, src), axis=1))
-                   < radius * T for G in kept):
-                continue
-        kept.append(H)
-        # EFM's polish of one proposal: 10 rounds at radius·T, then 10 at T
-        G = polish_model(P, H, [radius * T, T], loose_iterations=10, refine_iterations=10, max_nfev=20)
-        out.append(model_saving(G, f1, f2, T, tree2=P.tree2))
-    return np.sort(np.asarray(out, np.float64))[::-1]
+    models = polished_proposals(P, xy1[init[:, 0]], xy2[init[:, 1]], n_samples, n_keep, radius * T,
+                                np.random.default_rng(seed), start_radius=start_radius, sample_threshold=radius * T)
+    return stage_savings(P, models)
 
 
 def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction: float = 0.3,
-                       floor: float = 10.0, seed: int = 0, matches=None) -> float:
+                       floor: float = 10.0, seed: int = 0, matches=None, savings=None) -> float:
     """β = max(``floor``·T, ``fraction`` · S_max): relative to the strongest model of the scene.
 
     ``S_max`` is the largest of :func:`strongest_savings` (the exact one-model saving of the
-    best of 3 distinct polished SBR proposals, computed before EFM's search). A further model
-    pays β only if it saves at least ``fraction`` of what the strongest one saves, so scenes
-    with a large plane keep a large β (the split pieces of a large plane save little relative to
-    it) and scenes whose best plane is weak get a small one. The floor (``floor·T``, 20 at
-    T = 2) keeps wrong models out when no real plane is found (an empty SBR matching gives the
-    floor). Both constants are empirical; their measurements are in the project's results log.
+    strongest of up to 3 distinct polished SBR proposals, computed before EFM's search). A
+    further model pays β only if it saves at least ``fraction`` of what the strongest one saves,
+    so scenes with a large plane keep a large β (the split pieces of a large plane save little
+    relative to it) and scenes whose best plane is weak get a small one. The floor (``floor·T``,
+    20 at T = 2) keeps wrong models out when no real plane is found (an empty SBR matching gives
+    the floor). Both constants are empirical; their measurements are in the project's results
+    log. ``savings``: :func:`strongest_savings` if already computed (then ``f1``, ``f2``,
+    ``seed`` and ``matches`` are not used for it).
 
     Examples
     --------
@@ -209,8 +215,8 @@ def support_label_cost(f1: Features, f2: Features, threshold: float, *, fraction
     floor = positive_float(floor, "floor", allow_zero=True)
     if fraction >= 1:
         raise InputError(f"fraction must be < 1 (else the strongest model itself cannot pay), got {fraction!r}")
-    s = strongest_savings(f1, f2, T, seed=seed, matches=matches)
-    return float(max(floor * T, fraction * (s[0] if len(s) else 0.0)))
+    s = strongest_savings(f1, f2, T, seed=seed, matches=matches) if savings is None else np.asarray(savings, float)
+    return float(max(floor * T, fraction * (s.max() if len(s) else 0.0)))
 
 
 def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, seed: int = 0,
