@@ -127,3 +127,43 @@ def test_descriptor_size_mismatch():
     f2 = Features(f1.xy, np.ones((len(f1), 8)) / np.sqrt(8))
     with pytest.raises(InputError, match="descriptor sizes"):
         model_saving(np.eye(3), f1, f2, 2.0)
+
+
+def test_default_efm_beta_is_the_rule_on_its_own_polish_stage():
+    """A default efm call measures β on its polish stage's proposals instead of polishing twice:
+    the value must be exactly the public rule's, and the rule's savings exactly those of the
+    polish stage's models."""
+    import fitmatch.algorithms.efm.polish as polish_mod
+    from fitmatch.algorithms.efm import Problem, polished_proposals
+    from fitmatch.features import match_ratio
+
+    f1, f2, _, _ = synthetic_pair(n=120, seed=3, repeated=20)
+    T = 2.0
+    r = efm(f1, f2, threshold=T, seed=5, n_proposals=40, restarts=2, max_iterations=2)
+    assert r.parameters["label_cost"] == label_cost_rule("support", f1, f2, T, seed=5)
+    m = match_ratio(f1, f2, 0.8)
+    P = Problem(f1, f2, T, 0.0, 0.0, 0)
+    models = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2 * T, np.random.default_rng(5),
+                                start_radius=8.0, sample_threshold=2 * T)
+    s = strongest_savings(f1, f2, T, seed=5)
+    assert len(models) >= 1 and np.array_equal(s, np.sort([model_saving(H, f1, f2, T) for H in models])[::-1])
+    # a non-default polish stage: β still comes from the rule's own stage, the value is the same
+    calls = []
+    orig = polish_mod.polished_proposals
+
+    def counting(*a, **k):
+        calls.append(a[3])
+        return orig(*a, **k)
+
+    import fitmatch.algorithms.efm.driver as driver_mod
+    import fitmatch.algorithms.efm.label_cost as lc_mod
+    try:
+        driver_mod.polished_proposals = lc_mod.polished_proposals = counting
+        q = efm(f1, f2, threshold=T, seed=5, n_proposals=40, restarts=2, max_iterations=2, polish_samples=100)
+        calls_default = len(calls)
+        efm(f1, f2, threshold=T, seed=5, n_proposals=40, restarts=2, max_iterations=2)
+    finally:
+        driver_mod.polished_proposals = lc_mod.polished_proposals = orig
+    assert q.parameters["label_cost"] == r.parameters["label_cost"]
+    assert calls[:calls_default] == [100, 300]          # the call's stage, then the rule's own
+    assert calls[calls_default:] == [300]               # default: one stage for both, whatever the restarts

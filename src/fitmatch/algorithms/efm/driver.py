@@ -387,6 +387,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             else:
                 cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
             if variant in ("efm1", "efm2"):
+                next(seeds)  # drawn as when each restart seeded its own polish stage: same PEARL seeds
                 for it in range(max_iterations):
                     start_e = cur_e
                     label_set = list(cur.models)
@@ -405,8 +406,15 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                         cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
                     with timed("pearl"):
                         new = clean_state(pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
+                    pearl_e = cur_e
                     cur, cur_e = try_step("pearl", cur, new, cur_e, False)
                     if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+                    # block coordinate descent has converged when PEARL made no progress and the next
+                    # LS-GAP would start from the state it returned itself, over the same label set
+                    # (no residual proposals, no STE refit in between): that LS-GAP cannot lower E1
+                    if (not residual_proposals and not ste_refit
+                            and pearl_e - cur_e <= tol * max(1.0, abs(pearl_e))):
                         break
             if variant == "efm2":
                 cur_e = record("E2 of EFM1 result", cur, True)
