@@ -12,8 +12,9 @@ the working tree (each warmed up by one run with seed 1 first) on the same featu
 once by the working tree), so the ratio new / old is measured under the same machine load; the outputs of the two trees (energy trace, models,
 matches) are compared for bit identity. ``--also NAME=REV`` adds further trees (a revision or a
 ``src/`` folder) to the same interleaved rotation. Each run records its wall time and the process
-CPU time (``cpu_seconds``, less sensitive to the machine's load than wall time) and the one-minute
-load average. Writes benchmarks/results/efm_speed.json.
+CPU time (``cpu_seconds``, less sensitive to the machine's load than wall time; it includes BLAS
+worker threads), the calling thread's CPU time (``thread_cpu_seconds``) and the one-minute load
+average. Writes benchmarks/results/efm_speed.json.
 """
 
 from __future__ import annotations
@@ -85,10 +86,11 @@ def worker(path):
     efm(f1, f2, seed=1)  # compilation and caches
     print(json.dumps({"ready": True, "n_features": [len(f1), len(f2)]}), flush=True)
     for _ in sys.stdin:
-        t, c = time.perf_counter(), time.process_time()
+        t, c, th = time.perf_counter(), time.process_time(), time.thread_time()
         r = efm(f1, f2, seed=0)
-        s, cpu = time.perf_counter() - t, time.process_time() - c
-        print(json.dumps({"seconds": s, "cpu_seconds": cpu, "loadavg": os.getloadavg()[0], "timings": r.timings,
+        s, cpu, tcpu = time.perf_counter() - t, time.process_time() - c, time.thread_time() - th
+        print(json.dumps({"seconds": s, "cpu_seconds": cpu, "thread_cpu_seconds": tcpu, "loadavg": os.getloadavg()[0],
+                          "timings": r.timings,
                           "energy": r.energy, "n_matches": len(r.matches), "digest": digest(r)}), flush=True)
 
 
@@ -156,15 +158,17 @@ def main(argv=None):
                 for k, w in workers.items():
                     row = w.run()
                     rows[k].append(row)
-                    print(f"{scene:7s} {k}: {row['seconds']:6.2f} s, cpu {row['cpu_seconds']:6.2f} s (load "
+                    print(f"{scene:7s} {k}: {row['seconds']:6.2f} s, cpu {row['cpu_seconds']:6.2f} s, thread cpu "
+                          f"{row['thread_cpu_seconds']:6.2f} s (load "
                           f"{row['loadavg']:4.1f})  {split(row)}  "
                           f"E {row['energy']:.3f} #m {row['n_matches']} [{row['digest']}]", flush=True)
             for w in workers.values():
                 w.close()
             med = {k: statistics.median(r["seconds"] for r in v) for k, v in rows.items()}
             med_cpu = {k: statistics.median(r["cpu_seconds"] for r in v) for k, v in rows.items()}
+            med_thread = {k: statistics.median(r["thread_cpu_seconds"] for r in v) for k, v in rows.items()}
             entry = {"n_features": workers["new"].info["n_features"], "rows": rows, "median_seconds": med,
-                     "median_cpu_seconds": med_cpu}
+                     "median_cpu_seconds": med_cpu, "median_thread_cpu_seconds": med_thread}
             if "old" in rows:
                 for k in rows:
                     if k == "old":
@@ -174,11 +178,14 @@ def main(argv=None):
                                                               for n, o in zip(rows[k], rows["old"]))
                     entry[f"cpu_ratio_{tag}"] = statistics.median(n["cpu_seconds"] / o["cpu_seconds"]
                                                                   for n, o in zip(rows[k], rows["old"]))
+                    entry[f"thread_cpu_ratio_{tag}"] = statistics.median(
+                        n["thread_cpu_seconds"] / o["thread_cpu_seconds"] for n, o in zip(rows[k], rows["old"]))
                     same = all(n["digest"] == o["digest"] for n, o in zip(rows[k], rows["old"]))
                     entry["identical" if k == "new" else f"identical_{k}"] = same
                     print(f"{scene}: {k}/old median wall {entry[f'ratio_{tag}']:.2f} ({med['old']:.2f} -> "
                           f"{med[k]:.2f} s), cpu {entry[f'cpu_ratio_{tag}']:.2f} ({med_cpu['old']:.2f} -> "
-                          f"{med_cpu[k]:.2f} s), outputs identical: {same}", flush=True)
+                          f"{med_cpu[k]:.2f} s), thread cpu {entry[f'thread_cpu_ratio_{tag}']:.2f} ({med_thread['old']:.2f} -> "
+                          f"{med_thread[k]:.2f} s), outputs identical: {same}", flush=True)
             report["scenes"][scene] = entry
     report["loadavg_end"] = os.getloadavg()
     out = ROOT / args.out

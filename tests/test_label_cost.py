@@ -165,5 +165,7 @@ def test_default_efm_beta_is_the_rule_on_its_own_polish_stage():
     finally:
         driver_mod.polished_proposals = lc_mod.polished_proposals = orig
     assert q.parameters["label_cost"] == r.parameters["label_cost"]
-    assert calls[:calls_default] == [100, 300]          # the call's stage, then the rule's own
-    assert calls[calls_default:] == [300]               # default: one stage for both, whatever the restarts
+    # restart 0's stage, the rule's own, restart 1's
+    assert calls[:calls_default] == [100, 300, 100]
+    # default: restart 0's stage is the rule's (polished once), then restart 1's
+    assert calls[calls_default:] == [300, 300]

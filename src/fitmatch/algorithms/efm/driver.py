@@ -108,9 +108,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
         scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
         ``β = max(10·T, 0.3·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
-        of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
-        (``res.timings["label_cost"]``): a further model must save at least 30 % of what the
-        strongest one does. Other strings: ``"n/50"`` (``T · min(|F_l|, |F_r|) / 50``),
+        of up to 3 distinct polished SBR proposals, computed once from this call's SBR matching and
+        ``seed`` (``res.timings["label_cost"]``): a further model must save at least 30 % of what the
+        strongest one does. With the default ``polish_*`` settings these proposals are those of
+        restart 0's polish stage (below), measured instead of polished a second time. Other strings: ``"n/50"`` (``T · min(|F_l|, |F_r|) / 50``),
         ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is used as β as given;
         low values let E1 split one plane into several near-identical models.
     smoothness : float, optional
@@ -135,7 +136,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     n_proposals : int in 1..100000, default 300
         Random proposals per PEARL run (and for ``noinit``).
     max_iterations : int in 1..1000, default 10
-        Outer iterations of EFM1 (and of ``noinit``).
+        Outer iterations of EFM1 (and of ``noinit``). An EFM1 iteration is an LS-GAP step then
+        a PEARL step; EFM1 stops when an iteration lowers E1 by at most ``tol`` (relative), or
+        when its PEARL step does (then the next LS-GAP would start from its own output over the
+        same label set; not with ``residual_proposals`` or ``ste_refit``, which change its input).
     efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
     tol : float, default 1e-6
@@ -152,7 +156,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         re-fitted by alternating one-model assignment over all features and STE refits, at the
         outlier costs of :func:`~fitmatch.algorithms.efm.polish.polish_schedule`. A plane whose
         SBR support is too small to pay β in PEARL can so enter through an LS-GAP add move, which
-        is accepted only if it lowers E1. 0 disables the stage.
+        is accepted only if it lowers E1. The stage runs once per restart
+        (``res.timings["polish"]``); restart 0's draws from ``numpy.random.default_rng(seed)``,
+        the stream of the ``"support"`` β rule's own stage. 0 disables the stage.
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int in 1..100000, default 300
@@ -387,7 +393,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             else:
                 cur, cur_e = try_step("pearl", cur, new, cur_e, smooth)
             if variant in ("efm1", "efm2"):
-                next(seeds)  # drawn as when each restart seeded its own polish stage: same PEARL seeds
+                polish_seed = next(seeds)
                 for it in range(max_iterations):
                     start_e = cur_e
                     label_set = list(cur.models)
@@ -396,8 +402,12 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     if residual_proposals:
                         with timed("proposals"):
                             label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
-                    if it == 0:
-                        label_set += polished
+                    if it == 0 and polish_proposals:
+                        if restart == 0:  # computed before the restarts (β may be measured on it)
+                            label_set += polished
+                        else:
+                            with timed("polish"):
+                                label_set += polish_stage(np.random.default_rng(polish_seed))
                     cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
                                          lambda pm: ls_gap_step(P, cur, pm, label_set))
                     if ste_refit and cur.models:
@@ -475,15 +485,18 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                 if not any(median_map_distance(H, G, overlap_points(P, G)) < polish_radius * T
                            for G in given_polished):
                     given_polished.append(H)
-    # the polish stage: once per call (random stream default_rng(seed)), its proposals shared by
-    # every restart's first LS-GAP
+    def polish_stage(rng):
+        return polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples, polish_proposals,
+                                  polish_radius * T, rng, start_radius=polish_start, exclusive=polish_exclusive,
+                                  sample_threshold=polish_radius * T if polish_continuation else None)
+
+    # restart 0's polish stage draws from default_rng(seed), the stream of the β rule's own stage:
+    # with the default polish settings the rule's proposals are these, measured instead of
+    # polished twice (each further restart polishes from its own stream, for diversity)
     polished: list = []
     if variant in ("efm1", "efm2") and polish_proposals:
         with timed("polish"):
-            polished = polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples, polish_proposals,
-                                          polish_radius * T, np.random.default_rng(seed), start_radius=polish_start,
-                                          exclusive=polish_exclusive,
-                                          sample_threshold=polish_radius * T if polish_continuation else None)
+            polished = polish_stage(np.random.default_rng(seed))
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
             stage = {"n_samples": polish_samples, "n_keep": polish_proposals, "radius": polish_radius,
