@@ -143,7 +143,8 @@ def test_default_efm_beta_is_the_rule_on_its_own_polish_stage():
     assert r.parameters["label_cost"] == label_cost_rule("support", f1, f2, T, seed=5)
     m = match_ratio(f1, f2, 0.8)
     P = Problem(f1, f2, T, 0.0, 0.0, 0)
-    models = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2 * T, np.random.default_rng(5),
+    from fitmatch.algorithms.efm.problem import polish_stream
+    models = polished_proposals(P, f1.xy[m[:, 0]], f2.xy[m[:, 1]], 300, 3, 2 * T, polish_stream(5),
                                 start_radius=8.0, sample_threshold=2 * T)
     s = strongest_savings(f1, f2, T, seed=5)
     assert len(models) >= 1 and np.array_equal(s, np.sort([model_saving(H, f1, f2, T) for H in models])[::-1])

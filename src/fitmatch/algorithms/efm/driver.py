@@ -13,7 +13,7 @@ from fitmatch.algorithms.efm.label_cost import (SUPPORT_STAGE, label_cost_rule, 
 from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
-from fitmatch.algorithms.efm.problem import Problem, State, clean_state
+from fitmatch.algorithms.efm.problem import Problem, State, clean_state, polish_stream, restart_seeds
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
 from fitmatch.algorithms.efm.result import EFMResult
@@ -157,8 +157,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         outlier costs of :func:`~fitmatch.algorithms.efm.polish.polish_schedule`. A plane whose
         SBR support is too small to pay β in PEARL can so enter through an LS-GAP add move, which
         is accepted only if it lowers E1. The stage runs once per restart
-        (``res.timings["polish"]``); restart 0's draws from ``numpy.random.default_rng(seed)``,
-        the stream of the ``"support"`` β rule's own stage. 0 disables the stage.
+        (``res.timings["polish"]``); restart 0's random stream is also that of the ``"support"``
+        β rule's own stage (:func:`~fitmatch.algorithms.efm.problem.polish_stream`). 0 disables
+        the stage.
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int in 1..100000, default 300
@@ -374,8 +375,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
-        rng_seed = np.random.SeedSequence(seed) if restart == 0 else np.random.SeedSequence(seed, spawn_key=(restart,))
-        seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
+        seeds = iter(int(x) for x in restart_seeds(seed, restart, 4 * (max_iterations + efm2_iterations + 2)))
 
         if variant in ("efm1", "efm2", "ef"):
             ml = np.full(P.n1, -1, np.int64)
@@ -403,7 +403,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                         with timed("proposals"):
                             label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
                     if it == 0 and polish_proposals:
-                        if restart == 0:  # computed before the restarts (β may be measured on it)
+                        if restart == 0:  # computed before the restarts from this same stream (β is measured on it)
                             label_set += polished
                         else:
                             with timed("polish"):
@@ -490,13 +490,13 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                   polish_radius * T, rng, start_radius=polish_start, exclusive=polish_exclusive,
                                   sample_threshold=polish_radius * T if polish_continuation else None)
 
-    # restart 0's polish stage draws from default_rng(seed), the stream of the β rule's own stage:
-    # with the default polish settings the rule's proposals are these, measured instead of
-    # polished twice (each further restart polishes from its own stream, for diversity)
+    # restart 0's polish stage (its random stream polish_stream(seed), as in the run) is also the β
+    # rule's stage: with the default polish settings the rule's proposals are these, measured
+    # instead of polished twice (each further restart polishes from its own stream)
     polished: list = []
     if variant in ("efm1", "efm2") and polish_proposals:
         with timed("polish"):
-            polished = polish_stage(np.random.default_rng(seed))
+            polished = polish_stage(polish_stream(seed))
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
             stage = {"n_samples": polish_samples, "n_keep": polish_proposals, "radius": polish_radius,

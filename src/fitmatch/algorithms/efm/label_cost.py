@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fitmatch.algorithms.efm.polish import polished_proposals
-from fitmatch.algorithms.efm.problem import Problem
+from fitmatch.algorithms.efm.problem import Problem, polish_stream
 from fitmatch.algorithms.efm.proposals import random_match_proposals
 from fitmatch.algorithms.efm_candidates import model_candidates, single_model_refine
 from fitmatch.assignment import SparseAssignment
@@ -167,7 +167,8 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
     (median) from an already polished one are polished by the section-4 alternation
     (:func:`fitmatch.algorithms.efm_candidates.single_model_refine`, graduated outlier costs
     from ``start_radius`` down to T, :func:`fitmatch.algorithms.efm.polish.polish_schedule`),
-    with the random stream ``numpy.random.default_rng(seed)``. Their exact savings
+    with the random stream of restart 0's polish stage of ``efm(seed=seed)``
+    (:func:`fitmatch.algorithms.efm.problem.polish_stream`). Their exact savings
     (:func:`model_saving`) are returned, largest first. Empty if the SBR matching has fewer than
     4 matches. Deterministic for a given ``seed``. ``matches`` ((k, 2) indices into f1 / f2)
     replaces the SBR matching (EFM passes its own, so it is not computed twice).
@@ -183,7 +184,7 @@ def strongest_savings(f1: Features, f2: Features, threshold: float, *, sbr: floa
         return np.zeros(0)
     P = Problem(f1, f2, T, 0.0, 0.0, 0)
     models = polished_proposals(P, xy1[init[:, 0]], xy2[init[:, 1]], n_samples, n_keep, radius * T,
-                                np.random.default_rng(seed), start_radius=start_radius, sample_threshold=radius * T)
+                                polish_stream(seed), start_radius=start_radius, sample_threshold=radius * T)
     return stage_savings(P, models)
 
 

@@ -69,6 +69,28 @@ class Problem:
                                     max_per_left=self.max_candidates, tree2=self.tree2, stats=self.candidate_stats)
 
 
+def restart_seeds(seed: int, restart: int, n: int) -> np.ndarray:
+    """The first ``n`` integer seeds of restart ``restart`` of ``efm(seed=seed)``, in the order
+    the run draws them: restart 0 from ``SeedSequence(seed)``, restart ``r`` from its spawned
+    child ``SeedSequence(seed, spawn_key=(r,))`` (a prefix does not depend on ``n``). Draw 0 seeds
+    the first PEARL run; in EFM1 / EFM2 draw 1 the polish stage (:func:`polish_stream`).
+
+    Examples
+    --------
+    >>> restart_seeds(3, 0, 4)[:2].tolist() == restart_seeds(3, 0, 2).tolist()
+    True
+    """
+    ss = np.random.SeedSequence(seed) if restart == 0 else np.random.SeedSequence(seed, spawn_key=(restart,))
+    return ss.generate_state(n)
+
+
+def polish_stream(seed: int) -> np.random.Generator:
+    """The random stream of the polish stage of restart 0 of ``efm(seed=seed)``, which the
+    ``"support"`` β rule's stage also draws from
+    (:func:`fitmatch.algorithms.efm.label_cost.strongest_savings`)."""
+    return np.random.default_rng(int(restart_seeds(seed, 0, 2)[1]))
+
+
 def compact(s: State) -> State:
     """Drop models no feature is labelled with; renumber labels."""
     used = np.unique(s.label_left[s.label_left >= 0])
