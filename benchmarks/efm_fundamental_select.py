@@ -2,7 +2,8 @@
 benchmarks/efm_fundamental.py (one JSON per setting, ``--threshold T --label-cost B``).
 
 In-sample: the setting with most motions found over all pairs (ties: fewer models returned per pair,
-then lower β; seconds are not used, they depend on the machine's load during each run). Leave-one-
+then lower β, then less CPU time per pair where recorded; wall seconds are not used, they depend on
+the machine's load during each run). Each ``efm+refitK`` method in a file is one more setting. Leave-one-
 pair-out: for each pair, the setting with most motions found on the *other* pairs (same tie rule),
 scored on the held-out pair; the sum over pairs is the cross-validated count.
 
@@ -39,24 +40,33 @@ def main(argv=None):
         L = re.search(r"--smoothness (\S+)", cmd)
         R = re.search(r"--residual-proposals (\S+)", cmd)
         N = re.search(r"--n-proposals (\S+)", cmd)
-        key = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
-            + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "")
-        rows = [r for r in d["rows"] if r["method"] == "efm"]
-        settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
-                                      r["n_models"]) for r in rows}
-        beta_of[key] = float(B.group(1)) if B else float("inf")
+        K = re.search(r"--descriptor-rank (\S+)", cmd)
+        TOL = re.search(r"--tol (\S+)", cmd)
+        base = f"T={T.group(1) if T else 'default'} beta={B.group(1) if B else 'default'}" + (f" lambda={L.group(1)}" if L else "") \
+            + (f" residual={R.group(1)}" if R else "") + (f" n_proposals={N.group(1)}" if N else "") \
+            + (f" rank={K.group(1)}" if K else "") + (f" tol={TOL.group(1)}" if TOL else "")
+        # efm, and efm+refitK rows (EFM's models re-fitted at K·T in the same run): one setting each
+        for method in sorted({r["method"] for r in d["rows"] if r["method"].startswith("efm")}):
+            key = base + ("" if method == "efm" else " " + method[4:])
+            rows = [r for r in d["rows"] if r["method"] == method]
+            settings[key] = {r["scene"]: (sum(m["found"] for m in r["motions"]), len(r["motions"]), r["seconds"],
+                                          r["n_models"], r.get("cpu_seconds", float("inf"))) for r in rows}
+            beta_of[key] = float(B.group(1)) if B else float("inf")
     scenes = sorted(set.intersection(*(set(v) for v in settings.values())))
     total_motions = sum(next(iter(settings.values()))[s][1] for s in scenes)
 
     def rank(key, pool):
         found = sum(settings[key][s][0] for s in pool)
         models = np.mean([settings[key][s][3] for s in pool])
-        return (-found, models, beta_of[key])
+        cpu = np.mean([settings[key][s][4] for s in pool])
+        return (-found, models, beta_of[key], cpu)
 
-    print(f"{'setting':22s} found / {total_motions}   models/pair   s/pair mean (load-dependent)")
+    width = max(22, max(len(k) for k in settings))
+    print(f"{'setting':{width}s} found / {total_motions}   models/pair   s/pair mean (load-dependent)   CPU s/pair")
     for k in settings:
-        print(f"{k:22s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
-              f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}")
+        print(f"{k:{width}s} {sum(settings[k][s][0] for s in scenes):5d}        {np.mean([settings[k][s][3] for s in scenes]):5.2f}"
+              f"         {np.mean([settings[k][s][2] for s in scenes]):.2f}"
+              f"                          {np.mean([settings[k][s][4] for s in scenes]):.2f}")
     best = min(settings, key=lambda k: rank(k, scenes))
     lpo, lpo_found = [], 0
     for s in scenes:
