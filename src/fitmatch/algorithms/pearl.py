@@ -30,9 +30,9 @@ for the outlier label φ (no label cost), and N the Delaunay triangulation of th
    outliers).
 
 The energy is recorded after every step and never increases. For model classes that can translate
-their models (homographies: :meth:`fitmatch.models.base.Model.translated`) everything runs in
-coordinates centred on each image's centroid rounded to whole pixels (models are returned in the
-caller's coordinates), so a translation of the input changes nothing.
+their models (homographies, fundamental matrices: :meth:`fitmatch.models.base.Model.translated`)
+everything runs in coordinates centred on each image's centroid rounded to whole pixels (models
+are returned in the caller's coordinates), so a translation of the input changes nothing.
 """
 
 from __future__ import annotations
@@ -155,7 +155,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           local_sampling: bool = True, hops: int | None = None, refine_proposals: int = 2, polish_radius: float | None = None,
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
-          refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None) -> PearlResult:
+          refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
+          cost_power: float = 1.0) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -226,6 +227,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
         step to the trace with the energy kept. Default per model class: homography 0,
         fundamental 2.
+    cost_power : float
+        p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
+        1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
 
     Returns
     -------
@@ -274,6 +278,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     hops = positive_int(M.hops if hops is None else hops, "hops")
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
+    cost_power = positive_float(cost_power, "cost_power")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
@@ -316,9 +321,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")
 
+    def data_costs(ms, a, b):
+        d = M.costs(ms, a, b, cap=cap)
+        return d if cost_power == 1.0 else T * (d / T) ** cost_power
+
     def costs(ms):
         D = np.empty((N, len(ms) + 1))
-        D[:, :-1] = M.costs(ms, src, dst, cap=cap)
+        D[:, :-1] = data_costs(ms, src, dst)
         D[:, -1] = T
         h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
@@ -364,7 +373,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            new = M.costs([H2], src[members], dst[members], cap=cap).sum()
+            new = data_costs([H2], src[members], dst[members]).sum()
             keep = H2 if new <= old else H
             if keep is H or np.array_equal(keep, H):
                 unchanged.add(key)
@@ -407,7 +416,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0)
+                      backend=backend, restarts=0, cost_power=cost_power)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

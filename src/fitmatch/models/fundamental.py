@@ -10,8 +10,8 @@
   up to 3 real solutions, each projected to rank 2 and checked against the oriented epipolar
   constraint; degenerate samples (all points of an image nearly collinear, or a design matrix of
   rank below 7, as when all 7 points lie on one plane with no noise) give no solution;
-* polish: normalised 8-point least squares on the inliers, rank 2 enforced by SVD
-  (:func:`eight_point`, :func:`inlier_eight_point_refine`);
+* polish: normalised 8-point least squares on the inliers, rank 2 enforced by SVD in the
+  normalised coordinates (:func:`eight_point`, :func:`inlier_eight_point_refine`);
 * refinement: Levenberg–Marquardt on the squared Sampson errors of the inliers over rank-2
   matrices (orthonormal representation ``U diag(1, σ, 0) Vᵀ``), :func:`refine_fundamental`.
 
@@ -138,7 +138,9 @@ def eight_point(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = N
     if weights is not None:
         A = A * np.sqrt(np.asarray(weights, np.float64))[:, None]
     _, _, Vt = np.linalg.svd(A, full_matrices=False)
-    F = T2.T @ Vt[-1].reshape(3, 3) @ T1
+    # rank 2 enforced in the normalised coordinates (Hartley): in pixels the entries of F differ by
+    # orders of magnitude and the nearest rank-2 matrix there moves the small ones far
+    F = T2.T @ rank2_unit_batch(Vt[-1].reshape(1, 3, 3))[0] @ T1
     return rank2_unit_batch(F[None])[0]
 
 
@@ -288,6 +290,12 @@ class FundamentalModel(Model):
         jb, ib = epipolar_band_pairs(_homogeneous(xy2) @ F, xy1, band)       # p near F^T q
         key = np.unique(np.r_[ia * n2 + ja, ib * n2 + jb])
         return key // max(n2, 1), key % max(n2, 1)
+
+    def translated(self, model, t1, t2):
+        # (q - t2)^T F' (p - t1) = q^T F p with F' = A(t2)^T F A(t1), A(t) the translation by t
+        A1 = np.array([[1.0, 0.0, t1[0]], [0.0, 1.0, t1[1]], [0.0, 0.0, 1.0]])
+        A2 = np.array([[1.0, 0.0, t2[0]], [0.0, 1.0, t2[1]], [0.0, 0.0, 1.0]])
+        return rank2_unit_batch((A2.T @ np.asarray(model, dtype=np.float64) @ A1)[None])[0]
 
     def check(self, model, name):
         M = np.array(model, dtype=np.float64, copy=True)

@@ -349,8 +349,8 @@ def normal_matrices(R, inl, todo):
 @njit(cache=True, error_model="numpy")
 def polish_accept(vecs, todo, T1, T2, src, dst, thr, cur, inl, n_in, frozen):
     """One polish round after the eigen-decomposition: each ``todo[t]`` model's refit is the
-    smallest eigenvector ``vecs[t, :, 0]`` mapped back (``T2ᵀ F T1``) and projected to rank 2; it
-    replaces ``cur[k]`` (with its inliers ``inl[:, k]`` and count ``n_in[k]``) when it has at least
+    smallest eigenvector ``vecs[t, :, 0]``, projected to rank 2 in the normalised coordinates and
+    mapped back (``T2ᵀ F T1``); it replaces ``cur[k]`` (with its inliers ``inl[:, k]`` and count ``n_in[k]``) when it has at least
     as many inliers below ``thr``. ``frozen[k]`` is set when the next round would repeat this one
     (refit rejected, or accepted with the same inlier set)."""
     N = src.shape[0]
@@ -361,6 +361,7 @@ def polish_accept(vecs, todo, T1, T2, src, dst, thr, cur, inl, n_in, frozen):
         for i in range(3):
             for j in range(3):
                 Fn[i, j] = vecs[t, 3 * i + j, 0]
+        Fn, _ = rank2_unit(Fn)      # rank 2 in the normalised coordinates, then back to pixels
         G, _ = rank2_unit(T2.T @ Fn @ T1)
         cnt = 0
         for n in range(N):
