@@ -8,11 +8,12 @@ import time
 
 import numpy as np
 
-from fitmatch.algorithms.efm.label_cost import label_cost_rule, parse_rule
+from fitmatch.algorithms.efm.label_cost import (SUPPORT_STAGE, label_cost_rule, parse_rule, stage_savings,
+                                                support_label_cost)
 from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_fundamental, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
-from fitmatch.algorithms.efm.problem import Problem, State, clean_state
+from fitmatch.algorithms.efm.problem import Problem, State, clean_state, polish_stream, restart_seeds
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
 from fitmatch.algorithms.efm.result import EFMResult
@@ -109,9 +110,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         data saving (Σ (T − D) over its matches) exceeds β. Default (``None``): the
         scene-dependent rule ``"support"`` of :func:`fitmatch.algorithms.label_cost.label_cost_rule`,
         ``β = max(10·T, 0.3·S_max)`` where ``S_max`` is the exact one-model saving of the strongest
-        of 3 polished SBR proposals, computed once from this call's SBR matching and ``seed``
-        (``res.timings["label_cost"]``): a further model must save at least 30 % of what the
-        strongest one does. Other strings: ``"n/50"`` (``T · min(|F_l|, |F_r|) / 50``),
+        of up to 3 distinct polished SBR proposals, computed once from this call's SBR matching and
+        ``seed`` (``res.timings["label_cost"]``): a further model must save at least 30 % of what the
+        strongest one does. With the default ``polish_*`` settings these proposals are those of
+        restart 0's polish stage (below), measured instead of polished a second time. Other strings: ``"n/50"`` (``T · min(|F_l|, |F_r|) / 50``),
         ``"support<F>"`` (fraction F, e.g. ``"support0.45"``). A number is used as β as given;
         low values let E1 split one plane into several near-identical models.
     smoothness : float, optional
@@ -136,7 +138,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     n_proposals : int in 1..100000, default 300
         Random proposals per PEARL run (and for ``noinit``).
     max_iterations : int in 1..1000, default 10
-        Outer iterations of EFM1 (and of ``noinit``).
+        Outer iterations of EFM1 (and of ``noinit``). An EFM1 iteration is an LS-GAP step then
+        a PEARL step; EFM1 stops when an iteration lowers E1 by at most ``tol`` (relative), or
+        when its PEARL step does (then the next LS-GAP would start from its own output over the
+        same label set; not with ``residual_proposals`` or ``ste_refit``, which change its input).
     efm2_iterations : int in 0..1000, default 1
         Outer iterations of EFM2 after EFM1 (the paper suggests one).
     tol : float, optional
@@ -154,7 +159,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         re-fitted by alternating one-model assignment over all features and STE refits, at the
         outlier costs of :func:`~fitmatch.algorithms.efm.polish.polish_schedule`. A plane whose
         SBR support is too small to pay β in PEARL can so enter through an LS-GAP add move, which
-        is accepted only if it lowers E1. 0 disables the stage.
+        is accepted only if it lowers E1. The stage runs once per restart
+        (``res.timings["polish"]``); restart 0's random stream is also that of the ``"support"``
+        β rule's own stage (:func:`~fitmatch.algorithms.efm.problem.polish_stream`). 0 disables
+        the stage.
     polish_radius : float, default 2.0
         The looser radius of that stage, as a multiple of ``T`` (>= 1).
     polish_samples : int in 1..100000, default 300
@@ -385,8 +393,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
-        rng_seed = np.random.SeedSequence(seed) if restart == 0 else np.random.SeedSequence(seed, spawn_key=(restart,))
-        seeds = iter(int(x) for x in rng_seed.generate_state(4 * (max_iterations + efm2_iterations + 2)))
+        seeds = iter(int(x) for x in restart_seeds(seed, restart, 4 * (max_iterations + efm2_iterations + 2)))
 
         if variant in ("efm1", "efm2", "ef"):
             ml = np.full(P.n1, -1, np.int64)
@@ -414,13 +421,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                         with timed("proposals"):
                             label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
                     if it == 0 and polish_proposals:
-                        with timed("polish"):
-                            label_set += polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples,
-                                                            polish_proposals, polish_radius * T,
-                                                            np.random.default_rng(polish_seed),
-                                                            start_radius=polish_start,
-                                                            exclusive=polish_exclusive,
-                                                            sample_threshold=polish_radius * T if polish_continuation else None)
+                        if restart == 0:  # computed before the restarts from this same stream (β is measured on it)
+                            label_set += polished
+                        else:
+                            with timed("polish"):
+                                label_set += polish_stage(np.random.default_rng(polish_seed))
                     cur, cur_e = rematch("ls-gap", cur, cur_e, False, label_set,
                                          lambda pm: ls_gap_step(P, cur, pm, label_set))
                     if ste_refit and cur.models:
@@ -429,8 +434,15 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                         cur, cur_e = try_step("ste refit", cur, new, cur_e, False)
                     with timed("pearl"):
                         new = clean_state(pearl_step(P, cur, False, n_proposals, next(seeds), pearl_kwargs), P)
+                    pearl_e = cur_e
                     cur, cur_e = try_step("pearl", cur, new, cur_e, False)
                     if start_e - cur_e <= tol * max(1.0, abs(start_e)):
+                        break
+                    # block coordinate descent has converged when PEARL made no progress and the next
+                    # LS-GAP would start from the state it returned itself, over the same label set
+                    # (no residual proposals, no STE refit in between): that LS-GAP cannot lower E1
+                    if (not residual_proposals and not ste_refit
+                            and pearl_e - cur_e <= tol * max(1.0, abs(pearl_e))):
                         break
             if variant == "efm2":
                 cur_e = record("E2 of EFM1 result", cur, True)
@@ -491,9 +503,28 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                 if not any(median_map_distance(H, G, overlap_points(P, G)) < polish_radius * T
                            for G in given_polished):
                     given_polished.append(H)
+    def polish_stage(rng):
+        return polished_proposals(P, P.xy1[init[:, 0]], P.xy2[init[:, 1]], polish_samples, polish_proposals,
+                                  polish_radius * T, rng, start_radius=polish_start, exclusive=polish_exclusive,
+                                  sample_threshold=polish_radius * T if polish_continuation else None)
+
+    # restart 0's polish stage (its random stream polish_stream(seed), as in the run) is also the β
+    # rule's stage: with the default polish settings the rule's proposals are these, measured
+    # instead of polished twice (each further restart polishes from its own stream)
+    polished: list = []
+    if variant in ("efm1", "efm2") and polish_proposals:
+        with timed("polish"):
+            polished = polish_stage(polish_stream(seed))
     if rule is not None:  # from the SBR matching just computed (efm1 / efm2 / ef), once for all restarts
         with timed("label_cost"):
-            P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
+            stage = {"n_samples": polish_samples, "n_keep": polish_proposals, "radius": polish_radius,
+                     "start_radius": polish_start}
+            if (polished and stage == SUPPORT_STAGE and polish_continuation and not polish_exclusive
+                    and not max_candidates and parse_rule(rule) is not None):
+                # the rule's models are exactly this call's polish stage: measured, not recomputed
+                P.beta = support_label_cost(f1, f2, T, fraction=parse_rule(rule), savings=stage_savings(P, polished))
+            else:
+                P.beta = label_cost_rule(rule, f1, f2, T, seed=seed, matches=init if len(init) else None)
     # independent restarts from the same initial matching; the lowest final energy is kept (the
     # first of equal ones)
     trace, final, restart_energies = None, None, []
