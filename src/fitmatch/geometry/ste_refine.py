@@ -31,6 +31,7 @@ from numba import njit
 from scipy.optimize import leastsq
 
 from fitmatch.geometry.homography import normalize_scale, normalizing_transform, symmetric_transfer_error
+from fitmatch.geometry.small_linalg import cholesky_solve
 
 _EPS = 1e-3
 _BIG = 1e6
@@ -213,31 +214,10 @@ def _damped_step(A, g, mu, step):  # pragma: no cover - compiled
         for j in range(n):
             M[i, j] = A[i, j]
         M[i, i] += mu * max(A[i, i], 1e-12 * dmax + 1e-300)
-    for j in range(n):  # M = L L^T, L in the lower triangle
-        d = M[j, j]
-        for k in range(j):
-            d -= M[j, k] * M[j, k]
-        if not d > 0:
-            return False
-        d = np.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, n):
-            v = M[i, j]
-            for k in range(j):
-                v -= M[i, k] * M[j, k]
-            M[i, j] = v / d
-    y = np.empty(n)
+    rhs = np.empty(n)
     for i in range(n):
-        v = -g[i]
-        for k in range(i):
-            v -= M[i, k] * y[k]
-        y[i] = v / M[i, i]
-    for i in range(n - 1, -1, -1):
-        v = y[i]
-        for k in range(i + 1, n):
-            v -= M[k, i] * step[k]
-        step[i] = v / M[i, i]
-    return True
+        rhs[i] = -g[i]
+    return cholesky_solve(M, rhs, step)
 
 
 @njit(cache=True)

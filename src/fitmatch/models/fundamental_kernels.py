@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
+from fitmatch.geometry.small_linalg import cholesky_solve
+
 __all__ = ["svd3", "rank2_unit", "rank2_unit_batch", "cubic_roots", "cubic_roots_batch", "seven_point_batch",
            "sampson_matrix", "sampson_sum", "normal_matrices", "polish_accept", "lm_sampson", "hartley", "oriented",
            "oriented_batch", "check_rank2", "big_residual"]
@@ -461,37 +463,6 @@ def _build(T1, T2, U, sig, V):
 
 
 @njit(cache=True, error_model="numpy")
-def _chol_solve(A, b, x):
-    """Solve ``A x = b`` for a symmetric positive definite ``A`` (Cholesky, in place on A);
-    False when A is not numerically positive definite."""
-    m = A.shape[0]
-    for j in range(m):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if not d > 0:
-            return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, m):
-            t = A[i, j]
-            for k in range(j):
-                t -= A[i, k] * A[j, k]
-            A[i, j] = t / d
-    for i in range(m):
-        t = b[i]
-        for k in range(i):
-            t -= A[i, k] * x[k]
-        x[i] = t / A[i, i]
-    for i in range(m - 1, -1, -1):
-        t = x[i]
-        for k in range(i + 1, m):
-            t -= A[k, i] * x[k]
-        x[i] = t / A[i, i]
-    return True
-
-
-@njit(cache=True, error_model="numpy")
 def lm_sampson(F, src, dst, max_iter, max_eval):
     """Levenberg–Marquardt on the signed Sampson errors of ``src -> dst`` (n >= 8) started at
     ``F``, over rank-2 matrices ``T2ᵀ U diag(1, σ, 0) Vᵀ T1`` in Hartley-normalised coordinates
@@ -560,7 +531,7 @@ def lm_sampson(F, src, dst, max_iter, max_eval):
             A[:, :] = H
             for k in range(7):
                 A[k, k] += lam * max(H[k, k], 1e-12 * dmax)
-            if _chol_solve(A, mg, step) and np.all(np.isfinite(step)):
+            if cholesky_solve(A, mg, step) and np.all(np.isfinite(step)):
                 Un = U @ _rot(step[0:3])
                 Vn = V @ _rot(step[3:6])
                 sn = sig + step[6]
