@@ -63,11 +63,25 @@ def features(name, cap):
     return p, detect(p.image_a, cap), detect(p.image_b, cap)
 
 
+def source_digest() -> str:
+    """A short hash of the fitmatch sources in use, so that cached runs of other code are not reused."""
+    import hashlib
+
+    import fitmatch
+
+    h = hashlib.sha1()
+    root = Path(fitmatch.__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def run_efm(name, cap, seed, cache: Path, kwargs, f1, f2):
-    """EFM's result (models, matches, labels, seconds), cached as npz per (pair, seed, kwargs)."""
+    """EFM's result (models, matches, labels, seconds), cached as npz per (sources, pair, seed, kwargs)."""
     from fitmatch.algorithms.efm import efm
 
-    key = "_".join([name, str(cap), str(seed)] + [f"{k}={v}" for k, v in sorted(kwargs.items())])
+    key = "_".join([source_digest(), name, str(cap), str(seed)] + [f"{k}={v}" for k, v in sorted(kwargs.items())])
     f = cache / f"{key}.npz"
     if f.exists():
         z = np.load(f, allow_pickle=False)
