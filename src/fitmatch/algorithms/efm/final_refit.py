@@ -80,6 +80,24 @@ def model_matching(P: Problem, H: np.ndarray, radius: float):
     return left, ml[left]
 
 
+def _rematch_until_repeat(P: Problem, M: np.ndarray, radius: float, rounds, min_matches: int, fit):
+    """Match all features to ``M`` (:func:`model_matching`), refit ``M = fit(src, dst, M)`` on that
+    matching, and repeat until the matching repeats, fewer than ``min_matches`` are matched, a fit
+    is not finite, or ``rounds`` fits are done; the last finite model."""
+    seen = set()
+    for _ in range(max(1, int(rounds))):
+        li, ri = model_matching(P, M, radius)
+        key = li.tobytes() + ri.tobytes()
+        if len(li) < min_matches or key in seen:
+            break
+        seen.add(key)
+        G = fit(P.xy1[li], P.xy2[ri], M)
+        if not np.all(np.isfinite(G)):
+            break
+        M = G
+    return M
+
+
 def ml_refit(P: Problem, H: np.ndarray, radius: float, *, trim: float | None = None, weighting: str = "ml",
              rounds: int = 5) -> np.ndarray:
     """``H`` re-fitted on its one-model matching at ``radius``, re-matched from each new fit.
@@ -105,25 +123,16 @@ def ml_refit(P: Problem, H: np.ndarray, radius: float, *, trim: float | None = N
     >>> bool(np.median(np.linalg.norm(apply_homography(G, p) - apply_homography(H, p), axis=1)) < 0.3)
     True
     """
-    H = np.asarray(H, float) / H[2, 2]
-    seen = set()
-    for _ in range(max(1, int(rounds))):
-        li, ri = model_matching(P, H, radius)
-        key = li.tobytes() + ri.tobytes()
-        if len(li) < 4 or key in seen:
-            break
-        seen.add(key)
-        src, dst = P.xy1[li], P.xy2[ri]
+    def fit(src, dst, H):
         if weighting == "sigma":
             G = sigma_consensus_homography(src, dst, H, 0.5 * radius / MAGSAC_K, cost="transfer")
         elif trim is None:
             G = refine_homography(src, dst, H, cost="sampson")
         else:
             G = ml_homography(src, dst, H, trim=trim)[0]
-        if not np.all(np.isfinite(G)):
-            break
-        H = np.asarray(G, float) / G[2, 2]
-    return H
+        return np.asarray(G, float) / G[2, 2]
+
+    return _rematch_until_repeat(P, np.asarray(H, float) / H[2, 2], radius, rounds, 4, fit)
 
 
 def final_homography(P: Problem, H: np.ndarray, radius: float, fit: str = "lsq") -> np.ndarray:
@@ -182,16 +191,5 @@ def final_fundamental(P: Problem, F: np.ndarray, radius: float, rounds: int = 5)
     >>> bool(med(start) > 1.0), bool(med(final_fundamental(P, start, 6.0)) < 0.5)
     (True, True)
     """
-    F = np.asarray(F, float)
-    seen = set()
-    for _ in range(max(1, int(rounds))):
-        li, ri = model_matching(P, F, radius)
-        key = li.tobytes() + ri.tobytes()
-        if len(li) < 8 or key in seen:
-            break
-        seen.add(key)
-        G = P.model.refine(F, P.xy1[li], P.xy2[ri])
-        if not np.all(np.isfinite(G)):
-            break
-        F = np.asarray(G, float)
-    return F
+    return _rematch_until_repeat(P, np.asarray(F, float), radius, rounds, 8,
+                                 lambda src, dst, F: np.asarray(P.model.refine(F, src, dst), float))
