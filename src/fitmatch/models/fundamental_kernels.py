@@ -293,13 +293,20 @@ def seven_point_batch(src, dst, collinear_tol):
 
 
 @njit(cache=True, error_model="numpy")
-def _sampson(F, x, y, u, v):
+def _epipolar_terms(F, x, y, u, v):
+    """For the match (x, y) -> (u, v): ``F p`` = (f0, f1, f2), the first two entries of ``Fᵀ q`` =
+    (g0, g1), and the algebraic error ``e = qᵀ F p`` (linear in F, so also their derivatives)."""
     f0 = F[0, 0] * x + F[0, 1] * y + F[0, 2]
     f1 = F[1, 0] * x + F[1, 1] * y + F[1, 2]
     f2 = F[2, 0] * x + F[2, 1] * y + F[2, 2]
     g0 = F[0, 0] * u + F[1, 0] * v + F[2, 0]
     g1 = F[0, 1] * u + F[1, 1] * v + F[2, 1]
-    e = u * f0 + v * f1 + f2
+    return f0, f1, f2, g0, g1, u * f0 + v * f1 + f2
+
+
+@njit(cache=True, error_model="numpy")
+def _sampson(F, x, y, u, v):
+    f0, f1, f2, g0, g1, e = _epipolar_terms(F, x, y, u, v)
     return abs(e) / math.sqrt(f0 * f0 + f1 * f1 + g0 * g0 + g1 * g1)
 
 
@@ -405,12 +412,7 @@ def _residuals(M, p, q, r):
     for n in range(p.shape[0]):
         x, y = p[n, 0], p[n, 1]
         u, v = q[n, 0], q[n, 1]
-        f0 = M[0, 0] * x + M[0, 1] * y + M[0, 2]
-        f1 = M[1, 0] * x + M[1, 1] * y + M[1, 2]
-        f2 = M[2, 0] * x + M[2, 1] * y + M[2, 2]
-        g0 = M[0, 0] * u + M[1, 0] * v + M[2, 0]
-        g1 = M[0, 1] * u + M[1, 1] * v + M[2, 1]
-        e = u * f0 + v * f1 + f2
+        f0, f1, f2, g0, g1, e = _epipolar_terms(M, x, y, u, v)
         val = e / math.sqrt(f0 * f0 + f1 * f1 + g0 * g0 + g1 * g1)
         if not np.isfinite(val):
             val = big_residual
@@ -426,12 +428,7 @@ def _jacobian(M, dM, p, q, J):
     for n in range(p.shape[0]):
         x, y = p[n, 0], p[n, 1]
         u, v = q[n, 0], q[n, 1]
-        f0 = M[0, 0] * x + M[0, 1] * y + M[0, 2]
-        f1 = M[1, 0] * x + M[1, 1] * y + M[1, 2]
-        f2 = M[2, 0] * x + M[2, 1] * y + M[2, 2]
-        g0 = M[0, 0] * u + M[1, 0] * v + M[2, 0]
-        g1 = M[0, 1] * u + M[1, 1] * v + M[2, 1]
-        e = u * f0 + v * f1 + f2
+        f0, f1, f2, g0, g1, e = _epipolar_terms(M, x, y, u, v)
         den = f0 * f0 + f1 * f1 + g0 * g0 + g1 * g1
         sd = math.sqrt(den)
         if not (sd > 0 and np.isfinite(e / sd)):
@@ -441,13 +438,7 @@ def _jacobian(M, dM, p, q, J):
         a = 1.0 / sd
         b = e / (den * sd)
         for k in range(P):
-            D = dM[k]
-            df0 = D[0, 0] * x + D[0, 1] * y + D[0, 2]
-            df1 = D[1, 0] * x + D[1, 1] * y + D[1, 2]
-            df2 = D[2, 0] * x + D[2, 1] * y + D[2, 2]
-            dg0 = D[0, 0] * u + D[1, 0] * v + D[2, 0]
-            dg1 = D[0, 1] * u + D[1, 1] * v + D[2, 1]
-            de = u * df0 + v * df1 + df2
+            df0, df1, df2, dg0, dg1, de = _epipolar_terms(dM[k], x, y, u, v)
             dden = f0 * df0 + f1 * df1 + g0 * dg0 + g1 * dg1     # half the derivative of den
             J[n, k] = a * de - b * dden
 
