@@ -145,6 +145,8 @@ def main(argv=None):
     ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
     ap.add_argument("--descriptor-rank", type=int, default=None,
                     help="efm's descriptor_rank; default: efm's default for F")
+    ap.add_argument("--split-proposals", type=int, default=None,
+                    help="efm's split_proposals; default: efm's default for F")
     ap.add_argument("--tol", type=float, default=None, help="efm's tol; default: efm's default for F")
     ap.add_argument("--final-radii", type=float, nargs="*", default=[],
                     help="also score each returned model re-fitted on its one-model matching at these multiples "
@@ -196,6 +198,8 @@ def main(argv=None):
                         kw["tol"] = args.tol
                     if args.descriptor_rank is not None:
                         kw["descriptor_rank"] = args.descriptor_rank
+                    if args.split_proposals is not None:
+                        kw["split_proposals"] = args.split_proposals
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}

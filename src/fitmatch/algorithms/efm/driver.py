@@ -16,6 +16,7 @@ from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points,
 from fitmatch.algorithms.efm.problem import Problem, State, clean_state, polish_stream, restart_seeds
 from fitmatch.algorithms.efm.proposals import check_proposals, random_match_proposals
 from fitmatch.algorithms.efm.proposals import residual_proposals as fit_residual_proposals
+from fitmatch.algorithms.efm.proposals import split_proposals as fit_split_proposals
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.algorithms.efm.steps import (gap_fixed_labels, h_gap_step, lc_gap_step, ls_gap_step, pearl_step,
@@ -29,9 +30,9 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
-                               "descriptor_rank": 0, "tol": 1e-6},
+                               "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0},
                 "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "final_refit": 0.0,
-                                "descriptor_rank": 5, "tol": 1e-3}}
+                                "descriptor_rank": 5, "tol": 1e-3, "split_proposals": 0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -93,7 +94,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
         ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
         final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
-        descriptor_rank: int | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
+        descriptor_rank: int | None = None, split_proposals: int | None = None, pearl_kwargs: dict | None = None,
+        progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -245,6 +247,13 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         Q's angle test: an epipolar band holds many right features that pass Q by chance). The
         SBR matches are nearest neighbours, so they always pass; ``initial_matches`` that do not
         go to the outlier model. 0: Q alone. Default ``EFM_DEFAULTS[model]["descriptor_rank"]``.
+    split_proposals : int in 0..100, optional
+        Before every LS-GAP of EFM1, split each of this many current models (those with most
+        matches) into up to 2 proposals added to its label set:
+        :func:`~fitmatch.algorithms.efm.proposals.split_proposals` (the residual cascade on that
+        model's own matches at ``T / 2``). A model that merges two motions can so be replaced by
+        two; LS-GAP keeps a proposal only if it lowers E1. Default
+        ``EFM_DEFAULTS[model]["split_proposals"]`` (0).
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -340,6 +349,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                       residual_proposals, "residual_proposals", minimum=0, maximum=MAX_RESTARTS)
     descriptor_rank = positive_int(defaults["descriptor_rank"] if descriptor_rank is None else descriptor_rank,
                                    "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
+    split_proposals = positive_int(defaults["split_proposals"] if split_proposals is None else split_proposals,
+                                   "split_proposals", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
@@ -390,6 +401,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         def residual_proposals_of(models, rng):
             return fit_residual_proposals(M, P.xy1[init[:, 0]], P.xy2[init[:, 1]], models, T, residual_proposals, rng)
 
+        def split_proposals_of(s, rng):
+            good = np.flatnonzero((s.label_left >= 0) & (s.match_left >= 0) & (P.rho(s) < T))
+            return fit_split_proposals(M, P.xy1[good], P.xy2[s.match_left[good]], s.label_left[good], T / 2,
+                                       split_proposals, rng)
+
         empty = State(np.full(P.n1, -1, np.int64), np.full(P.n1, -1, np.int64), [])
         # restart 0 draws from SeedSequence(seed) (so restarts=1 is the single run of before), restart
         # r >= 1 from its spawned child SeedSequence(seed, spawn_key=(r,)): reproducible from seed
@@ -417,9 +433,13 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     label_set = list(cur.models)
                     if it == 0:
                         label_set += list(extra)
-                    if residual_proposals:
-                        with timed("proposals"):
-                            label_set += residual_proposals_of(cur.models, np.random.default_rng(next(seeds)))
+                    if residual_proposals or split_proposals:
+                        with timed("proposals"):  # one stream: the split proposals draw after the residual ones
+                            rng = np.random.default_rng(next(seeds))
+                            if residual_proposals:
+                                label_set += residual_proposals_of(cur.models, rng)
+                            if split_proposals:
+                                label_set += split_proposals_of(cur, rng)
                     if it == 0 and polish_proposals:
                         if restart == 0:  # computed before the restarts from this same stream (β is measured on it)
                             label_set += polished
@@ -441,7 +461,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                     # block coordinate descent has converged when PEARL made no progress and the next
                     # LS-GAP would start from the state it returned itself, over the same label set
                     # (no residual proposals, no STE refit in between): that LS-GAP cannot lower E1
-                    if (not residual_proposals and not ste_refit
+                    if (not residual_proposals and not split_proposals and not ste_refit
                             and pearl_e - cur_e <= tol * max(1.0, abs(pearl_e))):
                         break
             if variant == "efm2":
@@ -560,6 +580,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit > 0 else None,
                                  "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank,
+                                 "split_proposals": split_proposals,
                                  "tol": tol})
 
 

@@ -159,3 +159,58 @@ def residual_proposals(model, src: np.ndarray, dst: np.ndarray, current, thresho
             break
         pool[idx[inl]] = False
     return out
+
+
+def split_proposals(model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, threshold: float, n_models: int,
+                    rng: np.random.Generator, parts: int = 2, min_support: int = 15) -> list:
+    """Proposals that split a model in two: the :func:`residual_proposals` cascade run on the
+    matches of one model alone, at a threshold tighter than the matching's.
+
+    A model that merges two motions (the matches of both within T of it, each at a larger
+    error than under its own motion's model) has, among its own matches, a largest structure at
+    the tighter ``threshold`` that is one of the motions, and the other in what that one leaves.
+    For each of the ``n_models`` labels with most matches, the cascade (``parts`` steps, at least
+    ``min_support`` inliers each) is run on that label's matches only (no current model).
+
+    Parameters
+    ----------
+    model : fitmatch.models.base.Model
+    src, dst : ndarray (N, 2)
+        Matches (pixels), e.g. EFM's current matching.
+    labels : ndarray (N,) int
+        The model of each match (>= 0).
+    threshold : float
+        Inlier threshold of the cascade (px); EFM uses T / 2.
+    n_models : int
+        The labels split (those with most matches first).
+    rng : numpy Generator
+    parts, min_support : int
+        Cascade steps per split model, fewest inliers of a proposal.
+
+    Returns
+    -------
+    list of (3, 3) ndarrays (possibly empty; at most ``parts`` per split label)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.datasets.synthetic import planted_motions
+    >>> from fitmatch.models import get_model
+    >>> src, dst, gt, Fs = planted_motions(seed=0, n_motions=2, per_motion=60, n_outliers=0, noise=0.2)
+    >>> props = split_proposals(get_model("fundamental"), src, dst, np.zeros(len(src), int), 0.5, 1,
+    ...                         np.random.default_rng(0))
+    >>> 1 <= len(props) <= 2
+    True
+    """
+    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
+    labels = np.asarray(labels)
+    out: list = []
+    if len(labels) == 0 or n_models <= 0:
+        return out
+    uniq, counts = np.unique(labels, return_counts=True)
+    for lab in uniq[np.argsort(-counts, kind="stable")][:n_models]:
+        sel = labels == lab
+        if sel.sum() < 2 * max(int(min_support), model.min_matches):
+            continue
+        out += residual_proposals(model, src[sel], dst[sel], [], threshold, parts, rng, min_support=min_support)
+    return out
