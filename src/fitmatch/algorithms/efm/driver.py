@@ -31,7 +31,7 @@ VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
                                "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0},
-                "fundamental": {"threshold": 1.5, "label_cost": 50.0, "residual_proposals": 3, "final_refit": 0.0,
+                "fundamental": {"threshold": 1.5, "label_cost": 40.0, "residual_proposals": 3, "final_refit": 0.0,
                                 "descriptor_rank": 5, "tol": 1e-3, "split_proposals": 0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
