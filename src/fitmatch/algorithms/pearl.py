@@ -87,6 +87,21 @@ class PearlResult(Result):
         The neighbour graph used.
     model : str
         Name of the model class fitted.
+    seconds : float
+        Wall-clock seconds of the call (as ``KSlackResult.seconds`` and ``EFMResult.seconds``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.datasets.synthetic import planted_motions
+    >>> src, dst, truth, Fs = planted_motions(seed=0, n_motions=2, per_motion=40, n_outliers=10)
+    >>> res = pearl(src, dst, model="fundamental", n_proposals=100, seed=0)
+    >>> len(res.models), res.labels.dtype.name, res.labels.shape, res.model
+    (2, 'int64', (90,), 'fundamental')
+    >>> [int(np.linalg.matrix_rank(F, tol=1e-9)) for F in res.models]
+    [2, 2]
+    >>> res.energy == res.data + res.smooth + res.label, res.seconds > 0
+    (True, True)
     """
 
     models: list
@@ -99,6 +114,7 @@ class PearlResult(Result):
     n_proposals: int = 0
     edges: np.ndarray = field(default=None, repr=False)
     model: str = "homography"
+    seconds: float = 0.0
 
     @property
     def data(self) -> float:
@@ -120,6 +136,9 @@ MAX_COST_ENTRIES = 1e8
 def _check_models(model, initial_models) -> list[np.ndarray]:
     if initial_models is None:
         return []
+    if isinstance(initial_models, np.ndarray) and initial_models.ndim != 3:
+        raise InputError(f"initial_models must be a list of (3, 3) arrays (or a (k, 3, 3) array), got an array of "
+                         f"shape {initial_models.shape}")
     return [model.check(H, f"initial_models[{k}]") for k, H in enumerate(initial_models)]
 
 
@@ -256,6 +275,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     >>> bool(np.all(np.diff(res.energy_trace.sum(axis=1)) <= 1e-9))
     True
     """
+    t_call = time.perf_counter()
     src = as_points(src, "src")
     dst = as_points(dst, "dst")
     same_length(src, dst, "src", "dst")
@@ -426,4 +446,4 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                              n_proposals=n_generated, edges=edges, model=M.name)
     if c1 is not None:   # back to the caller's coordinates (restarts ran in the centred ones)
         result = replace(result, models=[np.array(M.translated(H, -c1, -c2)) for H in result.models])
-    return result
+    return replace(result, seconds=time.perf_counter() - t_call)

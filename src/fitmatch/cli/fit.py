@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from fitmatch.validation import positive_float, positive_int
+
 from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, document, emit, fail, read_matches,
                                  require_homography_matches, standard_options)
 
@@ -50,10 +52,12 @@ def homographies(matches, threshold, label_cost, smoothness, n_proposals, out, p
 @fit.command("fundamentals")
 @_options(HELP_DEFAULTS_F, "Sampson-distance")
 def fundamentals(matches, threshold, label_cost, smoothness, n_proposals, out, plot, quiet, seed, json_out):
-    """Fit fundamental matrices (two-view motions, dst^T F src = 0) to MATCHES with PEARL.
+    """Fit fundamental matrices (two-view motions, dst^T F src = 0, rank 2) to MATCHES (a match file or a
+    data set such as adelaidef:breadcube) with PEARL.
 
     \b
     fitmatch fit fundamentals adelaidef:breadcube --out fit.json --plot motions.png
+    fitmatch fit fundamentals matches.txt --threshold 5 --label-cost 40 --smoothness 1
     """
     _fit("fundamental", "fit fundamentals", matches, threshold, label_cost, smoothness, n_proposals, out, plot,
          quiet, seed, json_out)
@@ -69,6 +73,11 @@ def _fit(model, command, matches, threshold, label_cost, smoothness, n_proposals
     from fitmatch.models import get_model
 
     out = out if out is not None else (None if json_out in (None, "-") else json_out)
+    # the option values are checked before any work, named as the user typed them
+    threshold = None if threshold is None else positive_float(threshold, "--threshold")
+    label_cost = None if label_cost is None else positive_float(label_cost, "--label-cost", allow_zero=True)
+    smoothness = None if smoothness is None else positive_float(smoothness, "--smoothness", allow_zero=True)
+    n_proposals = None if n_proposals is None else positive_int(n_proposals, "--proposals")
     check_outputs(out, plot)
     rep = Reporter(quiet)
     M = get_model(model)

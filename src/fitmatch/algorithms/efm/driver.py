@@ -76,13 +76,15 @@ def check_initial_matches(m, n1: int, n2: int) -> np.ndarray:
         if arr.ndim != 2 or arr.shape[1] != 2:
             raise InputError(f"initial_matches must be a tuple (i, j) or an (m, 2) array, got shape {arr.shape}")
     if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        if not (np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
-            raise InputError("initial_matches must hold integer feature indices")
+        if arr.dtype.kind != "f" or not (np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise InputError(f"initial_matches must hold integer feature indices, got dtype {arr.dtype}")
     arr = arr.astype(np.int64).reshape(-1, 2)
     if len(arr) and (arr.min() < 0 or arr[:, 0].max() >= n1 or arr[:, 1].max() >= n2):
         raise InputError(f"initial_matches indices must be in [0, {n1}) for f1 and [0, {n2}) for f2")
-    if len(np.unique(arr[:, 0])) != len(arr):
-        raise InputError("initial_matches repeats a left feature (a matching has each feature of f1 at most once)")
+    left, count = np.unique(arr[:, 0], return_counts=True)
+    if np.any(count > 1):  # a right feature may appear twice: M is PEARL's data, re-matched one-to-one later
+        raise InputError(f"initial_matches repeats a left feature (of f1), index {int(left[np.argmax(count > 1)])}: "
+                         "a matching has each feature of f1 at most once")
     return arr[np.argsort(arr[:, 0], kind="stable")]
 
 
@@ -208,7 +210,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ``ef``; ``sbr`` is then unused), e.g. another matcher's matches: feature ``i[k]`` of ``f1``
         with feature ``j[k]`` of ``f2``. Every left index at most once. As for the SBR matching,
         pairs whose appearance penalty Q is infinite (descriptor angle ≥ π/4) are dropped (they
-        could only go to the outlier model); at least 4 must remain. The label cost rule, PEARL's
+        could only go to the outlier model); at least 4 must remain (8 for fundamental matrices). The label cost rule, PEARL's
         first run and the polish stage's samples all use it; ``res.initial_matches`` returns it.
     final_refit : float, optional
         A multiple ``k`` of ``T`` (0: no refit). After the run, every returned model is
@@ -276,6 +278,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     >>> sum(tuple(m) in true for m in res.matches.tolist()) >= 0.95 * len(gt)
     True
     """
+    t_call = time.perf_counter()
     check_features(f1, "f1")
     check_features(f2, "f2")
     if f1.descriptors.shape[1] != f2.descriptors.shape[1]:
@@ -488,12 +491,14 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             init = match_ratio(f1, f2, sbr) if user_init is None else user_init
             # a pair with Q = inf can only go to the outlier model: not part of M
             init = init[appearance_ok(f1.descriptors[init[:, 0]], f2.descriptors[init[:, 1]])]
-        if len(init) < 4:
+        need = max(4, M.min_matches)  # a homography's 4, a fundamental matrix's 8
+        if len(init) < need:
             if user_init is not None:
                 raise InputError(f"initial_matches has {len(init)} pairs that pass the appearance gate "
-                                 f"(of {len(user_init)}); at least 4 are needed")
-            raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least 4 are needed "
-                             "(raise sbr, or use variant='noinit')")
+                                 f"(of {len(user_init)}); at least {need} are needed for model {M.name!r}")
+            raise InputError(f"the SBR matching (sbr={sbr}) found {len(init)} matches; at least {need} are needed "
+                             f"for model {M.name!r}" + (" (raise sbr, or use variant='noinit')" if homography else
+                                                         " (raise sbr)"))
     given_polished: list = []
     if given:  # polished once (deterministic), shared by every restart
         with timed("polish"):
@@ -560,7 +565,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit > 0 else None,
                                  "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank,
-                                 "tol": tol})
+                                 "tol": tol},
+                     seconds=time.perf_counter() - t_call)
 
 
 def assert_monotone(trace):

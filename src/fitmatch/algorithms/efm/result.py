@@ -56,6 +56,9 @@ class EFMResult(Result):
         ``label_cost_rule`` (the rule's name or None), ``smoothness`` (λ), ``sbr``,
         ``n_proposals``, ``max_candidates``, ``restarts``, ``seed``, ``model``, ``final_refit``,
         ``final_fit`` (None without a refit).
+    seconds : float
+        Wall-clock seconds of the call (as ``KSlackResult.seconds`` and ``PearlResult.seconds``;
+        ``timings`` splits the time by stage).
 
     Examples
     --------
@@ -80,6 +83,7 @@ class EFMResult(Result):
     model: str = "homography"
     candidate_stats: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
+    seconds: float = 0.0
 
     @property
     def main_model(self):
