@@ -48,6 +48,18 @@ class Features(Result):
         L2-normalised descriptors (SIFT: d = 128); d >= 1.
     image_shape : tuple
         (height, width) of the image they came from.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch import Features
+    >>> f = Features([[10.0, 20.0], [5.0, 7.5]], np.eye(2, 128, dtype=np.float32), image_shape=(480, 640))
+    >>> len(f), f.xy.dtype.name, f.descriptors.dtype.name, f.image_shape
+    (2, 'float64', 'float32', (480, 640))
+    >>> Features([[10.0, 20.0]], np.eye(2, 128))
+    Traceback (most recent call last):
+    ...
+    fitmatch.errors.InputError: Features.xy and Features.descriptors must have the same length, got 1 and 2
     """
 
     xy: np.ndarray

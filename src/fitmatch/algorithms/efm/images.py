@@ -138,6 +138,17 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
     Returns
     -------
     ImagePairResult
+
+    Examples
+    --------
+    A run on a generated pair is the module's example; every argument is checked before any
+    detection:
+
+    >>> import numpy as np
+    >>> efm_images(np.zeros((64, 64), np.uint8), np.zeros((64, 64), np.uint8), views="sometimes")
+    Traceback (most recent call last):
+    ...
+    fitmatch.errors.InputError: views must be one of ('auto', 'never', 'always'), got 'sometimes'
     """
     if views not in POLICIES:
         raise InputError(f"views must be one of {POLICIES}, got {views!r}")
