@@ -38,6 +38,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from adelaide_figures import draw
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
 from fitmatch.evaluation.misclassification import misclassification
@@ -186,18 +187,7 @@ def timing(model, data, cfg, seeds):
 
 
 def figures(model, data, cfg):
-    from fitmatch.plotting.multimodel import plot_labels
-
-    paths = []
-    for name, pair in data.items():
-        r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=0, **cfg)
-        err = 100.0 * misclassification(r.labels, pair.labels)
-        p = plot_labels(pair.matches[:, :2], pair.matches[:, 2:], r.labels,
-                        RESULTS / f"adelaide_{model[0].upper()}_{name}_labels.png", pair.image_a, pair.image_b,
-                        title=f"{name} ({model}): {len(r.models)} models (GT {int(pair.labels.max())}), "
-                              f"misclassification {err:.1f}% (seed 0, defaults)", dpi=50)
-        paths.append(str(Path(p).relative_to(RESULTS.parent.parent)))
-    return paths
+    return [r["figure"] for r in draw(model, data, cfg)]
 
 
 def sweep(model, data, base, param, values, seeds):

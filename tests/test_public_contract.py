@@ -216,6 +216,7 @@ def test_cli_fit_every_input_format_gives_the_library_result(tmp_path, motions, 
         assert r.exit_code == 0, (what, r.output)
         doc = json.loads(r.stdout)
         assert doc["command"] == f"fit {command}" and doc["model"] == model, what
+        assert doc["seconds"] == doc["result"]["seconds"] > 0, what
         np.testing.assert_array_equal(doc["labels"], ref.labels, err_msg=what)
         np.testing.assert_allclose(np.array(doc["models"]), np.array(ref.models), rtol=0, atol=1e-12, err_msg=what)
         assert doc["energy"] == pytest.approx(ref.energy, rel=1e-12)

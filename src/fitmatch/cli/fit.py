@@ -102,7 +102,8 @@ def _fit(model, command, matches, threshold, label_cost, smoothness, n_proposals
             f"{res.n_iterations} iterations")
     summary = dict(model=model, n_matches=len(m), models=res.models, labels=res.labels, inliers_per_model=counts,
                    energy=res.energy, energy_parts={"data": res.data, "smooth": res.smooth, "label": res.label},
-                   energy_trace=res.energy_trace, steps=res.steps, times=res.times, n_iterations=res.n_iterations)
+                   energy_trace=res.energy_trace, steps=res.steps, times=res.times, n_iterations=res.n_iterations,
+                   seconds=res.seconds)
     if m.labels is not None:
         from fitmatch.evaluation.misclassification import misclassification
 
