@@ -92,7 +92,7 @@ def main(argv=None):
     out = Path(args.out or f"benchmarks/results/cmp_point_check_{args.pair}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": " ".join(sys.argv), "loadavg": load, "policy": r.policy,
-                               "seconds": r.seconds, "points": rows, "summary": summary,
+                               "seconds": r.timings, "points": rows, "summary": summary,
                                "image_checked_points": ok}, indent=1, default=float))
     print(f"wrote {out}")
 

@@ -68,12 +68,12 @@ def main(argv=None):
             best_e = min(err(H) for H in res.models)
         row = {"pair": pair.name, "policy": r.policy, "main_error": main_err, "best_error": best_err,
                "main_energy_error": main_e, "best_energy_error": best_e,
-               "n_matches": len(res.matches), "n_models": len(res.models), "seconds": r.seconds,
+               "n_matches": len(res.matches), "n_models": len(res.models), "seconds": r.timings,
                "n_features": [len(r.f1), len(r.f2)], "loadavg": load,
                "view_inliers": None if r.view_proposals is None else r.view_proposals.inliers}
         rows.append(row)
         print(f"{pair.name:14s} {r.policy:11s} {main_err:7.2f} {best_err:7.2f} {main_e:7.2f} {best_e:7.2f} {len(res.matches):5d} {len(res.models):6d}  "
-              + " ".join(f"{k} {v:.1f}" for k, v in r.seconds.items()) + f"  (load {load:.1f})", flush=True)
+              + " ".join(f"{k} {v:.1f}" for k, v in r.timings.items()) + f"  (load {load:.1f})", flush=True)
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1, default=float))
     ok = sum(r["best_error"] <= 3.0 for r in rows)

@@ -142,6 +142,14 @@ def test_result_seconds_field_is_shared_and_saved(motions):
     assert e.seconds >= sum(e.timings.values()) * 0.999
 
 
+def test_image_pair_timings_and_the_deprecated_seconds_alias():
+    from fitmatch.algorithms.efm.images import ImagePairResult
+
+    r = ImagePairResult(result=None, f1=None, f2=None, policy="none", timings={"detect": 0.5, "total": 1.0})
+    with pytest.warns(DeprecationWarning, match="timings"):
+        assert r.seconds is r.timings
+
+
 # ------------------------------------------------------------------ efm: initial matches, F specifics
 def test_efm_initial_matches_are_checked_per_model():
     f1, f2, H, gt = synthetic_pair(n=60, seed=1)

@@ -13,7 +13,7 @@ does it try the next, more expensive one:
    is below β (the energy alone would return nothing): the simulated views are independent
    evidence (at least ``min_inliers`` ratio matches on the plane). ``res.policy`` says so.
 
-Each stage's seconds are in ``res.seconds``. Homographies only.
+Each stage's seconds are in ``res.timings``. Homographies only.
 
 Examples
 --------
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import inspect
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -62,9 +63,9 @@ class ImagePairResult:
         (``"none"``: no stage found a model; ``result`` is then the last EFM run's).
     view_proposals : ViewProposals or None
         The view simulation of the last stage that ran one.
-    seconds : dict
+    timings : dict
         Seconds per stage: ``detect``, ``plain``, ``views`` (view detection, fit and the EFM run
-        with proposals), ``view_model``; ``total``.
+        with proposals), ``view_model``; ``total`` (as ``EFMResult.timings``).
     """
 
     result: EFMResult
@@ -72,7 +73,15 @@ class ImagePairResult:
     f2: Features
     policy: str
     view_proposals: ViewProposals | None = None
-    seconds: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def seconds(self) -> dict:
+        """Deprecated alias of :attr:`timings` (``seconds`` is a float, the whole call, on the
+        other results)."""
+        warnings.warn("ImagePairResult.seconds is deprecated: use .timings (the same dict)", DeprecationWarning,
+                      stacklevel=2)
+        return self.timings
 
 
 def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray, polish_radius: float = 2.0,
@@ -205,4 +214,4 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
         sec["plain"] = time.perf_counter() - t
         policy = "plain" if res.models else "none"
     sec["total"] = time.perf_counter() - t0
-    return ImagePairResult(result=res, f1=f1, f2=f2, policy=policy, view_proposals=vp, seconds=sec)
+    return ImagePairResult(result=res, f1=f1, f2=f2, policy=policy, view_proposals=vp, timings=sec)
