@@ -220,7 +220,8 @@ def test_cli_fit_every_input_format_gives_the_library_result(tmp_path, motions, 
     flag = {"threshold": "--threshold", "label_cost": "--label-cost", "n_proposals": "--proposals"}
     opts = [x for k, v in kw.items() for x in (flag[k], str(v))]
     for what, path in _write_formats(tmp_path, src, dst, lab).items():
-        r = CliRunner().invoke(main, ["fit", command, str(path), *opts, "--quiet"])
+        plot = ["--plot", str(tmp_path / "labels.png")] if what == "7 columns" else []
+        r = CliRunner().invoke(main, ["fit", command, str(path), *opts, *plot, "--quiet"])
         assert r.exit_code == 0, (what, r.output)
         doc = json.loads(r.stdout)
         assert doc["command"] == f"fit {command}" and doc["model"] == model, what
@@ -233,6 +234,7 @@ def test_cli_fit_every_input_format_gives_the_library_result(tmp_path, motions, 
             assert doc["misclassification"] == pytest.approx(misclassification(ref.labels, lab))
         res = from_dict(doc["result"])
         assert res.model == model and np.array_equal(res.labels, ref.labels)
+    assert (tmp_path / "labels.png").stat().st_size > 10_000
 
 
 def test_cli_fit_bad_values_are_one_error_line_before_any_work(tmp_path, motions):
