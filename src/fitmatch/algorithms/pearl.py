@@ -156,7 +156,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
-          cost_power: float = 1.0) -> PearlResult:
+          cost_power: float = 1.0, split_proposals: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -230,6 +230,11 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     cost_power : float
         p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
         1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
+    split_proposals : int, optional
+        Split samples per model added to each restart's proposals: minimal samples seeded at a
+        match of the model, the other matches among its graph neighbours (``hops``) with the
+        same label, so a second motion absorbed by one model can be proposed on its own.
+        Default per model class: 0 for both.
 
     Returns
     -------
@@ -298,6 +303,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
+    n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
+                           minimum=0)
     check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
                "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
                "lower n_proposals")
@@ -406,7 +413,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         n_it = it
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
-                                    iterations=rounds)
+                                    iterations=rounds, n_split=n_split)
             # the restart's label set: models the class accepts as initial models (far from the
             # origin an uncentred class's models can be numerically rank-deficient: left out)
             start = [m for m in result.models + fresh if _accepted(M, m)]

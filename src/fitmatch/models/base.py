@@ -50,6 +50,9 @@ class Model(ABC):
     restarts : int
         PEARL's default number of restarts from proposals drawn from the labelling found
         (:func:`label_proposals`).
+    split_proposals : int
+        PEARL's default number of split samples per model in each restart's proposals
+        (:func:`label_proposals`'s ``n_split``).
     refit_nfev : int
         PEARL's default iteration budget of each re-estimation (:meth:`refine`'s ``max_nfev``).
     compiled_sampling : bool
@@ -68,6 +71,7 @@ class Model(ABC):
     hops: int = 3
     polish_radius: float = 1.0
     restarts: int = 0
+    split_proposals: int = 0
     refit_nfev: int = 50
     compiled_sampling: bool = False
 
@@ -264,10 +268,10 @@ def _draw_kernel(u, n, indptr, indices, local):  # pragma: no cover - compiled
 def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, models: list,
                     rng: np.random.Generator, threshold: float, polish_threshold: float,
                     neighbours: list | None = None, n_member: int = 20, n_union: int = 20,
-                    n_outlier: int = 100, iterations: int = 2) -> list[np.ndarray]:
+                    n_outlier: int = 100, iterations: int = 2, n_split: int = 0) -> list[np.ndarray]:
     """Proposals drawn from a labelling (PEARL's restarts).
 
-    Four kinds, all sampled ones polished (``model.polish`` at ``polish_threshold``, ``iterations``
+    Five kinds, all sampled ones polished (``model.polish`` at ``polish_threshold``, ``iterations``
     rounds):
 
     * ``n_member`` minimal samples drawn uniformly from the matches of each model (spread over
@@ -277,7 +281,10 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
     * for each ordered pair ``(i, j)``, model i re-fitted (``model.polish``) on the matches of
       i and j whose cost under model i is below ``threshold`` (a merge by re-estimation);
     * ``n_outlier`` spatially local minimal samples seeded at outliers (a match labelled -1 and
-      ``sample_size - 1`` of its ``neighbours``): structures the labelling has not explained.
+      ``sample_size - 1`` of its ``neighbours``): structures the labelling has not explained;
+    * ``n_split`` spatially local minimal samples inside each model's matches (a match of the
+      model and ``sample_size - 1`` of its ``neighbours`` with the same label): a second motion
+      that one model has absorbed (a split).
 
     Parameters
     ----------
@@ -294,6 +301,8 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
         Each match's neighbours for the outlier-seeded samples (no such samples when None).
     n_member, n_union, n_outlier : int
     iterations : int
+    n_split : int
+        Split samples per model (0: none; needs ``neighbours``).
 
     Returns
     -------
@@ -330,6 +339,14 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
             cand = neighbours[i]
             if len(cand) >= s - 1:
                 idx.append(np.r_[i, rng.choice(cand, s - 1, replace=False)])
+    if neighbours is not None and n_split:
+        for k, m in enumerate(members):
+            if len(m) < s:
+                continue
+            for i in rng.choice(m, n_split):
+                cand = neighbours[i][labels[neighbours[i]] == k]
+                if len(cand) >= s - 1:
+                    idx.append(np.r_[i, rng.choice(cand, s - 1, replace=False)])
     out: list[np.ndarray] = []
     if idx:
         idx = np.asarray(idx, dtype=np.int64)
