@@ -156,7 +156,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
-          cost_power: float = 1.0, split_proposals: int | None = None) -> PearlResult:
+          cost_power: float = 1.0, split_proposals: int | None = None,
+          parallax_proposals: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -235,6 +236,12 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         match of the model, the other matches among its graph neighbours (``hops``) with the
         same label, so a second motion absorbed by one model can be proposed on its own.
         Default per model class: 0 for both.
+    parallax_proposals : int, optional
+        Proposals drawn after the ``n_proposals`` ones from the model class's other minimal
+        solver (fundamental matrices: plane + parallax,
+        :func:`fitmatch.models.fundamental.plane_parallax`, 6 matches: the homography of 4, the
+        epipole from 2), sampled and polished the same way. Default per model class: 0 for both;
+        a class without such a solver (homographies) accepts only 0.
 
     Returns
     -------
@@ -295,7 +302,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         c1, c2 = _centre(src), _centre(dst)
         src, dst = src - c1, dst - c2
         models0 = [M.translated(H, c1, c2) for H in models0]
-    if n_prop == 0 and not models0:
+    if n_prop == 0 and n_pp == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
     tol = positive_float(tol, "tol", allow_zero=True)
     local_sampling = check_bool(local_sampling, "local_sampling")
@@ -305,8 +312,14 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
                            minimum=0)
-    check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
-               "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
+    n_pp = positive_int(M.parallax_proposals if parallax_proposals is None else parallax_proposals,
+                        "parallax_proposals", minimum=0)
+    pp_model = M.parallax_sampler() if n_pp else None
+    if n_pp and pp_model is None:
+        raise InputError(f"parallax_proposals applies to a model class with a second minimal solver "
+                         f"(fundamental), got model {M.name!r}")
+    check_work(float(N) * (n_prop + n_pp + len(models0) + 1), MAX_COST_ENTRIES,
+               "the data-cost matrix size len(src) x (n_proposals + parallax_proposals + len(initial_models) + 1)",
                "lower n_proposals")
     if isinstance(seed, np.random.Generator):
         rng = seed
@@ -323,6 +336,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
 
     proposals = propose(n_prop)
+    if n_pp:
+        pp = sample_models(pp_model, src, dst, n_pp, rng, edges=edges, local=local_sampling, hops=hops)
+        proposals += M.polish(pp, src, dst, polish_T, iterations=rounds) if (rounds and pp) else pp
     models = models0 + proposals
     n_generated = len(models) - len(models0)
     if not models:
@@ -423,7 +439,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, cost_power=cost_power)
+                      backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
