@@ -302,8 +302,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         c1, c2 = _centre(src), _centre(dst)
         src, dst = src - c1, dst - c2
         models0 = [M.translated(H, c1, c2) for H in models0]
-    if n_prop == 0 and n_pp == 0 and not models0:
-        raise InputError("n_proposals is 0 and no initial_models were given")
     tol = positive_float(tol, "tol", allow_zero=True)
     local_sampling = check_bool(local_sampling, "local_sampling")
     max_sweeps = positive_int(max_sweeps, "max_sweeps")
@@ -314,6 +312,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                            minimum=0)
     n_pp = positive_int(M.parallax_proposals if parallax_proposals is None else parallax_proposals,
                         "parallax_proposals", minimum=0)
+    if n_prop == 0 and n_pp == 0 and not models0:
+        raise InputError("n_proposals is 0 and no initial_models were given")
     pp_model = M.parallax_sampler() if n_pp else None
     if n_pp and pp_model is None:
         raise InputError(f"parallax_proposals applies to a model class with a second minimal solver "
