@@ -111,19 +111,18 @@ def test_split_samples_propose_each_of_two_motions_absorbed_by_one_model():
 
     assert max(cover(merged, 1), cover(merged, 2)) < 0.9
     kw = dict(n_member=0, n_union=0, n_outlier=0, iterations=2)
-    none = label_proposals(M, src, dst, labels, [merged], np.random.default_rng(0), 5.0, 10.0, nbrs, **kw)
+    none = label_proposals(M, src, dst, labels, [merged], np.random.default_rng(0), 1.0, 1.0, nbrs, **kw)
     assert len(none) == 0                                     # n_split defaults to 0
-    props = label_proposals(M, src, dst, labels, [merged], np.random.default_rng(0), 5.0, 10.0, nbrs,
+    props = label_proposals(M, src, dst, labels, [merged], np.random.default_rng(0), 1.0, 1.0, nbrs,
                             n_split=20, **kw)
     assert 0 < len(props)
     assert max(cover(F, 1) for F in props) > 0.95 and max(cover(F, 2) for F in props) > 0.95
-    # the samples stay inside the label: with motion 2 labelled outlier, every split proposal
-    # is motion 1's matrix
+    # the samples stay inside the label: with motion 2 labelled outlier, a split proposal is
+    # motion 1's matrix and none is motion 2's (the other roots of a 7-point sample fit neither)
     only1 = np.where(lab == 1, 0, -1)
-    props1 = label_proposals(M, src, dst, only1, [merged], np.random.default_rng(1), 5.0, 10.0, nbrs,
+    props1 = label_proposals(M, src, dst, only1, [merged], np.random.default_rng(1), 1.0, 1.0, nbrs,
                              n_split=10, **kw)
-    assert len(props1) and all(np.median(sampson_distance([F], src[lab == 1], dst[lab == 1])) < 1e-6
-                               for F in props1)
+    assert max(cover(F, 1) for F in props1) > 0.95 and max(cover(F, 2) for F in props1) < 0.5
 
 
 def test_pearl_split_proposals_only_enter_the_restarts():

@@ -157,7 +157,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
           cost_power: float = 1.0, split_proposals: int | None = None,
-          parallax_proposals: int | None = None) -> PearlResult:
+          parallax_proposals: int | None = None, split_refresh: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -236,6 +236,12 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         match of the model, the other matches among its graph neighbours (``hops``) with the
         same label, so a second motion absorbed by one model can be proposed on its own.
         Default per model class: 0 for both.
+    split_refresh : int, optional
+        At every iteration after the first, split and merge proposals from the current labelling
+        join the label set before the expansion (which starts from the current labelling, so the
+        energy still never rises): ``split_refresh`` split samples per model (as in
+        ``split_proposals``) and each model re-fitted on its matches and another model's (a
+        merge, :func:`fitmatch.models.base.label_proposals`). Default per model class: 0 for both.
     parallax_proposals : int, optional
         Proposals drawn after the ``n_proposals`` ones from the model class's other minimal
         solver (fundamental matrices: plane + parallax,
@@ -310,6 +316,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
                            minimum=0)
+    n_split_ref = positive_int(M.split_refresh if split_refresh is None else split_refresh, "split_refresh",
+                               minimum=0)
     n_pp = positive_int(M.parallax_proposals if parallax_proposals is None else parallax_proposals,
                         "parallax_proposals", minimum=0)
     if n_prop == 0 and n_pp == 0 and not models0:
@@ -363,10 +371,22 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     it = 0
     n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
     unchanged = set()  # (model, members) whose refit returned the model itself
+    nbrs = neighbour_lists(N, edges, hops) if (n_restarts or n_split_ref) else None
     for it in range(1, max_it + 1):
         E_start = E
         if it > 1 and n_ref:
             fresh = propose(n_ref)
+            if fresh:
+                n_generated += len(fresh)
+                outlier_before = labels == len(models)
+                models = models + fresh
+                labels = np.where(outlier_before, len(models), labels)
+                D, h = costs(models)
+        if it > 1 and n_split_ref:
+            current = np.where(labels == len(models), -1, labels)
+            fresh = label_proposals(M, src, dst, current, models, rng, T, polish_T, nbrs, n_member=0, n_union=0,
+                                    n_outlier=0, iterations=rounds, n_split=n_split_ref)
+            fresh = [m for m in fresh if np.all(np.isfinite(m))]
             if fresh:
                 n_generated += len(fresh)
                 outlier_before = labels == len(models)
@@ -424,7 +444,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                          energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
                          n_proposals=n_generated, edges=edges, model=M.name)
     if n_restarts:
-        nbrs = neighbour_lists(N, edges, hops)
         trace, steps, times = list(tr), list(steps), list(times)
         n_it = it
         for _ in range(n_restarts):
@@ -439,7 +458,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0)
+                      backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
+                      split_refresh=n_split_ref)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

@@ -53,6 +53,9 @@ class Model(ABC):
     split_proposals : int
         PEARL's default number of split samples per model in each restart's proposals
         (:func:`label_proposals`'s ``n_split``).
+    split_refresh : int
+        PEARL's default number of split samples per model added at every iteration after the
+        first (with the merges of :func:`label_proposals`).
     parallax_proposals : int
         PEARL's default number of proposals from :meth:`parallax_sampler`'s minimal solver,
         drawn after the ``n_proposals`` ones.
@@ -75,6 +78,7 @@ class Model(ABC):
     polish_radius: float = 1.0
     restarts: int = 0
     split_proposals: int = 0
+    split_refresh: int = 0
     parallax_proposals: int = 0
     refit_nfev: int = 50
     compiled_sampling: bool = False
