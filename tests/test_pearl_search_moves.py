@@ -137,3 +137,17 @@ def test_pearl_split_proposals_only_enter_the_restarts():
     assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0])))
     with pytest.raises(InputError, match="split_proposals"):
         fitmatch.pearl(src, dst, split_proposals=-1, **kw)
+
+
+def test_pearl_split_refresh_keeps_the_first_expansion_and_never_raises_the_energy():
+    src, dst, lab, _ = planted_motions(seed=5, n_motions=3, per_motion=60, n_outliers=40, noise=0.5)
+    kw = dict(model="fundamental", n_proposals=60, seed=3, restarts=0)
+    r0 = fitmatch.pearl(src, dst, **kw)
+    r1 = fitmatch.pearl(src, dst, split_refresh=10, **kw)
+    np.testing.assert_array_equal(r0.energy_trace[:3], r1.energy_trace[:3])   # init, expand, refit
+    e = r1.energy_trace.sum(axis=1)
+    assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0])))
+    if r1.n_iterations > 1:
+        assert r1.n_proposals > r0.n_proposals
+    with pytest.raises(InputError, match="split_refresh"):
+        fitmatch.pearl(src, dst, split_refresh=-1, **kw)
