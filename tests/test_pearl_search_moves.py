@@ -128,7 +128,7 @@ def test_split_samples_propose_each_of_two_motions_absorbed_by_one_model():
 def test_pearl_split_proposals_only_enter_the_restarts():
     src, dst, lab, _ = planted_motions(seed=4, n_motions=3, per_motion=60, n_outliers=40, noise=0.5)
     kw = dict(model="fundamental", n_proposals=100, seed=4)
-    r0 = fitmatch.pearl(src, dst, restarts=1, **kw)
+    r0 = fitmatch.pearl(src, dst, restarts=1, split_proposals=0, **kw)
     r1 = fitmatch.pearl(src, dst, restarts=1, split_proposals=10, **kw)
     k = r0.steps.index("restart")
     np.testing.assert_array_equal(r0.energy_trace[:k], r1.energy_trace[:k])   # the same first run
@@ -137,6 +137,9 @@ def test_pearl_split_proposals_only_enter_the_restarts():
     assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0])))
     with pytest.raises(InputError, match="split_proposals"):
         fitmatch.pearl(src, dst, split_proposals=-1, **kw)
+    # the fundamental default draws 10 per model; the homography class does not restart
+    default = fitmatch.pearl(src, dst, restarts=1, **kw)
+    np.testing.assert_array_equal(default.energy_trace, r1.energy_trace)
 
 
 def test_pearl_split_refresh_keeps_the_first_expansion_and_never_raises_the_energy():

@@ -235,7 +235,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         Split samples per model added to each restart's proposals: minimal samples seeded at a
         match of the model, the other matches among its graph neighbours (``hops``) with the
         same label, so a second motion absorbed by one model can be proposed on its own.
-        Default per model class: 0 for both.
+        Default per model class: homography 0 (it does not restart), fundamental 10 (chosen by
+        leave-one-scene-out cross-validation on AdelaideRMF-F, docs/guide/multi-model.md).
     split_refresh : int, optional
         At every iteration after the first, split and merge proposals from the current labelling
         join the label set before the expansion (which starts from the current labelling, so the

@@ -306,7 +306,8 @@ class FundamentalModel(Model):
     Notes
     -----
     PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 500
-    proposals, each polished on its matches within 2·T, 2 restarts from the labelling's proposals.
+    proposals, each polished on its matches within 2·T, 2 restarts from the labelling's proposals
+    (with 10 split samples per model).
 
     Examples
     --------
@@ -324,6 +325,7 @@ class FundamentalModel(Model):
     n_proposals = 500
     polish_radius = 2.0
     restarts = 2
+    split_proposals = 10
 
     def __init__(self, collinear_tol: float = 1e-3):
         self.collinear_tol = float(collinear_tol)
