@@ -262,3 +262,66 @@ def test_compiled_kernels_equal_numpy_construction(monkeypatch):
         assert np.array_equal(ref.labels, r.labels)
         np.testing.assert_allclose(ref.trace, r.trace, rtol=1e-12, atol=1e-12)
     assert n_checked > 150
+
+
+def test_pushed_gain_bound_is_a_lower_bound_and_tighter():
+    """The edge-pushed bound lies between move_gain_bound and the best move (brute force over all moves)."""
+    from fitmatch.engines.graphcut import _cut_weight, _pushed_gain_bound, move_gain_bound
+
+    rng = np.random.default_rng(15)
+    tighter = 0
+    for _ in range(60):
+        N, L = int(rng.integers(2, 9)), int(rng.integers(3, 5))
+        D, h, e, w = random_instance(rng, N, L, p_edge=0.5)
+        w = w * 2
+        f = rng.integers(0, L - 1, N)  # label L-1 unused
+        E0 = sum(energy_parts(D, h, e, w, f))
+        c = _cut_weight(N, e, w, f)
+        simple = move_gain_bound(D, h, f, L - 1, c)
+        pushed = _pushed_gain_bound(np.ascontiguousarray(D.T), h, e, w, f, L - 1, D[np.arange(N), f] + 0.5 * c)
+        best = min(sum(energy_parts(D, h, e, w, np.where(np.array(x), L - 1, f))) - E0
+                   for x in itertools.product([False, True], repeat=N) if any(x))
+        assert simple - 1e-9 <= pushed <= best + 1e-9
+        tighter += pushed > simple + 1e-6
+    assert tighter >= 10  # the push does tighten the bound, not only reproduce it
+
+
+def test_pushed_pruning_is_exact_and_skips_cuts(monkeypatch):
+    """On PEARL-like problems (an outlier column, a chain of neighbours, many labels fitting few sites)
+    the pushed bound skips most cuts and changes nothing: same labels and trace as without pruning."""
+    from fitmatch.engines import graphcut as G
+
+    rng = np.random.default_rng(3)
+    N, L = 120, 150
+    D = np.full((N, L + 1), 5.0)
+    D[:, :L] = 50.0
+    for lab in range(L):  # each label fits a few scattered sites; one in ten also a run of the chain
+        D[rng.choice(N, 6, replace=False), lab] = rng.uniform(0, 3, 6)
+        if lab % 10 == 0:
+            start = int(rng.integers(0, N - 20))
+            D[start:start + 20, lab] = rng.uniform(0, 3)
+    h = np.r_[np.full(L, 8.0), 0.0]
+    e = np.c_[np.arange(N - 1), np.arange(1, N)]
+    w = np.full(N - 1, 2.5)
+    init = np.full(N, L)
+    cuts = []
+    orig = G._expansion_move_compiled
+
+    def counted(*a, **k):
+        cuts[-1] += 1
+        return orig(*a, **k)
+
+    monkeypatch.setattr(G, "_expansion_move_compiled", counted)
+    runs = []
+    for prune, push in ((False, True), (True, False), (True, True)):
+        if not push:
+            monkeypatch.setattr(G, "_pushed_gain_bound", lambda *a: -np.inf)
+        else:
+            monkeypatch.undo()
+            monkeypatch.setattr(G, "_expansion_move_compiled", counted)
+        cuts.append(0)
+        runs.append(alpha_expansion(D, h, e, w, init_labels=init, prune=prune, backend="bk"))
+    for r in runs[1:]:
+        assert np.array_equal(r.labels, runs[0].labels) and np.array_equal(r.trace, runs[0].trace)
+    assert runs[0].n_moves >= 3
+    assert cuts[2] < 0.5 * cuts[1] and cuts[1] < cuts[0]

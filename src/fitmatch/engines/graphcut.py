@@ -534,6 +534,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     idx = np.arange(N)
     cutw = _cut_weight(N, e, w, f) if prune else None
     d_now = D[idx, f]
+    base = d_now + 0.5 * cutw if prune else None  # the site terms of move_gain_bound
     used = np.zeros(L, dtype=bool)
     used[f] = True
     bound = np.zeros(L)
@@ -562,6 +563,8 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     stale = False
                 if bound[alpha] >= 0:
                     continue
+                if _COMPILED and len(e) and _pushed_gain_bound(DT, h, e, w, f, int(alpha), base) >= 0:
+                    continue
             if compiled:
                 new, cut_value, tol, new_parts = _expansion_move_compiled(D, h, e, w, f, int(alpha), None,
                                                                           _COMPILED_MAXFLOW[backend], True)
@@ -582,6 +585,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     stale = True
                     cutw = _cut_weight(N, e, w, f)
                     d_now = D[idx, f]
+                    base = d_now + 0.5 * cutw
                     used[:] = False
                     used[f] = True
                 trace.append(parts)
@@ -780,6 +784,53 @@ def _gain_bounds_kernel(DT, h, f, alphas, base):
                     val += d
         out[k] = val
     return out
+
+
+@njit(cache=True)
+def _pushed_gain_bound(DT, h, e, w, f, alpha, base):
+    """:func:`move_gain_bound` of an unused label α, tightened along the Potts edges.
+
+    ``DT = D.T``, ``base = d_now + cut_weight / 2``. The bound is a dual one: with the site
+    terms ``a_p = D[p, α] - base[p]``, each Potts edge (p, q) may move up to ``w - A / 2``
+    (``A = w [f_p ≠ f_q]``) of ``a`` from one end to the other and the bound stays valid (in
+    the move's graph this is a flow on the arc ``p -> q`` of capacity ``2w - A`` between 0 and
+    that capacity, where :func:`move_gain_bound` uses ``w - A / 2``). One pass over the edges
+    moves surplus (``a > 0``) towards deficit (``a < 0``): a site that gains from α but whose
+    neighbours would not switch is charged for the edges it would cut. Every transfer lowers
+    the deficit by what it takes from a surplus, so the result is never below
+    :func:`move_gain_bound`; it is a lower bound on ``E(move) - E(labels)`` of every non-empty
+    move on α, and ``>= 0`` proves that the cut on α finds no lower energy.
+    """
+    N = f.shape[0]
+    L = DT.shape[0]
+    col = DT[alpha]
+    a = np.empty(N)
+    for p in range(N):
+        a[p] = col[p] - base[p]
+    for k in range(e.shape[0]):
+        p, q = e[k, 0], e[k, 1]
+        r = w[k] - (0.5 * w[k] if f[p] != f[q] else 0.0)
+        if a[q] < 0 < a[p]:
+            d = min(r, a[p], -a[q])
+            a[p] -= d
+            a[q] += d
+        elif a[p] < 0 < a[q]:
+            d = min(r, a[q], -a[p])
+            a[q] -= d
+            a[p] += d
+    val = h[alpha]
+    pos = np.zeros(L)
+    present = np.zeros(L, np.bool_)
+    for p in range(N):
+        present[f[p]] = True
+        if a[p] < 0:
+            val += a[p]
+        else:
+            pos[f[p]] += a[p]
+    for lab in range(L):
+        if present[lab] and h[lab] > 0 and pos[lab] < h[lab]:
+            val += pos[lab] - h[lab]
+    return val
 
 
 @njit(cache=True)
