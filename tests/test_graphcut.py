@@ -266,7 +266,7 @@ def test_compiled_kernels_equal_numpy_construction(monkeypatch):
 
 def test_pushed_gain_bound_is_a_lower_bound_and_tighter():
     """The edge-pushed bound lies between move_gain_bound and the best move (brute force over all moves)."""
-    from fitmatch.engines.graphcut import _cut_weight, _pushed_gain_bound, move_gain_bound
+    from fitmatch.engines.graphcut import _cut_weight, _pushed_gain_bounds, move_gain_bound
 
     rng = np.random.default_rng(15)
     tighter = 0
@@ -278,7 +278,8 @@ def test_pushed_gain_bound_is_a_lower_bound_and_tighter():
         E0 = sum(energy_parts(D, h, e, w, f))
         c = _cut_weight(N, e, w, f)
         simple = move_gain_bound(D, h, f, L - 1, c)
-        pushed = _pushed_gain_bound(np.ascontiguousarray(D.T), h, e, w, f, L - 1, D[np.arange(N), f] + 0.5 * c)
+        pushed = _pushed_gain_bounds(np.ascontiguousarray(D.T), h, e, w, f, np.array([L - 1]),
+                                     D[np.arange(N), f] + 0.5 * c)[0]
         best = min(sum(energy_parts(D, h, e, w, np.where(np.array(x), L - 1, f))) - E0
                    for x in itertools.product([False, True], repeat=N) if any(x))
         assert simple - 1e-9 <= pushed <= best + 1e-9
@@ -315,7 +316,7 @@ def test_pushed_pruning_is_exact_and_skips_cuts(monkeypatch):
     runs = []
     for prune, push in ((False, True), (True, False), (True, True)):
         if not push:
-            monkeypatch.setattr(G, "_pushed_gain_bound", lambda *a: -np.inf)
+            monkeypatch.setattr(G, "_pushed_gain_bounds", lambda *a: np.full(len(a[5]), -np.inf))
         else:
             monkeypatch.undo()
             monkeypatch.setattr(G, "_expansion_move_compiled", counted)

@@ -560,10 +560,12 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     if DT is None and _COMPILED:
                         DT = np.ascontiguousarray(np.asarray(D, dtype=np.float64).T)
                     bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now, DT)
+                    if _COMPILED and len(e):  # tightened where the plain bound does not prune
+                        lo = rest[bound[rest] < 0]
+                        if len(lo):
+                            bound[lo] = _pushed_gain_bounds(DT, h, e, w, f, lo, base)
                     stale = False
                 if bound[alpha] >= 0:
-                    continue
-                if _COMPILED and len(e) and _pushed_gain_bound(DT, h, e, w, f, int(alpha), base) >= 0:
                     continue
             if compiled:
                 new, cut_value, tol, new_parts = _expansion_move_compiled(D, h, e, w, f, int(alpha), None,
@@ -787,8 +789,8 @@ def _gain_bounds_kernel(DT, h, f, alphas, base):
 
 
 @njit(cache=True)
-def _pushed_gain_bound(DT, h, e, w, f, alpha, base):
-    """:func:`move_gain_bound` of an unused label α, tightened along the Potts edges.
+def _pushed_gain_bounds(DT, h, e, w, f, alphas, base):
+    """:func:`move_gain_bound` of unused labels ``alphas``, tightened along the Potts edges.
 
     ``DT = D.T``, ``base = d_now + cut_weight / 2``. The bound is a dual one: with the site
     terms ``a_p = D[p, α] - base[p]``, each Potts edge (p, q) may move up to ``w - A / 2``
@@ -803,34 +805,49 @@ def _pushed_gain_bound(DT, h, e, w, f, alpha, base):
     """
     N = f.shape[0]
     L = DT.shape[0]
-    col = DT[alpha]
-    a = np.empty(N)
+    E = e.shape[0]
+    r = np.empty(E)  # how much of a each edge may move
+    for k in range(E):
+        r[k] = w[k] - (0.5 * w[k] if f[e[k, 0]] != f[e[k, 1]] else 0.0)
+    slot = np.full(L, -1, np.int64)  # the used labels, numbered
+    K = 0
     for p in range(N):
-        a[p] = col[p] - base[p]
-    for k in range(e.shape[0]):
-        p, q = e[k, 0], e[k, 1]
-        r = w[k] - (0.5 * w[k] if f[p] != f[q] else 0.0)
-        if a[q] < 0 < a[p]:
-            d = min(r, a[p], -a[q])
-            a[p] -= d
-            a[q] += d
-        elif a[p] < 0 < a[q]:
-            d = min(r, a[q], -a[p])
-            a[q] -= d
-            a[p] += d
-    val = h[alpha]
-    pos = np.zeros(L)
-    present = np.zeros(L, np.bool_)
-    for p in range(N):
-        present[f[p]] = True
-        if a[p] < 0:
-            val += a[p]
-        else:
-            pos[f[p]] += a[p]
+        if slot[f[p]] < 0:
+            slot[f[p]] = K
+            K += 1
+    hl = np.empty(K)
     for lab in range(L):
-        if present[lab] and h[lab] > 0 and pos[lab] < h[lab]:
-            val += pos[lab] - h[lab]
-    return val
+        if slot[lab] >= 0:
+            hl[slot[lab]] = h[lab]
+    a = np.empty(N)
+    pos = np.empty(K)
+    out = np.empty(len(alphas))
+    for i in range(len(alphas)):
+        col = DT[alphas[i]]
+        for p in range(N):
+            a[p] = col[p] - base[p]
+        for k in range(E):
+            p, q = e[k, 0], e[k, 1]
+            if a[q] < 0 < a[p]:
+                d = min(r[k], a[p], -a[q])
+                a[p] -= d
+                a[q] += d
+            elif a[p] < 0 < a[q]:
+                d = min(r[k], a[q], -a[p])
+                a[q] -= d
+                a[p] += d
+        val = h[alphas[i]]
+        pos[:] = 0.0
+        for p in range(N):
+            if a[p] < 0:
+                val += a[p]
+            else:
+                pos[slot[f[p]]] += a[p]
+        for j in range(K):
+            if hl[j] > 0 and pos[j] < hl[j]:
+                val += pos[j] - hl[j]
+        out[i] = val
+    return out
 
 
 @njit(cache=True)
