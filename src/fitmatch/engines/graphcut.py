@@ -477,7 +477,10 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         Validate and copy the inputs (False skips it for callers that already did).
     prune : bool
         Skip the cut for an unused label whose :func:`move_gain_bound` shows that no move
-        can lower the energy (exact: the result is the same as without pruning).
+        can lower the energy (exact: the result is the same as without pruning). On the
+        compiled backends the bound is first tightened along the Potts edges (a site that
+        gains from the label pays for the edges to neighbours that would not switch), which
+        skips most of the cuts of PEARL's first expansion over its proposals.
 
     Returns
     -------
