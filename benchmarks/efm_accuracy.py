@@ -148,6 +148,51 @@ def peers(src, dst):
     return out
 
 
+#: Rules for the main model among EFM's returned models: name -> score of one model's statistics
+#: (higher wins; ties: the first model). "matches" is ``res.main_model``'s rule.
+MAIN_RULES = {
+    "matches": lambda x: x["matches"],
+    "support_1T": lambda x: x["support_1T"],
+    "support_2T": lambda x: x["support_2T"],
+    "within_1T_of_2T": lambda x: x["within_1T_of_2T"],
+    "hull_area": lambda x: x["hull_area"],
+    "hull_area_2T": lambda x: x["hull_area_2T"],
+    "low_median_ste_2T": lambda x: -x["median_ste_2T"],
+    "share_1T_of_2T": lambda x: x["within_1T_of_2T"] / max(x["support_2T"], 1),
+}
+
+
+def main_rule_rows(rows, variant=DOCUMENTED):
+    """Per run with models: the error of the ``variant`` refit of the model each rule of
+    ``MAIN_RULES`` picks, as ``{"pair", "seed", "rules": {name: {"error", "index"}}}``."""
+    out = []
+    for r in rows:
+        if not r["models"]:
+            continue
+        rules = {}
+        for name, score in MAIN_RULES.items():
+            i = max(range(len(r["models"])), key=lambda h: (score(r["models"][h]), -h))
+            rules[name] = {"index": i, "error": r["models"][i]["variants"][variant]["error"]}
+        out.append({"pair": r["pair"], "seed": r["seed"], "rules": rules})
+    return out
+
+
+def leave_one_out_rules(rule_rows):
+    """For each pair, the rule with the lowest (median, mean) error over the runs of the other pairs
+    (ties: the earlier rule of ``MAIN_RULES``), scored on that pair's runs."""
+    names = list(MAIN_RULES)
+    out = []
+    for r in rule_rows:
+        others = [o["rules"] for o in rule_rows if o["pair"] != r["pair"]]
+
+        def key(k):
+            e = [o[k]["error"] for o in others]
+            return (float(np.median(e)), float(np.mean(e)), names.index(k))
+        choice = min(names, key=key)
+        out.append({"pair": r["pair"], "seed": r["seed"], "choice": choice, "error": r["rules"][choice]["error"]})
+    return out
+
+
 def leave_one_out(rows, names, field="main"):
     """For each pair, the name with the lowest median error over the rows of the other pairs (all
     their seeds), scored on that pair's rows: a pair's seeds leave together. ``field``: ``"main"``
@@ -176,7 +221,7 @@ def main(argv=None):
     from fitmatch.algorithms.efm.final_refit import model_matching
     from fitmatch.algorithms.efm.problem import Problem
     from fitmatch.features import match_ratio
-    from fitmatch.geometry.homography import apply_homography
+    from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
 
     T = args.threshold
     load = [os.getloadavg()]
@@ -207,9 +252,15 @@ def main(argv=None):
                     v = variants(P, H, r["matches"][lab == h])
                     if r["refined_models"] is not None:  # the default call's res.refined_models is the ml2 variant
                         assert np.array_equal(r["refined_models"][h], v[DOCUMENTED][0]), (name, seed, h)
-                    wide = model_matching(P, v[DOCUMENTED][0], 2.0 * T)[0]
-                    row["models"].append({"matches": int(counts[h]), "support_2T": int(len(wide)),
+                    G = v[DOCUMENTED][0]
+                    wl, wr = model_matching(P, G, 2.0 * T)
+                    ste = symmetric_transfer_error(G, P.xy1[wl], P.xy2[wr]) if len(wl) else np.zeros(0)
+                    row["models"].append({"matches": int(counts[h]), "support_2T": int(len(wl)),
+                                          "support_1T": int(len(model_matching(P, G, T)[0])),
+                                          "within_1T_of_2T": int(np.sum(ste < T)),
+                                          "median_ste_2T": float(np.median(ste)) if len(ste) else float("inf"),
                                           "hull_area": hull_area(f1.xy[r["matches"][lab == h][:, 0]]),
+                                          "hull_area_2T": hull_area(f1.xy[wl]),
                                           "variants": {k: {"error": err(G), "seconds": s} for k, (G, s) in v.items()}})
                 main_h = int(np.argmax(counts))
                 row["main_index"] = main_h
@@ -249,6 +300,20 @@ def main(argv=None):
     # the default's decision alone: the energy's model or the default call's refit (res.main_model)
     lpo_onoff = leave_one_out(with_model, ["efm", DOCUMENTED]) if with_model else []
     fits_only = [k for k in names if k not in ("efm",)]
+    rule_rows = main_rule_rows(with_model)
+    lpo_rules = leave_one_out_rules(rule_rows) if rule_rows else []
+    rule_summary = {k: {"median": float(np.median([x["rules"][k]["error"] for x in rule_rows])),
+                        "mean": float(np.mean([x["rules"][k]["error"] for x in rule_rows]))}
+                    for k in MAIN_RULES} if rule_rows else {}
+    if rule_rows:
+        print(f"main-model rules ({DOCUMENTED} refit of the model each rule picks): median / mean over the runs; "
+              "per run the index picked")
+        for k in MAIN_RULES:
+            print(f"  {k:18s} {rule_summary[k]['median']:.3f} / {rule_summary[k]['mean']:.3f}   " +
+                  " ".join(f"{x['pair']}s{x['seed']}:{x['rules'][k]['index']}({x['rules'][k]['error']:.2f})"
+                           for x in rule_rows if len([m for m in with_model if m['pair'] == x['pair']][0]['models']) > 1))
+        print("leave-one-pair-out rule: " + ", ".join(f"{x['pair']}s{x['seed']}:{x['choice']}" for x in lpo_rules) +
+              f" -> median {np.median([x['error'] for x in lpo_rules]):.3f}, mean {np.mean([x['error'] for x in lpo_rules]):.3f}")
     print("over the pairs where EFM returns a model: median of the mean error per pair (px); main model | best model")
     for k in names:
         s = summary[k]
@@ -285,7 +350,10 @@ def main(argv=None):
            "leave_one_pair_out_refit_on_off": lpo_onoff,
            "leave_one_pair_out_refit_on_off_median": float(np.median([x["error"] for x in lpo_onoff])) if lpo_onoff else None,
            "leave_one_pair_out_peers_median": float(np.median([x["error"] for x in lpo_peers])) if lpo_peers else None,
-           "fits": fits_only, "documented": DOCUMENTED}
+           "fits": fits_only, "documented": DOCUMENTED,
+           "main_rules": rule_summary, "main_rule_rows": rule_rows, "leave_one_pair_out_main_rule": lpo_rules,
+           "leave_one_pair_out_main_rule_median": float(np.median([x["error"] for x in lpo_rules])) if lpo_rules else None,
+           "leave_one_pair_out_main_rule_mean": float(np.mean([x["error"] for x in lpo_rules])) if lpo_rules else None}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.out}")

@@ -67,7 +67,7 @@ class ViewProposals(Result):
 
 
 def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_features: int = 0,
-                  contrast_threshold: float = 0.04) -> Features:
+                  contrast_threshold: float = 0.04, above_tilt: float = 0.0) -> Features:
     """SIFT on simulated affine views of an image (``cv2.AffineFeature``), in original pixels.
 
     The views are the tilts ``t = 1, √2, 2, …, max_tilt`` (``t = 1/cos`` of the simulated
@@ -93,6 +93,12 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     max_features : int >= 0, default 0
         SIFT's ``nfeatures`` per view (0: all).
     contrast_threshold : float in [0, 1], default 0.04
+    above_tilt : float in [0, 16], default 0
+        Simulate only the views of tilt above ``above_tilt`` (0: all views, including the image
+        itself). Each view is detected on its own, so the views up to a tilt ``t`` and those
+        above it, joined by :func:`join_features`, are the features of all views:
+        ``join_features(detect_affine(im, 2), detect_affine(im, 4, above_tilt=2))`` equals
+        ``detect_affine(im, 4)`` without simulating the first views twice.
 
     Returns
     -------
@@ -116,19 +122,31 @@ def detect_affine(image, max_tilt: float = 2.0, rotate_step: float = 72.0, max_f
     import cv2
 
     max_tilt, rotate_step = check_view_params(max_tilt, rotate_step)
+    above_tilt = real_in_range(above_tilt, "above_tilt", low=0.0, high=MAX_TILT)
     nfeatures, contrast = sift_params(max_features, contrast_threshold)
     gray = load_gray(image)
     sift = cv2.SIFT_create(nfeatures=nfeatures, contrastThreshold=contrast)
     max_tilt = min(max_tilt, min(gray.shape) / 4.0)
-    if max_tilt < np.sqrt(2.0) - 1e-9:   # no tilted view: plain SIFT
+    tilts, rolls = _view_params(max_tilt, rotate_step)
+    keep = [k for k, t in enumerate(tilts) if t > above_tilt * (1 + 1e-9)]
+    if not keep:
+        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), gray.shape[:2])
+    if len(tilts) == 1:   # no tilted view: plain SIFT
         kps, desc = sift.detectAndCompute(gray, None)
     else:
         af = cv2.AffineFeature_create(sift)
-        af.setViewParams(*_view_params(max_tilt, rotate_step))
+        af.setViewParams([tilts[k] for k in keep], [rolls[k] for k in keep])
         kps, desc = af.detectAndCompute(gray, None)
-    f = features_from_keypoints(kps, desc, gray.shape[:2])
-    order = np.lexsort(tuple(f.descriptors.T[::-1]) + (f.xy[:, 1], f.xy[:, 0]))
-    return Features(np.ascontiguousarray(f.xy[order]), np.ascontiguousarray(f.descriptors[order]), f.image_shape)
+    return join_features(features_from_keypoints(kps, desc, gray.shape[:2]))
+
+
+def join_features(*features: Features) -> Features:
+    """The features of several :func:`detect_affine` calls on one image as one set, in its order
+    (by position, then descriptor), so that the result does not depend on the order of the views."""
+    xy = np.concatenate([f.xy for f in features])
+    desc = np.concatenate([f.descriptors for f in features])
+    order = np.lexsort(tuple(desc.T[::-1]) + (xy[:, 1], xy[:, 0]))
+    return Features(np.ascontiguousarray(xy[order]), np.ascontiguousarray(desc[order]), features[0].image_shape)
 
 
 #: Most simulated views :func:`detect_affine` accepts (ASIFT's own setting, tilts up to 4√2 at

@@ -91,7 +91,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         max_iterations: int = 10, efm2_iterations: int = 1, tol: float | None = None, max_candidates: int = 0,
         polish_proposals: int = 3, polish_radius: float = 2.0, polish_samples: int = 300,
         polish_start: float | None = 8.0, polish_exclusive: bool = False, polish_continuation: bool = True,
-        ste_refit: bool = False, restarts: int | None = None, proposals=None, initial_matches=None,
+        ste_refit: bool = False, restarts: int | None = None, proposals=None, proposal_run_only: bool = False,
+        initial_matches=None,
         final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
         descriptor_rank: int | None = None, pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
@@ -203,6 +204,13 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         the H-GAP proposals for ``noinit``); the other runs, and β, are exactly those of a call
         without proposals, so the returned energy is never higher than without them
         (``res.restart_energies`` has one more entry, the last). Not accepted with ``ef``.
+    proposal_run_only : bool, default False
+        With ``proposals``: make only their extra run, not the ``restarts`` runs without them
+        (β, the polish stage and that run's random stream are those of the full call). For a
+        caller that already has the result of the same call without proposals: of the two, the
+        one with the lower energy (the plain one if equal) is what the full call returns, with
+        the same models, matches and energy (``fitmatch.algorithms.efm.images.efm_images`` does
+        so); ``res.restart_energies`` then has the one entry.
     initial_matches : tuple (i, j) of int arrays, or ndarray (m, 2) int, optional
         The initial matching ``M`` to start from instead of the SBR matching (``efm1``, ``efm2``,
         ``ef``; ``sbr`` is then unused), e.g. another matcher's matches: feature ``i[k]`` of ``f1``
@@ -341,6 +349,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     descriptor_rank = positive_int(defaults["descriptor_rank"] if descriptor_rank is None else descriptor_rank,
                                    "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
     given = check_proposals(proposals)
+    proposal_run_only = check_bool(proposal_run_only, "proposal_run_only")
+    if proposal_run_only and not given:
+        raise InputError("proposal_run_only needs proposals (it skips the runs without them)")
     if given and variant == "ef":
         raise InputError("proposals are not used by variant 'ef' (PEARL on the SBR matching); use efm1, efm2 "
                          "or noinit")
@@ -531,7 +542,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     # the user's proposals get a run of their own (the restart after the last), so the other runs
     # and hence the best of them are those of a call without proposals: the returned energy is
     # never higher than without them
-    for r, extra in [(r, ()) for r in range(restarts)] + ([(restarts, given_polished)] if given_polished else []):
+    plain_runs = [] if proposal_run_only else [(r, ()) for r in range(restarts)]
+    for r, extra in plain_runs + ([(restarts, given_polished)] if given_polished else []):
         tr, st = run(r, extra)
         restart_energies.append(float(tr[-1]["energy"]))
         if trace is None or restart_energies[-1] < trace[-1]["energy"]:

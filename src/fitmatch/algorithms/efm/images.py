@@ -39,7 +39,8 @@ from fitmatch.algorithms.efm.polish import polish_model, polish_schedule
 from fitmatch.algorithms.efm.problem import Problem, State
 from fitmatch.algorithms.efm.result import EFMResult
 from fitmatch.algorithms.efm_candidates import single_model_refine
-from fitmatch.algorithms.view_proposals import MAX_TILT, ViewProposals, detect_affine, fit_view_proposals
+from fitmatch.algorithms.view_proposals import (MAX_TILT, ViewProposals, detect_affine, fit_view_proposals,
+                                                join_features)
 from fitmatch.errors import InputError
 from fitmatch.features import Features, detect, load_gray
 from fitmatch.validation import check_seed, positive_float, positive_int, real_in_range
@@ -104,7 +105,8 @@ def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray,
 
 
 #: keyword arguments ``efm_images`` passes on to :func:`fitmatch.efm`
-EFM_KEYWORDS = frozenset(inspect.signature(efm).parameters) - {"f1", "f2", "threshold", "seed", "proposals"}
+EFM_KEYWORDS = frozenset(inspect.signature(efm).parameters) - {"f1", "f2", "threshold", "seed", "proposals",
+                                                                 "proposal_run_only"}
 
 
 def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_features: int = 8000,
@@ -172,16 +174,22 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
         a1, a2 = detect_affine(g1, max_tilt, max_features=view_features), detect_affine(g2, max_tilt,
                                                                                      max_features=view_features)
         vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
-        if vp.models:
+        if vp.models and res is not None:
+            # the runs without proposals are the plain call's: only the proposals' run is made, and the
+            # lower energy of the two wins (the plain one if equal), as in one call with proposals
+            with_views = efm(f1, f2, threshold=T, seed=seed, proposals=vp, proposal_run_only=True, **efm_kwargs)
+            if with_views.energy < res.energy:
+                res = with_views
+        elif vp.models:
             res = efm(f1, f2, threshold=T, seed=seed, proposals=vp, **efm_kwargs)
         sec["views"] = time.perf_counter() - t
         if res is not None and res.models:
             policy = "views"
         elif fallback_tilt > 0 and views == "auto":
             t = time.perf_counter()
-            if fallback_tilt > max_tilt:
-                a1 = detect_affine(g1, fallback_tilt, max_features=view_features)
-                a2 = detect_affine(g2, fallback_tilt, max_features=view_features)
+            if fallback_tilt > max_tilt:  # stage 2's views and the wider ones: all views up to fallback_tilt
+                a1 = join_features(a1, detect_affine(g1, fallback_tilt, max_features=view_features, above_tilt=max_tilt))
+                a2 = join_features(a2, detect_affine(g2, fallback_tilt, max_features=view_features, above_tilt=max_tilt))
                 vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
             if vp.models:
                 res = view_model_result(res, f1, f2, vp.models[0])
