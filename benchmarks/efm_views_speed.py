@@ -1,22 +1,24 @@
-"""Cost of the view stages of :func:`fitmatch.algorithms.efm.images.efm_images`, with and without
-the reuse of work already done, measured in the same run on the same inputs.
+"""Cost of the view stages of :func:`fitmatch.algorithms.efm.images.efm_images` against the same
+stages without its reuse of work and without its tilt levels, measured in the same run on the
+same inputs, with the error of what each returns.
 
 Per pair (the shipped pairs that reach the view stages: CMP LePoint1, LePoint3, Oxford Graffiti
-1->5, 1->6), after the plain run on the plain SIFT features (8000 strongest, T = 2, seed 0):
+1->5, 1->6; SIFT 8000 strongest, T = 2, seed 0):
 
-* stage 2 ("views"): SIFT on the simulated views up to tilt 2 of both images (shared by both
-  versions, timed once), their ratio matching and sequential MAGSAC fit (``vp.timings``), then EFM
-  with the view proposals, either as one full call (``efm(..., proposals=vp)``: the ``restarts``
-  runs without proposals, which repeat the plain run, and the proposals' run) or as the proposals'
-  run alone (``proposal_run_only=True``) compared with the plain run's energy (what ``efm_images``
-  does);
-* stage 3 ("view model", only when stage 2 returns no model): the views up to tilt 4, either all
-  simulated again or only those above tilt 2 (``detect_affine(..., above_tilt=2)``) joined with
-  stage 2's (``join_features``), then the fit and the polished view model.
+* "all at once": stage 2 simulates every view up to tilt 2 of both images at once, fits their
+  ratio matches (sequential MAGSAC) and makes one full EFM call with the view proposals
+  (``efm(..., proposals=vp)``: the ``restarts`` runs without proposals, which repeat the plain run,
+  then the proposals' run); stage 3 (only when stage 2 returns no model) simulates every view up to
+  tilt 4 again, fits, and polishes the strongest view model;
+* ``efm_images`` (the default call): stage 2 simulates the tilt levels in turn (the image and
+  tilt √2, then 2), each joined with the lower ones, and stops at the first level whose proposals
+  give EFM a model; it makes only the proposals' run (``proposal_run_only``) against the plain
+  run's energy; stage 3 simulates only the views above stage 2's.
 
-The two versions of each step run back to back (order alternating between pairs) and their
-outputs are compared for identity (energy, models, matches; view features). Seconds are wall time at
-the load average recorded beside them.
+Both run back to back (order alternating between pairs); the plain run is timed once for both.
+Error: CMP, mean transfer error (px) on the hand-checked points; Graffiti, the median distance to
+H1toNp's map over a 20 px grid (benchmarks/efm_table1.py). Seconds are wall time at the load
+average recorded beside them.
 
     PYTHONPATH=src python benchmarks/efm_views_speed.py [--pairs LePoint1 LePoint3] [--graf 5 6]
 
@@ -34,17 +36,36 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def same_result(a, b) -> bool:
-    return (a.energy == b.energy and np.array_equal(a.matches, b.matches) and np.array_equal(a.labels, b.labels)
-            and len(a.models) == len(b.models) and all(np.array_equal(x, y) for x, y in zip(a.models, b.models))
-            and all(np.array_equal(x, y) for x, y in zip(a.refined_models, b.refined_models)))
+from efm_table1 import grid_error  # noqa: E402
 
 
-def timed(fn):
+def all_at_once(g1, g2, f1, f2, plain, T, seed, max_tilt=2.0, fallback_tilt=4.0, view_features=4000):
+    """Stages 2 and 3 without reuse and without tilt levels: (result, policy, seconds per stage)."""
+    from fitmatch.algorithms.efm import efm
+    from fitmatch.algorithms.efm.images import view_model_result
+    from fitmatch.algorithms.view_proposals import detect_affine, fit_view_proposals
+
+    sec = {}
     t = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t
+    a1, a2 = detect_affine(g1, max_tilt, max_features=view_features), detect_affine(g2, max_tilt,
+                                                                                 max_features=view_features)
+    vp = fit_view_proposals(a1, a2, T, seed=seed)
+    res = efm(f1, f2, threshold=T, seed=seed, proposals=vp) if vp.models else plain
+    sec["views"] = time.perf_counter() - t
+    if res.models:
+        return res, "views", sec
+    t = time.perf_counter()
+    a1, a2 = detect_affine(g1, fallback_tilt, max_features=view_features), detect_affine(
+        g2, fallback_tilt, max_features=view_features)
+    vp = fit_view_proposals(a1, a2, T, seed=seed)
+    policy = "none"
+    if vp.models:
+        res = view_model_result(res, f1, f2, vp.models[0])
+        policy = "view model" if res.models else "none"
+    sec["view_model"] = time.perf_counter() - t
+    return res, policy, sec
 
 
 def main(argv=None):
@@ -56,77 +77,60 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from fitmatch.algorithms.efm import efm
-    from fitmatch.algorithms.efm.images import view_model_result
-    from fitmatch.algorithms.view_proposals import detect_affine, fit_view_proposals, join_features
+    from fitmatch.algorithms.efm.images import efm_images
     from fitmatch.datasets.image_pairs import cmp_homogr, oxford_graf
     from fitmatch.features import detect, load_gray
+    from fitmatch.geometry.homography import apply_homography
 
-    T, seed, view_features = 2.0, args.seed, 4000
+    T, seed = 2.0, args.seed
     rows = []
     names = [("cmp", p) for p in args.pairs] + [("graf", n) for n in args.graf]
+    print(f"{'pair':10s} {'version':12s} {'stage':10s} {'main':>6} {'best':>6} {'tilt':>5}  views s  view model s  "
+          "stages s  x plain  load", flush=True)
     for k, (kind, name) in enumerate(names):
         pair = cmp_homogr(name) if kind == "cmp" else oxford_graf(name)
         g1, g2 = load_gray(pair.image_a), load_gray(pair.image_b)
         f1, f2 = detect(g1, 8000), detect(g2, 8000)
-        row = {"pair": pair.name, "n_features": [len(f1), len(f2)], "loadavg": [os.getloadavg()[0]], "seconds": {}}
-        sec = row["seconds"]
-        plain, sec["plain"] = timed(lambda: efm(f1, f2, threshold=T, seed=seed))
-        row["plain_models"] = len(plain.models)
-        (a1, a2), sec["views_detect"] = timed(lambda: (detect_affine(g1, 2.0, max_features=view_features),
-                                                       detect_affine(g2, 2.0, max_features=view_features)))
-        vp, sec["views_match_fit"] = timed(lambda: fit_view_proposals(a1, a2, T, seed=seed))
-        row["view_features"] = [len(a1), len(a2)]
-        row["view_matches"], row["view_inliers"] = vp.n_matches, vp.inliers
-        sec["views_match"], sec["views_fit"] = vp.timings["match"], vp.timings["fit"]
+        if kind == "cmp":
+            a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
 
-        def full():
-            return efm(f1, f2, threshold=T, seed=seed, proposals=vp)
+            def err(H):
+                return float(np.mean(np.linalg.norm(apply_homography(H, a) - b, axis=1)))
+        else:
+            def err(H):
+                return grid_error([H], pair.H, f1.image_shape, f2.image_shape)
+        load = [os.getloadavg()[0]]
+        t = time.perf_counter()
+        plain = efm(f1, f2, threshold=T, seed=seed)
+        plain_s = time.perf_counter() - t
+        row = {"pair": pair.name, "n_features": [len(f1), len(f2)], "plain_seconds": plain_s,
+               "plain_models": len(plain.models), "versions": {}}
 
-        def reuse():
-            only = efm(f1, f2, threshold=T, seed=seed, proposals=vp, proposal_run_only=True)
-            return only if only.energy < plain.energy else plain
-        order = [("full", full), ("reuse", reuse)][:: 1 if k % 2 == 0 else -1]
-        out = {}
-        for tag, fn in order:
-            out[tag], sec[f"views_efm_{tag}"] = timed(fn)
-        row["views_identical"] = same_result(out["full"], out["reuse"])
-        res = out["reuse"]
-        row["views_models"] = len(res.models)
-        if vp.models and not res.models:  # stage 3
-            def all_views():
-                return (detect_affine(g1, 4.0, max_features=view_features),
-                        detect_affine(g2, 4.0, max_features=view_features))
+        def old():
+            res, policy, sec = all_at_once(g1, g2, f1, f2, plain, T, seed)
+            return res, policy, sec, 4.0 if "view_model" in sec else 2.0
 
-            def new_views():
-                return (join_features(a1, detect_affine(g1, 4.0, max_features=view_features, above_tilt=2.0)),
-                        join_features(a2, detect_affine(g2, 4.0, max_features=view_features, above_tilt=2.0)))
-            order = [("full", all_views), ("reuse", new_views)][:: 1 if k % 2 == 0 else -1]
-            wide = {}
-            for tag, fn in order:
-                wide[tag], sec[f"view_model_detect_{tag}"] = timed(fn)
-            row["view_model_identical_features"] = all(
-                np.array_equal(x.xy, y.xy) and np.array_equal(x.descriptors, y.descriptors)
-                for x, y in zip(wide["full"], wide["reuse"]))
-            vp4, sec["view_model_match_fit"] = timed(lambda: fit_view_proposals(*wide["reuse"], T, seed=seed))
-            if vp4.models:
-                _, sec["view_model_polish"] = timed(lambda: view_model_result(res, f1, f2, vp4.models[0]))
-        row["loadavg"].append(os.getloadavg()[0])
-        for tag in ("full", "reuse"):
-            sec[f"stages_{tag}"] = (sec["views_detect"] + sec["views_match_fit"] + sec[f"views_efm_{tag}"]
-                                    + sec.get(f"view_model_detect_{tag}", 0.0) + sec.get("view_model_match_fit", 0.0)
-                                    + sec.get("view_model_polish", 0.0))
+        def new():
+            r = efm_images(g1, g2, seed=seed)
+            return r.result, r.policy, {s: r.seconds[s] for s in ("views", "view_model") if s in r.seconds}, r.view_tilt
+        for tag, fn in [("all at once", old), ("efm_images", new)][:: 1 if k % 2 == 0 else -1]:
+            res, policy, sec, tilt = fn()
+            stages = sum(sec.values())
+            v = {"policy": policy, "seconds": sec, "stages_seconds": stages, "times_plain": stages / plain_s,
+                 "view_tilt": tilt, "n_models": len(res.models),
+                 "main_error": err(res.main_model) if res.models else float("inf"),
+                 "best_error": min(err(H) for H in res.refined_models) if res.models else float("inf")}
+            row["versions"][tag] = v
+            load.append(os.getloadavg()[0])
+            print(f"{pair.name:10s} {tag:12s} {policy:10s} {v['main_error']:6.2f} {v['best_error']:6.2f} {tilt:5.2f}  "
+                  f"{sec.get('views', 0):7.1f}  {sec.get('view_model', 0):12.1f}  {stages:8.1f}  {stages / plain_s:7.1f}  "
+                  f"{load[-1]:.1f}", flush=True)
+        row["loadavg"] = load
+        old_s, new_s = row["versions"]["all at once"]["stages_seconds"], row["versions"]["efm_images"]["stages_seconds"]
+        row["ratio"] = new_s / old_s
+        print(f"{pair.name:10s} view stages: efm_images / all at once = {row['ratio']:.2f} "
+              f"(plain run {plain_s:.1f} s)", flush=True)
         rows.append(row)
-        print(f"{pair.name:14s} plain {sec['plain']:.1f}s | views: detect {sec['views_detect']:.1f} match "
-              f"{sec['views_match']:.1f} fit {sec['views_fit']:.1f} efm full {sec['views_efm_full']:.1f} / reuse "
-              f"{sec['views_efm_reuse']:.1f} (identical {row['views_identical']})"
-              + (f" | view model: detect all {sec['view_model_detect_full']:.1f} / above tilt 2 "
-                 f"{sec['view_model_detect_reuse']:.1f} (identical {row['view_model_identical_features']}) match+fit "
-                 f"{sec['view_model_match_fit']:.1f} polish {sec.get('view_model_polish', 0.0):.1f}"
-                 if "view_model_detect_full" in sec else "")
-              + f" | view stages {sec['stages_full']:.1f} -> {sec['stages_reuse']:.1f} s "
-              f"({sec['stages_reuse'] / sec['stages_full']:.2f}x; {sec['stages_full'] / sec['plain']:.1f}x -> "
-              f"{sec['stages_reuse'] / sec['plain']:.1f}x plain)  load {row['loadavg'][0]:.1f}-{row['loadavg'][1]:.1f}",
-              flush=True)
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1, default=float))
     print(f"wrote {args.out}")

@@ -49,3 +49,19 @@ def test_detect_affine_above_tilt_joins_to_all_views():
     assert np.array_equal(joined.descriptors, every.descriptors)
     # above the largest tilt there is no view left
     assert len(detect_affine(img, 2.0, max_features=60, above_tilt=2.0)) == 0
+
+
+def test_efm_images_stops_at_the_first_tilt_level_that_gives_a_model():
+    from fitmatch import efm_images
+    from fitmatch.algorithms.efm.images import view_tilt_levels
+    from fitmatch.geometry.homography import apply_homography
+
+    assert view_tilt_levels(4.0) == pytest.approx([2 ** 0.5, 2.0, 2 ** 1.5, 4.0])
+    img1, img2, H = textured_plane_pair(seed=0, shape=(200, 260), tilt_deg=40)
+    r = efm_images(img1, img2, seed=0, views="always", view_features=200, restarts=1)
+    assert r.policy == "views" and r.view_tilt == pytest.approx(2 ** 0.5)
+    # its proposals are those of the first level's views alone (the image and tilt √2)
+    assert r.view_proposals.n_features == (len(detect_affine(img1, 2 ** 0.5, max_features=200)),
+                                           len(detect_affine(img2, 2 ** 0.5, max_features=200)))
+    p = r.f1.xy
+    assert np.median(np.linalg.norm(apply_homography(r.result.main_model, p) - apply_homography(H, p), axis=1)) < 0.5

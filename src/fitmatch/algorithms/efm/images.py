@@ -6,9 +6,13 @@ does it try the next, more expensive one:
 1. ``"plain"``: EFM on the SIFT features (its default call);
 2. ``"views"``: homography proposals from affine view simulation
    (:func:`fitmatch.view_proposals`, tilts up to ``max_tilt``) searched by EFM in one extra run
-   (``efm(..., proposals=...)``, the energy at the same T and β decides);
+   (``efm(..., proposals=...)``, the energy at the same T and β decides). The tilt levels
+   (:func:`view_tilt_levels`: the image and tilt √2, then 2, ...) are simulated in turn, each
+   joined with the lower ones, and the stage ends at the first level whose proposals give EFM a
+   model. Only the proposals' run is made (``proposal_run_only``): the runs without them are
+   stage 1's, whose energy it has to beat;
 3. ``"view model"``: the strongest homography of a wider view simulation (tilts up to
-   ``fallback_tilt``), polished on the plain SIFT features (EFM's polish schedule) with its optimal
+   ``fallback_tilt``; stage 2's views and the wider ones), polished on the plain SIFT features (EFM's polish schedule) with its optimal
    one-model matching at T. This model is returned although its saving on the plain features
    is below β (the energy alone would return nothing): the simulated views are independent
    evidence (at least ``min_inliers`` ratio matches on the plane). ``res.policy`` says so.
@@ -66,6 +70,8 @@ class ImagePairResult:
     seconds : dict
         Seconds per stage: ``detect``, ``plain``, ``views`` (view detection, fit and the EFM run
         with proposals), ``view_model``; ``total``.
+    view_tilt : float or None
+        The largest tilt simulated for ``view_proposals`` (None: no view stage ran).
     """
 
     result: EFMResult
@@ -74,6 +80,7 @@ class ImagePairResult:
     policy: str
     view_proposals: ViewProposals | None = None
     seconds: dict = field(default_factory=dict)
+    view_tilt: float | None = None
 
 
 def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray, polish_radius: float = 2.0,
@@ -162,7 +169,7 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
     g1, g2 = load_gray(image1), load_gray(image2)
     f1, f2 = detect(g1, max_features), detect(g2, max_features)
     sec["detect"] = time.perf_counter() - t0
-    res, vp, policy = None, None, "none"
+    res, vp, policy, view_tilt = None, None, "none", None
     if views != "always":
         t = time.perf_counter()
         res = efm(f1, f2, threshold=T, seed=seed, **efm_kwargs)
@@ -171,26 +178,37 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
             policy = "plain" if res.models else "none"
     if policy == "none" and views != "never":
         t = time.perf_counter()
-        a1, a2 = detect_affine(g1, max_tilt, max_features=view_features), detect_affine(g2, max_tilt,
-                                                                                     max_features=view_features)
-        vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
-        if vp.models and res is not None:
-            # the runs without proposals are the plain call's: only the proposals' run is made, and the
-            # lower energy of the two wins (the plain one if equal), as in one call with proposals
-            with_views = efm(f1, f2, threshold=T, seed=seed, proposals=vp, proposal_run_only=True, **efm_kwargs)
-            if with_views.energy < res.energy:
-                res = with_views
-        elif vp.models:
-            res = efm(f1, f2, threshold=T, seed=seed, proposals=vp, **efm_kwargs)
+        a1 = a2 = None
+        done = 0.0
+        for level in view_tilt_levels(max_tilt):
+            # the views of this tilt level only, joined with the lower levels' (the same features as
+            # simulating all views up to it at once)
+            n1 = detect_affine(g1, level, max_features=view_features, above_tilt=done)
+            n2 = detect_affine(g2, level, max_features=view_features, above_tilt=done)
+            a1, a2 = (n1, n2) if a1 is None else (join_features(a1, n1), join_features(a2, n2))
+            done, view_tilt = level, level
+            vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
+            if vp.models and res is not None:
+                # the runs without proposals are the plain call's: only the proposals' run is made, and
+                # the lower energy of the two wins (the plain one if equal), as in one call with proposals
+                with_views = efm(f1, f2, threshold=T, seed=seed, proposals=vp, proposal_run_only=True,
+                                 **efm_kwargs)
+                if with_views.energy < res.energy:
+                    res = with_views
+            elif vp.models:
+                res = efm(f1, f2, threshold=T, seed=seed, proposals=vp, **efm_kwargs)
+            if res is not None and res.models:
+                break
         sec["views"] = time.perf_counter() - t
         if res is not None and res.models:
             policy = "views"
         elif fallback_tilt > 0 and views == "auto":
             t = time.perf_counter()
             if fallback_tilt > max_tilt:  # stage 2's views and the wider ones: all views up to fallback_tilt
-                a1 = join_features(a1, detect_affine(g1, fallback_tilt, max_features=view_features, above_tilt=max_tilt))
-                a2 = join_features(a2, detect_affine(g2, fallback_tilt, max_features=view_features, above_tilt=max_tilt))
+                a1 = join_features(a1, detect_affine(g1, fallback_tilt, max_features=view_features, above_tilt=done))
+                a2 = join_features(a2, detect_affine(g2, fallback_tilt, max_features=view_features, above_tilt=done))
                 vp = fit_view_proposals(a1, a2, T, seed=seed, min_inliers=min_inliers)
+                view_tilt = fallback_tilt
             if vp.models:
                 res = view_model_result(res, f1, f2, vp.models[0])
                 if res.models:
@@ -202,4 +220,20 @@ def efm_images(image1, image2, *, threshold: float = 2.0, seed: int = 0, max_fea
         sec["plain"] = time.perf_counter() - t
         policy = "plain" if res.models else "none"
     sec["total"] = time.perf_counter() - t0
-    return ImagePairResult(result=res, f1=f1, f2=f2, policy=policy, view_proposals=vp, seconds=sec)
+    return ImagePairResult(result=res, f1=f1, f2=f2, policy=policy, view_proposals=vp, seconds=sec,
+                           view_tilt=view_tilt)
+
+
+def view_tilt_levels(max_tilt: float) -> list:
+    """The tilt levels stage 2 of :func:`efm_images` simulates in turn: ``√2, 2, 2√2, …`` up to
+    ``max_tilt`` (the tilts of :func:`fitmatch.detect_affine`; the first level also holds the image
+    itself), or ``[max_tilt]`` below √2 (the image alone).
+
+    >>> [round(t, 3) for t in view_tilt_levels(2.0)], view_tilt_levels(1.0)
+    ([1.414, 2.0], [1.0])
+    """
+    levels, t = [], float(np.sqrt(2.0))
+    while t <= max_tilt * (1 + 1e-9):
+        levels.append(t)
+        t *= float(np.sqrt(2.0))
+    return levels or [float(max_tilt)]
