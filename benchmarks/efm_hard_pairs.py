@@ -69,7 +69,7 @@ def main(argv=None):
         row = {"pair": pair.name, "policy": r.policy, "main_error": main_err, "best_error": best_err,
                "main_energy_error": main_e, "best_energy_error": best_e,
                "n_matches": len(res.matches), "n_models": len(res.models), "seconds": r.seconds,
-               "n_features": [len(r.f1), len(r.f2)], "loadavg": load,
+               "n_features": [len(r.f1), len(r.f2)], "loadavg": load, "view_tilt": r.view_tilt,
                "view_inliers": None if r.view_proposals is None else r.view_proposals.inliers}
         rows.append(row)
         print(f"{pair.name:14s} {r.policy:11s} {main_err:7.2f} {best_err:7.2f} {main_e:7.2f} {best_e:7.2f} {len(res.matches):5d} {len(res.models):6d}  "
