@@ -12,9 +12,10 @@ does it try the next, more expensive one:
    model. Only the proposals' run is made (``proposal_run_only``): the runs without them are
    stage 1's, whose energy it has to beat;
 3. ``"view model"``: the strongest homography of a wider view simulation (tilts up to
-   ``fallback_tilt``; stage 2's views and the wider ones), polished on the plain SIFT features (EFM's polish schedule) with its optimal
-   one-model matching at T. This model is returned although its saving on the plain features
-   is below β (the energy alone would return nothing): the simulated views are independent
+   ``fallback_tilt``; stage 2's views and the wider ones), polished on the plain SIFT features
+   (EFM's polish schedule) with its optimal one-model matching at T. This model is returned
+   although its saving on the plain features is below β (the energy alone would return
+   nothing): the simulated views are independent
    evidence (at least ``min_inliers`` ratio matches on the plane). ``res.policy`` says so.
 
 Each stage's seconds are in ``res.seconds``. Homographies only.
