@@ -112,7 +112,7 @@ def main(argv=None):
 
         def new():
             r = efm_images(g1, g2, seed=seed)
-            return r.result, r.policy, {s: r.seconds[s] for s in ("views", "view_model") if s in r.seconds}, r.view_tilt
+            return r.result, r.policy, {s: r.timings[s] for s in ("views", "view_model") if s in r.timings}, r.view_tilt
         for tag, fn in [("all at once", old), ("efm_images", new)][:: 1 if k % 2 == 0 else -1]:
             res, policy, sec, tilt = fn()
             stages = sum(sec.values())
