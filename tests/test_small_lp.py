@@ -20,6 +20,15 @@ def _ref(G, c):
     return r.status, r.fun
 
 
+def _descent_ray(G):
+    """Is there a direction d with G d <= -1 (so max(G x - c) falls without bound along it)? A
+    second, independent certificate of unboundedness for when HiGHS reports numerical trouble
+    (status 4) on the LP in z."""
+    r = linprog(np.zeros(G.shape[1]), A_ub=G, b_ub=-np.ones(len(G)), bounds=[(None, None)] * G.shape[1],
+                method="highs")
+    return r.status == 0
+
+
 def _check(G, c, ptr, x0=None):
     x, z, status, _ = minmax_lp(G, c, ptr, x0)
     for p in range(len(ptr) - 1):
@@ -35,7 +44,7 @@ def _check(G, c, ptr, x0=None):
             assert rs == 0
             assert z[p] == pytest.approx(rv, rel=1e-9, abs=1e-9)
         elif status[p] == UNBOUNDED:
-            assert rs == 3
+            assert rs == 3 or (rs == 4 and _descent_ray(G[lo:hi]))
         else:                            # uncertified: allowed, never wrong (the engine falls back)
             pass
     return status
