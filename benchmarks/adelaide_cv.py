@@ -41,6 +41,7 @@ import numpy as np
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
 from fitmatch.evaluation.misclassification import misclassification
+from fitmatch.models import get_model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -55,6 +56,15 @@ ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the me
                     ("MultiLink", 8.6), ("PARSAC", 8.73), ("Progressive-X", 10.7), ("Multi-X", 17.1),
                     ("PEARL as run by others", 29.5)],
 }
+
+
+def run(src, dst, model, seed, cfg):
+    """pearl with the configuration ``cfg``; its key ``model_options`` (a dict) builds the model
+    class with those constructor arguments (e.g. ``{"cost": "symmetric"}`` for F)."""
+    cfg = dict(cfg)
+    opts = cfg.pop("model_options", None)
+    m = model if opts is None else type(get_model(model))(**opts)
+    return pearl(src, dst, model=m, seed=seed, **cfg)
 
 
 def scenes(model, quick):
@@ -118,7 +128,7 @@ def run_grid(model, data, configs, seeds, previous=None, save=None):
             src, dst = pair.matches[:, :2], pair.matches[:, 2:]
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(src, dst, model=model, seed=seed, **cfg)
+                r = run(src, dst, model, seed, cfg)
                 rows.append(dict(config=ci, scene=name, seed=seed, seconds=time.perf_counter() - t,
                                  error=100.0 * misclassification(r.labels, pair.labels), n_models=len(r.models)))
         if save is not None:
@@ -172,7 +182,7 @@ def timing(model, data, cfg, seeds):
         tp, to, cp, co = [], [], [], []
         for seed in range(seeds):
             t, c = time.perf_counter(), time.process_time()
-            pearl(src, dst, model=model, seed=seed, **cfg)
+            run(src, dst, model, seed, cfg)
             tp.append(time.perf_counter() - t)
             cp.append(time.process_time() - c)
             t, c = time.perf_counter(), time.process_time()
@@ -190,7 +200,7 @@ def figures(model, data, cfg):
 
     paths = []
     for name, pair in data.items():
-        r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=0, **cfg)
+        r = run(pair.matches[:, :2], pair.matches[:, 2:], model, 0, cfg)
         err = 100.0 * misclassification(r.labels, pair.labels)
         p = plot_labels(pair.matches[:, :2], pair.matches[:, 2:], r.labels,
                         RESULTS / f"adelaide_{model[0].upper()}_{name}_labels.png", pair.image_a, pair.image_b,
@@ -211,7 +221,7 @@ def sweep(model, data, base, param, values, seeds):
             errs, secs = [], []
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **{**base, param: v})
+                r = run(pair.matches[:, :2], pair.matches[:, 2:], model, seed, {**base, param: v})
                 secs.append(time.perf_counter() - t)
                 errs.append(100.0 * misclassification(r.labels, pair.labels))
             E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
@@ -238,7 +248,7 @@ def compare_configs(model, data, configs, seeds):
             errs, secs = [], []
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **cfg)
+                r = run(pair.matches[:, :2], pair.matches[:, 2:], model, seed, cfg)
                 secs.append(time.perf_counter() - t)
                 errs.append(100.0 * misclassification(r.labels, pair.labels))
             E[i, j], S[i, j] = np.mean(errs), np.mean(secs)

@@ -4,12 +4,13 @@ minimising energy (9) of Isack & Boykov (energy (6) when the smoothness is 0):
 
 .. math::
 
-    E(f, θ) = \\sum_p D_p(θ_{f_p}) + λ \\sum_{(p,q) \\in \\mathcal{N}} [f_p \\ne f_q]
+    E(f, θ) = \\sum_p D_p(θ_{f_p}) + λ \\sum_{(p,q) \\in \\mathcal{N}} c(f_p, f_q) [f_p \\ne f_q]
               + β \\sum_h δ_h(f),
 
 with ``D_p(θ_h)`` the model class's cost in pixels (homography: symmetric transfer error, eq. 2
 without Q; fundamental matrix: Sampson distance), capped at ``cap_factor * T``, ``D_p(φ) = T``
-for the outlier label φ (no label cost), and N the Delaunay triangulation of the left points.
+for the outlier label φ (no label cost), N the Delaunay triangulation of the left points, and
+``c = 1`` between two models, ``c = outlier_smoothness`` (in [0.5, 1]) between a model and φ.
 
 1. *Propose*: ``n_proposals`` models from random minimal samples (the model's minimal solver:
    4-point DLT, 7-point F), spatially local by default (a match and its graph neighbours),
@@ -156,7 +157,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
-          cost_power: float = 1.0) -> PearlResult:
+          cost_power: float = 1.0, outlier_smoothness: float | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -230,6 +231,11 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     cost_power : float
         p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
         1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
+    outlier_smoothness : float, optional
+        Factor in [0.5, 1] on the Potts weight of an edge between a model's match and an
+        outlier (an edge between two models costs λ, between a model and the outlier label
+        ``outlier_smoothness · λ``; the bounds keep the term a metric). Default per model class:
+        homography 1, fundamental 1.
 
     Returns
     -------
@@ -279,6 +285,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
     cost_power = positive_float(cost_power, "cost_power")
+    out_smooth = float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness)
+    if not 0.5 <= out_smooth <= 1.0:
+        raise InputError(f"outlier_smoothness must lie in [0.5, 1], got {outlier_smoothness!r}")
     cap = positive_float(cap_factor, "cap_factor") * T
     if cap < T:
         raise InputError(f"cap_factor must be >= 1, got {cap_factor!r}")
@@ -332,9 +341,12 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
 
+    def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
+        return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
+
     D, h = costs(models)
     labels = np.full(N, len(models), dtype=np.int64)  # all outliers
-    parts = energy_parts(D, h, edges, w, labels)
+    parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
     trace, steps, times = [parts], ["init"], [time.perf_counter() - t0]
     E = sum(parts)
     it = 0
@@ -352,7 +364,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 D, h = costs(models)
         order = rng.permutation(len(models) + 1)
         res = alpha_expansion(D, h, edges, w, init_labels=labels, max_sweeps=max_sweeps, backend=backend,
-                              label_order=order, check=False)
+                              label_order=order, check=False, label_weights=potts_factors(len(models)))
         labels = res.labels
         parts = (res.data, res.smooth, res.label)
         if res.energy > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - the engine guarantees this
@@ -384,7 +396,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         labels = remap[labels]
         models = new_models
         D, h = costs(models)
-        parts = energy_parts(D, h, edges, w, labels)
+        parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
         E_new = sum(parts)
         if E_new > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - refits are kept only if not worse
             raise AssertionError(f"PEARL re-estimation raised the energy from {E} to {E_new}")
@@ -416,7 +428,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, cost_power=cost_power)
+                      backend=backend, restarts=0, cost_power=cost_power, outlier_smoothness=out_smooth)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

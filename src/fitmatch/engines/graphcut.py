@@ -8,7 +8,10 @@ The energy of a labelling ``f`` of N sites with L labels is
            + \\sum_{l} h_l \\, \\delta_l(f),   \\qquad \\delta_l(f) = [\\exists p: f_p = l]
 
 (data, smooth and label parts; energies (6) and (9) of Isack & Boykov with ``w = λ``,
-``h = β``). An outlier label is simply a column of ``data_cost`` with a constant value and
+``h = β``). Optional per-label Potts factors ``c_l`` (``label_weights``) make the pairwise term
+``w_{pq} min(c_{f_p}, c_{f_q}) [f_p ≠ f_q]``; with every ``c_l`` in [0.5, 1] it stays a metric
+(``V(a, b) <= V(a, c) + V(c, b)``), so every expansion move stays submodular, and the pruning
+bound below stays valid. An outlier label is simply a column of ``data_cost`` with a constant value and
 ``label_cost`` 0; the engine knows nothing of models.
 
 An expansion move on label α lets every site keep its label (``x_p = 0``) or switch to α
@@ -180,8 +183,10 @@ def _reach_scipy(n, tails, heads, icap, s, t):
 # energy
 # --------------------------------------------------------------------------------------
 def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
-                 edge_weights: np.ndarray, labels: np.ndarray) -> tuple[float, float, float]:
-    """(data, smooth, label) parts of the energy of ``labels`` (see the module docstring).
+                 edge_weights: np.ndarray, labels: np.ndarray,
+                 label_weights: np.ndarray | None = None) -> tuple[float, float, float]:
+    """(data, smooth, label) parts of the energy of ``labels`` (see the module docstring);
+    ``label_weights`` (L,): the per-label Potts factors ``c_l`` (None: all 1).
 
     Examples
     --------
@@ -192,7 +197,12 @@ def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarra
     """
     labels = np.asarray(labels)
     data = float(data_cost[np.arange(len(labels)), labels].sum())
-    if len(edges):
+    if len(edges) and label_weights is not None:
+        a, b = labels[edges[:, 0]], labels[edges[:, 1]]
+        c = np.asarray(label_weights, dtype=np.float64)
+        cut = a != b
+        smooth = float((edge_weights[cut] * np.minimum(c[a[cut]], c[b[cut]])).sum())
+    elif len(edges):
         smooth = float(edge_weights[labels[edges[:, 0]] != labels[edges[:, 1]]].sum())
     else:
         smooth = 0.0
@@ -206,10 +216,11 @@ def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarra
 # --------------------------------------------------------------------------------------
 def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
                    edge_weights: np.ndarray, labels: np.ndarray, alpha: int,
-                   backend: str = "numba"):
+                   backend: str = "numba", label_weights: np.ndarray | None = None):
     """The optimal α-expansion of ``labels`` (for the rounded capacities).
 
-    Inputs are taken as validated (use :func:`alpha_expansion` for checked entry).
+    Inputs are taken as validated (use :func:`alpha_expansion` for checked entry);
+    ``label_weights``: per-label Potts factors (None: all 1).
 
     Returns
     -------
@@ -231,7 +242,8 @@ def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndar
     """
     if backend in _COMPILED_MAXFLOW and _COMPILED:  # compiled graph construction (same graph as below)
         return _expansion_move_compiled(*_contiguous(data_cost, label_cost, edges, edge_weights, labels),
-                                        int(alpha), None, _COMPILED_MAXFLOW[backend])
+                                        int(alpha), None, _COMPILED_MAXFLOW[backend],
+                                        lw=_label_weights(label_weights, data_cost.shape[1]))
     N, L = data_cost.shape
     f = labels
     idx = np.arange(N)
@@ -245,6 +257,11 @@ def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndar
         A = edge_weights * (fp != fq)
         B = edge_weights * (fp != alpha)
         C = edge_weights * (fq != alpha)
+        if label_weights is not None:
+            c = np.asarray(label_weights, dtype=np.float64)
+            A = A * np.minimum(c[fp], c[fq])
+            B = B * np.minimum(c[fp], c[alpha])
+            C = C * np.minimum(c[fq], c[alpha])
         const += float(A.sum())
         # E = A + (C - A) x_p + (0 - C) x_q + (B + C - A) (1 - x_p) x_q
         u1 += np.bincount(p, weights=C - A, minlength=N) - np.bincount(q, weights=C, minlength=N)
@@ -375,6 +392,25 @@ def _check_problem(data_cost, label_cost, edges, edge_weights):
     return D, h, e, w
 
 
+def _label_weights(label_weights, L: int) -> np.ndarray:
+    """The per-label Potts factors as the compiled kernels take them (all 1 when None)."""
+    if label_weights is None:
+        return np.ones(L)
+    return np.ascontiguousarray(label_weights, dtype=np.float64)
+
+
+def check_label_weights(label_weights, L: int):
+    """``label_weights`` as a float (L,) array with every entry in [0.5, 1] (None stays None)."""
+    if label_weights is None:
+        return None
+    c = np.array(label_weights, dtype=np.float64, copy=True).reshape(-1)
+    if c.shape != (L,):
+        raise InputError(f"label_weights must have shape ({L},), got {c.shape}")
+    if not np.all((c >= 0.5) & (c <= 1.0)):
+        raise InputError("label_weights must lie in [0.5, 1] (a metric Potts term)")
+    return c
+
+
 def _contiguous(D, h, e, w, f):
     """The arrays the compiled kernels take (no copy when already in that form)."""
     return (np.ascontiguousarray(D, dtype=np.float64), np.ascontiguousarray(h, dtype=np.float64),
@@ -449,7 +485,7 @@ def _gain_bounds_numpy(D, h, f, alphas, cut_weight, d_now):
 
 def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_labels=None,
                     max_sweeps: int = 20, *, backend: str = "numba", label_order=None,
-                    check: bool = True, prune: bool = True) -> ExpansionResult:
+                    check: bool = True, prune: bool = True, label_weights=None) -> ExpansionResult:
     """Minimise data + Potts + label-cost energy by α-expansion (Delong et al.'s moves).
 
     Parameters
@@ -478,6 +514,10 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     prune : bool
         Skip the cut for an unused label whose :func:`move_gain_bound` shows that no move
         can lower the energy (exact: the result is the same as without pruning).
+    label_weights : array_like, shape (L,), optional
+        Per-label Potts factors ``c_l`` in [0.5, 1]: a cut edge between labels a and b costs
+        ``w_pq · min(c_a, c_b)`` (e.g. a cheaper boundary between a model and the outlier
+        label). Default: all 1 (plain Potts).
 
     Returns
     -------
@@ -504,6 +544,8 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     else:
         D, h, e, w = data_cost, label_cost, edges, edge_weights
     N, L = D.shape
+    c = check_label_weights(label_weights, L) if check else label_weights
+    lw = _label_weights(c, L)
     if isinstance(max_sweeps, bool) or not isinstance(max_sweeps, (int, np.integer)) or max_sweeps < 1:
         raise InputError(f"max_sweeps must be an integer >= 1, got {max_sweeps!r}")
     if init_labels is None:
@@ -525,7 +567,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     compiled = backend in _COMPILED_MAXFLOW and _COMPILED
     if compiled:
         D, h, e, w, f = _contiguous(D, h, e, w, f)
-    parts = energy_parts(D, h, e, w, f)
+    parts = energy_parts(D, h, e, w, f, c)
     E = sum(parts)
     trace = [parts]
     n_moves = 0
@@ -564,10 +606,10 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     continue
             if compiled:
                 new, cut_value, tol, new_parts = _expansion_move_compiled(D, h, e, w, f, int(alpha), None,
-                                                                          _COMPILED_MAXFLOW[backend], True)
+                                                                          _COMPILED_MAXFLOW[backend], True, lw)
             else:
-                new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend)
-                new_parts = energy_parts(D, h, e, w, new)
+                new, cut_value, tol = expansion_move(D, h, e, w, f, int(alpha), backend, c)
+                new_parts = energy_parts(D, h, e, w, new, c)
             E_new = sum(new_parts)
             slack = 2 * tol + 1e-9 * max(1.0, abs(E))
             if E_new > cut_value + slack:
@@ -601,7 +643,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
 # compiled kernels (numba backend): move graph, min cut, pruning bounds
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
-def _move_graph(D, h, e, w, f, alpha, used):
+def _move_graph(D, h, e, w, f, alpha, used, lw):
     """Arcs of the binary problem of the α-move, in :func:`min_cut`'s order.
 
     Same construction (and the same arc order, floating-point accumulation order of the unary
@@ -624,9 +666,9 @@ def _move_graph(D, h, e, w, f, alpha, used):
     for k in range(E):
         p, q = e[k, 0], e[k, 1]
         fp, fq = f[p], f[q]
-        A = w[k] if fp != fq else 0.0
-        B = w[k] if fp != alpha else 0.0
-        C = w[k] if fq != alpha else 0.0
+        A = w[k] * min(lw[fp], lw[fq]) if fp != fq else 0.0
+        B = w[k] * min(lw[fp], lw[alpha]) if fp != alpha else 0.0
+        C = w[k] * min(lw[fq], lw[alpha]) if fq != alpha else 0.0
         const += A
         plus[p] += C - A
         minus[q] += C
@@ -797,13 +839,13 @@ def _apply_cut(side, tails, heads, caps, f, alpha):
 
 
 @njit(cache=True)
-def _scaled_move_graph(D, h, e, w, f, alpha, budget):
+def _scaled_move_graph(D, h, e, w, f, alpha, budget, lw):
     """:func:`_move_graph` (the used labels taken from f) plus the integer capacities scaled to
     ``budget`` and the rounding bound of the cut."""
     used = np.zeros(D.shape[1], np.bool_)
     for p in range(f.shape[0]):
         used[f[p]] = True
-    n_nodes, tails, heads, caps, const = _move_graph(D, h, e, w, f, alpha, used)
+    n_nodes, tails, heads, caps, const = _move_graph(D, h, e, w, f, alpha, used, lw)
     total = 0.0
     for k in range(caps.shape[0]):
         total += caps[k]
@@ -814,15 +856,16 @@ def _scaled_move_graph(D, h, e, w, f, alpha, budget):
 
 
 @njit(cache=True)
-def _energy_kernel(D, h, e, w, f):
+def _energy_kernel(D, h, e, w, f, lw):
     """(data, smooth, label) of labelling f, summed in site / edge / label order."""
     data = 0.0
     for p in range(f.shape[0]):
         data += D[p, f[p]]
     smooth = 0.0
     for k in range(e.shape[0]):
-        if f[e[k, 0]] != f[e[k, 1]]:
-            smooth += w[k]
+        a, b = f[e[k, 0]], f[e[k, 1]]
+        if a != b:
+            smooth += w[k] * min(lw[a], lw[b])
     used = np.zeros(D.shape[1], np.bool_)
     for p in range(f.shape[0]):
         used[f[p]] = True
@@ -833,13 +876,16 @@ def _energy_kernel(D, h, e, w, f):
     return data, smooth, label
 
 
-def _expansion_move_compiled(D, h, e, w, f, alpha, used=None, maxflow=dinic_source_side, parts=False):
-    """The compiled α-move: (new labels, cut value, rounding bound[, energy parts of the new labels])."""
-    n_nodes, tails, heads, caps, icap, const, tol = _scaled_move_graph(D, h, e, w, f, alpha, _CAP_BUDGET["numba"])
+def _expansion_move_compiled(D, h, e, w, f, alpha, used=None, maxflow=dinic_source_side, parts=False, lw=None):
+    """The compiled α-move: (new labels, cut value, rounding bound[, energy parts of the new labels]);
+    ``lw``: per-label Potts factors (None: all 1)."""
+    if lw is None:
+        lw = np.ones(D.shape[1])
+    n_nodes, tails, heads, caps, icap, const, tol = _scaled_move_graph(D, h, e, w, f, alpha, _CAP_BUDGET["numba"], lw)
     # max-flow kernels called from here, not from a compiled caller: numba's cache of a caller
     # does not notice edits of a callee in another module
     side = maxflow(n_nodes + 2, tails, heads, icap, n_nodes, n_nodes + 1)[1]
     new, value = _apply_cut(side, tails, heads, caps, f, alpha)
     if parts:
-        return new, const + value, tol, _energy_kernel(D, h, e, w, new)
+        return new, const + value, tol, _energy_kernel(D, h, e, w, new, lw)
     return new, const + value, tol

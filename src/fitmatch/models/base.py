@@ -52,6 +52,8 @@ class Model(ABC):
         (:func:`label_proposals`).
     refit_nfev : int
         PEARL's default iteration budget of each re-estimation (:meth:`refine`'s ``max_nfev``).
+    outlier_smoothness : float
+        PEARL's default factor in [0.5, 1] on λ for an edge between a model's match and an outlier.
     compiled_sampling : bool
         The class solves samples given by index (:meth:`solve_samples`) in one compiled pass;
         :func:`sample_models` then draws every sample's indices from one block of uniform
@@ -69,6 +71,7 @@ class Model(ABC):
     polish_radius: float = 1.0
     restarts: int = 0
     refit_nfev: int = 50
+    outlier_smoothness: float = 1.0
     compiled_sampling: bool = False
 
     @abstractmethod

@@ -30,7 +30,7 @@ from fitmatch.geometry.homography import dlt_homography, normalizing_transform, 
 from fitmatch.models.base import Model
 from fitmatch.models.fundamental_kernels import (check_rank2, cubic_roots_batch, lm_sampson, normal_matrices,
                                                  oriented_batch, polish_accept, rank2_unit_batch, sampson_matrix,
-                                                 sampson_sum, seven_point_batch)
+                                                 sampson_sum, seven_point_batch, symmetric_epipolar_matrix)
 
 def _homogeneous(p: np.ndarray) -> np.ndarray:
     return np.concatenate([p, np.ones(p.shape[:-1] + (1,))], axis=-1)
@@ -113,6 +113,31 @@ def sampson_distance(models, src: np.ndarray, dst: np.ndarray, cap: float = np.i
         return np.empty((len(src), 0))
     Fs = np.ascontiguousarray(np.asarray(models, np.float64).reshape(-1, 3, 3))
     return sampson_matrix(Fs, src, dst, float(cap))
+
+
+def symmetric_epipolar_distance(models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
+    """Half the symmetric epipolar distance (pixels) of every match under every model,
+    ``½ √(d1² + d2²)`` (``d1``: distance of p to its epipolar line ``Fᵀq`` in image 1, ``d2``: of q
+    to ``F p`` in image 2), ``min(d, cap)``, shape (N, L). It equals the Sampson distance
+    ``d1 d2 / √(d1² + d2²)`` when ``d1 = d2`` and exceeds it otherwise (near an epipole one of the
+    two distances is large while the Sampson distance stays below the smaller one).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> F = np.array([[0., 0., 0.], [0., 0., -1.], [0., 1., 0.]])   # pure x-translation: y' = y
+    >>> symmetric_epipolar_distance([F], np.array([[5., 2.]]), np.array([[9., 3.]])).round(6).tolist()
+    [[0.707107]]
+    """
+    src = np.ascontiguousarray(src, np.float64)
+    dst = np.ascontiguousarray(dst, np.float64)
+    if len(models) == 0:
+        return np.empty((len(src), 0))
+    Fs = np.ascontiguousarray(np.asarray(models, np.float64).reshape(-1, 3, 3))
+    return symmetric_epipolar_matrix(Fs, src, dst, float(cap))
+
+
+COSTS = ("sampson", "symmetric")
 
 
 def eight_point(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -240,6 +265,11 @@ class FundamentalModel(Model):
     ----------
     collinear_tol : float
         Degeneracy test of a 7-match sample (see :func:`seven_point`).
+    cost : {"sampson", "symmetric"}
+        PEARL's data term: the Sampson distance (default, :func:`sampson_distance`) or half the
+        symmetric epipolar distance (:func:`symmetric_epipolar_distance`, pixels; equal to the
+        Sampson distance when the two point–line distances are equal). Polish and refinement use
+        the Sampson distance either way.
 
     Notes
     -----
@@ -263,13 +293,18 @@ class FundamentalModel(Model):
     polish_radius = 2.0
     restarts = 2
 
-    def __init__(self, collinear_tol: float = 1e-3):
+    def __init__(self, collinear_tol: float = 1e-3, cost: str = "sampson"):
+        if cost not in COSTS:
+            raise InputError(f"cost must be one of {COSTS}, got {cost!r}")
         self.collinear_tol = float(collinear_tol)
+        self.cost = cost
 
     def solve_minimal(self, src, dst):
         return seven_point(src, dst, self.collinear_tol)
 
     def costs(self, models, src, dst, cap=np.inf):
+        if self.cost == "symmetric":
+            return symmetric_epipolar_distance(models, src, dst, cap=cap)
         return sampson_distance(models, src, dst, cap=cap)
 
     def refine(self, model, src, dst, max_nfev=50):
@@ -310,4 +345,5 @@ class FundamentalModel(Model):
 FUNDAMENTAL = FundamentalModel()
 
 __all__ = ["FundamentalModel", "FUNDAMENTAL", "seven_point", "eight_point", "sampson_distance",
+           "symmetric_epipolar_distance",
            "inlier_eight_point_refine", "refine_fundamental", "cubic_real_roots", "oriented_ok", "is_planar"]

@@ -325,6 +325,21 @@ def sampson_matrix(Fs, src, dst, cap):
 
 
 @njit(cache=True, error_model="numpy")
+def symmetric_epipolar_matrix(Fs, src, dst, cap):
+    """Half symmetric epipolar distances (N, L), ``½ √(d1² + d2²)`` with ``d1`` the distance of p to
+    the line ``Fᵀq`` and ``d2`` of q to ``F p``, ``min(d, cap)``, non-finite distances ``cap``."""
+    N, L = src.shape[0], Fs.shape[0]
+    out = np.empty((N, L))
+    for l in range(L):
+        F = Fs[l]
+        for n in range(N):
+            f0, f1, f2, g0, g1, e = _epipolar_terms(F, src[n, 0], src[n, 1], dst[n, 0], dst[n, 1])
+            d = 0.5 * abs(e) * math.sqrt(1.0 / (g0 * g0 + g1 * g1) + 1.0 / (f0 * f0 + f1 * f1))
+            out[n, l] = d if d < cap else cap
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def sampson_sum(F, src, dst):
     """The summed Sampson distance of the matches under ``F`` (inf if any is not finite)."""
     t = 0.0
