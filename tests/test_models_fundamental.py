@@ -123,7 +123,9 @@ def test_model_registry_and_checks():
 def test_pearl_fundamental_finds_every_planted_motion(seed):
     src, dst, lab, Fs = planted_motions(seed=seed, n_motions=3, per_motion=100, n_outliers=30, noise=0.3)
     # the default 500 proposals: with 300, seed 1 ends in a minimum 8 % above (3.03 % misclassified)
-    kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.3, polish_radius=3.0)
+    # λ = 0.6 between two motions and, with the class's outlier_smoothness 0.5, 0.3 between a
+    # motion and an outlier
+    kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.6, polish_radius=3.0)
     res = fitmatch.pearl(src, dst, seed=seed, **kw)
     assert len(res.models) == 3 and res.model == "fundamental"
     assert misclassification(res.labels, lab) <= 0.03

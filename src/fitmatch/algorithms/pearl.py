@@ -174,7 +174,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     label_cost : float, optional
         β >= 0 paid per model used. Default: homography 200 (10·T), fundamental 40 (8·T).
     smoothness : float, optional
-        λ >= 0, Potts weight per Delaunay edge whose ends get different labels. Default 1 for both.
+        λ >= 0, Potts weight per Delaunay edge whose ends get different labels (two models; see
+        ``outlier_smoothness`` for a model and the outlier label). Default per model class:
+        homography 1, fundamental 2.
     n_proposals : int, optional
         Random minimal-sample proposals drawn initially. Default per model class: homography
         300, fundamental 500.
@@ -235,7 +237,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         Factor in [0.5, 1] on the Potts weight of an edge between a model's match and an
         outlier (an edge between two models costs λ, between a model and the outlier label
         ``outlier_smoothness · λ``; the bounds keep the term a metric). Default per model class:
-        homography 1, fundamental 1.
+        homography 1, fundamental 0.5 (with λ = 2: 2 between two motions, 1 between a motion and
+        an outlier; chosen by leave-one-scene-out cross-validation on AdelaideRMF-F).
 
     Returns
     -------

@@ -273,7 +273,8 @@ class FundamentalModel(Model):
 
     Notes
     -----
-    PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 500
+    PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 2 per Delaunay edge between
+    two models and 1 (``outlier_smoothness`` 0.5) between a model and the outlier label, 500
     proposals, each polished on its matches within 2·T, 2 restarts from the labelling's proposals.
 
     Examples
@@ -288,7 +289,8 @@ class FundamentalModel(Model):
     min_matches = 8
     threshold = 5.0
     label_cost = 40.0
-    smoothness = 1.0
+    smoothness = 2.0
+    outlier_smoothness = 0.5
     n_proposals = 500
     polish_radius = 2.0
     restarts = 2

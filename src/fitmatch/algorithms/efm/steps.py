@@ -28,7 +28,9 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
               # its restarts, EFM alternates its own steps)
               polish_radius=1.0, restarts=0,
               # EFM's own re-estimation budget (PEARL's per-class default is chosen on given matches)
-              refit_nfev=50)
+              refit_nfev=50,
+              # EFM's energy has one Potts weight for every cut edge
+              outlier_smoothness=1.0)
     if nb is not None:
         kw["neighbors"] = nb
     kw.update(pearl_kwargs or {})
