@@ -19,11 +19,14 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model homography --seeds 3 --defaults-only
     # figures and the peer from the saved grid:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
-    # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
+    # one more parameter, the others at pearl's defaults, leave-one-scene-out over its values:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep polish_radius=1,2,3 --sweep-seeds 10
     # whole configurations against each other, leave-one-scene-out over the list:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep-seeds 3 \\
         --configs '[{}, {"restarts": 0}]' --configs-name restarts
+    # a configuration's "model_options" builds the model class with those arguments:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep-seeds 3 \\
+        --configs '[{}, {"model_options": {"cost": "symmetric"}}]' --configs-name cost
 """
 
 from __future__ import annotations
@@ -314,7 +317,7 @@ def main():
     ap.add_argument("--report-only", action="store_true", help="reuse the saved grid rows")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--sweep", default=None, help="PARAM=V1,V2,...: leave-one-scene-out over one more parameter, "
-                                                  "the others at the saved grid's in-sample choice")
+                                                  "the others at pearl's defaults")
     ap.add_argument("--sweep-seeds", type=int, default=10)
     ap.add_argument("--defaults-only", action="store_true",
                     help="no grid: misclassification at pearl's defaults (--seeds per scene) and the timing "
@@ -340,8 +343,9 @@ def main():
         return
     if args.sweep:
         param, vals = args.sweep.split("=")
-        base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]
-        base = {k: v for k, v in base.items() if k != param}
+        # pearl's defaults (they include the saved grid's choice of T, beta and lambda for homographies;
+        # for fundamental matrices lambda and outlier_smoothness were chosen after the grid)
+        base = {}
         values = [int(v) if v.lstrip("-").isdigit() else float(v) for v in vals.split(",")]
         res = sweep(args.model, data, base, param, values, args.sweep_seeds)
         fn = RESULTS / f"adelaide_cv_{tag}_sweep_{param}.json"

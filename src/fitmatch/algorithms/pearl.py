@@ -288,7 +288,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
     cost_power = positive_float(cost_power, "cost_power")
-    out_smooth = float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness)
+    out_smooth = positive_float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness,
+                                "outlier_smoothness")
     if not 0.5 <= out_smooth <= 1.0:
         raise InputError(f"outlier_smoothness must lie in [0.5, 1], got {outlier_smoothness!r}")
     cap = positive_float(cap_factor, "cap_factor") * T
