@@ -513,7 +513,10 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
         Validate and copy the inputs (False skips it for callers that already did).
     prune : bool
         Skip the cut for an unused label whose :func:`move_gain_bound` shows that no move
-        can lower the energy (exact: the result is the same as without pruning).
+        can lower the energy (exact: the result is the same as without pruning). On the
+        compiled backends the bound is first tightened along the Potts edges (a site that
+        gains from the label pays for the edges to neighbours that would not switch), which
+        skips most of the cuts of PEARL's first expansion over its proposals.
     label_weights : array_like, shape (L,), optional
         Per-label Potts factors ``c_l`` in [0.5, 1]: a cut edge between labels a and b costs
         ``w_pq · min(c_a, c_b)`` (e.g. a cheaper boundary between a model and the outlier
@@ -576,6 +579,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
     idx = np.arange(N)
     cutw = _cut_weight(N, e, w, f) if prune else None
     d_now = D[idx, f]
+    base = d_now + 0.5 * cutw if prune else None  # the site terms of move_gain_bound
     used = np.zeros(L, dtype=bool)
     used[f] = True
     bound = np.zeros(L)
@@ -601,6 +605,12 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     if DT is None and _COMPILED:
                         DT = np.ascontiguousarray(np.asarray(D, dtype=np.float64).T)
                     bound[rest] = _gain_bounds(D, h, f, rest, cutw, d_now, DT)
+                    # tightened where the plain bound does not prune (derived for plain Potts
+                    # capacities: not used with per-label factors)
+                    if _COMPILED and len(e) and c is None:
+                        lo = rest[bound[rest] < 0]
+                        if len(lo):
+                            bound[lo] = _pushed_gain_bounds(DT, h, e, w, f, lo, base)
                     stale = False
                 if bound[alpha] >= 0:
                     continue
@@ -624,6 +634,7 @@ def alpha_expansion(data_cost, label_cost, edges=None, edge_weights=None, init_l
                     stale = True
                     cutw = _cut_weight(N, e, w, f)
                     d_now = D[idx, f]
+                    base = d_now + 0.5 * cutw
                     used[:] = False
                     used[f] = True
                 trace.append(parts)
@@ -821,6 +832,68 @@ def _gain_bounds_kernel(DT, h, f, alphas, base):
                 if d < 0:
                     val += d
         out[k] = val
+    return out
+
+
+@njit(cache=True)
+def _pushed_gain_bounds(DT, h, e, w, f, alphas, base):
+    """:func:`move_gain_bound` of unused labels ``alphas``, tightened along the Potts edges.
+
+    ``DT = D.T``, ``base = d_now + cut_weight / 2``. The bound is a dual one: with the site
+    terms ``a_p = D[p, α] - base[p]``, each Potts edge (p, q) may move up to ``w - A / 2``
+    (``A = w [f_p ≠ f_q]``) of ``a`` from one end to the other and the bound stays valid (in
+    the move's graph this is a flow on the arc ``p -> q`` of capacity ``2w - A`` between 0 and
+    that capacity, where :func:`move_gain_bound` uses ``w - A / 2``). One pass over the edges
+    moves surplus (``a > 0``) towards deficit (``a < 0``): a site that gains from α but whose
+    neighbours would not switch is charged for the edges it would cut. Every transfer lowers
+    the deficit by what it takes from a surplus, so the result is never below
+    :func:`move_gain_bound`; it is a lower bound on ``E(move) - E(labels)`` of every non-empty
+    move on α, and ``>= 0`` proves that the cut on α finds no lower energy.
+    """
+    N = f.shape[0]
+    L = DT.shape[0]
+    E = e.shape[0]
+    r = np.empty(E)  # how much of a each edge may move
+    for k in range(E):
+        r[k] = w[k] - (0.5 * w[k] if f[e[k, 0]] != f[e[k, 1]] else 0.0)
+    slot = np.full(L, -1, np.int64)  # the used labels, numbered
+    K = 0
+    for p in range(N):
+        if slot[f[p]] < 0:
+            slot[f[p]] = K
+            K += 1
+    hl = np.empty(K)
+    for lab in range(L):
+        if slot[lab] >= 0:
+            hl[slot[lab]] = h[lab]
+    a = np.empty(N)
+    pos = np.empty(K)
+    out = np.empty(len(alphas))
+    for i in range(len(alphas)):
+        col = DT[alphas[i]]
+        for p in range(N):
+            a[p] = col[p] - base[p]
+        for k in range(E):
+            p, q = e[k, 0], e[k, 1]
+            if a[q] < 0 < a[p]:
+                d = min(r[k], a[p], -a[q])
+                a[p] -= d
+                a[q] += d
+            elif a[p] < 0 < a[q]:
+                d = min(r[k], a[q], -a[p])
+                a[q] -= d
+                a[p] += d
+        val = h[alphas[i]]
+        pos[:] = 0.0
+        for p in range(N):
+            if a[p] < 0:
+                val += a[p]
+            else:
+                pos[slot[f[p]]] += a[p]
+        for j in range(K):
+            if hl[j] > 0 and pos[j] < hl[j]:
+                val += pos[j] - hl[j]
+        out[i] = val
     return out
 
 
