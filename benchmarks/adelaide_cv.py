@@ -19,11 +19,14 @@ model kept while it has at least ``min_inliers`` inliers), time per scene and mi
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model homography --seeds 3 --defaults-only
     # figures and the peer from the saved grid:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --seeds 3 --report-only
-    # one more parameter, the others fixed at the grid's choice, leave-one-scene-out over its values:
+    # one more parameter, the others at pearl's defaults, leave-one-scene-out over its values:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep polish_radius=1,2,3 --sweep-seeds 10
     # whole configurations against each other, leave-one-scene-out over the list:
     PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep-seeds 3 \\
         --configs '[{}, {"restarts": 0}]' --configs-name restarts
+    # a configuration's "model_options" builds the model class with those arguments:
+    PYTHONPATH=src python benchmarks/adelaide_cv.py --model fundamental --sweep-seeds 3 \\
+        --configs '[{}, {"model_options": {"cost": "symmetric"}}]' --configs-name cost
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from adelaide_figures import draw
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
 from fitmatch.evaluation.misclassification import misclassification
+from fitmatch.models import get_model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -56,6 +60,15 @@ ANCHORS = {  # published means over all 19 pairs (%), from the issue; and the me
                     ("MultiLink", 8.6), ("PARSAC", 8.73), ("Progressive-X", 10.7), ("Multi-X", 17.1),
                     ("PEARL as run by others", 29.5)],
 }
+
+
+def run(src, dst, model, seed, cfg):
+    """pearl with the configuration ``cfg``; its key ``model_options`` (a dict) builds the model
+    class with those constructor arguments (e.g. ``{"cost": "symmetric"}`` for F)."""
+    cfg = dict(cfg)
+    opts = cfg.pop("model_options", None)
+    m = model if opts is None else type(get_model(model))(**opts)
+    return pearl(src, dst, model=m, seed=seed, **cfg)
 
 
 def scenes(model, quick):
@@ -119,7 +132,7 @@ def run_grid(model, data, configs, seeds, previous=None, save=None):
             src, dst = pair.matches[:, :2], pair.matches[:, 2:]
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(src, dst, model=model, seed=seed, **cfg)
+                r = run(src, dst, model, seed, cfg)
                 rows.append(dict(config=ci, scene=name, seed=seed, seconds=time.perf_counter() - t,
                                  error=100.0 * misclassification(r.labels, pair.labels), n_models=len(r.models)))
         if save is not None:
@@ -173,7 +186,7 @@ def timing(model, data, cfg, seeds):
         tp, to, cp, co = [], [], [], []
         for seed in range(seeds):
             t, c = time.perf_counter(), time.process_time()
-            pearl(src, dst, model=model, seed=seed, **cfg)
+            run(src, dst, model, seed, cfg)
             tp.append(time.perf_counter() - t)
             cp.append(time.process_time() - c)
             t, c = time.perf_counter(), time.process_time()
@@ -201,7 +214,7 @@ def sweep(model, data, base, param, values, seeds):
             errs, secs = [], []
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **{**base, param: v})
+                r = run(pair.matches[:, :2], pair.matches[:, 2:], model, seed, {**base, param: v})
                 secs.append(time.perf_counter() - t)
                 errs.append(100.0 * misclassification(r.labels, pair.labels))
             E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
@@ -228,7 +241,7 @@ def compare_configs(model, data, configs, seeds):
             errs, secs = [], []
             for seed in range(seeds):
                 t = time.perf_counter()
-                r = pearl(pair.matches[:, :2], pair.matches[:, 2:], model=model, seed=seed, **cfg)
+                r = run(pair.matches[:, :2], pair.matches[:, 2:], model, seed, cfg)
                 secs.append(time.perf_counter() - t)
                 errs.append(100.0 * misclassification(r.labels, pair.labels))
             E[i, j], S[i, j] = np.mean(errs), np.mean(secs)
@@ -294,7 +307,7 @@ def main():
     ap.add_argument("--report-only", action="store_true", help="reuse the saved grid rows")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--sweep", default=None, help="PARAM=V1,V2,...: leave-one-scene-out over one more parameter, "
-                                                  "the others at the saved grid's in-sample choice")
+                                                  "the others at pearl's defaults")
     ap.add_argument("--sweep-seeds", type=int, default=10)
     ap.add_argument("--defaults-only", action="store_true",
                     help="no grid: misclassification at pearl's defaults (--seeds per scene) and the timing "
@@ -320,8 +333,9 @@ def main():
         return
     if args.sweep:
         param, vals = args.sweep.split("=")
-        base = json.loads((RESULTS / f"adelaide_cv_{tag}.json").read_text())["chosen_in_sample"]
-        base = {k: v for k, v in base.items() if k != param}
+        # pearl's defaults (they include the saved grid's choice of T, beta and lambda for homographies;
+        # for fundamental matrices lambda and outlier_smoothness were chosen after the grid)
+        base = {}
         values = [int(v) if v.lstrip("-").isdigit() else float(v) for v in vals.split(",")]
         res = sweep(args.model, data, base, param, values, args.sweep_seeds)
         fn = RESULTS / f"adelaide_cv_{tag}_sweep_{param}.json"
