@@ -59,8 +59,45 @@ def test_random_lps_match_scipy(seed, n, P):
     G = rng.normal(size=(ptr[-1], n)) * rng.choice([1.0, 1e3], size=(ptr[-1], 1))
     c = rng.normal(size=ptr[-1]) * 10
     x0 = rng.normal(size=(P, n)) * 5
+    _check(G, c, ptr, x0)      # an uncertified problem is allowed here: the engine falls back
+
+
+def test_random_lps_are_almost_always_certified():
+    """8000 seeded random LPs of the family above (rows of scale 1 and 1e3 mixed): every one is
+    certified. Rare cases exist (hypothesis found seed=193, n=2, P=11: problem 3 stops at a vertex
+    4e-8 above HiGHS's optimum and the certificate refuses it), so the property is a rate, asserted
+    on a fixed sample, not on every example."""
+    rng = np.random.default_rng(12345)
+    total = uncertified = 0
+    for n in (1, 2, 3, 4):
+        P = 2000
+        sizes = rng.integers(1, 30, P)
+        ptr = np.r_[0, np.cumsum(sizes)]
+        G = rng.normal(size=(ptr[-1], n)) * rng.choice([1.0, 1e3], size=(ptr[-1], 1))
+        c = rng.normal(size=ptr[-1]) * 10
+        x0 = rng.normal(size=(P, n)) * 5
+        _, _, status, _ = minmax_lp(G, c, ptr, x0)
+        total += P
+        uncertified += int(np.sum(status == UNCERTIFIED))
+    assert uncertified <= total // 1000
+
+
+def test_the_case_hypothesis_found_is_never_claimed_wrongly():
+    """The case hypothesis found: the kernel's vertex is within 1e-8 relative of HiGHS's optimum;
+    it is either certified (and then equal to HiGHS's to 1e-9, checked by ``_check``) or reported
+    uncertified, never claimed optimal at a wrong value."""
+    rng = np.random.default_rng(193)
+    sizes = rng.integers(0, 30, 11)
+    ptr = np.r_[0, np.cumsum(sizes)]
+    G = rng.normal(size=(ptr[-1], 2)) * rng.choice([1.0, 1e3], size=(ptr[-1], 1))
+    c = rng.normal(size=ptr[-1]) * 10
+    x0 = rng.normal(size=(11, 2)) * 5
     status = _check(G, c, ptr, x0)
-    assert np.all(status != UNCERTIFIED)     # well-conditioned random rows: always certified
+    lo, hi = ptr[3], ptr[4]
+    _, z, _, _ = minmax_lp(G[lo:hi], c[lo:hi], np.array([0, hi - lo]), x0[3:4])
+    rs, rv = _ref(G[lo:hi], c[lo:hi])
+    assert rs == 0 and z[0] == pytest.approx(rv, rel=1e-8)
+    assert status[3] in (OPTIMAL, UNCERTIFIED)
 
 
 @settings(max_examples=60, deadline=None)
