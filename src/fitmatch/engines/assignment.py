@@ -791,20 +791,28 @@ def _scan_row(i, di, prune_at, nl, pi, row_to, r_start, r_len, r_col, r_cost, st
 
 
 @njit(cache=True)
-def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
-               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-               dist, pred, pred_cost, state, todo, settled, hk, hv):
-    """Cold shortest-path phase for dense graphs, run after ``_arr_init``.
+def _column_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
+                row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
+                dist, pred, pred_cost, state, todo, settled, hk, hv, use_heap):
+    """Cold shortest-path phase of sparse and dense graphs, run after ``_arr_init``.
 
     The only deficit is the sink t and t has no excess, so t's out-arcs are never used and
-    each search is a Dijkstra over the columns alone (Jonker-Volgenant style): the reached
-    unsettled columns are a plain list ``todo`` scanned for its minimum -- no heap, O(1) per
-    arc relaxation, which wins when rows have many arcs.  A matched row has a single in-arc
-    (from its column), so it is scanned as soon as that column is settled; t is reached
-    through a free column (arc q -> t) or a row's bypass.  Potentials
+    each search is a Dijkstra over the columns alone (Jonker-Volgenant style).  A matched
+    row has a single in-arc (from its column), so it is scanned as soon as that column is
+    settled; t is reached through a free column (arc q -> t) or a row's bypass.  Potentials
     pi(v) += min(d(v), D) - D with D = d(t), exactly as in ``_augment_one``; the sink's arc
-    heaps are rebuilt at the end.  ``hk`` / ``hv``: unused (the heap of ``_heap_ssp``).
-    Returns (augmentations, scanned nodes).
+    heaps are rebuilt at the end.  The reached unsettled columns are kept
+
+    * with ``use_heap`` in a binary heap of (distance, column) pairs ``hk`` / ``hv`` (room
+      for one entry per arc): an improved distance pushes a new pair instead of moving the
+      old one, a popped pair whose column is already settled is stale and skipped, and arcs
+      at or beyond the tentative d(t) are not relaxed.  O(log E) per relaxation, for sparse
+      graphs where a search reaches many columns through few arcs each;
+    * otherwise in a plain list ``todo`` scanned for its minimum: no heap, O(1) per arc
+      relaxation, which wins when rows have many arcs (``hk`` / ``hv`` unused).
+
+    Returns (augmentations, scanned nodes: settled nodes, and with ``use_heap`` also the
+    reached columns).
     """
     t = nl + nr
     n_aug = 0
@@ -812,7 +820,7 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
     for s in range(nl):
         if row_to[s] != -2:
             continue
-        ntodo = 0
+        size = 0               # heap entries, or reached unsettled columns in ``todo``
         best_t = _INF          # tentative d(t)
         t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
         i = s
@@ -823,31 +831,53 @@ def _dense_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
         while True:
             if i >= 0:                         # scan row i at its final distance di
                 best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
-                ntodo, _ = _scan_row(i, di, _INF, nl, pi, row_to, r_start, r_len, r_col, r_cost,
-                                     state, dist, pred, pred_cost, todo, ntodo, hk, hv, 0, False)
-            jmin = -1
-            dmin = _INF
-            for j in range(ntodo):
-                dw = dist[todo[j]]
-                if dw < dmin:
-                    dmin = dw
-                    jmin = j
-            if jmin < 0 or dmin >= best_t:
-                break
-            w = todo[jmin]
-            ntodo -= 1
-            todo[jmin] = todo[ntodo]
+                if use_heap:       # reached columns go to ``settled`` too (reset at the end)
+                    nsettled, size = _scan_row(i, di, best_t, nl, pi, row_to, r_start, r_len,
+                                               r_col, r_cost, state, dist, pred, pred_cost,
+                                               settled, nsettled, hk, hv, size, True)
+                else:
+                    size, _ = _scan_row(i, di, _INF, nl, pi, row_to, r_start, r_len, r_col,
+                                        r_cost, state, dist, pred, pred_cost, todo, size, hk,
+                                        hv, 0, False)
+            if use_heap:           # next unsettled column (stale pairs skipped)
+                w = -1
+                while size > 0:
+                    if hk[0] >= best_t:
+                        size = 0
+                        break
+                    v = hv[0]
+                    size = _lh_pop(hk, hv, size)
+                    if state[v] == 1:
+                        w = v
+                        break
+                if w < 0:
+                    break
+                dmin = dist[w]
+            else:
+                jmin = -1
+                dmin = _INF
+                for j in range(size):
+                    dw = dist[todo[j]]
+                    if dw < dmin:
+                        dmin = dw
+                        jmin = j
+                if jmin < 0 or dmin >= best_t:
+                    break
+                w = todo[jmin]
+                size -= 1
+                todo[jmin] = todo[size]
+                settled[nsettled] = w
+                nsettled += 1
             state[w] = 2
-            settled[nsettled] = w
-            nsettled += 1
             i, di, nsettled, best_t, t_via = _settle_column(
                 w, dmin, nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t, t_via)
         scanned += nsettled
         _shift_potentials(best_t, nl, settled, nsettled, state, dist, pi)
-        for j in range(ntodo):
-            w = todo[j]
-            state[w] = 0
-            dist[w] = _INF
+        if not use_heap:
+            for j in range(size):
+                w = todo[j]
+                state[w] = 0
+                dist[w] = _INF
         _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
                          pred_cost)
         n_aug += 1
@@ -906,12 +936,12 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
                 tpos, dist, pred, pred_cost, state, settled, d, prow, v):
     """Cold shortest-path phase on a dense cost matrix ``C`` (+inf: no arc), after ``_arr_init``.
 
-    The column Dijkstra of ``_dense_ssp`` organised for long rows: tentative distances
+    The column Dijkstra of ``_column_ssp`` organised for long rows: tentative distances
     ``d`` and predecessor rows ``prow`` are kept for every column, and scanning row i is one
     branch-free pass over ``C[i]`` (``_relax_dense_row``) with the column potentials copied
     to ``v``; a settled column gets ``v = -inf`` and ``d = +inf`` so that it is never relaxed
     or chosen again, and the next column is the first one at the minimum of ``d``.
-    Potentials and augmentation as in ``_dense_ssp``; the sink's arc heaps are rebuilt at
+    Potentials and augmentation as in ``_column_ssp``; the sink's arc heaps are rebuilt at
     the end.  Work arrays ``d``, ``v`` (float) and ``prow`` (int32) have length ``nr``.
     Returns (augmentations, scanned nodes).
     """
@@ -1000,64 +1030,6 @@ def _lh_pop(hk, hv, size):
         hk[i] = key
         hv[i] = v
     return size
-
-
-@njit(cache=True)
-def _heap_ssp(nl, nr, T, r_start, r_len, r_col, r_cost,
-              row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
-              dist, pred, pred_cost, state, settled, hk, hv):
-    """Cold shortest-path phase for sparse graphs, run after ``_arr_init``: the column
-    Dijkstra of ``_dense_ssp`` with the reached columns in a binary heap of (distance, column)
-    pairs ``hk`` / ``hv`` (room for one entry per arc).  An improved distance pushes a new
-    pair instead of moving the old one (no position index to maintain); a popped pair whose
-    column is already settled is stale and skipped.  O(log E) per relaxation, for graphs
-    where a search reaches many columns through few arcs each.
-    Returns (augmentations, scanned nodes).
-    """
-    t = nl + nr
-    n_aug = 0
-    scanned = 0
-    for s in range(nl):
-        if row_to[s] != -2:
-            continue
-        size = 0
-        best_t = _INF          # tentative d(t)
-        t_via = -1             # >= 0: row whose bypass reaches t; <= -2: free column -(q + 2)
-        i = s
-        di = 0.0
-        dist[s] = 0.0
-        settled[0] = s
-        nsettled = 1
-        while True:
-            if i >= 0:                         # scan row i at its final distance di
-                best_t, t_via = _bypass_to_t(i, di, T, pi, t, best_t, t_via)
-                # reached columns go to ``settled`` too (reset at the end)
-                nsettled, size = _scan_row(i, di, best_t, nl, pi, row_to, r_start, r_len, r_col,
-                                           r_cost, state, dist, pred, pred_cost, settled,
-                                           nsettled, hk, hv, size, True)
-            # next unsettled column (stale pairs skipped)
-            w = -1
-            while size > 0:
-                if hk[0] >= best_t:
-                    size = 0
-                    break
-                v = hv[0]
-                size = _lh_pop(hk, hv, size)
-                if state[v] == 1:
-                    w = v
-                    break
-            if w < 0:
-                break
-            state[w] = 2
-            i, di, nsettled, best_t, t_via = _settle_column(
-                w, dist[w], nl, t, pi, col_from, match_cost, dist, settled, nsettled, best_t, t_via)
-        scanned += nsettled
-        _shift_potentials(best_t, nl, settled, nsettled, state, dist, pi)
-        _augment_columns(t_via, nl, T, row_to, match_cost, col_from, col_sat, t_bal, pred,
-                         pred_cost)
-        n_aug += 1
-    _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
-    return n_aug, scanned
 
 
 @njit(cache=True)
@@ -2461,15 +2433,12 @@ class SparseAssignment:
             return _matrix_ssp(nl, nr, T, C, *self._state_args()[:10], self._dist, self._pred,
                                self._pred_cost, self._state, self._touched, np.empty(nr),
                                np.empty(nr, np.int32), np.empty(nr))[1]
-        if path == "heap":
-            m = self.n_edges + 1
-            return _heap_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
-                             *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
-                             self._state, self._touched, np.empty(m), np.empty(m, np.int64))[1]
-        return _dense_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
-                          *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
-                          self._state, self._heap, self._touched, self._akey[:0],
-                          self._aref[:0])[1]
+        use_heap = path == "heap"
+        m = self.n_edges + 1 if use_heap else 0
+        return _column_ssp(nl, nr, T, self._r_start, self._r_len, self._r_col, self._r_cost,
+                           *self._state_args()[:10], self._dist, self._pred, self._pred_cost,
+                           self._state, self._heap, self._touched, np.empty(m),
+                           np.empty(m, np.int64), use_heap)[1]
 
     def dual_violation(self) -> float:
         """Largest violation of reduced-cost optimality (``>= 0``; 0 up to rounding).
