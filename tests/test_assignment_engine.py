@@ -13,6 +13,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from fitmatch.assignment import SparseAssignment
+from fitmatch.engines.assignment import _F_ABORT, _H_SKIP, _run_ssp
 from fitmatch.errors import InputError
 
 
@@ -558,6 +559,7 @@ def test_predicted_slow_repair_falls_back_to_cold_solve():
     a.update_left(7, [8], [0.02])
     a.solve()
     assert a._avg_rec_scan is not None                  # measured on the eager repair
+    a._I[_H_SKIP] = 0                                   # no back-off left from that repair
     slow = 10.0 * a._repair_budget()
     a._avg_rec_scan = slow                              # as if each repair scanned the graph
     a.update_left(3, [1, 2], [0.05, 0.1])
@@ -566,7 +568,10 @@ def test_predicted_slow_repair_falls_back_to_cold_solve():
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
     assert a._avg_rec_scan < slow                       # forgotten slowly
     a._avg_rec_scan = 0.0                               # cheap repairs: recycle again
-    a.update_left(4, [5], [0.01])
+    p = int(np.flatnonzero(a.match_left >= 0)[0])       # p keeps its partner, at a lower cost
+    li, ri, c = a.candidates()
+    k = np.flatnonzero((li == p) & (ri == a.match_left[p]))[0]
+    a.update_left(p, [ri[k]], [c[k] / 2])
     got = a.solve()
     assert not a.last_stats["cold"]
     assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
@@ -583,7 +588,7 @@ def test_fallback_decisions_repeat_exactly():
     c = rng.uniform(0, 1, key.size)
     runs = []
     for _ in range(2):
-        a = SparseAssignment(n, n, key // n, key % n, c, outlier_cost=0.4)
+        a = SparseAssignment(n, n, key // n, key % n, c, outlier_cost=0.25)
         a.solve()
         r = np.random.default_rng(3)
         trace = []
@@ -638,4 +643,112 @@ def test_eager_cost_from_block_sums_tracks_every_changed_row():
         assert got == pytest.approx(used + T * (n - (match >= 0).sum()), abs=1e-9)
         li2, ri2, c2 = a.candidates()
         assert got == pytest.approx(sparse_mirror(n, n, as_pairs(li2, ri2, c2), T), abs=1e-8)
-    assert eager_steps >= 20                       # the eager path was exercised
+    assert eager_steps >= 12                       # the eager path was exercised
+
+
+def _state_copy(a):
+    return [x.copy() for x in (a._row_to, a._match_cost, a._col_from, a._col_sat, a._pi,
+                               a._t_bal, a._hsz, a._dcnt, a._dist, a._state, a._pos)]
+
+
+def test_search_abandoned_at_the_budget_changes_nothing():
+    """A recycling search that would pass its node budget stops where it is and leaves the
+    flow, the potentials and the search work arrays exactly as before; solve() then reaches
+    the same optimum as scipy."""
+    rng = np.random.default_rng(8)
+    n = 200
+    li = np.repeat(np.arange(n), 10)
+    ri = rng.integers(0, n, 10 * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
+    a.solve()
+    a.eager = False
+    for p in rng.choice(n, 5, replace=False):
+        a.update_left(int(p), rng.choice(n, 10, replace=False), rng.uniform(0, 1, 10))
+    sources = np.flatnonzero(a._row_to == -2)
+    assert sources.size
+    before = _state_copy(a)
+    n_aug, scanned = _run_ssp(sources, a.n_left, a.n_right, a.outlier_cost, a._r_start, a._r_len,
+                              a._r_col, a._r_cost, *a._state_args(), a._dist, a._pred,
+                              a._pred_cost, a._state, a._heap, a._pos, a._touched, a._akey,
+                              a._aref, 3, a._dirty)
+    assert n_aug == -2 and scanned > 3
+    for x, y in zip(before, _state_copy(a)):
+        np.testing.assert_array_equal(x, y)
+    got = a.solve()
+    li2, ri2, c2 = a.candidates()
+    assert got == pytest.approx(sparse_mirror(n, n, as_pairs(li2, ri2, c2), 0.5), abs=1e-9)
+    assert a.dual_violation() <= 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), nl=st.integers(1, 30), nr=st.integers(1, 30),
+       degree=st.integers(1, 8), cap=st.sampled_from([0, 1, 5, 40]))
+def test_abandoned_eager_repairs_stay_optimal(seed, nl, nr, degree, cap):
+    """Eager updates whose repair is abandoned at a tiny budget (cold-solve work forced to
+    ``cap``, every attempt allowed) fall back to a cold solve: the cost equals the dense
+    assignment with dummies after every update, left or right, and the state is optimal."""
+    rng = np.random.default_rng(seed)
+    pairs = {}
+    for p in range(nl):
+        for q in rng.choice(nr, min(degree, nr), replace=False):
+            pairs[(p, int(q))] = float(rng.choice([rng.uniform(0, 2), 1.0]))
+    T = float(rng.uniform(0.5, 2.0))
+    a = SparseAssignment(nl, nr, [k[0] for k in pairs], [k[1] for k in pairs],
+                         list(pairs.values()), outlier_cost=T)
+    a.solve()
+    for step in range(6):
+        a._cold_scanned = cap
+        a._avg_rec_scan = 0.0
+        a._F[_F_ABORT] = 0.0          # no abandoned repair remembered: always attempt
+        if step % 2 == 0:
+            p = int(rng.integers(nl))
+            new = rng.choice(nr, min(degree, nr), replace=False)
+            c = rng.uniform(0, 2, new.size)
+            pairs = {k: v for k, v in pairs.items() if k[0] != p}
+            pairs.update({(p, int(q)): float(v) for q, v in zip(new, c)})
+            a.update_left(p, new, c)
+        else:
+            q = int(rng.integers(nr))
+            new = rng.choice(nl, min(degree, nl), replace=False)
+            c = rng.uniform(0, 2, new.size)
+            pairs = {k: v for k, v in pairs.items() if k[1] != q}
+            pairs.update({(int(p), q): float(v) for p, v in zip(new, c)})
+            a.update_right(q, new, c)
+        got = a.solve()
+        assert got == pytest.approx(dense_balanced(nl, nr, pairs, T), abs=1e-9)
+        assert a.dual_violation() <= 1e-9
+        a._check_invariants()
+
+
+def test_abandoned_repairs_back_off_exponentially():
+    """After the j-th eager repair in a row abandoned at the budget, the next 2**j - 1
+    updates go straight to a cold solve (no attempt); a completed repair resets j.  Every
+    result stays optimal."""
+    rng = np.random.default_rng(4)
+    n = 120
+    li = np.repeat(np.arange(n), 8)
+    ri = rng.integers(0, n, 8 * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.6)
+    a.solve()
+    j = skip = 0                      # the rule, replayed from the observed outcomes
+    longest = 0
+    for step in range(60):
+        a._cold_scanned = 0           # tiny budget: most attempts are abandoned
+        a._avg_rec_scan = 0.0
+        a._F[_F_ABORT] = 0.0
+        a.update_left(int(rng.integers(n)), rng.choice(n, 8, replace=False), rng.uniform(0, 1, 8))
+        got = a.solve()
+        if skip:
+            assert a.last_stats["cold"]
+            skip -= 1
+        elif a.last_stats["cold"]:   # attempted and abandoned
+            j = min(j + 1, 6)
+            skip = 2 ** j - 1
+        else:                         # attempted and completed
+            j = 0
+        assert int(a._I[_H_SKIP]) == skip
+        longest = max(longest, j)
+        assert got == pytest.approx(_fresh_cost(a), abs=1e-9)
+    assert longest >= 3

@@ -71,6 +71,13 @@ _MATRIX_MAX_ENTRIES = 1 << 22
 # scanned per repaired feature) exceeds the repair budget (a cold solve's work in the same
 # units); a skipped attempt multiplies the mean by _REC_SCAN_DECAY
 _REC_SCAN_DECAY = 0.98
+# an eager repair is abandoned (and solve() starts over) once it has scanned more than half
+# a cold solve's work plus (n_left + n_right) / _REC_CAP_DIV nodes
+_REC_CAP_DIV = 16
+# ... and after the j-th abandoned repair in a row the next 2**j - 1 updates (j at most
+# _REC_MAX_BACKOFF) go straight to a cold solve: an expander-like graph, where most repairs
+# cost more than a cold solve, then pays one abandoned attempt per 2**j updates
+_REC_MAX_BACKOFF = 6
 # the cost after an eager update is summed from partial sums over blocks of 2**6 rows
 _BLOCK_SHIFT = 6
 _ARR_DENSE_POPS = 8
@@ -275,7 +282,7 @@ def _relax(w, nd, u, c, dist, pred, pred_cost, state, heap, pos, size, touched, 
 @njit(cache=True)
 def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                  row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
-                 dist, pred, pred_cost, state, heap, pos, touched, akey, aref, dirty):
+                 dist, pred, pred_cost, state, heap, pos, touched, akey, aref, dirty, cap):
     """One Dijkstra from ``source`` to the nearest deficit node, then augment.
 
     Nodes: rows 0..nl-1, columns nl..nl+nr-1, sink t = nl+nr, and a cursor node nl+nr+1
@@ -286,6 +293,8 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     ordered by pi(q) and pi(p); the max-heaps ``hc`` / ``hr`` hold them so that t's arcs are
     relaxed lazily in increasing reduced cost (the cursor), never all n at once.
     The blocks of the rows whose flow changes are marked in ``dirty`` (see ``_block_cost``).
+    Once more than ``cap`` nodes are reached the search is abandoned: nothing changes
+    (flow, potentials and work arrays are as before the call) and the target is -3.
     Returns (number of scanned nodes, target).
     """
     t = nl + nr
@@ -303,7 +312,11 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
     dt = 0.0
     best_def = -1          # nearest deficit relaxed so far (ties resolved in its favour)
     best_d = _INF
+    aborted = False
     while size > 0:
+        if n_touched > cap:
+            aborted = True
+            break
         if best_def >= 0 and dist[heap[0]] >= best_d:
             target = best_def
             state[target] = 2
@@ -414,7 +427,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                 dist[cur_node] = akey[0]
                 size = _heap_push(heap, pos, size, dist, cur_node)
 
-    if target < 0 and best_def >= 0:
+    if target < 0 and best_def >= 0 and not aborted:
         target = best_def
         state[target] = 2
     # empty the heap
@@ -427,7 +440,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
             v = touched[i]
             state[v] = 0
             dist[v] = _INF
-        return n_touched, -1
+        return n_touched, -3 if aborted else -1
 
     # potentials: pi(v) += d(v) - D for every finalised node (constant shift of pi + min(d, D))
     D = dist[target]
@@ -1056,8 +1069,9 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
     """Augment from every excess row in ``sources`` and then from t while t has excess.
 
     Returns (augmentations, scanned nodes); augmentations is -1 if some excess found no
-    deficit, -2 if more than ``budget`` nodes were scanned (the state is then a valid
-    pseudo-flow with optimal reduced costs, only not yet balanced).
+    deficit, -2 if more than ``budget`` nodes were scanned (a search that would pass the
+    budget is abandoned where it is; the state is then a valid pseudo-flow with optimal
+    reduced costs, only not yet balanced).
     """
     n_aug = 0
     scanned = 0
@@ -1068,8 +1082,10 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
         k, tgt = _augment_one(s, nl, nr, T, r_start, r_len, r_col, r_cost,
                               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
                               dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
-                              dirty)
+                              dirty, budget - scanned)
         scanned += k
+        if tgt == -3:
+            return -2, scanned
         if tgt < 0:
             return -1, scanned
         n_aug += 1
@@ -1080,8 +1096,10 @@ def _run_ssp(sources, nl, nr, T, r_start, r_len, r_col, r_cost,
         k, tgt = _augment_one(t, nl, nr, T, r_start, r_len, r_col, r_cost,
                               row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos, dlist, dcnt,
                               dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
-                              dirty)
+                              dirty, budget - scanned)
         scanned += k
+        if tgt == -3:
+            return -2, scanned
         if tgt < 0:
             return -1, scanned
         n_aug += 1
@@ -1326,15 +1344,15 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
     """Apply updates one feature at a time, re-augmenting after each: every change then
     leaves one excess and one deficit, which are usually close (its own old partner),
     instead of many excesses competing for far deficits.  Stops re-augmenting once more than
-    ``budget`` nodes were scanned.  ``scr``: 4 int64 of scratch.  Returns (augmentations,
-    scanned, owners processed)."""
+    ``budget`` nodes were scanned; a search that would pass the budget is abandoned where it
+    is (augmentations -2: that feature's flow is left for ``solve``).  ``scr``: 4 int64 of
+    scratch.  Returns (augmentations, scanned, owners processed)."""
     one = scr[0:2]
     one[0] = 0
     src = scr[2:3]
     own = scr[3:4]
     n_aug = 0
     scanned = 0
-    big = np.iinfo(np.int64).max
     solved = owners.shape[0] >= 0     # a typed bool (a literal True would compile again)
     for i in range(owners.shape[0]):
         a = ptr[i]
@@ -1362,7 +1380,9 @@ def _eager_updates(by_row, owners, ptr, idx, costs, nl, nr, T,
         k, sc = _run_ssp(srcs, nl, nr, T, r_start, r_len, r_col, r_cost,
                          row_to, match_cost, col_from, col_sat, pi, t_bal, hc, hr, hsz, tpos,
                          dlist, dcnt, dist, pred, pred_cost, state, heap, pos, touched, akey, aref,
-                         big, dirty)
+                         budget - scanned, dirty)
+        if k == -2:
+            return k, scanned + sc, i + 1
         if k < 0:
             return k, scanned, i + 1
         n_aug += k
@@ -1475,11 +1495,15 @@ _H_VALID = 16      # 1: F[_F_COST] is the cost of the current balanced optimal s
 _H_NL = 17         # n_left, n_right
 _H_NR = 18
 _H_SCR = 20        # 12 slots of scratch: 20 owner, 21-22 ptr (one-feature update), 23-26 eager,
-_H_SIZE = 32       # 27-28 kept ptr
+                   # 27-28 kept ptr
+_H_ABORTS = 32     # eager repairs abandoned at the budget in a row (since the last complete one)
+_H_SKIP = 33       # updates still to leave to a cold solve before the next eager attempt
+_H_SIZE = 34
 # ... and of F:
 _F_T = 0           # outlier cost T
 _F_COST = 1        # cost after a complete eager repair (valid when I[_H_VALID])
 _F_AVG = 2         # running mean of the nodes scanned per repaired feature (NaN: none yet)
+_F_ABORT = 3       # running mean of the repairs abandoned at the budget, per repaired feature
 _F_SIZE = 4
 
 
@@ -1670,22 +1694,28 @@ def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost
     I[_H_VALID] = 0
     n_own = owners.shape[0]
     solved = I[_H_SOLVED] != 0
-    # repair at once unless the predicted work (changed features x (1 + mean nodes scanned
-    # per repaired feature)) exceeds a cold solve's
+    # repair at once unless the predicted work exceeds a cold solve's: changed features x
+    # (1 + mean nodes scanned per repaired feature), plus the cold solve that follows an
+    # abandoned repair times the chance that one of them is abandoned
     eager = False
     budget = _INT_MAX
-    if solved and I[_H_EAGER] != 0 and I[_H_FORCE] == 0:
+    if solved and I[_H_EAGER] != 0 and I[_H_FORCE] == 0 and I[_H_SKIP] > 0:
+        I[_H_SKIP] -= 1                     # backing off after abandoned repairs
+        I[_H_FORCE] = 1
+    elif solved and I[_H_EAGER] != 0 and I[_H_FORCE] == 0:
         eager = True
         cold = I[_H_COLD]
         avg = F[_F_AVG]
         if cold >= 0:
             full = cold + (nl + nr) // 8
-            if avg == avg and n_own * (1.0 + avg) > full:
+            pab = F[_F_ABORT]
+            if avg == avg and n_own * (1.0 + avg) + min(1.0, n_own * pab) * cold > full:
                 eager = False
                 I[_H_FORCE] = 1
                 F[_F_AVG] = avg * _REC_SCAN_DECAY   # forget slowly: recycling is tried again
+                F[_F_ABORT] = pab * _REC_SCAN_DECAY
             else:
-                budget = full - I[_H_ESCAN]
+                budget = cold // 2 + (nl + nr) // _REC_CAP_DIV - I[_H_ESCAN]
     for i in range(n_own):           # rows whose flow the changed lists may move
         o = owners[i] if by_row else col_from[owners[i]]
         if o >= 0:
@@ -1693,6 +1723,7 @@ def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost
     k_aug = 0
     sc = 0
     done = 0
+    aborted = False
     if eager:
         k_aug, sc, done = _eager_updates(by_row, owners, ptr2, idx2, c2, nl, nr, T,
                                          r_start, r_len, r_cap, r_col, r_cost, r_top,
@@ -1701,7 +1732,14 @@ def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost
                                          hsz, tpos, dlist, dcnt, dist, pred, pred_cost, state,
                                          heap, pos, touched, akey, aref, budget,
                                          I[_H_SCR + 3:_H_SCR + 7], dirty)
-        if k_aug < 0:
+        if k_aug == -2:
+            k_aug = 0               # a repair was abandoned at the budget: solve() starts over
+            aborted = True
+            I[_H_FORCE] = 1
+            # and the next 2**j - 1 updates after the j-th abandoned repair in a row too
+            I[_H_ABORTS] = min(I[_H_ABORTS] + 1, _REC_MAX_BACKOFF)
+            I[_H_SKIP] = (1 << I[_H_ABORTS]) - 1
+        elif k_aug < 0:
             return 6
     if done < n_own:
         a0 = ptr2[done]
@@ -1726,11 +1764,15 @@ def _apply_update(by_row, owners, ptr, idx, costs, upper, I, F, S, r_col, r_cost
         # running mean of the nodes scanned per repaired feature: a count, not a time, so
         # the decision does not depend on the machine's load
         per = sc / done
+        ab = (1.0 if aborted else 0.0) / done
         avg = F[_F_AVG]
         F[_F_AVG] = per if avg != avg else 0.8 * avg + 0.2 * per
+        F[_F_ABORT] = 0.8 * F[_F_ABORT] + 0.2 * ab
     if sc > budget and done < n_own:
         I[_H_FORCE] = 1                     # the rest would cost more than a cold solve
-    if done == n_own and t_bal[0] == 0:
+    if not aborted and done == n_own:
+        I[_H_ABORTS] = 0
+    if done == n_own and t_bal[0] == 0 and not aborted:
         cost = _block_cost(nl, nr, T, row_to, match_cost, pi, 16.0 * T, dirty, bcnt, bsum)
         if cost == cost:                    # not NaN: repaired completely, state balanced
             F[_F_COST] = cost
@@ -2286,12 +2328,17 @@ class SparseAssignment:
             last cold solve's work in units of a recycling search's scanned node (a
             warm-start row scan counts 1/12, a node of the cold heap column Dijkstra 1/4 and
             of the other cold column Dijkstras 1/2: their costs relative to it), plus
-            ``(n_left + n_right) / 8``, or when an eager update predicts more work than that
-            (number of changed features times one plus the running mean of the nodes scanned
-            per repaired feature): recycling many changed features, or on expander-like
-            graphs, can cost more than starting over.  Both routes are exact, and the choice
-            depends on counts only, not on timings; ``last_stats['cold']`` /
-            ``['fallback']`` tell which one ran.
+            ``(n_left + n_right) / 8`` (a search that would pass this budget is abandoned
+            where it is).  An eager update (see ``eager``) repairs at once only while its
+            searches stay within half the cold work plus ``(n_left + n_right) / 16`` nodes,
+            and only when the predicted work is below the cold work plus
+            ``(n_left + n_right) / 8``: changed features times one plus the running mean of
+            the nodes scanned per repaired feature, plus the cold work times the running
+            rate of abandoned repairs per feature.  After the j-th abandoned repair in a
+            row the next ``2**j - 1`` updates (``j <= 6``) are left to a cold solve.
+            Recycling many changed features, or on expander-like graphs, can cost more than
+            starting over.  Both routes are exact, and the choice depends on counts only,
+            not on timings; ``last_stats['cold']`` / ``['fallback']`` tell which one ran.
         """
         nl, nr, T = self.n_left, self.n_right, self.outlier_cost
         I = self._I
