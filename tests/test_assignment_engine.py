@@ -545,17 +545,24 @@ def test_bad_update_leaves_state_unchanged():
     assert a.match_left.tolist() == [0, 1, 2]
 
 
+def _random_k(rng, n, k, T):
+    """Solved instance with k uniformly random candidates per left feature (repeats
+    dropped), costs U(0, 1), outlier cost T: an expander-like graph."""
+    li = np.repeat(np.arange(n), k)
+    ri = rng.integers(0, n, k * n)
+    key = np.unique(li * n + ri)
+    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=T)
+    a.solve()
+    return a
+
+
 def test_predicted_slow_repair_falls_back_to_cold_solve():
     """When the running mean of the nodes scanned per repaired feature predicts more work
     than a cold solve, an eager update only records the change and solve() starts over:
     exact either way, and decided by counts (the same on every run)."""
     rng = np.random.default_rng(5)
     n = 80
-    li = np.repeat(np.arange(n), 4)
-    ri = rng.integers(0, n, 4 * n)
-    key = np.unique(li * n + ri)
-    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
-    a.solve()
+    a = _random_k(rng, n, 4, 0.5)
     a.update_left(7, [8], [0.02])
     a.solve()
     assert a._avg_rec_scan is not None                  # measured on the eager repair
@@ -657,11 +664,7 @@ def test_search_abandoned_at_the_budget_changes_nothing():
     the same optimum as scipy."""
     rng = np.random.default_rng(8)
     n = 200
-    li = np.repeat(np.arange(n), 10)
-    ri = rng.integers(0, n, 10 * n)
-    key = np.unique(li * n + ri)
-    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.5)
-    a.solve()
+    a = _random_k(rng, n, 10, 0.5)
     a.eager = False
     for p in rng.choice(n, 5, replace=False):
         a.update_left(int(p), rng.choice(n, 10, replace=False), rng.uniform(0, 1, 10))
@@ -727,11 +730,7 @@ def test_abandoned_repairs_back_off_exponentially():
     result stays optimal."""
     rng = np.random.default_rng(4)
     n = 120
-    li = np.repeat(np.arange(n), 8)
-    ri = rng.integers(0, n, 8 * n)
-    key = np.unique(li * n + ri)
-    a = SparseAssignment(n, n, key // n, key % n, rng.uniform(0, 1, key.size), outlier_cost=0.6)
-    a.solve()
+    a = _random_k(rng, n, 8, 0.6)
     j = skip = 0                      # the rule, replayed from the observed outcomes
     longest = 0
     for step in range(60):
