@@ -21,7 +21,9 @@ Recycled: after replacing the candidate lists of m left features (geometric: the
 moves by N(0, 2 px), new distances to the same 20 gated points; random: K new random
 candidates), time of the ``update_left`` (m = 1) or ``update_left_many`` call + ``solve()``,
 median over repetitions; the ratio is median cold time / median recycled time in the same
-run (with the fraction of recycled runs that fell back to a cold solve).  Wall time, and the
+run (with the fraction of recycled runs that fell back to a cold solve); ``*_same_graphs``: the
+same ratio against cold solves of the updated graphs themselves (a twin instance gets the same
+updates and a cold solve after each, timed after the recycled sequence).  Wall time, and the
 calling thread's CPU time beside it (``*_cpu_s``; on a loaded machine wall time of short calls
 mostly measures preemption).  Cold solves: ours, the base commit's and scipy interleaved in
 every repetition; medians, their ranges and the range of the per-repetition ratio ours /
@@ -178,22 +180,37 @@ def update_sequence(n, inst, m, rng, reps, kind, side="left"):
     return out
 
 
-def recycled(a, updates, side="left"):
+def _apply(a, rows, ptr, cols, cc, side):
+    if rows.shape[0] == 1:
+        (a.update_left if side == "left" else a.update_right)(int(rows[0]), cols, cc)
+    else:
+        (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, cc)
+
+
+def recycled(a, updates, side="left", twin=None):
     """Median wall and thread-CPU time of update + solve over ``updates`` (see
-    ``update_sequence``), the fraction that fell back to a cold solve, and the costs."""
-    times, cpu, cold, costs = [], [], [], []
+    ``update_sequence``), the fraction that fell back to a cold solve, and the costs.  With
+    ``twin`` (a copy of the instance), afterwards, the twin gets the same updates, untimed,
+    and a timed ``solve(cold=True)`` after each: the medians of those cold solves of the
+    updated graphs are returned too (else None).  Not interleaved with the recycled calls: a
+    cold solve between two of them would evict their working set from the caches."""
+    times, cpu, cold, costs, twin_t, twin_u = [], [], [], [], [], []
     for rows, ptr, cols, cc in updates:
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        if rows.shape[0] == 1:
-            (a.update_left if side == "left" else a.update_right)(int(rows[0]), cols, cc)
-        else:
-            (a.update_left_many if side == "left" else a.update_right_many)(rows, ptr, cols, cc)
+        _apply(a, rows, ptr, cols, cc, side)
         costs.append(a.solve())
         cpu.append(time.thread_time() - c0)
         times.append(time.perf_counter() - t0)
         cold.append(bool(a.last_stats["cold"]))
-    return float(np.median(times)), float(np.median(cpu)), float(np.mean(cold)), costs
+    for k, (rows, ptr, cols, cc) in enumerate(updates if twin is not None else ()):
+        _apply(twin, rows, ptr, cols, cc, side)
+        (t, u), c_twin = timeit2(lambda: twin.solve(cold=True))
+        twin_t.append(t)
+        twin_u.append(u)
+        assert abs(c_twin - costs[k]) < 1e-9 * max(1, c_twin)
+    tw = (float(np.median(twin_t)), float(np.median(twin_u))) if twin is not None else (None, None)
+    return float(np.median(times)), float(np.median(cpu)), float(np.mean(cold)), costs, tw
 
 
 def main(argv=None):
@@ -279,14 +296,21 @@ def main(argv=None):
         if kind != "dense":
             for m in (1, 10, 100):
                 ups = update_sequence(n, inst, m, rng, 20 if m == 1 else reps * 2, kind)
-                t_rec, u_rec, fell_back, costs = recycled(a, ups)
+                cl, cr, cc = a.candidates()
+                twin = SparseAssignment(n, n, cl, cr, cc, outlier_cost=T)
+                twin.solve()
+                t_rec, u_rec, fell_back, costs, (t_tw, u_tw) = recycled(a, ups, twin=twin)
+                row[f"cold_after_{m}_s"] = t_tw
+                row[f"cold_after_{m}_cpu_s"] = u_tw
+                row[f"speedup_{m}_same_graphs"] = t_tw / t_rec
+                row[f"speedup_{m}_same_graphs_cpu"] = u_tw / u_rec
                 row[f"recycled_{m}_s"] = t_rec
                 row[f"recycled_{m}_cpu_s"] = u_rec
                 row[f"recycled_{m}_cold_fraction"] = fell_back
                 row[f"speedup_{m}"] = t_cold / t_rec
                 row[f"speedup_{m}_cpu"] = u_cold / u_rec
                 if b is not None and m == 1:
-                    t_rb, u_rb, fb_b, costs_b = recycled(b, ups)
+                    t_rb, u_rb, fb_b, costs_b, _ = recycled(b, ups)
                     assert np.allclose(costs, costs_b, rtol=1e-9, atol=1e-9)
                     row.update(recycled_1_base_s=t_rb, recycled_1_base_cpu_s=u_rb,
                                recycled_1_base_cold_fraction=fb_b,
@@ -302,7 +326,7 @@ def main(argv=None):
 
     hdr = (f"{'instance':9} {'n':>5} {'edges':>8} {'base ms':>8} {'cold ms':>8} {'scipy sp':>9} {'x sp':>5} "
            f"{'x sp cpu':>8} {'LSA ms':>8} {'x LSA':>6} {'base x1':>7} {'rec1 ms':>8} {'x1':>6} {'x1 cpu':>6} "
-           f"{'rec10':>7} {'x10':>6} {'rec100':>7} {'x100':>6} {'B/edge':>6}")
+           f"{'x1 sg':>6} {'rec10':>7} {'x10':>6} {'x10 sg':>6} {'rec100':>7} {'x100':>6} {'x100 sg':>7} {'B/edge':>6}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
@@ -312,10 +336,13 @@ def main(argv=None):
               f"{f('ratio_vs_scipy_sparse', 1, 5)} {f('ratio_vs_scipy_sparse_cpu', 1, 8)} {f('scipy_lsa_s')} "
               f"{f('ratio_vs_lsa', 1, 6)} {f('speedup_1_base', 1, 7, 1)} "
               f"{f('recycled_1_s', 1e3, 8, 3)} {f('speedup_1', 1, 6, 0)} {f('speedup_1_cpu', 1, 6, 0)} "
-              f"{f('recycled_10_s', 1e3, 7)} {f('speedup_10', 1, 6, 1)} {f('recycled_100_s', 1e3, 7)} "
-              f"{f('speedup_100', 1, 6, 1)} {r['bytes_per_edge']:6.1f}")
+              f"{f('speedup_1_same_graphs_cpu', 1, 6, 2)} "
+              f"{f('recycled_10_s', 1e3, 7)} {f('speedup_10', 1, 6, 1)} {f('speedup_10_same_graphs_cpu', 1, 6, 2)} "
+              f"{f('recycled_100_s', 1e3, 7)} {f('speedup_100', 1, 6, 1)} "
+              f"{f('speedup_100_same_graphs_cpu', 1, 7, 2)} {r['bytes_per_edge']:6.1f}")
     print(f"(base ms / base x1: the engine of commit {args.base}; cold ms: current; x sp / x LSA: our cold "
           f"time / scipy's, lower is better (cpu: thread CPU time); x1..x100: cold / recycled; "
+          f"sg: CPU time of cold solves of the same updated graphs (a twin) / recycled; "
           f"first call incl. numba compile/cache load {compile_s:.2f} s)")
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:
