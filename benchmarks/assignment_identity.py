@@ -35,7 +35,8 @@ def main(argv=None):
     ap.add_argument("--base", default="921422a", help="git commit of the reference engine")
     ap.add_argument("--quick", action="store_true", help="n = 500, 1000 only")
     ap.add_argument("--routes-may-differ", action="store_true",
-                    help="compare only costs (the two engines may choose cold / recycled differently)")
+                    help="compare only costs, to 1e-9 (the two engines may choose cold / recycled "
+                         "differently)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     out = args.out or os.path.join(os.path.dirname(__file__), "results", "assignment_identity.json")
@@ -68,7 +69,10 @@ def main(argv=None):
                                     state(a), state(b)))
         for ca, cb, ra, rb, (ma, pa), (mb, pb) in results:
             solves += 1
-            same_cost += ca == cb
+            # with --routes-may-differ: equal to 1e-9 (a recycled cost is summed per block,
+            # a cold one in one pass: the last bits may differ)
+            same_cost += ca == cb if not args.routes_may_differ else \
+                abs(ca - cb) <= 1e-9 * max(1.0, abs(cb))
             same_route += ra == rb
             same_state += bool(np.array_equal(ma, mb) and np.array_equal(pa, pb))
         row = dict(instance=kind, n=n, cold_path=mode, solves=solves, same_cost=same_cost, same_state=same_state,
