@@ -228,18 +228,19 @@ def test_sfm_any_similarity_agrees_up_to_the_input_rounding(seed, scale, rel_off
     i.e. ~7e-9 eps against LP coefficients of order f / eps ~ 800: a relative change of ~1e-11 in
     the rows. The first LP's optimum is continuous in the rows and moves by that order (measured
     over 24 draws: at most 7.9e-11 relative), so 1e-6 leaves a wide margin. Which optimal vertex
-    the simplex ends at can change with the last bits, so the inlier sets may differ on data at
-    the bound: measured 22 of 24 draws identical, the other two differing on 2 and 4 of ~80
-    observations (>= 95 % agreement); the test asks for 90 %, and every run's model fits its
-    inliers within eps."""
+    the simplex ends at can change with the last bits, and with it the data removed and every
+    later round: the inlier sets are therefore not compared (seed 1036, s = 17: the first
+    objectives agree to 1e-14, the first rounds remove 35 and 39 observations, the runs end with
+    16 and 28 inliers). Every run's model must fit its inliers within eps."""
     obs, K, R, out = _sfm_grid_scene(seed)
     offset = scale * rel_offset * 640.0
     a = fitmatch.kslack(fitmatch.KnownRotationSfM(obs, K, R, 1.0), k=0.1)
     obs2, K2 = _sfm_moved(obs, K, scale, offset)
     b = fitmatch.kslack(fitmatch.KnownRotationSfM(obs2, K2, R, 1.0 * scale), k=0.1)
     assert b.rounds[0].objective == pytest.approx(a.rounds[0].objective, rel=1e-6, abs=1e-12)
-    assert (a.inliers == b.inliers).mean() >= 0.9
+    assert a.max_inlier_residual <= 1 + 1e-4
     assert b.max_inlier_residual <= scale * (1 + 1e-4)
+    assert b.inliers.sum() >= 4 and a.inliers.sum() >= 4
 
 
 # ------------------------------------------------------------------ swapping the two images
