@@ -410,19 +410,16 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     nbrs = neighbour_lists(N, edges, hops) if (n_restarts or n_split_ref) else None
     for it in range(1, max_it + 1):
         E_start = E
+        fresh_sets = []
         if it > 1 and n_ref:
-            fresh = propose(n_ref)
-            if fresh:
-                n_generated += len(fresh)
-                outlier_before = labels == len(models)
-                models = models + fresh
-                labels = np.where(outlier_before, len(models), labels)
-                D, h = costs(models)
+            fresh_sets.append(lambda: propose(n_ref))
         if it > 1 and n_split_ref:
-            current = np.where(labels == len(models), -1, labels)
-            fresh = label_proposals(M, src, dst, current, models, rng, T, polish_T, nbrs, n_member=0, n_union=0,
-                                    n_outlier=0, iterations=rounds, n_split=n_split_ref)
-            fresh = [m for m in fresh if np.all(np.isfinite(m))]
+            fresh_sets.append(lambda: [m for m in label_proposals(
+                M, src, dst, np.where(labels == len(models), -1, labels), models, rng, T, polish_T, nbrs,
+                n_member=0, n_union=0, n_outlier=0, iterations=rounds, n_split=n_split_ref)
+                if np.all(np.isfinite(m))])
+        for make in fresh_sets:      # in turn: the split samples see the refreshed models
+            fresh = make()
             if fresh:
                 n_generated += len(fresh)
                 outlier_before = labels == len(models)

@@ -159,6 +159,17 @@ def plane_parallax(src: np.ndarray, dst: np.ndarray, min_parallax: float = 1e-6)
     return np.ascontiguousarray(F), k[good]
 
 
+def _distance_matrix(kernel, models, src, dst, cap):
+    """(N, L) distances of every match under every model by a compiled kernel ``kernel(Fs, src,
+    dst, cap)``; an empty model list gives an (N, 0) array."""
+    src = np.ascontiguousarray(src, np.float64)
+    dst = np.ascontiguousarray(dst, np.float64)
+    if len(models) == 0:
+        return np.empty((len(src), 0))
+    Fs = np.ascontiguousarray(np.asarray(models, np.float64).reshape(-1, 3, 3))
+    return kernel(Fs, src, dst, float(cap))
+
+
 def sampson_distance(models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
     """Sampson distances (pixels) of every match under every model, ``min(d, cap)``, shape (N, L).
 
@@ -169,12 +180,7 @@ def sampson_distance(models, src: np.ndarray, dst: np.ndarray, cap: float = np.i
     >>> sampson_distance([F], np.array([[5., 2.]]), np.array([[9., 3.]])).round(6).tolist()
     [[0.707107]]
     """
-    src = np.ascontiguousarray(src, np.float64)
-    dst = np.ascontiguousarray(dst, np.float64)
-    if len(models) == 0:
-        return np.empty((len(src), 0))
-    Fs = np.ascontiguousarray(np.asarray(models, np.float64).reshape(-1, 3, 3))
-    return sampson_matrix(Fs, src, dst, float(cap))
+    return _distance_matrix(sampson_matrix, models, src, dst, cap)
 
 
 def symmetric_epipolar_distance(models, src: np.ndarray, dst: np.ndarray, cap: float = np.inf) -> np.ndarray:
@@ -191,12 +197,7 @@ def symmetric_epipolar_distance(models, src: np.ndarray, dst: np.ndarray, cap: f
     >>> symmetric_epipolar_distance([F], np.array([[5., 2.]]), np.array([[9., 3.]])).round(6).tolist()
     [[0.707107]]
     """
-    src = np.ascontiguousarray(src, np.float64)
-    dst = np.ascontiguousarray(dst, np.float64)
-    if len(models) == 0:
-        return np.empty((len(src), 0))
-    Fs = np.ascontiguousarray(np.asarray(models, np.float64).reshape(-1, 3, 3))
-    return symmetric_epipolar_matrix(Fs, src, dst, float(cap))
+    return _distance_matrix(symmetric_epipolar_matrix, models, src, dst, cap)
 
 
 COSTS = ("sampson", "symmetric")
