@@ -44,6 +44,7 @@ from numba import njit
 
 from fitmatch.errors import InputError
 from fitmatch.geometry.homography import dlt_homography, normalize_scale, normalizing_transform
+from fitmatch.geometry.small_linalg import inv3
 
 __all__ = ["COSTS", "sampson_distances", "refine_homography", "robust_sigma", "magsac_weights",
            "ml_homography", "sigma_consensus_homography", "consensus_search", "msac_score", "CHI2_2_Q99",
@@ -84,25 +85,8 @@ def _to_pixel_H(p, T1, T2i, H):
 
 @njit(cache=True)
 def _inv3(H, Hi):
-    a, b, c = H[0, 0], H[0, 1], H[0, 2]
-    d, e, f = H[1, 0], H[1, 1], H[1, 2]
-    g, h, i = H[2, 0], H[2, 1], H[2, 2]
-    A = e * i - f * h
-    B = -(d * i - f * g)
-    C = d * h - e * g
-    det = a * A + b * B + c * C
-    if det == 0.0:
-        return False
-    Hi[0, 0] = A / det
-    Hi[1, 0] = B / det
-    Hi[2, 0] = C / det
-    Hi[0, 1] = -(b * i - c * h) / det
-    Hi[1, 1] = (a * i - c * g) / det
-    Hi[2, 1] = -(a * h - b * g) / det
-    Hi[0, 2] = (b * f - c * e) / det
-    Hi[1, 2] = -(a * f - c * d) / det
-    Hi[2, 2] = (a * e - b * d) / det
-    return True
+    """Hi = inverse of the 3x3 ``H``; False (Hi not written) when its determinant is 0."""
+    return inv3(H.ravel(), Hi) != 0.0
 
 
 @njit(cache=True)

@@ -1,8 +1,9 @@
-"""Compiled dense linear algebra for the small systems of the model refits.
+"""Compiled dense linear algebra for the small systems of the model fits.
 
 The Levenberg–Marquardt refits of homographies (9 unknowns) and fundamental matrices (7 unknowns)
-solve one small symmetric positive definite system per step; calling LAPACK for each costs more
-than the arithmetic. These kernels are plain loops that numba compiles inline.
+solve one small symmetric positive definite system per step, the inlier polish of a homography
+runs inverse iteration on a 9×9 matrix, and the transfer errors need 3×3 inverses; calling LAPACK
+for each costs more than the arithmetic. These kernels are plain loops that numba compiles inline.
 """
 
 from __future__ import annotations
@@ -11,7 +12,95 @@ import math
 
 from numba import njit
 
-__all__ = ["cholesky_solve"]
+__all__ = ["cholesky_factor", "cholesky_solve", "cholesky_substitute", "inv3"]
+
+
+@njit(cache=True, error_model="numpy")
+def inv3(x, Hi):  # pragma: no cover - compiled
+    """``Hi`` = the inverse of the 3×3 matrix with row-major entries ``x`` (9,), by its adjugate;
+    returns the determinant.
+
+    ``Hi`` is not written when the determinant is 0; a caller that needs more (finite, or above a
+    bound) tests the returned value.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Hi = np.empty((3, 3))
+    >>> float(inv3(np.diag([2.0, 4.0, 1.0]).ravel(), Hi)), np.diag(Hi).tolist()
+    (8.0, [0.5, 0.25, 1.0])
+    """
+    c00 = x[4] * x[8] - x[5] * x[7]
+    c01 = x[5] * x[6] - x[3] * x[8]
+    c02 = x[3] * x[7] - x[4] * x[6]
+    det = x[0] * c00 + x[1] * c01 + x[2] * c02
+    if det == 0.0:
+        return det
+    Hi[0, 0] = c00 / det
+    Hi[1, 0] = c01 / det
+    Hi[2, 0] = c02 / det
+    Hi[0, 1] = (x[2] * x[7] - x[1] * x[8]) / det
+    Hi[1, 1] = (x[0] * x[8] - x[2] * x[6]) / det
+    Hi[2, 1] = (x[1] * x[6] - x[0] * x[7]) / det
+    Hi[0, 2] = (x[1] * x[5] - x[2] * x[4]) / det
+    Hi[1, 2] = (x[2] * x[3] - x[0] * x[5]) / det
+    Hi[2, 2] = (x[0] * x[4] - x[1] * x[3]) / det
+    return det
+
+
+@njit(cache=True, error_model="numpy")
+def cholesky_factor(A):  # pragma: no cover - compiled
+    """Cholesky factor ``A = L Lᵀ`` of a symmetric positive definite (m, m) ``A``, in place.
+
+    Reads the lower triangle of ``A`` and overwrites it with ``L``. Returns False when a pivot is
+    not positive, i.e. ``A`` is not numerically positive definite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[4.0, 2.0], [2.0, 3.0]])
+    >>> bool(cholesky_factor(A)), np.tril(A).round(6).tolist()
+    (True, [[2.0, 0.0], [1.0, 1.414214]])
+    """
+    m = A.shape[0]
+    for j in range(m):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0:
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, m):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t / d
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def cholesky_substitute(L, b, x):  # pragma: no cover - compiled
+    """Solve ``L Lᵀ x = b`` given the Cholesky factor in the lower triangle of ``L``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> L = np.array([[2.0, 0.0], [1.0, np.sqrt(2.0)]]); x = np.empty(2)
+    >>> cholesky_substitute(L, np.array([2.0, 1.0]), x); np.round(x, 12).tolist()
+    [0.5, 0.0]
+    """
+    m = L.shape[0]
+    for i in range(m):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(m - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, m):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -28,28 +117,7 @@ def cholesky_solve(A, b, x):  # pragma: no cover - compiled
     >>> bool(cholesky_solve(A.copy(), np.array([2.0, 1.0]), x)), np.round(x, 12).tolist()
     (True, [0.5, 0.0])
     """
-    m = A.shape[0]
-    for j in range(m):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if not d > 0:
-            return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, m):
-            t = A[i, j]
-            for k in range(j):
-                t -= A[i, k] * A[j, k]
-            A[i, j] = t / d
-    for i in range(m):
-        t = b[i]
-        for k in range(i):
-            t -= A[i, k] * x[k]
-        x[i] = t / A[i, i]
-    for i in range(m - 1, -1, -1):
-        t = x[i]
-        for k in range(i + 1, m):
-            t -= A[k, i] * x[k]
-        x[i] = t / A[i, i]
+    if not cholesky_factor(A):
+        return False
+    cholesky_substitute(A, b, x)
     return True

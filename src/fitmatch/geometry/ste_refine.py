@@ -31,7 +31,7 @@ from numba import njit
 from scipy.optimize import leastsq
 
 from fitmatch.geometry.homography import normalize_scale, normalizing_transform, symmetric_transfer_error
-from fitmatch.geometry.small_linalg import cholesky_solve
+from fitmatch.geometry.small_linalg import cholesky_solve, inv3
 
 _EPS = 1e-3
 _BIG = 1e6
@@ -184,22 +184,9 @@ def ste_residuals(x: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: fl
 @njit(cache=True)
 def _inv3(x, Hi):  # pragma: no cover - compiled
     """Hi = inverse of the row-major 3x3 ``x`` (NaN when singular or not finite)."""
-    c00 = x[4] * x[8] - x[5] * x[7]
-    c01 = x[5] * x[6] - x[3] * x[8]
-    c02 = x[3] * x[7] - x[4] * x[6]
-    det = x[0] * c00 + x[1] * c01 + x[2] * c02
+    det = inv3(x, Hi)
     if not (np.isfinite(det) and det != 0.0):
         Hi[:, :] = np.nan
-        return
-    Hi[0, 0] = c00 / det
-    Hi[1, 0] = c01 / det
-    Hi[2, 0] = c02 / det
-    Hi[0, 1] = (x[2] * x[7] - x[1] * x[8]) / det
-    Hi[1, 1] = (x[0] * x[8] - x[2] * x[6]) / det
-    Hi[2, 1] = (x[1] * x[6] - x[0] * x[7]) / det
-    Hi[0, 2] = (x[1] * x[5] - x[2] * x[4]) / det
-    Hi[1, 2] = (x[2] * x[3] - x[0] * x[5]) / det
-    Hi[2, 2] = (x[0] * x[4] - x[1] * x[3]) / det
 
 
 @njit(cache=True)

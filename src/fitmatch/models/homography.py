@@ -20,6 +20,7 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.homography import (apply_homography, dlt_homography, is_degenerate_sample,
                                           normalize_scale, normalizing_transform,
                                           symmetric_transfer_error)
+from fitmatch.geometry.small_linalg import cholesky_factor, cholesky_substitute, inv3
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.models.base import Model, sample_models
 
@@ -377,20 +378,10 @@ def _inliers(H, src, dst, threshold, mask):  # pragma: no cover - compiled
     N = src.shape[0]
     x = H.ravel()
     G = np.empty((3, 3))
-    c00 = x[4] * x[8] - x[5] * x[7]
-    c01 = x[5] * x[6] - x[3] * x[8]
-    c02 = x[3] * x[7] - x[4] * x[6]
-    det = x[0] * c00 + x[1] * c01 + x[2] * c02
+    det = inv3(x, G)
     if not (np.isfinite(det) and abs(det) > 1e-300):
         mask[:] = False
         return 0
-    G[0, 0], G[1, 0], G[2, 0] = c00 / det, c01 / det, c02 / det
-    G[0, 1] = (x[2] * x[7] - x[1] * x[8]) / det
-    G[1, 1] = (x[0] * x[8] - x[2] * x[6]) / det
-    G[2, 1] = (x[1] * x[6] - x[0] * x[7]) / det
-    G[0, 2] = (x[1] * x[5] - x[2] * x[4]) / det
-    G[1, 2] = (x[2] * x[3] - x[0] * x[5]) / det
-    G[2, 2] = (x[0] * x[4] - x[1] * x[3]) / det
     cnt = 0
     for n in range(N):
         px, py = src[n, 0], src[n, 1]
@@ -421,19 +412,12 @@ def _smallest_eigvec(M, v, L):  # pragma: no cover - compiled
     if not tr > 0:
         return False
     shift = 1e-13 * tr
-    for j in range(9):
-        d = M[j, j] + shift
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0:
-            return False
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, 9):
-            x = M[i, j]
-            for k in range(j):
-                x -= L[i, k] * L[j, k]
-            L[i, j] = x / d
+    for i in range(9):
+        for j in range(i + 1):
+            L[i, j] = M[i, j]
+        L[i, i] += shift
+    if not cholesky_factor(L):
+        return False
     nv = 0.0
     for i in range(9):
         nv += v[i] * v[i]
@@ -444,16 +428,7 @@ def _smallest_eigvec(M, v, L):  # pragma: no cover - compiled
         v[i] /= nv
     y = np.empty(9)
     for _ in range(100):
-        for i in range(9):  # L y = v
-            x = v[i]
-            for k in range(i):
-                x -= L[i, k] * y[k]
-            y[i] = x / L[i, i]
-        for i in range(8, -1, -1):  # Lᵀ y = y
-            x = y[i]
-            for k in range(i + 1, 9):
-                x -= L[k, i] * y[k]
-            y[i] = x / L[i, i]
+        cholesky_substitute(L, v, y)  # L Lᵀ y = v
         ny = 0.0
         for i in range(9):
             ny += y[i] * y[i]
