@@ -174,17 +174,23 @@ def cubic_roots(c3, c2, c1, c0, out):
 
 
 @njit(cache=True, error_model="numpy")
-def hartley(p):
-    """Hartley's similarity of points (n, 2) as ``(s, cx, cy)``: ``T = [[s, 0, -s cx], [0, s, -s cy],
-    [0, 0, 1]]``, mean distance to the centroid √2 (scale 1 for coincident points)."""
+def _centroid(p):
+    """Mean (cx, cy) of the points (n, 2), summed in order."""
     n = p.shape[0]
     cx = 0.0
     cy = 0.0
     for i in range(n):
         cx += p[i, 0]
         cy += p[i, 1]
-    cx /= n
-    cy /= n
+    return cx / n, cy / n
+
+
+@njit(cache=True, error_model="numpy")
+def hartley(p):
+    """Hartley's similarity of points (n, 2) as ``(s, cx, cy)``: ``T = [[s, 0, -s cx], [0, s, -s cy],
+    [0, 0, 1]]``, mean distance to the centroid √2 (scale 1 for coincident points)."""
+    n = p.shape[0]
+    cx, cy = _centroid(p)
     d = 0.0
     for i in range(n):
         d += math.sqrt((p[i, 0] - cx) ** 2 + (p[i, 1] - cy) ** 2)
@@ -207,13 +213,7 @@ def _similarity(s, cx, cy):
 def _collinear(p, rel):
     """The smaller singular value of the centred points (n, 2) below ``rel`` times the larger."""
     n = p.shape[0]
-    cx = 0.0
-    cy = 0.0
-    for i in range(n):
-        cx += p[i, 0]
-        cy += p[i, 1]
-    cx /= n
-    cy /= n
+    cx, cy = _centroid(p)
     sxx = syy = sxy = 0.0
     for i in range(n):
         dx, dy = p[i, 0] - cx, p[i, 1] - cy
