@@ -1,5 +1,5 @@
 """The compiled fundamental-matrix kernels (fitmatch.models.fundamental_kernels) against independent
-references: NumPy's SVD, OpenCV's FM_8POINT, a NumPy version of the inlier 8-point polish, SciPy's
+references: NumPy's SVD, OpenCV's FM_7POINT and FM_8POINT, a NumPy version of the inlier 8-point polish, SciPy's
 Levenberg–Marquardt on the Sampson error, and the Sampson formula written out."""
 
 import cv2
@@ -8,8 +8,9 @@ import pytest
 from scipy.optimize import least_squares
 
 from fitmatch.datasets.synthetic import planted_motions
-from fitmatch.models.fundamental import eight_point, inlier_eight_point_refine, refine_fundamental, sampson_distance
-from fitmatch.models.fundamental_kernels import check_rank2, rank2_unit, svd3
+from fitmatch.models.fundamental import (eight_point, inlier_eight_point_refine, refine_fundamental, sampson_distance,
+                                         seven_point)
+from fitmatch.models.fundamental_kernels import check_rank2, hartley, null2, oriented, rank2_unit, svd3
 
 
 def _hom(p):
@@ -176,3 +177,59 @@ def test_lm_reaches_scipys_sampson_optimum(seed):
     assert sq(ours) < sq(F0)
     assert _same_up_to_sign(ours, ref) < 1e-5
     assert abs(np.linalg.det(ours)) < 1e-12 and abs(np.linalg.norm(ours) - 1) < 1e-12
+
+
+def _seven_by_nine(p, q):
+    """The Hartley-normalised 7x9 system of a 7-match sample, as the 7-point solver builds it."""
+    s1, cx1, cy1 = hartley(p)
+    s2, cx2, cy2 = hartley(q)
+    a, b = s1 * (p - [cx1, cy1]), s2 * (q - [cx2, cy2])
+    return np.c_[b[:, :1] * a, b[:, :1], b[:, 1:] * a, b[:, 1:], a, np.ones(7)]
+
+
+def test_null2_spans_the_svd_null_space_and_detects_rank_deficiency():
+    rng = np.random.default_rng(5)
+    systems = [rng.normal(size=(7, 9)) * 10.0 ** rng.uniform(-5, 5) for _ in range(200)]
+    for seed in range(100):    # the systems of real 7-point samples (noisy, well and badly conditioned)
+        src, dst, _, _ = planted_motions(seed=seed, n_motions=1, per_motion=7, n_outliers=0, noise=seed % 3 * 0.5)
+        systems.append(_seven_by_nine(src, dst))
+    N = np.empty((2, 9))
+    for A in systems:
+        assert null2(A.copy(), 1e-10, N)
+        _, sv, Vt = np.linalg.svd(A)
+        ref = Vt[7:]
+        np.testing.assert_allclose(N @ N.T, np.eye(2), atol=1e-12)
+        # same span: the projector onto one space equals the projector onto the other
+        cond = sv[0] / sv[6]
+        np.testing.assert_allclose(N.T @ N, ref.T @ ref, atol=1e-13 * cond)
+        assert np.abs(A @ N.T).max() <= 1e-13 * cond * sv[0]
+    for r in range(7):         # rank below 7 (r independent rows, the rest their combinations)
+        B = rng.normal(size=(r, 9))
+        A = rng.normal(size=(7, r)) @ B if r else np.zeros((7, 9))
+        assert not null2(A, 1e-10, N)
+
+
+def test_seven_point_solutions_match_opencv_fm_7point_and_satisfy_the_constraints():
+    rng = np.random.default_rng(9)
+    src, dst, _, _ = planted_motions(seed=9, n_motions=1, per_motion=300, n_outliers=100, noise=1.0)
+    idx = np.array([rng.choice(len(src), 7, replace=False) for _ in range(150)])
+    F, k = seven_point(src[idx], dst[idx])
+    n_kept = 0
+    for j in range(len(idx)):
+        p, q = src[idx[j]], dst[idx[j]]
+        cv, _ = cv2.findFundamentalMat(p, q, cv2.FM_7POINT)
+        cv = cv.reshape(-1, 3, 3)
+        # OpenCV's real roots that pass the oriented constraint are exactly our solutions
+        cv = [G for G, e2 in (rank2_unit(G) for G in cv) if oriented(G, e2, p, q)]
+        ours = F[k == j]
+        n_kept += len(ours)
+        assert len(ours) == len(cv)
+        for Fj in ours:
+            # OpenCV's roots are only good to ~1e-4 on noisy samples (its residuals ~1e-5, ours ~1e-12)
+            assert min(_same_up_to_sign(Fj, G) for G in cv) < 1e-3
+            sv = np.linalg.svd(Fj, compute_uv=False)
+            assert sv[2] <= 1e-12 * sv[0]
+            # the 7 constraints, relative to the size of the terms
+            scale = np.abs(_hom(q)).max(1) * np.abs(_hom(p)).max(1)
+            assert np.all(np.abs(np.einsum("ni,ij,nj->n", _hom(q), Fj, _hom(p))) <= 1e-8 * scale)
+    assert n_kept > 100     # the comparison ran on many solutions

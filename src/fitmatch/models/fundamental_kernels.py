@@ -4,7 +4,7 @@ Small dense linear algebra written out for 3x3 matrices (one-sided Jacobi SVD, d
 rank-2 projection), so that the per-sample and per-model work runs without NumPy call overhead:
 
 * :func:`seven_point_batch`: the 7-point solver over K samples (degeneracy tests, the null space of
-  the 7x9 system from LAPACK's SVD as in NumPy, closed-form cubic, rank 2, oriented epipolar
+  the 7x9 system by Gaussian elimination with complete pivoting (:func:`null2`), closed-form cubic, rank 2, oriented epipolar
   constraint);
 * :func:`sampson_matrix`: the (N, L) Sampson-distance cost matrix;
 * :func:`normal_matrices`, :func:`polish_accept`: the two halves of one round of the inlier
@@ -33,8 +33,8 @@ from numba import njit
 from fitmatch.geometry.small_linalg import cholesky_solve
 
 __all__ = ["svd3", "rank2_unit", "rank2_unit_batch", "cubic_roots", "cubic_roots_batch", "seven_point_batch",
-           "sampson_matrix", "sampson_sum", "normal_matrices", "polish_accept", "lm_sampson", "hartley", "oriented",
-           "oriented_batch", "check_rank2", "big_residual"]
+           "null2", "sampson_matrix", "sampson_sum", "normal_matrices", "polish_accept", "lm_sampson", "hartley",
+           "oriented", "oriented_batch", "check_rank2", "big_residual"]
 
 #: the residual that replaces a non-finite Sampson error inside the LM
 big_residual = 1e6
@@ -235,6 +235,77 @@ def _det3(A):
 
 
 @njit(cache=True, error_model="numpy")
+def null2(A, tol, N):
+    """An orthonormal basis ``N`` (2, 9) of the null space of a 7x9 matrix ``A`` of rank 7, by
+    Gaussian elimination with complete pivoting (``A`` is overwritten). Returns False (``N``
+    undefined) when a pivot falls to ``tol`` times the first one, i.e. the rank is below 7.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.random.default_rng(0).normal(size=(7, 9))
+    >>> N = np.empty((2, 9))
+    >>> null2(A.copy(), 1e-10, N), np.abs(A @ N.T).max() < 1e-12, np.allclose(N @ N.T, np.eye(2))
+    (True, True, True)
+    """
+    col = np.arange(9)
+    p0 = 0.0
+    for i in range(7):
+        bi, bj, bv = i, i, -1.0
+        for r in range(i, 7):
+            for c in range(i, 9):
+                v = abs(A[r, c])
+                if v > bv:
+                    bi, bj, bv = r, c, v
+        if i == 0:
+            p0 = bv
+        if not bv > tol * p0:
+            return False
+        if bi != i:
+            for c in range(9):
+                A[i, c], A[bi, c] = A[bi, c], A[i, c]
+        if bj != i:
+            for r in range(7):
+                A[r, i], A[r, bj] = A[r, bj], A[r, i]
+            col[i], col[bj] = col[bj], col[i]
+        piv = A[i, i]
+        for r in range(i + 1, 7):
+            f = A[r, i] / piv
+            if f != 0.0:
+                for c in range(i + 1, 9):
+                    A[r, c] -= f * A[i, c]
+            A[r, i] = 0.0
+    # back-substitution: U1 y = -U2[:, j], unknowns 7 and 8 set to the unit vectors
+    for j in range(2):
+        y = np.zeros(9)
+        y[7 + j] = 1.0
+        for i in range(6, -1, -1):
+            t = -A[i, 7 + j]
+            for c in range(i + 1, 7):
+                t -= A[i, c] * y[c]
+            y[i] = t / A[i, i]
+        for c in range(9):
+            N[j, col[c]] = y[c]
+    # Gram-Schmidt
+    n0 = 0.0
+    for c in range(9):
+        n0 += N[0, c] * N[0, c]
+    n0 = math.sqrt(n0)
+    d = 0.0
+    for c in range(9):
+        N[0, c] /= n0
+        d += N[0, c] * N[1, c]
+    n1 = 0.0
+    for c in range(9):
+        N[1, c] -= d * N[0, c]
+        n1 += N[1, c] * N[1, c]
+    n1 = math.sqrt(n1)
+    for c in range(9):
+        N[1, c] /= n1
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def seven_point_batch(src, dst, collinear_tol):
     """The 7-point solver over K samples (K, 7, 2): models (M, 3, 3) (rank 2, unit norm, oriented
     constraint satisfied) and the sample of each (M,), see
@@ -244,6 +315,7 @@ def seven_point_batch(src, dst, collinear_tol):
     kout = np.empty(3 * K, np.int64)
     m = 0
     A = np.empty((7, 9))
+    N = np.empty((2, 9))
     roots = np.empty(3)
     for k in range(K):
         p, q = src[k], dst[k]
@@ -257,11 +329,10 @@ def seven_point_batch(src, dst, collinear_tol):
             A[n, 0], A[n, 1], A[n, 2] = b0 * a0, b0 * a1, b0
             A[n, 3], A[n, 4], A[n, 5] = b1 * a0, b1 * a1, b1
             A[n, 6], A[n, 7], A[n, 8] = a0, a1, 1.0
-        _, sv, Vt = np.linalg.svd(A)
-        if not sv[6] > 1e-10 * sv[0]:
+        if not null2(A, 1e-10, N):
             continue
-        F1 = Vt[7].copy().reshape(3, 3)
-        F2 = Vt[8].copy().reshape(3, 3)
+        F1 = N[0].copy().reshape(3, 3)
+        F2 = N[1].copy().reshape(3, 3)
         D = F1 - F2
         d0, d1 = _det3(F2), _det3(F1)
         dm, d2 = _det3(F2 - D), _det3(F2 + 2.0 * D)
