@@ -306,7 +306,7 @@ def null2(A, tol, N):
 
 
 @njit(cache=True, error_model="numpy")
-def seven_point_batch(src, dst, collinear_tol):
+def seven_point_batch(src, dst, collinear_tol, svd=False):
     """The 7-point solver over K samples (K, 7, 2): models (M, 3, 3) (rank 2, unit norm, oriented
     constraint satisfied) and the sample of each (M,), see
     :func:`fitmatch.models.fundamental.seven_point`."""
@@ -329,7 +329,12 @@ def seven_point_batch(src, dst, collinear_tol):
             A[n, 0], A[n, 1], A[n, 2] = b0 * a0, b0 * a1, b0
             A[n, 3], A[n, 4], A[n, 5] = b1 * a0, b1 * a1, b1
             A[n, 6], A[n, 7], A[n, 8] = a0, a1, 1.0
-        if not null2(A, 1e-10, N):
+        if svd:
+            _, sv, Vt = np.linalg.svd(A)
+            if not sv[6] > 1e-10 * sv[0]:
+                continue
+            N[0], N[1] = Vt[7], Vt[8]
+        elif not null2(A, 1e-10, N):
             continue
         F1 = N[0].copy().reshape(3, 3)
         F2 = N[1].copy().reshape(3, 3)
@@ -355,7 +360,7 @@ def seven_point_batch(src, dst, collinear_tol):
             G, e2 = rank2_unit(F)
             if not np.all(np.isfinite(G)):
                 continue
-            good = oriented(G, e2, p, q)
+            good = oriented(G, e2, p, q, 1e-10)
             if good:
                 Fout[m] = G
                 kout[m] = k
@@ -642,9 +647,12 @@ def cubic_roots_batch(c3, c2, c1, c0):
 
 
 @njit(cache=True, error_model="numpy")
-def oriented(G, e2, p, q):
-    """The oriented epipolar constraint of the samples p, q (n, 2) under ``G`` with left null vector
-    ``e2``: ``(e' × q) · (G p)`` of one sign (zeros allowed)."""
+def oriented(G, e2, p, q, zero_tol=-1.0):
+    """The oriented epipolar constraint of the samples p, q (n, 2) under ``G`` (unit norm) with
+    left null vector ``e2`` (unit): the signs of ``(e' × q) · (G p)`` agree. A match whose term is
+    at most ``zero_tol·|(x, y, 1)|·|(u, v, 1)|`` in magnitude (it lies at an epipole, up to
+    rounding) fails the test when ``zero_tol >= 0``, and is left out of the sign comparison
+    when ``zero_tol`` is negative (the default)."""
     ref = 0.0
     for n in range(p.shape[0]):
         x, y = p[n, 0], p[n, 1]
@@ -653,7 +661,9 @@ def oriented(G, e2, p, q):
         g1 = G[1, 0] * x + G[1, 1] * y + G[1, 2]
         g2 = G[2, 0] * x + G[2, 1] * y + G[2, 2]
         sn = (e2[1] - e2[2] * v) * g0 + (e2[2] * u - e2[0]) * g1 + (e2[0] * v - e2[1] * u) * g2
-        if n == 0:
+        if zero_tol >= 0 and not abs(sn) > zero_tol * math.sqrt((x * x + y * y + 1.0) * (u * u + v * v + 1.0)):
+            return False
+        if ref == 0.0:
             ref = sn
         elif not sn * ref >= 0:
             return False
