@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-__all__ = ["cholesky_factor", "cholesky_solve", "cholesky_substitute", "inv3"]
+__all__ = ["cholesky_factor", "cholesky_solve", "cholesky_substitute", "inv3", "smallest_eigvec"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -120,4 +121,60 @@ def cholesky_solve(A, b, x):  # pragma: no cover - compiled
     if not cholesky_factor(A):
         return False
     cholesky_substitute(A, b, x)
+    return True
+
+
+@njit(cache=True)
+def smallest_eigvec(M, v, L):  # pragma: no cover - compiled
+    """v <- the unit eigenvector of the smallest eigenvalue of the symmetric PSD 9x9 ``M``, by
+    inverse iteration from ``v`` (on ``M + 1e-13 tr(M) I``, Cholesky factor in ``L``) until the
+    direction changes by less than 1e-15 (at most 100 steps). False if ``M`` is zero or ``v`` is.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.random.default_rng(0).normal(size=(20, 9)); M = A.T @ A
+    >>> v, L = np.ones(9), np.empty((9, 9))
+    >>> ok = smallest_eigvec(M, v, L)
+    >>> w = np.linalg.eigh(M)[1][:, 0]
+    >>> bool(ok), bool(min(np.abs(v - w).max(), np.abs(v + w).max()) < 1e-10)
+    (True, True)
+    """
+    tr = 0.0
+    for i in range(9):
+        tr += M[i, i]
+    if not tr > 0:
+        return False
+    shift = 1e-13 * tr
+    for i in range(9):
+        for j in range(i + 1):
+            L[i, j] = M[i, j]
+        L[i, i] += shift
+    if not cholesky_factor(L):
+        return False
+    nv = 0.0
+    for i in range(9):
+        nv += v[i] * v[i]
+    if not nv > 0:
+        return False
+    nv = np.sqrt(nv)
+    for i in range(9):
+        v[i] /= nv
+    y = np.empty(9)
+    for _ in range(100):
+        cholesky_substitute(L, v, y)  # L Lᵀ y = v
+        ny = 0.0
+        for i in range(9):
+            ny += y[i] * y[i]
+        ny = np.sqrt(ny)
+        if not (ny > 0 and np.isfinite(ny)):
+            return False
+        dot = 0.0
+        for i in range(9):
+            y[i] /= ny
+            dot += y[i] * v[i]
+        for i in range(9):
+            v[i] = y[i]
+        if 1.0 - abs(dot) < 1e-15:
+            break
     return True

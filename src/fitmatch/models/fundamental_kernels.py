@@ -112,6 +112,12 @@ def rank2_unit(F):
     """The nearest rank-2 matrix (Frobenius) of a 3x3 ``F``, unit norm, and the left null vector
     ``e'`` of it (``Gᵀ e' = 0``, unit): ``(G, e2)``."""
     U, s, V = svd3(F)
+    return _rank2_of_svd(U, s, V)
+
+
+@njit(cache=True, error_model="numpy")
+def _rank2_of_svd(U, s, V):
+    """:func:`rank2_unit` from the SVD ``svd3(F)``."""
     G = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -690,6 +696,6 @@ def oriented_batch(F, src, dst):
 def check_rank2(M):
     """``(ok, G)``: whether the 3x3 ``M`` has rank >= 2 (second singular value above 1e-12 times
     the first) and its nearest rank-2 unit-norm matrix."""
-    _, s, _ = svd3(M)
-    G, _ = rank2_unit(M)
+    U, s, V = svd3(M)
+    G, _ = _rank2_of_svd(U, s, V)
     return s[1] > 1e-12 * s[0], G

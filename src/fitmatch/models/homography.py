@@ -20,7 +20,7 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.homography import (apply_homography, dlt_homography, is_degenerate_sample,
                                           normalize_scale, normalizing_transform,
                                           symmetric_transfer_error)
-from fitmatch.geometry.small_linalg import cholesky_factor, cholesky_substitute, inv3
+from fitmatch.geometry.small_linalg import inv3, smallest_eigvec
 from fitmatch.geometry.ste_refine import refine_homography_ste
 from fitmatch.models.base import Model, sample_models
 
@@ -402,51 +402,6 @@ def _inliers(H, src, dst, threshold, mask):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _smallest_eigvec(M, v, L):  # pragma: no cover - compiled
-    """v <- the unit eigenvector of the smallest eigenvalue of the symmetric PSD 9x9 ``M``, by
-    inverse iteration from ``v`` (on ``M + 1e-13 tr(M) I``, Cholesky factor in ``L``) until the
-    direction changes by less than 1e-15 (at most 100 steps). False if ``M`` is zero or ``v`` is."""
-    tr = 0.0
-    for i in range(9):
-        tr += M[i, i]
-    if not tr > 0:
-        return False
-    shift = 1e-13 * tr
-    for i in range(9):
-        for j in range(i + 1):
-            L[i, j] = M[i, j]
-        L[i, i] += shift
-    if not cholesky_factor(L):
-        return False
-    nv = 0.0
-    for i in range(9):
-        nv += v[i] * v[i]
-    if not nv > 0:
-        return False
-    nv = np.sqrt(nv)
-    for i in range(9):
-        v[i] /= nv
-    y = np.empty(9)
-    for _ in range(100):
-        cholesky_substitute(L, v, y)  # L Lᵀ y = v
-        ny = 0.0
-        for i in range(9):
-            ny += y[i] * y[i]
-        ny = np.sqrt(ny)
-        if not (ny > 0 and np.isfinite(ny)):
-            return False
-        dot = 0.0
-        for i in range(9):
-            y[i] /= ny
-            dot += y[i] * v[i]
-        for i in range(9):
-            v[i] = y[i]
-        if 1.0 - abs(dot) < 1e-15:
-            break
-    return True
-
-
-@njit(cache=True)
 def _polish_kernel(cur, src, dst, T1, T2inv, T2, threshold, iterations, min_inliers):  # pragma: no cover
     """:func:`inlier_dlt_refine` in place on ``cur`` (K, 3, 3)."""
     K = cur.shape[0]
@@ -504,7 +459,7 @@ def _polish_kernel(cur, src, dst, T1, T2inv, T2, threshold, iterations, min_inli
             for i in range(3):
                 for j in range(3):
                     vec[3 * i + j] = T2[i, 0] * tmp[0, j] + T2[i, 1] * tmp[1, j] + T2[i, 2] * tmp[2, j]
-            if not _smallest_eigvec(M, vec, L):
+            if not smallest_eigvec(M, vec, L):
                 break
             for i in range(3):
                 for j in range(3):
