@@ -10,7 +10,7 @@ from scipy.optimize import least_squares
 from fitmatch.datasets.synthetic import planted_motions
 from fitmatch.models.fundamental import (eight_point, inlier_eight_point_refine, refine_fundamental, sampson_distance,
                                          seven_point)
-from fitmatch.models.fundamental_kernels import check_rank2, hartley, null2, oriented, rank2_unit, svd3
+from fitmatch.models.fundamental_kernels import check_rank2, hartley, null2, oriented, rank2_unit, seven_point_batch, svd3
 
 
 def _hom(p):
@@ -233,3 +233,88 @@ def test_seven_point_solutions_match_opencv_fm_7point_and_satisfy_the_constraint
             scale = np.abs(_hom(q)).max(1) * np.abs(_hom(p)).max(1)
             assert np.all(np.abs(np.einsum("ni,ij,nj->n", _hom(q), Fj, _hom(p))) <= 1e-8 * scale)
     assert n_kept > 100     # the comparison ran on many solutions
+
+
+def _near_degenerate_samples(seed, per_kind=150):
+    """7-match samples of a noisy two-motion scene with outliers, as drawn, and altered the ways real
+    match sets are: one image point matched twice (in either image, or both), three matches on one
+    point, a near-duplicate, pixel-rounded coordinates."""
+    rng = np.random.default_rng(seed)
+    src, dst, _, _ = planted_motions(seed=seed, n_motions=2, per_motion=60, n_outliers=30, noise=0.5)
+    S, D = [], []
+    for kind in range(7):
+        for _ in range(per_kind):
+            idx = rng.choice(len(src), 7, replace=False)
+            p, q = src[idx].copy(), dst[idx].copy()
+            if kind == 1:
+                q[1] = q[0]
+            elif kind == 2:
+                p[1] = p[0]
+            elif kind == 3:
+                q[1], p[3] = q[0], p[2]
+            elif kind == 4:
+                p, q = np.round(p), np.round(q)
+            elif kind == 5:
+                q[1] = q[0] + rng.normal(0, 1e-6, 2)
+            elif kind == 6:
+                q[1] = q[2] = q[0]
+            S.append(p)
+            D.append(q)
+    return np.array(S), np.array(D)
+
+
+def _same_solution_sets(src, dst):
+    """(samples whose solution counts differ, largest entry difference of paired solutions) between
+    the pivoted and the SVD null space of the 7-point solver."""
+    Fa, ka = seven_point_batch(src, dst, 1e-3, svd=True)
+    Fb, kb = seven_point_batch(src, dst, 1e-3)
+    ca, cb = np.bincount(ka, minlength=len(src)), np.bincount(kb, minlength=len(src))
+    worst = 0.0
+    for j in np.flatnonzero(ca == cb):
+        for F in Fb[kb == j]:
+            worst = max(worst, min(_same_up_to_sign(F, G) for G in Fa[ka == j]))
+    return int(np.sum(ca != cb)), worst, len(kb)
+
+
+def test_pivoted_and_svd_null_spaces_give_the_same_solutions_on_near_degenerate_samples():
+    src, dst = map(np.concatenate, zip(*[_near_degenerate_samples(s) for s in range(8)]))
+    n_diff, worst, n_models = _same_solution_sets(src, dst)
+    # (with the zero terms of the oriented test allowed, about 8 % of these samples differed in count)
+    assert n_diff == 0 and worst < 1e-9 and n_models > 3000
+
+
+def test_pivoted_and_svd_null_spaces_agree_on_real_samples(data_dir):
+    from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, adelaide_fundamental
+
+    rng = np.random.default_rng(0)
+    S, D = [], []
+    for name in ADELAIDE_F_SCENES:     # uniform samples, and local ones (a match and 6 of its 12 nearest)
+        m = adelaide_fundamental(name).matches
+        near = np.argsort(((m[:, None, :2] - m[None, :, :2]) ** 2).sum(-1), axis=1)[:, 1:13]
+        for _ in range(300):
+            i = rng.integers(len(m))
+            for idx in (rng.choice(len(m), 7, replace=False), np.r_[i, rng.choice(near[i], 6, replace=False)]):
+                S.append(m[idx, :2])
+                D.append(m[idx, 2:])
+    n_diff, worst, n_models = _same_solution_sets(np.array(S), np.array(D))
+    assert n_diff == 0 and worst < 1e-9 and n_models > 2500
+
+
+def test_no_solution_puts_its_epipole_on_a_duplicated_sample_point():
+    # exact data with one dst point matched twice (the second src point on its epipolar line): the
+    # 7x9 system keeps rank 7, and one root of the cubic is the spurious F with e' at that point
+    hits = 0
+    for seed in range(20):
+        src, dst, _, Fs = planted_motions(seed=seed, n_motions=1, per_motion=7, n_outliers=0, noise=0.0)
+        F0 = Fs[0]
+        line = F0.T @ np.r_[dst[0], 1.0]
+        d = np.array([line[1], -line[0]]) / np.hypot(line[0], line[1])
+        src[1] = src[0] + 5.0 * d          # on the epipolar line of dst[0], near src[0]
+        dst[1] = dst[0]
+        F, _ = seven_point(src[None], dst[None])
+        assert min(_same_up_to_sign(G, F0 / np.linalg.norm(F0)) for G in F) < 1e-7
+        e2 = np.linalg.svd(F)[0][:, :, 2]                       # left null vectors (unit)
+        q = np.r_[dst[0], 1.0] / np.linalg.norm(np.r_[dst[0], 1.0])
+        assert np.all(np.linalg.norm(np.cross(e2, q), axis=1) > 1e-6)
+        hits += len(F)
+    assert hits >= 20
