@@ -130,7 +130,9 @@ def test_inlier_polish_against_a_numpy_reference():
         got = inlier_eight_point_refine(props, src, dst, 2.0, iterations=iters)
         ref = _polish_reference(props, src, dst, 2.0, iters)
         for G, R in zip(got, ref):
-            assert _same_up_to_sign(G, R) < 1e-9
+            # the inverse iteration stops when its direction turns by less than ~4.5e-8 rad
+            # (1 - |cos| < 1e-15); the reference takes LAPACK's SVD
+            assert _same_up_to_sign(G, R) < 1e-7
 
 
 def _scipy_sampson_lm(F, src, dst):
@@ -318,3 +320,22 @@ def test_no_solution_puts_its_epipole_on_a_duplicated_sample_point():
         assert np.all(np.linalg.norm(np.cross(e2, q), axis=1) > 1e-6)
         hits += len(F)
     assert hits >= 20
+
+
+def test_smallest_eigvecs_match_numpy_eigh():
+    from fitmatch.models.fundamental_kernels import smallest_eigvecs
+
+    rng = np.random.default_rng(11)
+    # normal matrices of 8..60 random rows (8 rows: rank 8, an exact fit), random start models
+    Ms = np.array([(lambda A: A.T @ A)(rng.normal(size=(n, 9))) for n in (8, 9, 20, 60) for _ in range(10)])
+    cur = rng.normal(size=(len(Ms), 3, 3))
+    vecs, ok = smallest_eigvecs(Ms, cur, np.arange(len(Ms)), np.eye(3), np.eye(3))
+    assert ok.all()
+    w, V = np.linalg.eigh(Ms)
+    for t in range(len(Ms)):
+        v, ref = vecs[t, :, 0], V[t, :, 0]
+        assert abs(np.linalg.norm(v) - 1) < 1e-12
+        assert v @ Ms[t] @ v <= w[t, 0] + 1e-12 * w[t, 8]
+        if w[t, 1] > 2 * w[t, 0]:       # a simple smallest eigenvalue: the same direction
+            assert min(np.abs(v - ref).max(), np.abs(v + ref).max()) < 1e-7
+    assert not smallest_eigvecs(np.zeros((1, 9, 9)), cur[:1], np.arange(1), np.eye(3), np.eye(3))[1][0]

@@ -2,7 +2,8 @@
 
 The Levenberg–Marquardt refits of homographies (9 unknowns) and fundamental matrices (7 unknowns)
 solve one small symmetric positive definite system per step, the inlier polish of a homography
-runs inverse iteration on a 9×9 matrix, and the transfer errors need 3×3 inverses; calling LAPACK
+runs inverse iteration on a 9×9 matrix (so does the 8-point polish of a fundamental matrix), and the
+transfer errors need 3×3 inverses; calling LAPACK
 for each costs more than the arithmetic. These kernels are plain loops that numba compiles inline.
 """
 

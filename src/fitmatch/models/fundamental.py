@@ -31,7 +31,8 @@ from fitmatch.models.base import Model
 from fitmatch.models.homography import batched_minimal_dlt
 from fitmatch.models.fundamental_kernels import (check_rank2, cubic_roots_batch, lm_sampson, normal_matrices,
                                                  oriented_batch, polish_accept, rank2_unit_batch, sampson_matrix,
-                                                 sampson_sum, seven_point_batch, symmetric_epipolar_matrix)
+                                                 sampson_sum, seven_point_batch, smallest_eigvecs,
+                                                 symmetric_epipolar_matrix)
 
 def _homogeneous(p: np.ndarray) -> np.ndarray:
     return np.concatenate([p, np.ones(p.shape[:-1] + (1,))], axis=-1)
@@ -236,8 +237,8 @@ def inlier_eight_point_refine(models, src: np.ndarray, dst: np.ndarray, threshol
                               min_inliers: int = 8) -> list[np.ndarray]:
     """Re-fit every model by the normalised 8-point method on its matches with Sampson distance below
     ``threshold``, ``iterations`` times (all models at once: one 9x9 normal matrix per model from
-    per-match blocks, one batched eigen-decomposition). A model with fewer than ``min_inliers``
-    inliers, or whose refit has fewer inliers than before, is kept.
+    per-match blocks, its smallest eigenvector by inverse iteration started at the model). A model
+    with fewer than ``min_inliers`` inliers, or whose refit has fewer inliers than before, is kept.
     """
     K = len(models)
     if K == 0:
@@ -252,11 +253,15 @@ def inlier_eight_point_refine(models, src: np.ndarray, dst: np.ndarray, threshol
     inl = sampson_matrix(cur, src, dst, np.inf) < threshold
     n_in = inl.sum(axis=0)
     frozen = np.zeros(K, np.bool_)     # the next round would repeat the last one: skipped
+    T1i, T2iT = np.linalg.inv(T1), np.ascontiguousarray(np.linalg.inv(T2).T)
     for _ in range(iterations):
         todo = np.flatnonzero((n_in >= min_inliers) & ~frozen)
         if not len(todo):
             break
-        _, vecs = np.linalg.eigh(normal_matrices(R, inl, todo))
+        Ms = normal_matrices(R, inl, todo)
+        vecs, ok = smallest_eigvecs(Ms, cur, todo, T1i, T2iT)
+        if not ok.all():
+            vecs[~ok] = np.linalg.eigh(Ms[~ok])[1][:, :, :1]
         polish_accept(vecs, todo, T1, T2, src, dst, float(threshold), cur, inl, n_in, frozen)
     return [cur[k] for k in range(K)]
 
@@ -357,6 +362,7 @@ class FundamentalModel(Model):
     polish_radius = 2.0
     restarts = 2
     split_proposals = 10
+    compiled_sampling = True
 
     def __init__(self, collinear_tol: float = 1e-3, cost: str = "sampson"):
         if cost not in COSTS:

@@ -4,12 +4,13 @@ Small dense linear algebra written out for 3x3 matrices (one-sided Jacobi SVD, d
 rank-2 projection), so that the per-sample and per-model work runs without NumPy call overhead:
 
 * :func:`seven_point_batch`: the 7-point solver over K samples (degeneracy tests, the null space of
-  the 7x9 system by Gaussian elimination with complete pivoting (:func:`null2`), closed-form cubic, rank 2, oriented epipolar
-  constraint);
+  the 7x9 system by Gaussian elimination with complete pivoting (:func:`null2`), closed-form cubic,
+  rank 2, oriented epipolar constraint with a root rejected when a sample match lies at its
+  epipole);
 * :func:`sampson_matrix`: the (N, L) Sampson-distance cost matrix;
-* :func:`normal_matrices`, :func:`polish_accept`: the two halves of one round of the inlier
-  8-point polish (normal matrices of the inliers; rank-2 refits, their inliers and the
-  keep-if-not-fewer rule) around one batched symmetric eigen-decomposition;
+* :func:`normal_matrices`, :func:`smallest_eigvecs`, :func:`polish_accept`: one round of the
+  inlier 8-point polish (normal matrices of the inliers; their smallest eigenvectors by inverse
+  iteration; rank-2 refits, their inliers and the keep-if-not-fewer rule);
 * :func:`lm_sampson`: Levenberg–Marquardt on the signed Sampson errors over rank-2 matrices
   ``U diag(1, σ, 0) Vᵀ`` with an analytic Jacobian.
 
@@ -30,11 +31,11 @@ import math
 import numpy as np
 from numba import njit
 
-from fitmatch.geometry.small_linalg import cholesky_solve
+from fitmatch.geometry.small_linalg import cholesky_solve, smallest_eigvec
 
 __all__ = ["svd3", "rank2_unit", "rank2_unit_batch", "cubic_roots", "cubic_roots_batch", "seven_point_batch",
-           "null2", "sampson_matrix", "sampson_sum", "normal_matrices", "polish_accept", "lm_sampson", "hartley",
-           "oriented", "oriented_batch", "check_rank2", "big_residual"]
+           "null2", "sampson_matrix", "sampson_sum", "normal_matrices", "smallest_eigvecs", "polish_accept",
+           "lm_sampson", "hartley", "oriented", "oriented_batch", "check_rank2", "big_residual"]
 
 #: the residual that replaces a non-finite Sampson error inside the LM
 big_residual = 1e6
@@ -453,8 +454,30 @@ def normal_matrices(R, inl, todo):
 
 
 @njit(cache=True, error_model="numpy")
+def smallest_eigvecs(Ms, cur, todo, T1inv, T2invT):
+    """The unit eigenvector of the smallest eigenvalue of each normal matrix ``Ms[t]`` (9x9), by
+    inverse iteration (:func:`fitmatch.geometry.small_linalg.smallest_eigvec`) started at the
+    model ``cur[todo[t]]`` in the normalised coordinates (``T2⁻ᵀ F T1⁻¹``): ``(vecs (T, 9, 1),
+    ok (T,))``, ``ok[t]`` False where it failed (zero matrix, no Cholesky factor)."""
+    T = len(todo)
+    vecs = np.empty((T, 9, 1))
+    ok = np.empty(T, np.bool_)
+    L = np.empty((9, 9))
+    v = np.empty(9)
+    for t in range(T):
+        Fn = T2invT @ cur[todo[t]] @ T1inv
+        for i in range(3):
+            for j in range(3):
+                v[3 * i + j] = Fn[i, j]
+        ok[t] = smallest_eigvec(Ms[t], v, L)
+        for i in range(9):
+            vecs[t, i, 0] = v[i]
+    return vecs, ok
+
+
+@njit(cache=True, error_model="numpy")
 def polish_accept(vecs, todo, T1, T2, src, dst, thr, cur, inl, n_in, frozen):
-    """One polish round after the eigen-decomposition: each ``todo[t]`` model's refit is the
+    """One polish round after the eigenvectors: each ``todo[t]`` model's refit is the
     smallest eigenvector ``vecs[t, :, 0]``, projected to rank 2 in the normalised coordinates and
     mapped back (``T2ᵀ F T1``); it replaces ``cur[k]`` (with its inliers ``inl[:, k]`` and count ``n_in[k]``) when it has at least
     as many inliers below ``thr``. ``frozen[k]`` is set when the next round would repeat this one
