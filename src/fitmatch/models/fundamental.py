@@ -8,9 +8,12 @@
 * minimal solver: 7 matches (:func:`seven_point`): the 2-dimensional null space of the 7x9
   normalised design matrix and the cubic ``det(α F1 + (1 - α) F2) = 0`` solved in closed form,
   up to 3 real solutions, each projected to rank 2 and checked against the oriented epipolar
-  constraint; degenerate samples (all points of an image nearly collinear, or a design matrix of
+  constraint (a solution is rejected when a sample match lies at one of its epipoles: when one
+  image point of the sample is matched twice, one root of the cubic always puts the epipole
+  there, satisfying both matches whatever the rest); degenerate samples (all points of an image nearly collinear, or a design matrix of
   rank below 7, as when all 7 points lie on one plane with no noise) give no solution;
-* polish: normalised 8-point least squares on the inliers, rank 2 enforced by SVD in the
+* polish: normalised 8-point least squares on the inliers (the smallest eigenvector of the normal
+  matrix by inverse iteration from the model polished), rank 2 enforced by SVD in the
   normalised coordinates (:func:`eight_point`, :func:`inlier_eight_point_refine`);
 * refinement: Levenberg–Marquardt on the squared Sampson errors of the inliers over rank-2
   matrices (orthonormal representation ``U diag(1, σ, 0) Vᵀ``), :func:`refine_fundamental`.
@@ -76,7 +79,8 @@ def seven_point(src: np.ndarray, dst: np.ndarray, collinear_tol: float = 1e-3) -
     -------
     F : ndarray (M, 3, 3)
         Rank 2, unit Frobenius norm, ``dst^T F src ≈ 0`` on the sample, oriented-constraint
-        consistent.
+        consistent, no sample match at an epipole (its oriented-constraint term within 1e-10
+        of zero, relative).
     sample : ndarray (M,) int
         The sample of each solution (non-decreasing).
 
