@@ -1508,85 +1508,51 @@ _F_SIZE = 4
 
 
 @njit(cache=True)
-def _buffer_sizes(nl, nr):
-    """Lengths of the packed buffers I, F, S for n_left = nl, n_right = nr."""
+def _layout(nl, nr):
+    """Start offsets of the named arrays inside the packed buffers I and F for n_left = nl,
+    n_right = nr (each array's length is the next offset minus its own; the last entry is the
+    buffer's length). The order is that of ``_views``."""
     N = nl + nr + 2
     M = max(nl, nr)
     nb = (nl >> _BLOCK_SHIFT) + 1
-    return (_H_SIZE + 5 * nl + 6 * nr + 6 * N + 2 + 2 * M + 2 * nb,
-            _F_SIZE + nl + 4 * N + 2 + M + nb, N + nr)
+    # I: row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start, r_len,
+    #    r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt
+    li = np.array((nl, nr, nr, nl, N, nr, N, N, N, N, N + 2, nl, nl, nl, nr, nr, nr, M, M, nb,
+                   nb), dtype=np.int64)
+    # F: match_cost, pi, dist, pred_cost, akey, upd_cost, bsum
+    lf = np.array((nl, N, N, N, N + 2, M, nb), dtype=np.int64)
+    oi = np.empty(li.size + 1, dtype=np.int64)
+    of = np.empty(lf.size + 1, dtype=np.int64)
+    oi[0] = _H_SIZE
+    of[0] = _F_SIZE
+    oi[1:] = _H_SIZE + np.cumsum(li)
+    of[1:] = _F_SIZE + np.cumsum(lf)
+    return oi, of
+
+
+@njit(cache=True)
+def _buffer_sizes(nl, nr):
+    """Lengths of the packed buffers I, F, S for n_left = nl, n_right = nr."""
+    oi, of = _layout(nl, nr)
+    return oi[-1], of[-1], nl + nr + 2 + nr
 
 
 @njit(cache=True)
 def _views(I, F, S, nl, nr):
-    """The named arrays inside the packed buffers (see ``_buffer_sizes``), in the order
+    """The named arrays inside the packed buffers (offsets from ``_layout``), in the order
     row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start, r_len,
     r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt | match_cost, pi, dist,
     pred_cost, akey, upd_cost, bsum | state, col_sat (bool)."""
+    o, f = _layout(nl, nr)
     N = nl + nr + 2
-    M = max(nl, nr)
-    nb = (nl >> _BLOCK_SHIFT) + 1
-    o = _H_SIZE
-    row_to = I[o:o + nl]
-    o += nl
-    col_from = I[o:o + nr]
-    o += nr
-    hc = I[o:o + nr]
-    o += nr
-    hr = I[o:o + nl]
-    o += nl
-    tpos = I[o:o + N]
-    o += N
-    dlist = I[o:o + nr]
-    o += nr
-    pred = I[o:o + N]
-    o += N
-    heap = I[o:o + N]
-    o += N
-    pos = I[o:o + N]
-    o += N
-    touched = I[o:o + N]
-    o += N
-    aref = I[o:o + N + 2]
-    o += N + 2
-    r_start = I[o:o + nl]
-    o += nl
-    r_len = I[o:o + nl]
-    o += nl
-    r_cap = I[o:o + nl]
-    o += nl
-    c_start = I[o:o + nr]
-    o += nr
-    c_len = I[o:o + nr]
-    o += nr
-    c_cap = I[o:o + nr]
-    o += nr
-    mark = I[o:o + M]
-    o += M
-    upd_idx = I[o:o + M]
-    o += M
-    dirty = I[o:o + nb]
-    o += nb
-    bcnt = I[o:o + nb]
-    o = _F_SIZE
-    match_cost = F[o:o + nl]
-    o += nl
-    pi = F[o:o + N]
-    o += N
-    dist = F[o:o + N]
-    o += N
-    pred_cost = F[o:o + N]
-    o += N
-    akey = F[o:o + N + 2]
-    o += N + 2
-    upd_cost = F[o:o + M]
-    o += M
-    bsum = F[o:o + nb]
-    state = S[:N]
-    col_sat = S[N:N + nr].view(np.bool_)
-    return (row_to, col_from, hc, hr, tpos, dlist, pred, heap, pos, touched, aref, r_start,
-            r_len, r_cap, c_start, c_len, c_cap, mark, upd_idx, dirty, bcnt, match_cost, pi, dist,
-            pred_cost, akey, upd_cost, bsum, state, col_sat)
+    return (I[o[0]:o[1]], I[o[1]:o[2]], I[o[2]:o[3]], I[o[3]:o[4]], I[o[4]:o[5]],
+            I[o[5]:o[6]], I[o[6]:o[7]], I[o[7]:o[8]], I[o[8]:o[9]], I[o[9]:o[10]],
+            I[o[10]:o[11]], I[o[11]:o[12]], I[o[12]:o[13]], I[o[13]:o[14]], I[o[14]:o[15]],
+            I[o[15]:o[16]], I[o[16]:o[17]], I[o[17]:o[18]], I[o[18]:o[19]], I[o[19]:o[20]],
+            I[o[20]:o[21]],
+            F[f[0]:f[1]], F[f[1]:f[2]], F[f[2]:f[3]], F[f[3]:f[4]], F[f[4]:f[5]], F[f[5]:f[6]],
+            F[f[6]:f[7]],
+            S[:N], S[N:N + nr].view(np.bool_))
 
 
 @njit(cache=True)
