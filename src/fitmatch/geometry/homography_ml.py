@@ -378,13 +378,7 @@ def _readmit_refit(src, dst, H0, eps, rounds, cost, test, max_iter, tol):
     """Compiled :func:`readmit_refit`: returns (H, mask, fits, status), status 1 when a round
     found fewer than 4 (or collinear) matches within eps."""
     n = src.shape[0]
-    mx = 0.0
-    my = 0.0
-    for i in range(n):
-        mx += src[i, 0]
-        my += src[i, 1]
-    mx /= n
-    my /= n
+    mx, my = _centroid(src, np.arange(n))
     H = H0.copy()
     r = np.empty(n)
     _test_residuals(H, src, dst, test, mx, my, r)
