@@ -366,7 +366,6 @@ class FundamentalModel(Model):
     polish_radius = 2.0
     restarts = 2
     split_proposals = 10
-    compiled_sampling = True
 
     def __init__(self, collinear_tol: float = 1e-3, cost: str = "sampson"):
         if cost not in COSTS:
