@@ -43,7 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fitmatch.engines.graphcut import alpha_expansion, energy_parts
+from fitmatch.engines.graphcut import alpha_expansion, energy_parts, support_label_costs
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.geometry.graph import neighbour_lists
@@ -178,7 +178,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
-          outlier_smoothness: float | None = None) -> PearlResult:
+          outlier_smoothness: float | None = None, label_cost_support: float | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -276,6 +276,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         outlier (an edge between two models costs λ, between a model and the outlier label
         ``outlier_smoothness · λ``; the bounds keep the term a metric). Default 1 (plain Potts)
         for both classes; measured on AdelaideRMF-F in docs/guide/multi-model.md.
+    label_cost_support : float, optional
+        s > 0 (matches): each model's label cost scales with its support,
+        ``β · min(1, n / s)`` with n the matches whose cost under the model is below T
+        (:func:`fitmatch.engines.graphcut.support_label_costs`), so a model explaining few matches
+        pays less than β, while a model that splits a larger motion still explains most of it and
+        pays β. A refit is then kept only when its members' data term plus its label cost does
+        not increase. Default None: β for every model.
 
     Returns
     -------
@@ -328,6 +335,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     cost_power = positive_float(cost_power, "cost_power")
     out_smooth = positive_float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness,
                                 "outlier_smoothness")
+    support = None if label_cost_support is None else positive_float(label_cost_support, "label_cost_support")
     if not 0.5 <= out_smooth <= 1.0:
         raise InputError(f"outlier_smoothness must lie in [0.5, 1], got {outlier_smoothness!r}")
     cap = positive_float(cap_factor, "cap_factor") * T
@@ -393,7 +401,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         D = np.empty((N, len(ms) + 1))
         D[:, :-1] = data_costs(ms, src, dst)
         D[:, -1] = T
-        h = np.r_[np.full(len(ms), beta), 0.0]
+        h = np.r_[support_label_costs(D[:, :-1], T, beta, support), 0.0]
         return D, h
 
     def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
@@ -449,7 +457,12 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            new = data_costs([H2], src[members], dst[members]).sum()
+            if support is None:
+                new = data_costs([H2], src[members], dst[members]).sum()
+            else:  # the label cost moves with the model's support
+                d2 = data_costs([H2], src, dst)
+                new = d2[members, 0].sum() + support_label_costs(d2, T, beta, support)[0]
+                old = old + h[k]
             keep = H2 if new <= old else H
             if keep is H or np.array_equal(keep, H):
                 unchanged.add(key)
@@ -492,7 +505,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
-                      split_refresh=n_split_ref, outlier_smoothness=out_smooth)
+                      split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
