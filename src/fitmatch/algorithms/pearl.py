@@ -178,7 +178,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
-          outlier_smoothness: float | None = None, label_cost_support: float | None = None) -> PearlResult:
+          outlier_smoothness: float | None = None, label_cost_support: float | None = None,
+          label_cost_floor: float | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -281,8 +282,12 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         ``β · min(1, n / s)`` with n the matches whose cost under the model is below T
         (:func:`fitmatch.engines.graphcut.support_label_costs`), so a model explaining few matches
         pays less than β, while a model that splits a larger motion still explains most of it and
-        pays β. A refit is then kept only when its members' data term plus its label cost does
-        not increase. Default None: β for every model.
+        pays β; never below ``label_cost_floor``. A refit is then kept only when its members'
+        data term plus its label cost does not increase. Default None: β for every model.
+    label_cost_floor : float, optional
+        The least label cost under ``label_cost_support`` (capped at β). Default: the minimal
+        sample size times T (7·T for F, 4·T for H), what a model fitted exactly to a minimal
+        sample of any matches saves; below it, chance models of a few outliers pay for themselves.
 
     Returns
     -------
@@ -336,6 +341,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     out_smooth = positive_float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness,
                                 "outlier_smoothness")
     support = None if label_cost_support is None else positive_float(label_cost_support, "label_cost_support")
+    # a model fitted exactly to its minimal sample saves sample_size * T on any matches
+    floor = positive_float(M.sample_size * T if label_cost_floor is None else label_cost_floor, "label_cost_floor",
+                           allow_zero=True)
     if not 0.5 <= out_smooth <= 1.0:
         raise InputError(f"outlier_smoothness must lie in [0.5, 1], got {outlier_smoothness!r}")
     cap = positive_float(cap_factor, "cap_factor") * T
@@ -401,7 +409,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         D = np.empty((N, len(ms) + 1))
         D[:, :-1] = data_costs(ms, src, dst)
         D[:, -1] = T
-        h = np.r_[support_label_costs(D[:, :-1], T, beta, support), 0.0]
+        h = np.r_[support_label_costs(D[:, :-1], T, beta, support, floor), 0.0]
         return D, h
 
     def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
@@ -461,7 +469,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 new = data_costs([H2], src[members], dst[members]).sum()
             else:  # the label cost moves with the model's support
                 d2 = data_costs([H2], src, dst)
-                new = d2[members, 0].sum() + support_label_costs(d2, T, beta, support)[0]
+                new = d2[members, 0].sum() + support_label_costs(d2, T, beta, support, floor)[0]
                 old = old + h[k]
             keep = H2 if new <= old else H
             if keep is H or np.array_equal(keep, H):
@@ -505,7 +513,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
-                      split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support)
+                      split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support,
+                      label_cost_floor=floor)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
