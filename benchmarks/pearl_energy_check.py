@@ -48,7 +48,8 @@ def labelling_energy(src, dst, labels, models, cfg):
     D = np.empty((len(src), len(models) + 1))
     D[:, :-1] = M.costs(models, src, dst, cap=10.0 * T)
     D[:, -1] = T
-    h = np.r_[support_label_costs(D[:, :-1], T, beta, cfg.get("label_cost_support")), 0.0]
+    floor = cfg.get("label_cost_floor", M.sample_size * T)
+    h = np.r_[support_label_costs(D[:, :-1], T, beta, cfg.get("label_cost_support"), floor), 0.0]
     edges = M.neighbourhood(src, dst)
     lab = np.where(labels < 0, len(models), labels)
     lw = None if os_ == 1.0 else np.r_[np.ones(len(models)), os_]

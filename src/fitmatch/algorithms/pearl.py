@@ -11,6 +11,8 @@ with ``D_p(θ_h)`` the model class's cost in pixels (homography: symmetric trans
 without Q; fundamental matrix: Sampson distance), capped at ``cap_factor * T``, ``D_p(φ) = T``
 for the outlier label φ (no label cost), N the Delaunay triangulation of the left points, and
 ``c = 1`` between two models, ``c = outlier_smoothness`` (in [0.5, 1]) between a model and φ.
+With ``label_cost_support`` the β of each model scales with its support
+(:func:`fitmatch.engines.graphcut.support_label_costs`).
 
 1. *Propose*: ``n_proposals`` models from random minimal samples (the model's minimal solver:
    4-point DLT, 7-point F), spatially local by default (a match and its graph neighbours),
