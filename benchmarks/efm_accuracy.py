@@ -16,7 +16,9 @@ hand-checked points:
   USAC_MAGSAC, PoseLib, pycolmap, and fitmatch.find_homography (2 px).
 
 "main" is the returned model with most matches; "best" the returned model closest to the
-hand-checked points (is the hand-checked plane among the returned models?). The default call's
+hand-checked points (is the hand-checked plane among the returned models?); "points" the model
+``EFMResult.model_index_for`` picks from the image-1 positions of the hand-checked points (what a
+user who points at the plane of interest gets). The default call's
 ``res.main_model`` is the ``ml2`` variant of the main model (``final_refit=2, final_fit="ml"``;
 checked against ``res.refined_models`` whenever the run is not from an older cache). Per model,
 also its support at 2T (matches of the refit's one-model matching) and the area of the convex
@@ -219,6 +221,7 @@ def main(argv=None):
         args.pairs = ["BostonLib", "graf"]
 
     from fitmatch.algorithms.efm.final_refit import model_matching
+    from fitmatch.algorithms.efm.result import EFMResult
     from fitmatch.algorithms.efm.problem import Problem
     from fitmatch.features import match_ratio
     from fitmatch.geometry.homography import apply_homography, symmetric_transfer_error
@@ -267,6 +270,13 @@ def main(argv=None):
                 row["main"] = row["models"][main_h]["variants"]
                 row["best_index"] = int(np.argmin([x["variants"]["efm"]["error"] for x in row["models"]]))
                 row["best"] = row["models"][row["best_index"]]["variants"]
+                # the model a user picks by pointing at the hand-checked points of image 1 (their
+                # image-1 positions only): EFMResult.model_index_for
+                res = EFMResult(models=r["models"], matches=r["matches"], labels=lab, energy=0.0, energy_trace=[],
+                                variant="", initial_matches=np.zeros((0, 2), np.int64),
+                                refined_models=r["refined_models"] or r["models"])
+                row["points_index"] = res.model_index_for(a, f1)
+                row["points"] = row["models"][row["points_index"]]["variants"]
             rows.append(row)
             v = row["main"]
             print(f"{name:12s} s{seed} models {row['n_models']} matches {[x['matches'] for x in row['models']]} "
@@ -275,6 +285,9 @@ def main(argv=None):
                   f"EFM {r['seconds']:.1f}s", flush=True)
             if v:
                 print("   main: " + " ".join(f"{k} {x['error']:.2f}" for k, x in v.items()), flush=True)
+                if row["points_index"] != main_h:
+                    print(f"   model at the hand-checked points of image 1 (#{row['points_index']}, model_index_for): "
+                          + " ".join(f"{k} {x['error']:.2f}" for k, x in row["points"].items()), flush=True)
                 if row["best_index"] != main_h:
                     print(f"   best returned model (#{row['best_index']}): " +
                           " ".join(f"{k} {x['error']:.2f}" for k, x in row["best"].items()), flush=True)
@@ -314,6 +327,14 @@ def main(argv=None):
                            for x in rule_rows if len([m for m in with_model if m['pair'] == x['pair']][0]['models']) > 1))
         print("leave-one-pair-out rule: " + ", ".join(f"{x['pair']}s{x['seed']}:{x['choice']}" for x in lpo_rules) +
               f" -> median {np.median([x['error'] for x in lpo_rules]):.3f}, mean {np.mean([x['error'] for x in lpo_rules]):.3f}")
+    if with_model:
+        pts = [r["points"][DOCUMENTED]["error"] for r in with_model]
+        summary["points_" + DOCUMENTED] = {"median": float(np.median(pts)), "mean": float(np.mean(pts))}
+        print(f"model picked by model_index_for(hand-checked points of image 1), {DOCUMENTED}: median "
+              f"{np.median(pts):.3f}, mean {np.mean(pts):.3f} (main model: median "
+              f"{np.median([r['main'][DOCUMENTED]['error'] for r in with_model]):.3f}, mean "
+              f"{np.mean([r['main'][DOCUMENTED]['error'] for r in with_model]):.3f}); per run "
+              + " ".join(f"{r['pair']}s{r['seed']}:{r['points'][DOCUMENTED]['error']:.2f}" for r in with_model))
     print("over the pairs where EFM returns a model: median of the mean error per pair (px); main model | best model")
     for k in names:
         s = summary[k]

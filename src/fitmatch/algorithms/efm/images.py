@@ -92,6 +92,11 @@ class ImagePairResult:
                       stacklevel=2)
         return self.timings
 
+    def model_index_for(self, points) -> int | None:
+        """``result.model_index_for(points, f1)``: the model whose matches are nearest the given
+        points of image 1 (see :meth:`EFMResult.model_index_for`); None without models."""
+        return self.result.model_index_for(points, self.f1)
+
 
 def view_model_result(res: EFMResult, f1: Features, f2: Features, H: np.ndarray, polish_radius: float = 2.0,
                       polish_start: float = 8.0) -> EFMResult:

@@ -97,3 +97,64 @@ class EFMResult(Result):
             return None
         counts = np.bincount(np.asarray(self.labels, np.int64), minlength=len(self.refined_models))
         return self.refined_models[int(np.argmax(counts))]
+
+    @property
+    def model_matches(self) -> np.ndarray:
+        """Number of matches of each model (``int64``, same order as ``models``): the ranking
+        behind :attr:`main_model`."""
+        return np.bincount(np.asarray(self.labels, np.int64), minlength=len(self.models)).astype(np.int64)
+
+    def model_index_for(self, points, features1) -> int | None:
+        """The model that explains the matches nearest some points of image 1 (None without models).
+
+        Each point votes for the model of the matched feature of image 1 nearest to it
+        (Euclidean distance in pixels); the model with most votes wins, ties going to the model
+        with more matches, then to the lower index. Use it when several planes (or motions) are in
+        view and the one of interest is known by where it is in image 1, for example a region's
+        corners or a few points on it: ``res.refined_models[res.model_index_for(pts, f1)]``.
+
+        Parameters
+        ----------
+        points : array_like (m, 2), m >= 1
+            Pixels of image 1 (the points need not be features).
+        features1 : Features or array_like (n1, 2)
+            The image-1 features the result's ``matches`` index (``f1`` of the call), or their
+            coordinates.
+
+        Returns
+        -------
+        int or None
+            Index into ``models`` / ``refined_models``.
+
+        Examples
+        --------
+        >>> import numpy as np, fitmatch
+        >>> from fitmatch.datasets.synthetic import planted_plane_features
+        >>> from fitmatch.geometry.homography import apply_homography
+        >>> f1, f2, m, lab, Hs = planted_plane_features(seed=0)     # plane k fills strip k of image 1
+        >>> res = fitmatch.efm(f1, f2, seed=0)
+        >>> k = res.model_index_for([[700.0, 300.0]], f1)            # a point in the right-hand strip
+        >>> H = res.refined_models[k]
+        >>> err = apply_homography(H, f1.xy[m[lab == 1, 0]]) - f2.xy[m[lab == 1, 1]]
+        >>> bool(np.median(np.linalg.norm(err, axis=1)) < 1.0)
+        True
+        """
+        from fitmatch.errors import InputError
+        from fitmatch.validation import as_points
+
+        pts = as_points(points, "points")
+        if len(pts) == 0:
+            raise InputError("points must hold at least one point of image 1")
+        xy1 = as_points(getattr(features1, "xy", features1), "features1")
+        if not self.models:
+            return None
+        left = np.asarray(self.matches, np.int64)[:, 0]
+        if left.max() >= len(xy1):
+            raise InputError(f"features1 has {len(xy1)} points but the matches index feature {int(left.max())}: "
+                             "pass the f1 of the call")
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(xy1[left]).query(pts)
+        votes = np.bincount(np.asarray(self.labels, np.int64)[nearest], minlength=len(self.models))
+        counts = self.model_matches
+        return int(max(range(len(self.models)), key=lambda k: (votes[k], counts[k], -k)))
