@@ -19,7 +19,8 @@ is 3 px. This script puts that score beside three references:
    fitted the scene exactly at these 8 points would return; the fits of ``a_i -> b_i + w (c_i - b_i)``
    for w between 0 and 1 trace the trade-off between the two targets.
 3. **The methods**: every model of :func:`~fitmatch.algorithms.efm.images.efm_images` (``models`` and
-   ``refined_models``), the Gold Standard fit of all of EFM's matches together, and the single-model
+   ``refined_models``), the Gold Standard fit of all of EFM's matches together (and its one-model
+re-matching and refit of all features at 2T and 4T), and the single-model
    peers of benchmarks/efm_accuracy.py (USAC_MAGSAC, PoseLib, pycolmap at 1 / 2 / 3 px,
    ``find_homography`` at 2 px) on the SBR 0.8 matches of the same features.
 
@@ -44,7 +45,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cmp_point_check import ncc_shift  # noqa: E402
 from efm_accuracy import peers  # noqa: E402
 
+from fitmatch.algorithms.efm.final_refit import final_homography  # noqa: E402
 from fitmatch.algorithms.efm.images import efm_images  # noqa: E402
+from fitmatch.algorithms.efm.problem import Problem  # noqa: E402
 from fitmatch.algorithms.robust_homography import linf_homography, lsq_homography  # noqa: E402
 from fitmatch.datasets.image_pairs import cmp_homogr  # noqa: E402
 from fitmatch.features import match_ratio  # noqa: E402
@@ -121,6 +124,11 @@ def main(argv=None):
         m = res.matches
         G = refine_homography(r.f1.xy[m[:, 0]], r.f2.xy[m[:, 1]], res.main_model, cost="sampson")
         add("EFM (efm_images)", f"Gold Standard fit of all {len(m)} EFM matches", G, c)
+        T = res.parameters["threshold"]
+        P = Problem(r.f1, r.f2, T, 0.0, 0.0, 0)
+        for k in (2.0, 4.0):
+            add("EFM (efm_images)", f"  the same, re-matched and refitted at {k:g}T (final_homography 'ml')",
+                final_homography(P, G, k * T, "ml"), c)
     sbr = match_ratio(r.f1, r.f2, 0.8)
     for nm, (H, n, _) in peers(r.f1.xy[sbr[:, 0]].astype(np.float64), r.f2.xy[sbr[:, 1]].astype(np.float64)).items():
         add(f"peers on {len(sbr)} SBR 0.8 matches", f"{nm} ({n} inliers)", H, c)
