@@ -24,9 +24,9 @@ re-matching and refit of all features at 2T and 4T), and the single-model
    peers of benchmarks/efm_accuracy.py (USAC_MAGSAC, PoseLib, pycolmap at 1 / 2 / 3 px,
    ``find_homography`` at 2 px) on the SBR 0.8 matches of the same features.
 
-    PYTHONPATH=src python benchmarks/cmp_oracle.py [--pair BruggeSquare] [--seed 0]
+    PYTHONPATH=src python benchmarks/cmp_oracle.py [--pair BruggeSquare] [--seed 0] [--views always]
 
-Writes benchmarks/results/cmp_oracle_<pair>.json.
+Writes benchmarks/results/cmp_oracle_<pair>.json (``_views_always`` appended with ``--views always``).
 """
 
 from __future__ import annotations
@@ -68,13 +68,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--pair", default="BruggeSquare")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--views", default="auto", choices=("auto", "never", "always"),
+                    help="efm_images(views=): 'always' runs the view stage without the plain run")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     load = [os.getloadavg()]
     pair = cmp_homogr(args.pair)
     a, b = pair.gt_points[:, :2], pair.gt_points[:, 2:]
     A, B = cv2.imread(str(pair.image_a), 0), cv2.imread(str(pair.image_b), 0)
-    r = efm_images(pair.image_a, pair.image_b, seed=args.seed)
+    r = efm_images(pair.image_a, pair.image_b, seed=args.seed, views=args.views)
     res = r.result
     rows = {}
 
@@ -148,7 +150,8 @@ def main(argv=None):
             print(f"-- {group}")
         print(f"  {nm:50s} {x['mean']:6.2f} {x['max']:6.2f} | {x.get('content_mean', np.nan):7.2f} "
               f"{x.get('content_max', np.nan):6.2f} | " + " ".join(f"{e:.1f}" for e in x["per_point"]))
-    out = Path(args.out or f"benchmarks/results/cmp_oracle_{args.pair}.json")
+    suffix = "" if args.views == "auto" else f"_views_{args.views}"
+    out = Path(args.out or f"benchmarks/results/cmp_oracle_{args.pair}{suffix}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": " ".join(sys.argv), "loadavg": load, "pair": pair.name, "policy": r.policy,
                                "seconds": r.timings, "hand_checked": pair.gt_points.tolist(),
