@@ -8,16 +8,18 @@ is 3 px. This script puts that score beside three references:
 1. **Oracles on the hand-checked points themselves**: the dataset's reference homography
    (``<name>_model.txt``, inverted to map A -> B), the normalised DLT of the 8 correspondences, their
    least-squares fit (:func:`~fitmatch.algorithms.robust_homography.lsq_homography`) and their
-   minimax fit (:func:`~fitmatch.algorithms.robust_homography.linf_homography`). These bound what
-   any homography can score.
+   minimax fit (:func:`~fitmatch.algorithms.robust_homography.linf_homography`, on
+   ``max(|dx|, |dy|)``). These bound what any homography can score.
 2. **The image content at the same points**: image A is warped into image B by a homography and a
    61 px patch around ``H a_i`` is aligned with image B by normalised cross-correlation
    (``ncc_shift`` of benchmarks/cmp_point_check.py, integer shifts up to 20 px), for the reference
    and for every model EFM returns; per point the warp with the highest peak gives ``c_i``, where
    image B shows what image A shows at ``a_i`` (the spread over the warps with peak >= 0.8 is
    printed). The least-squares and minimax homographies of ``a_i -> c_i`` are what a method that
-   fitted the scene exactly at these 8 points would return; the fits of ``a_i -> b_i + w (c_i - b_i)``
-   for w between 0 and 1 trace the trade-off between the two targets.
+   fitted the scene exactly at these 8 points would return. The minimax optimum is a bound: no
+   homography is closer to the content at all 8 points (in ``max(|dx|, |dy|)``, so neither in
+   distance). The fits of ``a_i -> b_i + w (c_i - b_i)`` for w between 0 and 1 trace the trade-off
+   between the two targets.
 3. **The methods**: every model of :func:`~fitmatch.algorithms.efm.images.efm_images` (``models`` and
    ``refined_models``), the Gold Standard fit of all of EFM's matches together (and its one-model
 re-matching and refit of all features at 2T and 4T), and the single-model
@@ -112,7 +114,8 @@ def main(argv=None):
     add("oracle on the hand-checked points", "minimax of the hand-checked points", H_inf, c)
     C_dlt = dlt_homography(a, c)
     add("fit to the image content", "least squares of the image content", lsq_homography(a, c, C_dlt), c)
-    add("fit to the image content", "minimax of the image content", linf_homography(a, c, C_dlt)[0], c)
+    H_cinf, t_cinf, _ = linf_homography(a, c, C_dlt)
+    add("fit to the image content", "minimax of the image content", H_cinf, c)
     for w in (0.25, 0.5, 0.75):
         t = b + w * (c - b)
         add("fit to the image content", f"least squares of b + {w:g} (c - b)", lsq_homography(a, t, dlt_homography(a, t)), c)
@@ -142,6 +145,8 @@ def main(argv=None):
           + f"; mean {np.mean(np.linalg.norm(c - b, axis=1)):.2f}")
     print("warp with the highest NCC peak per point: " + ", ".join(max(p, key=lambda t: t[0])[1] if p else "-" for p in cands))
     print("spread of c_i over the warps with peak >= 0.8 (px): " + ", ".join(f"{s:.1f}" for s in spread))
+    print(f"minimax bound: every homography is at least {t_cinf:.2f} px (max(|dx|, |dy|), so also the distance) "
+          "from the image content at some hand-checked point")
     print(f"{'homography':52s} {'mean':>6} {'max':>6} | {'content':>7} {'c.max':>6} | per point to the hand-checked points")
     group = None
     for nm, x in rows.items():
@@ -155,7 +160,8 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": " ".join(sys.argv), "loadavg": load, "pair": pair.name, "policy": r.policy,
                                "seconds": r.timings, "hand_checked": pair.gt_points.tolist(),
-                               "image_content": c.tolist(), "content_spread": spread, "rows": rows},
+                               "image_content": c.tolist(), "content_spread": spread,
+                               "content_minimax_bound": t_cinf, "rows": rows},
                               indent=1, default=float))
     print(f"wrote {out}")
 
