@@ -391,8 +391,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
 
     def propose(n):
-        # compiled drawing for every class (the class's choice stays EFM's)
-        props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops, compiled=True)
+        props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops)
         return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
 
     proposals = propose(n_prop)

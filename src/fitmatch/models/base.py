@@ -159,7 +159,7 @@ class Model(ABC):
 
 def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
                   edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
-                  max_tries_factor: int = 20, compiled: bool | None = None) -> list[np.ndarray]:
+                  max_tries_factor: int = 20) -> list[np.ndarray]:
     """Up to ``n`` proposals of ``model`` from random minimal samples of the matches.
 
     Parameters
@@ -182,10 +182,6 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     max_tries_factor : int
         At most ``n * max_tries_factor`` samples are drawn (degenerate ones give no model), so
         fewer than ``n`` proposals may come back on degenerate data.
-    compiled : bool, optional
-        Draw the indices from blocks of uniform numbers and solve them by
-        :meth:`Model.solve_samples` (as for a class with ``compiled_sampling``), or draw each
-        sample by ``rng.choice``; default: the class's ``compiled_sampling``.
 
     Returns
     -------
@@ -197,7 +193,7 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     if N < s or n <= 0:
         return out
     use_nbrs = local and edges is not None and len(edges)
-    if model.compiled_sampling if compiled is None else compiled:
+    if model.compiled_sampling:
         ptr, nb = neighbour_csr(N, edges, hops) if use_nbrs else (np.zeros(N + 1, np.int64), np.zeros(0, np.int64))
         tries = 0
         while len(out) < n and tries < n * max_tries_factor:
