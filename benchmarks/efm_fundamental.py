@@ -40,6 +40,14 @@ SCENES = ["biscuit", "biscuitbook", "boardgame", "book", "breadcartoychips", "br
           "breadtoycar", "carchipscube", "cubechips", "toycubecar"]
 
 
+def label_cost_arg(text):
+    """--label-cost: a number (β) or a rule name such as ``n/25`` (passed to efm as given)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def load(scene):
     from fitmatch.datasets import require
 
@@ -137,7 +145,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--threshold", type=float, default=None, help="efm's T (px); default: efm's default for F")
-    ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
+    ap.add_argument("--label-cost", type=label_cost_arg, default=None,
+                    help="efm's β (a number, or a feature-count rule 'n/K'); default: efm's default for F")
     ap.add_argument("--restarts", type=int, default=None, help="efm's restarts; default: efm's default")
     ap.add_argument("--smoothness", type=float, default=None, help="efm's λ; default: efm's default")
     ap.add_argument("--residual-proposals", type=int, default=None,
@@ -202,7 +211,8 @@ def main(argv=None):
                         kw["split_proposals"] = args.split_proposals
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     models, matches, labels = res.models, res.matches, res.labels
-                    extra = {"timings": res.timings, "candidate_stats": res.candidate_stats}
+                    extra = {"timings": res.timings, "candidate_stats": res.candidate_stats,
+                             "label_cost": res.parameters["label_cost"]}
                 else:
                     raise SystemExit(f"unknown method {method}")
                 sec, cpu = time.perf_counter() - t, time.process_time() - cpu

@@ -41,6 +41,15 @@ def setting_name(cmd):
     return " ".join(parts)
 
 
+def label_cost_value(text, rows):
+    """β of a setting for the tie rule: the number given, or for a rule (``n/K``) the mean β its rows used."""
+    try:
+        return float(text)
+    except ValueError:
+        betas = [r["label_cost"] for r in rows if "label_cost" in r]
+        return float(np.mean(betas)) if betas else float("inf")
+
+
 def main(argv=None):
     args = sys.argv[1:] if argv is None else list(argv)
     out_path = "benchmarks/results/efm_fundamental_select.json"
@@ -66,7 +75,7 @@ def main(argv=None):
             settings[key] = {(r["scene"], r["seed"]): (sum(m["found"] for m in r["motions"]), len(r["motions"]),
                                                        r["seconds"], r["n_models"], r.get("cpu_seconds", float("inf")))
                              for r in rows}
-            beta_of[key] = float(B.group(1)) if B else float("inf")
+            beta_of[key] = label_cost_value(B.group(1), rows) if B else float("inf")
     runs = sorted(set.intersection(*(set(v) for v in settings.values())))
     scenes = sorted({s for s, _ in runs})
     seeds = sorted({e for _, e in runs})

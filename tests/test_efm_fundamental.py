@@ -95,6 +95,21 @@ def test_efm_fundamental_is_deterministic_per_seed():
     assert a.energy == b.energy
 
 
+def test_efm_fundamental_feature_count_rule():
+    """label_cost="n/K" for F is β = T·min(|F_l|, |F_r|)/K: the same run as that number given."""
+    f1, f2, gt, lab, Fs = motion_features(seed=1, n_motions=2, per_motion=50)
+    kw = dict(CORE, n_proposals=60, max_iterations=2)
+    kw.pop("label_cost")
+    a = efm(f1, f2, label_cost="n/8", **kw)
+    beta = kw["threshold"] * min(len(f1), len(f2)) / 8
+    b = efm(f1, f2, label_cost=beta, **kw)
+    assert a.parameters["label_cost"] == pytest.approx(beta) and a.parameters["label_cost_rule"] == "n/8"
+    assert a.energy == b.energy and np.array_equal(a.matches, b.matches)
+    assert a.energy_trace[-1]["label"] == pytest.approx(beta * len(a.models))
+    with pytest.raises(InputError, match="label_cost"):
+        efm(f1, f2, model="fundamental", label_cost="n/0")
+
+
 def test_efm_fundamental_bad_input():
     f1, f2, gt, lab, Fs = motion_features(seed=2, n_motions=1, per_motion=30)
     with pytest.raises(InputError, match="model"):

@@ -79,6 +79,7 @@ def test_deterministic_from_seed():
     assert np.array_equal(chance_savings(f1, f2, 2.0, n_samples=15, seed=3),
                           chance_savings(f1, f2, 2.0, n_samples=15, seed=3))
     assert label_cost_rule("n/50", f1, f2, 2.0) == pytest.approx(2.0 * min(len(f1), len(f2)) / 50)
+    assert label_cost_rule("n/12.5", f1, f2, 1.5) == pytest.approx(1.5 * min(len(f1), len(f2)) / 12.5)
 
 
 def test_given_matches_equal_computed_sbr():
@@ -104,7 +105,9 @@ def test_efm_named_rule_equals_its_value():
 
 
 @pytest.mark.parametrize("call", [
-    lambda f1, f2: label_cost_rule("n/25", f1, f2, 2.0),
+    lambda f1, f2: label_cost_rule("n/0", f1, f2, 2.0),
+    lambda f1, f2: label_cost_rule("n/-5", f1, f2, 2.0),
+    lambda f1, f2: label_cost_rule("n/x", f1, f2, 2.0),
     lambda f1, f2: label_cost_rule("support", f1, f2, 0.0),
     lambda f1, f2: support_label_cost(f1, f2, 2.0, fraction=1.0),
     lambda f1, f2: support_label_cost(f1, f2, 2.0, fraction=-0.1),

@@ -8,8 +8,8 @@ import time
 
 import numpy as np
 
-from fitmatch.algorithms.efm.label_cost import (SUPPORT_STAGE, label_cost_rule, parse_rule, stage_savings,
-                                                support_label_cost)
+from fitmatch.algorithms.efm.label_cost import (SUPPORT_STAGE, count_divisor, label_cost_rule, parse_rule,
+                                                stage_savings, support_label_cost)
 from fitmatch.algorithms.efm.final_refit import FINAL_FITS, final_fundamental, final_homography
 from fitmatch.algorithms.efm.polish import (median_map_distance, overlap_points, polish_model, polish_schedule,
                                            polished_proposals)
@@ -306,9 +306,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     defaults = EFM_DEFAULTS.get(M.name, EFM_DEFAULTS["fundamental"])
     T = positive_float(defaults["threshold"] if threshold is None else threshold, "threshold")
     if not homography:
-        if isinstance(label_cost, str):
-            raise InputError(f"label_cost rules ({label_cost!r}) are for homographies; give a number for model "
-                             f"{M.name!r}")
+        if isinstance(label_cost, str) and count_divisor(label_cost) is None:
+            raise InputError(f"label_cost rules ({label_cost!r}) other than the feature-count rules 'n/<K>' are "
+                             f"for homographies; give a number or 'n/<K>' for model {M.name!r}")
         if proposals is not None:
             raise InputError(f"proposals is for homographies only (model={M.name!r})")
         if final_fit != "ml":

@@ -20,7 +20,9 @@ by the section-4 alternation (what EFM's search does to a proposal), which gives
 
 :func:`label_cost_rule` turns savings into β by a named rule: ``"support"`` (EFM's default,
 :func:`support_label_cost`: a fraction of the saving of the strongest single model found before
-the search, with a floor) or ``"n/50"`` (``T·min(|F_l|, |F_r|)/50``).
+the search, with a floor) or ``"n/50"`` (``T·min(|F_l|, |F_r|)/50``; ``"n/<K>"`` divides by K).
+The feature-count rules need no model and also apply to fundamental matrices: a wrong F keeps
+the pairs that fall by chance into its epipolar bands, a number that grows with the features.
 
 Examples
 --------
@@ -47,7 +49,7 @@ from fitmatch.errors import InputError
 from fitmatch.features import Features, appearance_ok, match_ratio
 from fitmatch.validation import fraction, positive_float, positive_int
 
-RULES = ("n/50", "support")  # and "support<F>", see parse_rule
+RULES = ("n/50", "support")  # and "support<F>", "n/<K>", see parse_rule
 
 
 def _arrays(f1, f2):
@@ -227,7 +229,8 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     Parameters
     ----------
     rule : str
-        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's earlier default. ``"support"``:
+        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's earlier default (``"n/<K>"``, e.g.
+        ``"n/25"``: divided by K > 0 instead; :func:`count_divisor`). ``"support"``:
         :func:`support_label_cost` with its defaults, ``max(10·T, 0.3·S_max)``;
         ``"support<F>"`` (e.g. ``"support0.45"``): the same with ``fraction=F`` (0 < F < 1).
     f1, f2 : Features
@@ -243,6 +246,8 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     >>> f1, f2, H, gt = synthetic_pair(n=120, seed=0)
     >>> label_cost_rule("n/50", f1, f2, 2.0)
     5.6
+    >>> label_cost_rule("n/25", f1, f2, 2.0)
+    11.2
     >>> label_cost_rule("support", f1, f2, 2.0) == label_cost_rule("support", f1, f2, 2.0)
     True
     """
@@ -250,20 +255,39 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     fraction = parse_rule(rule)
     _arrays(f1, f2)
     if fraction is None:
-        return T * min(len(f1), len(f2)) / 50.0
+        return T * min(len(f1), len(f2)) / count_divisor(rule)
     return support_label_cost(f1, f2, T, fraction=fraction, seed=seed, matches=matches)
 
 
-def parse_rule(rule) -> float | None:
-    """Check a rule name: ``None`` for ``"n/50"``, the fraction of a ``"support[F]"`` rule.
+def count_divisor(rule) -> float | None:
+    """K of a feature-count rule ``"n/<K>"`` (K > 0; β = ``T·min(|F_l|, |F_r|)/K``), else None.
 
     Examples
     --------
-    >>> parse_rule("support"), parse_rule("support0.45"), parse_rule("n/50")
-    (0.3, 0.45, None)
+    >>> count_divisor("n/50"), count_divisor("n/22.5"), count_divisor("support"), count_divisor("n/0")
+    (50.0, 22.5, None, None)
+    """
+    if isinstance(rule, str) and rule.startswith("n/"):
+        try:
+            k = float(rule[2:])
+        except ValueError:
+            return None
+        if np.isfinite(k) and k > 0:
+            return k
+    return None
+
+
+def parse_rule(rule) -> float | None:
+    """Check a rule name: ``None`` for a feature-count rule ``"n/<K>"`` (e.g. ``"n/50"``), the
+    fraction of a ``"support[F]"`` rule.
+
+    Examples
+    --------
+    >>> parse_rule("support"), parse_rule("support0.45"), parse_rule("n/50"), parse_rule("n/25")
+    (0.3, 0.45, None, None)
     """
     if isinstance(rule, str):
-        if rule == "n/50":
+        if count_divisor(rule) is not None:
             return None
         if rule == "support":
             return 0.3
@@ -274,4 +298,5 @@ def parse_rule(rule) -> float | None:
                 f = -1.0
             if 0 < f < 1:
                 return f
-    raise InputError(f"label_cost: the label cost rule must be one of {RULES} or 'support<F>' with 0 < F < 1, got {rule!r}")
+    raise InputError(f"label_cost: the label cost rule must be one of {RULES}, 'n/<K>' with K > 0 or 'support<F>' "
+                     f"with 0 < F < 1, got {rule!r}")
