@@ -18,7 +18,7 @@ Methods:
 * ``pearl``: ``fitmatch.pearl(src, dst, model="fundamental")`` on the labelled matches (given the
   matches, as in the multi-model benchmarks);
 * ``efm``: ``fitmatch.efm(f1, f2, model="fundamental")`` on the same SIFT features (no labelled
-  matches used).
+  matches used); scored are ``res.refined_models``, the models after efm's own final refit.
 
     PYTHONPATH=src python benchmarks/efm_fundamental.py [--methods magsac pearl efm] [--seeds 1]
         [--scenes ...] [--quick]
@@ -154,6 +154,8 @@ def main(argv=None):
     ap.add_argument("--n-proposals", type=int, default=None, help="efm's n_proposals; default: efm's default")
     ap.add_argument("--descriptor-rank", type=int, default=None,
                     help="efm's descriptor_rank; default: efm's default for F")
+    ap.add_argument("--final-refit", type=float, default=None,
+                    help="efm's final_refit (scored: res.refined_models); default: efm's default for F")
     ap.add_argument("--split-proposals", type=int, default=None,
                     help="efm's split_proposals; default: efm's default for F")
     ap.add_argument("--tol", type=float, default=None, help="efm's tol; default: efm's default for F")
@@ -209,8 +211,11 @@ def main(argv=None):
                         kw["descriptor_rank"] = args.descriptor_rank
                     if args.split_proposals is not None:
                         kw["split_proposals"] = args.split_proposals
+                    if args.final_refit is not None:
+                        kw["final_refit"] = args.final_refit
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
-                    models, matches, labels = res.models, res.matches, res.labels
+                    # the returned models after efm's own final refit (copies of res.models when it is off)
+                    models, matches, labels = res.refined_models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats,
                              "label_cost": res.parameters["label_cost"]}
                 else:

@@ -29,7 +29,8 @@ import numpy as np
 #: command-line options of efm_fundamental.py that name a setting, and their short names
 OPTIONS = [("threshold", "T"), ("label-cost", "beta"), ("smoothness", "lambda"), ("residual-proposals", "residual"),
            ("n-proposals", "n_proposals"), ("descriptor-rank", "rank"), ("tol", "tol"), ("restarts", "restarts"),
-           ("split-proposals", "split"), ("variant", "variant")]
+           ("split-proposals", "split"), ("variant", "variant"),
+           ("final-refit", "final_refit")]
 
 
 def setting_name(cmd):
@@ -69,12 +70,15 @@ def main(argv=None):
                 magsac[(r["scene"], r["seed"])] = (sum(m["found"] for m in r["motions"]), len(r["motions"]))
         for method in sorted({r["method"] for r in d["rows"] if r["method"].startswith("efm")}):
             key = base + ("" if method == "efm" else " " + method[4:])
-            if key in settings:
-                raise SystemExit(f"{p}: setting {key!r} given twice")
             rows = [r for r in d["rows"] if r["method"] == method]
-            settings[key] = {(r["scene"], r["seed"]): (sum(m["found"] for m in r["motions"]), len(r["motions"]),
-                                                       r["seconds"], r["n_models"], r.get("cpu_seconds", float("inf")))
-                             for r in rows}
+            table = {(r["scene"], r["seed"]): (sum(m["found"] for m in r["motions"]), len(r["motions"]),
+                                               r["seconds"], r["n_models"], r.get("cpu_seconds", float("inf")))
+                     for r in rows}
+            if key in settings:  # the same setting run again (e.g. for more refit radii): read once if equal
+                if {k: v[:2] + v[3:4] for k, v in settings[key].items()} != {k: v[:2] + v[3:4] for k, v in table.items()}:
+                    raise SystemExit(f"{p}: setting {key!r} given twice with different results")
+                continue
+            settings[key] = table
             beta_of[key] = label_cost_value(B.group(1), rows) if B else float("inf")
     runs = sorted(set.intersection(*(set(v) for v in settings.values())))
     scenes = sorted({s for s, _ in runs})

@@ -138,12 +138,15 @@ def test_a_larger_tol_stops_efm1_at_a_prefix_of_the_same_path():
 
 def test_efm_fundamental_final_refit_keeps_the_energy_run():
     f1, f2, gt, lab, Fs = motion_features(seed=0)
-    a = efm(f1, f2, seed=0, **KW)
+    from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
+
+    a = efm(f1, f2, seed=0, final_refit=0.0, **KW)
     b = efm(f1, f2, seed=0, final_refit=1.0, **KW)
     np.testing.assert_array_equal(a.matches, b.matches)
     assert a.energy == b.energy and b.timings["final_refit"] > 0
     assert b.parameters["final_refit"] == 1.0 and a.parameters["final_refit"] == 0.0
-    for F, G in zip(a.refined_models, a.models):      # the F default: no refit
+    assert efm(f1, f2, seed=0, **KW).parameters["final_refit"] == EFM_DEFAULTS["fundamental"]["final_refit"]
+    for F, G in zip(a.refined_models, a.models):      # final_refit=0: no refit
         np.testing.assert_array_equal(F, G)
     for F, G, H in zip(a.models, b.models, b.refined_models):
         np.testing.assert_array_equal(F, G)

@@ -31,8 +31,8 @@ VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
                                "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0},
-                "fundamental": {"threshold": 1.5, "label_cost": 40.0, "residual_proposals": 3, "final_refit": 0.0,
-                                "descriptor_rank": 5, "tol": 1e-3, "split_proposals": 0}}
+                "fundamental": {"threshold": 2.0, "label_cost": 30.0, "residual_proposals": 3, "final_refit": 1.0,
+                                "descriptor_rank": 2, "tol": 1e-3, "split_proposals": 0}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -134,10 +134,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         candidate pairs are those of the epipolar bands of each model
         (:meth:`fitmatch.models.fundamental.FundamentalModel.candidates`, no test of all pairs)
         with Q = 0; PEARL fits F (7-point proposals from the current matching, which is the SBR
-        matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T, β; how they were chosen:
-        docs/guide/joint-matching.md). The polish stage
-        (``polish_*``), ``proposals``, ``ste_refit``, ``final_fit`` other than ``"ml"``, label-cost
-        rules (strings) and ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
+        matching in the first run). Defaults ``EFM_DEFAULTS["fundamental"]`` (T = 2, β = 30,
+        descriptor rank 2, final refit at 1·T; how they were chosen: docs/guide/joint-matching.md).
+        The polish stage (``polish_*``), ``proposals``, ``ste_refit``, ``final_fit`` other than
+        ``"ml"``, label-cost rules (strings) other than the feature-count rules ``"n/<K>"`` and
+        ``noinit`` are homography-only (InputError, except the polish stage, which is skipped).
     sbr : float, default 0.8
         Second-best-ratio threshold of the initial SIFT matching (``efm1``, ``efm2``, ``ef``).
     n_proposals : int in 1..100000, default 300
@@ -231,10 +232,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         energy minimisation at ``T``. Matches within T of a model are a sample of its error
         truncated at T; the refit uses the wider set. Default ``EFM_DEFAULTS[model]["final_refit"]``:
         2 for homographies (chosen by leave-one-pair-out on the CMP hand-checked points,
-        docs/guide/joint-matching.md), 0 for fundamental matrices (no refit; ``k > 0`` refits
-        them by :func:`~fitmatch.algorithms.efm.final_refit.final_fundamental`: one-model
-        matching at ``k·T`` in Sampson distance, Levenberg–Marquardt on the squared Sampson error,
-        re-matched until the matching repeats; measured on AdelaideRMF-F in the same guide).
+        docs/guide/joint-matching.md), 1 for fundamental matrices (refitted by
+        :func:`~fitmatch.algorithms.efm.final_refit.final_fundamental`: one-model matching at
+        ``k·T`` in Sampson distance, Levenberg–Marquardt on the squared Sampson error, re-matched
+        until the matching repeats; chosen with T, β and the descriptor rank by leave-one-pair-out
+        on AdelaideRMF-F in the same guide).
     final_fit : {"ml", "lsq", "ml-trim", "sigma"}, default "ml"
         The estimator of that refit (:func:`~fitmatch.algorithms.efm.final_refit.final_homography`):
         ``"ml"`` the Gold Standard (maximum likelihood under Gaussian noise in both images,
@@ -256,7 +258,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         descriptors (L2) of ``p``; every other pair costs ``inf`` (a stricter appearance gate than
         Q's angle test: an epipolar band holds many right features that pass Q by chance). The
         SBR matches are nearest neighbours, so they always pass; ``initial_matches`` that do not
-        go to the outlier model. 0: Q alone. Default ``EFM_DEFAULTS[model]["descriptor_rank"]``.
+        go to the outlier model. 0: Q alone. Default ``EFM_DEFAULTS[model]["descriptor_rank"]``:
+        0 for homographies, 2 for fundamental matrices.
     split_proposals : int in 0..100, optional
         Before every LS-GAP of EFM1, split each of this many current models (those with most
         matches) into up to 2 proposals added to its label set:
