@@ -4,6 +4,7 @@ motion's own F (8-point + LM on its labelled matches), and over those labelled F
 reached, the models kept and the motions they find.
 
     PYTHONPATH=src python benchmarks/efm_fundamental_energy_check.py [--scene breadcartoychips] [--label-cost B]
+        [--threshold T] [--descriptor-rank k]
 
 Writes benchmarks/results/efm_fundamental_energy_check.json.
 """
@@ -32,12 +33,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--scene", default="breadcartoychips")
     ap.add_argument("--label-cost", type=float, default=None, help="efm's β; default: efm's default for F")
+    ap.add_argument("--threshold", type=float, default=None, help="efm's T; default: efm's default for F")
+    ap.add_argument("--descriptor-rank", type=int, default=None, help="efm's descriptor_rank; default: efm's default for F")
     ap.add_argument("--out", default="benchmarks/results/efm_fundamental_energy_check.json")
     args = ap.parse_args(argv)
     ia, ib, src, dst, gt = load(args.scene)
     f1, f2 = detect(ia), detect(ib)
-    res = efm(f1, f2, model="fundamental", seed=0,
-              **({} if args.label_cost is None else {"label_cost": args.label_cost}))
+    kw = {k: v for k, v in (("label_cost", args.label_cost), ("threshold", args.threshold),
+                            ("descriptor_rank", args.descriptor_rank)) if v is not None}
+    res = efm(f1, f2, model="fundamental", seed=0, **kw)
     p = res.parameters
     P = Problem(f1, f2, p["threshold"], p["label_cost"], p["smoothness"], 0, model="fundamental",
                 descriptor_rank=p["descriptor_rank"])
