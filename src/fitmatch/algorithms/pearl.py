@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fitmatch.algorithms.pearl_moves import cluster_proposals, refit_proposals
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
@@ -178,7 +179,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
-          outlier_smoothness: float | None = None) -> PearlResult:
+          outlier_smoothness: float | None = None, lo_radii=(), cluster_splits: bool = False,
+          restart_merges: bool = True) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -481,7 +483,14 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         n_it = it
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
-                                    iterations=rounds, n_split=n_split)
+                                    iterations=rounds, n_split=n_split,
+                                    n_union=20 if restart_merges else 0, merges=restart_merges)
+            if lo_radii:
+                fresh += refit_proposals(M, src, dst, result.labels, result.models, T, lo_radii,
+                                         iterations=rounds, max_nfev=nfev)
+            if cluster_splits:
+                fresh += cluster_proposals(M, src, dst, result.labels, result.models, T, polish_T / T,
+                                           iterations=rounds, max_nfev=nfev)
             # the restart's label set: models the class accepts as initial models (far from the
             # origin an uncentred class's models can be numerically rank-deficient: left out)
             start = [m for m in result.models + fresh if _accepted(M, m)]
