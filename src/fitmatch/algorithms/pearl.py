@@ -43,7 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fitmatch.algorithms.pearl_moves import cluster_proposals, refit_proposals
+from fitmatch.algorithms.pearl_moves import cluster_proposals
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
@@ -179,8 +179,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
-          outlier_smoothness: float | None = None, lo_radii=(), cluster_splits: bool = False,
-          restart_merges: bool = True) -> PearlResult:
+          outlier_smoothness: float | None = None, cluster_splits: bool = False) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -278,6 +277,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         outlier (an edge between two models costs λ, between a model and the outlier label
         ``outlier_smoothness · λ``; the bounds keep the term a metric). Default 1 (plain Potts)
         for both classes; measured on AdelaideRMF-F in docs/guide/multi-model.md.
+    cluster_splits : bool
+        Add cluster splits to each restart's proposals
+        (:func:`fitmatch.algorithms.pearl_moves.cluster_proposals`): each model's matches cut into
+        two spatial clusters in image 1, a model fitted on each cluster, polished on it and the
+        outliers within ``polish_radius * T`` and refined on its matches below T. No random draws,
+        so the rest of the run sees the same random stream. Default False (measured on
+        AdelaideRMF-F in docs/guide/multi-model.md).
 
     Returns
     -------
@@ -348,6 +354,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     max_sweeps = positive_int(max_sweeps, "max_sweeps")
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
+    cluster_splits = check_bool(cluster_splits, "cluster_splits")
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
                            minimum=0)
@@ -483,11 +490,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         n_it = it
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
-                                    iterations=rounds, n_split=n_split,
-                                    n_union=20 if restart_merges else 0, merges=restart_merges)
-            if lo_radii:
-                fresh += refit_proposals(M, src, dst, result.labels, result.models, T, lo_radii,
-                                         iterations=rounds, max_nfev=nfev)
+                                    iterations=rounds, n_split=n_split)
             if cluster_splits:
                 fresh += cluster_proposals(M, src, dst, result.labels, result.models, T, polish_T / T,
                                            iterations=rounds, max_nfev=nfev)
@@ -501,7 +504,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
-                      split_refresh=n_split_ref, outlier_smoothness=out_smooth)
+                      split_refresh=n_split_ref, outlier_smoothness=out_smooth, cluster_splits=False)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

@@ -1,12 +1,9 @@
-"""Proposals that improve the models of a labelling (PEARL's restarts): local optimisation of each
-model in the spirit of LO-RANSAC, re-fitted on the matches it could take over.
+"""Deterministic proposals drawn from a labelling for PEARL's restarts
+(:func:`fitmatch.algorithms.pearl.pearl`, ``cluster_splits=True``).
 
-A model's re-estimation in :func:`fitmatch.algorithms.pearl.pearl` sees only the matches labelled
-with it, so a model that has settled on part of its motion cannot take back the matches it has
-lost to the outlier label. :func:`refit_proposals` re-fits each model on the matches labelled with
-it or as outliers within a radius that shrinks to the outlier cost, as LO-RANSAC's iterated
-least squares on a shrinking threshold (Chum, Matas, Kittler, DAGM 2003); the expansion then
-decides which re-fitted models to use.
+A model that has absorbed two objects moving differently is one label over two image regions.
+:func:`cluster_proposals` cuts each model's matches into two spatial clusters (:func:`two_means`)
+and fits a model on each; the restart's expansion decides which ones to use.
 """
 
 from __future__ import annotations
@@ -14,76 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from fitmatch.models.base import Model
-
-
-def refit_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, models: list,
-                    threshold: float, radii=(3.0, 2.0, 1.0), iterations: int = 2,
-                    max_nfev: int = 50) -> list[np.ndarray]:
-    """Each model re-fitted on its own matches and the outliers, on a shrinking inlier radius.
-
-    For model k, on the matches labelled k or -1: ``model.polish`` (``iterations`` rounds) on the
-    matches whose cost lies below ``r * threshold``, for each r of ``radii`` in turn (each from the
-    previous result), then ``model.refine`` on the matches below ``threshold``. Every stage's model
-    that differs from model k is a proposal.
-
-    Parameters
-    ----------
-    model : Model
-    src, dst : ndarray (N, 2)
-    labels : ndarray (N,) int
-        Index into ``models``, -1 for outliers.
-    models : list of (3, 3) arrays
-    threshold : float
-        The outlier cost T (the model's cost unit).
-    radii : sequence of float
-        The inlier radii of the polish stages, multiples of T (largest first).
-    iterations : int
-        Polish rounds per stage.
-    max_nfev : int
-        Iteration budget of the final refinement.
-
-    Returns
-    -------
-    list of (3, 3) ndarrays
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from fitmatch.datasets.synthetic import planted_motions
-    >>> from fitmatch.models import get_model
-    >>> src, dst, truth, Fs = planted_motions(seed=0, n_motions=1, per_motion=40, n_outliers=5)
-    >>> M = get_model("fundamental")
-    >>> n_in = lambda F: int((M.costs([F], src, dst)[:, 0] < 5.0).sum())
-    >>> m = np.flatnonzero(truth == 1)[:9]           # a model fitted on 9 noisier matches
-    >>> noisy = dst[m] + np.random.default_rng(0).normal(0, 2, (9, 2))
-    >>> F0 = M.polish([Fs[0]], src[m], noisy, np.inf, iterations=1)[0]
-    >>> labels = np.where(M.costs([F0], src, dst)[:, 0] < 5.0, 0, -1)
-    >>> props = refit_proposals(M, src, dst, labels, [F0], 5.0)
-    >>> n_in(F0), [n_in(F) for F in props]            # the re-fit takes the whole motion back
-    (26, [40])
-    """
-    labels = np.asarray(labels)
-    T = float(threshold)
-    out: list[np.ndarray] = []
-    for k, F0 in enumerate(models):
-        pts = (labels == k) | (labels < 0)
-        if pts.sum() < model.min_matches:
-            continue
-        a, b = src[pts], dst[pts]
-        F = np.asarray(F0, np.float64)
-        stages = []
-        for r in radii:
-            F = model.polish([F], a, b, float(r) * T, iterations=iterations)[0]
-            stages.append(F)
-        inl = model.costs([F], a, b)[:, 0] < T
-        if inl.sum() >= model.min_matches:
-            stages.append(model.refine(F, a[inl], b[inl], max_nfev=max_nfev))
-        for G in stages:
-            G = np.asarray(G, np.float64)
-            if np.all(np.isfinite(G)) and not np.array_equal(G, F0) and \
-                    not any(np.array_equal(G, H) for H in out):
-                out.append(G)
-    return out
 
 
 def two_means(points: np.ndarray, iterations: int = 10) -> np.ndarray:
@@ -103,9 +30,7 @@ def two_means(points: np.ndarray, iterations: int = 10) -> np.ndarray:
     side = np.zeros(len(p), np.bool_)
     for _ in range(iterations):
         new = ((p - b) ** 2).sum(axis=1) < ((p - a) ** 2).sum(axis=1)
-        if new.all() or not new.any():
-            break
-        if np.array_equal(new, side) and _ > 0:
+        if new.all() or not new.any() or np.array_equal(new, side):
             break
         side = new
         a, b = p[~side].mean(axis=0), p[side].mean(axis=0)

@@ -285,8 +285,7 @@ def _draw_kernel(u, n, indptr, indices, local):  # pragma: no cover - compiled
 def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.ndarray, models: list,
                     rng: np.random.Generator, threshold: float, polish_threshold: float,
                     neighbours: list | None = None, n_member: int = 20, n_union: int = 20,
-                    n_outlier: int = 100, iterations: int = 2, n_split: int = 0,
-                    merges: bool = True) -> list[np.ndarray]:
+                    n_outlier: int = 100, iterations: int = 2, n_split: int = 0) -> list[np.ndarray]:
     """Proposals drawn from a labelling (PEARL's restarts).
 
     Five kinds, all sampled ones polished (``model.polish`` at ``polish_threshold``, ``iterations``
@@ -321,8 +320,6 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
     iterations : int
     n_split : int
         Split samples per model (0: none; needs ``neighbours``).
-    merges : bool
-        Include the merges by re-estimation (default True).
 
     Returns
     -------
@@ -374,7 +371,7 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
         out = list(sampled)
         if out and iterations:
             out = model.polish(out, src, dst, polish_threshold, iterations=iterations)
-    for i in range(len(models) if merges else 0):
+    for i in range(len(models)):
         for j in range(len(models)):
             if i == j:
                 continue
