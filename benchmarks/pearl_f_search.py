@@ -1,7 +1,9 @@
 """PEARL-F search diagnosis on AdelaideRMF-F: per scene, the energy PEARL reaches against the energy
 of the ground-truth labelling (models re-fitted on each labelled motion) and of PEARL started from
 those models (no proposals, no restarts); a search change helps only where the found energy lies
-above the ground truth's.
+above the ground truth's. Last, per scene over all runs (seeds x configurations): the rank
+correlation of final energy and misclassification, and the mean error of the runs that end below
+the ground-truth start's energy and of those that end above it.
 
     PYTHONPATH=src python benchmarks/pearl_f_search.py --seeds 6
     PYTHONPATH=src python benchmarks/pearl_f_search.py --seeds 6 --configs '[{}, {"restarts": 3}]' --name restarts
@@ -16,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, adelaide_fundamental
@@ -82,6 +85,15 @@ def main():
     print(f"{'mean':18s} {'':8s} {'':9s} {np.mean([r['err_truth_start'] for r in rows]):7.2f} | " +
           " | ".join(f"{np.mean([r['configs'][c]['energy'] - r['e_truth_start'] for r in rows]):+7.1f} "
                      f"{np.mean([r['configs'][c]['error'] for r in rows]):5.2f}" for c in range(len(configs))))
+    print(f"{'scene':18s} {'runs':>4s} {'rho(E,err)':>10s} {'err E<E_gts':>11s} {'err E>=E_gts':>12s}")
+    for row in rows:
+        e = np.concatenate([c["energies"] for c in row["configs"]]) - row["e_truth_start"]
+        x = np.concatenate([c["errors"] for c in row["configs"]])
+        rho = float(spearmanr(e, x)[0]) if len(e) > 2 and np.ptp(e) > 0 and np.ptp(x) > 0 else float("nan")
+        lo = x[e < 0].mean() if np.any(e < 0) else float("nan")
+        hi = x[e >= 0].mean() if np.any(e >= 0) else float("nan")
+        row.update(rho=rho, error_below=float(lo), error_above=float(hi), n_below=int(np.sum(e < 0)))
+        print(f"{row['scene']:18s} {len(e):4d} {rho:10.2f} {lo:8.2f} ({np.sum(e < 0):2d}) {hi:8.2f} ({np.sum(e >= 0):2d})")
     print("seconds per config:", " ".join(f"{s:.1f}" for s in secs), " load", os.getloadavg())
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / f"pearl_f_search_{a.name}.json"
