@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fitmatch.algorithms.pearl_moves import cluster_proposals
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts, support_label_costs
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
@@ -181,7 +182,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
           outlier_smoothness: float | None = None, label_cost_support: float | None = None,
-          label_cost_floor: float | None = None) -> PearlResult:
+          label_cost_floor: float | None = None, cluster_splits: bool = False) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -290,6 +291,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         The least label cost under ``label_cost_support`` (capped at β). Default: the minimal
         sample size times T (7·T for F, 4·T for H), what a model fitted exactly to a minimal
         sample of any matches saves; below it, chance models of a few outliers pay for themselves.
+    cluster_splits : bool
+        Add cluster splits to each restart's proposals
+        (:func:`fitmatch.algorithms.pearl_moves.cluster_proposals`): each model's matches cut into
+        two spatial clusters in image 1, a model fitted on each cluster, polished on it and the
+        outliers within ``polish_radius * T`` and refined on its matches below T. No random draws,
+        so the rest of the run sees the same random stream. Default False (measured on
+        AdelaideRMF-F in docs/guide/multi-model.md).
 
     Returns
     -------
@@ -364,6 +372,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     max_sweeps = positive_int(max_sweeps, "max_sweeps")
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
+    cluster_splits = check_bool(cluster_splits, "cluster_splits")
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
                            minimum=0)
@@ -505,6 +514,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds, n_split=n_split)
+            if cluster_splits:
+                fresh += cluster_proposals(M, src, dst, result.labels, result.models, T, polish_T / T,
+                                           iterations=rounds, max_nfev=nfev)
             # the restart's label set: models the class accepts as initial models (far from the
             # origin an uncentred class's models can be numerically rank-deficient: left out)
             start = [m for m in result.models + fresh if _accepted(M, m)]
@@ -516,7 +528,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
                       split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support,
-                      label_cost_floor=floor)
+                      label_cost_floor=floor, cluster_splits=False)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
