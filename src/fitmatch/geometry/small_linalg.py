@@ -138,7 +138,7 @@ def smallest_eigvec(M, v, L):  # pragma: no cover - compiled
     >>> v, L = np.ones(9), np.empty((9, 9))
     >>> ok = smallest_eigvec(M, v, L)
     >>> w = np.linalg.eigh(M)[1][:, 0]
-    >>> bool(ok), bool(min(np.abs(v - w).max(), np.abs(v + w).max()) < 1e-10)
+    >>> bool(ok), bool(min(np.abs(v - w).max(), np.abs(v + w).max()) < 1e-7)  # stops at a turn below ~4.5e-8
     (True, True)
     """
     tr = 0.0

@@ -252,7 +252,7 @@ def null2(A, tol, N):
     >>> import numpy as np
     >>> A = np.random.default_rng(0).normal(size=(7, 9))
     >>> N = np.empty((2, 9))
-    >>> null2(A.copy(), 1e-10, N), np.abs(A @ N.T).max() < 1e-12, np.allclose(N @ N.T, np.eye(2))
+    >>> null2(A.copy(), 1e-10, N), bool(np.abs(A @ N.T).max() < 1e-12), np.allclose(N @ N.T, np.eye(2))
     (True, True, True)
     """
     col = np.arange(9)
