@@ -217,7 +217,10 @@ def main(argv=None):
                     # the returned models after efm's own final refit (copies of res.models when it is off)
                     models, matches, labels = res.refined_models, res.matches, res.labels
                     extra = {"timings": res.timings, "candidate_stats": res.candidate_stats,
-                             "label_cost": res.parameters["label_cost"]}
+                             "label_cost": res.parameters["label_cost"], "energy": res.energy,
+                             "restart_energies": res.restart_energies,
+                             # the energy's own models (before the final refit), scored the same way
+                             "motions_unrefined": score(res.models, res.labels, src, dst, gt)}
                 else:
                     raise SystemExit(f"unknown method {method}")
                 sec, cpu = time.perf_counter() - t, time.process_time() - cpu
