@@ -182,8 +182,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
           outlier_smoothness: float | None = None, label_cost_support: float | None = None,
-          label_cost_floor: float | None = None, cluster_splits: bool = False,
-          noise_scale: float | None = None, noise_scale_cap: float = 2.0) -> PearlResult:
+          label_cost_floor: float | None = None, cluster_splits: bool = False) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -299,16 +298,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         outliers within ``polish_radius * T`` and refined on its matches below T. No random draws,
         so the rest of the run sees the same random stream. Default False (measured on
         AdelaideRMF-F in docs/guide/multi-model.md).
-    noise_scale : float, optional
-        σ0 > 0 (the model's cost unit, pixels): a per-model noise scale. Each model's costs are
-        multiplied by ``clip(σ0 / s, 1 / c, c)`` (then capped), with s the median cost of the
-        matches whose cost under the model is below T (a function of the model alone, so it
-        moves with every refit) and c = ``noise_scale_cap``; a model with a wide spread of
-        residuals pays less per pixel, one with a tight spread more, while the outlier cost stays
-        T. A model with at most ``sample_size`` such matches keeps factor 1. Default None: off
-        (measured on AdelaideRMF-F in docs/guide/multi-model.md).
-    noise_scale_cap : float
-        c >= 1, the bound on that factor and its inverse. Default 2.
 
     Returns
     -------
@@ -359,10 +348,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
     cost_power = positive_float(cost_power, "cost_power")
-    sigma0 = None if noise_scale is None else positive_float(noise_scale, "noise_scale")
-    scale_cap = positive_float(noise_scale_cap, "noise_scale_cap")
-    if scale_cap < 1.0:
-        raise InputError(f"noise_scale_cap must be >= 1, got {noise_scale_cap!r}")
     out_smooth = positive_float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness,
                                 "outlier_smoothness")
     support = None if label_cost_support is None else positive_float(label_cost_support, "label_cost_support")
@@ -427,18 +412,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")
 
-    def data_costs(ms, a, b):   # with noise_scale, a and b are all of src, dst (the scale needs every match)
+    def data_costs(ms, a, b):
         d = M.costs(ms, a, b, cap=cap)
-        d = d if cost_power == 1.0 else T * (d / T) ** cost_power
-        if sigma0 is None:
-            return d
-        for k in range(d.shape[1]):   # per-model noise scale
-            inl = d[:, k] < T
-            if inl.sum() > M.sample_size:
-                s = float(np.median(d[inl, k]))
-                f = scale_cap if s <= 0.0 else min(scale_cap, max(1.0 / scale_cap, sigma0 / s))
-                d[:, k] = np.minimum(d[:, k] * f, cap)
-        return d
+        return d if cost_power == 1.0 else T * (d / T) ** cost_power
 
     def costs(ms):
         D = np.empty((N, len(ms) + 1))
@@ -500,9 +476,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            if sigma0 is not None and support is None:
-                new = data_costs([H2], src, dst)[members, 0].sum()
-            elif support is None:
+            if support is None:
                 new = data_costs([H2], src[members], dst[members]).sum()
             else:  # the label cost moves with the model's support
                 d2 = data_costs([H2], src, dst)
@@ -554,8 +528,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
                       split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support,
-                      label_cost_floor=floor, cluster_splits=False, noise_scale=sigma0,
-                      noise_scale_cap=scale_cap)
+                      label_cost_floor=floor, cluster_splits=False)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r
