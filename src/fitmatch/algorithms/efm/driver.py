@@ -196,8 +196,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
         its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
-        ``efm1`` / ``efm2`` with homographies, 1 for ``ef`` (the paper's EF baseline is one PEARL
-        run), ``noinit`` and fundamental matrices. The time grows about linearly with it.
+        ``efm1`` / ``efm2``, 1 for ``ef`` (the paper's EF baseline is one PEARL run) and
+        ``noinit``. The time grows about linearly with it.
     proposals : list of ndarray (3, 3) or ViewProposals, optional
         Extra initial homographies (image 1 -> image 2) from another source, e.g.
         :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide
@@ -348,8 +348,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     polish_start = None if polish_start is None else positive_float(polish_start, "polish_start")
     polish_exclusive = check_bool(polish_exclusive, "polish_exclusive")
     polish_continuation = check_bool(polish_continuation, "polish_continuation")
-    if restarts is None:  # fundamental matrices: one run (the time budget of 10 s per pair; measured in the guide)
-        restarts = DEFAULT_RESTARTS.get(variant, 1) if homography else 1
+    if restarts is None:  # the same for both model classes (chosen for F on unseen seeds; measured in the guide)
+        restarts = DEFAULT_RESTARTS.get(variant, 1)
     else:
         restarts = positive_int(restarts, "restarts", maximum=MAX_RESTARTS)
     seed = check_seed(seed)
