@@ -5,8 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from fitmatch.errors import InputError
 from fitmatch.results import Result
+from fitmatch.validation import as_points
 
 
 @dataclass(frozen=True)
@@ -139,9 +142,6 @@ class EFMResult(Result):
         >>> bool(np.median(np.linalg.norm(err, axis=1)) < 1.0)
         True
         """
-        from fitmatch.errors import InputError
-        from fitmatch.validation import as_points
-
         pts = as_points(points, "points")
         if len(pts) == 0:
             raise InputError("points must hold at least one point of image 1")
@@ -152,8 +152,6 @@ class EFMResult(Result):
         if left.max() >= len(xy1):
             raise InputError(f"features1 has {len(xy1)} points but the matches index feature {int(left.max())}: "
                              "pass the f1 of the call")
-        from scipy.spatial import cKDTree
-
         _, nearest = cKDTree(xy1[left]).query(pts)
         votes = np.bincount(np.asarray(self.labels, np.int64)[nearest], minlength=len(self.models))
         counts = self.model_matches
