@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fitmatch.algorithms.pearl_consensus import consensus_fit, refit_labelling
 from fitmatch.algorithms.pearl_moves import cluster_proposals
 from fitmatch.engines.graphcut import alpha_expansion, energy_parts, support_label_costs
 from fitmatch.errors import InputError
@@ -182,7 +183,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           cost_power: float = 1.0, split_proposals: int | None = None,
           parallax_proposals: int | None = None, split_refresh: int | None = None,
           outlier_smoothness: float | None = None, label_cost_support: float | None = None,
-          label_cost_floor: float | None = None, cluster_splits: bool = False) -> PearlResult:
+          label_cost_floor: float | None = None, cluster_splits: bool = False,
+          consensus_runs: int | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -298,6 +300,11 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         outliers within ``polish_radius * T`` and refined on its matches below T. No random draws,
         so the rest of the run sees the same random stream. Default False (measured on
         AdelaideRMF-F in docs/guide/multi-model.md).
+    consensus_runs : int, optional
+        R >= 1: R independent runs (random streams from ``seed``,
+        :func:`fitmatch.algorithms.pearl_consensus.run_seeds`), the result the medoid run, whose
+        labelling agrees most with the other runs' (:func:`fitmatch.engines.consensus.medoid`),
+        rather than the one of lowest energy; R times the work. Default per model class: 1.
 
     Returns
     -------
@@ -324,11 +331,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     >>> bool(np.all(np.diff(res.energy_trace.sum(axis=1)) <= 1e-9))
     True
     """
+    call = dict(locals())
     t_call = time.perf_counter()
     src = as_points(src, "src")
     dst = as_points(dst, "dst")
     same_length(src, dst, "src", "dst")
     M = get_model(model)
+    n_runs = positive_int(M.consensus_runs if consensus_runs is None else consensus_runs, "consensus_runs")
     if refit is not None:
         if refit not in REFITS:
             raise InputError(f"refit must be one of {REFITS}, got {refit!r}")
@@ -396,6 +405,31 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     edges = M.neighbourhood(src, dst) if neighbors is None else _check_neighbors(neighbors, N)
     w = np.full(len(edges), lam)
 
+    def data_costs(ms, a, b):
+        d = M.costs(ms, a, b, cap=cap)
+        return d if cost_power == 1.0 else T * (d / T) ** cost_power
+
+    def costs(ms):
+        D = np.empty((N, len(ms) + 1))
+        D[:, :-1] = data_costs(ms, src, dst)
+        D[:, -1] = T
+        h = np.r_[support_label_costs(D[:, :-1], T, beta, support, floor), 0.0]
+        return D, h
+
+    def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
+        return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
+
+    if n_runs > 1:   # independent runs, their consensus labelling (algorithms/pearl_consensus.py)
+        def settle(ms, lab):   # the runs' models are in the caller's coordinates
+            ms = ms if c1 is None else [M.translated(H, c1, c2) for H in ms]
+            ms, lab = refit_labelling(M, src, dst, ms, lab, data_costs, nfev)
+            D, h = costs(ms)
+            parts = energy_parts(D, h, edges, w, np.where(lab < 0, len(ms), lab), potts_factors(len(ms)))
+            return (ms if c1 is None else [np.array(M.translated(H, -c1, -c2)) for H in ms]), lab, parts
+
+        del call["consensus_runs"]
+        return consensus_fit(pearl, call, n_runs, settle)
+
     t0 = time.perf_counter()
     rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
 
@@ -411,20 +445,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     n_generated = len(models) - len(models0)
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")
-
-    def data_costs(ms, a, b):
-        d = M.costs(ms, a, b, cap=cap)
-        return d if cost_power == 1.0 else T * (d / T) ** cost_power
-
-    def costs(ms):
-        D = np.empty((N, len(ms) + 1))
-        D[:, :-1] = data_costs(ms, src, dst)
-        D[:, -1] = T
-        h = np.r_[support_label_costs(D[:, :-1], T, beta, support, floor), 0.0]
-        return D, h
-
-    def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
-        return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
 
     D, h = costs(models)
     labels = np.full(N, len(models), dtype=np.int64)  # all outliers
@@ -528,7 +548,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
                       backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
                       split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support,
-                      label_cost_floor=floor, cluster_splits=False)
+                      label_cost_floor=floor, cluster_splits=False, consensus_runs=1)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

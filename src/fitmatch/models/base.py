@@ -63,6 +63,8 @@ class Model(ABC):
         PEARL's default iteration budget of each re-estimation (:meth:`refine`'s ``max_nfev``).
     outlier_smoothness : float
         PEARL's default factor in [0.5, 1] on λ for an edge between a model's match and an outlier.
+    consensus_runs : int
+        PEARL's default number of independent runs whose medoid labelling is returned.
     compiled_sampling : bool
         The class solves samples given by index (:meth:`solve_samples`) in one compiled pass;
         :func:`sample_models` then draws every sample's indices from one block of uniform
@@ -84,6 +86,7 @@ class Model(ABC):
     parallax_proposals: int = 0
     refit_nfev: int = 50
     outlier_smoothness: float = 1.0
+    consensus_runs: int = 1
     compiled_sampling: bool = False
 
     @abstractmethod
