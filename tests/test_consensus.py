@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from fitmatch.engines.consensus import agreement, agreement_matrix, matched_count, medoid
+from fitmatch.engines.consensus import agreement, agreement_matrix, matched_count, medoid, vote
 from fitmatch.errors import InputError
 from fitmatch.evaluation.misclassification import misclassification
 
@@ -94,3 +94,39 @@ def test_bad_input():
         medoid([[0, 1], [1, 0]], energies=[1.0])
     with pytest.raises(InputError, match="empty"):
         medoid([])
+
+
+def test_vote_of_identical_labellings_is_the_reference():
+    rng = np.random.default_rng(8)
+    ref = rng.integers(-1, 4, 40)
+    renamed = np.array([{-1: 7, 0: 3, 1: -1, 2: 0, 3: 9}[x] for x in ref])
+    out = vote([ref, renamed, ref], reference=0)
+    assert np.array_equal(out, ref)
+    # named by the reference: the renamed copy as reference gives its names, its 1 = "-1" as outlier
+    out1 = vote([ref, renamed, ref], reference=1)
+    assert agreement(out1, renamed) == 1.0
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_vote_invariant_to_renaming_the_other_labellings(seed):
+    rng = np.random.default_rng(seed)
+    base = rng.integers(-1, 3, 30)
+    L = [np.where(rng.random(30) < 0.75, base, rng.integers(-1, 3, 30)) for _ in range(4)]
+    perm = dict(zip(range(-1, 3), rng.permutation(np.arange(20, 24))))
+    L2 = [L[0]] + [np.array([perm[x] for x in y]) for y in L[1:]]
+    assert np.array_equal(vote(L, 0), vote(L2, 0))
+
+
+def test_vote_majority_by_hand():
+    # the reference and a second labelling agree except on point 2; the third sides with the second
+    a = np.array([0, 0, 0, 1, 1, -1])
+    b = np.array([5, 5, 6, 6, 6, 8])
+    c = np.array([1, 1, 2, 2, 2, 0])
+    assert vote([a, b, c], 0).tolist() == [0, 0, 1, 1, 1, -1]
+    # two labellings: ties go to the reference
+    assert vote([a, b], 0).tolist() == a.tolist()
+    # e (= f) matched to d: 3->0 (2 points), 1->1, 4->2; e's 0 has no partner left and votes
+    # for the outlier label, which wins point 0 two to 1.5; point 4 goes to class 2
+    d = np.array([0, 0, 0, 1, 1, 2])
+    e = np.array([0, 3, 3, 1, 4, 4])
+    assert vote([d, e, e.copy()], 0).tolist() == [-1, 0, 0, 1, 2, 2]

@@ -1,5 +1,7 @@
 """pearl(..., consensus_runs=R): R independent runs, the medoid labelling returned."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -21,18 +23,56 @@ def small(**kw):
     return dict(model="fundamental", n_proposals=60, restarts=0, **kw)
 
 
-def test_result_is_the_medoid_of_the_runs_made_by_hand(motions):
+@pytest.mark.parametrize("R", [2, 4])
+def test_result_is_the_vote_of_the_runs_made_by_hand(motions, R):
     src, dst, _ = motions
-    R = 4
     runs = [pearl(src, dst, seed=g, **small()) for g in run_seeds(5, R)]
     res = pearl(src, dst, seed=5, consensus_runs=R, **small())
     A = np.array([[agreement(a.labels, b.labels) for b in runs] for a in runs])
     score = A.sum(axis=1)
     best = np.flatnonzero(np.isclose(score, score.max()))
     k = best[np.argmin([runs[i].energy for i in best])]
-    assert np.array_equal(res.labels, runs[k].labels)
-    assert res.energy == runs[k].energy
-    assert all(np.array_equal(a, b) for a, b in zip(res.models, runs[k].models))
+    # by hand: each match's label in run k's names, by majority over the runs (ties: run k's)
+    ref = runs[k].labels
+    names = np.unique(ref)
+    votes = np.zeros((len(ref), len(names) + 1))
+    for r in runs:
+        C = np.array([[np.sum((r.labels == x) & (ref == y)) for y in names] for x in np.unique(r.labels)])
+        best_total, best_map = -1, None
+        for perm in itertools.permutations(range(max(len(C), len(names)))):   # brute-force matching
+            pairs = [(i, j) for i, j in enumerate(perm[:len(C)]) if j < len(names)]
+            total = sum(C[i, j] for i, j in pairs)
+            if total > best_total:
+                best_total, best_map = total, dict(pairs)
+        for p, x in enumerate(np.searchsorted(np.unique(r.labels), r.labels)):
+            j = best_map.get(x, len(names))
+            votes[p, len(names) if j < len(names) and names[j] == -1 else j] += 1
+    own = np.searchsorted(names, ref)
+    votes[np.arange(len(ref)), np.where(names[own] == -1, len(names), own)] += 0.5
+    v = votes.argmax(axis=1)
+    want = np.where(v < len(names), names[np.minimum(v, len(names) - 1)], -1)
+    assert agreement(res.labels, want) == 1.0 and np.array_equal(res.labels < 0, want < 0)
+    assert res.steps[-1] == "consensus" and res.energy == pytest.approx(res.energy_trace[-1].sum())
+    # every model is its class's model refitted (or kept) on the voted matches
+    assert len(res.models) == len(np.unique(res.labels[res.labels >= 0]))
+    for i, F in enumerate(res.models):
+        assert np.linalg.matrix_rank(F, tol=1e-9 * np.abs(F).max()) == 2
+
+
+def test_energy_is_the_energy_of_the_returned_labelling(motions):
+    src, dst, _ = motions
+    res = pearl(src, dst, seed=1, consensus_runs=3, **small())
+    # the same models as initial models, 0 proposals: the first trace row is all outliers; the
+    # energy of the returned labelling computed the engine's way
+    from fitmatch.engines.graphcut import energy_parts
+    from fitmatch.models import get_model
+    M = get_model("fundamental")
+    D = np.c_[np.minimum(M.costs(res.models, src, dst, cap=10 * M.threshold), 10 * M.threshold),
+              np.full(len(src), M.threshold)]
+    h = np.r_[np.full(len(res.models), M.label_cost), 0.0]
+    lab = np.where(res.labels < 0, len(res.models), res.labels)
+    parts = energy_parts(D, h, res.edges, np.full(len(res.edges), M.smoothness), lab)
+    assert sum(parts) == pytest.approx(res.energy, rel=1e-6)
 
 
 def test_run_seeds_prefix_and_determinism():

@@ -26,7 +26,7 @@ def pearl_step(P: Problem, s: State, smooth: bool, n_proposals: int, seed: int, 
               # proposals polished on their inliers within T itself (EFM's T is the matching threshold;
               # PEARL's wider per-class default for F is tuned for its own T on given matches; so are
               # its restarts, EFM alternates its own steps)
-              polish_radius=1.0, restarts=0,
+              polish_radius=1.0, restarts=0, consensus_runs=1,
               # EFM's own re-estimation budget (PEARL's per-class default is chosen on given matches)
               refit_nfev=50,
               # EFM's energy has one Potts weight for every cut edge
