@@ -26,7 +26,7 @@ def small(**kw):
 @pytest.mark.parametrize("R", [2, 4])
 def test_result_is_the_vote_of_the_runs_made_by_hand(motions, R):
     src, dst, _ = motions
-    runs = [pearl(src, dst, seed=g, **small()) for g in run_seeds(5, R)]
+    runs = [pearl(src, dst, seed=g, consensus_runs=1, **small()) for g in run_seeds(5, R)]
     res = pearl(src, dst, seed=5, consensus_runs=R, **small())
     A = np.array([[agreement(a.labels, b.labels) for b in runs] for a in runs])
     score = A.sum(axis=1)
@@ -108,3 +108,13 @@ def test_bad_consensus_runs(bad, motions):
     src, dst, _ = motions
     with pytest.raises(InputError, match="consensus_runs"):
         pearl(src, dst, seed=0, consensus_runs=bad, **small())
+
+
+def test_fundamental_default_is_five_runs_homography_one(motions):
+    src, dst, _ = motions
+    runs = [pearl(src, dst, seed=g, consensus_runs=1, model="fundamental", n_proposals=30)
+            for g in run_seeds(0, 5)]
+    res = pearl(src, dst, seed=0, model="fundamental", n_proposals=30)
+    assert res.steps[-1] == "consensus" and res.n_proposals == sum(r.n_proposals for r in runs)
+    h = pearl(*planted_planes(seed=1)[:2], seed=0, n_proposals=30)
+    assert "consensus" not in h.steps

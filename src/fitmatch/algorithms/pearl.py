@@ -24,13 +24,18 @@ With ``label_cost_support`` the β of each model scales with its support
    on the summed data term; kept only when its data term does not increase); unused labels
    dropped.
 4. Repeat 2–3 on the used models until the energy decrease falls below ``tol``.
-5. *Restart* (``restarts`` times; fundamental matrices by default): steps 2–4 again from all
+5. *Restart* (``restarts`` times; none by default): steps 2–4 again from all
    outliers, on the models found plus proposals drawn from their labelling
    (:func:`fitmatch.models.base.label_proposals`: samples from each model's matches, from the
    union of two models' matches, merges by re-estimation, local samples seeded at outliers);
    the result is kept when its energy is lower. A restart escapes minima that one expansion
    cannot leave (two models of one motion whose merge also needs some matches to become
    outliers).
+6. *Consensus* (``consensus_runs`` R > 1; fundamental matrices by default, R = 5): steps 1–5 R
+   times with independent random streams, then the labelling most runs agree on
+   (:mod:`fitmatch.algorithms.pearl_consensus`): the medoid run names the classes, each match
+   takes the class most runs give it, each model is re-estimated on its class. Independent
+   searches reach the true segmentation more often than any one labelling of lower energy.
 
 The energy is recorded after every step and never increases. For model classes that can translate
 their models (homographies, fundamental matrices: :meth:`fitmatch.models.base.Model.translated`)
@@ -204,8 +209,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         λ >= 0, Potts weight per Delaunay edge whose ends get different labels (two models; see
         ``outlier_smoothness`` for a model and the outlier label). Default 1 for both.
     n_proposals : int, optional
-        Random minimal-sample proposals drawn initially. Default per model class: homography
-        300, fundamental 500.
+        Random minimal-sample proposals drawn initially (per run). Default per model class:
+        homography 300, fundamental 200.
         T, β and λ defaults were chosen by leave-one-scene-out cross-validation on the shipped
         AdelaideRMF-H and -F scenes (docs/guide/multi-model.md).
     seed : int, Generator or None
@@ -254,8 +259,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         ``"bk"`` (Boykov–Kolmogorov); every backend computes a minimum cut.
     restarts : int, optional
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
-        step to the trace with the energy kept. Default per model class: homography 0,
-        fundamental 2.
+        step to the trace with the energy kept. Default per model class: 0 for both.
     cost_power : float
         p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
         1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
@@ -302,9 +306,15 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         AdelaideRMF-F in docs/guide/multi-model.md).
     consensus_runs : int, optional
         R >= 1: R independent runs (random streams from ``seed``,
-        :func:`fitmatch.algorithms.pearl_consensus.run_seeds`), the result the medoid run, whose
-        labelling agrees most with the other runs' (:func:`fitmatch.engines.consensus.medoid`),
-        rather than the one of lowest energy; R times the work. Default per model class: 1.
+        :func:`fitmatch.algorithms.pearl_consensus.run_seeds`); the medoid run, whose labelling
+        agrees most with the other runs' (:func:`fitmatch.engines.consensus.medoid`), names the
+        classes, each match takes the class most runs give it
+        (:func:`fitmatch.engines.consensus.vote`) and each class's model is re-estimated on its
+        matches; the energy of that labelling is the result's, after a last ``"consensus"`` trace
+        row (which may lie above the runs' energies). R times the work of one run. Default per
+        model class: homography 1, fundamental 5 (with ``n_proposals`` 200 and no restarts,
+        chosen by leave-one-scene-out cross-validation on AdelaideRMF-F,
+        docs/guide/multi-model.md).
 
     Returns
     -------

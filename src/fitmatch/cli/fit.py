@@ -11,7 +11,7 @@ from fitmatch.cli.common import (FitmatchGroup, Reporter, check_outputs, documen
 
 # shown in --help without importing the algorithm (kept equal to the models' defaults by tests)
 HELP_DEFAULTS = {"threshold": 20.0, "label_cost": 200.0, "smoothness": 1.0, "n_proposals": 300}
-HELP_DEFAULTS_F = {"threshold": 5.0, "label_cost": 40.0, "smoothness": 1.0, "n_proposals": 500}
+HELP_DEFAULTS_F = {"threshold": 5.0, "label_cost": 40.0, "smoothness": 1.0, "n_proposals": 200}
 
 
 @click.group(cls=FitmatchGroup)

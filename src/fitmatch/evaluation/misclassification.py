@@ -10,8 +10,8 @@ points.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
+from fitmatch.engines.consensus import matched_count
 from fitmatch.errors import InputError
 
 
@@ -44,9 +44,4 @@ def misclassification(predicted, truth) -> float:
         raise InputError("predicted and truth are empty")
     if not (np.issubdtype(p.dtype, np.integer) and np.issubdtype(t.dtype, np.integer)):
         raise InputError(f"labels must be integers, got dtypes {p.dtype} and {t.dtype}")
-    pu, pi = np.unique(p, return_inverse=True)
-    tu, ti = np.unique(t, return_inverse=True)
-    C = np.zeros((len(pu), len(tu)), dtype=np.int64)
-    np.add.at(C, (pi.reshape(-1), ti.reshape(-1)), 1)
-    r, c = linear_sum_assignment(C, maximize=True)
-    return float(1.0 - C[r, c].sum() / len(p))
+    return float(1.0 - matched_count(p, t) / len(p))

@@ -345,9 +345,10 @@ class FundamentalModel(Model):
 
     Notes
     -----
-    PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 500
-    proposals, each polished on its matches within 2·T, 2 restarts from the labelling's proposals
-    (with 10 split samples per model).
+    PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 200
+    proposals, each polished on its matches within 2·T, no restarts, 5 independent runs whose
+    consensus labelling is returned (``consensus_runs``; 10 split samples per model in each
+    restart when restarts are asked for).
 
     Examples
     --------
@@ -362,10 +363,11 @@ class FundamentalModel(Model):
     threshold = 5.0
     label_cost = 40.0
     smoothness = 1.0
-    n_proposals = 500
+    n_proposals = 200
     polish_radius = 2.0
-    restarts = 2
+    restarts = 0
     split_proposals = 10
+    consensus_runs = 5
 
     def __init__(self, collinear_tol: float = 1e-3, cost: str = "sampson"):
         if cost not in COSTS:
