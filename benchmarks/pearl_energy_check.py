@@ -12,7 +12,7 @@ The mean error of the ground-truth starts is what the energy would give with a p
 the ground truth.
 
     PYTHONPATH=src python benchmarks/pearl_energy_check.py --seeds 3 \\
-        --configs '[{}, {"label_cost_support": 40.0}]' --out benchmarks/results/pearl_energy_check.json
+        --configs '[{}, {"smoothness": 2.0, "outlier_smoothness": 0.5}]' --out benchmarks/results/pearl_energy_check.json
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 
 from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, adelaide_fundamental
-from fitmatch.engines.graphcut import energy_parts, support_label_costs
+from fitmatch.engines.graphcut import energy_parts
 from fitmatch.evaluation.misclassification import misclassification
 from fitmatch.models import get_model
 from fitmatch.models.fundamental import eight_point, refine_fundamental
@@ -48,8 +48,7 @@ def labelling_energy(src, dst, labels, models, cfg):
     D = np.empty((len(src), len(models) + 1))
     D[:, :-1] = M.costs(models, src, dst, cap=10.0 * T)
     D[:, -1] = T
-    floor = cfg.get("label_cost_floor", M.sample_size * T)
-    h = np.r_[support_label_costs(D[:, :-1], T, beta, cfg.get("label_cost_support"), floor), 0.0]
+    h = np.r_[np.full(len(models), float(beta)), 0.0]
     edges = M.neighbourhood(src, dst)
     lab = np.where(labels < 0, len(models), labels)
     lw = None if os_ == 1.0 else np.r_[np.ones(len(models)), os_]

@@ -70,22 +70,13 @@ def test_pearl_fundamental_offset_gives_the_same_labels_and_energies():
         assert min(np.abs(G - F0).max(), np.abs(G + F0).max()) < 1e-6
 
 
-@pytest.mark.parametrize("power", [0.5, 2.0])
-def test_pearl_cost_power_is_the_data_term_it_reports(power):
+def test_pearl_fundamental_reports_the_data_term_of_its_labelling():
     src, dst, lab, _ = planted_motions(seed=4, n_motions=2, per_motion=40, n_outliers=20)
     T, cap = 5.0, 50.0
-    r = pearl(src, dst, model="fundamental", seed=0, n_proposals=60, restarts=1, cost_power=power)
+    r = pearl(src, dst, model="fundamental", seed=0, n_proposals=60, restarts=1)
     D = np.minimum(sampson_distance(r.models, src, dst), cap)
     inl = r.labels >= 0
-    data = (T * (D[np.flatnonzero(inl), r.labels[inl]] / T) ** power).sum() + T * (~inl).sum()
+    data = D[np.flatnonzero(inl), r.labels[inl]].sum() + T * (~inl).sum()
     assert r.data == pytest.approx(data, rel=1e-6)
     e = r.energy_trace.sum(axis=1)
     assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0])))
-
-
-def test_pearl_cost_power_must_be_positive():
-    from fitmatch.errors import InputError
-
-    src, dst, _, _ = planted_motions(seed=4, n_motions=1, per_motion=20, n_outliers=0)
-    with pytest.raises(InputError, match="cost_power"):
-        pearl(src, dst, model="fundamental", cost_power=0.0)

@@ -11,8 +11,6 @@ with ``D_p(θ_h)`` the model class's cost in pixels (homography: symmetric trans
 without Q; fundamental matrix: Sampson distance), capped at ``cap_factor * T``, ``D_p(φ) = T``
 for the outlier label φ (no label cost), N the Delaunay triangulation of the left points, and
 ``c = 1`` between two models, ``c = outlier_smoothness`` (in [0.5, 1]) between a model and φ.
-With ``label_cost_support`` the β of each model scales with its support
-(:func:`fitmatch.engines.graphcut.support_label_costs`).
 
 1. *Propose*: ``n_proposals`` models from random minimal samples (the model's minimal solver:
    4-point DLT, 7-point F), spatially local by default (a match and its graph neighbours),
@@ -45,8 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fitmatch.algorithms.pearl_moves import cluster_proposals
-from fitmatch.engines.graphcut import alpha_expansion, energy_parts, support_label_costs
+from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.geometry.graph import neighbour_lists
@@ -179,10 +176,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
           n_refresh: int = 0,
           cap_factor: float = 10.0, max_sweeps: int = 10, tol: float = 1e-6, refit: str | None = None,
           refit_nfev: int | None = None, backend: str = "bk", restarts: int | None = None,
-          cost_power: float = 1.0, split_proposals: int | None = None,
-          parallax_proposals: int | None = None, split_refresh: int | None = None,
-          outlier_smoothness: float | None = None, label_cost_support: float | None = None,
-          label_cost_floor: float | None = None, cluster_splits: bool = False) -> PearlResult:
+          split_proposals: int | None = None, outlier_smoothness: float | None = None) -> PearlResult:
     """Fit several models (homographies or fundamental matrices) to matches by PEARL on energy (9)
     (energy (6) if λ = 0).
 
@@ -254,51 +248,17 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         Restarts from the labelling's proposals (step 5 above); each appends one ``"restart"``
         step to the trace with the energy kept. Default per model class: homography 0,
         fundamental 2.
-    cost_power : float
-        p > 0: the data term of a match under a model is ``T * (D / T) ** p`` (D the capped cost):
-        1 (default) the cost itself, 2 a truncated quadratic. The outlier cost stays T.
     split_proposals : int, optional
         Split samples per model added to each restart's proposals: minimal samples seeded at a
         match of the model, the other matches among its graph neighbours (``hops``) with the
         same label, so a second motion absorbed by one model can be proposed on its own.
         Default per model class: homography 0 (it does not restart), fundamental 10 (chosen by
         leave-one-scene-out cross-validation on AdelaideRMF-F, docs/guide/multi-model.md).
-    split_refresh : int, optional
-        At every iteration after the first, split and merge proposals from the current labelling
-        join the label set before the expansion (which starts from the current labelling, so the
-        energy still never rises): ``split_refresh`` split samples per model (as in
-        ``split_proposals``) and each model re-fitted on its matches and another model's (a
-        merge, :func:`fitmatch.models.base.label_proposals`). Default per model class: 0 for both.
-    parallax_proposals : int, optional
-        Proposals drawn after the ``n_proposals`` ones from the model class's other minimal
-        solver (fundamental matrices: plane + parallax,
-        :func:`fitmatch.models.fundamental.plane_parallax`, 6 matches: the homography of 4, the
-        epipole from 2), sampled and polished the same way. Default per model class: 0 for both;
-        a class without such a solver (homographies) accepts only 0.
     outlier_smoothness : float, optional
         Factor in [0.5, 1] on the Potts weight of an edge between a model's match and an
         outlier (an edge between two models costs λ, between a model and the outlier label
         ``outlier_smoothness · λ``; the bounds keep the term a metric). Default 1 (plain Potts)
         for both classes; measured on AdelaideRMF-F in docs/guide/multi-model.md.
-    label_cost_support : float, optional
-        s > 0 (matches): each model's label cost scales with its support,
-        ``β · min(1, n / s)`` with n the matches whose cost under the model is below T
-        (:func:`fitmatch.engines.graphcut.support_label_costs`), so a model explaining few matches
-        pays less than β, while a model that splits a larger motion still explains most of it and
-        pays β; never below ``label_cost_floor``. A refit is then kept only when its members'
-        data term plus its label cost does not increase. Default None: β for every model.
-    label_cost_floor : float, optional
-        The least label cost under ``label_cost_support`` (capped at β). Default: the minimal
-        sample size times T (7·T for F, 4·T for H), what a model fitted exactly to a minimal
-        sample of any matches saves; below it, chance models of a few outliers pay for themselves.
-    cluster_splits : bool
-        Add cluster splits to each restart's proposals
-        (:func:`fitmatch.algorithms.pearl_moves.cluster_proposals`): each model's matches cut into
-        two spatial clusters in image 1, a model fitted on each cluster, polished on it and the
-        outliers within ``polish_radius * T`` and refined on its matches below T. No random draws,
-        so the rest of the run sees the same random stream. Default False (measured on
-        AdelaideRMF-F in docs/guide/multi-model.md).
-
     Returns
     -------
     PearlResult
@@ -347,13 +307,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     hops = positive_int(M.hops if hops is None else hops, "hops")
     polish_T = positive_float(M.polish_radius if polish_radius is None else polish_radius, "polish_radius") * T
     nfev = positive_int(M.refit_nfev if refit_nfev is None else refit_nfev, "refit_nfev")
-    cost_power = positive_float(cost_power, "cost_power")
     out_smooth = positive_float(M.outlier_smoothness if outlier_smoothness is None else outlier_smoothness,
                                 "outlier_smoothness")
-    support = None if label_cost_support is None else positive_float(label_cost_support, "label_cost_support")
-    # a model fitted exactly to its minimal sample saves sample_size * T on any matches
-    floor = positive_float(M.sample_size * T if label_cost_floor is None else label_cost_floor, "label_cost_floor",
-                           allow_zero=True)
     if not 0.5 <= out_smooth <= 1.0:
         raise InputError(f"outlier_smoothness must lie in [0.5, 1], got {outlier_smoothness!r}")
     cap = positive_float(cap_factor, "cap_factor") * T
@@ -372,22 +327,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     max_sweeps = positive_int(max_sweeps, "max_sweeps")
     positive_int(refine_proposals, "refine_proposals", minimum=0)
     positive_int(n_refresh, "n_refresh", minimum=0)
-    cluster_splits = check_bool(cluster_splits, "cluster_splits")
     n_restarts = positive_int(M.restarts if restarts is None else restarts, "restarts", minimum=0)
     n_split = positive_int(M.split_proposals if split_proposals is None else split_proposals, "split_proposals",
                            minimum=0)
-    n_split_ref = positive_int(M.split_refresh if split_refresh is None else split_refresh, "split_refresh",
-                               minimum=0)
-    n_pp = positive_int(M.parallax_proposals if parallax_proposals is None else parallax_proposals,
-                        "parallax_proposals", minimum=0)
-    if n_prop == 0 and n_pp == 0 and not models0:
+    if n_prop == 0 and not models0:
         raise InputError("n_proposals is 0 and no initial_models were given")
-    pp_model = M.parallax_sampler() if n_pp else None
-    if n_pp and pp_model is None:
-        raise InputError(f"parallax_proposals applies to a model class with a second minimal solver "
-                         f"(fundamental), got model {M.name!r}")
-    check_work(float(N) * (n_prop + n_pp + len(models0) + 1), MAX_COST_ENTRIES,
-               "the data-cost matrix size len(src) x (n_proposals + parallax_proposals + len(initial_models) + 1)",
+    check_work(float(N) * (n_prop + len(models0) + 1), MAX_COST_ENTRIES,
+               "the data-cost matrix size len(src) x (n_proposals + len(initial_models) + 1)",
                "lower n_proposals")
     if isinstance(seed, np.random.Generator):
         rng = seed
@@ -403,24 +349,16 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops)
         return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
 
-    proposals = propose(n_prop)
-    if n_pp:
-        pp = sample_models(pp_model, src, dst, n_pp, rng, edges=edges, local=local_sampling, hops=hops)
-        proposals += M.polish(pp, src, dst, polish_T, iterations=rounds) if (rounds and pp) else pp
-    models = models0 + proposals
+    models = models0 + propose(n_prop)
     n_generated = len(models) - len(models0)
     if not models:
         raise InputError("no non-degenerate minimal sample found in src/dst")
 
-    def data_costs(ms, a, b):
-        d = M.costs(ms, a, b, cap=cap)
-        return d if cost_power == 1.0 else T * (d / T) ** cost_power
-
     def costs(ms):
         D = np.empty((N, len(ms) + 1))
-        D[:, :-1] = data_costs(ms, src, dst)
+        D[:, :-1] = M.costs(ms, src, dst, cap=cap)
         D[:, -1] = T
-        h = np.r_[support_label_costs(D[:, :-1], T, beta, support, floor), 0.0]
+        h = np.r_[np.full(len(ms), beta), 0.0]
         return D, h
 
     def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
@@ -434,19 +372,11 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     it = 0
     n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
     unchanged = set()  # (model, members) whose refit returned the model itself
-    nbrs = neighbour_lists(N, edges, hops) if (n_restarts or n_split_ref) else None
+    nbrs = neighbour_lists(N, edges, hops) if n_restarts else None
     for it in range(1, max_it + 1):
         E_start = E
-        fresh_sets = []
         if it > 1 and n_ref:
-            fresh_sets.append(lambda: propose(n_ref))
-        if it > 1 and n_split_ref:
-            fresh_sets.append(lambda: [m for m in label_proposals(
-                M, src, dst, np.where(labels == len(models), -1, labels), models, rng, T, polish_T, nbrs,
-                n_member=0, n_union=0, n_outlier=0, iterations=rounds, n_split=n_split_ref)
-                if np.all(np.isfinite(m))])
-        for make in fresh_sets:      # in turn: the split samples see the refreshed models
-            fresh = make()
+            fresh = propose(n_ref)
             if fresh:
                 n_generated += len(fresh)
                 outlier_before = labels == len(models)
@@ -476,12 +406,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
                 continue
             H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
             old = D[members, k].sum()
-            if support is None:
-                new = data_costs([H2], src[members], dst[members]).sum()
-            else:  # the label cost moves with the model's support
-                d2 = data_costs([H2], src, dst)
-                new = d2[members, 0].sum() + support_label_costs(d2, T, beta, support, floor)[0]
-                old = old + h[k]
+            new = M.costs([H2], src[members], dst[members], cap=cap).sum()
             keep = H2 if new <= old else H
             if keep is H or np.array_equal(keep, H):
                 unchanged.add(key)
@@ -514,9 +439,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         for _ in range(n_restarts):
             fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
                                     iterations=rounds, n_split=n_split)
-            if cluster_splits:
-                fresh += cluster_proposals(M, src, dst, result.labels, result.models, T, polish_T / T,
-                                           iterations=rounds, max_nfev=nfev)
             # the restart's label set: models the class accepts as initial models (far from the
             # origin an uncentred class's models can be numerically rank-deficient: left out)
             start = [m for m in result.models + fresh if _accepted(M, m)]
@@ -526,9 +448,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
                       local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
                       n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, cost_power=cost_power, parallax_proposals=0,
-                      split_refresh=n_split_ref, outlier_smoothness=out_smooth, label_cost_support=support,
-                      label_cost_floor=floor, cluster_splits=False)
+                      backend=backend, restarts=0, outlier_smoothness=out_smooth)
             n_it += r.n_iterations
             if r.energy < result.energy:
                 result = r

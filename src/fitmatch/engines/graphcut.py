@@ -211,56 +211,6 @@ def energy_parts(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarra
     return data, smooth, float(label_cost[used].sum())
 
 
-def support_label_costs(model_costs: np.ndarray, outlier_cost, label_cost: float,
-                        full_support: float | None, floor: float = 0.0) -> np.ndarray:
-    """Per-model label costs that grow with each model's support:
-    ``h_l = max(floor, β · min(1, n_l / s))``, with ``n_l = #{p : D_p(l) < D_p(φ)}`` the number of
-    sites the model would explain (its data cost below the outlier label's).
-
-    A constant per model (a function of the model's own cost column, not of the labelling), so
-    the energy keeps the form the expansion minimises. A model that explains few sites pays
-    less than β (a small genuine group can pay for itself), while a model that splits off part
-    of a large group still explains most of that group, so it pays the full β.
-
-    Parameters
-    ----------
-    model_costs : ndarray (N, K)
-        Data costs of the K models (no outlier column).
-    outlier_cost : float or ndarray (N,)
-        The outlier label's data cost per site.
-    label_cost : float
-        β, the cost of a model explaining at least ``full_support`` sites.
-    full_support : float or None
-        s > 0 (sites); None gives β for every model.
-    floor : float
-        The least cost of a model (at most β). A model fitted exactly to a minimal sample of m
-        sites saves up to m times the outlier cost whatever its sites are, so a floor below
-        that lets chance models of a few outliers in.
-
-    Returns
-    -------
-    ndarray (K,)
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> D = np.array([[1.0, 9.0], [2.0, 9.0], [3.0, 1.0], [9.0, 9.0]])
-    >>> support_label_costs(D, 5.0, 40.0, 2.0).tolist(), support_label_costs(D, 5.0, 40.0, None).tolist()
-    ([40.0, 20.0], [40.0, 40.0])
-    >>> support_label_costs(D, 5.0, 40.0, 2.0, floor=30.0).tolist()
-    [40.0, 30.0]
-    """
-    D = np.asarray(model_costs, dtype=np.float64)
-    if full_support is None:
-        return np.full(D.shape[1], float(label_cost))
-    phi = np.asarray(outlier_cost, dtype=np.float64)
-    n = (D < (phi[:, None] if phi.ndim else phi)).sum(axis=0)
-    return np.maximum(min(float(floor), float(label_cost)), float(label_cost) * np.minimum(1.0, n / float(full_support)))
-
-
-# --------------------------------------------------------------------------------------
-# one expansion move
-# --------------------------------------------------------------------------------------
 def expansion_move(data_cost: np.ndarray, label_cost: np.ndarray, edges: np.ndarray,
                    edge_weights: np.ndarray, labels: np.ndarray, alpha: int,
                    backend: str = "numba", label_weights: np.ndarray | None = None):

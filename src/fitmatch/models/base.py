@@ -53,12 +53,6 @@ class Model(ABC):
     split_proposals : int
         PEARL's default number of split samples per model in each restart's proposals
         (:func:`label_proposals`'s ``n_split``).
-    split_refresh : int
-        PEARL's default number of split samples per model added at every iteration after the
-        first (with the merges of :func:`label_proposals`).
-    parallax_proposals : int
-        PEARL's default number of proposals from :meth:`parallax_sampler`'s minimal solver,
-        drawn after the ``n_proposals`` ones.
     refit_nfev : int
         PEARL's default iteration budget of each re-estimation (:meth:`refine`'s ``max_nfev``).
     outlier_smoothness : float
@@ -80,8 +74,6 @@ class Model(ABC):
     polish_radius: float = 1.0
     restarts: int = 0
     split_proposals: int = 0
-    split_refresh: int = 0
-    parallax_proposals: int = 0
     refit_nfev: int = 50
     outlier_smoothness: float = 1.0
     compiled_sampling: bool = False
@@ -144,12 +136,6 @@ class Model(ABC):
         whose cost under ``model`` is below ``threshold`` (a superset; the caller computes the
         exact cost), found without testing all pairs."""
         raise NotImplementedError(f"model class {self.name!r} has no candidate search for EFM")
-
-    def parallax_sampler(self) -> Model | None:
-        """A model class with the same models and another minimal solver (fundamental
-        matrices: plane + parallax from 6 matches), for PEARL's ``parallax_proposals``; None
-        when the class has none."""
-        return None
 
     def neighbourhood(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """The neighbour graph (E, 2) of the matches (Potts term, local sampling): the Delaunay

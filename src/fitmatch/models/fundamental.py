@@ -31,7 +31,6 @@ from fitmatch.errors import InputError
 from fitmatch.geometry.epipolar import epipolar_band_pairs
 from fitmatch.geometry.homography import dlt_homography, normalizing_transform, symmetric_transfer_error
 from fitmatch.models.base import Model
-from fitmatch.models.homography import batched_minimal_dlt
 from fitmatch.models.fundamental_kernels import (check_rank2, cubic_roots_batch, lm_sampson, normal_matrices,
                                                  oriented_batch, polish_accept, rank2_unit_batch, sampson_matrix,
                                                  sampson_sum, seven_point_batch, smallest_eigvecs,
@@ -101,67 +100,6 @@ def seven_point(src: np.ndarray, dst: np.ndarray, collinear_tol: float = 1e-3) -
     if len(src) == 0:
         return np.zeros((0, 3, 3)), np.zeros(0, np.int64)
     return seven_point_batch(src, dst, float(collinear_tol))
-
-
-def plane_parallax(src: np.ndarray, dst: np.ndarray, min_parallax: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-    """Fundamental matrices of K 6-match samples by plane + parallax: the homography H of the
-    first 4 matches (4-point DLT), the epipole ``e'`` in image 2 where the lines through
-    ``H p_i`` and ``q_i`` of matches 5 and 6 meet, and ``F = [e']_× H`` (rank 2).
-
-    Every F of a rigid motion is ``[e']_× H`` for the homography H of any plane of the scene, and
-    the off-plane matches' parallax ``q_i - H p_i`` points at the epipole; 4 matches on one face
-    of an object fix H well where 7 matches of a nearly planar patch leave F ill-conditioned.
-
-    Parameters
-    ----------
-    src, dst : ndarray (K, 6, 2)
-    min_parallax : float
-        A sample whose match 5 or 6 lies within this many pixels of ``H p`` (on the plane: no
-        epipole) gives no solution; so does a degenerate 4-point sample.
-
-    Returns
-    -------
-    F : ndarray (M, 3, 3)
-        Rank 2, unit Frobenius norm.
-    sample : ndarray (M,) int
-        The sample of each solution (increasing).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> rng = np.random.default_rng(0)
-    >>> X = np.c_[rng.uniform(-1, 1, (6, 2)), rng.uniform(4, 6, 6)]
-    >>> X[:4, 2] = 5 + 0.3 * X[:4, 0]               # the first 4 points on one plane
-    >>> p = X[:, :2] / X[:, 2:]
-    >>> Y = X + [0.5, 0.1, 0.2]
-    >>> q = Y[:, :2] / Y[:, 2:]
-    >>> F, k = plane_parallax(p[None], q[None])
-    >>> e = np.einsum("ni,ij,nj->n", np.c_[q, np.ones(6)], F[0], np.c_[p, np.ones(6)])
-    >>> bool(len(F) == 1 and np.abs(e).max() < 1e-9)
-    True
-    """
-    src = np.ascontiguousarray(src, np.float64)
-    dst = np.ascontiguousarray(dst, np.float64)
-    if len(src) == 0:
-        return np.zeros((0, 3, 3)), np.zeros(0, np.int64)
-    H, ok = batched_minimal_dlt(src[:, :4], dst[:, :4])
-    k = np.flatnonzero(ok)
-    H = H[k]
-    p = _homogeneous(src[k, 4:]).transpose(0, 2, 1)      # (M, 3, 2)
-    q = _homogeneous(dst[k, 4:])                        # (M, 2, 3)
-    Hp = np.einsum("mij,mjn->mni", H, p)                # (M, 2, 3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        par = np.linalg.norm(Hp[..., :2] / Hp[..., 2:] - q[..., :2], axis=2).min(axis=1)
-    lines = np.cross(Hp, q)                            # epipolar lines through q_i and H p_i
-    e = np.cross(lines[:, 0], lines[:, 1])
-    ex = np.zeros((len(k), 3, 3))
-    ex[:, 0, 1], ex[:, 0, 2], ex[:, 1, 2] = -e[:, 2], e[:, 1], -e[:, 0]
-    ex[:, 1, 0], ex[:, 2, 0], ex[:, 2, 1] = e[:, 2], -e[:, 1], e[:, 0]
-    F = ex @ H
-    nrm = np.linalg.norm(F.reshape(len(k), 9), axis=1)
-    good = np.isfinite(par) & (par > min_parallax) & np.isfinite(nrm) & (nrm > 0)
-    F = F[good] / nrm[good, None, None]
-    return np.ascontiguousarray(F), k[good]
 
 
 def _distance_matrix(kernel, models, src, dst, cap):
@@ -376,9 +314,6 @@ class FundamentalModel(Model):
     def solve_minimal(self, src, dst):
         return seven_point(src, dst, self.collinear_tol)
 
-    def parallax_sampler(self):
-        return PlaneParallaxSampler(self.collinear_tol)
-
     def costs(self, models, src, dst, cap=np.inf):
         if self.cost == "symmetric":
             return symmetric_epipolar_distance(models, src, dst, cap=cap)
@@ -419,25 +354,8 @@ class FundamentalModel(Model):
         return G
 
 
-class PlaneParallaxSampler(FundamentalModel):
-    """Fundamental matrices from 6-match samples by plane + parallax (:func:`plane_parallax`):
-    the same models, costs and refinement as :class:`FundamentalModel`, another minimal solver
-    (PEARL's ``parallax_proposals``).
-
-    Examples
-    --------
-    >>> PlaneParallaxSampler().sample_size
-    6
-    """
-
-    sample_size = 6
-
-    def solve_minimal(self, src, dst):
-        return plane_parallax(src, dst)
-
-
 FUNDAMENTAL = FundamentalModel()
 
-__all__ = ["FundamentalModel", "FUNDAMENTAL", "seven_point", "plane_parallax", "PlaneParallaxSampler", "eight_point", "sampson_distance",
+__all__ = ["FundamentalModel", "FUNDAMENTAL", "seven_point", "eight_point", "sampson_distance",
            "symmetric_epipolar_distance",
            "inlier_eight_point_refine", "refine_fundamental", "cubic_real_roots", "oriented_ok", "is_planar"]
