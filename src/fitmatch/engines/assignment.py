@@ -208,42 +208,43 @@ def _mh_fix(h, hsz, which, tpos, v, pi):
 
 
 @njit(cache=True)
-def _aux_push(akey, aref, asz, key, ref):
-    i = asz
+def _lh_push(hk, hv, size, key, v):
+    """Push (key, v) on the binary min-heap stored in hk (keys) / hv (values); returns the size."""
+    i = size
     while i > 0:
         parent = (i - 1) >> 1
-        if akey[parent] <= key:
+        if hk[parent] <= key:
             break
-        akey[i] = akey[parent]
-        aref[i] = aref[parent]
+        hk[i] = hk[parent]
+        hv[i] = hv[parent]
         i = parent
-    akey[i] = key
-    aref[i] = ref
-    return asz + 1
+    hk[i] = key
+    hv[i] = v
+    return size + 1
 
 
 @njit(cache=True)
-def _aux_pop(akey, aref, asz):
-    ref = aref[0]
-    asz -= 1
-    if asz > 0:
-        key = akey[asz]
-        r = aref[asz]
+def _lh_pop(hk, hv, size):
+    """Remove the top of the heap (read hk[0] / hv[0] first); returns the new size."""
+    size -= 1
+    if size > 0:
+        key = hk[size]
+        v = hv[size]
         i = 0
         while True:
             child = 2 * i + 1
-            if child >= asz:
+            if child >= size:
                 break
-            if child + 1 < asz and akey[child + 1] < akey[child]:
+            if child + 1 < size and hk[child + 1] < hk[child]:
                 child += 1
-            if akey[child] >= key:
+            if hk[child] >= key:
                 break
-            akey[i] = akey[child]
-            aref[i] = aref[child]
+            hk[i] = hk[child]
+            hv[i] = hv[child]
             i = child
-        akey[i] = key
-        aref[i] = r
-    return ref, asz
+        hk[i] = key
+        hv[i] = v
+    return size
 
 
 @njit(cache=True)
@@ -324,7 +325,8 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
         v, size = _heap_pop(heap, pos, size, dist)
         if v == cur_node:
             # next out-arc of t in increasing reduced cost
-            ref, asz = _aux_pop(akey, aref, asz)
+            ref = aref[0]
+            asz = _lh_pop(akey, aref, asz)
             w, rc = _t_arc(ref, nl, T, pi, hc, hr, t)
             size, n_touched = _relax(w, dt + rc, t, 0.0, dist, pred, pred_cost, state,
                                      heap, pos, size, touched, n_touched)
@@ -338,7 +340,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
                 if ch < hs:
                     cref = 2 * ch + which
                     _, crc = _t_arc(cref, nl, T, pi, hc, hr, t)
-                    asz = _aux_push(akey, aref, asz, dt + crc, cref)
+                    asz = _lh_push(akey, aref, asz, dt + crc, cref)
             if asz > 0:
                 dist[cur_node] = akey[0]
                 size = _heap_push(heap, pos, size, dist, cur_node)
@@ -421,7 +423,7 @@ def _augment_one(source, nl, nr, T, r_start, r_len, r_col, r_cost,
             for which in range(2):
                 if hsz[which] > 0:
                     _, rc = _t_arc(which, nl, T, pi, hc, hr, t)
-                    asz = _aux_push(akey, aref, asz, dt + rc, which)
+                    asz = _lh_push(akey, aref, asz, dt + rc, which)
             if asz > 0:
                 state[cur_node] = 1
                 dist[cur_node] = akey[0]
@@ -1003,46 +1005,6 @@ def _matrix_ssp(nl, nr, T, C, row_to, match_cost, col_from, col_sat, pi, t_bal, 
         n_aug += 1
     _rebuild_sink_heaps(nl, nr, row_to, col_sat, pi, hc, hr, hsz, tpos)
     return n_aug, scanned
-
-
-@njit(cache=True)
-def _lh_push(hk, hv, size, key, v):
-    """Push (key, v) on the binary min-heap stored in hk (keys) / hv (values); returns the size."""
-    i = size
-    while i > 0:
-        parent = (i - 1) >> 1
-        if hk[parent] <= key:
-            break
-        hk[i] = hk[parent]
-        hv[i] = hv[parent]
-        i = parent
-    hk[i] = key
-    hv[i] = v
-    return size + 1
-
-
-@njit(cache=True)
-def _lh_pop(hk, hv, size):
-    """Remove the top of the heap (read hk[0] / hv[0] first); returns the new size."""
-    size -= 1
-    if size > 0:
-        key = hk[size]
-        v = hv[size]
-        i = 0
-        while True:
-            child = 2 * i + 1
-            if child >= size:
-                break
-            if child + 1 < size and hk[child + 1] < hk[child]:
-                child += 1
-            if hk[child] >= key:
-                break
-            hk[i] = hk[child]
-            hv[i] = hv[child]
-            i = child
-        hk[i] = key
-        hv[i] = v
-    return size
 
 
 @njit(cache=True)
