@@ -111,6 +111,8 @@ def main():
     ap.add_argument("--config", default="{}", help="pearl keywords (JSON) for every run")
     ap.add_argument("--cv", nargs="*", default=None, help="saved names: table and leave-one-scene-out only")
     ap.add_argument("--max-ratio", type=float, default=None, help="--cv: only candidates within this median ratio")
+    ap.add_argument("--ratios", default=None, help="--cv: only the candidates of this file of pearl_consensus_cost.py, "
+                    "with its same-run CPU ratios (median over pairs) in place of the runs' own")
     a = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
     if a.cv is None:
@@ -133,6 +135,14 @@ def main():
     for k, v in allrows.items():
         print(f"| {k} | {np.mean(v['per_scene']):.2f} | {np.median(v['per_scene']):.2f} | {v['ratio']:.2f} | "
               f"{v['total_ratio']:.2f} |")
+    if a.ratios is not None:
+        measured = json.loads(Path(a.ratios).read_text())["summary"]
+        allrows = {k: dict(v, ratio=measured[k]["median_ratio"], total_ratio=measured[k]["total_ratio"])
+                   for k, v in allrows.items() if k in measured}
+        print("same-run CPU ratios from", a.ratios)
+        for k, v in allrows.items():
+            print(f"| {k} | {np.mean(v['per_scene']):.2f} | {np.median(v['per_scene']):.2f} | {v['ratio']:.2f} | "
+                  f"{v['total_ratio']:.2f} |")
     keys = [k for k, v in allrows.items() if a.max_ratio is None or v["ratio"] <= a.max_ratio]
     E = np.array([allrows[k]["per_scene"] for k in keys])
     best, cv, chosen = cross_validate(E)
@@ -143,7 +153,8 @@ def main():
                    in_sample_mean=float(E[best].mean()), cv=cv.tolist(), cv_mean=float(cv.mean()),
                    chosen=[keys[c] for c in chosen], max_ratio=a.max_ratio,
                    ratios={k: allrows[k]["ratio"] for k in keys}, loadavg=os.getloadavg())
-        (RESULTS / f"cv_{'_'.join(names)}{'' if a.max_ratio is None else f'_r{a.max_ratio}'}.json").write_text(
+        tag = ('' if a.max_ratio is None else f'_r{a.max_ratio}') + ('' if a.ratios is None else '_cpu')
+        (RESULTS / f"cv_{'_'.join(names)}{tag}.json").write_text(
             json.dumps(out, indent=1) + "\n")
 
 

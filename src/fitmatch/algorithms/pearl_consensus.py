@@ -32,11 +32,12 @@ def run_seeds(seed, runs: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in ss.spawn(runs)]
 
 
-def refit_labelling(M, src, dst, models, labels, data_costs, max_nfev: int):
+def refit_labelling(M, src, dst, models, labels, cap: float, max_nfev: int):
     """Models for a given labelling: each label's model (``models[label]``) re-estimated on the
     matches with that label (:meth:`~fitmatch.models.base.Model.refine`), kept when their summed
-    ``data_costs`` does not increase; labels without matches dropped and the rest renumbered
-    0..K-1 in their order (-1 outliers stay). Returns ``(models, labels)``."""
+    cost (:meth:`~fitmatch.models.base.Model.costs`, capped at ``cap``) does not increase;
+    labels without matches dropped and the rest renumbered 0..K-1 in their order (-1 outliers
+    stay). Returns ``(models, labels)``."""
     labels = np.asarray(labels, dtype=np.int64)
     used = np.unique(labels[labels >= 0])
     out_models = []
@@ -45,8 +46,8 @@ def refit_labelling(M, src, dst, models, labels, data_costs, max_nfev: int):
         members = labels == k
         H = models[k]
         H2 = M.refine(H, src[members], dst[members], max_nfev=max_nfev)
-        old = data_costs([H], src[members], dst[members]).sum()
-        out_models.append(H2 if data_costs([H2], src[members], dst[members]).sum() <= old else H)
+        old = M.costs([H], src[members], dst[members], cap=cap).sum()
+        out_models.append(H2 if M.costs([H2], src[members], dst[members], cap=cap).sum() <= old else H)
         new[members] = i
     return out_models, new
 
