@@ -34,6 +34,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "pearl_consensus"
 
 
 def collect(cfg, seeds, K, timing_seeds):
+    cfg = {**cfg, "consensus_runs": 1}   # each stored run is one PEARL run
     data = {n: adelaide_fundamental(n) for n in ADELAIDE_F_SCENES}
     first = data[ADELAIDE_F_SCENES[0]]
     pearl(first.matches[:, :2], first.matches[:, 2:], model="fundamental", seed=99, n_proposals=20)  # compile

@@ -371,15 +371,16 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
 
     if n_runs > 1:   # independent runs, their consensus labelling (algorithms/pearl_consensus.py)
-        def settle(ms, lab):   # the runs' models are in the caller's coordinates
-            ms = ms if c1 is None else [M.translated(H, c1, c2) for H in ms]
+        def settle(ms, lab):
             ms, lab = refit_labelling(M, src, dst, ms, lab, cap, nfev)
             D, h = costs(ms)
             parts = energy_parts(D, h, edges, w, np.where(lab < 0, len(ms), lab), potts_factors(len(ms)))
             return (ms if c1 is None else [np.array(M.translated(H, -c1, -c2)) for H in ms]), lab, parts
 
         del call["consensus_runs"]
-        call["neighbors"] = edges   # the graph is the same for every run: built once
+        # the runs see the centred coordinates (a translation of the input changes nothing) and
+        # the graph built once
+        call.update(src=src, dst=dst, model=M, initial_models=models0 or None, neighbors=edges)
         return consensus_fit(pearl, call, n_runs, settle)
 
     t0 = time.perf_counter()

@@ -25,7 +25,15 @@ from fitmatch.validation import check_seed
 def run_seeds(seed, runs: int) -> list[np.random.Generator]:
     """``runs`` independent generators from ``seed`` (an int, a Generator or None): children of
     ``np.random.SeedSequence(seed)`` (or of the Generator); the first k are the same for every
-    ``runs >= k``."""
+    ``runs >= k``.
+
+    Examples
+    --------
+    >>> a = [int(g.integers(1000)) for g in run_seeds(3, 2)]
+    >>> b = [int(g.integers(1000)) for g in run_seeds(3, 4)]
+    >>> a == b[:2], a[0] != a[1]
+    (True, True)
+    """
     if isinstance(seed, np.random.Generator):
         return seed.spawn(runs)
     ss = np.random.SeedSequence(None if seed is None else check_seed(seed))
@@ -62,6 +70,17 @@ def consensus_fit(fit, kwargs: dict, runs: int, settle):
     The result is the medoid run's with those models, labels and energy: its trace gains one
     ``"consensus"`` row (which may lie above the run's last energy), ``n_iterations`` and
     ``n_proposals`` count all runs, ``seconds`` is the time of all runs.
+
+    Examples
+    --------
+    ``pearl(..., consensus_runs=R)`` calls this with its own arguments and ``settle``:
+
+    >>> from fitmatch import pearl
+    >>> from fitmatch.datasets.synthetic import planted_motions
+    >>> src, dst, truth, _ = planted_motions(seed=0, n_motions=2, per_motion=40, n_outliers=10)
+    >>> res = pearl(src, dst, model="fundamental", n_proposals=60, consensus_runs=3, seed=0)
+    >>> len(res.models), res.steps[-1]
+    (2, 'consensus')
     """
     t0 = time.perf_counter()
     kw = dict(kwargs)
