@@ -122,7 +122,7 @@ def test_model_registry_and_checks():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pearl_fundamental_finds_every_planted_motion(seed):
     src, dst, lab, Fs = planted_motions(seed=seed, n_motions=3, per_motion=100, n_outliers=30, noise=0.3)
-    # the default 500 proposals: with 300, seed 1 ends in a minimum 8 % above (3.03 % misclassified)
+    # the defaults: 4 consensus runs of 200 proposals
     kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.3, polish_radius=3.0)
     res = fitmatch.pearl(src, dst, seed=seed, **kw)
     assert len(res.models) == 3 and res.model == "fundamental"
@@ -134,7 +134,9 @@ def test_pearl_fundamental_finds_every_planted_motion(seed):
     for k, G in enumerate(Fs):
         inl = lab == k + 1
         assert max(np.mean(sampson_distance([F], src[inl], dst[inl])[:, 0] < 3.0) for F in res.models) > 0.95
-    e = res.energy_trace.sum(axis=1)
+    # the chosen run's energy never rises; the last row is the consensus labelling's energy
+    assert res.steps[-1] == "consensus" and res.energy == pytest.approx(res.energy_trace[-1].sum())
+    e = res.energy_trace[:-1].sum(axis=1)
     assert np.all(np.diff(e) <= 1e-9 * max(1.0, abs(e[0])))
     again = fitmatch.pearl(src, dst, seed=seed, **kw)
     assert np.array_equal(again.labels, res.labels) and again.energy == res.energy
@@ -183,7 +185,7 @@ def test_cli_fit_fundamentals(tmp_path):
 
 def test_pearl_restarts_keep_the_first_run_and_never_raise_the_energy():
     src, dst, lab, _ = planted_motions(seed=4, n_motions=3, per_motion=60, n_outliers=40, noise=0.5)
-    kw = dict(model="fundamental", n_proposals=100, seed=4)
+    kw = dict(model="fundamental", n_proposals=100, seed=4, consensus_runs=1)   # restarts within one run
     r0 = fitmatch.pearl(src, dst, restarts=0, **kw)
     r2 = fitmatch.pearl(src, dst, restarts=2, **kw)
     k = len(r0.steps)

@@ -267,7 +267,7 @@ def test_cli_fit_bad_values_are_one_error_line_before_any_work(tmp_path, motions
 
 
 def test_cli_fit_help_and_module_entry_point():
-    for command, words in (("fundamentals", ["MATCHES", "adelaidef:breadcube", "Sampson", "rank 2", "(5.0)", "(500)"]),
+    for command, words in (("fundamentals", ["MATCHES", "adelaidef:breadcube", "Sampson", "rank 2", "(5.0)", "(200)"]),
                            ("homographies", ["MATCHES", "adelaide:barrsmith", "symmetric-transfer", "(20.0)", "(300)"])):
         r = CliRunner().invoke(main, ["fit", command, "--help"])
         assert r.exit_code == 0

@@ -34,7 +34,8 @@ for the outlier label φ (no label cost), N the Delaunay triangulation of the le
    (:mod:`fitmatch.algorithms.pearl_consensus`): the medoid run names the classes, each match
    takes the class most runs give it, each model is re-estimated on its class.
 
-The energy is recorded after every step and never increases. For model classes that can translate
+The energy is recorded after every step and never increases within a run (the consensus row of
+step 6 is the energy of the voted labelling, which may lie above the runs' energies). For model classes that can translate
 their models (homographies, fundamental matrices: :meth:`fitmatch.models.base.Model.translated`)
 everything runs in coordinates centred on each image's centroid rounded to whole pixels (models
 are returned in the caller's coordinates), so a translation of the input changes nothing.

@@ -24,7 +24,7 @@ def _options(defaults, unit):
         f = click.option("--json", "json_out", default=None, hidden=True, help="Same as --out.")(f)
         f = standard_options()(f)
         f = click.option("--proposals", "n_proposals", type=int, default=None, show_default=str(defaults["n_proposals"]),
-                         help="Number of random minimal-sample proposals.")(f)
+                         help="Number of random minimal-sample proposals (per run).")(f)
         f = click.option("--smoothness", type=float, default=None, show_default=str(defaults["smoothness"]),
                          help="lambda: Potts weight per Delaunay edge.")(f)
         f = click.option("--label-cost", type=float, default=None, show_default=str(defaults["label_cost"]),
