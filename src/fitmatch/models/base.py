@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from fitmatch.geometry.graph import delaunay_edges, neighbour_csr, neighbour_lists
+from fitmatch.models.sampling import draw_minimal_samples, draw_pool_samples, draw_seeded_samples, lists_to_csr
 
 
 class Model(ABC):
@@ -177,7 +178,9 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
         fall back to uniform sampling. False: distinct matches uniformly at random. For a class
         with ``compiled_sampling`` (homographies) every sample's indices come from one row of
         uniform numbers (:func:`draw_samples`) and the samples are solved in one compiled pass
-        (:meth:`Model.solve_samples`); otherwise each sample is drawn by ``rng.choice``.
+        (:meth:`Model.solve_samples`); otherwise the samples are those of a loop of
+        ``rng.integers`` and ``rng.choice(..., replace=False)`` calls
+        (:func:`fitmatch.models.sampling.draw_minimal_samples`, compiled).
     hops : int
     max_tries_factor : int
         At most ``n * max_tries_factor`` samples are drawn (degenerate ones give no model), so
@@ -202,21 +205,12 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
             idx = draw_samples(rng.random((K, s)), N, ptr, nb, bool(use_nbrs))
             out.extend(model.solve_samples(src, dst, idx, n - len(out)))
         return out
-    nbrs = neighbour_lists(N, edges, hops) if use_nbrs else None
+    csr = lists_to_csr(neighbour_lists(N, edges, hops)) if use_nbrs else (None, None)
     tries = 0
     while len(out) < n and tries < n * max_tries_factor:
         K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
         tries += K
-        idx = np.empty((K, s), dtype=np.int64)
-        for r in range(K):
-            if nbrs is not None:
-                i = int(rng.integers(N))
-                cand = nbrs[i]
-                if len(cand) >= s - 1:
-                    idx[r, 0] = i
-                    idx[r, 1:] = rng.choice(cand, s - 1, replace=False)
-                    continue
-            idx[r] = rng.choice(N, s, replace=False)
+        idx = draw_minimal_samples(rng, K, s, N, *csr)
         # solve in chunks, in sample order, only until n models are found (the samples are drawn
         # all the same, so the random stream does not depend on how many were solved)
         start = 0
@@ -341,21 +335,19 @@ def label_proposals(model: Model, src: np.ndarray, dst: np.ndarray, labels: np.n
     s = model.sample_size
     labels = np.asarray(labels)
     members = [np.flatnonzero(labels == k) for k in range(len(models))]
+    # each block: the rows of a loop of rng.choice calls, drawn compiled on the same stream
     idx = []
     for m in members:
         if len(m) > s:
-            idx += [rng.choice(m, s, replace=False) for _ in range(n_member)]
+            idx.extend(draw_pool_samples(rng, m, n_member, s))
     for i in range(len(models)):
         for j in range(i + 1, len(models)):
             u = np.r_[members[i], members[j]]
             if len(u) > s:
-                idx += [rng.choice(u, s, replace=False) for _ in range(n_union)]
+                idx.extend(draw_pool_samples(rng, u, n_union, s))
     outliers = np.flatnonzero(labels < 0)
     if neighbours is not None and len(outliers):
-        for i in rng.choice(outliers, n_outlier):
-            cand = neighbours[i]
-            if len(cand) >= s - 1:
-                idx.append(np.r_[i, rng.choice(cand, s - 1, replace=False)])
+        idx.extend(draw_seeded_samples(rng, outliers, n_outlier, s, *lists_to_csr(neighbours)))
     if neighbours is not None and n_split:
         for k, m in enumerate(members):
             if len(m) < s:
