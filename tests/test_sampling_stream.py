@@ -120,3 +120,32 @@ def test_bad_arguments():
         choice_without_replacement(rng, 0, 0)
     with pytest.raises(ValueError, match="indptr"):
         draw_minimal_samples(rng, 3, 4, 10, np.zeros(3, int), np.zeros(0, int))
+
+
+def test_the_public_generator_route_gives_the_same_stream(tmp_path):
+    # without numba's internal next_uint32 the kernels read the same words through
+    # Generator.integers; compiled afresh (own cache directory) with that name gone
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numba.np.random.generator_methods, numba.np.random.legacy\n"
+        "import numba.np.random.generator_core as core\n"
+        "del core.next_uint32\n"
+        "import numpy as np\n"
+        "from fitmatch.models import sampling\n"
+        "assert sampling._next_uint32 is None\n"
+        "for seed, pop, k in [(0, 50, 7), (1, 20000, 500), (2, 3, 3), (3, 1000, 1)]:\n"
+        "    a, b = np.random.default_rng(seed), np.random.default_rng(seed)\n"
+        "    b.integers(9)\n"
+        "    a.integers(9)\n"
+        "    x = sampling.choice_without_replacement(a, pop, k)\n"
+        "    y = b.choice(pop, k, replace=False)\n"
+        "    assert np.array_equal(x, y), (seed, pop, k)\n"
+        "    assert a.random() == b.random()\n"
+        "print('ok')\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"

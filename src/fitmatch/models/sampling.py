@@ -21,9 +21,31 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba.np.random.generator_core import next_uint32
+
+try:  # the bit generator's own 32-bit draw (numba's internal module; fast)
+    from numba.np.random.generator_core import next_uint32 as _next_uint32
+except ImportError:  # pragma: no cover - another numba: the same words through Generator.integers
+    _next_uint32 = None
 
 _MAX_POPULATION = 2**32 - 2
+
+if _next_uint32 is not None:
+    @njit(cache=True)
+    def _source(rng):  # pragma: no cover - compiled
+        return rng.bit_generator
+
+    @njit(cache=True)
+    def next_uint32(src):  # pragma: no cover - compiled
+        return _next_uint32(src)
+else:  # pragma: no cover - exercised by tests/test_sampling_stream.py with the import blocked
+    @njit(cache=True)
+    def _source(rng):
+        return rng
+
+    @njit(cache=True)
+    def next_uint32(src):
+        # numpy draws a full-range uint32 as one next_uint32 word
+        return src.integers(0, 4294967296, dtype=np.uint32)
 
 
 @njit(cache=True)
@@ -97,13 +119,13 @@ def _choice_into(bitgen, pop, k, out, o):  # pragma: no cover - compiled
 @njit(cache=True)
 def _choice_kernel(rng, pop, k):  # pragma: no cover - compiled
     out = np.empty(k, np.int64)
-    _choice_into(rng.bit_generator, pop, k, out, 0)
+    _choice_into(_source(rng), pop, k, out, 0)
     return out
 
 
 @njit(cache=True)
 def _rows_kernel(rng, n_rows, s, n, indptr, indices, local):  # pragma: no cover - compiled
-    bitgen = rng.bit_generator
+    bitgen = _source(rng)
     idx = np.empty((n_rows, s), np.int64)
     flat = idx.reshape(-1)
     tmp = np.empty(s, np.int64)
@@ -124,7 +146,7 @@ def _rows_kernel(rng, n_rows, s, n, indptr, indices, local):  # pragma: no cover
 
 @njit(cache=True)
 def _pool_kernel(rng, pool, n_rows, s):  # pragma: no cover - compiled
-    bitgen = rng.bit_generator
+    bitgen = _source(rng)
     P = pool.shape[0]
     idx = np.empty((n_rows, s), np.int64)
     tmp = np.empty(s, np.int64)
@@ -137,7 +159,7 @@ def _pool_kernel(rng, pool, n_rows, s):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _seeded_kernel(rng, seeds, n_seeds, s, indptr, indices):  # pragma: no cover - compiled
-    bitgen = rng.bit_generator
+    bitgen = _source(rng)
     P = seeds.shape[0]
     picks = np.empty(n_seeds, np.int64)
     for r in range(n_seeds):
