@@ -20,7 +20,9 @@ for npr, Rs in ((200, (4, 5)), (150, (4, 5)), (100, (5, 6))):
     for R in Rs:
         cfgs[f"np{npr}_r0|R{R}|vote"] = dict(n_proposals=npr, restarts=0, consensus_runs=R)
 data = {n: adelaide_fundamental(n) for n in ADELAIDE_F_SCENES}
-p = data["biscuit"]; pearl(p.matches[:, :2], p.matches[:, 2:], model="fundamental", seed=99, n_proposals=20)
+p = data["biscuit"]
+for c in cfgs.values():   # compile every path first (the restarts' samplers too)
+    pearl(p.matches[:, :2], p.matches[:, 2:], model="fundamental", seed=99, **{**c, "n_proposals": 20})
 T = {k: [] for k in list(cfgs) + ["opencv"]}
 for n, p in data.items():
     s_, d_ = p.matches[:, :2], p.matches[:, 2:]

@@ -122,7 +122,7 @@ def test_model_registry_and_checks():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pearl_fundamental_finds_every_planted_motion(seed):
     src, dst, lab, Fs = planted_motions(seed=seed, n_motions=3, per_motion=100, n_outliers=30, noise=0.3)
-    # the defaults: 4 consensus runs of 200 proposals
+    # the defaults: 5 consensus runs of 200 proposals
     kw = dict(model="fundamental", threshold=3.0, label_cost=40.0, smoothness=0.3, polish_radius=3.0)
     res = fitmatch.pearl(src, dst, seed=seed, **kw)
     assert len(res.models) == 3 and res.model == "fundamental"

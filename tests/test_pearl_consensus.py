@@ -110,10 +110,10 @@ def test_bad_consensus_runs(bad, motions):
         pearl(src, dst, seed=0, consensus_runs=bad, **small())
 
 
-def test_fundamental_default_is_four_runs_homography_one(motions):
+def test_fundamental_default_is_five_runs_homography_one(motions):
     src, dst, _ = motions
     runs = [pearl(src, dst, seed=g, consensus_runs=1, model="fundamental", n_proposals=30)
-            for g in run_seeds(0, 4)]
+            for g in run_seeds(0, 5)]
     res = pearl(src, dst, seed=0, model="fundamental", n_proposals=30)
     assert res.steps[-1] == "consensus" and res.n_proposals == sum(r.n_proposals for r in runs)
     h = pearl(*planted_planes(seed=1)[:2], seed=0, n_proposals=30)

@@ -29,7 +29,7 @@ for the outlier label φ (no label cost), N the Delaunay triangulation of the le
    the result is kept when its energy is lower. A restart escapes minima that one expansion
    cannot leave (two models of one motion whose merge also needs some matches to become
    outliers).
-6. *Consensus* (``consensus_runs`` R > 1; fundamental matrices by default, R = 4): steps 1–5 R
+6. *Consensus* (``consensus_runs`` R > 1; fundamental matrices by default, R = 5): steps 1–5 R
    times with independent random streams, then the labelling the runs agree on
    (:mod:`fitmatch.algorithms.pearl_consensus`): the medoid run names the classes, each match
    takes the class most runs give it, each model is re-estimated on its class.
@@ -273,7 +273,7 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         (:func:`fitmatch.engines.consensus.vote`) and each class's model is re-estimated on its
         matches; the energy of that labelling is the result's, after a last ``"consensus"`` trace
         row (which may lie above the runs' energies). R times the work of one run. Default per
-        model class: homography 1, fundamental 4 (with ``n_proposals`` 200 and no restarts,
+        model class: homography 1, fundamental 5 (with ``n_proposals`` 200 and no restarts,
         chosen by leave-one-scene-out cross-validation on AdelaideRMF-F,
         docs/guide/multi-model.md).
     Returns

@@ -284,7 +284,7 @@ class FundamentalModel(Model):
     Notes
     -----
     PEARL's defaults: T = 5 px of Sampson distance, β = 40 (8·T), λ = 1 per Delaunay edge, 200
-    proposals, each polished on its matches within 2·T, no restarts, 4 independent runs whose
+    proposals, each polished on its matches within 2·T, no restarts, 5 independent runs whose
     consensus labelling is returned (``consensus_runs``; 10 split samples per model in each
     restart when restarts are asked for).
 
@@ -305,7 +305,7 @@ class FundamentalModel(Model):
     polish_radius = 2.0
     restarts = 0
     split_proposals = 10
-    consensus_runs = 4
+    consensus_runs = 5
 
     def __init__(self, collinear_tol: float = 1e-3, cost: str = "sampson"):
         if cost not in COSTS:
