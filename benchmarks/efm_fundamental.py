@@ -158,6 +158,9 @@ def main(argv=None):
                     help="efm's final_refit (scored: res.refined_models); default: efm's default for F")
     ap.add_argument("--split-proposals", type=int, default=None,
                     help="efm's split_proposals; default: efm's default for F")
+    ap.add_argument("--screen-runs", type=int, default=None,
+                    help="efm's screen_runs (first PEARL steps screened; the restarts of lowest E1 continue); "
+                         "default: efm's default")
     ap.add_argument("--tol", type=float, default=None, help="efm's tol; default: efm's default for F")
     ap.add_argument("--final-radii", type=float, nargs="*", default=[],
                     help="also score each returned model re-fitted on its one-model matching at these multiples "
@@ -213,6 +216,8 @@ def main(argv=None):
                         kw["split_proposals"] = args.split_proposals
                     if args.final_refit is not None:
                         kw["final_refit"] = args.final_refit
+                    if args.screen_runs is not None:
+                        kw["screen_runs"] = args.screen_runs
                     res = efm(f1, f2, model="fundamental", seed=seed, **kw)
                     # the returned models after efm's own final refit (copies of res.models when it is off)
                     models, matches, labels = res.refined_models, res.matches, res.labels

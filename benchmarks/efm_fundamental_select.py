@@ -29,7 +29,7 @@ import numpy as np
 #: command-line options of efm_fundamental.py that name a setting, and their short names
 OPTIONS = [("threshold", "T"), ("label-cost", "beta"), ("smoothness", "lambda"), ("residual-proposals", "residual"),
            ("n-proposals", "n_proposals"), ("descriptor-rank", "rank"), ("tol", "tol"), ("restarts", "restarts"),
-           ("split-proposals", "split"), ("variant", "variant"),
+           ("split-proposals", "split"), ("screen-runs", "screen"), ("variant", "variant"),
            ("final-refit", "final_refit")]
 
 

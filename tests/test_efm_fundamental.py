@@ -122,3 +122,30 @@ def test_efm_fundamental_bad_input():
         efm(f1, f2, model="fundamental", variant="noinit")
     with pytest.raises(InputError, match="final_fit"):
         efm(f1, f2, model="fundamental", final_refit=2.0, final_fit="lsq")
+
+
+def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
+    """screen_runs=K with restarts=R: the R runs continued are those of the K candidate streams whose
+    first PEARL step (the one that run takes, on the SBR matching) reaches the lowest E1, and each
+    continues exactly as that run of a call with restarts=K (same final energy)."""
+    f1, f2, gt, lab, Fs = motion_features(seed=2, n_motions=2, per_motion=50)
+    kw = {k: v for k, v in KW.items() if k != "restarts"}
+    kw.update(variant="efm1", residual_proposals=0)
+    first = {}
+
+    def note(e):  # E1 after each run's first PEARL step (rejected or not: the lower one is kept)
+        if e["step"].startswith("pearl") and e["restart"] not in first:
+            first[e["restart"]] = e["energy"]
+
+    full = efm(f1, f2, seed=4, restarts=4, progress=note, **kw)
+    assert sorted(first) == [0, 1, 2, 3]
+    keep = sorted(np.argsort([first[c] for c in range(4)], kind="stable")[:2].tolist())
+    screened = efm(f1, f2, seed=4, restarts=2, screen_runs=4, **kw)
+    assert screened.restart_energies == [full.restart_energies[c] for c in keep]
+    assert screened.energy == min(full.restart_energies[c] for c in keep) >= full.energy
+    assert screened.energy_trace[-1]["restart"] in keep
+    # screen_runs at (or below) restarts is the plain call, bit for bit
+    plain = efm(f1, f2, seed=4, restarts=2, **kw)
+    same = efm(f1, f2, seed=4, restarts=2, screen_runs=1, **kw)
+    assert plain.restart_energies == same.restart_energies == full.restart_energies[:2]
+    np.testing.assert_array_equal(plain.matches, same.matches)

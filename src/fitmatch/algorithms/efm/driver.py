@@ -97,8 +97,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         ste_refit: bool = False, restarts: int | None = None, proposals=None, proposal_run_only: bool = False,
         initial_matches=None,
         final_refit: float | None = None, final_fit: str = "ml", residual_proposals: int | None = None,
-        descriptor_rank: int | None = None, split_proposals: int | None = None, pearl_kwargs: dict | None = None,
-        progress=None) -> EFMResult:
+        descriptor_rank: int | None = None, split_proposals: int | None = None, screen_runs: int | None = None,
+        pearl_kwargs: dict | None = None, progress=None) -> EFMResult:
     """Joint fitting & matching of homographies (or fundamental matrices) between two sets of features.
 
     Parameters
@@ -267,6 +267,13 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         model's own matches at ``T / 2``). A model that merges two motions can so be replaced by
         two; LS-GAP keeps a proposal only if it lowers E1. Default
         ``EFM_DEFAULTS[model]["split_proposals"]`` (0).
+    screen_runs : int in 1..100, optional
+        Candidate runs screened after their first PEARL step (``efm1`` / ``efm2``): candidate ``c``
+        draws from the random stream of restart ``c``, and only the ``restarts`` candidates of
+        lowest E1 after that step (the first of equal ones) continue, each as its own restart.
+        Default (``None``): ``restarts`` (no screening; every run continues). A value below
+        ``restarts`` is raised to it. Costs one PEARL step on the initial matching per extra
+        candidate.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -365,6 +372,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                    "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
     split_proposals = positive_int(defaults["split_proposals"] if split_proposals is None else split_proposals,
                                    "split_proposals", minimum=0, maximum=MAX_RESTARTS)
+    screen_runs = restarts if screen_runs is None else max(restarts, positive_int(screen_runs, "screen_runs",
+                                                                                 maximum=MAX_RESTARTS))
     given = check_proposals(proposals)
     proposal_run_only = check_bool(proposal_run_only, "proposal_run_only")
     if proposal_run_only and not given:
@@ -435,7 +444,9 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
             smooth = variant == "ef"
             cur_e = record("initial matching", cur, smooth)
             with timed("pearl"):
-                new = pearl_step(P, cur, smooth, n_proposals, next(seeds), pearl_kwargs)
+                first_seed = next(seeds)
+                new = first_pearl.pop(restart) if restart in first_pearl else \
+                    pearl_step(P, cur, smooth, n_proposals, first_seed, pearl_kwargs)
                 if not smooth:
                     new = clean_state(new, P)
             if smooth:  # EF is PEARL's result on the fixed matching, by definition
@@ -570,8 +581,24 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     # the user's proposals get a run of their own (the restart after the last), so the other runs
     # and hence the best of them are those of a call without proposals: the returned energy is
     # never higher than without them
-    plain_runs = [] if proposal_run_only else [(r, ()) for r in range(restarts)]
-    for r, extra in plain_runs + ([(restarts, given_polished)] if given_polished else []):
+    first_pearl: dict = {}  # restart -> its first PEARL state, computed while screening
+    run_ids = list(range(restarts))
+    if screen_runs > restarts and variant in ("efm1", "efm2") and not proposal_run_only:
+        ml0 = np.full(P.n1, -1, np.int64)
+        ml0[init[:, 0]] = init[:, 1]
+        start = State(ml0, np.full(P.n1, -1, np.int64), [])
+        start_e = P.energy(start, False)["energy"]
+        screen_e = []
+        for c in range(screen_runs):  # the same first step as run(c) takes (its stream's draw 0)
+            with timed("pearl"):
+                st = clean_state(pearl_step(P, start, False, n_proposals, int(restart_seeds(seed, c, 1)[0]),
+                                            pearl_kwargs), P)
+            first_pearl[c] = st
+            screen_e.append(min(start_e, P.energy(st, False)["energy"]))  # run(c) keeps the lower one
+        run_ids = sorted(np.argsort(np.asarray(screen_e), kind="stable")[:restarts].tolist())
+        first_pearl = {c: first_pearl[c] for c in run_ids}
+    plain_runs = [] if proposal_run_only else [(r, ()) for r in run_ids]
+    for r, extra in plain_runs + ([(max(restarts, screen_runs), given_polished)] if given_polished else []):
         tr, st = run(r, extra)
         restart_energies.append(float(tr[-1]["energy"]))
         if trace is None or restart_energies[-1] < trace[-1]["energy"]:
@@ -600,7 +627,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                  "model": M.name, "final_refit": final_refit,
                                  "final_fit": final_fit if final_refit > 0 else None,
                                  "residual_proposals": residual_proposals, "descriptor_rank": descriptor_rank,
-                                 "split_proposals": split_proposals,
+                                 "split_proposals": split_proposals, "screen_runs": screen_runs,
                                  "tol": tol},
                      seconds=time.perf_counter() - t_call)
 
