@@ -5,7 +5,8 @@ from fitmatch import Features, InputError, efm
 from fitmatch.datasets.synthetic import planted_motions
 from fitmatch.models.fundamental import sampson_distance
 
-KW = dict(model="fundamental", restarts=1, n_proposals=200)   # T, β, residual proposals: the F defaults
+# one run (no screening of further candidate runs); T, β, residual proposals: the F defaults
+KW = dict(model="fundamental", restarts=1, screen_runs=1, n_proposals=200)
 # the core alternation alone (no residual proposals, the appearance gate Q alone: 12 copies of one
 # descriptor exceed any small descriptor rank) at T = 2, β = 30
 CORE = dict(KW, threshold=2.0, label_cost=30.0, residual_proposals=0, descriptor_rank=0)
@@ -129,7 +130,7 @@ def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
     first PEARL step (the one that run takes, on the SBR matching) reaches the lowest E1, and each
     continues exactly as that run of a call with restarts=K (same final energy)."""
     f1, f2, gt, lab, Fs = motion_features(seed=2, n_motions=2, per_motion=50)
-    kw = {k: v for k, v in KW.items() if k != "restarts"}
+    kw = {k: v for k, v in KW.items() if k not in ("restarts", "screen_runs")}
     kw.update(variant="efm1", residual_proposals=0)
     first = {}
 
@@ -137,7 +138,7 @@ def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
         if e["step"].startswith("pearl") and e["restart"] not in first:
             first[e["restart"]] = e["energy"]
 
-    full = efm(f1, f2, seed=4, restarts=4, progress=note, **kw)
+    full = efm(f1, f2, seed=4, restarts=4, screen_runs=4, progress=note, **kw)
     assert sorted(first) == [0, 1, 2, 3]
     keep = sorted(np.argsort([first[c] for c in range(4)], kind="stable")[:2].tolist())
     screened = efm(f1, f2, seed=4, restarts=2, screen_runs=4, **kw)
@@ -145,7 +146,18 @@ def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
     assert screened.energy == min(full.restart_energies[c] for c in keep) >= full.energy
     assert screened.energy_trace[-1]["restart"] in keep
     # screen_runs at (or below) restarts is the plain call, bit for bit
-    plain = efm(f1, f2, seed=4, restarts=2, **kw)
+    plain = efm(f1, f2, seed=4, restarts=2, screen_runs=2, **kw)
     same = efm(f1, f2, seed=4, restarts=2, screen_runs=1, **kw)
     assert plain.restart_energies == same.restart_energies == full.restart_energies[:2]
     np.testing.assert_array_equal(plain.matches, same.matches)
+    # the default screens EFM_DEFAULTS[model]["screen_per_restart"] candidates per kept run: 2 for F
+    default = efm(f1, f2, seed=4, restarts=2, **kw)
+    assert default.parameters["screen_runs"] == 4 and default.restart_energies == screened.restart_energies
+
+
+def test_efm_homography_default_screens_no_further_runs():
+    from fitmatch.datasets.synthetic import synthetic_pair
+
+    f1, f2, H, gt = synthetic_pair(n=80, seed=1)
+    res = efm(f1, f2, seed=0, restarts=2, n_proposals=30, polish_proposals=0)
+    assert res.parameters["screen_runs"] == 2 and len(res.restart_energies) == 2

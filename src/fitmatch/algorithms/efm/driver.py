@@ -30,9 +30,9 @@ from fitmatch.validation import (check_bool, check_choice, check_keys, check_see
 VARIANTS = ("efm1", "efm2", "ef", "noinit")
 # defaults per model class where they differ from the signature's (homography: T = 2, the "support" β rule)
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
-                               "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0},
+                               "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0, "screen_per_restart": 1},
                 "fundamental": {"threshold": 2.0, "label_cost": 30.0, "residual_proposals": 3, "final_refit": 1.0,
-                                "descriptor_rank": 2, "tol": 1e-3, "split_proposals": 0}}
+                                "descriptor_rank": 2, "tol": 1e-3, "split_proposals": 0, "screen_per_restart": 2}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -271,9 +271,11 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         Candidate runs screened after their first PEARL step (``efm1`` / ``efm2``): candidate ``c``
         draws from the random stream of restart ``c``, and only the ``restarts`` candidates of
         lowest E1 after that step (the first of equal ones) continue, each as its own restart.
-        Default (``None``): ``restarts`` (no screening; every run continues). A value below
-        ``restarts`` is raised to it. Costs one PEARL step on the initial matching per extra
-        candidate.
+        Default (``None``): ``EFM_DEFAULTS[model]["screen_per_restart"]`` times ``restarts``:
+        homographies 1 (no screening; every run continues), fundamental matrices 2 (6 candidates,
+        3 continued at the default ``restarts=3``; chosen on AdelaideRMF-F, measured on unseen
+        seeds in docs/guide/joint-matching.md). A value below ``restarts`` is raised to it. Costs
+        one PEARL step on the initial matching per extra candidate.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
@@ -372,8 +374,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                    "descriptor_rank", minimum=0, maximum=MAX_RESTARTS)
     split_proposals = positive_int(defaults["split_proposals"] if split_proposals is None else split_proposals,
                                    "split_proposals", minimum=0, maximum=MAX_RESTARTS)
-    screen_runs = restarts if screen_runs is None else max(restarts, positive_int(screen_runs, "screen_runs",
-                                                                                 maximum=MAX_RESTARTS))
+    screen_runs = defaults["screen_per_restart"] * restarts if screen_runs is None else \
+        max(restarts, positive_int(screen_runs, "screen_runs", maximum=MAX_RESTARTS))
     given = check_proposals(proposals)
     proposal_run_only = check_bool(proposal_run_only, "proposal_run_only")
     if proposal_run_only and not given:
