@@ -195,9 +195,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         each with its own random stream (restart 0 uses ``seed`` as a single run does, restart
         ``r`` the spawned ``SeedSequence(seed, spawn_key=(r,))``); the run with the lowest final
         energy (E2 for ``efm2`` / ``ef``, E1 otherwise; the first of equal ones) is returned, with
-        its own energy trace. All final energies are in ``restart_energies``. Default: 3 for
-        ``efm1`` / ``efm2``, 1 for ``ef`` (the paper's EF baseline is one PEARL run) and
-        ``noinit``. The time grows about linearly with it.
+        its own energy trace. All final energies are in ``restart_energies`` (with
+        ``screen_runs``, those of the runs continued). Default: 3 for ``efm1`` / ``efm2``, 1 for
+        ``ef`` (the paper's EF baseline is one PEARL run) and ``noinit``. The time grows about
+        linearly with it.
     proposals : list of ndarray (3, 3) or ViewProposals, optional
         Extra initial homographies (image 1 -> image 2) from another source, e.g.
         :func:`fitmatch.view_proposals` (affine view simulation, which reaches planes at wide

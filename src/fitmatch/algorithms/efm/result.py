@@ -47,7 +47,8 @@ class EFMResult(Result):
         ``proposals`` (``noinit``), summed over all restarts; ``label_cost`` (a named β rule, once);
         ``final_refit``.
     restart_energies : list of float
-        Final energy of every restart (``restarts`` entries); ``energy`` is their minimum.
+        Final energy of every restart continued (``restarts`` entries, in restart order; with
+        ``screen_runs`` the screened-out candidates have none); ``energy`` is their minimum.
     model : str
         The model class (``"homography"``, ``"fundamental"``).
     candidate_stats : dict
