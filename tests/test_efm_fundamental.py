@@ -153,6 +153,9 @@ def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
     # the default screens EFM_DEFAULTS[model]["screen_per_restart"] candidates per kept run: 2 for F
     default = efm(f1, f2, seed=4, restarts=2, **kw)
     assert default.parameters["screen_runs"] == 4 and default.restart_energies == screened.restart_energies
+    # EF has no PEARL step on a fixed matching to screen by: one run, as asked
+    ef = efm(f1, f2, seed=4, restarts=1, screen_runs=4, **dict(kw, variant="ef"))
+    assert ef.parameters["screen_runs"] == 1 and len(ef.restart_energies) == 1
 
 
 def test_efm_homography_default_screens_no_further_runs():

@@ -377,6 +377,8 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
                                    "split_proposals", minimum=0, maximum=MAX_RESTARTS)
     screen_runs = defaults["screen_per_restart"] * restarts if screen_runs is None else \
         max(restarts, positive_int(screen_runs, "screen_runs", maximum=MAX_RESTARTS))
+    if variant not in ("efm1", "efm2"):  # no PEARL step on the SBR matching to screen by
+        screen_runs = restarts
     given = check_proposals(proposals)
     proposal_run_only = check_bool(proposal_run_only, "proposal_run_only")
     if proposal_run_only and not given:
@@ -586,7 +588,7 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
     # never higher than without them
     first_pearl: dict = {}  # restart -> its first PEARL state, computed while screening
     run_ids = list(range(restarts))
-    if screen_runs > restarts and variant in ("efm1", "efm2") and not proposal_run_only:
+    if screen_runs > restarts and not proposal_run_only:
         ml0 = np.full(P.n1, -1, np.int64)
         ml0[init[:, 0]] = init[:, 1]
         start = State(ml0, np.full(P.n1, -1, np.int64), [])
