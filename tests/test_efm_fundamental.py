@@ -150,9 +150,15 @@ def test_efm_screen_runs_continue_the_runs_of_lowest_first_pearl_energy():
     same = efm(f1, f2, seed=4, restarts=2, screen_runs=1, **kw)
     assert plain.restart_energies == same.restart_energies == full.restart_energies[:2]
     np.testing.assert_array_equal(plain.matches, same.matches)
-    # the default screens EFM_DEFAULTS[model]["screen_per_restart"] candidates per kept run: 2 for F
-    default = efm(f1, f2, seed=4, restarts=2, **kw)
-    assert default.parameters["screen_runs"] == 4 and default.restart_energies == screened.restart_energies
+    # the default screens EFM_DEFAULTS[model]["screen_per_restart"] candidates per kept run (F: > 1)
+    from fitmatch.algorithms.efm.driver import EFM_DEFAULTS
+
+    k = EFM_DEFAULTS["fundamental"]["screen_per_restart"]
+    default = efm(f1, f2, seed=4, restarts=1, **kw)
+    assert k > 1 and default.parameters["screen_runs"] == k and len(default.restart_energies) == 1
+    if k <= 4:  # the candidate of lowest first-step E1 among the first k of the 4 above continues
+        best = int(np.argmin([first[c] for c in range(k)]))
+        assert default.restart_energies == [full.restart_energies[best]]
     # EF has no PEARL step on a fixed matching to screen by: one run, as asked
     ef = efm(f1, f2, seed=4, restarts=1, screen_runs=4, **dict(kw, variant="ef"))
     assert ef.parameters["screen_runs"] == 1 and len(ef.restart_energies) == 1

@@ -32,7 +32,7 @@ VARIANTS = ("efm1", "efm2", "ef", "noinit")
 EFM_DEFAULTS = {"homography": {"threshold": 2.0, "label_cost": None, "residual_proposals": 0, "final_refit": 2.0,
                                "descriptor_rank": 0, "tol": 1e-6, "split_proposals": 0, "screen_per_restart": 1},
                 "fundamental": {"threshold": 2.0, "label_cost": 30.0, "residual_proposals": 3, "final_refit": 1.0,
-                                "descriptor_rank": 2, "tol": 1e-3, "split_proposals": 0, "screen_per_restart": 2}}
+                                "descriptor_rank": 2, "tol": 1e-3, "split_proposals": 0, "screen_per_restart": 4}}
 DEFAULT_RESTARTS = {"efm1": 3, "efm2": 3}  # restarts=None; other variants: 1
 MIN_FEATURES = 8
 
@@ -273,10 +273,10 @@ def efm(f1: Features, f2: Features, threshold: float | None = None, label_cost: 
         draws from the random stream of restart ``c``, and only the ``restarts`` candidates of
         lowest E1 after that step (the first of equal ones) continue, each as its own restart.
         Default (``None``): ``EFM_DEFAULTS[model]["screen_per_restart"]`` times ``restarts``:
-        homographies 1 (no screening; every run continues), fundamental matrices 2 (6 candidates,
-        3 continued at the default ``restarts=3``; chosen on AdelaideRMF-F, measured on unseen
-        seeds in docs/guide/joint-matching.md). A value below ``restarts`` is raised to it. Costs
-        one PEARL step on the initial matching per extra candidate.
+        homographies 1 (no screening; every run continues), fundamental matrices 4 (12
+        candidates, 3 continued at the default ``restarts=3``; chosen on AdelaideRMF-F, measured
+        on unseen seeds in docs/guide/joint-matching.md). A value below ``restarts`` is raised to
+        it. Costs one PEARL step on the initial matching per extra candidate.
     pearl_kwargs : dict, optional
         Extra keyword arguments for :func:`fitmatch.pearl` (its keyword parameters other than
         ``src`` / ``dst``; an unknown key is an ``InputError``).
