@@ -184,3 +184,21 @@ def same_length(a: np.ndarray, b: np.ndarray, name_a: str, name_b: str) -> None:
     """Raise unless len(a) == len(b)."""
     if len(a) != len(b):
         raise InputError(f"{name_a} and {name_b} must have the same length, got {len(a)} and {len(b)}")
+
+
+def labelling_pair(a, b, name_a: str, name_b: str) -> tuple[np.ndarray, np.ndarray]:
+    """Two labellings of the same points: 1-D integer arrays of equal, non-zero length.
+
+    Examples
+    --------
+    >>> [x.tolist() for x in labelling_pair([0, 1], [1, 1], "predicted", "truth")]
+    [[0, 1], [1, 1]]
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    if a.ndim != 1 or b.shape != a.shape:
+        raise InputError(f"{name_a} and {name_b} must be 1-D of equal length, got shapes {a.shape} and {b.shape}")
+    if len(a) == 0:
+        raise InputError(f"{name_a} and {name_b} are empty")
+    if not (np.issubdtype(a.dtype, np.integer) and np.issubdtype(b.dtype, np.integer)):
+        raise InputError(f"{name_a} and {name_b} must hold integers, got dtypes {a.dtype} and {b.dtype}")
+    return a, b

@@ -12,17 +12,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from fitmatch.errors import InputError
-
-
-def _check_pair(a, b):
-    a, b = np.asarray(a), np.asarray(b)
-    if a.ndim != 1 or b.shape != a.shape:
-        raise InputError(f"labellings must be 1-D of equal length, got shapes {a.shape} and {b.shape}")
-    if len(a) == 0:
-        raise InputError("labellings are empty")
-    if not (np.issubdtype(a.dtype, np.integer) and np.issubdtype(b.dtype, np.integer)):
-        raise InputError(f"labels must be integers, got dtypes {a.dtype} and {b.dtype}")
-    return a, b
+from fitmatch.validation import labelling_pair
 
 
 def matched_count(a, b) -> int:
@@ -43,7 +33,7 @@ def matched_count(a, b) -> int:
     >>> matched_count([0, 0, 1, 1, 2], [7, 7, 3, 3, 3])
     4
     """
-    a, b = _check_pair(a, b)
+    a, b = labelling_pair(a, b, "labelling a", "labelling b")
     _, ai = np.unique(a, return_inverse=True)
     _, bi = np.unique(b, return_inverse=True)
     C = np.zeros((int(ai.max()) + 1, int(bi.max()) + 1), dtype=np.int64)
@@ -159,7 +149,7 @@ def vote(labellings, reference: int, outlier: int = -1) -> np.ndarray:
         raise InputError(f"reference must index labellings (0..{len(L) - 1}), got {reference!r}")
     ref = L[reference]
     for x in L:
-        _check_pair(ref, x)
+        labelling_pair(ref, x, "the reference labelling", "each labelling")
     ur, ri = np.unique(ref, return_inverse=True)
     ri = ri.reshape(-1)
     is_out = ur == outlier

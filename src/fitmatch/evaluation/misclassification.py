@@ -9,10 +9,8 @@ points.
 
 from __future__ import annotations
 
-import numpy as np
-
 from fitmatch.engines.consensus import matched_count
-from fitmatch.errors import InputError
+from fitmatch.validation import labelling_pair
 
 
 def misclassification(predicted, truth) -> float:
@@ -36,12 +34,5 @@ def misclassification(predicted, truth) -> float:
     >>> misclassification([0, 0, 0, 0], [1, 1, 2, 0])
     0.5
     """
-    p = np.asarray(predicted)
-    t = np.asarray(truth)
-    if p.ndim != 1 or t.shape != p.shape:
-        raise InputError(f"predicted and truth must be 1-D of equal length, got shapes {p.shape} and {t.shape}")
-    if len(p) == 0:
-        raise InputError("predicted and truth are empty")
-    if not (np.issubdtype(p.dtype, np.integer) and np.issubdtype(t.dtype, np.integer)):
-        raise InputError(f"labels must be integers, got dtypes {p.dtype} and {t.dtype}")
+    p, t = labelling_pair(predicted, truth, "predicted", "truth")
     return float(1.0 - matched_count(p, t) / len(p))

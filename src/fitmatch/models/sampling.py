@@ -124,22 +124,30 @@ def _choice_kernel(rng, pop, k):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _local_sample(bitgen, i, s, indptr, indices, tmp, row):  # pragma: no cover - compiled
+    """``row`` = site ``i`` and ``s - 1`` distinct sites of its list ``indices[indptr[i]:indptr[i+1]]``
+    (drawn as ``choice(len(list), s - 1, replace=False)``); False, drawing nothing, when the list
+    is shorter than ``s - 1``."""
+    lo = indptr[i]
+    deg = indptr[i + 1] - lo
+    if deg < s - 1:
+        return False
+    _choice_into(bitgen, deg, s - 1, tmp, 0)
+    row[0] = i
+    for q in range(s - 1):
+        row[q + 1] = indices[lo + tmp[q]]
+    return True
+
+
+@njit(cache=True)
 def _rows_kernel(rng, n_rows, s, n, indptr, indices, local):  # pragma: no cover - compiled
     bitgen = _source(rng)
     idx = np.empty((n_rows, s), np.int64)
     flat = idx.reshape(-1)
     tmp = np.empty(s, np.int64)
     for r in range(n_rows):
-        if local:
-            i = _bounded(bitgen, n - 1)
-            lo = indptr[i]
-            deg = indptr[i + 1] - lo
-            if deg >= s - 1:
-                _choice_into(bitgen, deg, s - 1, tmp, 0)
-                idx[r, 0] = i
-                for q in range(s - 1):
-                    idx[r, q + 1] = indices[lo + tmp[q]]
-                continue
+        if local and _local_sample(bitgen, _bounded(bitgen, n - 1), s, indptr, indices, tmp, idx[r]):
+            continue
         _choice_into(bitgen, n, s, flat, r * s)
     return idx
 
@@ -168,14 +176,7 @@ def _seeded_kernel(rng, seeds, n_seeds, s, indptr, indices):  # pragma: no cover
     tmp = np.empty(s, np.int64)
     c = 0
     for r in range(n_seeds):
-        i = picks[r]
-        lo = indptr[i]
-        deg = indptr[i + 1] - lo
-        if deg >= s - 1:
-            _choice_into(bitgen, deg, s - 1, tmp, 0)
-            idx[c, 0] = i
-            for q in range(s - 1):
-                idx[c, q + 1] = indices[lo + tmp[q]]
+        if _local_sample(bitgen, picks[r], s, indptr, indices, tmp, idx[c]):
             c += 1
     return idx[:c]
 
