@@ -53,7 +53,7 @@ from fitmatch.engines.graphcut import alpha_expansion, energy_parts
 from fitmatch.errors import InputError
 from fitmatch.models import get_model
 from fitmatch.geometry.graph import neighbour_lists
-from fitmatch.models.base import Model, label_proposals, sample_models
+from fitmatch.models.base import Model, label_proposals, sample_models, sampling_neighbours
 from fitmatch.models.homography import REFITS, HomographyModel
 from fitmatch.results import Result
 from fitmatch.validation import (as_points, check_bool, check_seed, check_work, positive_float, positive_int,
@@ -301,7 +301,6 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     >>> bool(np.all(np.diff(res.energy_trace.sum(axis=1)) <= 1e-9))
     True
     """
-    call = dict(locals())
     t_call = time.perf_counter()
     src = as_points(src, "src")
     dst = as_points(dst, "dst")
@@ -371,6 +370,121 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
     def potts_factors(L):   # per label (models, then the outlier label); None: plain Potts
         return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
 
+    # the local-sampling neighbour lists and the restarts' neighbour lists depend on the graph
+    # only: built once (at the first draw) and shared by the restarts and the consensus runs
+    sampling_nbrs = []
+    nbrs = neighbour_lists(N, edges, hops) if n_restarts else None
+
+    def run(rng, models0):
+        """Steps 1-5 from the random stream ``rng`` in the centred coordinates."""
+        t0 = time.perf_counter()
+        rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
+
+        def propose(n):
+            if n > 0 and not sampling_nbrs:
+                sampling_nbrs.append(sampling_neighbours(M, N, edges, hops) if local_sampling and len(edges) else None)
+            props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops,
+                                  neighbours=sampling_nbrs[0] if sampling_nbrs else None)
+            return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
+
+        models = models0 + propose(n_prop)
+        n_generated = len(models) - len(models0)
+        if not models:
+            raise InputError("no non-degenerate minimal sample found in src/dst")
+
+        D, h = costs(models)
+        labels = np.full(N, len(models), dtype=np.int64)  # all outliers
+        parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
+        trace, steps, times = [parts], ["init"], [time.perf_counter() - t0]
+        E = sum(parts)
+        it = 0
+        n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
+        unchanged = set()  # (model, members) whose refit returned the model itself
+        for it in range(1, max_it + 1):
+            E_start = E
+            if it > 1 and n_ref:
+                fresh = propose(n_ref)
+                if fresh:
+                    n_generated += len(fresh)
+                    outlier_before = labels == len(models)
+                    models = models + fresh
+                    labels = np.where(outlier_before, len(models), labels)
+                    D, h = costs(models)
+            order = rng.permutation(len(models) + 1)
+            res = alpha_expansion(D, h, edges, w, init_labels=labels, max_sweeps=max_sweeps, backend=backend,
+                                  label_order=order, check=False, label_weights=potts_factors(len(models)))
+            labels = res.labels
+            parts = (res.data, res.smooth, res.label)
+            if res.energy > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - the engine guarantees this
+                raise AssertionError(f"PEARL expansion raised the energy from {E} to {res.energy}")
+            E = res.energy
+            trace.append(parts), steps.append("expand"), times.append(time.perf_counter() - t0)
+            # keep used models, re-estimate them
+            used = np.unique(labels[labels < len(models)])
+            new_models = []
+            for k in used:
+                members = labels == k
+                H = models[k]
+                # a refit is a function of the model and its members: one that left the model
+                # unchanged leaves it unchanged again while the members stay the same
+                key = (H.tobytes(), members.tobytes())
+                if key in unchanged:
+                    new_models.append(H)
+                    continue
+                H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
+                old = D[members, k].sum()
+                new = M.costs([H2], src[members], dst[members], cap=cap).sum()
+                keep = H2 if new <= old else H
+                if keep is H or np.array_equal(keep, H):
+                    unchanged.add(key)
+                new_models.append(keep)
+            remap = np.full(len(models) + 1, -1, dtype=np.int64)
+            remap[used] = np.arange(len(used))
+            remap[len(models)] = len(used)
+            labels = remap[labels]
+            models = new_models
+            D, h = costs(models)
+            parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
+            E_new = sum(parts)
+            if E_new > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - refits are kept only if not worse
+                raise AssertionError(f"PEARL re-estimation raised the energy from {E} to {E_new}")
+            E = E_new
+            trace.append(parts), steps.append("refit"), times.append(time.perf_counter() - t0)
+            if E_start - E <= tol * max(1.0, abs(E)):
+                break
+        out_labels = labels.copy()
+        out_labels[out_labels == len(models)] = -1
+        tr = np.asarray(trace, dtype=np.float64)
+        if np.any(np.diff(tr.sum(axis=1)) > 1e-9 * max(1.0, abs(tr[0].sum()))):  # pragma: no cover
+            raise AssertionError("PEARL energy trace is not monotone")
+        result = PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
+                             energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
+                             n_proposals=n_generated, edges=edges, model=M.name)
+        if n_restarts:
+            trace, steps, times = list(tr), list(steps), list(times)
+            n_it = it
+            for _ in range(n_restarts):
+                fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
+                                        iterations=rounds, n_split=n_split)
+                # the restart's label set: models the class accepts as initial models (far from the
+                # origin an uncentred class's models can be numerically rank-deficient: left out)
+                start = [m for m in result.models + fresh if _accepted(M, m)]
+                if not start:
+                    break
+                n_generated += len(fresh)
+                r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
+                          local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
+                          n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
+                          backend=backend, restarts=0, outlier_smoothness=out_smooth, consensus_runs=1)
+                n_it += r.n_iterations
+                if r.energy < result.energy:
+                    result = r
+                trace.append(result.energy_trace[-1]), steps.append("restart"), times.append(time.perf_counter() - t0)
+            result = PearlResult(models=result.models, labels=result.labels, energy=result.energy,
+                                 energy_trace=np.asarray(trace), steps=steps, times=np.asarray(times), n_iterations=n_it,
+                                 n_proposals=n_generated, edges=edges, model=M.name)
+        return result
+
     if n_runs > 1:   # independent runs, their consensus labelling (algorithms/pearl_consensus.py)
         def settle(ms, lab):
             ms, lab = refit_labelling(M, src, dst, ms, lab, cap, nfev)
@@ -378,116 +492,19 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
             parts = energy_parts(D, h, edges, w, np.where(lab < 0, len(ms), lab), potts_factors(len(ms)))
             return (ms if c1 is None else [np.array(M.translated(H, -c1, -c2)) for H in ms]), lab, parts
 
-        del call["consensus_runs"]
-        # the runs see the centred coordinates (a translation of the input changes nothing) and
-        # the graph built once
-        call.update(src=src, dst=dst, model=M, initial_models=models0 or None, neighbors=edges)
-        return consensus_fit(pearl, call, n_runs, settle)
+        def fit(g):
+            # each run fits the centred coordinates with the graph and the neighbour lists built
+            # once; like a fit called on those coordinates it takes the initial models through
+            # the class's check and returns its models through the (zero) translation back
+            r = run(g, _check_models(M, models0))
+            if c1 is None:
+                return r
+            z1, z2 = _centre(src), _centre(dst)
+            return replace(r, models=[np.array(M.translated(H, -z1, -z2)) for H in r.models])
 
-    t0 = time.perf_counter()
-    rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
+        return consensus_fit(fit, seed, n_runs, settle)
 
-    def propose(n):
-        props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops)
-        return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
-
-    models = models0 + propose(n_prop)
-    n_generated = len(models) - len(models0)
-    if not models:
-        raise InputError("no non-degenerate minimal sample found in src/dst")
-
-    D, h = costs(models)
-    labels = np.full(N, len(models), dtype=np.int64)  # all outliers
-    parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
-    trace, steps, times = [parts], ["init"], [time.perf_counter() - t0]
-    E = sum(parts)
-    it = 0
-    n_ref = positive_int(n_refresh, "n_refresh", minimum=0)
-    unchanged = set()  # (model, members) whose refit returned the model itself
-    nbrs = neighbour_lists(N, edges, hops) if n_restarts else None
-    for it in range(1, max_it + 1):
-        E_start = E
-        if it > 1 and n_ref:
-            fresh = propose(n_ref)
-            if fresh:
-                n_generated += len(fresh)
-                outlier_before = labels == len(models)
-                models = models + fresh
-                labels = np.where(outlier_before, len(models), labels)
-                D, h = costs(models)
-        order = rng.permutation(len(models) + 1)
-        res = alpha_expansion(D, h, edges, w, init_labels=labels, max_sweeps=max_sweeps, backend=backend,
-                              label_order=order, check=False, label_weights=potts_factors(len(models)))
-        labels = res.labels
-        parts = (res.data, res.smooth, res.label)
-        if res.energy > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - the engine guarantees this
-            raise AssertionError(f"PEARL expansion raised the energy from {E} to {res.energy}")
-        E = res.energy
-        trace.append(parts), steps.append("expand"), times.append(time.perf_counter() - t0)
-        # keep used models, re-estimate them
-        used = np.unique(labels[labels < len(models)])
-        new_models = []
-        for k in used:
-            members = labels == k
-            H = models[k]
-            # a refit is a function of the model and its members: one that left the model
-            # unchanged leaves it unchanged again while the members stay the same
-            key = (H.tobytes(), members.tobytes())
-            if key in unchanged:
-                new_models.append(H)
-                continue
-            H2 = M.refine(H, src[members], dst[members], max_nfev=nfev)
-            old = D[members, k].sum()
-            new = M.costs([H2], src[members], dst[members], cap=cap).sum()
-            keep = H2 if new <= old else H
-            if keep is H or np.array_equal(keep, H):
-                unchanged.add(key)
-            new_models.append(keep)
-        remap = np.full(len(models) + 1, -1, dtype=np.int64)
-        remap[used] = np.arange(len(used))
-        remap[len(models)] = len(used)
-        labels = remap[labels]
-        models = new_models
-        D, h = costs(models)
-        parts = energy_parts(D, h, edges, w, labels, potts_factors(len(models)))
-        E_new = sum(parts)
-        if E_new > E + 1e-9 * max(1.0, abs(E)):  # pragma: no cover - refits are kept only if not worse
-            raise AssertionError(f"PEARL re-estimation raised the energy from {E} to {E_new}")
-        E = E_new
-        trace.append(parts), steps.append("refit"), times.append(time.perf_counter() - t0)
-        if E_start - E <= tol * max(1.0, abs(E)):
-            break
-    out_labels = labels.copy()
-    out_labels[out_labels == len(models)] = -1
-    tr = np.asarray(trace, dtype=np.float64)
-    if np.any(np.diff(tr.sum(axis=1)) > 1e-9 * max(1.0, abs(tr[0].sum()))):  # pragma: no cover
-        raise AssertionError("PEARL energy trace is not monotone")
-    result = PearlResult(models=[np.array(H) for H in models], labels=out_labels, energy=float(E),
-                         energy_trace=tr, steps=steps, times=np.asarray(times), n_iterations=it,
-                         n_proposals=n_generated, edges=edges, model=M.name)
-    if n_restarts:
-        trace, steps, times = list(tr), list(steps), list(times)
-        n_it = it
-        for _ in range(n_restarts):
-            fresh = label_proposals(M, src, dst, result.labels, result.models, rng, T, polish_T, nbrs,
-                                    iterations=rounds, n_split=n_split)
-            # the restart's label set: models the class accepts as initial models (far from the
-            # origin an uncentred class's models can be numerically rank-deficient: left out)
-            start = [m for m in result.models + fresh if _accepted(M, m)]
-            if not start:
-                break
-            n_generated += len(fresh)
-            r = pearl(src, dst, T, beta, lam, 0, rng, start, max_it, edges, model=M,
-                      local_sampling=local_sampling, hops=hops, refine_proposals=rounds, polish_radius=polish_T / T,
-                      n_refresh=n_ref, cap_factor=cap / T, max_sweeps=max_sweeps, tol=tol, refit_nfev=nfev,
-                      backend=backend, restarts=0, outlier_smoothness=out_smooth, consensus_runs=1)
-            n_it += r.n_iterations
-            if r.energy < result.energy:
-                result = r
-            trace.append(result.energy_trace[-1]), steps.append("restart"), times.append(time.perf_counter() - t0)
-        result = PearlResult(models=result.models, labels=result.labels, energy=result.energy,
-                             energy_trace=np.asarray(trace), steps=steps, times=np.asarray(times), n_iterations=n_it,
-                             n_proposals=n_generated, edges=edges, model=M.name)
+    result = run(rng, models0)
     if c1 is not None:   # back to the caller's coordinates (restarts ran in the centred ones)
         result = replace(result, models=[np.array(M.translated(H, -c1, -c2)) for H in result.models])
     return replace(result, seconds=time.perf_counter() - t_call)

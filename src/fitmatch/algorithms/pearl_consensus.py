@@ -60,10 +60,10 @@ def refit_labelling(M, src, dst, models, labels, cap: float, max_nfev: int):
     return out_models, new
 
 
-def consensus_fit(fit, kwargs: dict, runs: int, settle):
-    """``fit(**kwargs, seed=g, consensus_runs=1)`` for each of ``runs`` generators from
-    ``kwargs["seed"]``; the medoid run (:func:`~fitmatch.engines.consensus.medoid`, ties to the
-    lower energy) names the classes, every match takes the class most runs give it
+def consensus_fit(fit, seed, runs: int, settle):
+    """``fit(g)`` (one run from the random stream ``g``) for each of ``runs`` generators from
+    ``seed`` (:func:`run_seeds`); the medoid run (:func:`~fitmatch.engines.consensus.medoid`, ties
+    to the lower energy) names the classes, every match takes the class most runs give it
     (:func:`~fitmatch.engines.consensus.vote`), and ``settle(models, labels)`` (the medoid's
     models, the voted labels) returns the final ``(models, labels, energy parts)``.
 
@@ -73,7 +73,7 @@ def consensus_fit(fit, kwargs: dict, runs: int, settle):
 
     Examples
     --------
-    ``pearl(..., consensus_runs=R)`` calls this with its own arguments and ``settle``:
+    ``pearl(..., consensus_runs=R)`` calls this with its own single run and ``settle``:
 
     >>> from fitmatch import pearl
     >>> from fitmatch.datasets.synthetic import planted_motions
@@ -83,9 +83,7 @@ def consensus_fit(fit, kwargs: dict, runs: int, settle):
     (2, 'consensus')
     """
     t0 = time.perf_counter()
-    kw = dict(kwargs)
-    seeds = run_seeds(kw.pop("seed", 0), runs)
-    results = [fit(**kw, seed=g, consensus_runs=1) for g in seeds]
+    results = [fit(g) for g in run_seeds(seed, runs)]
     k = medoid([r.labels for r in results], [r.energy for r in results])
     lab = vote([r.labels for r in results], k)
     ref = results[k]

@@ -149,7 +149,7 @@ class Model(ABC):
 
 def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: np.random.Generator,
                   edges: np.ndarray | None = None, local: bool = True, hops: int = 3,
-                  max_tries_factor: int = 20) -> list[np.ndarray]:
+                  max_tries_factor: int = 20, neighbours: tuple | None = None) -> list[np.ndarray]:
     """Up to ``n`` proposals of ``model`` from random minimal samples of the matches.
 
     Parameters
@@ -174,6 +174,9 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     max_tries_factor : int
         At most ``n * max_tries_factor`` samples are drawn (degenerate ones give no model), so
         fewer than ``n`` proposals may come back on degenerate data.
+    neighbours : tuple of ndarray, optional
+        ``sampling_neighbours(model, N, edges, hops)`` computed beforehand (callers that sample
+        the same graph many times build it once); by default built here.
 
     Returns
     -------
@@ -185,8 +188,10 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
     if N < s or n <= 0:
         return out
     use_nbrs = local and edges is not None and len(edges)
+    if use_nbrs and neighbours is None:
+        neighbours = sampling_neighbours(model, N, edges, hops)
     if model.compiled_sampling:
-        ptr, nb = neighbour_csr(N, edges, hops) if use_nbrs else (np.zeros(N + 1, np.int64), np.zeros(0, np.int64))
+        ptr, nb = neighbours if use_nbrs else (np.zeros(N + 1, np.int64), np.zeros(0, np.int64))
         tries = 0
         while len(out) < n and tries < n * max_tries_factor:
             K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
@@ -194,7 +199,7 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
             idx = draw_samples(rng.random((K, s)), N, ptr, nb, bool(use_nbrs))
             out.extend(model.solve_samples(src, dst, idx, n - len(out)))
         return out
-    csr = lists_to_csr(neighbour_lists(N, edges, hops)) if use_nbrs else (None, None)
+    csr = neighbours if use_nbrs else (None, None)
     tries = 0
     while len(out) < n and tries < n * max_tries_factor:
         K = min(max(2 * (n - len(out)), 16), n * max_tries_factor - tries)
@@ -209,6 +214,25 @@ def sample_models(model: Model, src: np.ndarray, dst: np.ndarray, n: int, rng: n
             out.extend(models[:n - len(out)])
             start = stop
     return out
+
+
+def sampling_neighbours(model: Model, n: int, edges: np.ndarray, hops: int) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour lists :func:`sample_models` draws local samples from, as ``(indptr, indices)``:
+    the sites within ``hops`` steps of each of the ``n`` sites in the graph ``edges``
+    (:func:`fitmatch.geometry.graph.neighbour_csr`, each list ascending, for a class with
+    ``compiled_sampling``; :func:`fitmatch.geometry.graph.neighbour_lists` in its order otherwise).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fitmatch.models import get_model
+    >>> ptr, idx = sampling_neighbours(get_model("fundamental"), 3, np.array([[0, 1], [1, 2]]), 1)
+    >>> [idx[ptr[i]:ptr[i + 1]].tolist() for i in range(3)]
+    [[1], [0, 2], [1]]
+    """
+    if model.compiled_sampling:
+        return neighbour_csr(n, edges, hops)
+    return lists_to_csr(neighbour_lists(n, edges, hops))
 
 
 def draw_samples(u: np.ndarray, n: int, indptr: np.ndarray, indices: np.ndarray, local: bool) -> np.ndarray:
