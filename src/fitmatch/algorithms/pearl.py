@@ -495,11 +495,13 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         def fit(g):
             # each run fits the centred coordinates with the graph and the neighbour lists built
             # once; like a fit called on those coordinates it takes the initial models through
-            # the class's check and returns its models through the (zero) translation back
-            r = run(g, _check_models(M, models0))
+            # the class's check and the (zero) translation to their centre, and its models
+            # through the translation back
+            m0 = _check_models(M, models0)
             if c1 is None:
-                return r
+                return run(g, m0)
             z1, z2 = _centre(src), _centre(dst)
+            r = run(g, [M.translated(H, z1, z2) for H in m0])
             return replace(r, models=[np.array(M.translated(H, -z1, -z2)) for H in r.models])
 
         return consensus_fit(fit, seed, n_runs, settle)
