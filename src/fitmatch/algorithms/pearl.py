@@ -371,8 +371,9 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         return None if out_smooth == 1.0 else np.r_[np.ones(L), out_smooth]
 
     # the local-sampling neighbour lists and the restarts' neighbour lists depend on the graph
-    # only: built once (at the first draw) and shared by the restarts and the consensus runs
-    sampling_nbrs = []
+    # only: built once and shared by the consensus runs
+    sampling_nbrs = (sampling_neighbours(M, N, edges, hops) if local_sampling and len(edges) and (n_prop or n_refresh)
+                     else None)
     nbrs = neighbour_lists(N, edges, hops) if n_restarts else None
 
     def run(rng, models0):
@@ -381,10 +382,8 @@ def pearl(src, dst, threshold: float | None = None, label_cost: float | None = N
         rounds = positive_int(refine_proposals, "refine_proposals", minimum=0)
 
         def propose(n):
-            if n > 0 and not sampling_nbrs:
-                sampling_nbrs.append(sampling_neighbours(M, N, edges, hops) if local_sampling and len(edges) else None)
             props = sample_models(M, src, dst, n, rng, edges=edges, local=local_sampling, hops=hops,
-                                  neighbours=sampling_nbrs[0] if sampling_nbrs else None)
+                                  neighbours=sampling_nbrs)
             return M.polish(props, src, dst, polish_T, iterations=rounds) if (rounds and props) else props
 
         models = models0 + propose(n_prop)
