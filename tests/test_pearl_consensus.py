@@ -118,3 +118,19 @@ def test_fundamental_default_is_five_runs_homography_one(motions):
     assert res.steps[-1] == "consensus" and res.n_proposals == sum(r.n_proposals for r in runs)
     h = pearl(*planted_planes(seed=1)[:2], seed=0, n_proposals=30)
     assert "consensus" not in h.steps
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(restarts=1, n_refresh=3), dict(local_sampling=False)])
+def test_each_run_is_the_plain_call_on_its_stream(motions, kw):
+    # the runs share the graph and the neighbour lists built once: each is still exactly the
+    # single-run call on its random stream (the medoid's trace and steps; the consensus counts
+    # the sum of the runs' proposals and rounds), with restarts and refreshes too
+    src, dst, _ = motions
+    opts = {**small(), **kw}
+    runs = [pearl(src, dst, seed=g, consensus_runs=1, **opts) for g in run_seeds(7, 3)]
+    res = pearl(src, dst, seed=7, consensus_runs=3, **opts)
+    match = [k for k, r in enumerate(runs) if r.steps == res.steps[:-1]
+             and np.array_equal(r.energy_trace, res.energy_trace[:-1])]
+    assert match, "the consensus result's run trace is none of the plain runs' traces"
+    assert res.n_proposals == sum(r.n_proposals for r in runs)
+    assert res.n_iterations == sum(r.n_iterations for r in runs)
