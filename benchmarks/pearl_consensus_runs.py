@@ -1,4 +1,4 @@
-"""PEARL-F on AdelaideRMF-F: K independent runs per seed, then among the first R of them (R = 1..K)
+"""PEARL-F on AdelaideRMF-F (or PEARL-H on AdelaideRMF-H, ``--model homography``): K independent runs per seed, then among the first R of them (R = 1..K)
 the run of lowest energy, the medoid run (largest summed agreement with the other runs,
 :func:`fitmatch.engines.consensus.medoid`) and the vote of the R labellings named by the medoid's
 labels (:func:`fitmatch.engines.consensus.vote`: the labels ``pearl(..., consensus_runs=R)``
@@ -12,6 +12,7 @@ Run j of seed s uses ``np.random.SeedSequence(s).spawn(K)[j]`` -- the runs that
         --seeds 10 --runs 5 --name defaults --config '{}'
     # then leave-one-scene-out over (config, R, rule) from the saved files:
     python benchmarks/pearl_consensus_runs.py --cv defaults np250
+    # homographies: the same with --model homography (files under results/pearl_consensus/homography/)
 """
 
 from __future__ import annotations
@@ -26,18 +27,27 @@ import numpy as np
 
 from adelaide_cv import cross_validate, sequential_usac
 from fitmatch.algorithms.pearl import pearl
-from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, adelaide_fundamental
+from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
 from fitmatch.engines.consensus import medoid, vote
 from fitmatch.evaluation.misclassification import misclassification
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pearl_consensus"
+MODEL, SCENES, LOAD = "fundamental", ADELAIDE_F_SCENES, adelaide_fundamental
+
+
+def set_model(model):
+    """Point the module at one model class: its scenes, loader and results folder."""
+    global MODEL, SCENES, LOAD, RESULTS
+    MODEL = model
+    if model == "homography":
+        SCENES, LOAD, RESULTS = ADELAIDE_SCENES, adelaide, RESULTS / "homography"
 
 
 def collect(cfg, seeds, K, timing_seeds):
     cfg = {**cfg, "consensus_runs": 1}   # each stored run is one PEARL run
-    data = {n: adelaide_fundamental(n) for n in ADELAIDE_F_SCENES}
-    first = data[ADELAIDE_F_SCENES[0]]
-    pearl(first.matches[:, :2], first.matches[:, 2:], model="fundamental", seed=99, n_proposals=20)  # compile
+    data = {n: LOAD(n) for n in SCENES}
+    first = data[SCENES[0]]
+    pearl(first.matches[:, :2], first.matches[:, 2:], model=MODEL, seed=99, n_proposals=20)  # compile
     out = {}
     for name, pair in data.items():
         src, dst = pair.matches[:, :2], pair.matches[:, 2:]
@@ -48,12 +58,12 @@ def collect(cfg, seeds, K, timing_seeds):
         for s in range(seeds):
             for j, child in enumerate(np.random.SeedSequence(s).spawn(K)):
                 t = time.perf_counter()
-                r = pearl(src, dst, model="fundamental", seed=np.random.default_rng(child), **cfg)
+                r = pearl(src, dst, model=MODEL, seed=np.random.default_rng(child), **cfg)
                 secs[s, j] = time.perf_counter() - t
                 labels[s, j], energy[s, j] = r.labels, r.energy
             if s < timing_seeds:
                 t = time.perf_counter()
-                sequential_usac(src, dst, "fundamental", seed=s)
+                sequential_usac(src, dst, MODEL, seed=s)
                 cv_secs.append(time.perf_counter() - t)
         err = np.array([[100.0 * misclassification(labels[s, j], pair.labels) for j in range(K)]
                         for s in range(seeds)])
@@ -82,7 +92,7 @@ def summarise(name, data):
     K = data[names[0]]["labels"].shape[1]
     rows = {}
     for R in range(1, K + 1):
-        en, med, vt = zip(*(choices(data[n], R, adelaide_fundamental(n).labels) for n in names))
+        en, med, vt = zip(*(choices(data[n], R, LOAD(n).labels) for n in names))
         # time of R runs: per pair median over seeds of the summed R run times, against OpenCV's median
         tp = [float(np.median(data[n]["seconds"][:, :R].sum(axis=1))) for n in names]
         to = [float(np.median(data[n]["opencv"])) for n in names]
@@ -105,6 +115,7 @@ def load(name):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default="fundamental", choices=("fundamental", "homography"))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--timing-seeds", type=int, default=3)
@@ -115,13 +126,14 @@ def main():
     ap.add_argument("--ratios", default=None, help="--cv: only the candidates of this file of pearl_consensus_cost.py, "
                     "with its same-run CPU ratios (median over pairs) in place of the runs' own")
     a = ap.parse_args()
+    set_model(a.model)
     RESULTS.mkdir(parents=True, exist_ok=True)
     if a.cv is None:
         load0 = os.getloadavg()
         cfg = json.loads(a.config)
         data = collect(cfg, a.seeds, a.runs, a.timing_seeds)
         np.savez_compressed(RESULTS / f"{a.name}.npz", **{f"{n}.{k}": v for n, d in data.items() for k, v in d.items()})
-        meta = dict(config=cfg, seeds=a.seeds, runs=a.runs, timing_seeds=a.timing_seeds, scenes=list(data),
+        meta = dict(model=a.model, config=cfg, seeds=a.seeds, runs=a.runs, timing_seeds=a.timing_seeds, scenes=list(data),
                     loadavg_before=load0, loadavg_after=os.getloadavg())
         (RESULTS / f"{a.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
         names = [a.name]
