@@ -20,20 +20,21 @@ from fitmatch.algorithms.pearl import pearl
 from fitmatch.datasets.image_pairs import ADELAIDE_F_SCENES, ADELAIDE_SCENES, adelaide, adelaide_fundamental
 MODEL = sys.argv[1] if len(sys.argv) > 1 else "fundamental"
 OUT = Path(__file__).resolve().parent / "results" / "pearl_consensus"
+# per model class: the reference single run and (proposals, consensus runs) of the candidates
+SETTINGS = {
+    "homography": ("np300_r0", dict(n_proposals=300, restarts=0), ((300, (2, 3)), (200, (2, 3)), (100, (2, 3)))),
+    "fundamental": ("defaults", dict(n_proposals=500, restarts=2), ((200, (4, 5)), (150, (4, 5)), (100, (5, 6)))),
+}
+name, base, grid = SETTINGS[MODEL]
+ref = f"{name}|R1|energy"
+cfgs = {ref: dict(base, consensus_runs=1)}
+for npr, Rs in grid:
+    for R in Rs:
+        cfgs[f"np{npr}_r0|R{R}|vote"] = dict(n_proposals=npr, restarts=0, consensus_runs=R)
 if MODEL == "homography":
-    ref = "np300_r0|R1|energy"
-    cfgs = {ref: dict(n_proposals=300, restarts=0, consensus_runs=1)}
-    for npr, Rs in ((300, (2, 3)), (200, (2, 3)), (100, (2, 3))):
-        for R in Rs:
-            cfgs[f"np{npr}_r0|R{R}|vote"] = dict(n_proposals=npr, restarts=0, consensus_runs=R)
     data = {n: adelaide(n) for n in ADELAIDE_SCENES}
     OUT = OUT / "homography"
 else:
-    ref = "defaults|R1|energy"
-    cfgs = {ref: dict(n_proposals=500, restarts=2, consensus_runs=1)}
-    for npr, Rs in ((200, (4, 5)), (150, (4, 5)), (100, (5, 6))):
-        for R in Rs:
-            cfgs[f"np{npr}_r0|R{R}|vote"] = dict(n_proposals=npr, restarts=0, consensus_runs=R)
     data = {n: adelaide_fundamental(n) for n in ADELAIDE_F_SCENES}
 p = next(iter(data.values()))
 for c in cfgs.values():   # compile every path first (the restarts' samplers too)

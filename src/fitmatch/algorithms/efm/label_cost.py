@@ -229,7 +229,7 @@ def label_cost_rule(rule: str, f1: Features, f2: Features, threshold: float, *, 
     Parameters
     ----------
     rule : str
-        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50``, EFM's earlier default (``"n/<K>"``, e.g.
+        ``"n/50"``: ``T·min(|F_l|, |F_r|)/50`` (``"n/<K>"``, e.g.
         ``"n/25"``: divided by K > 0 instead; :func:`count_divisor`). ``"support"``:
         :func:`support_label_cost` with its defaults, ``max(10·T, 0.3·S_max)``;
         ``"support<F>"`` (e.g. ``"support0.45"``): the same with ``fraction=F`` (0 < F < 1).
